@@ -16,7 +16,8 @@ use crate::robot::{BodyId, Frames, FreeFloatingRobot, RobotState};
 /// * The task term of Eq. (4) uses a damped pseudoinverse with variable damping (Nakamura and Hanafusa;
 ///   Chiaverini): `sigma / (sigma^2 + lambda^2)` with `lambda^2 = max_damping^2 (1 - (sigma / damping_threshold)^2)`
 ///   when `sigma < damping_threshold` and 0 otherwise. Away from singularities the two coincide; near one
-///   the task gain is bounded by `1 / (2 max_damping)` rad/m, so no command explodes.
+///   the task gain is bounded by `max(1 / damping_threshold, 1 / (2 max_damping))` rad/m (100 rad/m with
+///   the defaults), so no command explodes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PseudoinverseConfig {
     /// Singular values below `relative_cutoff * sigma_max` are treated as zero (dimensionless).
@@ -166,14 +167,14 @@ impl GeneralizedJacobian {
                 self.svd_a[(r, c)] = self.j_f[(r, c)];
             }
         }
-        let mut stack = MemStack::new(&mut self.svd_buffer);
+        let stack = MemStack::new(&mut self.svd_buffer);
         svd::svd(
             self.svd_a.as_ref(),
             self.svd_s.as_mut().as_diagonal_mut(),
             Some(self.svd_u.as_mut()),
             Some(self.svd_v.as_mut()),
             Par::Seq,
-            &mut stack,
+            stack,
             Default::default(),
         )
         .map_err(|_| Error::SvdFailed)?;
@@ -296,7 +297,7 @@ impl GeneralizedJacobian {
         let r2 = nalgebra::Vector3::new(self.j_f[(1, 0)], self.j_f[(1, 1)], self.j_f[(1, 2)]);
         let c = r1.cross(&r2);
         let norm = c.norm();
-        if !(norm > 0.0) {
+        if norm <= 0.0 || norm.is_nan() {
             return Err(Error::Singular { sigma_min: self.sigma[1] });
         }
         Ok(c / norm)

@@ -253,7 +253,7 @@ impl Propagator {
                 let task_end = q0 + h * self.start_task[j];
                 let task_alone_crosses = !(lo..=hi).contains(&task_end);
                 let null_rate = self.start_null[j] * hold.scale;
-                let last_try = attempt + 1 >= 2 * n + 1;
+                let last_try = attempt + 1 > 2 * n;
                 if task_alone_crosses || null_rate == 0.0 || last_try {
                     hold.mask |= 1 << j;
                     report.limited_joints |= 1 << j;
