@@ -53,7 +53,8 @@ fn parse_list(text: &str, what: &str) -> Result<Vec<f64>> {
 }
 
 fn kinematics(args: &KinematicsArgs) -> Result<()> {
-    let description = RobotDescription::builtin_or_file(&args.params).with_context(|| format!("loading `{}`", args.params))?;
+    let description =
+        RobotDescription::builtin_or_file(&args.params).with_context(|| format!("loading `{}`", args.params))?;
     let robot = FreeFloatingRobot::new(description)?;
     let base = parse_list(&args.base, "--base")?;
     if base.len() != 3 {
@@ -109,7 +110,9 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
     println!("singular values of J_f: {s1:.6}, {s2:.6} m/rad");
     match null_vector {
         Some(v) => println!("null vector: [{}]", v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")),
-        None => println!("null vector: undefined ({})", jac.null_vector().err().map(|e| e.to_string()).unwrap_or_default()),
+        None => {
+            println!("null vector: undefined ({})", jac.null_vector().err().map(|e| e.to_string()).unwrap_or_default())
+        }
     }
     Ok(())
 }

@@ -198,7 +198,8 @@ impl RobotDescription {
     /// [`Error::Io`] if the file cannot be read, then as [`RobotDescription::from_toml_str`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
         Self::from_toml_str(&text)
     }
 
@@ -296,7 +297,11 @@ fn check_finite_field(field: &str, value: f64) -> Result<()> {
 fn check_distance(field: &str, value: f64) -> Result<()> {
     check_finite_field(field, value)?;
     if value < 0.0 {
-        return Err(Error::InvalidParameter { field: field.to_owned(), value, reason: "is a distance and must be >= 0" });
+        return Err(Error::InvalidParameter {
+            field: field.to_owned(),
+            value,
+            reason: "is a distance and must be >= 0",
+        });
     }
     Ok(())
 }

@@ -62,7 +62,9 @@ pub enum Error {
         value: f64,
     },
     /// The null vector is only defined for exactly one redundant degree of freedom.
-    #[error("the null vector needs exactly one redundant degree of freedom, this robot has {joints} joints and a 2-D task")]
+    #[error(
+        "the null vector needs exactly one redundant degree of freedom, this robot has {joints} joints and a 2-D task"
+    )]
     NotOneRedundantDof {
         /// The joint count.
         joints: usize,

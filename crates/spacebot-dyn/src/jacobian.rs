@@ -68,7 +68,14 @@ impl GeneralizedJacobian {
     pub fn with_config(robot: &FreeFloatingRobot, config: PseudoinverseConfig) -> Self {
         let n = robot.joints();
         let k = n.min(2);
-        let req = svd::svd_scratch::<Real>(2, n, ComputeSvdVectors::Thin, ComputeSvdVectors::Thin, Par::Seq, Default::default());
+        let req = svd::svd_scratch::<Real>(
+            2,
+            n,
+            ComputeSvdVectors::Thin,
+            ComputeSvdVectors::Thin,
+            Par::Seq,
+            Default::default(),
+        );
         Self {
             config,
             frames: Frames::new(robot),
@@ -320,7 +327,13 @@ impl GeneralizedJacobian {
 
     /// The task part and null part of Eq. (4) for an end-effector velocity `xdot` (m/s) and a null-space
     /// velocity `phi_dot` (rad/s): `task = J_f^+ xdot` (damped) and `null = N_f phi_dot`.
-    pub(crate) fn split_command(&self, xdot: Vec2, phi_dot: &JointVector, task: &mut JointVector, null: &mut JointVector) {
+    pub(crate) fn split_command(
+        &self,
+        xdot: Vec2,
+        phi_dot: &JointVector,
+        task: &mut JointVector,
+        null: &mut JointVector,
+    ) {
         task.gemv(1.0, &self.task_pinv, &xdot, 0.0);
         null.gemv(1.0, &self.null_projector, phi_dot, 0.0);
     }

@@ -23,7 +23,7 @@ use std::ops::ControlFlow;
 
 use crate::error::{Error, Result, check_finite, check_len};
 use crate::jacobian::GeneralizedJacobian;
-use crate::math::{BasePose, JointVector, Real, Vec2};
+use crate::math::{BasePose, JointVector, Matrix3xN, Real, Vec2};
 use crate::robot::{Frames, FreeFloatingRobot, MAX_JOINTS, RobotState};
 
 /// Settings of the propagation.
@@ -37,7 +37,7 @@ pub struct PropagationConfig {
 
 impl Default for PropagationConfig {
     fn default() -> Self {
-        Self { substeps: 10, k_e: 2.0 }
+        Self { substeps: 4, k_e: 2.0 }
     }
 }
 
@@ -113,6 +113,7 @@ pub struct Propagator {
     qdot: JointVector,
     start_task: JointVector,
     start_null: JointVector,
+    start_j_bm: Matrix3xN,
     command_at_start: JointVector,
 }
 
@@ -139,6 +140,7 @@ impl Propagator {
             qdot: JointVector::zeros(n),
             start_task: JointVector::zeros(n),
             start_null: JointVector::zeros(n),
+            start_j_bm: Matrix3xN::zeros(n),
             command_at_start: JointVector::zeros(n),
         }
     }
@@ -194,8 +196,14 @@ impl Propagator {
             return Err(Error::InvalidParameter { field: "substeps".into(), value: 0.0, reason: "must be >= 1" });
         }
         let h = dt / self.config.substeps as Real;
-        let mut report =
-            StepReport { substeps: 0, stopped: false, limit: None, limited_joints: 0, null_scale: 1.0, end_effector_error: None };
+        let mut report = StepReport {
+            substeps: 0,
+            stopped: false,
+            limit: None,
+            limited_joints: 0,
+            null_scale: 1.0,
+            end_effector_error: None,
+        };
         for index in 0..self.config.substeps {
             let t0 = index as Real * h;
             self.substep(robot, state, &command, t0, h, index == 0, &mut report)?;
@@ -235,6 +243,7 @@ impl Propagator {
         self.split(robot, command, t0)?;
         self.start_task.copy_from(&self.task);
         self.start_null.copy_from(&self.null);
+        self.start_j_bm.copy_from(self.jacobian.j_bm());
         let mut hold = Hold { mask: 0, scale: 1.0 };
         // Each retry either lowers the null scale or stops one more joint, so n + 2 tries suffice; the last
         // one stops every joint that still crosses, which cannot cross.
@@ -272,10 +281,7 @@ impl Propagator {
         }
         report.null_scale = report.null_scale.min(hold.scale);
         if first {
-            for j in 0..n {
-                let on = if hold.mask & (1 << j) != 0 { 0.0 } else { 1.0 };
-                self.command_at_start[j] = on * (self.start_task[j] + hold.scale * self.start_null[j]);
-            }
+            Self::apply_hold(&self.start_task, &self.start_null, &hold, &mut self.command_at_start);
         }
         state.base = self.stage.base;
         state.q.copy_from(&self.stage.q);
@@ -285,18 +291,17 @@ impl Propagator {
     /// Integrates one RK4 sub-step from `self.start` into `self.stage`.
     fn rk4(&mut self, robot: &FreeFloatingRobot, command: &Command<'_>, t0: Real, h: Real, hold: &Hold) -> Result<()> {
         const C: [Real; 3] = [0.5, 0.5, 1.0];
-        for s in 0..4 {
-            if s == 0 {
-                self.stage.base = self.start.base;
-                self.stage.q.copy_from(&self.start.q);
-            } else {
-                let (kb, kq) = &self.k[s - 1];
-                self.stage.base = self.start.base + kb * (C[s - 1] * h);
-                self.stage.q.copy_from(&self.start.q);
-                self.stage.q.axpy(C[s - 1] * h, kq, 1.0);
-            }
-            let t = t0 + if s == 0 { 0.0 } else { C[s - 1] * h };
-            self.derivative(robot, command, t, hold, s)?;
+        // Stage 1 sits at the sub-step's start, where `substep` already evaluated the command.
+        Self::apply_hold(&self.start_task, &self.start_null, hold, &mut self.qdot);
+        let (kb, kq) = &mut self.k[0];
+        kb.gemv(1.0, &self.start_j_bm, &self.qdot, 0.0);
+        kq.copy_from(&self.qdot);
+        for s in 1..4 {
+            let (kb, kq) = &self.k[s - 1];
+            self.stage.base = self.start.base + kb * (C[s - 1] * h);
+            self.stage.q.copy_from(&self.start.q);
+            self.stage.q.axpy(C[s - 1] * h, kq, 1.0);
+            self.derivative(robot, command, t0 + C[s - 1] * h, hold, s)?;
         }
         let w = h / 6.0;
         let [(b1, q1), (b2, q2), (b3, q3), (b4, q4)] = &self.k;
@@ -328,14 +333,25 @@ impl Propagator {
         Ok(())
     }
 
-    /// The state derivative at `self.stage` into `self.k[slot]`.
-    fn derivative(&mut self, robot: &FreeFloatingRobot, command: &Command<'_>, t: Real, hold: &Hold, slot: usize) -> Result<()> {
-        self.split(robot, command, t)?;
-        let n = robot.joints();
-        for j in 0..n {
+    /// `qdot = mask (task + scale null)`: the command after the joint-limit rule.
+    fn apply_hold(task: &JointVector, null: &JointVector, hold: &Hold, qdot: &mut JointVector) {
+        for j in 0..task.len() {
             let on = if hold.mask & (1 << j) != 0 { 0.0 } else { 1.0 };
-            self.qdot[j] = on * (self.task[j] + hold.scale * self.null[j]);
+            qdot[j] = on * (task[j] + hold.scale * null[j]);
         }
+    }
+
+    /// The state derivative at `self.stage` into `self.k[slot]`.
+    fn derivative(
+        &mut self,
+        robot: &FreeFloatingRobot,
+        command: &Command<'_>,
+        t: Real,
+        hold: &Hold,
+        slot: usize,
+    ) -> Result<()> {
+        self.split(robot, command, t)?;
+        Self::apply_hold(&self.task, &self.null, hold, &mut self.qdot);
         let (kb, kq) = &mut self.k[slot];
         kb.gemv(1.0, self.jacobian.j_bm(), &self.qdot, 0.0);
         kq.copy_from(&self.qdot);

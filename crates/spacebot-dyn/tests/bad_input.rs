@@ -38,7 +38,8 @@ fn malformed_toml_is_a_parse_error() {
 #[test]
 fn wrong_vector_length_names_the_field() {
     let text = paper_toml().replacen("centroid = [\n    0.0,\n    0.0,\n]", "centroid = [0.0]", 1);
-    let text = if text == paper_toml() { paper_toml().replacen("centroid = [0.0, 0.0]", "centroid = [0.0]", 1) } else { text };
+    let text =
+        if text == paper_toml() { paper_toml().replacen("centroid = [0.0, 0.0]", "centroid = [0.0]", 1) } else { text };
     assert_ne!(text, paper_toml(), "the test must change the file");
     let err = RobotDescription::from_toml_str(&text).unwrap_err();
     assert!(matches!(&err, Error::Parse { message } if message.contains("centroid")), "{err}");
@@ -53,13 +54,20 @@ fn nan_and_negative_masses_name_the_field() {
     let mut d = ParameterSet::Paper.description();
     d.base.mass = -500.0;
     let err = FreeFloatingRobot::new(d).unwrap_err();
-    assert!(matches!(&err, Error::InvalidParameter { field, value, .. } if field == "base.mass" && *value == -500.0), "{err}");
+    assert!(
+        matches!(&err, Error::InvalidParameter { field, value, .. } if field == "base.mass" && *value == -500.0),
+        "{err}"
+    );
     let mut d = ParameterSet::Paper.description();
     d.payload.as_mut().unwrap().inertia = 0.0;
-    assert!(matches!(FreeFloatingRobot::new(d), Err(Error::InvalidParameter { field, .. }) if field == "payload.inertia"));
+    assert!(
+        matches!(FreeFloatingRobot::new(d), Err(Error::InvalidParameter { field, .. }) if field == "payload.inertia")
+    );
     // NaN through the file format too (TOML spells it `nan`).
     let text = paper_toml().replacen("mass = 500.0", "mass = nan", 1);
-    assert!(matches!(RobotDescription::from_toml_str(&text), Err(Error::InvalidParameter { field, .. }) if field == "base.mass"));
+    assert!(
+        matches!(RobotDescription::from_toml_str(&text), Err(Error::InvalidParameter { field, .. }) if field == "base.mass")
+    );
 }
 
 #[test]
@@ -73,7 +81,9 @@ fn zero_joints_inverted_limits_and_degenerate_links_are_rejected() {
     assert!(matches!(FreeFloatingRobot::new(d), Err(Error::InvertedLimits { joint: 3, .. })));
     let mut d = ParameterSet::Paper.description();
     d.end_effector.a = 0.0;
-    assert!(matches!(FreeFloatingRobot::new(d), Err(Error::InvalidParameter { field, .. }) if field == "end_effector.a"));
+    assert!(
+        matches!(FreeFloatingRobot::new(d), Err(Error::InvalidParameter { field, .. }) if field == "end_effector.a")
+    );
     let mut d = ParameterSet::Paper.description();
     d.joints[1].a = -0.1;
     assert!(matches!(FreeFloatingRobot::new(d), Err(Error::InvalidParameter { field, .. }) if field == "joints[1].a"));
@@ -89,7 +99,9 @@ fn states_of_the_wrong_length_or_with_nan_are_rejected() {
     let nan = RobotState::new(Vector3::new(0.0, f64::NAN, 0.0), JointVector::zeros(3));
     assert!(matches!(robot.frames(&nan), Err(Error::NonFinite { index: 1, .. })));
     let outside = JointVector::from_vec(vec![0.0, 3.0, 0.0]);
-    assert!(matches!(robot.check_configuration(&outside), Err(Error::InvalidParameter { field, .. }) if field == "q[1]"));
+    assert!(
+        matches!(robot.check_configuration(&outside), Err(Error::InvalidParameter { field, .. }) if field == "q[1]")
+    );
     let frames = robot.frames(&RobotState::new(Vector3::zeros(), JointVector::zeros(3))).unwrap();
     assert!(matches!(
         robot.momentum(&frames, &Vector3::zeros(), &JointVector::zeros(4)),

@@ -32,9 +32,13 @@ fn rk4(robot: &FreeFloatingRobot, dynamics: &mut Dynamics, m: &Motion, tau: &Joi
     let k3 = derivative(&advance(m, &k2, h / 2.0));
     let k4 = derivative(&advance(m, &k3, h));
     let combine = |a: &BasePose, b: &BasePose, c: &BasePose, d: &BasePose| (a + b * 2.0 + c * 2.0 + d) * (h / 6.0);
-    let combine_q = |a: &JointVector, b: &JointVector, c: &JointVector, d: &JointVector| (a + b * 2.0 + c * 2.0 + d) * (h / 6.0);
+    let combine_q =
+        |a: &JointVector, b: &JointVector, c: &JointVector, d: &JointVector| (a + b * 2.0 + c * 2.0 + d) * (h / 6.0);
     Motion {
-        state: RobotState::new(m.state.base + combine(&k1.0, &k2.0, &k3.0, &k4.0), &m.state.q + combine_q(&k1.1, &k2.1, &k3.1, &k4.1)),
+        state: RobotState::new(
+            m.state.base + combine(&k1.0, &k2.0, &k3.0, &k4.0),
+            &m.state.q + combine_q(&k1.1, &k2.1, &k3.1, &k4.1),
+        ),
         base_velocity: m.base_velocity + combine(&k1.2, &k2.2, &k3.2, &k4.2),
         qdot: &m.qdot + combine_q(&k1.3, &k2.3, &k3.3, &k4.3),
     }
@@ -88,14 +92,16 @@ fn joint_torques_do_work_at_the_rate_tau_dot_qdot_and_keep_momentum_zero() {
             let m = zero_momentum_motion(&robot, &mut rng);
             let tau = common::random_vector(n, 2.0, &mut rng);
             let h = 1e-5;
-            let energy = |x: &Motion| robot.kinetic_energy(&robot.frames(&x.state).unwrap(), &x.base_velocity, &x.qdot).unwrap();
+            let energy =
+                |x: &Motion| robot.kinetic_energy(&robot.frames(&x.state).unwrap(), &x.base_velocity, &x.qdot).unwrap();
             let forward = rk4(&robot, &mut dynamics, &m, &tau, h);
             let backward = rk4(&robot, &mut dynamics, &m, &tau, -h);
             // dT/dt by central differences equals the power of the joint torques (the base is unactuated).
             let power = (energy(&forward) - energy(&backward)) / (2.0 * h);
             let expected = tau.dot(&m.qdot);
             assert!((power - expected).abs() < 1e-7 * (1.0 + expected.abs()), "{power} vs {expected}");
-            let (p, l) = robot.momentum(&robot.frames(&forward.state).unwrap(), &forward.base_velocity, &forward.qdot).unwrap();
+            let (p, l) =
+                robot.momentum(&robot.frames(&forward.state).unwrap(), &forward.base_velocity, &forward.qdot).unwrap();
             assert!(p.norm() < 1e-9 && l.abs() < 1e-9, "internal torques changed the momentum: {p:?} {l}");
         }
     }

@@ -12,7 +12,13 @@ use spacebot_dyn::{
 
 /// The end-effector position after following the momentum-conserving flow with constant joint rates `qdot`
 /// for time `t` (the base moves as the momentum map says).
-fn flow_end_effector(robot: &FreeFloatingRobot, prop: &mut Propagator, state: &RobotState, qdot: &JointVector, t: f64) -> Vec2 {
+fn flow_end_effector(
+    robot: &FreeFloatingRobot,
+    prop: &mut Propagator,
+    state: &RobotState,
+    qdot: &JointVector,
+    t: f64,
+) -> Vec2 {
     let mut s = state.clone();
     prop.step(robot, &mut s, Command::JointVelocity(qdot), t, |_| ControlFlow::Continue(())).unwrap();
     robot.frames(&s).unwrap().end_effector
@@ -69,7 +75,8 @@ fn point_jacobian_of_the_end_effector_is_j_f_and_matches_differences_for_every_b
                     let mut position = |sign: f64| {
                         let mut s = state.clone();
                         let qdot = &e * sign;
-                        prop.step(&robot, &mut s, Command::JointVelocity(&qdot), eps, |_| ControlFlow::Continue(())).unwrap();
+                        prop.step(&robot, &mut s, Command::JointVelocity(&qdot), eps, |_| ControlFlow::Continue(()))
+                            .unwrap();
                         robot.frames(&s).unwrap().point_on(body, local)
                     };
                     let fd = (position(1.0) - position(-1.0)) / (2.0 * eps);

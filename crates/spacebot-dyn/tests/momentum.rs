@@ -8,7 +8,12 @@ use spacebot_dyn::{Dynamics, FreeFloatingRobot, GeneralizedJacobian, RobotState}
 /// Linear momentum and angular momentum about the centre of mass from centroid velocities obtained by
 /// central differences of forward kinematics along the straight path `s + t nu` (independent of every
 /// Jacobian in the crate).
-fn momentum_by_differences(robot: &FreeFloatingRobot, state: &RobotState, base_velocity: &BasePose, qdot: &JointVector) -> (Vec2, f64) {
+fn momentum_by_differences(
+    robot: &FreeFloatingRobot,
+    state: &RobotState,
+    base_velocity: &BasePose,
+    qdot: &JointVector,
+) -> (Vec2, f64) {
     let eps = 1e-6;
     let at = |t: f64| {
         let s = RobotState::new(state.base + base_velocity * t, &state.q + qdot * t);

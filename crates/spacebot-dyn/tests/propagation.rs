@@ -59,7 +59,7 @@ fn full_speed(jac: &GeneralizedJacobian, sign: f64, phi_max: f64) -> JointVector
 fn null_space_excursion(mode_b: bool, k_e: f64, set: ParameterSet) -> f64 {
     let robot = FreeFloatingRobot::new(set.description()).unwrap();
     let mut state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
-    let mut prop = Propagator::new(&robot, PropagationConfig { substeps: 10, k_e });
+    let mut prop = Propagator::new(&robot, PropagationConfig { k_e, ..PropagationConfig::default() });
     let mut jac = GeneralizedJacobian::new(&robot);
     jac.update(&robot, &state).unwrap();
     let x0 = jac.frames().end_effector;
@@ -70,7 +70,14 @@ fn null_space_excursion(mode_b: bool, k_e: f64, set: ParameterSet) -> f64 {
         let sign = if (step / 100) % 2 == 0 { 1.0 } else { -1.0 };
         let phi = full_speed(&jac, sign, phi_max);
         if mode_b {
-            prop.step(&robot, &mut state, Command::NullSpace { x_des: x0, xdot_des: Vec2::zeros(), phi_dot: &phi }, DT, go).unwrap();
+            prop.step(
+                &robot,
+                &mut state,
+                Command::NullSpace { x_des: x0, xdot_des: Vec2::zeros(), phi_dot: &phi },
+                DT,
+                go,
+            )
+            .unwrap();
         } else {
             // Mode (a): Eq. (4) evaluated once and held for the period.
             let correction = (x0 - jac.frames().end_effector) * k_e;
@@ -89,7 +96,9 @@ fn closed_loop_null_space_motion_keeps_the_end_effector_still() {
         let a = null_space_excursion(false, 2.0, set);
         let b_without_k_e = null_space_excursion(true, 0.0, set);
         let a_without_k_e = null_space_excursion(false, 0.0, set);
-        eprintln!("{set:?}: mode (b) {b:e}, mode (a) {a:e}, (b) without K_e {b_without_k_e:e}, (a) without K_e {a_without_k_e:e}");
+        eprintln!(
+            "{set:?}: mode (b) {b:e}, mode (a) {a:e}, (b) without K_e {b_without_k_e:e}, (a) without K_e {a_without_k_e:e}"
+        );
         assert!(b < 1e-6, "mode (b) moved the end-effector {b:e} m");
         assert!(a > 10.0 * b && a > 1e-6, "mode (a) drift {a:e} should be measurably larger than (b) {b:e}");
         assert!(a_without_k_e > a, "without K_e mode (a) should drift further: {a_without_k_e:e} vs {a:e}");
@@ -179,7 +188,13 @@ fn bad_commands_are_typed_errors_and_leave_the_state_unchanged() {
     assert!(matches!(err, spacebot_dyn::Error::DimensionMismatch { expected: 3, got: 2, .. }), "{err}");
     let nan = JointVector::from_vec(vec![0.1, f64::NAN, 0.2]);
     let err = prop
-        .step(&robot, &mut state, Command::NullSpace { x_des: Vec2::zeros(), xdot_des: Vec2::zeros(), phi_dot: &nan }, DT, go)
+        .step(
+            &robot,
+            &mut state,
+            Command::NullSpace { x_des: Vec2::zeros(), xdot_des: Vec2::zeros(), phi_dot: &nan },
+            DT,
+            go,
+        )
         .unwrap_err();
     assert!(matches!(err, spacebot_dyn::Error::NonFinite { index: 1, .. }), "{err}");
     let ok = JointVector::zeros(3);

@@ -247,7 +247,11 @@ impl RobotGeometry {
             }
         }
         if !(config.link_radius.is_finite() && config.link_radius >= 0.0) {
-            return Err(Error::InvalidConfig { field: "link_radius", value: config.link_radius, reason: "must be finite and >= 0" });
+            return Err(Error::InvalidConfig {
+                field: "link_radius",
+                value: config.link_radius,
+                reason: "must be finite and >= 0",
+            });
         }
         Ok(Self { config })
     }
@@ -286,7 +290,8 @@ impl RobotGeometry {
     /// Whether any component collides with any obstacle (no allocation, no output buffer).
     pub fn any_collision(&self, frames: &Frames, obstacles: &[Obstacle]) -> bool {
         let count = frames.joint_origin.len() + 1;
-        (0..count).any(|i| obstacles.iter().enumerate().any(|(j, o)| self.component_distance(frames, i, o, j).collides()))
+        (0..count)
+            .any(|i| obstacles.iter().enumerate().any(|(j, o)| self.component_distance(frames, i, o, j).collides()))
     }
 
     /// The distance of component `i` (0 = base, `i` = link `i`) to one obstacle.
@@ -318,11 +323,8 @@ impl RobotGeometry {
         let norm = offset.norm();
         // Outside the core shape the direction points from the shape to the centre; inside the box it is
         // reversed (the centre lies beyond the boundary point) so that it still points "outwards".
-        let direction = if norm > 0.0 {
-            if core_distance < 0.0 { -offset / norm } else { offset / norm }
-        } else {
-            Vec2::zeros()
-        };
+        let direction =
+            if norm > 0.0 { if core_distance < 0.0 { -offset / norm } else { offset / norm } } else { Vec2::zeros() };
         let signed_distance = core_distance - radius - obstacle.radius;
         let clearance = signed_distance.max(0.0);
         let p = direction * clearance.min(self.config.sensing_range);

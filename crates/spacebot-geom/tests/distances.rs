@@ -59,7 +59,7 @@ proptest! {
                 prop_assert_eq!(c.collides(), expected < 0.0);
             }
             // p_i has the clearance as its length up to the sensing range, and joins the two closest points.
-            prop_assert!((c.p.norm() - expected.max(0.0).min(0.1)).abs() < 1e-12);
+            prop_assert!((c.p.norm() - expected.clamp(0.0, 0.1)).abs() < 1e-12);
             if expected > 0.0 {
                 prop_assert!(((c.obstacle_point - c.robot_point).norm() - expected).abs() < 1e-12);
                 prop_assert!((c.obstacle_point - centre).norm() - radius < 1e-12);
@@ -121,7 +121,10 @@ fn overlap_is_a_collision_with_zero_distance_vector() {
     let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
     let mut out = Clearances::new(&robot);
     // Touching link 3 from above, and inside the base.
-    let obstacles = [Obstacle::new(Vector2::new(0.3, 0.004), 0.005).unwrap(), Obstacle::new(Vector2::new(0.01, 0.0), 0.005).unwrap()];
+    let obstacles = [
+        Obstacle::new(Vector2::new(0.3, 0.004), 0.005).unwrap(),
+        Obstacle::new(Vector2::new(0.01, 0.0), 0.005).unwrap(),
+    ];
     geometry.compute(&frames, &obstacles, &mut out).unwrap();
     assert!(out.collision());
     assert!(out.component(3).collides() && out.component(3).p == Vector2::zeros());
@@ -135,14 +138,26 @@ fn overlap_is_a_collision_with_zero_distance_vector() {
 #[test]
 fn bad_obstacles_settings_and_buffers_are_typed_errors() {
     let (robot, frames) = setup([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]);
-    assert!(matches!(Obstacle::new(Vector2::new(f64::NAN, 0.0), 0.005), Err(spacebot_geom::Error::InvalidObstacle { .. })));
+    assert!(matches!(
+        Obstacle::new(Vector2::new(f64::NAN, 0.0), 0.005),
+        Err(spacebot_geom::Error::InvalidObstacle { .. })
+    ));
     assert!(matches!(Obstacle::new(Vector2::zeros(), -1.0), Err(spacebot_geom::Error::InvalidObstacle { .. })));
     let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
-    let bad = [Obstacle::new(Vector2::zeros(), 0.005).unwrap(), Obstacle { center: Vector2::new(0.0, f64::INFINITY), radius: 0.005 }];
+    let bad = [
+        Obstacle::new(Vector2::zeros(), 0.005).unwrap(),
+        Obstacle { center: Vector2::new(0.0, f64::INFINITY), radius: 0.005 },
+    ];
     let mut out = Clearances::new(&robot);
-    assert!(matches!(geometry.compute(&frames, &bad, &mut out), Err(spacebot_geom::Error::InvalidObstacle { index: 1, .. })));
+    assert!(matches!(
+        geometry.compute(&frames, &bad, &mut out),
+        Err(spacebot_geom::Error::InvalidObstacle { index: 1, .. })
+    ));
     let mut wrong = Clearances::with_components(3);
-    assert!(matches!(geometry.compute(&frames, &[], &mut wrong), Err(spacebot_geom::Error::DimensionMismatch { expected: 4, got: 3 })));
+    assert!(matches!(
+        geometry.compute(&frames, &[], &mut wrong),
+        Err(spacebot_geom::Error::DimensionMismatch { expected: 4, got: 3 })
+    ));
     for config in [
         GeometryConfig { sensing_range: 0.0, ..GeometryConfig::default() },
         GeometryConfig { link_radius: -0.1, ..GeometryConfig::default() },
