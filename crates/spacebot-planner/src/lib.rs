@@ -1,11 +1,30 @@
 //! # spacebot-planner
 //!
-//! The paper's motion-planning framework (section 2.2, Figure 2) without the learning. This crate will own:
+//! The paper's motion-planning framework (section 2.2, Figure 2) without the learning: an end-effector
+//! trajectory generator (LSPB straight lines) and a null-space module (a [`NullSpacePolicy`]) combined by
+//! Eq. (4) with the `K_e` drift correction, run in closed loop against static and moving obstacles by the
+//! [`Simulator`], which records the CSV columns of SPEC section 10.
 //!
-//! * trapezoidal velocity profiles with parabolic blends (LSPB) and straight-line end-effector trajectories;
-//! * obstacle motions (static, constant speed, LSPB);
-//! * the `NullSpacePolicy` seam: an observation in, a null-space velocity `phi_dot` out, no tensor types;
-//! * the Eq. (4) composition with the `K_e` drift correction and the closed-loop simulation of a scenario.
-//!
-//! It depends on `spacebot-dyn` and `spacebot-geom` only. It is filled in by the planner issue; until then
-//! it deliberately exports nothing.
+//! ```
+//! use spacebot_planner::{LspbProfile};
+//! // A 10 s profile with 2 s blends cruises at 1 / (10 - 2) = 0.125 per second.
+//! let p = LspbProfile::new(10.0, 2.0)?;
+//! assert!((p.velocity(5.0) - 0.125).abs() < 1e-15);
+//! // Half way, by symmetry, it is half way.
+//! assert!((p.position(5.0) - 0.5).abs() < 1e-15);
+//! # Ok::<(), spacebot_planner::Error>(())
+//! ```
+
+pub mod error;
+pub mod lspb;
+pub mod policy;
+pub mod scenario;
+pub mod simulator;
+
+pub use error::{Error, Result};
+pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
+pub use policy::{NullSpacePolicy, Observation, ZeroPolicy};
+pub use scenario::{
+    InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
+};
+pub use simulator::{CollisionEvent, RunSummary, Simulator, Termination, Trace, median};

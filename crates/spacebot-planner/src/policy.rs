@@ -1,0 +1,86 @@
+//! The `NullSpacePolicy` seam: an observation in, a null-space velocity `phi_dot` out. No tensor types.
+
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotState};
+use spacebot_geom::{Clearances, Obstacle};
+
+use crate::error::Result;
+
+/// Everything a null-space method may look at in one control step.
+///
+/// The learned policy reads the state of Eq. (13) ([`Observation::write_state`]); a classical method such
+/// as GPM also reads the robot, its state, the generalized Jacobian at that state and the closest points.
+pub struct Observation<'a> {
+    /// Time since the start of the scenario, s.
+    pub time: Real,
+    /// The robot model.
+    pub robot: &'a FreeFloatingRobot,
+    /// Base pose and joint angles.
+    pub state: &'a RobotState,
+    /// The last joint-rate command (rad/s): the `q_m_dot` of Eq. (13).
+    pub qdot: &'a JointVector,
+    /// Distances of every component to its nearest obstacle, with closest points and `p_i`.
+    pub clearances: &'a Clearances,
+    /// The obstacles at this time.
+    pub obstacles: &'a [Obstacle],
+    /// `J_bm`, `J_f`, `N_f` and friends at `state`.
+    pub jacobian: &'a GeneralizedJacobian,
+    /// The bound of every component of `phi_dot`, rad/s.
+    pub phi_max: Real,
+    /// The safe distance `d_s`, m.
+    pub safe_distance: Real,
+}
+
+impl Observation<'_> {
+    /// The length of the state of Eq. (13) for this robot: `n + n + 2 (n + 1)` (14 for 3 joints).
+    pub fn state_len(&self) -> usize {
+        let n = self.robot.joints();
+        2 * n + 2 * (n + 1)
+    }
+
+    /// Writes the state of Eq. (13), `[q_m, q_m_dot, p_0, ..., p_n]` (rad, rad/s, m), into `out`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Geom`] if `out` does not have [`Observation::state_len`] entries.
+    pub fn write_state(&self, out: &mut [Real]) -> Result<()> {
+        let n = self.robot.joints();
+        if out.len() != self.state_len() {
+            return Err(spacebot_geom::Error::DimensionMismatch { expected: self.state_len(), got: out.len() }.into());
+        }
+        out[..n].copy_from_slice(self.state.q.as_slice());
+        out[n..2 * n].copy_from_slice(self.qdot.as_slice());
+        self.clearances.write_p(&mut out[2 * n..])?;
+        Ok(())
+    }
+}
+
+/// A null-space obstacle-avoidance method: the null-space module of the paper's Figure 2.
+pub trait NullSpacePolicy {
+    /// A short name for reports (`none`, `gpm`, `model:...`).
+    fn name(&self) -> &str;
+
+    /// Writes `phi_dot` (rad/s, one entry per joint) for `observation` into `phi_dot`. Implementations
+    /// should stay within `observation.phi_max` per component; the simulator clips anyway.
+    ///
+    /// # Errors
+    /// Whatever the method can fail with, as [`crate::Error::Policy`].
+    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> Result<()>;
+
+    /// Called at the start of every scenario run.
+    fn reset(&mut self) {}
+}
+
+/// No avoidance: `phi_dot = 0`, so the arm only tracks the end-effector task.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ZeroPolicy;
+
+impl NullSpacePolicy for ZeroPolicy {
+    fn name(&self) -> &str {
+        "none"
+    }
+
+    fn act(&mut self, _observation: &Observation<'_>, phi_dot: &mut JointVector) -> Result<()> {
+        phi_dot.fill(0.0);
+        Ok(())
+    }
+}

@@ -1,0 +1,271 @@
+//! Scenarios: a robot, its initial state, an end-effector task, obstacles with their motions, timing.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{Real, Vec2};
+use spacebot_dyn::{PropagationConfig, RobotDescription, RobotState};
+use spacebot_geom::GeometryConfig;
+
+use crate::error::{Error, Result};
+use crate::lspb::{LspbProfile, ObstacleMotion};
+
+/// The end-effector task of a scenario, as written in a file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TaskSpec {
+    /// Keep the end-effector where it starts.
+    Hold,
+    /// A straight line from the initial end-effector position to `end` (m) on an LSPB profile.
+    Line {
+        /// Target, m.
+        end: [Real; 2],
+        /// Duration, s.
+        duration: Real,
+        /// Blend time, s.
+        blend: Real,
+    },
+}
+
+/// One obstacle of a scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Disc radius, m.
+    pub radius: Real,
+    /// How it moves.
+    pub motion: ObstacleMotion,
+}
+
+/// The initial state as written in a scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Base position, m.
+    pub base: [Real; 2],
+    /// Base orientation, degrees.
+    #[serde(default)]
+    pub base_theta_deg: Real,
+    /// Joint angles, degrees.
+    pub q_deg: Vec<Real>,
+}
+
+/// A scenario file (TOML). `robot` is a built-in parameter set name or a robot file path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// A name for reports.
+    pub name: String,
+    /// `paper`, `uniform-rod` or a path to a robot TOML file.
+    pub robot: String,
+    /// Initial base pose and joint angles.
+    pub initial: InitialSpec,
+    /// The end-effector task.
+    pub task: TaskSpec,
+    /// Obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Control period, s.
+    #[serde(default = "default_dt")]
+    pub dt: Real,
+    /// Number of control steps.
+    pub steps: usize,
+    /// Stop at the first collision.
+    #[serde(default = "default_true")]
+    pub stop_on_collision: bool,
+    /// Stop as soon as every clearance exceeds the safe distance (test episodes).
+    #[serde(default)]
+    pub stop_when_clear: bool,
+    /// Bound of each component of `phi_dot`, degrees per second.
+    #[serde(default = "default_phi_max_deg")]
+    pub phi_max_deg: Real,
+}
+
+fn default_dt() -> Real {
+    0.1
+}
+fn default_true() -> bool {
+    true
+}
+fn default_phi_max_deg() -> Real {
+    10.0
+}
+
+/// A runnable scenario with every setting in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// A name for reports.
+    pub name: String,
+    /// The robot.
+    pub robot: RobotDescription,
+    /// Initial state (zero momentum is implied).
+    pub initial: RobotState,
+    /// The end-effector task.
+    pub task: TaskSpec,
+    /// Obstacles.
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Control period, s (0.1 in the paper).
+    pub dt: Real,
+    /// Control steps (600 in the paper).
+    pub steps: usize,
+    /// Stop at the first collision.
+    pub stop_on_collision: bool,
+    /// Stop as soon as every clearance exceeds `geometry.safe_distance`.
+    pub stop_when_clear: bool,
+    /// Bound of each component of `phi_dot`, rad/s (SPEC section 2: 10 deg/s).
+    pub phi_max: Real,
+    /// Collision geometry and `d_s`.
+    pub geometry: GeometryConfig,
+    /// Integrator settings and `K_e`.
+    pub propagation: PropagationConfig,
+}
+
+/// E5's calibrated duration `T` of both the end-effector line and the obstacle motion, s
+/// (docs/decisions.md records the search).
+pub const PAPER_DYNAMIC_DURATION: Real = 37.55;
+/// E5's calibrated LSPB blend fraction `beta` (blend time `beta T`).
+pub const PAPER_DYNAMIC_BLEND_FRACTION: Real = 0.21;
+
+impl Scenario {
+    /// The paper's dynamic scenario (section 4.3.3, E5 of SPEC section 10) with duration `t` s and blend
+    /// fraction `beta`: base [-0.2, 0], q0 = [20, -130, 140] deg, end-effector line to [0.076, 0.070] m,
+    /// an obstacle moving at constant speed from [-0.094, 0.100] to [-0.023, -0.010] m.
+    ///
+    /// # Errors
+    /// [`Error::InvalidProfile`] for a bad `t` or `beta`.
+    pub fn paper_dynamic_with(t: Real, beta: Real, steps: usize) -> Result<Self> {
+        let profile = LspbProfile::with_blend_fraction(t, beta)?;
+        Ok(Self {
+            name: "paper-dynamic".into(),
+            robot: spacebot_dyn::ParameterSet::Paper.description(),
+            initial: RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[20.0, -130.0, 140.0]),
+            task: TaskSpec::Line { end: [0.076, 0.070], duration: profile.duration(), blend: profile.blend() },
+            obstacles: vec![ObstacleSpec {
+                radius: spacebot_geom::Obstacle::PAPER_RADIUS,
+                motion: ObstacleMotion::Linear { start: [-0.094, 0.100], end: [-0.023, -0.010], duration: t },
+            }],
+            dt: 0.1,
+            steps,
+            stop_on_collision: false,
+            stop_when_clear: false,
+            phi_max: 10f64.to_radians(),
+            geometry: GeometryConfig::default(),
+            propagation: PropagationConfig::default(),
+        })
+    }
+
+    /// The paper's dynamic scenario with the calibrated duration and blend, run for 40 s (the motion ends
+    /// at 37.55 s).
+    pub fn paper_dynamic() -> Self {
+        let steps = 400;
+        // The constants are valid by construction (checked by a test).
+        Self::paper_dynamic_with(PAPER_DYNAMIC_DURATION, PAPER_DYNAMIC_BLEND_FRACTION, steps)
+            .unwrap_or_else(|_| unreachable!("the calibrated E5 constants form a valid profile"))
+    }
+
+    /// A test episode: hold the end-effector, static obstacles, stop on collision or when clear.
+    pub fn hold(robot: RobotDescription, initial: RobotState, obstacles: &[Vec2], steps: usize) -> Self {
+        Self {
+            name: "episode".into(),
+            robot,
+            initial,
+            task: TaskSpec::Hold,
+            obstacles: obstacles
+                .iter()
+                .map(|p| ObstacleSpec {
+                    radius: spacebot_geom::Obstacle::PAPER_RADIUS,
+                    motion: ObstacleMotion::Static { position: [p.x, p.y] },
+                })
+                .collect(),
+            dt: 0.1,
+            steps,
+            stop_on_collision: true,
+            stop_when_clear: true,
+            phi_max: 10f64.to_radians(),
+            geometry: GeometryConfig::default(),
+            propagation: PropagationConfig::default(),
+        }
+    }
+
+    /// A built-in scenario (`paper-dynamic`) or a scenario TOML file.
+    ///
+    /// # Errors
+    /// As [`Scenario::load`].
+    pub fn builtin_or_file(name_or_path: &str) -> Result<Self> {
+        if name_or_path == "paper-dynamic" { Ok(Self::paper_dynamic()) } else { Self::load(name_or_path) }
+    }
+
+    /// Reads a scenario TOML file.
+    ///
+    /// # Errors
+    /// [`Error::Io`], [`Error::Parse`] naming the key, or the validation errors of [`Scenario::from_file`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Parses a scenario from TOML.
+    ///
+    /// # Errors
+    /// As [`Scenario::load`].
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::Parse { message: e.to_string() })?;
+        Self::from_file(file)
+    }
+
+    /// Builds and validates a scenario from its file form.
+    ///
+    /// # Errors
+    /// The robot's errors, [`Error::InvalidProfile`] or [`Error::InvalidScenario`].
+    pub fn from_file(file: ScenarioFile) -> Result<Self> {
+        let robot = RobotDescription::builtin_or_file(&file.robot)?;
+        let base = Vector3::new(file.initial.base[0], file.initial.base[1], file.initial.base_theta_deg.to_radians());
+        let scenario = Self {
+            name: file.name,
+            robot,
+            initial: RobotState::from_degrees(base, &file.initial.q_deg),
+            task: file.task,
+            obstacles: file.obstacles,
+            dt: file.dt,
+            steps: file.steps,
+            stop_on_collision: file.stop_on_collision,
+            stop_when_clear: file.stop_when_clear,
+            phi_max: file.phi_max_deg.to_radians(),
+            geometry: GeometryConfig::default(),
+            propagation: PropagationConfig::default(),
+        };
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// Checks the timing, the task, the obstacles and the initial state.
+    ///
+    /// # Errors
+    /// [`Error::InvalidScenario`] or [`Error::InvalidProfile`] saying what is wrong.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(Error::InvalidScenario { message: format!("dt = {} must be finite and > 0", self.dt) });
+        }
+        if !(self.phi_max.is_finite() && self.phi_max >= 0.0) {
+            return Err(Error::InvalidScenario { message: format!("phi_max = {} must be finite and >= 0", self.phi_max) });
+        }
+        if let TaskSpec::Line { end, duration, blend } = self.task {
+            if !end.iter().all(|v| v.is_finite()) {
+                return Err(Error::InvalidScenario { message: "task end point is not finite".into() });
+            }
+            LspbProfile::new(duration, blend)?;
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if !(o.radius.is_finite() && o.radius >= 0.0) {
+                return Err(Error::InvalidScenario { message: format!("obstacle {i}: radius {} must be >= 0", o.radius) });
+            }
+            o.motion.validate()?;
+        }
+        let robot = spacebot_dyn::FreeFloatingRobot::new(self.robot.clone())?;
+        robot.check_state(&self.initial)?;
+        robot.check_configuration(&self.initial.q)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,360 @@
+//! The closed-loop simulator: trajectory generator plus null-space module, combined by Eq. (4).
+
+use std::ops::ControlFlow;
+use std::path::Path;
+
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{Command, FreeFloatingRobot, GeneralizedJacobian, Propagator, RobotState};
+use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+
+use crate::error::{Error, Result};
+use crate::lspb::{EndEffectorTask, LineTrajectory, LspbProfile};
+use crate::policy::{NullSpacePolicy, Observation};
+use crate::scenario::{Scenario, TaskSpec};
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Termination {
+    /// Every clearance exceeded the safe distance (only with `stop_when_clear`).
+    Clear,
+    /// A component touched an obstacle (only with `stop_on_collision`).
+    Collision,
+    /// The scenario's step count was reached.
+    EndOfScenario,
+}
+
+/// A collision: when and which component (0 = base, `i` = link `i`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionEvent {
+    /// Time of the first sub-step in contact, s.
+    pub time: Real,
+    /// The component.
+    pub component: usize,
+}
+
+/// The summary of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// How it ended.
+    pub termination: Termination,
+    /// Control steps taken.
+    pub steps: usize,
+    /// The first collision, if any.
+    pub collision: Option<CollisionEvent>,
+    /// The first time some clearance fell below the safe distance, s (at control steps).
+    pub first_breach: Option<Real>,
+    /// The smallest clearance seen at any control step or sub-step, m.
+    pub min_clearance: Real,
+    /// The largest end-effector distance from its desired position at a control step, m.
+    pub max_ee_error: Real,
+    /// Control steps in which a joint was stopped at its limit by the task part.
+    pub limit_steps: usize,
+    /// Sum over steps of the policy's wall time to produce `phi_dot`, s.
+    pub policy_time: Real,
+    /// Median policy time per step, s.
+    pub policy_time_median: Real,
+}
+
+/// A recorded run: one row per control step (and the initial state), the CSV columns of SPEC section 10.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    columns: Vec<String>,
+    data: Vec<Real>,
+}
+
+impl Trace {
+    fn new(joints: usize, obstacles: usize, capacity: usize) -> Self {
+        let mut columns: Vec<String> = ["t", "x_b", "y_b", "theta_b"].iter().map(|s| s.to_string()).collect();
+        columns.extend((1..=joints).map(|j| format!("q{j}")));
+        columns.extend(["x_e", "y_e", "x_e_des", "y_e_des"].iter().map(|s| s.to_string()));
+        for k in 1..=obstacles {
+            columns.push(format!("ox{k}"));
+            columns.push(format!("oy{k}"));
+        }
+        columns.push("clearance_base".into());
+        columns.extend((1..=joints).map(|j| format!("clearance_link{j}")));
+        let width = columns.len();
+        Self { columns, data: Vec::with_capacity(capacity * width) }
+    }
+
+    /// The column names.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// The number of rows.
+    pub fn rows(&self) -> usize {
+        self.data.len() / self.columns.len()
+    }
+
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &[Real] {
+        let w = self.columns.len();
+        &self.data[i * w..(i + 1) * w]
+    }
+
+    /// The values of the column named `name`, if any.
+    pub fn column(&self, name: &str) -> Option<Vec<Real>> {
+        let c = self.columns.iter().position(|n| n == name)?;
+        Some((0..self.rows()).map(|i| self.row(i)[c]).collect())
+    }
+
+    /// The CSV text: a header and one row per control step, numbers in Rust's round-trip `{}` format.
+    pub fn to_csv(&self) -> String {
+        let mut out = self.columns.join(",");
+        out.push('\n');
+        for i in 0..self.rows() {
+            let row: Vec<String> = self.row(i).iter().map(|v| format!("{v}")).collect();
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        out
+    }
+
+    /// Writes the CSV atomically.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn write_csv(&self, path: &Path) -> Result<()> {
+        spacebot_dyn::write_atomic(path, self.to_csv().as_bytes())
+            .map_err(|source| Error::Io { path: path.display().to_string(), source })
+    }
+}
+
+/// Runs a scenario in closed loop with a null-space policy.
+pub struct Simulator {
+    scenario: Scenario,
+    robot: FreeFloatingRobot,
+    geometry: RobotGeometry,
+    task: EndEffectorTask,
+    propagator: Propagator,
+    jacobian: GeneralizedJacobian,
+    clearances: Clearances,
+    sub_clearances: Clearances,
+    obstacles: Vec<Obstacle>,
+    state: RobotState,
+    qdot: JointVector,
+    phi: JointVector,
+    hold_point: Vec2,
+    policy_times: Vec<Real>,
+}
+
+impl Simulator {
+    /// Validates the scenario and prepares every buffer.
+    ///
+    /// # Errors
+    /// The scenario's validation errors.
+    pub fn new(scenario: Scenario) -> Result<Self> {
+        scenario.validate()?;
+        let robot = FreeFloatingRobot::new(scenario.robot.clone())?;
+        let geometry = RobotGeometry::new(scenario.geometry)?;
+        let mut jacobian = GeneralizedJacobian::new(&robot);
+        jacobian.update(&robot, &scenario.initial)?;
+        let start = jacobian.frames().end_effector;
+        let task = match scenario.task {
+            TaskSpec::Hold => EndEffectorTask::Hold,
+            TaskSpec::Line { end, duration, blend } => EndEffectorTask::Line(LineTrajectory {
+                start,
+                end: Vec2::new(end[0], end[1]),
+                profile: LspbProfile::new(duration, blend)?,
+            }),
+        };
+        let n = robot.joints();
+        let obstacles = scenario
+            .obstacles
+            .iter()
+            .map(|o| Obstacle { center: o.motion.position(0.0), radius: o.radius })
+            .collect();
+        Ok(Self {
+            propagator: Propagator::new(&robot, scenario.propagation),
+            clearances: Clearances::new(&robot),
+            sub_clearances: Clearances::new(&robot),
+            state: scenario.initial.clone(),
+            qdot: JointVector::zeros(n),
+            phi: JointVector::zeros(n),
+            hold_point: start,
+            policy_times: Vec::with_capacity(scenario.steps),
+            obstacles,
+            geometry,
+            task,
+            jacobian,
+            robot,
+            scenario,
+        })
+    }
+
+    /// The robot model.
+    pub fn robot(&self) -> &FreeFloatingRobot {
+        &self.robot
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &RobotState {
+        &self.state
+    }
+
+    fn desired(&self, t: Real) -> (Vec2, Vec2) {
+        match &self.task {
+            EndEffectorTask::Hold => (self.hold_point, Vec2::zeros()),
+            EndEffectorTask::Line(line) => (line.position(t), line.velocity(t)),
+        }
+    }
+
+    fn place_obstacles(obstacles: &mut [Obstacle], scenario: &Scenario, t: Real) {
+        for (o, spec) in obstacles.iter_mut().zip(&scenario.obstacles) {
+            o.center = spec.motion.position(t);
+        }
+    }
+
+    fn record(&self, trace: &mut Trace, t: Real) {
+        let frames = self.jacobian.frames();
+        let (x_des, _) = self.desired(t);
+        let d = &mut trace.data;
+        d.extend([t, self.state.base.x, self.state.base.y, self.state.base.z]);
+        d.extend(self.state.q.iter());
+        d.extend([frames.end_effector.x, frames.end_effector.y, x_des.x, x_des.y]);
+        for o in &self.obstacles {
+            d.extend([o.center.x, o.center.y]);
+        }
+        d.extend(self.clearances.components().iter().map(|c| c.clearance));
+    }
+
+    /// Runs the scenario from its initial state with `policy`, returning the summary and the trace.
+    ///
+    /// # Errors
+    /// Policy errors and numerical errors of the layers below.
+    pub fn run(&mut self, policy: &mut dyn NullSpacePolicy) -> Result<(RunSummary, Trace)> {
+        self.state = self.scenario.initial.clone();
+        self.qdot.fill(0.0);
+        self.policy_times.clear();
+        policy.reset();
+        let scenario = &self.scenario;
+        let safe = scenario.geometry.safe_distance;
+        let mut trace = Trace::new(self.robot.joints(), scenario.obstacles.len(), scenario.steps + 1);
+        let mut summary = RunSummary {
+            termination: Termination::EndOfScenario,
+            steps: 0,
+            collision: None,
+            first_breach: None,
+            min_clearance: Real::INFINITY,
+            max_ee_error: 0.0,
+            limit_steps: 0,
+            policy_time: 0.0,
+            policy_time_median: 0.0,
+        };
+        let mut t = 0.0;
+        for step in 0..=self.scenario.steps {
+            // Observe at the start of the period.
+            Self::place_obstacles(&mut self.obstacles, &self.scenario, t);
+            self.jacobian.update(&self.robot, &self.state)?;
+            self.geometry.compute(self.jacobian.frames(), &self.obstacles, &mut self.clearances)?;
+            self.record(&mut trace, t);
+            let (x_des, xdot_des) = self.desired(t);
+            let min = self.clearances.min_clearance();
+            summary.min_clearance = summary.min_clearance.min(min);
+            summary.max_ee_error = summary.max_ee_error.max((self.jacobian.frames().end_effector - x_des).norm());
+            if min < safe && summary.first_breach.is_none() {
+                summary.first_breach = Some(t);
+            }
+            if summary.collision.is_none() && self.clearances.collision() {
+                let component = self.clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
+                summary.collision = Some(CollisionEvent { time: t, component });
+            }
+            if self.scenario.stop_on_collision && summary.collision.is_some() {
+                summary.termination = Termination::Collision;
+                break;
+            }
+            if self.scenario.stop_when_clear && self.clearances.all_clear(safe) {
+                summary.termination = Termination::Clear;
+                break;
+            }
+            if step == self.scenario.steps {
+                break;
+            }
+            // The null-space module.
+            let observation = Observation {
+                time: t,
+                robot: &self.robot,
+                state: &self.state,
+                qdot: &self.qdot,
+                clearances: &self.clearances,
+                obstacles: &self.obstacles,
+                jacobian: &self.jacobian,
+                phi_max: self.scenario.phi_max,
+                safe_distance: safe,
+            };
+            let started = std::time::Instant::now();
+            policy.act(&observation, &mut self.phi)?;
+            self.policy_times.push(started.elapsed().as_secs_f64());
+            if self.phi.len() != self.robot.joints() || self.phi.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Policy { policy: policy.name().into(), message: "phi_dot is not a finite joint vector".into() });
+            }
+            let bound = self.scenario.phi_max;
+            self.phi.apply(|v| *v = v.clamp(-bound, bound));
+            // Eq. (4) with K_e, propagated in mode (b); collisions are checked at every sub-step.
+            let (geometry, obstacles, sub_clearances) = (&self.geometry, &mut self.obstacles, &mut self.sub_clearances);
+            let scenario = &self.scenario;
+            let mut sub_collision: Option<CollisionEvent> = None;
+            let mut sub_min = Real::INFINITY;
+            let report = self.propagator.step(
+                &self.robot,
+                &mut self.state,
+                Command::NullSpace { x_des, xdot_des, phi_dot: &self.phi },
+                scenario.dt,
+                |sub| {
+                    Self::place_obstacles(obstacles, scenario, t + sub.time);
+                    if geometry.compute(sub.frames, obstacles, sub_clearances).is_err() {
+                        return ControlFlow::Break(());
+                    }
+                    sub_min = sub_min.min(sub_clearances.min_clearance());
+                    if sub_collision.is_none() && sub_clearances.collision() {
+                        let component = sub_clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
+                        sub_collision = Some(CollisionEvent { time: t + sub.time, component });
+                        if scenario.stop_on_collision {
+                            return ControlFlow::Break(());
+                        }
+                    }
+                    ControlFlow::Continue(())
+                },
+            )?;
+            self.qdot.copy_from(self.propagator.command_at_start());
+            summary.min_clearance = summary.min_clearance.min(sub_min);
+            if report.limit.is_some() {
+                summary.limit_steps += 1;
+            }
+            summary.steps = step + 1;
+            t = (step + 1) as Real * self.scenario.dt;
+            if summary.collision.is_none() {
+                summary.collision = sub_collision;
+            }
+            if report.stopped {
+                // Stopped inside the period by a collision: record the state where it happened.
+                t = sub_collision.map(|c| c.time).unwrap_or(t);
+                Self::place_obstacles(&mut self.obstacles, &self.scenario, t);
+                self.jacobian.update(&self.robot, &self.state)?;
+                self.geometry.compute(self.jacobian.frames(), &self.obstacles, &mut self.clearances)?;
+                self.record(&mut trace, t);
+                summary.termination = Termination::Collision;
+                break;
+            }
+        }
+        summary.policy_time = self.policy_times.iter().sum();
+        summary.policy_time_median = median(&mut self.policy_times);
+        Ok((summary, trace))
+    }
+}
+
+/// The median of `values` (sorted in place); 0 for none.
+pub fn median(values: &mut [Real]) -> Real {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(|a, b| a.total_cmp(b));
+    let m = values.len() / 2;
+    if values.len() % 2 == 1 { values[m] } else { 0.5 * (values[m - 1] + values[m]) }
+}
