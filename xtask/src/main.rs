@@ -1,5 +1,9 @@
 //! `cargo xtask`: the spacebot command line. Thin: every computation lives in the library crates.
 
+mod plot;
+
+use std::path::PathBuf;
+
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use nalgebra::Vector3;
@@ -16,6 +20,51 @@ struct Cli {
 enum Command {
     /// Joint positions, end-effector, J_bm, J_f, N_f and the null vector of one configuration.
     Kinematics(KinematicsArgs),
+    /// Run one scenario in closed loop; write the per-step CSV and a figure.
+    Simulate(SimulateArgs),
+    /// Run a policy over seeded test episodes next to the feasibility oracle.
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// `paper-dynamic` or a scenario TOML file.
+    #[arg(long, default_value = "paper-dynamic")]
+    scenario: String,
+    /// `none`, `gpm` or `gpm-fd`.
+    #[arg(long, default_value = "none")]
+    policy: String,
+    /// Output folder.
+    #[arg(long, default_value = "out/simulate")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct EvaluateArgs {
+    /// `none`, `gpm` or `gpm-fd`.
+    #[arg(long, default_value = "gpm")]
+    policy: String,
+    /// `free` or `near-start`.
+    #[arg(long, default_value = "free")]
+    distribution: String,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 500)]
+    episodes: usize,
+    /// Seed of the episode generator.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Obstacles per episode.
+    #[arg(long, default_value_t = 1)]
+    obstacles: usize,
+    /// Read the episodes from this episodes.json instead of generating them.
+    #[arg(long)]
+    episodes_file: Option<PathBuf>,
+    /// Write the episodes (episodes.json) and the per-episode outcomes here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -37,6 +86,8 @@ struct KinematicsArgs {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Kinematics(args) => kinematics(&args),
+        Command::Simulate(args) => simulate(&args),
+        Command::Evaluate(args) => evaluate(&args),
     }
 }
 
@@ -114,5 +165,100 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
             println!("null vector: undefined ({})", jac.null_vector().err().map(|e| e.to_string()).unwrap_or_default())
         }
     }
+    Ok(())
+}
+
+fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy>> {
+    use spacebot_bench::{GradientMethod, Gpm, GpmConfig};
+    Ok(match name {
+        "none" => Box::new(spacebot_planner::ZeroPolicy),
+        "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
+        "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
+        other => bail!("unknown policy `{other}` (none, gpm, gpm-fd)"),
+    })
+}
+
+fn simulate(args: &SimulateArgs) -> Result<()> {
+    let scenario = spacebot_planner::Scenario::builtin_or_file(&args.scenario).with_context(|| format!("scenario `{}`", args.scenario))?;
+    let safe = scenario.geometry.safe_distance;
+    let obstacles = scenario.obstacles.len();
+    let mut sim = spacebot_planner::Simulator::new(scenario)?;
+    let mut policy = policy_by_name(&args.policy, sim.robot().joints())?;
+    let (summary, trace) = sim.run(policy.as_mut())?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let stem = format!("{}_{}", sim.scenario().name, args.policy);
+    let csv = args.out.join(format!("{stem}.csv"));
+    trace.write_csv(&csv)?;
+    let svg = args.out.join(format!("{stem}.svg"));
+    plot::run_figure(&trace, sim.robot(), obstacles, safe, &svg)?;
+    println!("scenario {} with policy {}: {:?} after {} steps", sim.scenario().name, args.policy, summary.termination, summary.steps);
+    match summary.first_breach {
+        Some(t) => println!("first breach of d_s = {safe} m at {t:.1} s"),
+        None => println!("no breach of d_s = {safe} m"),
+    }
+    match summary.collision {
+        Some(c) => println!("first collision: component {} at {:.2} s", c.component, c.time),
+        None => println!("no collision"),
+    }
+    println!("minimum clearance {:.5} m, largest end-effector error {:.3e} m, {} limit steps", summary.min_clearance, summary.max_ee_error, summary.limit_steps);
+    println!("median policy time per step {:.2} us", summary.policy_time_median * 1e6);
+    println!("wrote {} and {}", csv.display(), svg.display());
+    Ok(())
+}
+
+fn evaluate(args: &EvaluateArgs) -> Result<()> {
+    use spacebot_bench::{Distribution, EpisodeSet};
+    let description = spacebot_dyn::ParameterSet::Paper.description();
+    let robot = FreeFloatingRobot::new(description.clone())?;
+    let set = match &args.episodes_file {
+        Some(path) => EpisodeSet::load(path)?,
+        None => {
+            let geometry = spacebot_geom::RobotGeometry::new(spacebot_geom::GeometryConfig::default())?;
+            let distribution = Distribution::from_name(&args.distribution)?;
+            spacebot_bench::generate(&robot, &geometry, distribution, args.episodes, args.obstacles, args.seed)?
+        }
+    };
+    let mut policy = policy_by_name(&args.policy, robot.joints())?;
+    let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut successes = 0;
+    let result = spacebot_bench::evaluate(&description, &set, policy.as_mut(), 600, |i, outcome| {
+        successes += usize::from(outcome.success);
+        bar.set_message(format!("{} {:.1}%", args.policy, 100.0 * successes as f64 / (i + 1) as f64));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out)?;
+        set.save(&out.join("episodes.json"))?;
+        let text = serde_json::to_string_pretty(&result)?;
+        spacebot_dyn::write_atomic(&out.join(format!("evaluation_{}.json", args.policy)), text.as_bytes())?;
+    }
+    if args.json {
+        let value = serde_json::json!({
+            "policy": result.policy, "distribution": set.distribution.name(), "seed": set.seed,
+            "episodes": result.episodes, "success_rate": result.success_rate(), "oracle_ceiling": result.ceiling(),
+            "fraction_of_ceiling": result.fraction_of_ceiling(), "successes": result.successes,
+            "collisions": result.collisions, "timeouts": result.timeouts,
+            "successes_beyond_oracle": result.successes_beyond_oracle, "step_us_median": result.step_us_median,
+            "rejections": set.rejections,
+        });
+        println!("{}", serde_json::to_string_pretty(&value)?);
+        return Ok(());
+    }
+    println!("policy {} on {} episodes of `{}` (seed {})", result.policy, result.episodes, set.distribution.name(), set.seed);
+    println!("success rate      {:.1}%", 100.0 * result.success_rate());
+    println!("oracle ceiling    {:.1}%", 100.0 * result.ceiling());
+    println!("of the ceiling    {:.1}%", 100.0 * result.fraction_of_ceiling());
+    println!("outcomes          {} success, {} collision, {} timeout", result.successes, result.collisions, result.timeouts);
+    println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
+    println!("median step time  {:.2} us to produce phi_dot", result.step_us_median);
+    let r = set.rejections;
+    println!(
+        "generator rejections: {} self-intersecting configurations, obstacles: {} near the end-effector, {} colliding, {} with no link within d_s",
+        r.self_intersection, r.near_end_effector, r.collision, r.no_link_within_safe_distance
+    );
     Ok(())
 }

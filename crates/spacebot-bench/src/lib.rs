@@ -1,9 +1,22 @@
 //! # spacebot-bench
 //!
-//! Reference points for every learned policy and the experiment runners. This crate will own the gradient
-//! projection method (GPM) baseline with analytic and finite-difference gradients, the exact feasibility
-//! oracle for one redundant degree of freedom, the seeded test-episode distributions (`episodes.json`),
-//! the runners for experiments E1-E5 and the benchmarks.
+//! The reference points every learned null-space policy is judged by, and the experiment runners:
 //!
-//! It may depend on every other workspace crate. It is filled in by the planner and reproduction issues;
-//! until then it deliberately exports nothing.
+//! * [`Gpm`]: the gradient projection method with analytic (point-Jacobian) and finite-difference
+//!   gradients;
+//! * [`Oracle`]: the exact feasibility ceiling for one redundant degree of freedom (SPEC section 9);
+//! * [`episodes`]: the seeded `free` and `near-start` test-episode distributions and `episodes.json`
+//!   (SPEC section 8);
+//! * [`evaluate()`]: a policy over a set of episodes, next to the oracle.
+
+pub mod episodes;
+pub mod error;
+pub mod evaluate;
+pub mod gpm;
+pub mod oracle;
+
+pub use episodes::{Distribution, Episode, EpisodeSet, Rejections, generate};
+pub use error::{Error, Result};
+pub use evaluate::{EpisodeOutcome, Evaluation, evaluate};
+pub use gpm::{GradientMethod, Gpm, GpmConfig};
+pub use oracle::{Feasibility, Oracle, OracleConfig};

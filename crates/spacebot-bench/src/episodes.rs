@@ -1,0 +1,263 @@
+//! The seeded test-episode distributions of SPEC section 8 and `episodes.json`.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{Frames, FreeFloatingRobot, RobotState};
+use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+
+use crate::error::{Error, Result};
+
+/// The two named distributions of test episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Distribution {
+    /// `q` uniform within the joint limits.
+    Free,
+    /// `q = q_m0 + uniform(-45, 45) deg` per joint, clipped to the limits.
+    NearStart,
+}
+
+impl Distribution {
+    /// `free` or `near-start`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Distribution::Free => "free",
+            Distribution::NearStart => "near-start",
+        }
+    }
+
+    /// Parses `free` or `near-start`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for any other name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "free" => Ok(Distribution::Free),
+            "near-start" => Ok(Distribution::NearStart),
+            _ => Err(Error::InvalidConfig { message: format!("unknown distribution `{name}` (free, near-start)") }),
+        }
+    }
+}
+
+/// One test episode: a start configuration and obstacle centres (all obstacles have radius 0.005 m).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// Base pose `[x, y, theta]`, m and rad.
+    pub base: [Real; 3],
+    /// Joint angles, rad.
+    pub q: Vec<Real>,
+    /// Obstacle centres, m.
+    pub obstacles: Vec<[Real; 2]>,
+}
+
+impl Episode {
+    /// The start state.
+    pub fn state(&self) -> RobotState {
+        RobotState::new(Vector3::new(self.base[0], self.base[1], self.base[2]), JointVector::from_column_slice(&self.q))
+    }
+
+    /// The obstacles as discs of the paper's radius.
+    pub fn discs(&self) -> Vec<Obstacle> {
+        self.obstacles.iter().map(|o| Obstacle { center: Vec2::new(o[0], o[1]), radius: Obstacle::PAPER_RADIUS }).collect()
+    }
+}
+
+/// Counts of rejected samples while generating a set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rejections {
+    /// Configurations rejected because the arm intersects itself or the base.
+    pub self_intersection: usize,
+    /// Obstacle samples with no link inside `(0, d_s)`.
+    pub no_link_within_safe_distance: usize,
+    /// Obstacle samples colliding with a component.
+    pub collision: usize,
+    /// Obstacle samples within `d_s` of the end-effector point (untestable by any null-space method).
+    pub near_end_effector: usize,
+}
+
+/// A seeded set of episodes, the content of `episodes.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSet {
+    /// `free` or `near-start`.
+    pub distribution: Distribution,
+    /// The seed the set was drawn with.
+    pub seed: u64,
+    /// Always `m, rad`.
+    pub units: String,
+    /// The episodes.
+    pub episodes: Vec<Episode>,
+    /// What the generator rejected.
+    #[serde(default)]
+    pub rejections: Rejections,
+}
+
+/// The paper's initial configuration `q_m0 = [-45, -90, 45]` deg, the centre of `near-start`.
+pub const Q_M0_DEG: [Real; 3] = [-45.0, -90.0, 45.0];
+
+/// The paper's base pose for test episodes.
+pub const BASE: [Real; 3] = [-0.2, 0.0, 0.0];
+
+/// Distance from `p` to segment `[a, b]`.
+fn point_segment(p: Vec2, a: Vec2, b: Vec2) -> Real {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    (p - (a + ab * t)).norm()
+}
+
+/// Distance between segments `[a, b]` and `[c, d]` (0 when they cross).
+fn segment_segment(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Real {
+    let orient = |p: Vec2, q: Vec2, r: Vec2| spacebot_dyn::math::cross(q - p, r - p);
+    let (o1, o2, o3, o4) = (orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b));
+    if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
+        return 0.0;
+    }
+    point_segment(a, c, d).min(point_segment(b, c, d)).min(point_segment(c, a, b)).min(point_segment(d, a, b))
+}
+
+/// Distance from `p` to the base square (0 inside).
+fn point_base(p: Vec2, frames: &Frames, half: Real) -> Real {
+    let local = spacebot_dyn::math::rotate(-frames.base.z, p - frames.base_position());
+    let q = Vec2::new((local.x.abs() - half).max(0.0), (local.y.abs() - half).max(0.0));
+    q.norm()
+}
+
+/// The self-intersection rule of SPEC section 8 (3-joint arms): links 1 and 3 closer than 0.01 m, or
+/// joint 2, joint 3 or the end-effector within 0.01 m of the base square.
+pub fn self_intersects(frames: &Frames, base_half_size: Real) -> bool {
+    const GAP: Real = 0.01;
+    let n = frames.joint_origin.len();
+    if n >= 3 {
+        let (a, b) = frames.link_segment(1);
+        let (c, d) = frames.link_segment(3);
+        if segment_segment(a, b, c, d) < GAP {
+            return true;
+        }
+    }
+    let mut points: Vec<Vec2> = frames.joint_origin.iter().skip(1).copied().collect();
+    points.push(frames.end_effector);
+    points.iter().any(|p| point_base(*p, frames, base_half_size) < GAP)
+}
+
+/// Generates `count` episodes with `obstacles` obstacles each.
+///
+/// # Errors
+/// [`Error::Generation`] if no valid episode can be placed after many attempts.
+pub fn generate(
+    robot: &FreeFloatingRobot,
+    geometry: &RobotGeometry,
+    distribution: Distribution,
+    count: usize,
+    obstacles: usize,
+    seed: u64,
+) -> Result<EpisodeSet> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rejections = Rejections::default();
+    let mut episodes = Vec::with_capacity(count);
+    let mut frames = Frames::new(robot);
+    let mut clearances = Clearances::new(robot);
+    let n = robot.joints();
+    let safe = geometry.config().safe_distance;
+    let grow = safe + Obstacle::PAPER_RADIUS;
+    const ATTEMPTS: usize = 100_000;
+    let mut attempts = 0;
+    while episodes.len() < count {
+        attempts += 1;
+        if attempts > ATTEMPTS * count.max(1) {
+            return Err(Error::Generation { attempts, why: "no configuration admitted an obstacle" });
+        }
+        let q = JointVector::from_iterator(
+            n,
+            (0..n).map(|j| {
+                let (lo, hi) = (robot.q_min()[j], robot.q_max()[j]);
+                match distribution {
+                    Distribution::Free => rng.random_range(lo..hi),
+                    Distribution::NearStart => {
+                        let centre = Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians();
+                        (centre + rng.random_range(-45f64.to_radians()..45f64.to_radians())).clamp(lo, hi)
+                    }
+                }
+            }),
+        );
+        let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), q);
+        robot.update_frames(&state, &mut frames)?;
+        if self_intersects(&frames, geometry.config().base_half_size) {
+            rejections.self_intersection += 1;
+            continue;
+        }
+        let mut lo = frames.end_effector;
+        let mut hi = frames.end_effector;
+        for p in &frames.joint_origin {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        lo -= Vec2::new(grow, grow);
+        hi += Vec2::new(grow, grow);
+        let mut placed: Vec<Obstacle> = Vec::with_capacity(obstacles);
+        let mut tries = 0;
+        while placed.len() < obstacles && tries < 1000 {
+            tries += 1;
+            let c = Vec2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
+            let candidate = Obstacle { center: c, radius: Obstacle::PAPER_RADIUS };
+            if (c - frames.end_effector).norm() - candidate.radius <= safe {
+                rejections.near_end_effector += 1;
+                continue;
+            }
+            geometry.compute(&frames, std::slice::from_ref(&candidate), &mut clearances)?;
+            if clearances.collision() {
+                rejections.collision += 1;
+                continue;
+            }
+            let near_link = (1..=n).any(|i| {
+                let d = clearances.component(i).clearance;
+                d > 0.0 && d < safe
+            });
+            if !near_link {
+                rejections.no_link_within_safe_distance += 1;
+                continue;
+            }
+            placed.push(candidate);
+        }
+        if placed.len() < obstacles {
+            continue;
+        }
+        episodes.push(Episode {
+            base: BASE,
+            q: state.q.iter().copied().collect(),
+            obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
+        });
+    }
+    Ok(EpisodeSet { distribution, seed, units: "m, rad".into(), episodes, rejections })
+}
+
+impl EpisodeSet {
+    /// Writes the set as JSON, atomically.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Episodes { message: e.to_string() })?;
+        spacebot_dyn::write_atomic(path, text.as_bytes()).map_err(|source| Error::Io { path: path.display().to_string(), source })
+    }
+
+    /// Reads a set written by [`EpisodeSet::save`].
+    ///
+    /// # Errors
+    /// [`Error::Io`], or [`Error::Episodes`] for malformed JSON or episodes with non-finite numbers.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        let set: Self = serde_json::from_str(&text).map_err(|e| Error::Episodes { message: e.to_string() })?;
+        for (i, e) in set.episodes.iter().enumerate() {
+            let finite = e.base.iter().chain(&e.q).chain(e.obstacles.iter().flatten()).all(|v| v.is_finite());
+            if !finite {
+                return Err(Error::Episodes { message: format!("episode {i} has a non-finite number") });
+            }
+        }
+        Ok(set)
+    }
+}

@@ -1,0 +1,116 @@
+//! Running a null-space policy over a set of test episodes, next to the feasibility oracle.
+
+use serde::Serialize;
+use spacebot_dyn::math::{Real, Vec2};
+use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
+use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, Termination, median};
+
+use crate::episodes::EpisodeSet;
+use crate::error::Result;
+use crate::oracle::{Oracle, OracleConfig};
+
+/// The outcome of one episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpisodeOutcome {
+    /// Every clearance exceeded `d_s` within the step budget.
+    pub success: bool,
+    /// A component collided.
+    pub collision: bool,
+    /// Control steps taken.
+    pub steps: usize,
+    /// Whether the oracle calls the episode feasible.
+    pub feasible: bool,
+    /// Median time of the policy to produce `phi_dot` in this episode, s.
+    pub step_time_median: Real,
+}
+
+/// The summary of an evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// The policy's name.
+    pub policy: String,
+    /// Episodes run.
+    pub episodes: usize,
+    /// Successes.
+    pub successes: usize,
+    /// Collisions.
+    pub collisions: usize,
+    /// Neither success nor collision within the step budget.
+    pub timeouts: usize,
+    /// Episodes the oracle calls feasible.
+    pub oracle_feasible: usize,
+    /// Successes in episodes the oracle calls infeasible (SPEC section 9: should be rare).
+    pub successes_beyond_oracle: usize,
+    /// Median over all steps of the time to produce `phi_dot`, microseconds.
+    pub step_us_median: Real,
+    /// Per-episode outcomes.
+    pub outcomes: Vec<EpisodeOutcome>,
+}
+
+impl Evaluation {
+    /// Success rate.
+    pub fn success_rate(&self) -> Real {
+        self.successes as Real / self.episodes.max(1) as Real
+    }
+
+    /// The oracle ceiling: the fraction of feasible episodes.
+    pub fn ceiling(&self) -> Real {
+        self.oracle_feasible as Real / self.episodes.max(1) as Real
+    }
+
+    /// Success as a fraction of the ceiling.
+    pub fn fraction_of_ceiling(&self) -> Real {
+        if self.oracle_feasible == 0 { 0.0 } else { self.successes as Real / self.oracle_feasible as Real }
+    }
+}
+
+/// Evaluates `policy` on every episode of `set` (600 steps, stop on collision or when clear), calling
+/// `progress` after each episode.
+///
+/// # Errors
+/// Errors of the simulator, the oracle or the policy.
+pub fn evaluate(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    policy: &mut dyn NullSpacePolicy,
+    steps: usize,
+    mut progress: impl FnMut(usize, &EpisodeOutcome),
+) -> Result<Evaluation> {
+    let robot = FreeFloatingRobot::new(description.clone())?;
+    let geometry = RobotGeometry::new(GeometryConfig::default())?;
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig { steps, ..OracleConfig::default() })?;
+    let mut outcomes = Vec::with_capacity(set.episodes.len());
+    let mut step_times = Vec::new();
+    for (i, episode) in set.episodes.iter().enumerate() {
+        let state = episode.state();
+        let discs = episode.discs();
+        let feasible = oracle.decide(&robot, &state, &discs)?.is_feasible();
+        let centres: Vec<Vec2> = discs.iter().map(|d| d.center).collect();
+        let mut sim = Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?;
+        let (summary, _) = sim.run(policy)?;
+        step_times.push(summary.policy_time_median);
+        let outcome = EpisodeOutcome {
+            success: summary.termination == Termination::Clear,
+            collision: summary.termination == Termination::Collision,
+            steps: summary.steps,
+            feasible,
+            step_time_median: summary.policy_time_median,
+        };
+        progress(i, &outcome);
+        outcomes.push(outcome);
+    }
+    let successes = outcomes.iter().filter(|o| o.success).count();
+    let collisions = outcomes.iter().filter(|o| o.collision).count();
+    Ok(Evaluation {
+        policy: policy.name().to_owned(),
+        episodes: outcomes.len(),
+        successes,
+        collisions,
+        timeouts: outcomes.len() - successes - collisions,
+        oracle_feasible: outcomes.iter().filter(|o| o.feasible).count(),
+        successes_beyond_oracle: outcomes.iter().filter(|o| o.success && !o.feasible).count(),
+        step_us_median: median(&mut step_times) * 1e6,
+        outcomes,
+    })
+}

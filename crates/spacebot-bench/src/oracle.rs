@@ -1,0 +1,176 @@
+//! The feasibility oracle of SPEC section 9 for one redundant degree of freedom.
+//!
+//! With one redundant degree of freedom the null-space motion that keeps the end-effector fixed traces a
+//! one-dimensional self-motion curve through the start state. The oracle walks it in both directions at
+//! full speed (`phi_dot = +-phi_max sign(n)`, the largest motion the box bounds allow) for up to the
+//! episode's step count, with the null direction recomputed several times per control period, and
+//! reports whether, and after how many control steps, every clearance exceeds `d_s` before any collision.
+
+use std::ops::ControlFlow;
+
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{Command, FreeFloatingRobot, GeneralizedJacobian, PropagationConfig, Propagator, RobotState};
+use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+
+use crate::error::{Error, Result};
+
+/// Settings of the oracle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OracleConfig {
+    /// Control steps to search in each direction (600 in the paper).
+    pub steps: usize,
+    /// Control period, s.
+    pub dt: Real,
+    /// How often per control period the null direction is recomputed.
+    pub refinements: usize,
+    /// Full speed: the bound of each component of `phi_dot`, rad/s.
+    pub phi_max: Real,
+}
+
+impl Default for OracleConfig {
+    fn default() -> Self {
+        Self { steps: 600, dt: 0.1, refinements: 5, phi_max: 10f64.to_radians() }
+    }
+}
+
+/// The oracle's verdict.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Feasibility {
+    /// Some motion along the self-motion curve clears every component within the step budget.
+    Feasible {
+        /// Control steps needed at full speed (0: the start is already clear).
+        steps: usize,
+        /// The direction along the curve: +1 along the null vector, -1 against it (0 for a clear start).
+        direction: i8,
+    },
+    /// No motion that keeps the end-effector fixed can succeed.
+    Infeasible,
+}
+
+impl Feasibility {
+    /// Whether the episode can succeed at all.
+    pub fn is_feasible(&self) -> bool {
+        matches!(self, Feasibility::Feasible { .. })
+    }
+}
+
+/// The oracle, with its buffers for one robot.
+pub struct Oracle {
+    config: OracleConfig,
+    geometry: RobotGeometry,
+    jacobian: GeneralizedJacobian,
+    propagator: Propagator,
+    clearances: Clearances,
+    phi: JointVector,
+}
+
+impl Oracle {
+    /// An oracle for `robot`.
+    ///
+    /// # Errors
+    /// [`Error::TooManyRedundantDofs`] unless the robot has exactly one redundant degree of freedom
+    /// for the 2-D task (3 joints); [`Error::InvalidConfig`] for zero refinements.
+    pub fn new(robot: &FreeFloatingRobot, geometry: RobotGeometry, config: OracleConfig) -> Result<Self> {
+        if robot.redundancy() != 1 {
+            return Err(Error::TooManyRedundantDofs { joints: robot.joints(), redundancy: robot.redundancy() });
+        }
+        if config.refinements == 0 || config.steps == 0 {
+            return Err(Error::InvalidConfig { message: "oracle refinements and steps must be >= 1".into() });
+        }
+        Ok(Self {
+            config,
+            geometry,
+            jacobian: GeneralizedJacobian::new(robot),
+            propagator: Propagator::new(robot, PropagationConfig { substeps: 1, k_e: 2.0 }),
+            clearances: Clearances::new(robot),
+            phi: JointVector::zeros(robot.joints()),
+        })
+    }
+
+    /// Decides whether the episode (start `state`, static `obstacles`) can succeed.
+    ///
+    /// # Errors
+    /// Numerical errors of the layers below.
+    pub fn decide(&mut self, robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle]) -> Result<Feasibility> {
+        self.jacobian.update(robot, state)?;
+        self.geometry.compute(self.jacobian.frames(), obstacles, &mut self.clearances)?;
+        let safe = self.geometry.config().safe_distance;
+        if self.clearances.collision() {
+            return Ok(Feasibility::Infeasible);
+        }
+        if self.clearances.all_clear(safe) {
+            return Ok(Feasibility::Feasible { steps: 0, direction: 0 });
+        }
+        let x0 = self.jacobian.frames().end_effector;
+        let mut best: Option<(usize, i8)> = None;
+        for direction in [1i8, -1] {
+            if let Some(steps) = self.walk(robot, state, obstacles, x0, direction, best.map(|b| b.0))? {
+                if best.is_none_or(|b| steps < b.0) {
+                    best = Some((steps, direction));
+                }
+            }
+        }
+        Ok(match best {
+            Some((steps, direction)) => Feasibility::Feasible { steps, direction },
+            None => Feasibility::Infeasible,
+        })
+    }
+
+    /// Walks the curve in one direction; the control step at which every clearance exceeds `d_s`.
+    fn walk(
+        &mut self,
+        robot: &FreeFloatingRobot,
+        start: &RobotState,
+        obstacles: &[Obstacle],
+        x0: Vec2,
+        direction: i8,
+        better_than: Option<usize>,
+    ) -> Result<Option<usize>> {
+        let safe = self.geometry.config().safe_distance;
+        let h = self.config.dt / self.config.refinements as Real;
+        let limit = better_than.unwrap_or(self.config.steps).min(self.config.steps);
+        let mut state = start.clone();
+        let sign = Real::from(direction);
+        for step in 1..=limit {
+            let mut collided = false;
+            let mut stuck = true;
+            for _ in 0..self.config.refinements {
+                self.jacobian.update(robot, &state)?;
+                let Ok(n) = self.jacobian.null_vector() else { return Ok(None) };
+                for j in 0..3 {
+                    self.phi[j] = sign * self.config.phi_max * n[j].signum();
+                }
+                let geometry = &self.geometry;
+                let clearances = &mut self.clearances;
+                let report = self.propagator.step(
+                    robot,
+                    &mut state,
+                    Command::NullSpace { x_des: x0, xdot_des: Vec2::zeros(), phi_dot: &self.phi },
+                    h,
+                    |sub| {
+                        if geometry.compute(sub.frames, obstacles, clearances).is_err() || clearances.collision() {
+                            collided = true;
+                            ControlFlow::Break(())
+                        } else {
+                            ControlFlow::Continue(())
+                        }
+                    },
+                )?;
+                stuck &= report.null_scale == 0.0;
+                if collided {
+                    return Ok(None);
+                }
+            }
+            self.jacobian.update(robot, &state)?;
+            self.geometry.compute(self.jacobian.frames(), obstacles, &mut self.clearances)?;
+            if self.clearances.all_clear(safe) {
+                return Ok(Some(step));
+            }
+            if stuck {
+                // The curve ends at a joint limit in this direction.
+                return Ok(None);
+            }
+        }
+        Ok(None)
+    }
+}

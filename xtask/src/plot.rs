@@ -1,0 +1,108 @@
+//! Figures of a simulated run (SVG via plotters): the robot drawn at intervals, fading with time, with
+//! the obstacle and end-effector paths; and the clearance of every component against time with `d_s`.
+
+use anyhow::{Result, anyhow};
+use plotters::prelude::*;
+use nalgebra::Vector3;
+use spacebot_dyn::math::JointVector;
+use spacebot_dyn::{FreeFloatingRobot, RobotState};
+use spacebot_planner::Trace;
+
+fn column(trace: &Trace, name: &str) -> Result<Vec<f64>> {
+    trace.column(name).ok_or_else(|| anyhow!("trace has no column `{name}`"))
+}
+
+/// Writes the two-panel figure of `trace` to `path` (SVG).
+pub fn run_figure(trace: &Trace, robot: &FreeFloatingRobot, obstacles: usize, safe_distance: f64, path: &std::path::Path) -> Result<()> {
+    let joints = robot.joints();
+    let root = SVGBackend::new(path, (1200, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (left, right) = root.split_horizontally(600);
+    let rows = trace.rows();
+    let t = column(trace, "t")?;
+    let xb = column(trace, "x_b")?;
+    let yb = column(trace, "y_b")?;
+    let th = column(trace, "theta_b")?;
+    let q: Vec<Vec<f64>> = (1..=joints).map(|j| column(trace, &format!("q{j}"))).collect::<Result<_>>()?;
+    let xe = column(trace, "x_e")?;
+    let ye = column(trace, "y_e")?;
+    let xd = column(trace, "x_e_des")?;
+    let yd = column(trace, "y_e_des")?;
+    // The robot of row i, rebuilt by forward kinematics from the recorded base pose and joint angles.
+    let chain = |i: usize| -> Vec<(f64, f64)> {
+        let state = RobotState::new(Vector3::new(xb[i], yb[i], th[i]), JointVector::from_iterator(joints, q.iter().map(|c| c[i])));
+        let Ok(frames) = robot.frames(&state) else { return Vec::new() };
+        let mut pts = vec![(xb[i], yb[i]), (frames.frame0.x, frames.frame0.y)];
+        pts.extend(frames.joint_origin.iter().map(|p| (p.x, p.y)));
+        pts.push((frames.end_effector.x, frames.end_effector.y));
+        pts
+    };
+    let mut xs: Vec<f64> = Vec::new();
+    let mut ys: Vec<f64> = Vec::new();
+    for i in 0..rows {
+        for (x, y) in chain(i) {
+            xs.push(x);
+            ys.push(y);
+        }
+    }
+    for k in 1..=obstacles {
+        xs.extend(column(trace, &format!("ox{k}"))?);
+        ys.extend(column(trace, &format!("oy{k}"))?);
+    }
+    let (x0, x1) = bounds(&xs);
+    let (y0, y1) = bounds(&ys);
+    let span = (x1 - x0).max(y1 - y0) * 1.1 + 0.02;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut chart = ChartBuilder::on(&left)
+        .margin(20)
+        .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().disable_mesh().draw().map_err(|e| anyhow!("{e}"))?;
+    let frames = 12.min(rows.max(1));
+    for f in 0..frames {
+        let i = if frames > 1 { f * (rows - 1) / (frames - 1) } else { 0 };
+        let shade = 0.15 + 0.85 * f as f64 / (frames.max(2) - 1) as f64;
+        let colour = RGBColor((40.0 + 180.0 * (1.0 - shade)) as u8, (90.0 + 140.0 * (1.0 - shade)) as u8, 200);
+        chart.draw_series(LineSeries::new(chain(i), colour.stroke_width(2))).map_err(|e| anyhow!("{e}"))?;
+    }
+    chart
+        .draw_series(LineSeries::new((0..rows).map(|i| (xd[i], yd[i])), BLACK.stroke_width(1)))
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.draw_series(LineSeries::new((0..rows).map(|i| (xe[i], ye[i])), RED.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+    for k in 1..=obstacles {
+        let ox = column(trace, &format!("ox{k}"))?;
+        let oy = column(trace, &format!("oy{k}"))?;
+        chart.draw_series(LineSeries::new((0..rows).map(|i| (ox[i], oy[i])), MAGENTA.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+        let last = rows.saturating_sub(1);
+        chart.draw_series(std::iter::once(Circle::new((ox[last], oy[last]), 4, MAGENTA.filled()))).map_err(|e| anyhow!("{e}"))?;
+    }
+    // Clearance against time, clipped to 0.1 m for readability, with the safe distance.
+    let names: Vec<String> = std::iter::once("clearance_base".to_string()).chain((1..=joints).map(|j| format!("clearance_link{j}"))).collect();
+    let t_end = t.last().copied().unwrap_or(1.0).max(1e-6);
+    let mut chart = ChartBuilder::on(&right)
+        .margin(20)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..0.1)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().draw().map_err(|e| anyhow!("{e}"))?;
+    let palette = [BLACK, BLUE, GREEN, RED, CYAN, MAGENTA];
+    for (k, name) in names.iter().enumerate() {
+        let c = column(trace, name)?;
+        let colour = palette[k % palette.len()];
+        chart
+            .draw_series(LineSeries::new((0..rows).map(|i| (t[i], c[i].min(0.1))), colour.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    chart
+        .draw_series(LineSeries::new([(0.0, safe_distance), (t_end, safe_distance)], BLACK.stroke_width(1)))
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
+fn bounds(v: &[f64]) -> (f64, f64) {
+    let lo = v.iter().copied().filter(|x| x.is_finite()).fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().filter(|x| x.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
+}
