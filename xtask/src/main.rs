@@ -169,7 +169,7 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
 }
 
 fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy>> {
-    use spacebot_bench::{GradientMethod, Gpm, GpmConfig};
+    use spacebot_bench::{Gpm, GpmConfig, GradientMethod};
     Ok(match name {
         "none" => Box::new(spacebot_planner::ZeroPolicy),
         "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
@@ -179,7 +179,8 @@ fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner:
 }
 
 fn simulate(args: &SimulateArgs) -> Result<()> {
-    let scenario = spacebot_planner::Scenario::builtin_or_file(&args.scenario).with_context(|| format!("scenario `{}`", args.scenario))?;
+    let scenario = spacebot_planner::Scenario::builtin_or_file(&args.scenario)
+        .with_context(|| format!("scenario `{}`", args.scenario))?;
     let safe = scenario.geometry.safe_distance;
     let obstacles = scenario.obstacles.len();
     let mut sim = spacebot_planner::Simulator::new(scenario)?;
@@ -191,7 +192,13 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     trace.write_csv(&csv)?;
     let svg = args.out.join(format!("{stem}.svg"));
     plot::run_figure(&trace, sim.robot(), obstacles, safe, &svg)?;
-    println!("scenario {} with policy {}: {:?} after {} steps", sim.scenario().name, args.policy, summary.termination, summary.steps);
+    println!(
+        "scenario {} with policy {}: {:?} after {} steps",
+        sim.scenario().name,
+        args.policy,
+        summary.termination,
+        summary.steps
+    );
     match summary.first_breach {
         Some(t) => println!("first breach of d_s = {safe} m at {t:.1} s"),
         None => println!("no breach of d_s = {safe} m"),
@@ -200,7 +207,10 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
         Some(c) => println!("first collision: component {} at {:.2} s", c.component, c.time),
         None => println!("no collision"),
     }
-    println!("minimum clearance {:.5} m, largest end-effector error {:.3e} m, {} limit steps", summary.min_clearance, summary.max_ee_error, summary.limit_steps);
+    println!(
+        "minimum clearance {:.5} m, largest end-effector error {:.3e} m, {} limit steps",
+        summary.min_clearance, summary.max_ee_error, summary.limit_steps
+    );
     println!("median policy time per step {:.2} us", summary.policy_time_median * 1e6);
     println!("wrote {} and {}", csv.display(), svg.display());
     Ok(())
@@ -221,7 +231,8 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     let mut policy = policy_by_name(&args.policy, robot.joints())?;
     let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut successes = 0;
     let result = spacebot_bench::evaluate(&description, &set, policy.as_mut(), 600, |i, outcome| {
@@ -248,11 +259,20 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(());
     }
-    println!("policy {} on {} episodes of `{}` (seed {})", result.policy, result.episodes, set.distribution.name(), set.seed);
+    println!(
+        "policy {} on {} episodes of `{}` (seed {})",
+        result.policy,
+        result.episodes,
+        set.distribution.name(),
+        set.seed
+    );
     println!("success rate      {:.1}%", 100.0 * result.success_rate());
     println!("oracle ceiling    {:.1}%", 100.0 * result.ceiling());
     println!("of the ceiling    {:.1}%", 100.0 * result.fraction_of_ceiling());
-    println!("outcomes          {} success, {} collision, {} timeout", result.successes, result.collisions, result.timeouts);
+    println!(
+        "outcomes          {} success, {} collision, {} timeout",
+        result.successes, result.collisions, result.timeouts
+    );
     println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
     println!("median step time  {:.2} us to produce phi_dot", result.step_us_median);
     let r = set.rejections;

@@ -2,8 +2,8 @@
 //! the obstacle and end-effector paths; and the clearance of every component against time with `d_s`.
 
 use anyhow::{Result, anyhow};
-use plotters::prelude::*;
 use nalgebra::Vector3;
+use plotters::prelude::*;
 use spacebot_dyn::math::JointVector;
 use spacebot_dyn::{FreeFloatingRobot, RobotState};
 use spacebot_planner::Trace;
@@ -13,7 +13,13 @@ fn column(trace: &Trace, name: &str) -> Result<Vec<f64>> {
 }
 
 /// Writes the two-panel figure of `trace` to `path` (SVG).
-pub fn run_figure(trace: &Trace, robot: &FreeFloatingRobot, obstacles: usize, safe_distance: f64, path: &std::path::Path) -> Result<()> {
+pub fn run_figure(
+    trace: &Trace,
+    robot: &FreeFloatingRobot,
+    obstacles: usize,
+    safe_distance: f64,
+    path: &std::path::Path,
+) -> Result<()> {
     let joints = robot.joints();
     let root = SVGBackend::new(path, (1200, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
@@ -30,7 +36,10 @@ pub fn run_figure(trace: &Trace, robot: &FreeFloatingRobot, obstacles: usize, sa
     let yd = column(trace, "y_e_des")?;
     // The robot of row i, rebuilt by forward kinematics from the recorded base pose and joint angles.
     let chain = |i: usize| -> Vec<(f64, f64)> {
-        let state = RobotState::new(Vector3::new(xb[i], yb[i], th[i]), JointVector::from_iterator(joints, q.iter().map(|c| c[i])));
+        let state = RobotState::new(
+            Vector3::new(xb[i], yb[i], th[i]),
+            JointVector::from_iterator(joints, q.iter().map(|c| c[i])),
+        );
         let Ok(frames) = robot.frames(&state) else { return Vec::new() };
         let mut pts = vec![(xb[i], yb[i]), (frames.frame0.x, frames.frame0.y)];
         pts.extend(frames.joint_origin.iter().map(|p| (p.x, p.y)));
@@ -68,16 +77,24 @@ pub fn run_figure(trace: &Trace, robot: &FreeFloatingRobot, obstacles: usize, sa
     chart
         .draw_series(LineSeries::new((0..rows).map(|i| (xd[i], yd[i])), BLACK.stroke_width(1)))
         .map_err(|e| anyhow!("{e}"))?;
-    chart.draw_series(LineSeries::new((0..rows).map(|i| (xe[i], ye[i])), RED.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(LineSeries::new((0..rows).map(|i| (xe[i], ye[i])), RED.stroke_width(1)))
+        .map_err(|e| anyhow!("{e}"))?;
     for k in 1..=obstacles {
         let ox = column(trace, &format!("ox{k}"))?;
         let oy = column(trace, &format!("oy{k}"))?;
-        chart.draw_series(LineSeries::new((0..rows).map(|i| (ox[i], oy[i])), MAGENTA.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+        chart
+            .draw_series(LineSeries::new((0..rows).map(|i| (ox[i], oy[i])), MAGENTA.stroke_width(1)))
+            .map_err(|e| anyhow!("{e}"))?;
         let last = rows.saturating_sub(1);
-        chart.draw_series(std::iter::once(Circle::new((ox[last], oy[last]), 4, MAGENTA.filled()))).map_err(|e| anyhow!("{e}"))?;
+        chart
+            .draw_series(std::iter::once(Circle::new((ox[last], oy[last]), 4, MAGENTA.filled())))
+            .map_err(|e| anyhow!("{e}"))?;
     }
     // Clearance against time, clipped to 0.1 m for readability, with the safe distance.
-    let names: Vec<String> = std::iter::once("clearance_base".to_string()).chain((1..=joints).map(|j| format!("clearance_link{j}"))).collect();
+    let names: Vec<String> = std::iter::once("clearance_base".to_string())
+        .chain((1..=joints).map(|j| format!("clearance_link{j}")))
+        .collect();
     let t_end = t.last().copied().unwrap_or(1.0).max(1e-6);
     let mut chart = ChartBuilder::on(&right)
         .margin(20)

@@ -4,7 +4,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Vector2, Vector3};
-use spacebot_bench::{GradientMethod, Gpm, GpmConfig};
+use spacebot_bench::{Gpm, GpmConfig, GradientMethod};
 use spacebot_dyn::math::JointVector;
 use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, ParameterSet, RobotState};
 use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};

@@ -63,7 +63,10 @@ impl Episode {
 
     /// The obstacles as discs of the paper's radius.
     pub fn discs(&self) -> Vec<Obstacle> {
-        self.obstacles.iter().map(|o| Obstacle { center: Vec2::new(o[0], o[1]), radius: Obstacle::PAPER_RADIUS }).collect()
+        self.obstacles
+            .iter()
+            .map(|o| Obstacle { center: Vec2::new(o[0], o[1]), radius: Obstacle::PAPER_RADIUS })
+            .collect()
     }
 }
 
@@ -242,7 +245,8 @@ impl EpisodeSet {
     /// [`Error::Io`].
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self).map_err(|e| Error::Episodes { message: e.to_string() })?;
-        spacebot_dyn::write_atomic(path, text.as_bytes()).map_err(|source| Error::Io { path: path.display().to_string(), source })
+        spacebot_dyn::write_atomic(path, text.as_bytes())
+            .map_err(|source| Error::Io { path: path.display().to_string(), source })
     }
 
     /// Reads a set written by [`EpisodeSet::save`].
@@ -250,7 +254,8 @@ impl EpisodeSet {
     /// # Errors
     /// [`Error::Io`], or [`Error::Episodes`] for malformed JSON or episodes with non-finite numbers.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
         let set: Self = serde_json::from_str(&text).map_err(|e| Error::Episodes { message: e.to_string() })?;
         for (i, e) in set.episodes.iter().enumerate() {
             let finite = e.base.iter().chain(&e.q).chain(e.obstacles.iter().flatten()).all(|v| v.is_finite());

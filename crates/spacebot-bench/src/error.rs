@@ -5,7 +5,9 @@
 #[non_exhaustive]
 pub enum Error {
     /// The oracle walks a one-dimensional self-motion curve; it cannot decide for more redundancy.
-    #[error("the feasibility oracle needs exactly one redundant degree of freedom; this robot has {joints} joints ({redundancy} redundant for the 2-D task)")]
+    #[error(
+        "the feasibility oracle needs exactly one redundant degree of freedom; this robot has {joints} joints ({redundancy} redundant for the 2-D task)"
+    )]
     TooManyRedundantDofs {
         /// Joint count.
         joints: usize,

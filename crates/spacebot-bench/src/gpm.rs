@@ -1,11 +1,15 @@
 //! The gradient projection method (GPM): `phi_dot = k grad_q H`, the classical null-space baseline.
 //!
-//! `H(q) = -sum_i max(d_inf - d_i, 0)^2` over every component (base and links), with `d_i` the clearance
-//! of component `i` and `d_inf = d_s + margin` the influence distance. By the envelope theorem the
+//! `H(q) = sum_i ln(min(d_i, d_inf) / d_inf)` over every component (base and links), a logarithmic
+//! barrier with `d_i` the clearance of component `i` and `d_inf = d_s + margin` the influence distance:
+//! zero for components beyond `d_inf`, and unbounded below at contact, so that the ascent never trades
+//! one component's contact for another's clearance. By the envelope theorem the
 //! derivative of a minimum distance is that of the distance between the two closest points held fixed on
 //! their bodies, so `grad_q d_i = -J_p(x_i)^T u_i`, with `u_i` the unit vector from the robot's closest
 //! point `x_i` to the obstacle and `J_p` the generalized (free-floating) Jacobian of that point. Then
-//! `grad_q H = sum_i 2 max(d_inf - d_i, 0) grad_q d_i`, and `phi_dot` is clipped to the action bounds.
+//! `grad_q H = sum_{d_i < d_inf} grad_q d_i / d_i`, and `phi_dot = k grad_q H` is brought within the action
+//! bounds by scaling the whole vector (not by clipping each component, which would turn it and could make
+//! `grad_q H . N_f phi_dot` negative: the robot would then descend its own objective).
 
 use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
 use spacebot_dyn::{BodyId, Frames, FreeFloatingRobot, RobotState};
@@ -15,17 +19,22 @@ use spacebot_planner::{NullSpacePolicy, Observation};
 /// Settings of GPM.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpmConfig {
-    /// The gain `k`, (rad/s) per unit of `grad_q H` (m^2/rad).
+    /// The gain `k`, (rad/s) per unit of `grad_q H` (1/rad).
     pub gain: Real,
     /// Margin added to `d_s` to get the influence distance `d_inf`, m.
     pub margin: Real,
     /// Finite-difference step of the GPM-FD variant, rad.
     pub fd_step: Real,
+    /// Weight of the joint-limit barrier (dimensionless; 0, the default, turns it off: on 200 seeded
+    /// `free` episodes it did not raise the success rate, see docs/decisions.md).
+    pub limit_weight: Real,
+    /// The joint-limit barrier acts within this distance of a limit, rad.
+    pub limit_margin: Real,
 }
 
 impl Default for GpmConfig {
     fn default() -> Self {
-        Self { gain: 400.0, margin: 0.005, fd_step: 1e-6 }
+        Self { gain: 1.0, margin: 0.005, fd_step: 1e-7, limit_weight: 0.0, limit_margin: 0.35 }
     }
 }
 
@@ -71,14 +80,46 @@ impl Gpm {
         }
     }
 
-    /// The last gradient `grad_q H` (m^2/rad).
+    /// The last gradient `grad_q H` (1/rad).
     pub fn gradient(&self) -> &JointVector {
         &self.gradient
     }
 
-    /// The objective `H` for given clearances.
-    pub fn objective(clearances: &Clearances, influence: Real) -> Real {
-        clearances.components().iter().map(|c| -(influence - c.clearance).max(0.0).powi(2)).sum()
+    /// The objective `H` for given clearances and joint angles: the clearance barrier plus the weighted
+    /// joint-limit barrier `w sum_j ln(min(delta_j, m) / m)`, `delta_j` the distance of joint j to its
+    /// nearer limit.
+    pub fn objective(
+        &self,
+        robot: &FreeFloatingRobot,
+        q: &JointVector,
+        clearances: &Clearances,
+        influence: Real,
+    ) -> Real {
+        let obstacles: Real =
+            clearances.components().iter().map(|c| (c.clearance.min(influence) / influence).ln()).sum();
+        let m = self.config.limit_margin;
+        let limits: Real = (0..q.len())
+            .map(|j| {
+                let delta = (q[j] - robot.q_min()[j]).min(robot.q_max()[j] - q[j]).max(1e-12);
+                (delta.min(m) / m).ln()
+            })
+            .sum();
+        obstacles + self.config.limit_weight * limits
+    }
+
+    /// Adds the gradient of the joint-limit barrier to `self.gradient`.
+    fn add_limit_gradient(&mut self, robot: &FreeFloatingRobot, q: &JointVector) {
+        let m = self.config.limit_margin;
+        for j in 0..q.len() {
+            let below = q[j] - robot.q_min()[j];
+            let above = robot.q_max()[j] - q[j];
+            // d/dq ln(delta) is +1/delta near the lower limit and -1/delta near the upper one.
+            if below < above && below < m {
+                self.gradient[j] += self.config.limit_weight / below.max(1e-12);
+            } else if above <= below && above < m {
+                self.gradient[j] -= self.config.limit_weight / above.max(1e-12);
+            }
+        }
     }
 
     /// `grad_q H` through the point Jacobians, written into `self.gradient`.
@@ -86,14 +127,15 @@ impl Gpm {
         let influence = observation.safe_distance + self.config.margin;
         self.gradient.fill(0.0);
         for (i, c) in observation.clearances.components().iter().enumerate() {
-            let weight = 2.0 * (influence - c.clearance).max(0.0);
-            if weight == 0.0 || c.nearest.is_none() {
+            if c.clearance >= influence || c.clearance <= 0.0 || c.nearest.is_none() {
                 continue;
             }
+            let weight = 1.0 / c.clearance;
             observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
             // grad d_i = -J_p^T u_i.
             self.gradient.gemv_tr(-weight, &self.point_jacobian, &c.direction, 1.0);
         }
+        self.add_limit_gradient(observation.robot, &observation.state.q);
         Ok(())
     }
 
@@ -117,6 +159,7 @@ impl Gpm {
         };
         let obstacles: &[Obstacle] = observation.obstacles;
         let h = self.config.fd_step;
+        let this = Gpm::new(self.config, 0);
         let j_bm = observation.jacobian.j_bm();
         for j in 0..robot.joints() {
             let mut value = |sign: Real| -> spacebot_planner::Result<Real> {
@@ -125,7 +168,7 @@ impl Gpm {
                 probe.q[j] += sign * h;
                 robot.update_frames(probe, frames)?;
                 geometry.compute(frames, obstacles, clearances)?;
-                Ok(Self::objective(clearances, influence))
+                Ok(this.objective(robot, &probe.q, clearances, influence))
             };
             let plus = value(1.0)?;
             let minus = value(-1.0)?;
@@ -148,9 +191,10 @@ impl NullSpacePolicy for Gpm {
             GradientMethod::Analytic => self.analytic_gradient(observation)?,
             GradientMethod::FiniteDifference => self.finite_difference_gradient(observation)?,
         }
-        let bound = observation.phi_max;
+        let largest = self.gradient.amax() * self.config.gain;
+        let scale = if largest > observation.phi_max { observation.phi_max / largest } else { 1.0 };
         for j in 0..phi_dot.len() {
-            phi_dot[j] = (self.config.gain * self.gradient[j]).clamp(-bound, bound);
+            phi_dot[j] = self.config.gain * scale * self.gradient[j];
         }
         Ok(())
     }

@@ -18,5 +18,5 @@ pub mod oracle;
 pub use episodes::{Distribution, Episode, EpisodeSet, Rejections, generate};
 pub use error::{Error, Result};
 pub use evaluate::{EpisodeOutcome, Evaluation, evaluate};
-pub use gpm::{GradientMethod, Gpm, GpmConfig};
+pub use gpm::{Gpm, GpmConfig, GradientMethod};
 pub use oracle::{Feasibility, Oracle, OracleConfig};

@@ -91,7 +91,12 @@ impl Oracle {
     ///
     /// # Errors
     /// Numerical errors of the layers below.
-    pub fn decide(&mut self, robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle]) -> Result<Feasibility> {
+    pub fn decide(
+        &mut self,
+        robot: &FreeFloatingRobot,
+        state: &RobotState,
+        obstacles: &[Obstacle],
+    ) -> Result<Feasibility> {
         self.jacobian.update(robot, state)?;
         self.geometry.compute(self.jacobian.frames(), obstacles, &mut self.clearances)?;
         let safe = self.geometry.config().safe_distance;

@@ -31,7 +31,10 @@ fn main() -> Result<(), spacebot_planner::Error> {
         }
         t += 0.5;
     }
-    println!("coarse: T = {} s, beta = {}, breach {:?} s, link-2 collision {:?} s (error {:.3} s)", best.1, best.2, best.3, best.4, best.0);
+    println!(
+        "coarse: T = {} s, beta = {}, breach {:?} s, link-2 collision {:?} s (error {:.3} s)",
+        best.1, best.2, best.3, best.4, best.0
+    );
     // Refine around the coarse optimum.
     let (t0, b0) = (best.1, best.2);
     for i in -10..=10 {
@@ -50,6 +53,9 @@ fn main() -> Result<(), spacebot_planner::Error> {
             }
         }
     }
-    println!("refined: T = {:.2} s, beta = {:.3}, breach {:?} s, link-2 collision {:?} s (error {:.3} s)", best.1, best.2, best.3, best.4, best.0);
+    println!(
+        "refined: T = {:.2} s, beta = {:.3}, breach {:?} s, link-2 collision {:?} s (error {:.3} s)",
+        best.1, best.2, best.3, best.4, best.0
+    );
     Ok(())
 }

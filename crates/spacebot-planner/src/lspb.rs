@@ -174,7 +174,11 @@ impl ObstacleMotion {
                     return Err(Error::InvalidScenario { message: "obstacle path is not finite".into() });
                 }
                 if !(duration.is_finite() && *duration > 0.0) {
-                    return Err(Error::InvalidProfile { field: "duration", value: *duration, reason: "must be finite and > 0" });
+                    return Err(Error::InvalidProfile {
+                        field: "duration",
+                        value: *duration,
+                        reason: "must be finite and > 0",
+                    });
                 }
             }
             ObstacleMotion::Lspb { start, end, duration, blend } => {

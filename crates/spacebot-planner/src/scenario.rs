@@ -202,7 +202,8 @@ impl Scenario {
     /// [`Error::Io`], [`Error::Parse`] naming the key, or the validation errors of [`Scenario::from_file`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
         Self::from_toml_str(&text)
     }
 
@@ -249,7 +250,9 @@ impl Scenario {
             return Err(Error::InvalidScenario { message: format!("dt = {} must be finite and > 0", self.dt) });
         }
         if !(self.phi_max.is_finite() && self.phi_max >= 0.0) {
-            return Err(Error::InvalidScenario { message: format!("phi_max = {} must be finite and >= 0", self.phi_max) });
+            return Err(Error::InvalidScenario {
+                message: format!("phi_max = {} must be finite and >= 0", self.phi_max),
+            });
         }
         if let TaskSpec::Line { end, duration, blend } = self.task {
             if !end.iter().all(|v| v.is_finite()) {
@@ -259,7 +262,9 @@ impl Scenario {
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             if !(o.radius.is_finite() && o.radius >= 0.0) {
-                return Err(Error::InvalidScenario { message: format!("obstacle {i}: radius {} must be >= 0", o.radius) });
+                return Err(Error::InvalidScenario {
+                    message: format!("obstacle {i}: radius {} must be >= 0", o.radius),
+                });
             }
             o.motion.validate()?;
         }

@@ -160,11 +160,8 @@ impl Simulator {
             }),
         };
         let n = robot.joints();
-        let obstacles = scenario
-            .obstacles
-            .iter()
-            .map(|o| Obstacle { center: o.motion.position(0.0), radius: o.radius })
-            .collect();
+        let obstacles =
+            scenario.obstacles.iter().map(|o| Obstacle { center: o.motion.position(0.0), radius: o.radius }).collect();
         Ok(Self {
             propagator: Propagator::new(&robot, scenario.propagation),
             clearances: Clearances::new(&robot),
@@ -292,7 +289,10 @@ impl Simulator {
             policy.act(&observation, &mut self.phi)?;
             self.policy_times.push(started.elapsed().as_secs_f64());
             if self.phi.len() != self.robot.joints() || self.phi.iter().any(|v| !v.is_finite()) {
-                return Err(Error::Policy { policy: policy.name().into(), message: "phi_dot is not a finite joint vector".into() });
+                return Err(Error::Policy {
+                    policy: policy.name().into(),
+                    message: "phi_dot is not a finite joint vector".into(),
+                });
             }
             let bound = self.scenario.phi_max;
             self.phi.apply(|v| *v = v.clamp(-bound, bound));
