@@ -195,10 +195,18 @@ impl Simulator {
         &self.state
     }
 
+    /// The desired end-effector position at `t` and the velocity held over the period that starts at `t`:
+    /// the secant `(x_des(t + dt) - x_des(t)) / dt`, so that the held motion reaches the next desired point
+    /// exactly at the end of the period (holding the instantaneous velocity instead would lag by
+    /// `a dt / (2 K_e)` through every blend).
     fn desired(&self, t: Real) -> (Vec2, Vec2) {
         match &self.task {
             EndEffectorTask::Hold => (self.hold_point, Vec2::zeros()),
-            EndEffectorTask::Line(line) => (line.position(t), line.velocity(t)),
+            EndEffectorTask::Line(line) => {
+                let dt = self.scenario.dt;
+                let now = line.position(t);
+                (now, (line.position(t + dt) - now) / dt)
+            }
         }
     }
 
