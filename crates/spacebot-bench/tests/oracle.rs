@@ -1,0 +1,127 @@
+//! The feasibility oracle, the episode distributions, and GPM judged against the oracle.
+
+use nalgebra::{Vector2, Vector3};
+use spacebot_bench::{Distribution, EpisodeSet, Error, Feasibility, Gpm, GpmConfig, Oracle, OracleConfig, evaluate, generate};
+use spacebot_dyn::{FreeFloatingRobot, ParameterSet, RobotState};
+use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
+use spacebot_planner::{Scenario, Simulator, Termination};
+
+fn paper() -> (FreeFloatingRobot, RobotGeometry) {
+    (FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap(), RobotGeometry::new(GeometryConfig::default()).unwrap())
+}
+
+#[test]
+fn an_obstacle_near_the_end_effector_is_infeasible_and_a_clear_start_needs_no_steps() {
+    let (robot, geometry) = paper();
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let ee = robot.frames(&state).unwrap().end_effector;
+    // 0.012 m from the end-effector point: within d_s of a point no null-space motion can move.
+    let near = [Obstacle::new(ee + Vector2::new(0.012, 0.0), 0.005).unwrap()];
+    assert_eq!(oracle.decide(&robot, &state, &near).unwrap(), Feasibility::Infeasible);
+    let far = [Obstacle::new(Vector2::new(0.5, 0.5), 0.005).unwrap()];
+    assert_eq!(oracle.decide(&robot, &state, &far).unwrap(), Feasibility::Feasible { steps: 0, direction: 0 });
+    assert_eq!(oracle.decide(&robot, &state, &[]).unwrap(), Feasibility::Feasible { steps: 0, direction: 0 });
+}
+
+#[test]
+fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
+    // The oracle's walk, replayed at the control rate through the planner: full speed along +-n.
+    let (robot, geometry) = paper();
+    let set = generate(&robot, &geometry, Distribution::Free, 40, 1, 7).unwrap();
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
+    let mut confirmed = 0;
+    for e in &set.episodes {
+        let Feasibility::Feasible { steps, direction } = oracle.decide(&robot, &e.state(), &e.discs()).unwrap() else { continue };
+        if steps == 0 {
+            continue;
+        }
+        struct Walk(f64);
+        impl spacebot_planner::NullSpacePolicy for Walk {
+            fn name(&self) -> &str {
+                "walk"
+            }
+            fn act(&mut self, o: &spacebot_planner::Observation<'_>, phi: &mut spacebot_dyn::math::JointVector) -> spacebot_planner::Result<()> {
+                let n = o.jacobian.null_vector()?;
+                for j in 0..3 {
+                    phi[j] = self.0 * o.phi_max * n[j].signum();
+                }
+                Ok(())
+            }
+        }
+        let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
+        let mut sim = Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap();
+        let (summary, _) = sim.run(&mut Walk(f64::from(direction))).unwrap();
+        assert_eq!(summary.termination, Termination::Clear, "oracle said {steps} steps");
+        // Stepping at 0.1 s the walk takes about as long as the oracle's finer walk.
+        assert!(summary.steps.abs_diff(steps) <= 2 + steps / 10, "{} vs {steps}", summary.steps);
+        confirmed += 1;
+    }
+    assert!(confirmed >= 10, "only {confirmed} feasible episodes to confirm");
+}
+
+#[test]
+fn generated_episodes_obey_the_obstacle_rule_and_round_trip_through_json() {
+    let (robot, geometry) = paper();
+    for distribution in [Distribution::Free, Distribution::NearStart] {
+        let set = generate(&robot, &geometry, distribution, 50, 2, 3).unwrap();
+        assert_eq!(set.episodes.len(), 50);
+        assert_eq!(generate(&robot, &geometry, distribution, 50, 2, 3).unwrap(), set, "same seed, same episodes");
+        let mut clearances = Clearances::new(&robot);
+        for e in &set.episodes {
+            let state = e.state();
+            assert!(robot.within_limits(&state.q));
+            if distribution == Distribution::NearStart {
+                for (j, q0) in [-45.0f64, -90.0, 45.0].iter().enumerate() {
+                    assert!((state.q[j] - q0.to_radians()).abs() <= 45f64.to_radians() + 1e-12);
+                }
+            }
+            let frames = robot.frames(&state).unwrap();
+            assert!(!spacebot_bench::episodes::self_intersects(&frames, 0.05));
+            for o in e.discs() {
+                geometry.compute(&frames, std::slice::from_ref(&o), &mut clearances).unwrap();
+                assert!(!clearances.collision());
+                assert!((1..=3).any(|i| clearances.component(i).clearance > 0.0 && clearances.component(i).clearance < 0.02));
+                assert!((o.center - frames.end_effector).norm() - o.radius > 0.02);
+            }
+        }
+        let path = std::env::temp_dir().join(format!("spacebot-episodes-{}-{}.json", distribution.name(), std::process::id()));
+        set.save(&path).unwrap();
+        assert_eq!(EpisodeSet::load(&path).unwrap(), set);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\"distribution\": \"") && text.contains("\"units\": \"m, rad\""));
+        std::fs::write(&path, &text[..text.len() / 2]).unwrap();
+        assert!(matches!(EpisodeSet::load(&path), Err(Error::Episodes { .. })));
+        std::fs::remove_file(&path).unwrap();
+    }
+}
+
+#[test]
+fn gpm_rarely_solves_what_the_oracle_calls_infeasible() {
+    let (robot, geometry) = paper();
+    let description = ParameterSet::Paper.description();
+    let set = generate(&robot, &geometry, Distribution::Free, 300, 1, 11).unwrap();
+    let mut gpm = Gpm::new(GpmConfig::default(), 3);
+    let result = evaluate(&description, &set, &mut gpm, 600, |_, _| {}).unwrap();
+    let infeasible = result.episodes - result.oracle_feasible;
+    assert!(infeasible > 30, "the set must contain infeasible episodes ({infeasible})");
+    // SPEC section 9: a policy stepping at 0.1 s may leave the curve by a hair, at most 1%.
+    assert!(result.successes_beyond_oracle as f64 <= 0.01 * infeasible as f64, "{} of {infeasible}", result.successes_beyond_oracle);
+    assert!(result.successes > 0 && result.successes <= result.oracle_feasible + result.successes_beyond_oracle);
+}
+
+#[test]
+fn robots_with_more_redundancy_get_a_clear_error() {
+    let five = FreeFloatingRobot::new(ParameterSet::Paper.chain(5)).unwrap();
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    assert!(matches!(Oracle::new(&five, geometry, OracleConfig::default()), Err(Error::TooManyRedundantDofs { joints: 5, redundancy: 3 })));
+}
+
+#[test]
+fn e5_with_gpm_avoids_the_moving_obstacle_and_keeps_the_end_effector_on_its_line() {
+    let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
+    let mut gpm = Gpm::new(GpmConfig::default(), 3);
+    let (summary, _) = sim.run(&mut gpm).unwrap();
+    assert!(summary.collision.is_none(), "{:?}", summary.collision);
+    assert!(summary.max_ee_error < 1e-4, "{}", summary.max_ee_error);
+}
