@@ -109,10 +109,11 @@ impl Oracle {
         let x0 = self.jacobian.frames().end_effector;
         let mut best: Option<(usize, i8)> = None;
         for direction in [1i8, -1] {
-            if let Some(steps) = self.walk(robot, state, obstacles, x0, direction, best.map(|b| b.0))? {
-                if best.is_none_or(|b| steps < b.0) {
-                    best = Some((steps, direction));
-                }
+            let found = self.walk(robot, state, obstacles, x0, direction, best.map(|b| b.0))?;
+            if let Some(steps) = found
+                && best.is_none_or(|b| steps < b.0)
+            {
+                best = Some((steps, direction));
             }
         }
         Ok(match best {

@@ -1,13 +1,18 @@
 //! The feasibility oracle, the episode distributions, and GPM judged against the oracle.
 
 use nalgebra::{Vector2, Vector3};
-use spacebot_bench::{Distribution, EpisodeSet, Error, Feasibility, Gpm, GpmConfig, Oracle, OracleConfig, evaluate, generate};
+use spacebot_bench::{
+    Distribution, EpisodeSet, Error, Feasibility, Gpm, GpmConfig, Oracle, OracleConfig, evaluate, generate,
+};
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet, RobotState};
 use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
 use spacebot_planner::{Scenario, Simulator, Termination};
 
 fn paper() -> (FreeFloatingRobot, RobotGeometry) {
-    (FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap(), RobotGeometry::new(GeometryConfig::default()).unwrap())
+    (
+        FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap(),
+        RobotGeometry::new(GeometryConfig::default()).unwrap(),
+    )
 }
 
 #[test]
@@ -32,7 +37,9 @@ fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
     let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
     let mut confirmed = 0;
     for e in &set.episodes {
-        let Feasibility::Feasible { steps, direction } = oracle.decide(&robot, &e.state(), &e.discs()).unwrap() else { continue };
+        let Feasibility::Feasible { steps, direction } = oracle.decide(&robot, &e.state(), &e.discs()).unwrap() else {
+            continue;
+        };
         if steps == 0 {
             continue;
         }
@@ -41,7 +48,11 @@ fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
             fn name(&self) -> &str {
                 "walk"
             }
-            fn act(&mut self, o: &spacebot_planner::Observation<'_>, phi: &mut spacebot_dyn::math::JointVector) -> spacebot_planner::Result<()> {
+            fn act(
+                &mut self,
+                o: &spacebot_planner::Observation<'_>,
+                phi: &mut spacebot_dyn::math::JointVector,
+            ) -> spacebot_planner::Result<()> {
                 let n = o.jacobian.null_vector()?;
                 for j in 0..3 {
                     phi[j] = self.0 * o.phi_max * n[j].signum();
@@ -50,7 +61,8 @@ fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
             }
         }
         let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
-        let mut sim = Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap();
+        let mut sim =
+            Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap();
         let (summary, _) = sim.run(&mut Walk(f64::from(direction))).unwrap();
         assert_eq!(summary.termination, Termination::Clear, "oracle said {steps} steps");
         // Stepping at 0.1 s the walk takes about as long as the oracle's finer walk.
@@ -81,11 +93,15 @@ fn generated_episodes_obey_the_obstacle_rule_and_round_trip_through_json() {
             for o in e.discs() {
                 geometry.compute(&frames, std::slice::from_ref(&o), &mut clearances).unwrap();
                 assert!(!clearances.collision());
-                assert!((1..=3).any(|i| clearances.component(i).clearance > 0.0 && clearances.component(i).clearance < 0.02));
+                assert!(
+                    (1..=3)
+                        .any(|i| clearances.component(i).clearance > 0.0 && clearances.component(i).clearance < 0.02)
+                );
                 assert!((o.center - frames.end_effector).norm() - o.radius > 0.02);
             }
         }
-        let path = std::env::temp_dir().join(format!("spacebot-episodes-{}-{}.json", distribution.name(), std::process::id()));
+        let path =
+            std::env::temp_dir().join(format!("spacebot-episodes-{}-{}.json", distribution.name(), std::process::id()));
         set.save(&path).unwrap();
         assert_eq!(EpisodeSet::load(&path).unwrap(), set);
         let text = std::fs::read_to_string(&path).unwrap();
@@ -106,7 +122,11 @@ fn gpm_rarely_solves_what_the_oracle_calls_infeasible() {
     let infeasible = result.episodes - result.oracle_feasible;
     assert!(infeasible > 30, "the set must contain infeasible episodes ({infeasible})");
     // SPEC section 9: a policy stepping at 0.1 s may leave the curve by a hair, at most 1%.
-    assert!(result.successes_beyond_oracle as f64 <= 0.01 * infeasible as f64, "{} of {infeasible}", result.successes_beyond_oracle);
+    assert!(
+        result.successes_beyond_oracle as f64 <= 0.01 * infeasible as f64,
+        "{} of {infeasible}",
+        result.successes_beyond_oracle
+    );
     assert!(result.successes > 0 && result.successes <= result.oracle_feasible + result.successes_beyond_oracle);
 }
 
@@ -114,7 +134,10 @@ fn gpm_rarely_solves_what_the_oracle_calls_infeasible() {
 fn robots_with_more_redundancy_get_a_clear_error() {
     let five = FreeFloatingRobot::new(ParameterSet::Paper.chain(5)).unwrap();
     let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
-    assert!(matches!(Oracle::new(&five, geometry, OracleConfig::default()), Err(Error::TooManyRedundantDofs { joints: 5, redundancy: 3 })));
+    assert!(matches!(
+        Oracle::new(&five, geometry, OracleConfig::default()),
+        Err(Error::TooManyRedundantDofs { joints: 5, redundancy: 3 })
+    ));
 }
 
 #[test]

@@ -44,7 +44,9 @@ fn position_and_velocity_are_continuous_and_start_and_end_at_rest() {
 
 #[test]
 fn bad_durations_and_blends_are_typed_errors() {
-    for (tf, tb) in [(0.0, 0.0), (-1.0, 0.1), (f64::NAN, 0.1), (1.0, 0.0), (1.0, 0.6), (1.0, f64::INFINITY), (f64::INFINITY, 1.0)] {
+    for (tf, tb) in
+        [(0.0, 0.0), (-1.0, 0.1), (f64::NAN, 0.1), (1.0, 0.0), (1.0, 0.6), (1.0, f64::INFINITY), (f64::INFINITY, 1.0)]
+    {
         assert!(matches!(LspbProfile::new(tf, tb), Err(Error::InvalidProfile { .. })), "{tf} {tb}");
     }
     let bad = ObstacleMotion::Linear { start: [0.0, 0.0], end: [1.0, 0.0], duration: 0.0 };

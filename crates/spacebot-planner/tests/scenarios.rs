@@ -50,7 +50,9 @@ fn a_scenario_file_runs_and_its_trace_has_the_spec_columns() {
 fn malformed_scenarios_are_typed_errors() {
     assert!(matches!(Scenario::from_toml_str("name = 3"), Err(Error::Parse { .. })));
     let typo = FILE.replace("stop_when_clear", "stop_when_clean");
-    assert!(matches!(Scenario::from_toml_str(&typo), Err(Error::Parse { message }) if message.contains("stop_when_clean")));
+    assert!(
+        matches!(Scenario::from_toml_str(&typo), Err(Error::Parse { message }) if message.contains("stop_when_clean"))
+    );
     let bad_blend = FILE.replace("blend = 1.0\n[[obstacles]]", "blend = 3.0\n[[obstacles]]");
     assert!(matches!(Scenario::from_toml_str(&bad_blend), Err(Error::InvalidProfile { field: "blend", .. })));
     let bad_q = FILE.replace("q_deg = [-45.0, -90.0, 45.0]", "q_deg = [-45.0, -90.0]");
@@ -62,7 +64,10 @@ fn malformed_scenarios_are_typed_errors() {
 
 #[test]
 fn e5_without_avoidance_breaches_at_11_9_s_and_link_2_collides_at_27_5_s() {
-    assert_eq!(Scenario::paper_dynamic().task, Scenario::paper_dynamic_with(PAPER_DYNAMIC_DURATION, PAPER_DYNAMIC_BLEND_FRACTION, 400).unwrap().task);
+    assert_eq!(
+        Scenario::paper_dynamic().task,
+        Scenario::paper_dynamic_with(PAPER_DYNAMIC_DURATION, PAPER_DYNAMIC_BLEND_FRACTION, 400).unwrap().task
+    );
     let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
     let (summary, trace) = sim.run(&mut ZeroPolicy).unwrap();
     let breach = summary.first_breach.expect("a breach of d_s");
