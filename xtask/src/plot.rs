@@ -53,6 +53,9 @@ pub fn run_figure(
             xs.push(x);
             ys.push(y);
         }
+        // The base square reaches sqrt(2) * 0.05 m from its centre.
+        xs.extend([xb[i] - 0.071, xb[i] + 0.071]);
+        ys.extend([yb[i] - 0.071, yb[i] + 0.071]);
     }
     for k in 1..=obstacles {
         xs.extend(column(trace, &format!("ox{k}"))?);
@@ -64,15 +67,27 @@ pub fn run_figure(
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     let mut chart = ChartBuilder::on(&left)
         .margin(20)
+        .caption(
+            "robot (darker = later), end-effector (red) and its line (black), obstacle (magenta)",
+            ("sans-serif", 14),
+        )
+        .x_label_area_size(30)
+        .y_label_area_size(50)
         .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)
         .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().disable_mesh().draw().map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().disable_mesh().x_desc("x [m]").y_desc("y [m]").draw().map_err(|e| anyhow!("{e}"))?;
     let frames = 12.min(rows.max(1));
     for f in 0..frames {
         let i = if frames > 1 { f * (rows - 1) / (frames - 1) } else { 0 };
         let shade = 0.15 + 0.85 * f as f64 / (frames.max(2) - 1) as f64;
         let colour = RGBColor((40.0 + 180.0 * (1.0 - shade)) as u8, (90.0 + 140.0 * (1.0 - shade)) as u8, 200);
         chart.draw_series(LineSeries::new(chain(i), colour.stroke_width(2))).map_err(|e| anyhow!("{e}"))?;
+        // The base square (half-size 0.05 m), rotated with the base.
+        let (c, sn) = (th[i].cos(), th[i].sin());
+        let corner = |u: f64, v: f64| (xb[i] + 0.05 * (c * u - sn * v), yb[i] + 0.05 * (sn * u + c * v));
+        let square =
+            vec![corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0), corner(-1.0, -1.0)];
+        chart.draw_series(LineSeries::new(square, colour.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
     }
     chart
         .draw_series(LineSeries::new((0..rows).map(|i| (xd[i], yd[i])), BLACK.stroke_width(1)))
@@ -98,21 +113,31 @@ pub fn run_figure(
     let t_end = t.last().copied().unwrap_or(1.0).max(1e-6);
     let mut chart = ChartBuilder::on(&right)
         .margin(20)
+        .caption("clearance to the nearest obstacle (clipped at 0.1 m); d_s dashed", ("sans-serif", 14))
         .x_label_area_size(30)
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..t_end, 0.0..0.1)
         .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().draw().map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("t [s]").y_desc("clearance [m]").draw().map_err(|e| anyhow!("{e}"))?;
     let palette = [BLACK, BLUE, GREEN, RED, CYAN, MAGENTA];
     for (k, name) in names.iter().enumerate() {
         let c = column(trace, name)?;
         let colour = palette[k % palette.len()];
+        let label = name.trim_start_matches("clearance_").to_string();
         chart
             .draw_series(LineSeries::new((0..rows).map(|i| (t[i], c[i].min(0.1))), colour.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(|e| anyhow!("{e}"))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
     }
     chart
-        .draw_series(LineSeries::new([(0.0, safe_distance), (t_end, safe_distance)], BLACK.stroke_width(1)))
+        .draw_series(DashedLineSeries::new([(0.0, safe_distance), (t_end, safe_distance)], 6, 4, BLACK.stroke_width(1)))
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .draw()
         .map_err(|e| anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())

@@ -345,6 +345,24 @@ impl FreeFloatingRobot {
         }
     }
 
+    /// Centroid velocity (m/s) and angular velocity (rad/s) of body `k`, summed along the chain.
+    fn body_velocity(
+        frames: &Frames,
+        k: usize,
+        body: &Body,
+        base_velocity: &BasePose,
+        qdot: &JointVector,
+    ) -> (Vec2, Real) {
+        let r = frames.centroid[k];
+        let mut v = Vec2::new(base_velocity.x, base_velocity.y) + base_velocity.z * perp(r - frames.base_position());
+        let mut omega = base_velocity.z;
+        for j in 0..body.id.moving_joints() {
+            v += qdot[j] * perp(r - frames.joint_origin[j]);
+            omega += qdot[j];
+        }
+        (v, omega)
+    }
+
     /// Linear momentum (kg m/s) and angular momentum about the system centre of mass (kg m^2/s) of the
     /// whole system for base velocity `base_velocity` and joint rates `qdot`, summed body by body:
     /// `P = sum m_k v_k`, `L = sum m_k (r_k - r_g) x v_k + I_k omega_k`.
@@ -355,20 +373,12 @@ impl FreeFloatingRobot {
         check_len("qdot", self.joints(), qdot.len())?;
         check_finite("qdot", qdot.as_slice())?;
         check_finite("base velocity", base_velocity.as_slice())?;
-        let rb = frames.base_position();
         let mut p = Vec2::zeros();
         let mut l = 0.0;
         for (k, body) in self.bodies.iter().enumerate() {
-            let r = frames.centroid[k];
-            let moving = body.id.moving_joints();
-            let mut v = Vec2::new(base_velocity.x, base_velocity.y) + base_velocity.z * perp(r - rb);
-            let mut omega = base_velocity.z;
-            for j in 0..moving {
-                v += qdot[j] * perp(r - frames.joint_origin[j]);
-                omega += qdot[j];
-            }
+            let (v, omega) = Self::body_velocity(frames, k, body, base_velocity, qdot);
             p += body.mass * v;
-            l += body.mass * cross(r - frames.center_of_mass, v) + body.inertia * omega;
+            l += body.mass * cross(frames.centroid[k] - frames.center_of_mass, v) + body.inertia * omega;
         }
         Ok((p, l))
     }
@@ -380,16 +390,10 @@ impl FreeFloatingRobot {
     pub fn kinetic_energy(&self, frames: &Frames, base_velocity: &BasePose, qdot: &JointVector) -> Result<Real> {
         check_len("qdot", self.joints(), qdot.len())?;
         check_finite("qdot", qdot.as_slice())?;
-        let rb = frames.base_position();
+        check_finite("base velocity", base_velocity.as_slice())?;
         let mut t = 0.0;
         for (k, body) in self.bodies.iter().enumerate() {
-            let r = frames.centroid[k];
-            let mut v = Vec2::new(base_velocity.x, base_velocity.y) + base_velocity.z * perp(r - rb);
-            let mut omega = base_velocity.z;
-            for j in 0..body.id.moving_joints() {
-                v += qdot[j] * perp(r - frames.joint_origin[j]);
-                omega += qdot[j];
-            }
+            let (v, omega) = Self::body_velocity(frames, k, body, base_velocity, qdot);
             t += 0.5 * (body.mass * v.norm_squared() + body.inertia * omega * omega);
         }
         Ok(t)
