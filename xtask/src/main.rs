@@ -192,6 +192,8 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     trace.write_csv(&csv)?;
     let svg = args.out.join(format!("{stem}.svg"));
     plot::run_figure(&trace, sim.robot(), obstacles, safe, &svg)?;
+    let png = args.out.join(format!("{stem}.png"));
+    plot::run_figure(&trace, sim.robot(), obstacles, safe, &png)?;
     println!(
         "scenario {} with policy {}: {:?} after {} steps",
         sim.scenario().name,
@@ -212,7 +214,7 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
         summary.min_clearance, summary.max_ee_error, summary.limit_steps
     );
     println!("median policy time per step {:.2} us", summary.policy_time_median * 1e6);
-    println!("wrote {} and {}", csv.display(), svg.display());
+    println!("wrote {}, {} and {}", csv.display(), png.display(), svg.display());
     Ok(())
 }
 

@@ -1,4 +1,4 @@
-//! Figures of a simulated run (SVG via plotters): the robot drawn at intervals, fading with time, with
+//! Figures of a simulated run (PNG and SVG via plotters): the robot drawn at intervals, fading with time, with
 //! the obstacle and end-effector paths; and the clearance of every component against time with `d_s`.
 
 use anyhow::{Result, anyhow};
@@ -12,7 +12,18 @@ fn column(trace: &Trace, name: &str) -> Result<Vec<f64>> {
     trace.column(name).ok_or_else(|| anyhow!("trace has no column `{name}`"))
 }
 
-/// Writes the two-panel figure of `trace` to `path` (SVG).
+/// DejaVu Sans (its licence is `assets/DejaVuSans-LICENSE.txt`), embedded so that text in the figures
+/// needs no system fonts.
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Registers the embedded font as `sans-serif` (once per process).
+fn register_font() -> Result<()> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    if ok { Ok(()) } else { Err(anyhow!("the embedded font could not be loaded")) }
+}
+
+/// Writes the two-panel figure of `trace` to `path`: PNG for a `.png` path, SVG otherwise.
 pub fn run_figure(
     trace: &Trace,
     robot: &FreeFloatingRobot,
@@ -20,8 +31,26 @@ pub fn run_figure(
     safe_distance: f64,
     path: &std::path::Path,
 ) -> Result<()> {
+    register_font()?;
+    let size = (1200, 560);
+    if path.extension().is_some_and(|e| e == "png") {
+        draw(BitMapBackend::new(path, size).into_drawing_area(), trace, robot, obstacles, safe_distance)
+    } else {
+        draw(SVGBackend::new(path, size).into_drawing_area(), trace, robot, obstacles, safe_distance)
+    }
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    trace: &Trace,
+    robot: &FreeFloatingRobot,
+    obstacles: usize,
+    safe_distance: f64,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
     let joints = robot.joints();
-    let root = SVGBackend::new(path, (1200, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let (left, right) = root.split_horizontally(600);
     let rows = trace.rows();
@@ -147,4 +176,24 @@ fn bounds(v: &[f64]) -> (f64, f64) {
     let lo = v.iter().copied().filter(|x| x.is_finite()).fold(f64::INFINITY, f64::min);
     let hi = v.iter().copied().filter(|x| x.is_finite()).fold(f64::NEG_INFINITY, f64::max);
     if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_font_measures_text() {
+        register_font().unwrap();
+        let font: FontDesc<'_> = ("sans-serif", 12.0).into_font();
+        let size = font.box_size("0.05");
+        assert!(size.is_ok(), "{size:?}");
+        let circle_backend_dir = std::env::temp_dir().join("spacebot-font-test.png");
+        let root = BitMapBackend::new(&circle_backend_dir, (100, 100)).into_drawing_area();
+        root.fill(&WHITE).unwrap();
+        let r = root.draw(&Circle::new((50, 50), 4, MAGENTA.filled()));
+        assert!(r.is_ok(), "{r:?}");
+        let r = root.draw(&Text::new("abc", (10, 10), ("sans-serif", 12.0).into_font()));
+        assert!(r.is_ok(), "{r:?}");
+    }
 }

@@ -1,13 +1,14 @@
 //! The gradient projection method (GPM): `phi_dot = k grad_q H`, the classical null-space baseline.
 //!
-//! `H(q) = sum_i ln(min(d_i, d_inf) / d_inf)` over every component (base and links), a logarithmic
-//! barrier with `d_i` the clearance of component `i` and `d_inf = d_s + margin` the influence distance:
-//! zero for components beyond `d_inf`, and unbounded below at contact, so that the ascent never trades
-//! one component's contact for another's clearance. By the envelope theorem the
+//! `H(q) = sum_i h(d_i)` over every component (base and links), with `d_i` the clearance of component `i`,
+//! `d_inf = d_s + margin` the influence distance and the logarithmic barrier
+//! `h(d) = ln(d / d_inf) - (d - d_inf) / d_inf` for `d < d_inf`, 0 beyond: unbounded below at contact,
+//! so that the ascent never trades one component's contact for another's clearance, and with
+//! `h'(d) = 1/d - 1/d_inf` continuous at `d_inf`, so that the command does not chatter there. By the envelope theorem the
 //! derivative of a minimum distance is that of the distance between the two closest points held fixed on
 //! their bodies, so `grad_q d_i = -J_p(x_i)^T u_i`, with `u_i` the unit vector from the robot's closest
 //! point `x_i` to the obstacle and `J_p` the generalized (free-floating) Jacobian of that point. Then
-//! `grad_q H = sum_{d_i < d_inf} grad_q d_i / d_i`, and `phi_dot = k grad_q H` is brought within the action
+//! `grad_q H = sum_{d_i < d_inf} (1/d_i - 1/d_inf) grad_q d_i`, and `phi_dot = k grad_q H` is brought within the action
 //! bounds by scaling the whole vector (not by clipping each component, which would turn it and could make
 //! `grad_q H . N_f phi_dot` negative: the robot would then descend its own objective).
 
@@ -130,7 +131,7 @@ impl Gpm {
             if c.clearance >= influence || c.clearance <= 0.0 || c.nearest.is_none() {
                 continue;
             }
-            let weight = 1.0 / c.clearance;
+            let weight = 1.0 / c.clearance - 1.0 / influence;
             observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
             // grad d_i = -J_p^T u_i.
             self.gradient.gemv_tr(-weight, &self.point_jacobian, &c.direction, 1.0);
