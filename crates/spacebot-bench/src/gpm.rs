@@ -86,7 +86,7 @@ impl Gpm {
         &self.gradient
     }
 
-    /// The objective `H` for given clearances and joint angles: the clearance barrier plus the weighted
+    /// The objective `H` for given clearances and joint angles: the clearance barrier `sum_i h(d_i)` plus the weighted
     /// joint-limit barrier `w sum_j ln(min(delta_j, m) / m)`, `delta_j` the distance of joint j to its
     /// nearer limit.
     pub fn objective(
@@ -96,8 +96,14 @@ impl Gpm {
         clearances: &Clearances,
         influence: Real,
     ) -> Real {
-        let obstacles: Real =
-            clearances.components().iter().map(|c| (c.clearance.min(influence) / influence).ln()).sum();
+        let obstacles: Real = clearances
+            .components()
+            .iter()
+            .map(|c| {
+                let d = c.clearance.min(influence);
+                (d / influence).ln() - (d - influence) / influence
+            })
+            .sum();
         let m = self.config.limit_margin;
         let limits: Real = (0..q.len())
             .map(|j| {
