@@ -27,4 +27,4 @@ pub use policy::{NullSpacePolicy, Observation, ZeroPolicy};
 pub use scenario::{
     InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
 };
-pub use simulator::{CollisionEvent, RunSummary, Simulator, Termination, Trace, median};
+pub use simulator::{CollisionEvent, Period, RunSummary, Simulator, Termination, Trace, median};

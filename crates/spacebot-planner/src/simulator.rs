@@ -137,6 +137,7 @@ pub struct Simulator {
     phi: JointVector,
     hold_point: Vec2,
     policy_times: Vec<Real>,
+    time: Real,
 }
 
 impl Simulator {
@@ -171,6 +172,7 @@ impl Simulator {
             phi: JointVector::zeros(n),
             hold_point: start,
             policy_times: Vec::with_capacity(scenario.steps),
+            time: 0.0,
             obstacles,
             geometry,
             task,
@@ -229,18 +231,151 @@ impl Simulator {
         d.extend(self.clearances.components().iter().map(|c| c.clearance));
     }
 
+    /// Puts the robot back to the scenario's initial state at `t = 0` and observes it.
+    ///
+    /// # Errors
+    /// Numerical errors of the layers below.
+    pub fn reset(&mut self) -> Result<()> {
+        self.state = self.scenario.initial.clone();
+        self.qdot.fill(0.0);
+        self.time = 0.0;
+        self.jacobian.update(&self.robot, &self.state)?;
+        self.hold_point = self.jacobian.frames().end_effector;
+        self.observe()
+    }
+
+    /// Starts a new episode of the same robot and timing from `initial`, with static obstacles at
+    /// `obstacles` (m) of the paper's radius: the reset of the RL environment. The end-effector task
+    /// becomes "hold".
+    ///
+    /// # Errors
+    /// [`Error::Dyn`] for a state of the wrong length, non-finite or outside the joint limits.
+    pub fn reset_episode(&mut self, initial: RobotState, obstacles: &[Vec2]) -> Result<()> {
+        self.robot.check_state(&initial)?;
+        self.robot.check_configuration(&initial.q)?;
+        self.scenario.initial = initial;
+        self.scenario.task = TaskSpec::Hold;
+        self.task = EndEffectorTask::Hold;
+        self.scenario.obstacles = obstacles
+            .iter()
+            .map(|p| crate::scenario::ObstacleSpec {
+                radius: Obstacle::PAPER_RADIUS,
+                motion: crate::lspb::ObstacleMotion::Static { position: [p.x, p.y] },
+            })
+            .collect();
+        self.obstacles = obstacles.iter().map(|p| Obstacle { center: *p, radius: Obstacle::PAPER_RADIUS }).collect();
+        self.reset()
+    }
+
+    /// Places the obstacles at the current time and computes the kinematics and distances of the state.
+    fn observe(&mut self) -> Result<()> {
+        Self::place_obstacles(&mut self.obstacles, &self.scenario, self.time);
+        self.jacobian.update(&self.robot, &self.state)?;
+        self.geometry.compute(self.jacobian.frames(), &self.obstacles, &mut self.clearances)?;
+        Ok(())
+    }
+
+    /// Time since the start of the scenario, s.
+    pub fn time(&self) -> Real {
+        self.time
+    }
+
+    /// The distances at the current state.
+    pub fn clearances(&self) -> &Clearances {
+        &self.clearances
+    }
+
+    /// The generalized Jacobian at the current state.
+    pub fn jacobian(&self) -> &GeneralizedJacobian {
+        &self.jacobian
+    }
+
+    /// What the null-space module sees now.
+    pub fn observation(&self) -> Observation<'_> {
+        Observation {
+            time: self.time,
+            robot: &self.robot,
+            state: &self.state,
+            qdot: &self.qdot,
+            clearances: &self.clearances,
+            obstacles: &self.obstacles,
+            jacobian: &self.jacobian,
+            phi_max: self.scenario.phi_max,
+            safe_distance: self.scenario.geometry.safe_distance,
+        }
+    }
+
+    /// The desired end-effector position now, m.
+    pub fn desired_position(&self) -> Vec2 {
+        self.desired(self.time).0
+    }
+
+    /// Advances one control period with the null-space velocity `phi_dot` (rad/s, clipped to the bounds):
+    /// Eq. (4) with `K_e`, mode (b) propagation, collisions checked at every sub-step with the obstacles
+    /// at the sub-step's time; then observes the new state. With `stop_on_collision` a collision ends the
+    /// period at the sub-step where it happened.
+    ///
+    /// # Errors
+    /// [`Error::Policy`] for a `phi_dot` that is not a finite joint vector; numerical errors below.
+    pub fn advance(&mut self, phi_dot: &JointVector) -> Result<Period> {
+        if phi_dot.len() != self.robot.joints() || phi_dot.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Policy {
+                policy: "caller".into(),
+                message: "phi_dot is not a finite joint vector".into(),
+            });
+        }
+        let bound = self.scenario.phi_max;
+        for (p, v) in self.phi.iter_mut().zip(phi_dot.iter()) {
+            *p = v.clamp(-bound, bound);
+        }
+        let t = self.time;
+        let (x_des, xdot_des) = self.desired(t);
+        let (geometry, obstacles, sub_clearances) = (&self.geometry, &mut self.obstacles, &mut self.sub_clearances);
+        let scenario = &self.scenario;
+        let mut collision: Option<CollisionEvent> = None;
+        let mut min_clearance = Real::INFINITY;
+        let report = self.propagator.step(
+            &self.robot,
+            &mut self.state,
+            Command::NullSpace { x_des, xdot_des, phi_dot: &self.phi },
+            scenario.dt,
+            |sub| {
+                Self::place_obstacles(obstacles, scenario, t + sub.time);
+                if geometry.compute(sub.frames, obstacles, sub_clearances).is_err() {
+                    return ControlFlow::Break(());
+                }
+                min_clearance = min_clearance.min(sub_clearances.min_clearance());
+                if collision.is_none() && sub_clearances.collision() {
+                    let component = sub_clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
+                    collision = Some(CollisionEvent { time: t + sub.time, component });
+                    if scenario.stop_on_collision {
+                        return ControlFlow::Break(());
+                    }
+                }
+                ControlFlow::Continue(())
+            },
+        )?;
+        self.qdot.copy_from(self.propagator.command_at_start());
+        self.time = if report.stopped { collision.map(|c| c.time).unwrap_or(t + scenario.dt) } else { t + scenario.dt };
+        self.observe()?;
+        Ok(Period { collision, stopped: report.stopped, limit: report.limit.is_some(), min_clearance })
+    }
+
+    /// The null-space velocity actually applied in the last period (after clipping), rad/s.
+    pub fn applied_phi(&self) -> &JointVector {
+        &self.phi
+    }
+
     /// Runs the scenario from its initial state with `policy`, returning the summary and the trace.
     ///
     /// # Errors
     /// Policy errors and numerical errors of the layers below.
     pub fn run(&mut self, policy: &mut dyn NullSpacePolicy) -> Result<(RunSummary, Trace)> {
-        self.state = self.scenario.initial.clone();
-        self.qdot.fill(0.0);
+        self.reset()?;
         self.policy_times.clear();
         policy.reset();
-        let scenario = &self.scenario;
-        let safe = scenario.geometry.safe_distance;
-        let mut trace = Trace::new(self.robot.joints(), scenario.obstacles.len(), scenario.steps + 1);
+        let safe = self.scenario.geometry.safe_distance;
+        let mut trace = Trace::new(self.robot.joints(), self.scenario.obstacles.len(), self.scenario.steps + 1);
         let mut summary = RunSummary {
             termination: Termination::EndOfScenario,
             steps: 0,
@@ -252,14 +387,11 @@ impl Simulator {
             policy_time: 0.0,
             policy_time_median: 0.0,
         };
-        let mut t = 0.0;
+        let mut action = JointVector::zeros(self.robot.joints());
         for step in 0..=self.scenario.steps {
-            // Observe at the start of the period.
-            Self::place_obstacles(&mut self.obstacles, &self.scenario, t);
-            self.jacobian.update(&self.robot, &self.state)?;
-            self.geometry.compute(self.jacobian.frames(), &self.obstacles, &mut self.clearances)?;
+            let t = self.time;
             self.record(&mut trace, t);
-            let (x_des, xdot_des) = self.desired(t);
+            let x_des = self.desired_position();
             let min = self.clearances.min_clearance();
             summary.min_clearance = summary.min_clearance.min(min);
             summary.max_ee_error = summary.max_ee_error.max((self.jacobian.frames().end_effector - x_des).norm());
@@ -281,72 +413,22 @@ impl Simulator {
             if step == self.scenario.steps {
                 break;
             }
-            // The null-space module.
-            let observation = Observation {
-                time: t,
-                robot: &self.robot,
-                state: &self.state,
-                qdot: &self.qdot,
-                clearances: &self.clearances,
-                obstacles: &self.obstacles,
-                jacobian: &self.jacobian,
-                phi_max: self.scenario.phi_max,
-                safe_distance: safe,
-            };
             let started = std::time::Instant::now();
-            policy.act(&observation, &mut self.phi)?;
+            policy.act(&self.observation(), &mut action)?;
             self.policy_times.push(started.elapsed().as_secs_f64());
-            if self.phi.len() != self.robot.joints() || self.phi.iter().any(|v| !v.is_finite()) {
-                return Err(Error::Policy {
-                    policy: policy.name().into(),
-                    message: "phi_dot is not a finite joint vector".into(),
-                });
-            }
-            let bound = self.scenario.phi_max;
-            self.phi.apply(|v| *v = v.clamp(-bound, bound));
-            // Eq. (4) with K_e, propagated in mode (b); collisions are checked at every sub-step.
-            let (geometry, obstacles, sub_clearances) = (&self.geometry, &mut self.obstacles, &mut self.sub_clearances);
-            let scenario = &self.scenario;
-            let mut sub_collision: Option<CollisionEvent> = None;
-            let mut sub_min = Real::INFINITY;
-            let report = self.propagator.step(
-                &self.robot,
-                &mut self.state,
-                Command::NullSpace { x_des, xdot_des, phi_dot: &self.phi },
-                scenario.dt,
-                |sub| {
-                    Self::place_obstacles(obstacles, scenario, t + sub.time);
-                    if geometry.compute(sub.frames, obstacles, sub_clearances).is_err() {
-                        return ControlFlow::Break(());
-                    }
-                    sub_min = sub_min.min(sub_clearances.min_clearance());
-                    if sub_collision.is_none() && sub_clearances.collision() {
-                        let component = sub_clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
-                        sub_collision = Some(CollisionEvent { time: t + sub.time, component });
-                        if scenario.stop_on_collision {
-                            return ControlFlow::Break(());
-                        }
-                    }
-                    ControlFlow::Continue(())
-                },
-            )?;
-            self.qdot.copy_from(self.propagator.command_at_start());
-            summary.min_clearance = summary.min_clearance.min(sub_min);
-            if report.limit.is_some() {
-                summary.limit_steps += 1;
-            }
+            let period = self.advance(&action).map_err(|e| match e {
+                Error::Policy { message, .. } => Error::Policy { policy: policy.name().into(), message },
+                other => other,
+            })?;
+            summary.min_clearance = summary.min_clearance.min(period.min_clearance);
+            summary.limit_steps += usize::from(period.limit);
             summary.steps = step + 1;
-            t = (step + 1) as Real * self.scenario.dt;
             if summary.collision.is_none() {
-                summary.collision = sub_collision;
+                summary.collision = period.collision;
             }
-            if report.stopped {
+            if period.stopped {
                 // Stopped inside the period by a collision: record the state where it happened.
-                t = sub_collision.map(|c| c.time).unwrap_or(t);
-                Self::place_obstacles(&mut self.obstacles, &self.scenario, t);
-                self.jacobian.update(&self.robot, &self.state)?;
-                self.geometry.compute(self.jacobian.frames(), &self.obstacles, &mut self.clearances)?;
-                self.record(&mut trace, t);
+                self.record(&mut trace, self.time);
                 summary.termination = Termination::Collision;
                 break;
             }
@@ -355,6 +437,19 @@ impl Simulator {
         summary.policy_time_median = median(&mut self.policy_times);
         Ok((summary, trace))
     }
+}
+
+/// What one control period did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Period {
+    /// The first collision in the period, if any.
+    pub collision: Option<CollisionEvent>,
+    /// Whether the period was cut short by a collision (`stop_on_collision`).
+    pub stopped: bool,
+    /// Whether a joint was stopped at its limit by the task part.
+    pub limit: bool,
+    /// The smallest clearance over the period's sub-steps, m.
+    pub min_clearance: Real,
 }
 
 /// The median of `values` (sorted in place); 0 for none.
