@@ -1,10 +1,22 @@
 //! # spacebot-rl
 //!
-//! Null-space obstacle avoidance by reinforcement learning (paper section 3). This crate will own the RL
-//! environment (state Eq. (13), reward Eq. (14)-(17), termination versus truncation), soft actor-critic
-//! with automatic entropy tuning in candle, the replay buffer, the curriculum (Algorithm 1) and
-//! random-initial-configuration training strategies, checkpoints, and an allocation-free deployment path
-//! for a trained actor behind the planner's `NullSpacePolicy` seam.
+//! Null-space obstacle avoidance by reinforcement learning (paper section 3). Today this crate holds the
+//! backend-neutral [`Environment`] trait and the null-space environment [`NullSpaceEnv`] of SPEC
+//! section 5 (state Eq. (13), reward Eq. (14)-(17), termination versus truncation) on top of the
+//! planner's simulator. The learning issue adds soft actor-critic with automatic entropy tuning in
+//! candle, the replay buffer, the curriculum (Algorithm 1) and random-initial-configuration strategies,
+//! checkpoints and the allocation-free deployment path; tensors appear only inside this crate.
 //!
-//! Tensors appear only inside this crate. It is filled in by the learning issue; until then it
-//! deliberately exports nothing.
+//! ```
+//! use spacebot_rl::RewardConfig;
+//! let r = RewardConfig::default();
+//! // Eq. (15) with a = -1, b = 0: ln(((1 - e^-1) / d_s) d + e^-1) is -1 at contact and 0 at d_s.
+//! assert!((r.obstacle_term(0.0, 0.02) - -1.0).abs() < 1e-15);
+//! assert!(r.obstacle_term(0.02, 0.02).abs() < 1e-15);
+//! ```
+
+pub mod env;
+pub mod error;
+
+pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
+pub use error::{Error, Result};

@@ -1,0 +1,268 @@
+//! The null-space obstacle-avoidance environment of SPEC section 5 on top of the planner's simulator.
+//!
+//! * State (Eq. (13)): `[q_m (n), q_m_dot (n), p_0, ..., p_n (2 each)]`, 14 numbers for 3 joints, in rad,
+//!   rad/s and m, unnormalised (normalisation belongs to the learner and is saved with its model).
+//! * Action (Eq. (7)): `a` in `[-1, 1]^n`, the tanh-squashed output of a policy; the environment applies
+//!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s).
+//! * Reward (Eq. (14)-(17)): `r = lambda_1 r_o + lambda_2 r_a + c r_c`, see [`RewardConfig`].
+//! * Termination: success when every component's clearance exceeds `d_s`, failure on collision;
+//!   truncation (not termination, for bootstrapping) after `max_steps` steps.
+
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
+use spacebot_geom::{Clearances, RobotGeometry};
+use spacebot_planner::{Scenario, Simulator};
+
+use crate::error::{Error, Result};
+
+/// The reward of Eq. (14)-(16) with the paper's constants (Table 4) as defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardConfig {
+    /// `lambda_1`, the weight of the obstacle term `r_o`.
+    pub lambda_1: Real,
+    /// `lambda_2`, the weight of the motion term `r_a`.
+    pub lambda_2: Real,
+    /// `r_c`, the collision penalty, paid in the step in which a collision happens.
+    pub collision_penalty: Real,
+    /// The scoping value `a` of Eq. (15).
+    pub a: Real,
+    /// The scoping value `b` of Eq. (15).
+    pub b: Real,
+    /// Sum `r_o` over links 1..n only (the literal Eq. (15)) instead of every component, base included
+    /// (the text: "the base or the links").
+    pub links_only: bool,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self { lambda_1: 10.0, lambda_2: 0.3, collision_penalty: -100.0, a: -1.0, b: 0.0, links_only: false }
+    }
+}
+
+impl RewardConfig {
+    /// One component's term of Eq. (15) for clearance `d` (m) and safe distance `d_s`:
+    /// `min(ln(((e^b - e^a) / d_s) d + e^a) - b, 0)`: `a - b` at contact, 0 from `d_s` on.
+    pub fn obstacle_term(&self, d: Real, safe_distance: Real) -> Real {
+        let (ea, eb) = (self.a.exp(), self.b.exp());
+        (((eb - ea) / safe_distance * d.max(0.0) + ea).ln() - self.b).min(0.0)
+    }
+
+    /// `r_o` of Eq. (15) over the components of `clearances`.
+    pub fn obstacle_reward(&self, clearances: &Clearances, safe_distance: Real) -> Real {
+        let skip = usize::from(self.links_only);
+        clearances.components().iter().skip(skip).map(|c| self.obstacle_term(c.clearance, safe_distance)).sum()
+    }
+}
+
+/// Settings of the environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvConfig {
+    /// The robot (either parameter set, any payload or base mass).
+    pub robot: RobotDescription,
+    /// Steps before truncation (600 in the paper).
+    pub max_steps: usize,
+    /// The reward.
+    pub reward: RewardConfig,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self { robot: spacebot_dyn::ParameterSet::Paper.description(), max_steps: 600, reward: RewardConfig::default() }
+    }
+}
+
+/// What a step reports beside the reward.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Every clearance exceeds `d_s`: the episode ended in success.
+    pub success: bool,
+    /// A component collided during this step.
+    pub collision: bool,
+    /// The smallest clearance at the end of the step, m.
+    pub min_clearance: Real,
+    /// Steps taken in this episode.
+    pub steps: usize,
+    /// `r_o` of this step.
+    pub obstacle_reward: Real,
+    /// `r_a` of this step.
+    pub motion_reward: Real,
+}
+
+/// The result of one environment step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    /// The reward of Eq. (14).
+    pub reward: Real,
+    /// The episode ended by success or collision: do not bootstrap.
+    pub terminated: bool,
+    /// The episode ran out of steps: bootstrap from the next state.
+    pub truncated: bool,
+    /// Details.
+    pub info: StepInfo,
+}
+
+/// A reinforcement-learning environment, backend-neutral: observations and actions are plain slices.
+pub trait Environment {
+    /// The length of an observation.
+    fn observation_len(&self) -> usize;
+    /// The length of an action.
+    fn action_len(&self) -> usize;
+    /// Starts an episode drawn from `seed`; writes the first observation.
+    ///
+    /// # Errors
+    /// Whatever drawing or starting the episode can fail with.
+    fn reset(&mut self, seed: u64, observation: &mut [Real]) -> Result<()>;
+    /// Applies `action` for one step; writes the next observation.
+    ///
+    /// # Errors
+    /// Bad action lengths or values, or numerical errors below.
+    fn step(&mut self, action: &[Real], observation: &mut [Real]) -> Result<Transition>;
+}
+
+/// Where the episodes of a [`NullSpaceEnv`] come from: a start state and static obstacle centres.
+pub trait EpisodeSource {
+    /// Draws one episode.
+    ///
+    /// # Errors
+    /// If no episode can be drawn.
+    fn draw(
+        &mut self,
+        robot: &FreeFloatingRobot,
+        geometry: &RobotGeometry,
+        rng: &mut StdRng,
+    ) -> Result<(RobotState, Vec<Vec2>)>;
+}
+
+/// Always the same episode (tests, demonstrations).
+#[derive(Debug, Clone)]
+pub struct FixedEpisode {
+    /// The start state.
+    pub state: RobotState,
+    /// The obstacle centres, m.
+    pub obstacles: Vec<Vec2>,
+}
+
+impl EpisodeSource for FixedEpisode {
+    fn draw(&mut self, _: &FreeFloatingRobot, _: &RobotGeometry, _: &mut StdRng) -> Result<(RobotState, Vec<Vec2>)> {
+        Ok((self.state.clone(), self.obstacles.clone()))
+    }
+}
+
+/// The null-space obstacle-avoidance environment (SPEC section 5).
+pub struct NullSpaceEnv<S: EpisodeSource> {
+    config: EnvConfig,
+    source: S,
+    simulator: Simulator,
+    geometry: RobotGeometry,
+    phi: JointVector,
+    null_motion: JointVector,
+    steps: usize,
+    done: bool,
+}
+
+impl<S: EpisodeSource> NullSpaceEnv<S> {
+    /// An environment drawing its episodes from `source`.
+    ///
+    /// # Errors
+    /// The robot's validation errors.
+    pub fn new(config: EnvConfig, source: S) -> Result<Self> {
+        let robot = FreeFloatingRobot::new(config.robot.clone())?;
+        let n = robot.joints();
+        let start = RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(n));
+        let scenario = Scenario::hold(config.robot.clone(), start, &[], config.max_steps);
+        let geometry = RobotGeometry::new(scenario.geometry)?;
+        Ok(Self {
+            simulator: Simulator::new(scenario)?,
+            geometry,
+            source,
+            phi: JointVector::zeros(n),
+            null_motion: JointVector::zeros(n),
+            steps: 0,
+            done: true,
+            config,
+        })
+    }
+
+    /// The simulator (state, clearances, Jacobian of the current step).
+    pub fn simulator(&self) -> &Simulator {
+        &self.simulator
+    }
+
+    /// The episode source.
+    pub fn source_mut(&mut self) -> &mut S {
+        &mut self.source
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    fn write_observation(&self, observation: &mut [Real]) -> Result<()> {
+        self.simulator.observation().write_state(observation).map_err(Error::from)
+    }
+}
+
+impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
+    fn observation_len(&self) -> usize {
+        self.simulator.observation().state_len()
+    }
+
+    fn action_len(&self) -> usize {
+        self.simulator.robot().joints()
+    }
+
+    fn reset(&mut self, seed: u64, observation: &mut [Real]) -> Result<()> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let (state, obstacles) = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
+        self.simulator.reset_episode(state, &obstacles)?;
+        self.steps = 0;
+        self.done = false;
+        self.write_observation(observation)
+    }
+
+    fn step(&mut self, action: &[Real], observation: &mut [Real]) -> Result<Transition> {
+        if self.done {
+            return Err(Error::EpisodeOver);
+        }
+        let n = self.action_len();
+        if action.len() != n {
+            return Err(Error::DimensionMismatch { what: "action", expected: n, got: action.len() });
+        }
+        if let Some(index) = action.iter().position(|a| !a.is_finite()) {
+            return Err(Error::NonFinite { what: "action", index });
+        }
+        let phi_max = self.simulator.scenario().phi_max;
+        for j in 0..n {
+            self.phi[j] = phi_max * action[j].clamp(-1.0, 1.0);
+        }
+        // Eq. (16) with N_f at the state the action is taken in.
+        self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
+        let motion_reward = -self.null_motion.norm();
+        let period = self.simulator.advance(&self.phi)?;
+        self.steps += 1;
+        let safe = self.simulator.scenario().geometry.safe_distance;
+        let clearances = self.simulator.clearances();
+        let collision = period.collision.is_some() || clearances.collision();
+        let success = !collision && clearances.all_clear(safe);
+        let reward_config = &self.config.reward;
+        let obstacle_reward = reward_config.obstacle_reward(clearances, safe);
+        let penalty = if collision { reward_config.collision_penalty } else { 0.0 };
+        let reward = reward_config.lambda_1 * obstacle_reward + reward_config.lambda_2 * motion_reward + penalty;
+        let terminated = success || collision;
+        let truncated = !terminated && self.steps >= self.config.max_steps;
+        self.done = terminated || truncated;
+        let info = StepInfo {
+            success,
+            collision,
+            min_clearance: clearances.min_clearance(),
+            steps: self.steps,
+            obstacle_reward,
+            motion_reward,
+        };
+        self.write_observation(observation)?;
+        Ok(Transition { reward, terminated, truncated, info })
+    }
+}

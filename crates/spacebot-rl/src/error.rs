@@ -1,0 +1,40 @@
+//! The error type of `spacebot-rl`.
+
+/// Everything that can go wrong in `spacebot-rl`.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A vector argument of the wrong length.
+    #[error("{what} has length {got}, expected {expected}")]
+    DimensionMismatch {
+        /// What was passed.
+        what: &'static str,
+        /// The expected length.
+        expected: usize,
+        /// The length received.
+        got: usize,
+    },
+    /// A NaN or an infinity in an input.
+    #[error("{what}[{index}] is not finite")]
+    NonFinite {
+        /// What was passed.
+        what: &'static str,
+        /// The first offending index.
+        index: usize,
+    },
+    /// `step` after the episode ended; call `reset`.
+    #[error("the episode is over: call reset before step")]
+    EpisodeOver,
+    /// Kinematics errors.
+    #[error(transparent)]
+    Dyn(#[from] spacebot_dyn::Error),
+    /// Geometry errors.
+    #[error(transparent)]
+    Geom(#[from] spacebot_geom::Error),
+    /// Planner errors.
+    #[error(transparent)]
+    Planner(#[from] spacebot_planner::Error),
+}
+
+/// The result type of `spacebot-rl`.
+pub type Result<T> = std::result::Result<T, Error>;
