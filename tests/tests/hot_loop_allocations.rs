@@ -1,8 +1,9 @@
-//! One control step (propagation in both modes plus all distances) does not allocate.
+//! One control step (propagation in both modes plus all distances), one closed-loop step of the planner
+//! with GPM, and one RL environment step do not allocate.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{Vector2, Vector3};
 use spacebot_dyn::math::JointVector;
@@ -11,16 +12,24 @@ use spacebot_dyn::{
 };
 use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
 
-/// Counts every allocation of this test binary.
+/// Counts the allocations of each thread (tests run in parallel threads; each counts only its own).
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static THREAD_ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// This thread's allocations so far.
+fn allocations() -> usize {
+    THREAD_ALLOCATIONS.with(Cell::get)
+}
 
 // SAFETY: defers to the system allocator; only a counter is added.
 #[allow(unsafe_code)] // A counting global allocator is the only way to observe allocations.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // `try_with`: the thread-local may already be gone while a thread shuts down.
+        let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -48,7 +57,7 @@ fn a_control_step_with_distances_does_not_allocate() {
     jac.update(&robot, &state).unwrap();
     let x0 = jac.frames().end_effector;
     let mut collided = false;
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     for _ in 0..50 {
         prop.step(
             &robot,
@@ -65,9 +74,44 @@ fn a_control_step_with_distances_does_not_allocate() {
         jac.update(&robot, &state).unwrap();
         geometry.compute(jac.frames(), &obstacles, &mut clearances).unwrap();
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     assert_eq!(after - before, 0, "the hot loop allocated {} times", after - before);
     // The loop did real work.
     assert!(clearances.min_clearance().is_finite());
     let _ = collided;
+}
+
+#[test]
+fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
+    use spacebot_bench::{Gpm, GpmConfig};
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    use spacebot_rl::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
+
+    let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
+    let mut gpm = Gpm::new(GpmConfig::default(), 3);
+    let mut phi = JointVector::zeros(3);
+    sim.reset().unwrap();
+    // Warm up into the part of E5 where GPM is active.
+    for _ in 0..150 {
+        gpm.act(&sim.observation(), &mut phi).unwrap();
+        sim.advance(&phi).unwrap();
+    }
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let source = FixedEpisode { state, obstacles: vec![Vector2::new(-0.12, -0.09)] };
+    let mut env = NullSpaceEnv::new(EnvConfig::default(), source).unwrap();
+    let mut obs = [0.0; 14];
+    env.reset(0, &mut obs).unwrap();
+    let before = allocations();
+    for _ in 0..50 {
+        gpm.act(&sim.observation(), &mut phi).unwrap();
+        sim.advance(&phi).unwrap();
+        let t = env.step(&[0.1, -0.2, 0.3], &mut obs).unwrap();
+        assert!(!t.terminated || t.info.success || t.info.collision);
+        if t.terminated || t.truncated {
+            break;
+        }
+    }
+    let after = allocations();
+    assert!(gpm.gradient().norm() > 0.0, "GPM was active");
+    assert_eq!(after - before, 0, "the closed loop allocated {} times", after - before);
 }
