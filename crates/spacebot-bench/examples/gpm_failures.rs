@@ -29,10 +29,19 @@ fn main() -> Result<()> {
             continue;
         }
         let q = &sim.state().q;
-        let near_limit = (0..3).any(|j| (q[j] - robot.q_min()[j]).abs() < 0.02 || (robot.q_max()[j] - q[j]).abs() < 0.02);
-        if near_limit { at_limit += 1 } else { interior += 1 }
-        if direction != 0 && first != direction { wrong_way += 1 }
+        let near_limit =
+            (0..3).any(|j| (q[j] - robot.q_min()[j]).abs() < 0.02 || (robot.q_max()[j] - q[j]).abs() < 0.02);
+        if near_limit {
+            at_limit += 1
+        } else {
+            interior += 1
+        }
+        if direction != 0 && first != direction {
+            wrong_way += 1
+        }
     }
-    println!("GPM failures on feasible episodes: {at_limit} stopped at a joint limit, {interior} at an interior stationary point; {wrong_way} started the other way from the oracle's direction");
+    println!(
+        "GPM failures on feasible episodes: {at_limit} stopped at a joint limit, {interior} at an interior stationary point; {wrong_way} started the other way from the oracle's direction"
+    );
     Ok(())
 }

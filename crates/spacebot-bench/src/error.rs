@@ -20,20 +20,6 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
-    /// An episodes file that cannot be read.
-    #[error("malformed episodes file: {message}")]
-    Episodes {
-        /// What is wrong.
-        message: String,
-    },
-    /// The generator could not place an episode.
-    #[error("could not generate an episode after {attempts} attempts: {why}")]
-    Generation {
-        /// Attempts made.
-        attempts: usize,
-        /// Why.
-        why: &'static str,
-    },
     /// Kinematics errors.
     #[error(transparent)]
     Dyn(#[from] spacebot_dyn::Error),

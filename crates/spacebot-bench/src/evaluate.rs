@@ -6,9 +6,9 @@ use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, Termination, median};
 
-use crate::episodes::EpisodeSet;
 use crate::error::Result;
 use crate::oracle::{Oracle, OracleConfig};
+use spacebot_planner::episodes::EpisodeSet;
 
 /// The outcome of one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -5,18 +5,19 @@
 //! * [`Gpm`]: the gradient projection method with analytic (point-Jacobian) and finite-difference
 //!   gradients;
 //! * [`Oracle`]: the exact feasibility ceiling for one redundant degree of freedom (SPEC section 9);
-//! * [`episodes`]: the seeded `free` and `near-start` test-episode distributions and `episodes.json`
-//!   (SPEC section 8);
+//! * [`episodes`] (re-exported from spacebot-planner): the seeded `free` and `near-start` test-episode
+//!   distributions and `episodes.json` (SPEC section 8);
 //! * [`evaluate()`]: a policy over a set of episodes, next to the oracle.
 
-pub mod episodes;
 pub mod error;
 pub mod evaluate;
 pub mod gpm;
 pub mod oracle;
 
-pub use episodes::{Distribution, Episode, EpisodeSet, Rejections, generate};
 pub use error::{Error, Result};
 pub use evaluate::{EpisodeOutcome, Evaluation, evaluate};
 pub use gpm::{Gpm, GpmConfig, GradientMethod};
 pub use oracle::{Feasibility, Oracle, OracleConfig};
+/// The test-episode distributions live in spacebot-planner, so that the learning strategies can use the
+/// obstacle rule too; they are re-exported here, where the experiments use them.
+pub use spacebot_planner::episodes::{self, Distribution, Episode, EpisodeSet, Rejections, generate, place_obstacles};

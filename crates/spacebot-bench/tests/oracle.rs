@@ -107,7 +107,7 @@ fn generated_episodes_obey_the_obstacle_rule_and_round_trip_through_json() {
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.contains("\"distribution\": \"") && text.contains("\"units\": \"m, rad\""));
         std::fs::write(&path, &text[..text.len() / 2]).unwrap();
-        assert!(matches!(EpisodeSet::load(&path), Err(Error::Episodes { .. })));
+        assert!(matches!(EpisodeSet::load(&path), Err(spacebot_planner::Error::Parse { .. })));
         std::fs::remove_file(&path).unwrap();
     }
 }

@@ -15,6 +15,7 @@
 //! # Ok::<(), spacebot_planner::Error>(())
 //! ```
 
+pub mod episodes;
 pub mod error;
 pub mod lspb;
 pub mod policy;

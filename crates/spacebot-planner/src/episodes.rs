@@ -34,12 +34,12 @@ impl Distribution {
     /// Parses `free` or `near-start`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for any other name.
+    /// [`Error::InvalidScenario`] for any other name.
     pub fn from_name(name: &str) -> Result<Self> {
         match name {
             "free" => Ok(Distribution::Free),
             "near-start" => Ok(Distribution::NearStart),
-            _ => Err(Error::InvalidConfig { message: format!("unknown distribution `{name}` (free, near-start)") }),
+            _ => Err(Error::InvalidScenario { message: format!("unknown distribution `{name}` (free, near-start)") }),
         }
     }
 }
@@ -147,10 +147,65 @@ pub fn self_intersects(frames: &Frames, base_half_size: Real) -> bool {
     points.iter().any(|p| point_base(*p, frames, base_half_size) < GAP)
 }
 
+/// Places `count` obstacles around the arm of `frames` by the obstacle rule of SPEC section 8: each
+/// uniform in the bounding box of the arm's joints and end-effector grown by `d_s + r_o`, accepted when
+/// some link's clearance is in `(0, d_s)`, no component collides, and it is not within `d_s` of the
+/// end-effector point. Up to 1,000 tries in all; `None` if they do not suffice (draw a new configuration).
+/// The curriculum of the learning strategies uses this too.
+///
+/// # Errors
+/// [`Error::Geom`] if `clearances` was sized for another robot.
+pub fn place_obstacles(
+    frames: &Frames,
+    geometry: &RobotGeometry,
+    count: usize,
+    rng: &mut StdRng,
+    clearances: &mut Clearances,
+    rejections: &mut Rejections,
+) -> Result<Option<Vec<Obstacle>>> {
+    let safe = geometry.config().safe_distance;
+    let grow = safe + Obstacle::PAPER_RADIUS;
+    let n = frames.joint_origin.len();
+    let mut lo = frames.end_effector;
+    let mut hi = frames.end_effector;
+    for p in &frames.joint_origin {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    lo -= Vec2::new(grow, grow);
+    hi += Vec2::new(grow, grow);
+    let mut placed: Vec<Obstacle> = Vec::with_capacity(count);
+    let mut tries = 0;
+    while placed.len() < count && tries < 1000 {
+        tries += 1;
+        let c = Vec2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
+        let candidate = Obstacle { center: c, radius: Obstacle::PAPER_RADIUS };
+        if (c - frames.end_effector).norm() - candidate.radius <= safe {
+            rejections.near_end_effector += 1;
+            continue;
+        }
+        geometry.compute(frames, std::slice::from_ref(&candidate), clearances)?;
+        if clearances.collision() {
+            rejections.collision += 1;
+            continue;
+        }
+        let near_link = (1..=n).any(|i| {
+            let d = clearances.component(i).clearance;
+            d > 0.0 && d < safe
+        });
+        if !near_link {
+            rejections.no_link_within_safe_distance += 1;
+            continue;
+        }
+        placed.push(candidate);
+    }
+    Ok(if placed.len() == count { Some(placed) } else { None })
+}
+
 /// Generates `count` episodes with `obstacles` obstacles each.
 ///
 /// # Errors
-/// [`Error::Generation`] if no valid episode can be placed after many attempts.
+/// [`Error::InvalidScenario`] if no valid episode can be placed after many attempts.
 pub fn generate(
     robot: &FreeFloatingRobot,
     geometry: &RobotGeometry,
@@ -165,14 +220,16 @@ pub fn generate(
     let mut frames = Frames::new(robot);
     let mut clearances = Clearances::new(robot);
     let n = robot.joints();
-    let safe = geometry.config().safe_distance;
-    let grow = safe + Obstacle::PAPER_RADIUS;
     const ATTEMPTS: usize = 100_000;
     let mut attempts = 0;
     while episodes.len() < count {
         attempts += 1;
         if attempts > ATTEMPTS * count.max(1) {
-            return Err(Error::Generation { attempts, why: "no configuration admitted an obstacle" });
+            return Err(Error::InvalidScenario {
+                message: format!(
+                    "no episode could be generated after {attempts} attempts: no configuration admitted an obstacle"
+                ),
+            });
         }
         let q = JointVector::from_iterator(
             n,
@@ -193,42 +250,10 @@ pub fn generate(
             rejections.self_intersection += 1;
             continue;
         }
-        let mut lo = frames.end_effector;
-        let mut hi = frames.end_effector;
-        for p in &frames.joint_origin {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
-        }
-        lo -= Vec2::new(grow, grow);
-        hi += Vec2::new(grow, grow);
-        let mut placed: Vec<Obstacle> = Vec::with_capacity(obstacles);
-        let mut tries = 0;
-        while placed.len() < obstacles && tries < 1000 {
-            tries += 1;
-            let c = Vec2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
-            let candidate = Obstacle { center: c, radius: Obstacle::PAPER_RADIUS };
-            if (c - frames.end_effector).norm() - candidate.radius <= safe {
-                rejections.near_end_effector += 1;
-                continue;
-            }
-            geometry.compute(&frames, std::slice::from_ref(&candidate), &mut clearances)?;
-            if clearances.collision() {
-                rejections.collision += 1;
-                continue;
-            }
-            let near_link = (1..=n).any(|i| {
-                let d = clearances.component(i).clearance;
-                d > 0.0 && d < safe
-            });
-            if !near_link {
-                rejections.no_link_within_safe_distance += 1;
-                continue;
-            }
-            placed.push(candidate);
-        }
-        if placed.len() < obstacles {
+        let Some(placed) = place_obstacles(&frames, geometry, obstacles, &mut rng, &mut clearances, &mut rejections)?
+        else {
             continue;
-        }
+        };
         episodes.push(Episode {
             base: BASE,
             q: state.q.iter().copied().collect(),
@@ -244,7 +269,7 @@ impl EpisodeSet {
     /// # Errors
     /// [`Error::Io`].
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Episodes { message: e.to_string() })?;
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Parse { message: e.to_string() })?;
         spacebot_dyn::write_atomic(path, text.as_bytes())
             .map_err(|source| Error::Io { path: path.display().to_string(), source })
     }
@@ -252,15 +277,16 @@ impl EpisodeSet {
     /// Reads a set written by [`EpisodeSet::save`].
     ///
     /// # Errors
-    /// [`Error::Io`], or [`Error::Episodes`] for malformed JSON or episodes with non-finite numbers.
+    /// [`Error::Io`], or [`Error::Parse`] for malformed JSON or episodes with non-finite numbers.
     pub fn load(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
-        let set: Self = serde_json::from_str(&text).map_err(|e| Error::Episodes { message: e.to_string() })?;
+        let set: Self =
+            serde_json::from_str(&text).map_err(|e| Error::Parse { message: format!("episodes file: {e}") })?;
         for (i, e) in set.episodes.iter().enumerate() {
             let finite = e.base.iter().chain(&e.q).chain(e.obstacles.iter().flatten()).all(|v| v.is_finite());
             if !finite {
-                return Err(Error::Episodes { message: format!("episode {i} has a non-finite number") });
+                return Err(Error::Parse { message: format!("episodes file: episode {i} has a non-finite number") });
             }
         }
         Ok(set)
