@@ -25,6 +25,18 @@ pub enum Error {
     /// `step` after the episode ended; call `reset`.
     #[error("the episode is over: call reset before step")]
     EpisodeOver,
+    /// A learner setting out of its domain.
+    #[error("invalid configuration: {message}")]
+    InvalidConfig {
+        /// What is wrong.
+        message: String,
+    },
+    /// A tensor operation failed (candle).
+    #[error("tensor error: {message}")]
+    Tensor {
+        /// candle's message.
+        message: String,
+    },
     /// Kinematics errors.
     #[error(transparent)]
     Dyn(#[from] spacebot_dyn::Error),

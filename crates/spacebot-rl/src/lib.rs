@@ -1,10 +1,11 @@
 //! # spacebot-rl
 //!
 //! Null-space obstacle avoidance by reinforcement learning (paper section 3). Today this crate holds the
-//! backend-neutral [`Environment`] trait and the null-space environment [`NullSpaceEnv`] of SPEC
-//! section 5 (state Eq. (13), reward Eq. (14)-(17), termination versus truncation) on top of the
-//! planner's simulator. The learning issue adds soft actor-critic with automatic entropy tuning in
-//! candle, the replay buffer, the curriculum (Algorithm 1) and random-initial-configuration strategies,
+//! backend-neutral [`Environment`] trait, the null-space environment [`NullSpaceEnv`] of SPEC section 5
+//! (state Eq. (13), reward Eq. (14)-(17), termination versus truncation) on top of the planner's
+//! simulator, and, behind the default `training` feature, the soft actor-critic core in candle
+//! (`sac`: tanh-Gaussian actor, twin critics, Polyak targets, automatic temperature, replay buffer).
+//! The learning issue adds the curriculum (Algorithm 1) and random-initial-configuration strategies,
 //! checkpoints and the allocation-free deployment path; tensors appear only inside this crate.
 //!
 //! ```
@@ -17,6 +18,10 @@
 
 pub mod env;
 pub mod error;
+#[cfg(feature = "training")]
+pub mod sac;
 
 pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
 pub use error::{Error, Result};
+#[cfg(feature = "training")]
+pub use sac::{ReplayBuffer, Sac, SacConfig, UpdateStats};
