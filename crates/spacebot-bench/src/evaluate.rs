@@ -82,12 +82,20 @@ pub fn evaluate(
     let mut oracle = Oracle::new(&robot, geometry, OracleConfig { steps, ..OracleConfig::default() })?;
     let mut outcomes = Vec::with_capacity(set.episodes.len());
     let mut step_times = Vec::new();
+    // One simulator for every episode: each run starts from `reset_episode`.
+    let mut simulator: Option<Simulator> = None;
     for (i, episode) in set.episodes.iter().enumerate() {
         let state = episode.state();
         let discs = episode.discs();
         let feasible = oracle.decide(&robot, &state, &discs)?.is_feasible();
         let centres: Vec<Vec2> = discs.iter().map(|d| d.center).collect();
-        let mut sim = Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?;
+        let sim = match &mut simulator {
+            Some(sim) => {
+                sim.reset_episode(state, &centres)?;
+                sim
+            }
+            None => simulator.insert(Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?),
+        };
         let (summary, _) = sim.run(policy)?;
         step_times.push(summary.policy_time_median);
         let outcome = EpisodeOutcome {

@@ -96,22 +96,7 @@ impl Gpm {
         clearances: &Clearances,
         influence: Real,
     ) -> Real {
-        let obstacles: Real = clearances
-            .components()
-            .iter()
-            .map(|c| {
-                let d = c.clearance.min(influence);
-                (d / influence).ln() - (d - influence) / influence
-            })
-            .sum();
-        let m = self.config.limit_margin;
-        let limits: Real = (0..q.len())
-            .map(|j| {
-                let delta = (q[j] - robot.q_min()[j]).min(robot.q_max()[j] - q[j]).max(1e-12);
-                (delta.min(m) / m).ln()
-            })
-            .sum();
-        obstacles + self.config.limit_weight * limits
+        objective(&self.config, robot, q, clearances, influence)
     }
 
     /// Adds the gradient of the joint-limit barrier to `self.gradient`.
@@ -166,7 +151,7 @@ impl Gpm {
         };
         let obstacles: &[Obstacle] = observation.obstacles;
         let h = self.config.fd_step;
-        let this = Gpm::new(self.config, 0);
+        let config = self.config;
         let j_bm = observation.jacobian.j_bm();
         for j in 0..robot.joints() {
             let mut value = |sign: Real| -> spacebot_planner::Result<Real> {
@@ -175,7 +160,7 @@ impl Gpm {
                 probe.q[j] += sign * h;
                 robot.update_frames(probe, frames)?;
                 geometry.compute(frames, obstacles, clearances)?;
-                Ok(this.objective(robot, &probe.q, clearances, influence))
+                Ok(objective(&config, robot, &probe.q, clearances, influence))
             };
             let plus = value(1.0)?;
             let minus = value(-1.0)?;
@@ -205,4 +190,30 @@ impl NullSpacePolicy for Gpm {
         }
         Ok(())
     }
+}
+
+/// `H` of the module docs: the clearance barrier plus the weighted joint-limit barrier.
+fn objective(
+    config: &GpmConfig,
+    robot: &FreeFloatingRobot,
+    q: &JointVector,
+    clearances: &Clearances,
+    influence: Real,
+) -> Real {
+    let obstacles: Real = clearances
+        .components()
+        .iter()
+        .map(|c| {
+            let d = c.clearance.min(influence);
+            (d / influence).ln() - (d - influence) / influence
+        })
+        .sum();
+    let m = config.limit_margin;
+    let limits: Real = (0..q.len())
+        .map(|j| {
+            let delta = (q[j] - robot.q_min()[j]).min(robot.q_max()[j] - q[j]).max(1e-12);
+            (delta.min(m) / m).ln()
+        })
+        .sum();
+    obstacles + config.limit_weight * limits
 }

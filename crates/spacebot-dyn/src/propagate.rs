@@ -217,7 +217,7 @@ impl Propagator {
         }
         if let Command::NullSpace { x_des, xdot_des, .. } = command {
             let t = report.substeps as Real * h;
-            robot.update_frames_unchecked(&state.base, state.q.as_slice(), &mut self.frames);
+            // `self.frames` already holds the forward kinematics of the last accepted sub-step.
             report.end_effector_error = Some((self.frames.end_effector - (x_des + xdot_des * t)).norm());
         }
         Ok(report)

@@ -239,9 +239,9 @@ impl Simulator {
         self.state = self.scenario.initial.clone();
         self.qdot.fill(0.0);
         self.time = 0.0;
-        self.jacobian.update(&self.robot, &self.state)?;
+        self.observe()?;
         self.hold_point = self.jacobian.frames().end_effector;
-        self.observe()
+        Ok(())
     }
 
     /// Starts a new episode of the same robot and timing from `initial`, with static obstacles at
