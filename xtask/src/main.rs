@@ -1,6 +1,7 @@
 //! `cargo xtask`: the spacebot command line. Thin: every computation lives in the library crates.
 
 mod plot;
+mod train;
 
 use std::path::PathBuf;
 
@@ -24,6 +25,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run a policy over seeded test episodes next to the feasibility oracle.
     Evaluate(EvaluateArgs),
+    /// Train the null-space agent (curriculum or random-init), with checkpoints.
+    Train(train::TrainArgs),
 }
 
 #[derive(clap::Args)]
@@ -31,7 +34,7 @@ struct SimulateArgs {
     /// `paper-dynamic` or a scenario TOML file.
     #[arg(long, default_value = "paper-dynamic")]
     scenario: String,
-    /// `none`, `gpm` or `gpm-fd`.
+    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor).
     #[arg(long, default_value = "none")]
     policy: String,
     /// Output folder.
@@ -41,7 +44,7 @@ struct SimulateArgs {
 
 #[derive(clap::Args)]
 struct EvaluateArgs {
-    /// `none`, `gpm` or `gpm-fd`.
+    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor).
     #[arg(long, default_value = "gpm")]
     policy: String,
     /// `free` or `near-start`.
@@ -88,6 +91,7 @@ fn main() -> Result<()> {
         Command::Kinematics(args) => kinematics(&args),
         Command::Simulate(args) => simulate(&args),
         Command::Evaluate(args) => evaluate(&args),
+        Command::Train(args) => train::train(&args),
     }
 }
 
@@ -174,7 +178,13 @@ fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner:
         "none" => Box::new(spacebot_planner::ZeroPolicy),
         "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
         "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
-        other => bail!("unknown policy `{other}` (none, gpm, gpm-fd)"),
+        other => match other.strip_prefix("model:") {
+            Some(path) => Box::new(
+                spacebot_rl::ModelPolicy::load(std::path::Path::new(path))
+                    .with_context(|| format!("loading the model in {path}"))?,
+            ),
+            None => bail!("unknown policy `{other}` (none, gpm, gpm-fd, model:DIR)"),
+        },
     })
 }
 
@@ -187,7 +197,9 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     let mut policy = policy_by_name(&args.policy, sim.robot().joints())?;
     let (summary, trace) = sim.run(policy.as_mut())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let stem = format!("{}_{}", sim.scenario().name, args.policy);
+    let policy_tag: String =
+        args.policy.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
+    let stem = format!("{}_{}", sim.scenario().name, policy_tag);
     let csv = args.out.join(format!("{stem}.csv"));
     trace.write_csv(&csv)?;
     let svg = args.out.join(format!("{stem}.svg"));

@@ -9,11 +9,13 @@
 //!   distributions and `episodes.json` (SPEC section 8);
 //! * [`evaluate()`]: a policy over a set of episodes, next to the oracle.
 
+pub mod ceiling;
 pub mod error;
 pub mod evaluate;
 pub mod gpm;
 pub mod oracle;
 
+pub use ceiling::OracleCeiling;
 pub use error::{Error, Result};
 pub use evaluate::{EpisodeOutcome, Evaluation, evaluate};
 pub use gpm::{Gpm, GpmConfig, GradientMethod};

@@ -190,6 +190,11 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         &self.simulator
     }
 
+    /// The robot's geometry (base box, links, `d_s`).
+    pub fn geometry(&self) -> &RobotGeometry {
+        &self.geometry
+    }
+
     /// The episode source.
     pub fn source_mut(&mut self) -> &mut S {
         &mut self.source

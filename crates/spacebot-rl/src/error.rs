@@ -31,6 +31,20 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A checkpoint or model file that cannot be used: truncated, foreign, or for another network.
+    #[error("checkpoint: {message}")]
+    Checkpoint {
+        /// What is wrong, with the file's path where known.
+        message: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
     /// A tensor operation failed (candle).
     #[error("tensor error: {message}")]
     Tensor {

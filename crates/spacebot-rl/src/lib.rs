@@ -18,10 +18,21 @@
 
 pub mod env;
 pub mod error;
+pub mod io;
+pub mod mlp;
+pub mod model;
+#[cfg(feature = "training")]
+pub mod reference;
+pub mod rng;
 #[cfg(feature = "training")]
 pub mod sac;
+#[cfg(feature = "training")]
+pub mod train;
 
 pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
 pub use error::{Error, Result};
+pub use model::{ActorModel, ModelInfo, ModelPolicy, observation_scale};
 #[cfg(feature = "training")]
-pub use sac::{ReplayBuffer, Sac, SacConfig, UpdateStats};
+pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats};
+#[cfg(feature = "training")]
+pub use train::{CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer};

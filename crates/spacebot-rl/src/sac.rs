@@ -1,17 +1,22 @@
-//! Soft actor-critic with automatic entropy tuning (SPEC section 6; Haarnoja et al. 2018) in candle.
+//! Soft actor-critic with automatic entropy tuning (SPEC section 6; Haarnoja et al. 2018), hand-written.
 //!
 //! A tanh-squashed Gaussian actor, twin Q networks with Polyak-averaged targets, a learned temperature
-//! `alpha` (Adam on `log alpha`, Eq. (18)-(19) of the paper), and a preallocated replay buffer. Every
-//! random number (initial weights, minibatches, exploration noise) comes from one seeded `StdRng`, so a
-//! run is reproducible from its seed. Networks are f32.
+//! `alpha` (Adam on `log alpha`, Eq. (18)-(19) of the paper), and a preallocated replay buffer. The
+//! forward and backward passes of the three small perceptrons are written out by hand over flat `f32`
+//! parameter vectors: matrix products through faer on one thread, everything element-wise fused into
+//! single loops, Adam over whole parameter vectors, every buffer allocated once. The candle learner of
+//! [`crate::reference`] computes the same update with autograd; tests/sac.rs checks that both agree
+//! update for update from the same seed. Every random number (initial weights, minibatches,
+//! exploration noise) comes from one [`TrainRng`], whose state a checkpoint saves.
 
-use candle_core::{D, Device, Tensor, Var};
-use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::mlp::{Mlp, MlpShape};
+use crate::rng::TrainRng;
 
 /// Every SAC hyperparameter; the defaults are the paper's (Table 4) and SPEC section 6.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,6 +46,41 @@ pub struct SacConfig {
     pub warmup_steps: usize,
     /// Gradient steps per environment step.
     pub gradient_steps: usize,
+}
+
+impl SacConfig {
+    /// Checks every setting's domain.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first setting out of its domain.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what: &str| Err(Error::InvalidConfig { message: format!("SAC setting {what}") });
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad("learning_rate must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma must be in [0, 1]");
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau must be in (0, 1]");
+        }
+        if self.batch_size == 0 || self.buffer_size < self.batch_size {
+            return bad("batch_size must be >= 1 and buffer_size >= batch_size");
+        }
+        if self.hidden == 0 {
+            return bad("hidden must be >= 1");
+        }
+        if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
+            return bad("initial_alpha must be positive");
+        }
+        if !(self.log_std_min < self.log_std_max) || !self.target_entropy.is_finite() {
+            return bad("log_std_min must be below log_std_max and target_entropy finite");
+        }
+        if self.gradient_steps == 0 {
+            return bad("gradient_steps must be >= 1");
+        }
+        Ok(())
+    }
 }
 
 impl Default for SacConfig {
@@ -126,79 +166,113 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
         Ok(())
     }
-}
 
-/// A fully connected layer and its parameters.
-struct Layer {
-    linear: Linear,
-    weight: Var,
-    bias: Var,
-}
-
-impl Layer {
-    /// PyTorch's default initialisation: uniform in `+-1/sqrt(fan_in)` for weights and biases.
-    fn new(input: usize, output: usize, rng: &mut StdRng, device: &Device) -> Result<Self> {
-        let bound = 1.0 / (input as f32).sqrt();
-        let w: Vec<f32> = (0..input * output).map(|_| rng.random_range(-bound..bound)).collect();
-        let b: Vec<f32> = (0..output).map(|_| rng.random_range(-bound..bound)).collect();
-        let weight = Var::from_tensor(&Tensor::from_vec(w, (output, input), device)?)?;
-        let bias = Var::from_tensor(&Tensor::from_vec(b, output, device)?)?;
-        let linear = Linear::new(weight.as_tensor().clone(), Some(bias.as_tensor().clone()));
-        Ok(Self { linear, weight, bias })
+    /// Draws a minibatch (indices uniform with replacement, `batch.len()` of them, from `rng`).
+    pub fn sample(&self, rng: &mut TrainRng, batch: &mut Batch) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        for row in 0..batch.size {
+            let k = rng.random_range(0..self.len);
+            batch.obs[row * od..(row + 1) * od].copy_from_slice(&self.obs[k * od..(k + 1) * od]);
+            batch.act[row * ad..(row + 1) * ad].copy_from_slice(&self.act[k * ad..(k + 1) * ad]);
+            batch.reward[row] = self.reward[k];
+            batch.next_obs[row * od..(row + 1) * od].copy_from_slice(&self.next_obs[k * od..(k + 1) * od]);
+            batch.terminated[row] = self.terminated[k];
+        }
     }
 
-    fn vars(&self) -> [&Var; 2] {
-        [&self.weight, &self.bias]
+    /// Observation and action widths.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.obs_dim, self.act_dim)
+    }
+
+    /// Capacity, transitions.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The ring position of the next write.
+    pub fn cursor(&self) -> usize {
+        self.next
+    }
+
+    /// The stored columns, full capacity: observations, actions, rewards, next observations, termination
+    /// flags (checkpoints).
+    pub fn columns(&self) -> [&[f32]; 5] {
+        [&self.obs, &self.act, &self.reward, &self.next_obs, &self.terminated]
+    }
+
+    /// A buffer restored from its columns, length and cursor (checkpoints).
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] when the columns do not fit the dimensions, or the length or cursor exceed the
+    /// capacity.
+    pub fn from_columns(
+        obs_dim: usize,
+        act_dim: usize,
+        capacity: usize,
+        len: usize,
+        cursor: usize,
+        columns: [Vec<f32>; 5],
+    ) -> Result<Self> {
+        let [obs, act, reward, next_obs, terminated] = columns;
+        let fits = obs.len() == capacity * obs_dim
+            && next_obs.len() == capacity * obs_dim
+            && act.len() == capacity * act_dim
+            && reward.len() == capacity
+            && terminated.len() == capacity
+            && len <= capacity
+            && cursor < capacity.max(1);
+        if !fits {
+            return Err(Error::Checkpoint { message: "replay buffer columns do not fit its dimensions".into() });
+        }
+        Ok(Self { obs_dim, act_dim, capacity, len, next: cursor, obs, act, reward, next_obs, terminated })
     }
 }
 
-/// A multilayer perceptron with two hidden ReLU layers.
-struct Mlp {
-    layers: [Layer; 3],
+/// One minibatch, row-major.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    size: usize,
+    /// Observations, `size x obs_dim`.
+    pub obs: Vec<f32>,
+    /// Actions in `[-1, 1]`, `size x act_dim`.
+    pub act: Vec<f32>,
+    /// Rewards.
+    pub reward: Vec<f32>,
+    /// Next observations.
+    pub next_obs: Vec<f32>,
+    /// 1 where the transition terminated (no bootstrapping), else 0.
+    pub terminated: Vec<f32>,
 }
 
-impl Mlp {
-    fn new(input: usize, hidden: usize, output: usize, rng: &mut StdRng, device: &Device) -> Result<Self> {
-        Ok(Self {
-            layers: [
-                Layer::new(input, hidden, rng, device)?,
-                Layer::new(hidden, hidden, rng, device)?,
-                Layer::new(hidden, output, rng, device)?,
-            ],
-        })
+impl Batch {
+    /// A zeroed batch.
+    pub fn new(size: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            size,
+            obs: vec![0.0; size * obs_dim],
+            act: vec![0.0; size * act_dim],
+            reward: vec![0.0; size],
+            next_obs: vec![0.0; size * obs_dim],
+            terminated: vec![0.0; size],
+        }
     }
 
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let h = self.layers[0].linear.forward(x)?.relu()?;
-        let h = self.layers[1].linear.forward(&h)?.relu()?;
-        Ok(self.layers[2].linear.forward(&h)?)
+    /// Rows.
+    pub fn len(&self) -> usize {
+        self.size
     }
 
-    fn vars(&self) -> Vec<Var> {
-        self.layers.iter().flat_map(|l| l.vars().into_iter().cloned()).collect()
+    /// Whether the batch has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.size == 0
     }
-}
-
-/// `log pi(a|s)` of a tanh-squashed Gaussian, summed over the action dimensions, for pre-squash samples
-/// `u = mean + std eps`: `sum(log N(u; mean, std) - log(1 - tanh(u)^2))`, the correction written in the
-/// stable form `log(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2 u))`.
-///
-/// # Errors
-/// Shape errors of the tensors.
-pub fn tanh_gaussian_log_prob(u: &Tensor, mean: &Tensor, log_std: &Tensor) -> Result<Tensor> {
-    let std = log_std.exp()?;
-    let z = ((u - mean)? / std)?;
-    let gaussian = ((z.sqr()? * -0.5)? - log_std)?.affine(1.0, -0.5 * (2.0 * std::f64::consts::PI).ln())?;
-    let m2u = u.affine(-2.0, 0.0)?;
-    let softplus = (m2u.relu()? + ((m2u.abs()?.neg()?.exp()? + 1.0)?.log()?))?;
-    let correction = ((u.neg()? - softplus)?.affine(2.0, 2.0 * std::f64::consts::LN_2))?;
-    Ok((gaussian - correction)?.sum_keepdim(D::Minus1)?)
 }
 
 /// Losses and temperature after one gradient step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UpdateStats {
-    /// Mean squared TD error of both critics.
+    /// Mean squared TD error of both critics, summed.
     pub critic_loss: f32,
     /// `E[alpha log pi - min Q]`.
     pub actor_loss: f32,
@@ -206,73 +280,333 @@ pub struct UpdateStats {
     pub alpha: f32,
 }
 
+/// Adam (Kingma and Ba 2015) over one flat parameter vector, the arithmetic of candle's `AdamW` with
+/// weight decay 0: bias-corrected moments, `theta -= lr m_hat / (sqrt(v_hat) + eps)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    /// Step count `t`.
+    pub t: u64,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Second moments.
+    pub v: Vec<f32>,
+}
+
+impl Adam {
+    const BETA1: f64 = 0.9;
+    const BETA2: f64 = 0.999;
+    const EPS: f64 = 1e-8;
+
+    /// Zero moments for `len` parameters.
+    pub fn new(len: usize) -> Self {
+        Self { t: 0, m: vec![0.0; len], v: vec![0.0; len] }
+    }
+
+    /// One step on `params` with gradient `grad`.
+    #[inline(always)]
+    pub fn step(&mut self, lr: f64, params: &mut [f32], grad: &[f32]) {
+        self.t += 1;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let scale_m = (1.0 / (1.0 - Self::BETA1.powi(t))) as f32;
+        let scale_v = (1.0 / (1.0 - Self::BETA2.powi(t))) as f32;
+        let (b1, b2) = (Self::BETA1 as f32, Self::BETA2 as f32);
+        let (c1, c2) = ((1.0 - Self::BETA1) as f32, (1.0 - Self::BETA2) as f32);
+        let (lr, eps) = (lr as f32, Self::EPS as f32);
+        // Subnormal floats cost about a hundred cycles per operation on x86: a parameter whose gradient
+        // stays zero (a dead ReLU unit) would see its moments decay into them and slow every step
+        // tenfold. Flushing values below 1e-30 (gradients below 1e-15) to zero keeps every operand and
+        // product normal; the change to the update is below 1e-30 relative.
+        for (((p, g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
+            let g = if g.abs() < 1e-15 { 0.0 } else { *g };
+            let next_m = *m * b1 + g * c1;
+            let next_v = *v * b2 + (g * g) * c2;
+            *m = if next_m.abs() < 1e-30 { 0.0 } else { next_m };
+            *v = if next_v < 1e-30 { 0.0 } else { next_v };
+            *p -= (*m * scale_m) / ((*v * scale_v).sqrt() + eps) * lr;
+        }
+    }
+}
+
+/// `y (rows x o) = x (rows x i) W^T` with `W` row-major `o x i`.
+#[inline(always)]
+fn mm_forward(x: &[f32], w: &[f32], y: &mut [f32], rows: usize, i: usize, o: usize) {
+    let lhs = MatRef::from_row_major_slice(x, rows, i);
+    let rhs = MatRef::from_row_major_slice(w, o, i).transpose();
+    matmul(MatMut::from_row_major_slice_mut(y, rows, o), Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
+}
+
+/// `dW (o x i) = dy^T (o x rows) x (rows x i)`.
+#[inline(always)]
+fn mm_weight_grad(dy: &[f32], x: &[f32], dw: &mut [f32], rows: usize, i: usize, o: usize) {
+    let lhs = MatRef::from_row_major_slice(dy, rows, o).transpose();
+    let rhs = MatRef::from_row_major_slice(x, rows, i);
+    matmul(MatMut::from_row_major_slice_mut(dw, o, i), Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
+}
+
+/// `dx (rows x i) = dy (rows x o) W (o x i)`.
+#[inline(always)]
+fn mm_input_grad(dy: &[f32], w: &[f32], dx: &mut [f32], rows: usize, i: usize, o: usize) {
+    let lhs = MatRef::from_row_major_slice(dy, rows, o);
+    let rhs = MatRef::from_row_major_slice(w, o, i);
+    matmul(MatMut::from_row_major_slice_mut(dx, rows, i), Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
+}
+
+/// The activations of one perceptron over a batch, kept for its backward pass, and the gradient buffers.
+#[derive(Debug, Clone)]
+struct MlpWork {
+    shape: MlpShape,
+    rows: usize,
+    /// Input, `rows x input`.
+    x: Vec<f32>,
+    /// Hidden activations after ReLU.
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+    /// Output, `rows x output`.
+    y: Vec<f32>,
+    /// Gradient scratch: `d h2`, `d h1`, input gradient.
+    dh2: Vec<f32>,
+    dh1: Vec<f32>,
+    dx: Vec<f32>,
+    /// Parameter gradient, the layout of [`Mlp::params`].
+    grad: Vec<f32>,
+}
+
+impl MlpWork {
+    fn new(shape: MlpShape, rows: usize) -> Self {
+        let h = shape.hidden;
+        Self {
+            shape,
+            rows,
+            x: vec![0.0; rows * shape.input],
+            h1: vec![0.0; rows * h],
+            h2: vec![0.0; rows * h],
+            y: vec![0.0; rows * shape.output],
+            dh2: vec![0.0; rows * h],
+            dh1: vec![0.0; rows * h],
+            dx: vec![0.0; rows * shape.input],
+            grad: vec![0.0; shape.len()],
+        }
+    }
+
+    /// Forward pass of `net` over `self.x`.
+    #[inline(always)]
+    fn forward(&mut self, net: &Mlp) {
+        let (r, s) = (self.rows, self.shape);
+        let (w, b) = net.layer(0);
+        mm_forward(&self.x, w, &mut self.h1, r, s.input, s.hidden);
+        add_bias(&mut self.h1, b, true);
+        let (w, b) = net.layer(1);
+        mm_forward(&self.h1, w, &mut self.h2, r, s.hidden, s.hidden);
+        add_bias(&mut self.h2, b, true);
+        let (w, b) = net.layer(2);
+        mm_forward(&self.h2, w, &mut self.y, r, s.hidden, s.output);
+        add_bias(&mut self.y, b, false);
+    }
+
+    /// Backward pass from `dy` (`rows x output`, the loss gradient of the output). Writes the parameter
+    /// gradient when `param_grad`, the input gradient into `self.dx` when `input_grad`.
+    #[inline(always)]
+    fn backward(&mut self, net: &Mlp, dy: &[f32], param_grad: bool, input_grad: bool) {
+        let (r, s) = (self.rows, self.shape);
+        let h = s.hidden;
+        let offsets = [s.offsets(0), s.offsets(1), s.offsets(2)];
+        if param_grad {
+            let (w, b) = offsets[2];
+            mm_weight_grad(dy, &self.h2, &mut self.grad[w..b], r, h, s.output);
+            column_sums(dy, &mut self.grad[b..b + s.output]);
+        }
+        mm_input_grad(dy, net.layer(2).0, &mut self.dh2, r, h, s.output);
+        relu_mask(&mut self.dh2, &self.h2);
+        if param_grad {
+            let (w, b) = offsets[1];
+            mm_weight_grad(&self.dh2, &self.h1, &mut self.grad[w..b], r, h, h);
+            column_sums(&self.dh2, &mut self.grad[b..b + h]);
+        }
+        mm_input_grad(&self.dh2, net.layer(1).0, &mut self.dh1, r, h, h);
+        relu_mask(&mut self.dh1, &self.h1);
+        if param_grad {
+            let (w, b) = offsets[0];
+            mm_weight_grad(&self.dh1, &self.x, &mut self.grad[w..b], r, s.input, h);
+            column_sums(&self.dh1, &mut self.grad[b..b + h]);
+        }
+        if input_grad {
+            mm_input_grad(&self.dh1, net.layer(0).0, &mut self.dx, r, s.input, h);
+        }
+    }
+}
+
+/// Writes `[obs, action]` rows into both critics' inputs.
+#[inline(always)]
+fn critic_inputs(works: &mut [MlpWork; 2], obs: &[f32], act: &[f32], od: usize, ad: usize) {
+    for work in works {
+        for (row, x) in work.x.chunks_exact_mut(od + ad).enumerate() {
+            x[..od].copy_from_slice(&obs[row * od..(row + 1) * od]);
+            x[od..].copy_from_slice(&act[row * ad..(row + 1) * ad]);
+        }
+    }
+}
+
+/// Adds the bias to every row, optionally followed by ReLU.
+#[inline(always)]
+fn add_bias(y: &mut [f32], b: &[f32], relu: bool) {
+    for row in y.chunks_exact_mut(b.len()) {
+        for (v, bias) in row.iter_mut().zip(b) {
+            let z = *v + bias;
+            *v = if relu { z.max(0.0) } else { z };
+        }
+    }
+}
+
+/// Zeroes the gradient where the ReLU was inactive.
+#[inline(always)]
+fn relu_mask(d: &mut [f32], activation: &[f32]) {
+    for (g, a) in d.iter_mut().zip(activation) {
+        // A select, not a conditional store, so that it vectorises.
+        *g = if *a > 0.0 { *g } else { 0.0 };
+    }
+}
+
+/// Sums the rows of `d` (`rows x out.len()`) into `out`.
+#[inline(always)]
+fn column_sums(d: &[f32], out: &mut [f32]) {
+    out.fill(0.0);
+    for row in d.chunks_exact(out.len()) {
+        for (o, v) in out.iter_mut().zip(row) {
+            *o += v;
+        }
+    }
+}
+
+/// `target <- tau source + (1 - tau) target`, element by element, in f32.
+#[inline(always)]
+pub fn polyak(target: &mut [f32], source: &[f32], tau: f64) {
+    let (a, b) = (tau as f32, (1.0 - tau) as f32);
+    for (t, s) in target.iter_mut().zip(source) {
+        *t = s * a + *t * b;
+    }
+}
+
+/// `ln(1 + e^x)`, stable.
+#[inline(always)]
+fn softplus(x: f32) -> f32 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+/// The log-density of a tanh-squashed Gaussian at pre-squash `u = mean + std eps`, one action
+/// dimension: `log N(u; mean, std) - log(1 - tanh(u)^2)`, the correction in the stable form
+/// `log(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2 u))`.
+#[inline(always)]
+pub fn tanh_gaussian_log_density(eps: f32, u: f32, log_std: f32) -> f32 {
+    let gaussian = -0.5 * eps * eps - log_std - 0.5 * (2.0 * std::f32::consts::PI).ln();
+    gaussian - 2.0 * (std::f32::consts::LN_2 - u - softplus(-2.0 * u))
+}
+
+/// Everything a checkpoint needs to continue a learner exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SacState {
+    /// The actor.
+    pub actor: Mlp,
+    /// The twin critics.
+    pub critics: [Mlp; 2],
+    /// Their Polyak targets.
+    pub targets: [Mlp; 2],
+    /// `ln alpha`.
+    pub log_alpha: f32,
+    /// Adam of the actor, of the two critics, of `ln alpha`.
+    pub adam: [Adam; 4],
+    /// The learner's RNG.
+    pub rng: TrainRng,
+    /// Gradient steps taken.
+    pub updates: u64,
+}
+
 /// The SAC learner.
 pub struct Sac {
     config: SacConfig,
     obs_dim: usize,
     act_dim: usize,
-    device: Device,
-    actor: Mlp,
-    q1: Mlp,
-    q2: Mlp,
-    q1_target: Mlp,
-    q2_target: Mlp,
-    log_alpha: Var,
-    actor_opt: AdamW,
-    critic_opt: AdamW,
-    alpha_opt: AdamW,
-    rng: StdRng,
-    indices: Vec<usize>,
-    batch: [Vec<f32>; 5],
+    state: SacState,
+    batch: Batch,
+    actor_work: MlpWork,
+    critic_work: [MlpWork; 2],
+    actor_one: Vec<f32>,
+    /// Per-row scratch: sampled eps, pre-squash `u`, squashed action, log-probabilities, actor output
+    /// gradient, TD targets, output gradients of both critics.
+    eps: Vec<f32>,
+    u: Vec<f32>,
+    a: Vec<f32>,
+    log_prob: Vec<f32>,
+    d_out: Vec<f32>,
+    target: Vec<f32>,
+    dq: [Vec<f32>; 2],
 }
 
 impl Sac {
     /// A learner for `obs_dim` observations and `act_dim` actions, all randomness from `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a non-positive batch, buffer or width, or a `tau` outside `(0, 1]`.
+    /// [`Error::InvalidConfig`] for a configuration out of its domain.
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
-        if config.batch_size == 0
-            || config.buffer_size == 0
-            || config.hidden == 0
-            || !(config.tau > 0.0 && config.tau <= 1.0)
-        {
-            return Err(Error::InvalidConfig { message: format!("bad SAC configuration {config:?}") });
-        }
-        let device = Device::Cpu;
-        let mut rng = StdRng::seed_from_u64(seed);
+        config.validate()?;
+        let mut rng = TrainRng::seed_from_u64(seed);
         let h = config.hidden;
-        let actor = Mlp::new(obs_dim, h, 2 * act_dim, &mut rng, &device)?;
-        let q1 = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        let q2 = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        let q1_target = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        let q2_target = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        copy_into(&q1_target, &q1)?;
-        copy_into(&q2_target, &q2)?;
-        let log_alpha = Var::from_tensor(&Tensor::new(&[config.initial_alpha.ln() as f32], &device)?)?;
-        let adam = |lr| ParamsAdamW { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 };
-        let actor_opt = AdamW::new(actor.vars(), adam(config.learning_rate))?;
-        let mut critic_vars = q1.vars();
-        critic_vars.extend(q2.vars());
-        let critic_opt = AdamW::new(critic_vars, adam(config.learning_rate))?;
-        let alpha_opt = AdamW::new(vec![log_alpha.clone()], adam(config.learning_rate))?;
+        let actor = Mlp::init(MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim }, &mut rng);
+        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
+        let q1 = Mlp::init(q_shape, &mut rng);
+        let q2 = Mlp::init(q_shape, &mut rng);
+        // The targets are drawn (as the reference does) and then overwritten by the critics.
+        let _ = Mlp::init(q_shape, &mut rng);
+        let _ = Mlp::init(q_shape, &mut rng);
+        let adam = [Adam::new(actor.params().len()), Adam::new(q_shape.len()), Adam::new(q_shape.len()), Adam::new(1)];
+        let state = SacState {
+            targets: [q1.clone(), q2.clone()],
+            critics: [q1, q2],
+            actor,
+            log_alpha: config.initial_alpha.ln() as f32,
+            adam,
+            rng,
+            updates: 0,
+        };
+        Self::from_state(obs_dim, act_dim, config, state)
+    }
+
+    /// A learner continuing from `state` (checkpoints).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a bad configuration; [`Error::Checkpoint`] when the networks or
+    /// optimiser moments do not fit the dimensions and width.
+    pub fn from_state(obs_dim: usize, act_dim: usize, config: SacConfig, state: SacState) -> Result<Self> {
+        config.validate()?;
+        let h = config.hidden;
+        let actor_shape = MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim };
+        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
+        let nets_fit = state.actor.shape() == actor_shape
+            && state.critics.iter().chain(&state.targets).all(|q| q.shape() == q_shape);
+        let lens = [actor_shape.len(), q_shape.len(), q_shape.len(), 1];
+        let adam_fits = state.adam.iter().zip(lens).all(|(a, n)| a.m.len() == n && a.v.len() == n);
+        if !nets_fit || !adam_fits {
+            return Err(Error::Checkpoint {
+                message: format!(
+                    "learner state does not fit {obs_dim} observations, {act_dim} actions and width {h}"
+                ),
+            });
+        }
         let b = config.batch_size;
         Ok(Self {
             obs_dim,
             act_dim,
-            device,
-            actor,
-            q1,
-            q2,
-            q1_target,
-            q2_target,
-            log_alpha,
-            actor_opt,
-            critic_opt,
-            alpha_opt,
-            rng,
-            indices: vec![0; b],
-            batch: [vec![0.0; b * obs_dim], vec![0.0; b * act_dim], vec![0.0; b], vec![0.0; b * obs_dim], vec![0.0; b]],
+            batch: Batch::new(b, obs_dim, act_dim),
+            actor_work: MlpWork::new(actor_shape, b),
+            critic_work: [MlpWork::new(q_shape, b), MlpWork::new(q_shape, b)],
+            actor_one: vec![0.0; 2 * h + 2 * act_dim],
+            eps: vec![0.0; b * act_dim],
+            u: vec![0.0; b * act_dim],
+            a: vec![0.0; b * act_dim],
+            log_prob: vec![0.0; b],
+            d_out: vec![0.0; b * 2 * act_dim],
+            target: vec![0.0; b],
+            dq: [vec![0.0; b], vec![0.0; b]],
+            state,
             config,
         })
     }
@@ -282,168 +616,194 @@ impl Sac {
         &self.config
     }
 
+    /// The learner's state (networks, optimisers, RNG, counters).
+    pub fn state(&self) -> &SacState {
+        &self.state
+    }
+
+    /// The learner's RNG, shared with the trainer's exploration so one state covers both.
+    pub fn rng_mut(&mut self) -> &mut TrainRng {
+        &mut self.state.rng
+    }
+
     /// The temperature `alpha`.
+    pub fn alpha(&self) -> f32 {
+        self.state.log_alpha.exp()
+    }
+
+    /// The actor.
+    pub fn actor(&self) -> &Mlp {
+        &self.state.actor
+    }
+
+    /// The action for one observation: `tanh(mean)` when `deterministic`, else a sample with noise from
+    /// the learner's RNG; in `[-1, 1]`. Allocation-free.
     ///
     /// # Errors
-    /// Tensor errors.
-    pub fn alpha(&self) -> Result<f32> {
-        Ok(self.log_alpha.as_tensor().exp()?.to_vec1::<f32>()?[0])
-    }
-
-    /// The actor's mean and clamped log standard deviation for a batch of observations.
-    fn actor_head(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
-        let out = self.actor.forward(obs)?;
-        let mean = out.narrow(1, 0, self.act_dim)?;
-        let log_std =
-            out.narrow(1, self.act_dim, self.act_dim)?.clamp(self.config.log_std_min, self.config.log_std_max)?;
-        Ok((mean, log_std))
-    }
-
-    /// Samples squashed actions and their log-probabilities with noise from the learner's RNG.
-    fn sample(&mut self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
-        let (mean, log_std) = self.actor_head(obs)?;
-        let rows = obs.dim(0)?;
-        let noise: Vec<f32> = (0..rows * self.act_dim).map(|_| standard_normal(&mut self.rng)).collect();
-        let eps = Tensor::from_vec(noise, (rows, self.act_dim), &self.device)?;
-        let u = (&mean + (log_std.exp()? * eps)?)?;
-        let log_prob = tanh_gaussian_log_prob(&u, &mean, &log_std)?;
-        Ok((u.tanh()?, log_prob))
-    }
-
-    /// The action for one observation: `tanh(mean)` when `deterministic`, else a sample; in `[-1, 1]`.
-    ///
-    /// # Errors
-    /// [`Error::DimensionMismatch`] for a wrong observation length; tensor errors.
+    /// [`Error::DimensionMismatch`] for a wrong observation or action length.
     pub fn act(&mut self, obs: &[f32], deterministic: bool, out: &mut [f32]) -> Result<()> {
-        if obs.len() != self.obs_dim || out.len() != self.act_dim {
-            return Err(Error::DimensionMismatch {
-                what: "observation or action",
-                expected: self.obs_dim,
-                got: obs.len(),
-            });
+        if obs.len() != self.obs_dim {
+            return Err(Error::DimensionMismatch { what: "observation", expected: self.obs_dim, got: obs.len() });
         }
-        let x = Tensor::from_slice(obs, (1, self.obs_dim), &self.device)?;
-        let action = if deterministic { self.actor_head(&x)?.0.tanh()? } else { self.sample(&x)?.0 };
-        out.copy_from_slice(&action.flatten_all()?.to_vec1::<f32>()?);
+        if out.len() != self.act_dim {
+            return Err(Error::DimensionMismatch { what: "action", expected: self.act_dim, got: out.len() });
+        }
+        let (ad, h) = (self.act_dim, self.config.hidden);
+        let (scratch, head) = self.actor_one.split_at_mut(2 * h);
+        self.state.actor.forward_one(obs, scratch, head);
+        for j in 0..ad {
+            let mean = head[j];
+            out[j] = if deterministic {
+                mean.tanh()
+            } else {
+                let log_std = head[ad + j].clamp(self.config.log_std_min as f32, self.config.log_std_max as f32);
+                (mean + log_std.exp() * self.state.rng.standard_normal()).tanh()
+            };
+        }
         Ok(())
     }
 
-    fn q_min(&self, q1: &Mlp, q2: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
-        let x = Tensor::cat(&[obs, act], 1)?;
-        Ok(q1.forward(&x)?.minimum(&q2.forward(&x)?)?)
+    /// Samples `a = tanh(mean + std eps)` for every row of the actor's last forward pass, with
+    /// log-probabilities; `eps` drawn row-major from the RNG.
+    #[inline(always)]
+    fn sample_batch(&mut self) {
+        let (ad, lo, hi) = (self.act_dim, self.config.log_std_min as f32, self.config.log_std_max as f32);
+        for e in &mut self.eps {
+            *e = self.state.rng.standard_normal();
+        }
+        for (row, out) in self.actor_work.y.chunks_exact(2 * ad).enumerate() {
+            let mut lp = 0.0;
+            for j in 0..ad {
+                let k = row * ad + j;
+                let log_std = out[ad + j].clamp(lo, hi);
+                let u = out[j] + log_std.exp() * self.eps[k];
+                self.u[k] = u;
+                self.a[k] = u.tanh();
+                lp += tanh_gaussian_log_density(self.eps[k], u, log_std);
+            }
+            self.log_prob[row] = lp;
+        }
     }
 
-    /// One gradient step on a minibatch drawn from `buffer`: critics, actor, temperature, then the
-    /// Polyak update of the targets. Bootstrapping is cut on termination only.
+    /// One gradient step on a minibatch drawn from `buffer`: critics, actor (against the updated
+    /// critics), temperature, then the Polyak update of the targets. Bootstrapping is cut on termination
+    /// only.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] if the buffer holds fewer transitions than a batch; tensor errors.
+    /// [`Error::InvalidConfig`] if the buffer holds fewer transitions than a batch, or its widths differ.
     pub fn update(&mut self, buffer: &ReplayBuffer) -> Result<UpdateStats> {
+        // Compiled for AVX-512 or AVX2 where the processor has them (pulp checks at run time); the
+        // arithmetic is the same in every variant, so results do not depend on the machine.
+        struct Op<'a>(&'a mut Sac, &'a ReplayBuffer);
+        impl pulp::WithSimd for Op<'_> {
+            type Output = Result<UpdateStats>;
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
+                self.0.update_inner(self.1)
+            }
+        }
+        pulp::Arch::new().dispatch(Op(self, buffer))
+    }
+
+    #[inline(always)]
+    fn update_inner(&mut self, buffer: &ReplayBuffer) -> Result<UpdateStats> {
         let b = self.config.batch_size;
         if buffer.len() < b {
             return Err(Error::InvalidConfig { message: format!("replay buffer holds {} < batch {b}", buffer.len()) });
         }
-        for i in 0..b {
-            self.indices[i] = self.rng.random_range(0..buffer.len());
+        if buffer.dims() != (self.obs_dim, self.act_dim) {
+            return Err(Error::InvalidConfig { message: "replay buffer widths differ from the learner's".into() });
         }
+        buffer.sample(&mut self.state.rng, &mut self.batch);
         let (od, ad) = (self.obs_dim, self.act_dim);
-        for (row, &k) in self.indices.iter().enumerate() {
-            self.batch[0][row * od..(row + 1) * od].copy_from_slice(&buffer.obs[k * od..(k + 1) * od]);
-            self.batch[1][row * ad..(row + 1) * ad].copy_from_slice(&buffer.act[k * ad..(k + 1) * ad]);
-            self.batch[2][row] = buffer.reward[k];
-            self.batch[3][row * od..(row + 1) * od].copy_from_slice(&buffer.next_obs[k * od..(k + 1) * od]);
-            self.batch[4][row] = buffer.terminated[k];
-        }
-        let dev = &self.device;
-        let obs = Tensor::from_slice(&self.batch[0], (b, od), dev)?;
-        let act = Tensor::from_slice(&self.batch[1], (b, ad), dev)?;
-        let reward = Tensor::from_slice(&self.batch[2], (b, 1), dev)?;
-        let next_obs = Tensor::from_slice(&self.batch[3], (b, od), dev)?;
-        let not_done = Tensor::from_slice(&self.batch[4], (b, 1), dev)?.affine(-1.0, 1.0)?;
-        let alpha = self.log_alpha.as_tensor().exp()?.detach();
+        let alpha = self.alpha();
+        let gamma = self.config.gamma as f32;
+        let lr = self.config.learning_rate;
+        let inv_b = 1.0 / b as f32;
 
         // Critic target: r + gamma (1 - d) (min Q'(s', a') - alpha log pi(a'|s')).
-        let (next_act, next_log_prob) = self.sample(&next_obs)?;
-        let next_q = self.q_min(&self.q1_target, &self.q2_target, &next_obs, &next_act)?;
-        let soft = (next_q - next_log_prob.broadcast_mul(&alpha)?)?;
-        let target = (reward + (not_done * soft)?.affine(self.config.gamma, 0.0)?)?.detach();
-        let x = Tensor::cat(&[&obs, &act], 1)?;
-        let critic_loss = ((self.q1.forward(&x)? - &target)?.sqr()?.mean_all()?
-            + (self.q2.forward(&x)? - &target)?.sqr()?.mean_all()?)?;
-        self.critic_opt.backward_step(&critic_loss)?;
-
-        // Actor: E[alpha log pi(a|s) - min Q(s, a)], a reparameterised.
-        let (new_act, log_prob) = self.sample(&obs)?;
-        let q = self.q_min(&self.q1, &self.q2, &obs, &new_act)?;
-        let actor_loss = (log_prob.broadcast_mul(&alpha)? - q)?.mean_all()?;
-        // Only the actor's variables step; the critics' gradients from this loss are discarded.
-        self.actor_opt.backward_step(&actor_loss)?;
-
-        // Temperature, Eq. (18): J(alpha) = E[-alpha (log pi + H_bar)], on log alpha.
-        let entropy_gap = log_prob.detach().affine(1.0, self.config.target_entropy)?;
-        let alpha_loss = (entropy_gap.broadcast_mul(self.log_alpha.as_tensor())?.neg()?).mean_all()?;
-        self.alpha_opt.backward_step(&alpha_loss)?;
-
-        polyak(&self.q1_target, &self.q1, self.config.tau)?;
-        polyak(&self.q2_target, &self.q2, self.config.tau)?;
-        Ok(UpdateStats {
-            critic_loss: critic_loss.to_scalar::<f32>()?,
-            actor_loss: actor_loss.to_scalar::<f32>()?,
-            alpha: self.alpha()?,
-        })
-    }
-
-    /// The flattened parameters of the actor, for tests and checksums.
-    ///
-    /// # Errors
-    /// Tensor errors.
-    pub fn actor_parameters(&self) -> Result<Vec<f32>> {
-        let mut out = Vec::new();
-        for v in self.actor.vars() {
-            out.extend(v.as_tensor().flatten_all()?.to_vec1::<f32>()?);
+        self.actor_work.x.copy_from_slice(&self.batch.next_obs);
+        self.actor_work.forward(&self.state.actor);
+        self.sample_batch();
+        critic_inputs(&mut self.critic_work, &self.batch.next_obs, &self.a, od, ad);
+        for k in 0..2 {
+            self.critic_work[k].forward(&self.state.targets[k]);
         }
-        Ok(out)
-    }
-}
+        for i in 0..b {
+            let next_q = self.critic_work[0].y[i].min(self.critic_work[1].y[i]);
+            let soft = next_q - self.log_prob[i] * alpha;
+            self.target[i] = self.batch.reward[i] + (1.0 - self.batch.terminated[i]) * soft * gamma;
+        }
 
-/// `target <- source`, parameter by parameter.
-fn copy_into(target: &Mlp, source: &Mlp) -> Result<()> {
-    for (t, s) in target.vars().iter().zip(source.vars()) {
-        t.set(s.as_tensor())?;
-    }
-    Ok(())
-}
+        // Critics: mean (Q_k - y)^2 each, summed.
+        critic_inputs(&mut self.critic_work, &self.batch.obs, &self.batch.act, od, ad);
+        let mut critic_loss = 0.0;
+        for k in 0..2 {
+            let work = &mut self.critic_work[k];
+            work.forward(&self.state.critics[k]);
+            let mut loss = 0.0;
+            for i in 0..b {
+                let e = work.y[i] - self.target[i];
+                loss += e * e;
+                self.dq[k][i] = 2.0 * e * inv_b;
+            }
+            critic_loss += loss * inv_b;
+            work.backward(&self.state.critics[k], &self.dq[k], true, false);
+            self.state.adam[1 + k].step(lr, self.state.critics[k].params_mut(), &work.grad);
+        }
 
-/// `target <- tau source + (1 - tau) target`, parameter by parameter.
-fn polyak(target: &Mlp, source: &Mlp, tau: f64) -> Result<()> {
-    for (t, s) in target.vars().iter().zip(source.vars()) {
-        let mixed = (s.as_tensor().affine(tau, 0.0)? + t.as_tensor().affine(1.0 - tau, 0.0)?)?;
-        t.set(&mixed)?;
-    }
-    Ok(())
-}
+        // Actor: E[alpha log pi(a|s) - min Q(s, a)], a = tanh(mean + std eps) reparameterised.
+        self.actor_work.x.copy_from_slice(&self.batch.obs);
+        self.actor_work.forward(&self.state.actor);
+        self.sample_batch();
+        critic_inputs(&mut self.critic_work, &self.batch.obs, &self.a, od, ad);
+        for k in 0..2 {
+            self.critic_work[k].forward(&self.state.critics[k]);
+        }
+        let mut actor_loss = 0.0;
+        for i in 0..b {
+            let (q1, q2) = (self.critic_work[0].y[i], self.critic_work[1].y[i]);
+            let q = q1.min(q2);
+            actor_loss += (alpha * self.log_prob[i] - q) * inv_b;
+            // The gradient of min flows to whichever critic attains it (both on a tie, as candle does).
+            self.dq[0][i] = if q1 == q { -inv_b } else { 0.0 };
+            self.dq[1][i] = if q2 == q { -inv_b } else { 0.0 };
+        }
+        for k in 0..2 {
+            self.critic_work[k].backward(&self.state.critics[k], &self.dq[k], false, true);
+        }
+        let (lo, hi) = (self.config.log_std_min as f32, self.config.log_std_max as f32);
+        for i in 0..b {
+            let out = &self.actor_work.y[i * 2 * ad..(i + 1) * 2 * ad];
+            for j in 0..ad {
+                let k = i * ad + j;
+                let dl_da = self.critic_work[0].dx[i * (od + ad) + od + j] + self.critic_work[1].dx[i * (od + ad) + od + j];
+                let a = self.a[k];
+                // d log pi / d u = 2 tanh(u) (the correction's derivative; the Gaussian part is constant in
+                // u under the reparameterisation), d a / d u = 1 - a^2.
+                let dl_du = alpha * inv_b * 2.0 * a + dl_da * (1.0 - a * a);
+                let raw = out[ad + j];
+                let in_range = (lo..=hi).contains(&raw);
+                let std = raw.clamp(lo, hi).exp();
+                self.d_out[i * 2 * ad + j] = dl_du;
+                self.d_out[i * 2 * ad + ad + j] =
+                    if in_range { dl_du * std * self.eps[k] - alpha * inv_b } else { 0.0 };
+            }
+        }
+        self.actor_work.backward(&self.state.actor, &self.d_out, true, false);
+        self.state.adam[0].step(lr, self.state.actor.params_mut(), &self.actor_work.grad);
 
-/// A standard normal sample by the Box-Muller transform (f32), from the learner's RNG.
-fn standard_normal(rng: &mut StdRng) -> f32 {
-    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    ((-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()) as f32
-}
+        // Temperature, Eq. (18): J(alpha) = E[-ln alpha (log pi + H_bar)], on ln alpha.
+        let h_bar = self.config.target_entropy as f32;
+        let grad_log_alpha = -self.log_prob.iter().map(|lp| lp + h_bar).sum::<f32>() * inv_b;
+        let mut log_alpha = [self.state.log_alpha];
+        self.state.adam[3].step(lr, &mut log_alpha, &[grad_log_alpha]);
+        self.state.log_alpha = log_alpha[0];
 
-/// Polyak averaging of plain parameter vectors, the arithmetic [`Sac::update`] applies to the targets;
-/// exposed for tests and tools.
-///
-/// # Errors
-/// Tensor errors.
-pub fn polyak_tensors(target: &Var, source: &Var, tau: f64) -> Result<()> {
-    let mixed = (source.as_tensor().affine(tau, 0.0)? + target.as_tensor().affine(1.0 - tau, 0.0)?)?;
-    target.set(&mixed)?;
-    Ok(())
-}
-
-/// Converts candle errors.
-impl From<candle_core::Error> for Error {
-    fn from(e: candle_core::Error) -> Self {
-        Error::Tensor { message: e.to_string() }
+        for k in 0..2 {
+            polyak(self.state.targets[k].params_mut(), self.state.critics[k].params(), self.config.tau);
+        }
+        self.state.updates += 1;
+        Ok(UpdateStats { critic_loss, actor_loss, alpha: self.alpha() })
     }
 }

@@ -1,10 +1,86 @@
-//! SAC: Polyak arithmetic, the tanh log-probability against a numerical density, learning a tiny task.
+//! SAC: the hand-written learner against the candle autograd learner (a second formulation), Polyak
+//! arithmetic, the tanh log-probability against a numerical density, learning a tiny task.
 
 use candle_core::{Device, Tensor, Var};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use spacebot_rl::sac::{polyak_tensors, tanh_gaussian_log_prob};
+use spacebot_rl::reference::{CandleSac, polyak_tensors, tanh_gaussian_log_prob};
+use spacebot_rl::sac::{polyak, tanh_gaussian_log_density};
 use spacebot_rl::{ReplayBuffer, Sac, SacConfig};
+
+/// A buffer of smooth pseudo-transitions, some terminated.
+fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
+    let mut buffer = ReplayBuffer::new(obs_dim, act_dim, n);
+    for i in 0..n {
+        let x = i as f32 * 0.013;
+        let obs: Vec<f32> = (0..obs_dim).map(|k| (x + k as f32 * 0.7).sin()).collect();
+        let act: Vec<f32> = (0..act_dim).map(|k| (x * 1.3 + k as f32).cos() * 0.9).collect();
+        let next: Vec<f32> = obs.iter().map(|o| o * 0.95 + 0.01).collect();
+        buffer.push(&obs, &act, -(x.sin().abs()) * 3.0, &next, i % 7 == 3).unwrap();
+    }
+    buffer
+}
+
+#[test]
+fn hand_written_updates_match_candle_autograd() {
+    // The paper's networks, batch 100: 20 gradient steps of both learners from one seed draw the same
+    // weights, minibatches and noise; their parameters, losses and temperature must agree.
+    let config = SacConfig::default();
+    let buffer = filled_buffer(14, 3, 2_000);
+    let mut fast = Sac::new(14, 3, config.clone(), 3).unwrap();
+    let mut reference = CandleSac::new(14, 3, config, 3).unwrap();
+    assert_eq!(fast.actor().params(), &reference.actor_parameters().unwrap()[..], "initial weights");
+    for step in 0..20 {
+        let a = fast.update(&buffer).unwrap();
+        let b = reference.update(&buffer).unwrap();
+        let close = |x: f32, y: f32| (x - y).abs() <= 2e-4 * (1.0 + x.abs().max(y.abs()));
+        assert!(close(a.critic_loss, b.critic_loss), "step {step}: critic loss {} vs {}", a.critic_loss, b.critic_loss);
+        assert!(close(a.actor_loss, b.actor_loss), "step {step}: actor loss {} vs {}", a.actor_loss, b.actor_loss);
+        assert!(close(a.alpha, b.alpha), "step {step}: alpha {} vs {}", a.alpha, b.alpha);
+    }
+    let fast_params = fast.actor().params();
+    let reference_params = reference.actor_parameters().unwrap();
+    let worst = fast_params.iter().zip(&reference_params).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    // 20 Adam steps of lr 1e-3 move a weight by up to 2e-2; the two agree to f32 rounding.
+    assert!(worst < 1e-5, "actor parameters differ by up to {worst}");
+    let initial = Sac::new(14, 3, SacConfig::default(), 3).unwrap();
+    let moved = fast_params.iter().zip(initial.actor().params());
+    assert!(moved.map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max) > 1e-3, "the actor did not learn");
+    let mut act_fast = [0.0f32; 3];
+    let mut act_reference = [0.0f32; 3];
+    let obs = [0.1f32; 14];
+    fast.act(&obs, true, &mut act_fast).unwrap();
+    reference.act(&obs, true, &mut act_reference).unwrap();
+    for j in 0..3 {
+        assert!((act_fast[j] - act_reference[j]).abs() < 1e-5, "{act_fast:?} vs {act_reference:?}");
+    }
+}
+
+#[test]
+fn hand_written_polyak_is_exactly_tau_src_plus_one_minus_tau_dst() {
+    let src: Vec<f32> = (0..64).map(|i| (i as f32 * 0.37).sin()).collect();
+    let mut dst: Vec<f32> = (0..64).map(|i| (i as f32 * 0.11).cos()).collect();
+    let before = dst.clone();
+    polyak(&mut dst, &src, 0.005);
+    for i in 0..64 {
+        assert_eq!(dst[i], src[i] * 0.005f32 + before[i] * (1.0 - 0.005f64) as f32, "element {i}");
+    }
+}
+
+#[test]
+fn hand_written_log_density_integrates_to_one() {
+    // The tanh-Gaussian density over a in (-1, 1): integral of exp(log pi(a)) da = 1 (midpoint rule).
+    let (mean, log_std) = (0.4f32, -0.3f32);
+    let n = 20_000;
+    let mut total = 0.0f64;
+    for k in 0..n {
+        let a = -1.0 + (k as f64 + 0.5) * 2.0 / n as f64;
+        let u = a.atanh() as f32;
+        let eps = (u - mean) / log_std.exp();
+        total += f64::from(tanh_gaussian_log_density(eps, u, log_std)).exp() * 2.0 / n as f64;
+    }
+    assert!((total - 1.0).abs() < 2e-3, "integral {total}");
+}
 
 #[test]
 fn polyak_averaging_is_exactly_tau_src_plus_one_minus_tau_dst() {
@@ -112,7 +188,7 @@ fn the_same_seed_gives_the_same_learner() {
         for _ in 0..10 {
             sac.update(&buffer).unwrap();
         }
-        sac.actor_parameters().unwrap()
+        (sac.actor().params().to_vec(), sac.state().rng.clone())
     };
     assert_eq!(run(), run());
 }

@@ -1,0 +1,151 @@
+//! Files: named `f32` tensors in safetensors, JSON side files, and atomic writes (write a sibling
+//! temporary file, then rename), so that an interrupted write never leaves a half file under the
+//! real name.
+
+use std::borrow::Cow;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, View};
+
+use crate::error::{Error, Result};
+
+/// Writes `bytes` to `path` atomically, creating the parent directory.
+///
+/// # Errors
+/// [`Error::Io`] naming the file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io)?;
+    }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".tmp{}", std::process::id()));
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).map_err(|source| Error::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Reads a whole file.
+///
+/// # Errors
+/// [`Error::Io`] naming the file.
+pub fn read(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// One `f32` tensor to write.
+struct F32View {
+    shape: Vec<usize>,
+    bytes: Vec<u8>,
+}
+
+impl View for F32View {
+    fn dtype(&self) -> Dtype {
+        Dtype::F32
+    }
+    fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn data(&self) -> Cow<'_, [u8]> {
+        Cow::Borrowed(&self.bytes)
+    }
+    fn data_len(&self) -> usize {
+        self.bytes.len()
+    }
+}
+
+/// Named `f32` tensors on their way to a safetensors file.
+#[derive(Default)]
+pub struct TensorWriter {
+    tensors: Vec<(String, F32View)>,
+    metadata: HashMap<String, String>,
+}
+
+impl TensorWriter {
+    /// An empty file.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds tensor `name` of `shape` (its product must be `data.len()`).
+    pub fn add(&mut self, name: impl Into<String>, shape: &[usize], data: &[f32]) {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        let bytes = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.tensors.push((name.into(), F32View { shape: shape.to_vec(), bytes }));
+    }
+
+    /// Adds a string to the header's `__metadata__`.
+    pub fn meta(&mut self, key: &str, value: impl Into<String>) {
+        self.metadata.insert(key.into(), value.into());
+    }
+
+    /// Writes the file atomically.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; [`Error::Checkpoint`] if safetensors refuses the data.
+    pub fn write(self, path: &Path) -> Result<()> {
+        let bytes = safetensors::serialize(self.tensors, Some(self.metadata))
+            .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", path.display()) })?;
+        write_atomic(path, &bytes)
+    }
+}
+
+/// A safetensors file read into memory.
+pub struct TensorFile {
+    path: PathBuf,
+    bytes: Vec<u8>,
+}
+
+impl TensorFile {
+    /// Reads and checks the header of `path`.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; [`Error::Checkpoint`] for a truncated or foreign file.
+    pub fn open(path: &Path) -> Result<Self> {
+        let bytes = read(path)?;
+        SafeTensors::deserialize(&bytes).map_err(|e| Error::Checkpoint {
+            message: format!("{} is not a readable safetensors file ({e})", path.display()),
+        })?;
+        Ok(Self { path: path.to_path_buf(), bytes })
+    }
+
+    fn parsed(&self) -> Result<SafeTensors<'_>> {
+        SafeTensors::deserialize(&self.bytes)
+            .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", self.path.display()) })
+    }
+
+    /// The header's metadata value for `key`.
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] if it is missing.
+    pub fn meta(&self, key: &str) -> Result<String> {
+        let (_, metadata) = SafeTensors::read_metadata(&self.bytes)
+            .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", self.path.display()) })?;
+        metadata.metadata().as_ref().and_then(|m| m.get(key).cloned()).ok_or_else(|| Error::Checkpoint {
+            message: format!("{} has no metadata entry {key:?}", self.path.display()),
+        })
+    }
+
+    /// Tensor `name`, which must be `f32` of `shape`.
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] naming the tensor when it is missing, of another type or shape.
+    pub fn get(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let parsed = self.parsed()?;
+        let view = parsed.tensor(name).map_err(|_| Error::Checkpoint {
+            message: format!("{} has no tensor {name:?}", self.path.display()),
+        })?;
+        if view.dtype() != Dtype::F32 || view.shape() != shape {
+            return Err(Error::Checkpoint {
+                message: format!(
+                    "{}: tensor {name:?} is {:?} {:?}, expected F32 {shape:?}",
+                    self.path.display(),
+                    view.dtype(),
+                    view.shape()
+                ),
+            });
+        }
+        Ok(view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+    }
+}

@@ -1,0 +1,325 @@
+//! The deployment path: a saved actor, its fixed input normalisation, and deterministic,
+//! allocation-free inference behind the planner's [`NullSpacePolicy`] seam. Needs no tensor library:
+//! a flight-software user builds this crate with `default-features = false`.
+//!
+//! A model is a directory with `actor.safetensors` (tensors `l0.weight` `(hidden, obs)`, `l0.bias`,
+//! `l1.weight`, `l1.bias`, `l2.weight` `(2 act, hidden)`, `l2.bias`: PyTorch's `Linear` layout; the first
+//! `act` outputs are the Gaussian mean, the rest the log standard deviation) and `actor.json`
+//! ([`ModelInfo`]: widths, the observation scale, `phi_max`, and where the model came from).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_planner::{NullSpacePolicy, Observation};
+
+use crate::error::{Error, Result};
+use crate::io::{TensorFile, TensorWriter, write_atomic};
+use crate::mlp::{Mlp, MlpShape};
+
+/// The `format` field of every `actor.json`.
+pub const MODEL_FORMAT: &str = "spacebot-actor";
+
+/// The fixed input normalisation of SPEC section 5: the network sees `x_k * scale_k` of the state of
+/// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
+/// that every input lies in about `[-1, 1]`.
+pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real) -> Vec<f32> {
+    let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
+    scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
+    scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
+    scale
+}
+
+/// `actor.json`: what a model needs beside its weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelInfo {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// File format version (1).
+    pub version: u32,
+    /// Observation width (14 for 3 joints).
+    pub obs_dim: usize,
+    /// Action width (joints).
+    pub act_dim: usize,
+    /// Hidden width.
+    pub hidden: usize,
+    /// Per-input multipliers applied before the network.
+    pub observation_scale: Vec<f32>,
+    /// The action bound: `phi_dot = phi_max tanh(mean)`, rad/s.
+    pub phi_max: Real,
+    /// Where the model came from (strategy, seed, epochs, revision, ...).
+    #[serde(default)]
+    pub provenance: BTreeMap<String, String>,
+}
+
+/// A trained actor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActorModel {
+    info: ModelInfo,
+    mlp: Mlp,
+}
+
+impl ActorModel {
+    /// A model from a trained actor network (output `2 act_dim`: mean, log std).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] when the scale does not fit the network, [`Error::InvalidConfig`] for
+    /// an odd output width or a non-positive `phi_max`.
+    pub fn new(mlp: Mlp, observation_scale: Vec<f32>, phi_max: Real, provenance: BTreeMap<String, String>) -> Result<Self> {
+        let shape = mlp.shape();
+        let info = ModelInfo {
+            format: MODEL_FORMAT.into(),
+            version: 1,
+            obs_dim: shape.input,
+            act_dim: shape.output / 2,
+            hidden: shape.hidden,
+            observation_scale,
+            phi_max,
+            provenance,
+        };
+        Self::check(&info, &mlp)?;
+        Ok(Self { info, mlp })
+    }
+
+    fn check(info: &ModelInfo, mlp: &Mlp) -> Result<()> {
+        let shape = mlp.shape();
+        if info.format != MODEL_FORMAT || info.version != 1 {
+            return Err(Error::Checkpoint {
+                message: format!("not a {MODEL_FORMAT} version 1 file (format {:?}, version {})", info.format, info.version),
+            });
+        }
+        if shape.output % 2 != 0 || shape.output / 2 != info.act_dim || shape.input != info.obs_dim {
+            return Err(Error::InvalidConfig { message: format!("actor widths {shape:?} do not fit {info:?}") });
+        }
+        if info.observation_scale.len() != info.obs_dim {
+            return Err(Error::DimensionMismatch {
+                what: "observation scale",
+                expected: info.obs_dim,
+                got: info.observation_scale.len(),
+            });
+        }
+        if !(info.phi_max.is_finite() && info.phi_max > 0.0) || info.observation_scale.iter().any(|s| !s.is_finite()) {
+            return Err(Error::InvalidConfig { message: "phi_max and the observation scale must be finite, phi_max > 0".into() });
+        }
+        Ok(())
+    }
+
+    /// The description.
+    pub fn info(&self) -> &ModelInfo {
+        &self.info
+    }
+
+    /// The network.
+    pub fn mlp(&self) -> &Mlp {
+        &self.mlp
+    }
+
+    /// The files of the model in `dir`.
+    pub fn files(dir: &Path) -> (PathBuf, PathBuf) {
+        (dir.join("actor.safetensors"), dir.join("actor.json"))
+    }
+
+    /// Writes `dir/actor.safetensors` and `dir/actor.json`, each atomically.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let (weights, json) = Self::files(dir);
+        let mut writer = TensorWriter::new();
+        for (l, (i, o)) in self.mlp.shape().layers().into_iter().enumerate() {
+            let (w, b) = self.mlp.layer(l);
+            writer.add(format!("l{l}.weight"), &[o, i], w);
+            writer.add(format!("l{l}.bias"), &[o], b);
+        }
+        writer.meta("format", MODEL_FORMAT);
+        writer.write(&weights)?;
+        let text = serde_json::to_string_pretty(&self.info).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
+        write_atomic(&json, text.as_bytes())
+    }
+
+    /// Reads a model directory (or the path of either of its two files).
+    ///
+    /// # Errors
+    /// [`Error::Io`] for a missing file; [`Error::Checkpoint`] for a truncated, foreign or mismatched one.
+    pub fn load(path: &Path) -> Result<Self> {
+        let dir = if path.is_dir() { path } else { path.parent().unwrap_or(Path::new(".")) };
+        let (weights, json) = Self::files(dir);
+        let text = crate::io::read(&json)?;
+        let info: ModelInfo = serde_json::from_slice(&text)
+            .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", json.display()) })?;
+        let file = TensorFile::open(&weights)?;
+        let shape = MlpShape { input: info.obs_dim, hidden: info.hidden, output: 2 * info.act_dim };
+        let mut params = Vec::with_capacity(shape.len());
+        for (l, (i, o)) in shape.layers().into_iter().enumerate() {
+            params.extend(file.get(&format!("l{l}.weight"), &[o, i])?);
+            params.extend(file.get(&format!("l{l}.bias"), &[o])?);
+        }
+        let mlp = Mlp::from_params(shape, params)
+            .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", weights.display()) })?;
+        Self::check(&info, &mlp)?;
+        Ok(Self { info, mlp })
+    }
+
+    /// The deterministic action `tanh(mean)` in `[-1, 1]` for a raw (unscaled) state of Eq. (13), through
+    /// the training-time forward pass ([`Mlp::forward_one`]); allocates (tests and tools; the policy
+    /// does not).
+    pub fn action(&self, state: &[f32]) -> Vec<f32> {
+        let x: Vec<f32> = state.iter().zip(&self.info.observation_scale).map(|(v, s)| v * s).collect();
+        let mut scratch = vec![0.0; 2 * self.info.hidden];
+        let mut out = vec![0.0; 2 * self.info.act_dim];
+        self.mlp.forward_one(&x, &mut scratch, &mut out);
+        out[..self.info.act_dim].iter().map(|m| m.tanh()).collect()
+    }
+}
+
+/// The actor frozen for inference: weights transposed (`in x out`), so that every layer is a sum of
+/// scaled weight rows, vectorised across the outputs without horizontal sums.
+#[derive(Debug, Clone)]
+struct FrozenMlp {
+    shape: MlpShape,
+    /// Per layer: `W^T` row-major `in x out`, and the bias.
+    layers: [(Vec<f32>, Vec<f32>); 3],
+}
+
+impl FrozenMlp {
+    fn new(mlp: &Mlp) -> Self {
+        let shape = mlp.shape();
+        let layer = |l: usize| {
+            let (i, o) = shape.layers()[l];
+            let (w, b) = mlp.layer(l);
+            let mut wt = vec![0.0; i * o];
+            for r in 0..o {
+                for c in 0..i {
+                    wt[c * o + r] = w[r * i + c];
+                }
+            }
+            (wt, b.to_vec())
+        };
+        Self { shape, layers: [layer(0), layer(1), layer(2)] }
+    }
+
+    /// `out = f(x)`; `h1`, `h2` of the hidden width. Allocation-free.
+    fn forward(&self, x: &[f32], h1: &mut [f32], h2: &mut [f32], out: &mut [f32]) {
+        struct Op<'a>(&'a FrozenMlp, &'a [f32], &'a mut [f32], &'a mut [f32], &'a mut [f32]);
+        impl pulp::WithSimd for Op<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _: S) {
+                let Op(net, x, h1, h2, out) = self;
+                rows_sum(&net.layers[0].0, &net.layers[0].1, x, h1, true);
+                rows_sum(&net.layers[1].0, &net.layers[1].1, h1, h2, true);
+                rows_sum(&net.layers[2].0, &net.layers[2].1, h2, out, false);
+            }
+        }
+        debug_assert_eq!(x.len(), self.shape.input);
+        pulp::Arch::new().dispatch(Op(self, x, h1, h2, out));
+    }
+}
+
+/// `y = b + sum_i x_i W^T_i` (optionally ReLU), `W^T` row-major `x.len() x y.len()`.
+#[inline(always)]
+fn rows_sum(wt: &[f32], b: &[f32], x: &[f32], y: &mut [f32], relu: bool) {
+    let o = y.len();
+    y.copy_from_slice(b);
+    for (xi, row) in x.iter().zip(wt.chunks_exact(o)) {
+        if *xi != 0.0 {
+            for (yk, wk) in y.iter_mut().zip(row) {
+                *yk += xi * wk;
+            }
+        }
+    }
+    if relu {
+        for v in y.iter_mut() {
+            *v = v.max(0.0);
+        }
+    }
+}
+
+/// A trained actor as a [`NullSpacePolicy`]: `phi_dot = phi_max tanh(mean(scale * s))`, deterministic,
+/// allocation-free after construction.
+#[derive(Debug, Clone)]
+pub struct ModelPolicy {
+    name: String,
+    info: ModelInfo,
+    net: FrozenMlp,
+    state: Vec<Real>,
+    x: Vec<f32>,
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+    out: Vec<f32>,
+}
+
+impl ModelPolicy {
+    /// The policy of `model`, reported as `name`.
+    pub fn new(model: &ActorModel, name: impl Into<String>) -> Self {
+        let info = model.info().clone();
+        let h = info.hidden;
+        Self {
+            name: name.into(),
+            net: FrozenMlp::new(model.mlp()),
+            state: vec![0.0; info.obs_dim],
+            x: vec![0.0; info.obs_dim],
+            h1: vec![0.0; h],
+            h2: vec![0.0; h],
+            out: vec![0.0; 2 * info.act_dim],
+            info,
+        }
+    }
+
+    /// Loads `dir` and names the policy `model:<dir>`.
+    ///
+    /// # Errors
+    /// As [`ActorModel::load`].
+    pub fn load(dir: &Path) -> Result<Self> {
+        Ok(Self::new(&ActorModel::load(dir)?, format!("model:{}", dir.display())))
+    }
+
+    /// The deterministic action in `[-1, 1]` for a raw state of Eq. (13). Allocation-free.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for wrong lengths.
+    pub fn action(&mut self, state: &[Real], action: &mut [f32]) -> Result<()> {
+        if state.len() != self.info.obs_dim || action.len() != self.info.act_dim {
+            return Err(Error::DimensionMismatch { what: "state or action", expected: self.info.obs_dim, got: state.len() });
+        }
+        for ((x, s), k) in self.x.iter_mut().zip(state).zip(&self.info.observation_scale) {
+            *x = (*s as f32) * k;
+        }
+        self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
+        for (a, m) in action.iter_mut().zip(&self.out) {
+            *a = m.tanh();
+        }
+        Ok(())
+    }
+}
+
+impl NullSpacePolicy for ModelPolicy {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        let policy_error = |message: String| spacebot_planner::Error::Policy { policy: self.name.clone(), message };
+        if observation.state_len() != self.info.obs_dim || phi_dot.len() != self.info.act_dim {
+            return Err(policy_error(format!(
+                "the model takes {} inputs and {} joints; the robot gives {} and {}",
+                self.info.obs_dim,
+                self.info.act_dim,
+                observation.state_len(),
+                phi_dot.len()
+            )));
+        }
+        observation.write_state(&mut self.state)?;
+        for ((x, s), k) in self.x.iter_mut().zip(&self.state).zip(&self.info.observation_scale) {
+            *x = (*s as f32) * k;
+        }
+        self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
+        let phi_max = self.info.phi_max.min(observation.phi_max);
+        for j in 0..self.info.act_dim {
+            phi_dot[j] = phi_max * Real::from(self.out[j].tanh());
+        }
+        Ok(())
+    }
+}

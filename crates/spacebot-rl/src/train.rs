@@ -1,0 +1,868 @@
+//! The two training strategies of SPEC section 7 (paper section 3.3, Algorithm 1): the curriculum, whose
+//! episodes start at a start configuration `q_m0` that moves by a random step whenever an episode's
+//! return exceeds `R_s`, and the random initial configuration, whose episodes start anywhere within
+//! the joint limits. After each epoch of training episodes come deterministic test episodes drawn the
+//! same way, and every few epochs an evaluation on a fixed set of `free` episodes; each epoch is one
+//! [`EpochRow`] of the training CSV. A [`Checkpoint`] restores a run exactly.
+//!
+//! Every random choice is reproducible from the run's seed: episodes are drawn from seeds derived from
+//! `(seed, purpose, epoch, index)`, and the learner's [`crate::rng::TrainRng`] (minibatches, exploration
+//! noise, warm-up actions) is saved with every checkpoint.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
+use spacebot_geom::Clearances;
+use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
+
+use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
+use crate::error::{Error, Result};
+use crate::io::{TensorFile, TensorWriter, write_atomic};
+use crate::mlp::{Mlp, MlpShape};
+use crate::model::{ActorModel, observation_scale};
+use crate::rng::TrainRng;
+use crate::sac::{Adam, ReplayBuffer, Sac, SacConfig, SacState};
+
+/// How training episodes start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    /// The paper's curriculum (Algorithm 1).
+    Curriculum,
+    /// `q_m0` uniform within the joint limits for every episode (the paper's comparison).
+    RandomInit,
+}
+
+impl Strategy {
+    /// `curriculum` or `random-init`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Curriculum => "curriculum",
+            Strategy::RandomInit => "random-init",
+        }
+    }
+
+    /// Parses `curriculum` or `random-init`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for any other name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "curriculum" => Ok(Strategy::Curriculum),
+            "random-init" => Ok(Strategy::RandomInit),
+            _ => Err(Error::InvalidConfig { message: format!("unknown strategy `{name}` (curriculum, random-init)") }),
+        }
+    }
+}
+
+/// Every setting of a training run; the defaults are the paper's schedule (SPEC section 7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// The strategy.
+    pub strategy: Strategy,
+    /// The seed of everything.
+    pub seed: u64,
+    /// Epochs.
+    pub epochs: usize,
+    /// Training episodes per epoch.
+    pub episodes_per_epoch: usize,
+    /// Deterministic test episodes after each epoch.
+    pub test_episodes: usize,
+    /// Obstacles per episode.
+    pub obstacles: usize,
+    /// Steps before truncation.
+    pub max_steps: usize,
+    /// `R_s`: an episode whose return exceeds it moves the curriculum's `q_m0`.
+    pub return_threshold: Real,
+    /// Half-width of the curriculum's uniform step per joint, degrees.
+    pub curriculum_step_deg: Real,
+    /// Evaluate on the fixed `free` set every this many epochs (0: never).
+    pub free_eval_every: usize,
+    /// Episodes of the fixed `free` set.
+    pub free_eval_episodes: usize,
+    /// Seed of the fixed `free` set (the same for both strategies, so their curves compare).
+    pub free_eval_seed: u64,
+    /// Write a checkpoint every this many epochs (and at the end).
+    pub checkpoint_every: usize,
+    /// The learner.
+    pub sac: SacConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            strategy: Strategy::Curriculum,
+            seed: 0,
+            epochs: 600,
+            episodes_per_epoch: 20,
+            test_episodes: 20,
+            obstacles: 1,
+            max_steps: 600,
+            return_threshold: -50.0,
+            curriculum_step_deg: 15.0,
+            free_eval_every: 10,
+            free_eval_episodes: 100,
+            free_eval_seed: 7,
+            checkpoint_every: 10,
+            sac: SacConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reads a TOML file (unknown keys are errors; missing keys take the defaults).
+    ///
+    /// # Errors
+    /// [`Error::Io`], or [`Error::InvalidConfig`] naming the key.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = crate::io::read(path)?;
+        let text = String::from_utf8_lossy(&text);
+        let config: Self = toml::from_str(&text)
+            .map_err(|e| Error::InvalidConfig { message: format!("{}: {e}", path.display()) })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks the domains.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`].
+    pub fn validate(&self) -> Result<()> {
+        self.sac.validate()?;
+        if self.episodes_per_epoch == 0 || self.max_steps == 0 || self.obstacles == 0 {
+            return Err(Error::InvalidConfig {
+                message: "episodes_per_epoch, max_steps and obstacles must be >= 1".into(),
+            });
+        }
+        if !self.return_threshold.is_finite() || !(self.curriculum_step_deg >= 0.0) {
+            return Err(Error::InvalidConfig {
+                message: "return_threshold must be finite and curriculum_step_deg >= 0".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One row of the training CSV: one epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochRow {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Gradient steps so far.
+    pub gradient_steps: u64,
+    /// Mean return of the epoch's training episodes.
+    pub train_return_mean: Real,
+    /// Success rate of the epoch's training episodes.
+    pub train_success: Real,
+    /// Mean, minimum and maximum return of the deterministic test episodes.
+    pub test_return_mean: Real,
+    /// Minimum test return.
+    pub test_return_min: Real,
+    /// Maximum test return.
+    pub test_return_max: Real,
+    /// Test success rate.
+    pub test_success: Real,
+    /// Fraction of the test episodes the oracle calls feasible (`None` without an oracle).
+    pub test_ceiling: Option<Real>,
+    /// Temperature at the end of the epoch.
+    pub alpha: Real,
+    /// Mean critic loss of the epoch's gradient steps.
+    pub critic_loss: Real,
+    /// Mean actor loss.
+    pub actor_loss: Real,
+    /// Training wall time so far, s (not reproducible; everything else is).
+    pub wall_s: Real,
+    /// The curriculum's `q_m0` at the end of the epoch, degrees.
+    pub q_m0_deg: Vec<Real>,
+    /// Success on the fixed `free` set, every `free_eval_every` epochs.
+    pub free_success: Option<Real>,
+    /// Oracle ceiling of the fixed `free` set.
+    pub free_ceiling: Option<Real>,
+}
+
+impl EpochRow {
+    /// The CSV header for `joints` joints.
+    pub fn csv_header(joints: usize) -> String {
+        let mut h = String::from(
+            "epoch,env_steps,gradient_steps,train_return_mean,train_success,test_return_mean,test_return_min,\
+             test_return_max,test_success,test_ceiling,alpha,critic_loss,actor_loss,wall_s",
+        );
+        for j in 1..=joints {
+            h.push_str(&format!(",q_m0_{j}_deg"));
+        }
+        h.push_str(",free_success,free_ceiling");
+        h
+    }
+
+    /// The row as CSV (empty fields for values not measured this epoch).
+    pub fn csv_line(&self) -> String {
+        let opt = |v: Option<Real>| v.map(|x| x.to_string()).unwrap_or_default();
+        let mut line = format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.epoch,
+            self.env_steps,
+            self.gradient_steps,
+            self.train_return_mean,
+            self.train_success,
+            self.test_return_mean,
+            self.test_return_min,
+            self.test_return_max,
+            self.test_success,
+            opt(self.test_ceiling),
+            self.alpha,
+            self.critic_loss,
+            self.actor_loss,
+            self.wall_s
+        );
+        for q in &self.q_m0_deg {
+            line.push_str(&format!(",{q}"));
+        }
+        line.push_str(&format!(",{},{}", opt(self.free_success), opt(self.free_ceiling)));
+        line
+    }
+}
+
+/// Counts how many of a set of episodes the feasibility oracle can solve (filled in by the caller:
+/// the oracle lives in `spacebot-bench`, a layer above this crate).
+pub trait CeilingOracle {
+    /// Feasible episodes among `episodes`.
+    ///
+    /// # Errors
+    /// Whatever the oracle fails with, as [`Error::InvalidConfig`] or a layer error.
+    fn feasible(&mut self, robot: &FreeFloatingRobot, episodes: &[Episode]) -> Result<usize>;
+}
+
+/// Where a run stands between episodes: everything beside the learner and the buffer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Completed epochs.
+    pub epochs_done: usize,
+    /// Training episodes done in the current epoch.
+    pub episode_in_epoch: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Gradient steps so far.
+    pub gradient_steps: u64,
+    /// The curriculum's start configuration, rad.
+    pub q_m0: Vec<Real>,
+    /// Sums over the current epoch: critic loss, actor loss, gradient steps, training return, successes.
+    pub epoch_sums: [f64; 5],
+    /// Wall time of completed work, s.
+    pub wall_s: Real,
+    /// The oracle ceiling of the fixed `free` set, once computed.
+    pub free_ceiling: Option<Real>,
+}
+
+/// The outcome of [`Trainer::run_epoch`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpochOutcome {
+    /// The epoch finished.
+    Finished(EpochRow),
+    /// The stop flag was raised between episodes; a checkpoint taken now resumes exactly.
+    Interrupted,
+}
+
+/// A training run.
+pub struct Trainer {
+    config: TrainConfig,
+    env: NullSpaceEnv<FixedEpisode>,
+    sac: Sac,
+    buffer: ReplayBuffer,
+    progress: Progress,
+    rows: Vec<EpochRow>,
+    scale: Vec<f32>,
+    free_set: Option<EpisodeSet>,
+    obs: Vec<Real>,
+    next_obs: Vec<Real>,
+    obs_f: Vec<f32>,
+    next_obs_f: Vec<f32>,
+    action: Vec<f32>,
+    action_f64: Vec<Real>,
+    frames: Frames,
+    clearances: Clearances,
+}
+
+/// The purposes episode seeds are derived for.
+#[derive(Clone, Copy)]
+enum Purpose {
+    Train = 1,
+    Test = 2,
+    Step = 3,
+}
+
+/// A seed for `(seed, purpose, epoch, index)` (SplitMix64 finaliser over the combination).
+fn derive_seed(seed: u64, purpose: Purpose, epoch: usize, index: usize) -> u64 {
+    let mut z = seed
+        ^ (purpose as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (epoch as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (index as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Trainer {
+    /// A fresh run with the paper's robot.
+    ///
+    /// # Errors
+    /// Bad configuration; the environment's errors.
+    pub fn new(config: TrainConfig) -> Result<Self> {
+        config.validate()?;
+        let env = Self::environment(&config)?;
+        let obs_dim = env.observation_len();
+        let act_dim = env.action_len();
+        let sac = Sac::new(obs_dim, act_dim, config.sac.clone(), config.seed)?;
+        let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
+        let q_m0 = Q_M0_DEG.iter().take(act_dim).map(|d| d.to_radians()).collect();
+        let progress = Progress {
+            epochs_done: 0,
+            episode_in_epoch: 0,
+            env_steps: 0,
+            gradient_steps: 0,
+            q_m0,
+            epoch_sums: [0.0; 5],
+            wall_s: 0.0,
+            free_ceiling: None,
+        };
+        Self::assemble(config, env, sac, buffer, progress, Vec::new())
+    }
+
+    fn environment(config: &TrainConfig) -> Result<NullSpaceEnv<FixedEpisode>> {
+        let robot = ParameterSet::Paper.description();
+        let n = robot.joints.len();
+        let start = RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::zeros(n));
+        let env_config = EnvConfig { robot, max_steps: config.max_steps, ..EnvConfig::default() };
+        NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
+    }
+
+    fn assemble(
+        config: TrainConfig,
+        env: NullSpaceEnv<FixedEpisode>,
+        sac: Sac,
+        buffer: ReplayBuffer,
+        progress: Progress,
+        rows: Vec<EpochRow>,
+    ) -> Result<Self> {
+        let (obs_dim, act_dim) = (env.observation_len(), env.action_len());
+        let phi_max = env.simulator().scenario().phi_max;
+        let scale = observation_scale(act_dim, phi_max, env.geometry().config().sensing_range);
+        let robot = env.simulator().robot().clone();
+        Ok(Self {
+            frames: Frames::new(&robot),
+            clearances: Clearances::new(&robot),
+            config,
+            sac,
+            buffer,
+            progress,
+            rows,
+            scale,
+            free_set: None,
+            obs: vec![0.0; obs_dim],
+            next_obs: vec![0.0; obs_dim],
+            obs_f: vec![0.0; obs_dim],
+            next_obs_f: vec![0.0; obs_dim],
+            action: vec![0.0; act_dim],
+            action_f64: vec![0.0; act_dim],
+            env,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Where the run stands.
+    pub fn progress(&self) -> &Progress {
+        &self.progress
+    }
+
+    /// The rows of the finished epochs.
+    pub fn rows(&self) -> &[EpochRow] {
+        &self.rows
+    }
+
+    /// The learner.
+    pub fn sac(&self) -> &Sac {
+        &self.sac
+    }
+
+    /// Changes the number of epochs (to extend a resumed run).
+    pub fn set_epochs(&mut self, epochs: usize) {
+        self.config.epochs = epochs;
+    }
+
+    /// Whether every epoch is done.
+    pub fn finished(&self) -> bool {
+        self.progress.epochs_done >= self.config.epochs
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &FreeFloatingRobot {
+        self.env.simulator().robot()
+    }
+
+    /// The current actor as a deployable model, with its provenance.
+    ///
+    /// # Errors
+    /// As [`ActorModel::new`].
+    pub fn model(&self, revision: &str) -> Result<ActorModel> {
+        let mut provenance = std::collections::BTreeMap::new();
+        provenance.insert("strategy".into(), self.config.strategy.name().into());
+        provenance.insert("seed".into(), self.config.seed.to_string());
+        provenance.insert("epochs".into(), self.progress.epochs_done.to_string());
+        provenance.insert("env_steps".into(), self.progress.env_steps.to_string());
+        provenance.insert("gradient_steps".into(), self.progress.gradient_steps.to_string());
+        provenance.insert("revision".into(), revision.into());
+        let phi_max = self.env.simulator().scenario().phi_max;
+        ActorModel::new(self.sac.actor().clone(), self.scale.clone(), phi_max, provenance)
+    }
+
+    /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
+    fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode> {
+        let robot = self.env.simulator().robot().clone();
+        let geometry = self.env.geometry().clone();
+        let k = self.config.obstacles;
+        match self.config.strategy {
+            Strategy::RandomInit => {
+                let set = episodes::generate(&robot, &geometry, Distribution::Free, 1, k, seed)?;
+                Ok(set.episodes[0].clone())
+            }
+            Strategy::Curriculum => {
+                let mut rng = StdRng::seed_from_u64(seed);
+                let mut rejections = Rejections::default();
+                let mut q = q_m0.to_vec();
+                // The obstacle rule may admit no obstacle around a configuration (rare); then the start
+                // configuration takes a curriculum step and placement is tried again.
+                for _ in 0..100 {
+                    let state = RobotState::new(
+                        nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]),
+                        JointVector::from_column_slice(&q),
+                    );
+                    robot.update_frames(&state, &mut self.frames)?;
+                    if let Some(placed) = episodes::place_obstacles(
+                        &self.frames,
+                        &geometry,
+                        k,
+                        &mut rng,
+                        &mut self.clearances,
+                        &mut rejections,
+                    )? {
+                        return Ok(Episode {
+                            base: BASE,
+                            q,
+                            obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
+                        });
+                    }
+                    q = self.curriculum_step(&q, &mut rng)?;
+                }
+                Err(Error::InvalidConfig { message: format!("no obstacle can be placed near q_m0 = {q_m0:?}") })
+            }
+        }
+    }
+
+    /// `q + uniform(-step, step)` per joint within the limits; `q` itself if that self-intersects.
+    fn curriculum_step(&mut self, q: &[Real], rng: &mut StdRng) -> Result<Vec<Real>> {
+        let robot = self.env.simulator().robot().clone();
+        let step = self.config.curriculum_step_deg.to_radians();
+        let next: Vec<Real> = q
+            .iter()
+            .enumerate()
+            .map(|(j, v)| {
+                let d = if step > 0.0 { rng.random_range(-step..step) } else { 0.0 };
+                (v + d).clamp(robot.q_min()[j], robot.q_max()[j])
+            })
+            .collect();
+        let state =
+            RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::from_column_slice(&next));
+        robot.update_frames(&state, &mut self.frames)?;
+        let half = self.env.geometry().config().base_half_size;
+        Ok(if episodes::self_intersects(&self.frames, half) { q.to_vec() } else { next })
+    }
+
+    fn start(&mut self, episode: &Episode) -> Result<()> {
+        let source = self.env.source_mut();
+        source.state = episode.state();
+        source.obstacles = episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
+        let mut obs = std::mem::take(&mut self.obs);
+        let result = self.env.reset(0, &mut obs);
+        self.obs = obs;
+        result?;
+        scale_into(&self.obs, &self.scale, &mut self.obs_f);
+        Ok(())
+    }
+
+    /// Runs one training episode: explore, store, learn. Returns `(return, success)`.
+    fn train_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+        self.start(episode)?;
+        let warmup = self.config.sac.warmup_steps as u64;
+        let mut total = 0.0;
+        loop {
+            if self.progress.env_steps < warmup {
+                let rng: &mut TrainRng = self.sac.rng_mut();
+                for a in &mut self.action {
+                    *a = rng.random_range(-1.0f32..1.0);
+                }
+            } else {
+                self.sac.act(&self.obs_f, false, &mut self.action)?;
+            }
+            for (d, s) in self.action_f64.iter_mut().zip(&self.action) {
+                *d = Real::from(*s);
+            }
+            let t = self.env.step(&self.action_f64, &mut self.next_obs)?;
+            scale_into(&self.next_obs, &self.scale, &mut self.next_obs_f);
+            self.buffer.push(&self.obs_f, &self.action, t.reward as f32, &self.next_obs_f, t.terminated)?;
+            self.progress.env_steps += 1;
+            total += t.reward;
+            if self.progress.env_steps >= warmup && self.buffer.len() >= self.config.sac.batch_size {
+                for _ in 0..self.config.sac.gradient_steps {
+                    let stats = self.sac.update(&self.buffer)?;
+                    self.progress.gradient_steps += 1;
+                    self.progress.epoch_sums[0] += f64::from(stats.critic_loss);
+                    self.progress.epoch_sums[1] += f64::from(stats.actor_loss);
+                    self.progress.epoch_sums[2] += 1.0;
+                }
+            }
+            std::mem::swap(&mut self.obs_f, &mut self.next_obs_f);
+            if t.terminated || t.truncated {
+                return Ok((total, t.info.success));
+            }
+        }
+    }
+
+    /// Runs one deterministic episode of the current actor. Returns `(return, success)`.
+    fn test_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+        self.start(episode)?;
+        let mut total = 0.0;
+        loop {
+            self.sac.act(&self.obs_f, true, &mut self.action)?;
+            for (d, s) in self.action_f64.iter_mut().zip(&self.action) {
+                *d = Real::from(*s);
+            }
+            let t = self.env.step(&self.action_f64, &mut self.obs)?;
+            scale_into(&self.obs, &self.scale, &mut self.obs_f);
+            total += t.reward;
+            if t.terminated || t.truncated {
+                return Ok((total, t.info.success));
+            }
+        }
+    }
+
+    /// The success rate of the current actor on `episodes`.
+    ///
+    /// # Errors
+    /// The environment's errors.
+    pub fn success_rate(&mut self, episodes: &[Episode]) -> Result<Real> {
+        let mut ok = 0usize;
+        for e in episodes {
+            ok += usize::from(self.test_episode(e)?.1);
+        }
+        Ok(ok as Real / episodes.len().max(1) as Real)
+    }
+
+    /// Runs the rest of the current epoch: its training episodes (checking `stop` between them), then
+    /// the test episodes and, when due, the `free` evaluation.
+    ///
+    /// # Errors
+    /// Numerical or drawing errors; the oracle's errors.
+    pub fn run_epoch(&mut self, mut oracle: Option<&mut dyn CeilingOracle>, stop: &AtomicBool) -> Result<EpochOutcome> {
+        let started = Instant::now();
+        let epoch = self.progress.epochs_done + 1;
+        while self.progress.episode_in_epoch < self.config.episodes_per_epoch {
+            if stop.load(Ordering::Relaxed) {
+                self.progress.wall_s += started.elapsed().as_secs_f64();
+                return Ok(EpochOutcome::Interrupted);
+            }
+            let index = self.progress.episode_in_epoch;
+            let q_m0 = self.progress.q_m0.clone();
+            let episode = self.draw(derive_seed(self.config.seed, Purpose::Train, epoch, index), &q_m0)?;
+            let (ret, success) = self.train_episode(&episode)?;
+            self.progress.epoch_sums[3] += ret;
+            self.progress.epoch_sums[4] += f64::from(u8::from(success));
+            if self.config.strategy == Strategy::Curriculum && ret > self.config.return_threshold {
+                let mut rng = StdRng::seed_from_u64(derive_seed(self.config.seed, Purpose::Step, epoch, index));
+                self.progress.q_m0 = self.curriculum_step(&q_m0, &mut rng)?;
+            }
+            self.progress.episode_in_epoch += 1;
+        }
+
+        // Deterministic test episodes drawn the way this strategy draws.
+        let q_m0 = self.progress.q_m0.clone();
+        let mut tests = Vec::with_capacity(self.config.test_episodes);
+        for i in 0..self.config.test_episodes {
+            tests.push(self.draw(derive_seed(self.config.seed, Purpose::Test, epoch, i), &q_m0)?);
+        }
+        let mut returns = Vec::with_capacity(tests.len());
+        let mut successes = 0usize;
+        for e in &tests {
+            let (r, s) = self.test_episode(e)?;
+            returns.push(r);
+            successes += usize::from(s);
+        }
+        let robot = self.robot().clone();
+        let test_ceiling = match oracle.as_deref_mut() {
+            Some(o) => Some(o.feasible(&robot, &tests)? as Real / tests.len().max(1) as Real),
+            None => None,
+        };
+        let (mut free_success, mut free_ceiling) = (None, None);
+        if self.config.free_eval_every > 0 && epoch % self.config.free_eval_every == 0 {
+            let set = self.free_set()?.episodes.clone();
+            free_success = Some(self.success_rate(&set)?);
+            if self.progress.free_ceiling.is_none()
+                && let Some(o) = oracle.as_deref_mut()
+            {
+                self.progress.free_ceiling = Some(o.feasible(&robot, &set)? as Real / set.len().max(1) as Real);
+            }
+            free_ceiling = self.progress.free_ceiling;
+        }
+
+        let sums = self.progress.epoch_sums;
+        let n_tests = returns.len().max(1) as Real;
+        let per_update = |s: f64| if sums[2] > 0.0 { s / sums[2] } else { 0.0 };
+        self.progress.wall_s += started.elapsed().as_secs_f64();
+        let row = EpochRow {
+            epoch,
+            env_steps: self.progress.env_steps,
+            gradient_steps: self.progress.gradient_steps,
+            train_return_mean: sums[3] / self.config.episodes_per_epoch as Real,
+            train_success: sums[4] / self.config.episodes_per_epoch as Real,
+            test_return_mean: returns.iter().sum::<Real>() / n_tests,
+            test_return_min: returns.iter().copied().fold(Real::INFINITY, Real::min),
+            test_return_max: returns.iter().copied().fold(Real::NEG_INFINITY, Real::max),
+            test_success: successes as Real / n_tests,
+            test_ceiling,
+            alpha: Real::from(self.sac.alpha()),
+            critic_loss: per_update(sums[0]),
+            actor_loss: per_update(sums[1]),
+            wall_s: self.progress.wall_s,
+            q_m0_deg: self.progress.q_m0.iter().map(|q| q.to_degrees()).collect(),
+            free_success,
+            free_ceiling,
+        };
+        self.progress.epochs_done = epoch;
+        self.progress.episode_in_epoch = 0;
+        self.progress.epoch_sums = [0.0; 5];
+        self.rows.push(row.clone());
+        Ok(EpochOutcome::Finished(row))
+    }
+
+    /// The fixed `free` evaluation set of SPEC section 7.
+    ///
+    /// # Errors
+    /// The generator's errors.
+    pub fn free_set(&mut self) -> Result<&EpisodeSet> {
+        if self.free_set.is_none() {
+            let robot = self.robot().clone();
+            let geometry = self.env.geometry().clone();
+            let set = episodes::generate(
+                &robot,
+                &geometry,
+                Distribution::Free,
+                self.config.free_eval_episodes,
+                self.config.obstacles,
+                self.config.free_eval_seed,
+            )?;
+            self.free_set = Some(set);
+        }
+        Ok(self.free_set.as_ref().expect("set above"))
+    }
+
+    /// The training CSV of the finished epochs.
+    pub fn csv(&self) -> String {
+        let mut text = EpochRow::csv_header(self.env.action_len());
+        text.push('\n');
+        for row in &self.rows {
+            text.push_str(&row.csv_line());
+            text.push('\n');
+        }
+        text
+    }
+
+    /// Writes `dir/checkpoint.safetensors`, `dir/checkpoint.json` (with the replay buffer: exact
+    /// resume), the training CSV `dir/train.csv`, the configuration `dir/config.toml` and the current
+    /// actor (`dir/actor.safetensors`, `dir/actor.json`), each file atomically.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn save(&self, dir: &Path, revision: &str) -> Result<()> {
+        Checkpoint::write(self, dir)?;
+        write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
+        let toml = toml::to_string(&self.config).map_err(|e| Error::InvalidConfig { message: e.to_string() })?;
+        write_atomic(&dir.join("config.toml"), toml.as_bytes())?;
+        self.model(revision)?.save(dir)
+    }
+
+    /// Continues the run saved in `dir`.
+    ///
+    /// # Errors
+    /// [`Error::Io`] for missing files, [`Error::Checkpoint`] for truncated, foreign or mismatched ones.
+    pub fn resume(dir: &Path) -> Result<Self> {
+        Checkpoint::read(dir)
+    }
+}
+
+/// Multiplies the raw state by the fixed normalisation, into f32.
+fn scale_into(raw: &[Real], scale: &[f32], out: &mut [f32]) {
+    for ((o, r), s) in out.iter_mut().zip(raw).zip(scale) {
+        *o = (*r as f32) * s;
+    }
+}
+
+/// The JSON half of a checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointJson {
+    format: String,
+    version: u32,
+    /// Matches the safetensors header's `token`: the two files belong together.
+    token: String,
+    config: TrainConfig,
+    progress: Progress,
+    rows: Vec<EpochRow>,
+    obs_dim: usize,
+    act_dim: usize,
+    log_alpha: f32,
+    adam_steps: [u64; 4],
+    rng: TrainRng,
+    updates: u64,
+    buffer_len: usize,
+    buffer_cursor: usize,
+}
+
+/// The checkpoint files of a training run.
+pub struct Checkpoint;
+
+impl Checkpoint {
+    /// `format` of `checkpoint.json`.
+    pub const FORMAT: &'static str = "spacebot-checkpoint";
+
+    /// The two files in `dir`.
+    pub fn files(dir: &Path) -> (PathBuf, PathBuf) {
+        (dir.join("checkpoint.safetensors"), dir.join("checkpoint.json"))
+    }
+
+    fn write(trainer: &Trainer, dir: &Path) -> Result<()> {
+        let (tensors, json) = Self::files(dir);
+        let state = trainer.sac.state();
+        let p = &trainer.progress;
+        let token = format!("{}-{}-{}-{}", p.epochs_done, p.episode_in_epoch, p.env_steps, state.updates);
+        let mut w = TensorWriter::new();
+        let nets = [
+            ("actor", &state.actor),
+            ("critic1", &state.critics[0]),
+            ("critic2", &state.critics[1]),
+            ("target1", &state.targets[0]),
+            ("target2", &state.targets[1]),
+        ];
+        for (name, net) in nets {
+            w.add(name, &[net.params().len()], net.params());
+        }
+        for (k, adam) in state.adam.iter().enumerate() {
+            w.add(format!("adam{k}.m"), &[adam.m.len()], &adam.m);
+            w.add(format!("adam{k}.v"), &[adam.v.len()], &adam.v);
+        }
+        let (od, ad) = trainer.buffer.dims();
+        let cap = trainer.buffer.capacity();
+        let shapes = [[cap, od], [cap, ad], [cap, 1], [cap, od], [cap, 1]];
+        for ((name, column), shape) in
+            ["buffer.obs", "buffer.act", "buffer.reward", "buffer.next_obs", "buffer.terminated"]
+                .into_iter()
+                .zip(trainer.buffer.columns())
+                .zip(shapes)
+        {
+            w.add(name, &shape, column);
+        }
+        w.meta("format", Self::FORMAT);
+        w.meta("token", token.clone());
+        let body = CheckpointJson {
+            format: Self::FORMAT.into(),
+            version: 1,
+            token,
+            config: trainer.config.clone(),
+            progress: trainer.progress.clone(),
+            rows: trainer.rows.clone(),
+            obs_dim: od,
+            act_dim: ad,
+            log_alpha: state.log_alpha,
+            adam_steps: [state.adam[0].t, state.adam[1].t, state.adam[2].t, state.adam[3].t],
+            rng: state.rng.clone(),
+            updates: state.updates,
+            buffer_len: trainer.buffer.len(),
+            buffer_cursor: trainer.buffer.cursor(),
+        };
+        let text = serde_json::to_string(&body).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
+        w.write(&tensors)?;
+        write_atomic(&json, text.as_bytes())
+    }
+
+    fn read(dir: &Path) -> Result<Trainer> {
+        let (tensors, json) = Self::files(dir);
+        let bad = |message: String| Error::Checkpoint { message };
+        let text = crate::io::read(&json)?;
+        let body: CheckpointJson = serde_json::from_slice(&text)
+            .map_err(|e| bad(format!("{} is not a spacebot checkpoint: {e}", json.display())))?;
+        if body.format != Self::FORMAT || body.version != 1 {
+            return Err(bad(format!("{}: format {:?} version {}", json.display(), body.format, body.version)));
+        }
+        let file = TensorFile::open(&tensors)?;
+        if file.meta("token")? != body.token {
+            return Err(bad(format!(
+                "{} and {} are from different moments of the run",
+                tensors.display(),
+                json.display()
+            )));
+        }
+        let config = body.config;
+        config.validate()?;
+        let (od, ad, h) = (body.obs_dim, body.act_dim, config.sac.hidden);
+        let actor_shape = MlpShape { input: od, hidden: h, output: 2 * ad };
+        let q_shape = MlpShape { input: od + ad, hidden: h, output: 1 };
+        let net = |name: &str, shape: MlpShape| -> Result<Mlp> {
+            Mlp::from_params(shape, file.get(name, &[shape.len()])?)
+                .map_err(|e| bad(format!("{}: {name}: {e}", tensors.display())))
+        };
+        let lens = [actor_shape.len(), q_shape.len(), q_shape.len(), 1];
+        let mut adam = Vec::with_capacity(4);
+        for (k, len) in lens.into_iter().enumerate() {
+            adam.push(Adam {
+                t: body.adam_steps[k],
+                m: file.get(&format!("adam{k}.m"), &[len])?,
+                v: file.get(&format!("adam{k}.v"), &[len])?,
+            });
+        }
+        let adam: [Adam; 4] = adam.try_into().map_err(|_| bad("optimiser count".into()))?;
+        let state = SacState {
+            actor: net("actor", actor_shape)?,
+            critics: [net("critic1", q_shape)?, net("critic2", q_shape)?],
+            targets: [net("target1", q_shape)?, net("target2", q_shape)?],
+            log_alpha: body.log_alpha,
+            adam,
+            rng: body.rng,
+            updates: body.updates,
+        };
+        let cap = config.sac.buffer_size;
+        let columns = [
+            file.get("buffer.obs", &[cap, od])?,
+            file.get("buffer.act", &[cap, ad])?,
+            file.get("buffer.reward", &[cap, 1])?,
+            file.get("buffer.next_obs", &[cap, od])?,
+            file.get("buffer.terminated", &[cap, 1])?,
+        ];
+        let buffer = ReplayBuffer::from_columns(od, ad, cap, body.buffer_len, body.buffer_cursor, columns)?;
+        let env = Trainer::environment(&config)?;
+        if env.observation_len() != od || env.action_len() != ad {
+            return Err(bad(format!("{}: the checkpoint is for another robot", json.display())));
+        }
+        let sac = Sac::from_state(od, ad, config.sac.clone(), state)?;
+        Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)
+    }
+}

@@ -1,0 +1,151 @@
+//! `cargo xtask train`: one training run of either strategy with a progress bar; Ctrl-C leaves a
+//! resumable checkpoint.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use spacebot_bench::OracleCeiling;
+use spacebot_rl::{EpochOutcome, Strategy, TrainConfig, Trainer};
+
+/// Arguments of `cargo xtask train`.
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// `curriculum` (the paper's) or `random-init`.
+    #[arg(long, default_value = "curriculum")]
+    strategy: String,
+    /// Epochs (the paper: 600).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Seed of everything.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// A TrainConfig TOML file (missing keys take the paper's values).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder: checkpoint, actor, train.csv, config.toml.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run saved in this folder (its configuration wins; --epochs may extend it).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Skip the oracle ceiling columns (faster; the columns stay empty).
+    #[arg(long)]
+    no_ceiling: bool,
+}
+
+/// The git revision of the working tree, `unknown` outside git.
+pub fn git_revision() -> String {
+    let out = std::process::Command::new("git").args(["describe", "--always", "--dirty", "--abbrev=12"]).output();
+    match out {
+        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).trim().to_string(),
+        _ => "unknown".into(),
+    }
+}
+
+pub fn train(args: &TrainArgs) -> Result<()> {
+    let revision = git_revision();
+    let (mut trainer, out) = match &args.resume {
+        Some(dir) => {
+            let mut t = Trainer::resume(dir).with_context(|| format!("resuming from {}", dir.display()))?;
+            if let Some(e) = args.epochs {
+                t.set_epochs(e);
+            }
+            (t, args.out.clone().unwrap_or_else(|| dir.clone()))
+        }
+        None => {
+            let mut config = match &args.config {
+                Some(path) => TrainConfig::load(path).with_context(|| format!("reading {}", path.display()))?,
+                None => TrainConfig::default(),
+            };
+            config.strategy = Strategy::from_name(&args.strategy)?;
+            if let Some(e) = args.epochs {
+                config.epochs = e;
+            }
+            if let Some(s) = args.seed {
+                config.seed = s;
+            }
+            let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/train/{}", config.strategy.name())));
+            if spacebot_rl::Checkpoint::files(&out).1.exists() {
+                bail!("{} already holds a checkpoint: pass --resume {0} to continue it, or another --out", out.display());
+            }
+            (Trainer::new(config)?, out)
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = Arc::clone(&stop);
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+    }
+    let config = trainer.config().clone();
+    let mut oracle = OracleCeiling::new(config.max_steps);
+    let bar = indicatif::ProgressBar::new(config.epochs as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] epoch {pos}/{len} {msg} (ETA {eta})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(config.strategy.name());
+    bar.set_position(trainer.progress().epochs_done as u64);
+    println!(
+        "training {} seed {} for {} epochs into {} (revision {revision})",
+        config.strategy.name(),
+        config.seed,
+        config.epochs,
+        out.display()
+    );
+    while !trainer.finished() {
+        let ceiling: Option<&mut dyn spacebot_rl::CeilingOracle> =
+            if args.no_ceiling { None } else { Some(&mut oracle) };
+        match trainer.run_epoch(ceiling, &stop)? {
+            EpochOutcome::Finished(row) => {
+                bar.set_position(row.epoch as u64);
+                bar.set_message(format!(
+                    "test success {:.0}% (ceiling {}) return {:.1} alpha {:.3} steps {}",
+                    row.test_success * 100.0,
+                    row.test_ceiling.map(|c| format!("{:.0}%", c * 100.0)).unwrap_or_else(|| "-".into()),
+                    row.test_return_mean,
+                    row.alpha,
+                    row.env_steps
+                ));
+                if row.epoch % config.checkpoint_every.max(1) == 0 || trainer.finished() {
+                    trainer.save(&out, &revision)?;
+                }
+            }
+            EpochOutcome::Interrupted => {
+                trainer.save(&out, &revision)?;
+                bar.abandon();
+                println!(
+                    "interrupted: checkpoint at epoch {} episode {} in {}; continue with `cargo xtask train --resume {}`",
+                    trainer.progress().epochs_done,
+                    trainer.progress().episode_in_epoch,
+                    out.display(),
+                    out.display()
+                );
+                return Ok(());
+            }
+        }
+    }
+    bar.finish();
+    let rows = trainer.rows();
+    let last: Vec<_> = rows.iter().rev().take(50).collect();
+    let mean = |f: &dyn Fn(&spacebot_rl::EpochRow) -> Option<f64>| {
+        let v: Vec<f64> = last.iter().filter_map(|r| f(r)).collect();
+        if v.is_empty() { None } else { Some(v.iter().sum::<f64>() / v.len() as f64) }
+    };
+    let success = mean(&|r| Some(r.test_success));
+    let ceiling = mean(&|r| r.test_ceiling);
+    println!(
+        "done: {} epochs, {} env steps, {} gradient steps, {:.0} s; last {} epochs: test success {:.3}, ceiling {}",
+        trainer.progress().epochs_done,
+        trainer.progress().env_steps,
+        trainer.progress().gradient_steps,
+        trainer.progress().wall_s,
+        last.len(),
+        success.unwrap_or(f64::NAN),
+        ceiling.map(|c| format!("{c:.3} (ratio {:.3})", success.unwrap_or(0.0) / c)).unwrap_or_else(|| "-".into())
+    );
+    println!("model, checkpoint and train.csv in {}", out.display());
+    Ok(())
+}
