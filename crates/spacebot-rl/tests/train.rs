@@ -1,0 +1,163 @@
+//! Training runs: exact resume from a checkpoint, typed errors for damaged checkpoints, the deployed
+//! actor against the candle actor, the training CSV.
+
+use std::sync::atomic::AtomicBool;
+
+use spacebot_rl::reference::CandleSac;
+use spacebot_rl::{
+    ActorModel, Checkpoint, EpochOutcome, Error, ModelPolicy, ReplayBuffer, Sac, SacConfig, Strategy, TrainConfig,
+    Trainer,
+};
+
+fn tiny(strategy: Strategy) -> TrainConfig {
+    TrainConfig {
+        strategy,
+        seed: 11,
+        epochs: 4,
+        episodes_per_epoch: 3,
+        test_episodes: 2,
+        max_steps: 25,
+        free_eval_every: 2,
+        free_eval_episodes: 3,
+        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 400, warmup_steps: 40, ..SacConfig::default() },
+        ..TrainConfig::default()
+    }
+}
+
+fn run(trainer: &mut Trainer, epochs: usize) {
+    let stop = AtomicBool::new(false);
+    for _ in 0..epochs {
+        assert!(matches!(trainer.run_epoch(None, &stop).unwrap(), EpochOutcome::Finished(_)));
+    }
+}
+
+/// The rows without wall time (the only field that is not reproducible).
+fn rows_without_time(trainer: &Trainer) -> Vec<String> {
+    trainer.rows().iter().map(|r| format!("{:?}", spacebot_rl::EpochRow { wall_s: 0.0, ..r.clone() })).collect()
+}
+
+#[test]
+fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
+    for strategy in [Strategy::Curriculum, Strategy::RandomInit] {
+        let mut straight = Trainer::new(tiny(strategy)).unwrap();
+        run(&mut straight, 4);
+
+        let dir = std::env::temp_dir().join(format!("spacebot-resume-{}-{}", strategy.name(), std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut first = Trainer::new(tiny(strategy)).unwrap();
+        run(&mut first, 2);
+        first.save(&dir, "test").unwrap();
+        drop(first);
+        let mut resumed = Trainer::resume(&dir).unwrap();
+        assert_eq!(resumed.progress().epochs_done, 2);
+        run(&mut resumed, 2);
+        assert!(resumed.finished());
+
+        assert!(straight.progress().gradient_steps > 0, "the learner took gradient steps");
+        assert_eq!(straight.sac().state(), resumed.sac().state(), "{}: learner state", strategy.name());
+        assert_eq!(rows_without_time(&straight), rows_without_time(&resumed), "{}: rows", strategy.name());
+        assert_eq!(straight.progress().q_m0, resumed.progress().q_m0);
+        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        assert!(csv.starts_with("epoch,env_steps,gradient_steps,"));
+        assert_eq!(csv.lines().count(), 3, "header and the two epochs saved");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn the_curriculum_moves_q_m0_and_random_init_does_not() {
+    let mut curriculum = Trainer::new(TrainConfig { return_threshold: -1e9, ..tiny(Strategy::Curriculum) }).unwrap();
+    let start = curriculum.progress().q_m0.clone();
+    run(&mut curriculum, 1);
+    assert_ne!(curriculum.progress().q_m0, start, "every episode beats R_s = -1e9, so q_m0 moved");
+    for (q, q0) in curriculum.progress().q_m0.iter().zip(&start) {
+        assert!((q - q0).abs() <= 3.0 * 15f64.to_radians() + 1e-12, "three steps of at most 15 deg");
+    }
+    let mut random = Trainer::new(tiny(Strategy::RandomInit)).unwrap();
+    let start = random.progress().q_m0.clone();
+    run(&mut random, 1);
+    assert_eq!(random.progress().q_m0, start);
+}
+
+#[test]
+fn a_raised_stop_flag_interrupts_before_the_next_episode() {
+    let mut trainer = Trainer::new(tiny(Strategy::Curriculum)).unwrap();
+    let stop = AtomicBool::new(true);
+    assert_eq!(trainer.run_epoch(None, &stop).unwrap(), EpochOutcome::Interrupted);
+    assert_eq!(trainer.progress().env_steps, 0);
+}
+
+#[test]
+fn damaged_or_foreign_checkpoints_are_typed_errors() {
+    let dir = std::env::temp_dir().join(format!("spacebot-damaged-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut trainer = Trainer::new(tiny(Strategy::Curriculum)).unwrap();
+    run(&mut trainer, 1);
+    trainer.save(&dir, "test").unwrap();
+    let (tensors, json) = Checkpoint::files(&dir);
+
+    // Missing directory.
+    assert!(matches!(Trainer::resume(&dir.join("nowhere")), Err(Error::Io { .. })));
+    // Truncated weights.
+    let bytes = std::fs::read(&tensors).unwrap();
+    std::fs::write(&tensors, &bytes[..bytes.len() / 2]).unwrap();
+    let e = Trainer::resume(&dir).err().expect("truncated file accepted");
+    assert!(matches!(e, Error::Checkpoint { .. }), "{e}");
+    assert!(e.to_string().contains("checkpoint.safetensors"), "{e}");
+    std::fs::write(&tensors, &bytes).unwrap();
+    assert!(Trainer::resume(&dir).is_ok());
+    // A JSON from another moment of the run.
+    let text = std::fs::read_to_string(&json).unwrap();
+    std::fs::write(&json, text.replacen("\"token\":\"", "\"token\":\"x", 1)).unwrap();
+    let e = Trainer::resume(&dir).err().expect("mismatched pair accepted");
+    assert!(e.to_string().contains("different moments"), "{e}");
+    // A foreign JSON.
+    std::fs::write(&json, "{\"hello\": 1}").unwrap();
+    assert!(matches!(Trainer::resume(&dir), Err(Error::Checkpoint { .. })));
+    // The model files: truncated weights, foreign JSON.
+    let (weights, info) = ActorModel::files(&dir);
+    let bytes = std::fs::read(&weights).unwrap();
+    std::fs::write(&weights, &bytes[..100]).unwrap();
+    assert!(matches!(ActorModel::load(&dir), Err(Error::Checkpoint { .. })));
+    std::fs::write(&weights, &bytes).unwrap();
+    assert!(ActorModel::load(&dir).is_ok());
+    std::fs::write(&info, "[1, 2]").unwrap();
+    assert!(matches!(ActorModel::load(&dir), Err(Error::Checkpoint { .. })));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_deployed_actor_matches_the_candle_actor_to_1e_5() {
+    // Train both learners identically for 10 steps, deploy the hand-written one's actor, and compare the
+    // deterministic actions with candle's forward pass on 200 states.
+    let config = SacConfig::default();
+    let mut buffer = ReplayBuffer::new(14, 3, 500);
+    for i in 0..500 {
+        let x = i as f32 * 0.01;
+        let obs: Vec<f32> = (0..14).map(|k| (x + k as f32).sin()).collect();
+        buffer.push(&obs, &[x.cos(), -x.sin(), 0.3], -x.sin(), &obs, i % 9 == 0).unwrap();
+    }
+    let mut fast = Sac::new(14, 3, config.clone(), 5).unwrap();
+    let mut reference = CandleSac::new(14, 3, config, 5).unwrap();
+    for _ in 0..10 {
+        fast.update(&buffer).unwrap();
+        reference.update(&buffer).unwrap();
+    }
+    let model = ActorModel::new(fast.actor().clone(), vec![1.0; 14], 0.2, Default::default()).unwrap();
+    let dir = std::env::temp_dir().join(format!("spacebot-model-{}", std::process::id()));
+    model.save(&dir).unwrap();
+    let mut policy = ModelPolicy::load(&dir).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut worst = 0.0f32;
+    let (mut a, mut b) = ([0.0f32; 3], [0.0f32; 3]);
+    for s in 0..200 {
+        let state: Vec<f64> = (0..14).map(|k| ((s * 14 + k) as f64 * 0.37).sin() * 1.5).collect();
+        let state32: Vec<f32> = state.iter().map(|v| *v as f32).collect();
+        policy.action(&state, &mut a).unwrap();
+        reference.act(&state32, true, &mut b).unwrap();
+        for j in 0..3 {
+            worst = worst.max((a[j] - b[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "deployed actor differs from candle by {worst}");
+}
