@@ -1,0 +1,47 @@
+//! SAC update rate and policy inference, paper networks, batch 100, one thread:
+//! `cargo bench -p spacebot-rl --bench main`.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use spacebot_rl::reference::CandleSac;
+use spacebot_rl::{ActorModel, ModelPolicy, ReplayBuffer, Sac, SacConfig, observation_scale};
+
+fn buffer() -> ReplayBuffer {
+    let mut buffer = ReplayBuffer::new(14, 3, 10_000);
+    for i in 0..5_000 {
+        let x = i as f32 * 0.001;
+        let obs: Vec<f32> = (0..14).map(|k| (x * 3.0 + k as f32).sin()).collect();
+        buffer.push(&obs, &[x.sin(), -x.cos(), 0.5], -x.sin(), &obs, i % 50 == 49).expect("fits");
+    }
+    buffer
+}
+
+fn sac(c: &mut Criterion) {
+    let buffer = buffer();
+    let mut learner = Sac::new(14, 3, SacConfig::default(), 0).expect("valid");
+    c.bench_function("sac update (hand-written), batch 100", |b| b.iter(|| learner.update(&buffer).expect("ok")));
+    let mut reference = CandleSac::new(14, 3, SacConfig::default(), 0).expect("valid");
+    let mut group = c.benchmark_group("reference");
+    group.sample_size(20);
+    group.bench_function("sac update (candle reference), batch 100", |b| {
+        b.iter(|| reference.update(&buffer).expect("ok"))
+    });
+    group.finish();
+    let mut action = [0.0f32; 3];
+    let obs = [0.1f32; 14];
+    c.bench_function("Sac::act deterministic, one state", |b| {
+        b.iter(|| learner.act(black_box(&obs), true, &mut action).expect("ok"))
+    });
+    let model =
+        ActorModel::new(learner.actor().clone(), observation_scale(3, 0.1745, 0.1), 0.1745, Default::default())
+            .expect("valid");
+    let mut policy = ModelPolicy::new(&model, "bench");
+    let state: Vec<f64> = (0..14).map(|k| (k as f64 * 0.3).sin() * 0.05).collect();
+    c.bench_function("ModelPolicy inference (deployed actor), one state", |b| {
+        b.iter(|| policy.action(black_box(&state), &mut action).expect("ok"))
+    });
+}
+
+criterion_group!(benches, sac);
+criterion_main!(benches);
