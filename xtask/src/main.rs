@@ -1,6 +1,8 @@
 //! `cargo xtask`: the spacebot command line. Thin: every computation lives in the library crates.
 
+mod charts;
 mod plot;
+mod reproduce;
 mod train;
 
 use std::path::PathBuf;
@@ -27,6 +29,8 @@ enum Command {
     Evaluate(EvaluateArgs),
     /// Train the null-space agent (curriculum or random-init), with checkpoints.
     Train(train::TrainArgs),
+    /// Run E1-E5 and write the report with figures, CSVs and episodes.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 #[derive(clap::Args)]
@@ -92,6 +96,7 @@ fn main() -> Result<()> {
         Command::Simulate(args) => simulate(&args),
         Command::Evaluate(args) => evaluate(&args),
         Command::Train(args) => train::train(&args),
+        Command::Reproduce(args) => reproduce::reproduce(&args),
     }
 }
 

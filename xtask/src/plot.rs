@@ -17,7 +17,7 @@ fn column(trace: &Trace, name: &str) -> Result<Vec<f64>> {
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// Registers the embedded font as `sans-serif` (once per process).
-fn register_font() -> Result<()> {
+pub fn register_font() -> Result<()> {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
     if ok { Ok(()) } else { Err(anyhow!("the embedded font could not be loaded")) }

@@ -66,9 +66,13 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             if let Some(s) = args.seed {
                 config.seed = s;
             }
-            let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/train/{}", config.strategy.name())));
+            let out =
+                args.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/train/{}", config.strategy.name())));
             if spacebot_rl::Checkpoint::files(&out).1.exists() {
-                bail!("{} already holds a checkpoint: pass --resume {0} to continue it, or another --out", out.display());
+                bail!(
+                    "{} already holds a checkpoint: pass --resume {0} to continue it, or another --out",
+                    out.display()
+                );
             }
             (Trainer::new(config)?, out)
         }

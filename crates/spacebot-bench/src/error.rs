@@ -26,6 +26,9 @@ pub enum Error {
     /// Geometry errors.
     #[error(transparent)]
     Geom(#[from] spacebot_geom::Error),
+    /// Learning-layer errors (environment, models).
+    #[error(transparent)]
+    Rl(#[from] spacebot_rl::Error),
     /// Planner errors.
     #[error(transparent)]
     Planner(#[from] spacebot_planner::Error),

@@ -65,6 +65,17 @@ impl Evaluation {
     }
 }
 
+/// The oracle's verdict on every episode of `set` (600 steps by default in `steps`).
+///
+/// # Errors
+/// Errors of the oracle.
+pub fn feasibility(description: &RobotDescription, set: &EpisodeSet, steps: usize) -> Result<Vec<bool>> {
+    let robot = FreeFloatingRobot::new(description.clone())?;
+    let geometry = RobotGeometry::new(GeometryConfig::default())?;
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig { steps, ..OracleConfig::default() })?;
+    set.episodes.iter().map(|e| Ok(oracle.decide(&robot, &e.state(), &e.discs())?.is_feasible())).collect()
+}
+
 /// Evaluates `policy` on every episode of `set` (600 steps, stop on collision or when clear), calling
 /// `progress` after each episode.
 ///
@@ -75,11 +86,28 @@ pub fn evaluate(
     set: &EpisodeSet,
     policy: &mut dyn NullSpacePolicy,
     steps: usize,
+    progress: impl FnMut(usize, &EpisodeOutcome),
+) -> Result<Evaluation> {
+    let feasible = feasibility(description, set, steps)?;
+    evaluate_known(description, set, &feasible, policy, steps, progress)
+}
+
+/// As [`evaluate`], with the oracle's verdicts already known (one oracle pass for several policies).
+///
+/// # Errors
+/// [`crate::Error::InvalidConfig`] if `feasible` does not have one entry per episode; errors of the
+/// simulator or the policy.
+pub fn evaluate_known(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    feasible: &[bool],
+    policy: &mut dyn NullSpacePolicy,
+    steps: usize,
     mut progress: impl FnMut(usize, &EpisodeOutcome),
 ) -> Result<Evaluation> {
-    let robot = FreeFloatingRobot::new(description.clone())?;
-    let geometry = RobotGeometry::new(GeometryConfig::default())?;
-    let mut oracle = Oracle::new(&robot, geometry, OracleConfig { steps, ..OracleConfig::default() })?;
+    if feasible.len() != set.episodes.len() {
+        return Err(crate::Error::InvalidConfig { message: "one feasibility verdict per episode".into() });
+    }
     let mut outcomes = Vec::with_capacity(set.episodes.len());
     let mut step_times = Vec::new();
     // One simulator for every episode: each run starts from `reset_episode`.
@@ -87,7 +115,7 @@ pub fn evaluate(
     for (i, episode) in set.episodes.iter().enumerate() {
         let state = episode.state();
         let discs = episode.discs();
-        let feasible = oracle.decide(&robot, &state, &discs)?.is_feasible();
+        let feasible = feasible[i];
         let centres: Vec<Vec2> = discs.iter().map(|d| d.center).collect();
         let sim = match &mut simulator {
             Some(sim) => {

@@ -12,12 +12,13 @@
 pub mod ceiling;
 pub mod error;
 pub mod evaluate;
+pub mod experiments;
 pub mod gpm;
 pub mod oracle;
 
 pub use ceiling::OracleCeiling;
 pub use error::{Error, Result};
-pub use evaluate::{EpisodeOutcome, Evaluation, evaluate};
+pub use evaluate::{EpisodeOutcome, Evaluation, evaluate, evaluate_known, feasibility};
 pub use gpm::{Gpm, GpmConfig, GradientMethod};
 pub use oracle::{Feasibility, Oracle, OracleConfig};
 /// The test-episode distributions live in spacebot-planner, so that the learning strategies can use the

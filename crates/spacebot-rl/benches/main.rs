@@ -33,9 +33,8 @@ fn sac(c: &mut Criterion) {
     c.bench_function("Sac::act deterministic, one state", |b| {
         b.iter(|| learner.act(black_box(&obs), true, &mut action).expect("ok"))
     });
-    let model =
-        ActorModel::new(learner.actor().clone(), observation_scale(3, 0.1745, 0.1), 0.1745, Default::default())
-            .expect("valid");
+    let model = ActorModel::new(learner.actor().clone(), observation_scale(3, 0.1745, 0.1), 0.1745, Default::default())
+        .expect("valid");
     let mut policy = ModelPolicy::new(&model, "bench");
     let state: Vec<f64> = (0..14).map(|k| (k as f64 * 0.3).sin() * 0.05).collect();
     c.bench_function("ModelPolicy inference (deployed actor), one state", |b| {

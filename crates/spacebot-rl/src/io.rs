@@ -133,9 +133,9 @@ impl TensorFile {
     /// [`Error::Checkpoint`] naming the tensor when it is missing, of another type or shape.
     pub fn get(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
         let parsed = self.parsed()?;
-        let view = parsed.tensor(name).map_err(|_| Error::Checkpoint {
-            message: format!("{} has no tensor {name:?}", self.path.display()),
-        })?;
+        let view = parsed
+            .tensor(name)
+            .map_err(|_| Error::Checkpoint { message: format!("{} has no tensor {name:?}", self.path.display()) })?;
         if view.dtype() != Dtype::F32 || view.shape() != shape {
             return Err(Error::Checkpoint {
                 message: format!(

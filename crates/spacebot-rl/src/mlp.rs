@@ -74,7 +74,11 @@ impl Mlp {
     /// infinite parameter.
     pub fn from_params(shape: MlpShape, params: Vec<f32>) -> Result<Self> {
         if params.len() != shape.len() {
-            return Err(Error::DimensionMismatch { what: "network parameters", expected: shape.len(), got: params.len() });
+            return Err(Error::DimensionMismatch {
+                what: "network parameters",
+                expected: shape.len(),
+                got: params.len(),
+            });
         }
         if let Some(index) = params.iter().position(|p| !p.is_finite()) {
             return Err(Error::NonFinite { what: "network parameters", index });

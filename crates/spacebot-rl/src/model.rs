@@ -67,7 +67,12 @@ impl ActorModel {
     /// # Errors
     /// [`Error::DimensionMismatch`] when the scale does not fit the network, [`Error::InvalidConfig`] for
     /// an odd output width or a non-positive `phi_max`.
-    pub fn new(mlp: Mlp, observation_scale: Vec<f32>, phi_max: Real, provenance: BTreeMap<String, String>) -> Result<Self> {
+    pub fn new(
+        mlp: Mlp,
+        observation_scale: Vec<f32>,
+        phi_max: Real,
+        provenance: BTreeMap<String, String>,
+    ) -> Result<Self> {
         let shape = mlp.shape();
         let info = ModelInfo {
             format: MODEL_FORMAT.into(),
@@ -87,7 +92,10 @@ impl ActorModel {
         let shape = mlp.shape();
         if info.format != MODEL_FORMAT || info.version != 1 {
             return Err(Error::Checkpoint {
-                message: format!("not a {MODEL_FORMAT} version 1 file (format {:?}, version {})", info.format, info.version),
+                message: format!(
+                    "not a {MODEL_FORMAT} version 1 file (format {:?}, version {})",
+                    info.format, info.version
+                ),
             });
         }
         if shape.output % 2 != 0 || shape.output / 2 != info.act_dim || shape.input != info.obs_dim {
@@ -101,7 +109,9 @@ impl ActorModel {
             });
         }
         if !(info.phi_max.is_finite() && info.phi_max > 0.0) || info.observation_scale.iter().any(|s| !s.is_finite()) {
-            return Err(Error::InvalidConfig { message: "phi_max and the observation scale must be finite, phi_max > 0".into() });
+            return Err(Error::InvalidConfig {
+                message: "phi_max and the observation scale must be finite, phi_max > 0".into(),
+            });
         }
         Ok(())
     }
@@ -135,7 +145,8 @@ impl ActorModel {
         }
         writer.meta("format", MODEL_FORMAT);
         writer.write(&weights)?;
-        let text = serde_json::to_string_pretty(&self.info).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
+        let text =
+            serde_json::to_string_pretty(&self.info).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
         write_atomic(&json, text.as_bytes())
     }
 
@@ -282,7 +293,11 @@ impl ModelPolicy {
     /// [`Error::DimensionMismatch`] for wrong lengths.
     pub fn action(&mut self, state: &[Real], action: &mut [f32]) -> Result<()> {
         if state.len() != self.info.obs_dim || action.len() != self.info.act_dim {
-            return Err(Error::DimensionMismatch { what: "state or action", expected: self.info.obs_dim, got: state.len() });
+            return Err(Error::DimensionMismatch {
+                what: "state or action",
+                expected: self.info.obs_dim,
+                got: state.len(),
+            });
         }
         for ((x, s), k) in self.x.iter_mut().zip(state).zip(&self.info.observation_scale) {
             *x = (*s as f32) * k;

@@ -586,9 +586,7 @@ impl Sac {
         let adam_fits = state.adam.iter().zip(lens).all(|(a, n)| a.m.len() == n && a.v.len() == n);
         if !nets_fit || !adam_fits {
             return Err(Error::Checkpoint {
-                message: format!(
-                    "learner state does not fit {obs_dim} observations, {act_dim} actions and width {h}"
-                ),
+                message: format!("learner state does not fit {obs_dim} observations, {act_dim} actions and width {h}"),
             });
         }
         let b = config.batch_size;
@@ -777,7 +775,8 @@ impl Sac {
             let out = &self.actor_work.y[i * 2 * ad..(i + 1) * 2 * ad];
             for j in 0..ad {
                 let k = i * ad + j;
-                let dl_da = self.critic_work[0].dx[i * (od + ad) + od + j] + self.critic_work[1].dx[i * (od + ad) + od + j];
+                let dl_da =
+                    self.critic_work[0].dx[i * (od + ad) + od + j] + self.critic_work[1].dx[i * (od + ad) + od + j];
                 let a = self.a[k];
                 // d log pi / d u = 2 tanh(u) (the correction's derivative; the Gaussian part is constant in
                 // u under the reparameterisation), d a / d u = 1 - a^2.

@@ -124,8 +124,8 @@ impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self> {
         let text = crate::io::read(path)?;
         let text = String::from_utf8_lossy(&text);
-        let config: Self = toml::from_str(&text)
-            .map_err(|e| Error::InvalidConfig { message: format!("{}: {e}", path.display()) })?;
+        let config: Self =
+            toml::from_str(&text).map_err(|e| Error::InvalidConfig { message: format!("{}: {e}", path.display()) })?;
         config.validate()?;
         Ok(config)
     }

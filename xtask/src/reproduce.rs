@@ -1,0 +1,620 @@
+//! `cargo xtask reproduce`: E1-E5 of SPEC section 10, a report (markdown and JSON) with figures, the CSV
+//! behind every curve and the episodes.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use serde_json::{Value, json};
+use spacebot_bench::experiments::{self, MassKind};
+use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling};
+use spacebot_planner::{Scenario, Simulator, ZeroPolicy};
+use spacebot_rl::{ModelPolicy, SacConfig, Strategy, TrainConfig, Trainer};
+
+use crate::charts::{Series, bars, lines};
+use crate::train::git_revision;
+
+/// Arguments of `cargo xtask reproduce`.
+#[derive(clap::Args)]
+pub struct ReproduceArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out/reproduce")]
+    out: PathBuf,
+    /// Seed of the test episodes (and of the training with --retrain).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Folder holding the trained strategies (`curriculum/`, `random-init/`: actor and train.csv).
+    #[arg(long, default_value = "models")]
+    models: PathBuf,
+    /// The agent of E2-E5 (default: MODELS/curriculum).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Train both strategies first (into OUT/train) instead of using the committed models.
+    #[arg(long)]
+    retrain: bool,
+    /// Small counts and, with --retrain, a few small training epochs: a smoke run of every experiment.
+    #[arg(long)]
+    quick: bool,
+}
+
+/// Episode counts of a run.
+struct Counts {
+    e2: usize,
+    e3: usize,
+    e4: usize,
+    base_masses: Vec<f64>,
+    payload_masses: Vec<f64>,
+}
+
+fn step(name: &str) -> Instant {
+    println!("[reproduce] {name} ...");
+    Instant::now()
+}
+
+fn done(started: Instant) {
+    println!("[reproduce]   done in {:.1} s", started.elapsed().as_secs_f64());
+}
+
+/// Columns of a CSV by header name.
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<Option<f64>>>)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
+    let rows =
+        lines.filter(|l| !l.trim().is_empty()).map(|l| l.split(',').map(|v| v.parse::<f64>().ok()).collect()).collect();
+    Ok((header, rows))
+}
+
+fn csv_column(header: &[String], rows: &[Vec<Option<f64>>], name: &str) -> Result<Vec<Option<f64>>> {
+    let k = header.iter().position(|h| h == name).with_context(|| format!("training CSV has no column {name}"))?;
+    Ok(rows.iter().map(|r| r.get(k).copied().flatten()).collect())
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
+/// One strategy's training curves.
+struct Curves {
+    epoch: Vec<f64>,
+    success: Vec<f64>,
+    ceiling: Vec<Option<f64>>,
+    ret_mean: Vec<f64>,
+    ret_min: Vec<f64>,
+    ret_max: Vec<f64>,
+    free: Vec<(f64, f64, Option<f64>)>,
+    env_steps: f64,
+    wall_s: f64,
+}
+
+fn curves(csv: &Path) -> Result<Curves> {
+    let (h, rows) = read_csv(csv)?;
+    let col = |n: &str| csv_column(&h, &rows, n);
+    let req = |n: &str| -> Result<Vec<f64>> { Ok(col(n)?.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect()) };
+    let epoch = req("epoch")?;
+    let free_s = col("free_success")?;
+    let free_c = col("free_ceiling")?;
+    let free = epoch.iter().zip(free_s.iter().zip(&free_c)).filter_map(|(e, (s, c))| s.map(|s| (*e, s, *c))).collect();
+    Ok(Curves {
+        success: req("test_success")?,
+        ceiling: col("test_ceiling")?,
+        ret_mean: req("test_return_mean")?,
+        ret_min: req("test_return_min")?,
+        ret_max: req("test_return_max")?,
+        env_steps: req("env_steps")?.last().copied().unwrap_or(0.0),
+        wall_s: req("wall_s")?.last().copied().unwrap_or(0.0),
+        epoch,
+        free,
+    })
+}
+
+impl Curves {
+    /// Mean test success and mean ceiling over the last `n` epochs.
+    fn tail(&self, n: usize) -> (f64, Option<f64>) {
+        let k = self.success.len().saturating_sub(n);
+        let c: Vec<f64> = self.ceiling[k..].iter().filter_map(|c| *c).collect();
+        (mean(&self.success[k..]), if c.is_empty() { None } else { Some(mean(&c)) })
+    }
+
+    /// The first epoch at which the 20-epoch moving mean of test success reaches 95% of its final value.
+    fn convergence_epoch(&self) -> Option<f64> {
+        let w = 20.min(self.success.len());
+        if w == 0 {
+            return None;
+        }
+        let moving: Vec<f64> = (w - 1..self.success.len()).map(|i| mean(&self.success[i + 1 - w..=i])).collect();
+        let last = *moving.last()?;
+        moving.iter().position(|m| *m >= 0.95 * last).map(|i| self.epoch[i + w - 1])
+    }
+}
+
+fn retrain(out: &Path, seed: u64, quick: bool) -> Result<()> {
+    for strategy in [Strategy::Curriculum, Strategy::RandomInit] {
+        let mut config = TrainConfig { strategy, seed, ..TrainConfig::default() };
+        if quick {
+            config = TrainConfig {
+                epochs: 3,
+                episodes_per_epoch: 3,
+                test_episodes: 3,
+                max_steps: 60,
+                free_eval_every: 3,
+                free_eval_episodes: 4,
+                sac: SacConfig { hidden: 32, batch_size: 32, warmup_steps: 100, ..SacConfig::default() },
+                ..config
+            };
+        }
+        let started = step(&format!("training {} ({} epochs)", strategy.name(), config.epochs));
+        let mut trainer = Trainer::new(config.clone())?;
+        let mut oracle = OracleCeiling::new(config.max_steps);
+        let stop = AtomicBool::new(false);
+        while !trainer.finished() {
+            trainer.run_epoch(Some(&mut oracle), &stop)?;
+        }
+        trainer.save(&out.join(strategy.name()), &git_revision())?;
+        done(started);
+    }
+    Ok(())
+}
+
+fn pct(x: f64) -> String {
+    if x.is_finite() { format!("{:.1}%", 100.0 * x) } else { "-".into() }
+}
+
+pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
+    let total = Instant::now();
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let revision = git_revision();
+    let models = if args.retrain {
+        let dir = out.join("train");
+        retrain(&dir, args.seed, args.quick)?;
+        dir
+    } else {
+        args.models.clone()
+    };
+    let model_dir = args.model.clone().unwrap_or_else(|| models.join("curriculum"));
+    for need in
+        [model_dir.join("actor.json"), models.join("curriculum/train.csv"), models.join("random-init/train.csv")]
+    {
+        if !need.exists() {
+            bail!("{} is missing: train the agents (`cargo xtask train`) or pass --retrain", need.display());
+        }
+    }
+    let model_label = if args.retrain { "trained in this run".to_string() } else { model_dir.display().to_string() };
+    let counts = if args.quick {
+        Counts { e2: 4, e3: 4, e4: 12, base_masses: vec![100.0, 1000.0], payload_masses: vec![50.0, 500.0] }
+    } else {
+        Counts {
+            e2: 100,
+            e3: 100,
+            e4: 500,
+            base_masses: (1..=10).map(|k| 100.0 * k as f64).collect(),
+            payload_masses: (1..=10).map(|k| 50.0 * k as f64).collect(),
+        }
+    };
+    let mut agent = ModelPolicy::load(&model_dir).with_context(|| format!("loading {}", model_dir.display()))?;
+    let mut figures: Vec<(String, String)> = Vec::new();
+
+    // E1: training curves.
+    let started = step("E1 training curves");
+    let cur = curves(&models.join("curriculum/train.csv"))?;
+    let rnd = curves(&models.join("random-init/train.csv"))?;
+    let band =
+        |c: &Curves| c.epoch.iter().zip(c.ret_min.iter().zip(&c.ret_max)).map(|(e, (a, b))| (*e, *a, *b)).collect();
+    let line = |c: &Curves, v: &[f64]| c.epoch.iter().copied().zip(v.iter().copied()).collect::<Vec<_>>();
+    lines(
+        &out.join("e1_returns.png"),
+        "E1 (Fig. 10): test return per epoch, mean with min-max band",
+        "epoch",
+        "return",
+        &[
+            Series {
+                name: "curriculum".into(),
+                points: line(&cur, &cur.ret_mean),
+                band: Some(band(&cur)),
+                markers: false,
+            },
+            Series {
+                name: "random-init".into(),
+                points: line(&rnd, &rnd.ret_mean),
+                band: Some(band(&rnd)),
+                markers: false,
+            },
+        ],
+        None,
+    )?;
+    let ceiling_line = |c: &Curves| c.epoch.iter().zip(&c.ceiling).filter_map(|(e, v)| v.map(|v| (*e, v))).collect();
+    lines(
+        &out.join("e1_success.png"),
+        "E1: test success per epoch, oracle ceiling of the same episodes, fixed free set (dots)",
+        "epoch",
+        "rate",
+        &[
+            Series { name: "curriculum success".into(), points: line(&cur, &cur.success), band: None, markers: false },
+            Series { name: "random-init success".into(), points: line(&rnd, &rnd.success), band: None, markers: false },
+            Series { name: "curriculum ceiling".into(), points: ceiling_line(&cur), band: None, markers: false },
+            Series { name: "random-init ceiling".into(), points: ceiling_line(&rnd), band: None, markers: false },
+            Series {
+                name: "curriculum on free".into(),
+                points: cur.free.iter().map(|f| (f.0, f.1)).collect(),
+                band: None,
+                markers: true,
+            },
+            Series {
+                name: "random-init on free".into(),
+                points: rnd.free.iter().map(|f| (f.0, f.1)).collect(),
+                band: None,
+                markers: true,
+            },
+        ],
+        Some((0.0, 1.05)),
+    )?;
+    std::fs::copy(models.join("curriculum/train.csv"), out.join("e1_curriculum.csv"))?;
+    std::fs::copy(models.join("random-init/train.csv"), out.join("e1_random_init.csv"))?;
+    figures.push(("E1 returns".into(), "e1_returns.png".into()));
+    figures.push(("E1 success".into(), "e1_success.png".into()));
+    done(started);
+
+    // E2: obstacle counts.
+    let started = step("E2 obstacle counts 1, 2, 3, 5");
+    let e2 = experiments::e2(&mut agent, &[1, 2, 3, 5], counts.e2, args.seed)?;
+    let mut e2_csv = String::from("obstacles,episodes,success_rate,ceiling,fraction_of_ceiling\n");
+    for (r, set) in &e2 {
+        writeln!(e2_csv, "{},{},{},{},{}", r.obstacles, r.episodes, r.success_rate, r.ceiling, r.fraction_of_ceiling)?;
+        set.save(&out.join(format!("episodes_e2_{}obstacles.json", r.obstacles)))?;
+        // One episode per count with the robot fading in time.
+        let e = &set.episodes[0];
+        let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
+        let mut sim = Simulator::new(Scenario::hold(
+            experiments::paper_robot(),
+            e.state(),
+            &centres,
+            experiments::EPISODE_STEPS,
+        ))?;
+        let (_, trace) = sim.run(&mut agent)?;
+        let name = format!("e2_episode_{}obstacles.png", r.obstacles);
+        crate::plot::run_figure(
+            &trace,
+            sim.robot(),
+            r.obstacles,
+            sim.scenario().geometry.safe_distance,
+            &out.join(&name),
+        )?;
+        figures.push((format!("E2 one episode with {} obstacles", r.obstacles), name));
+    }
+    std::fs::write(out.join("e2.csv"), &e2_csv)?;
+    let cats: Vec<String> = e2.iter().map(|(r, _)| format!("{} obstacles", r.obstacles)).collect();
+    bars(
+        &out.join("e2_success.png"),
+        "E2 (Fig. 11): agent trained with 1 obstacle, tested with 1-5",
+        "rate",
+        &cats,
+        &[
+            ("agent success".into(), e2.iter().map(|(r, _)| r.success_rate).collect()),
+            ("oracle ceiling".into(), e2.iter().map(|(r, _)| r.ceiling).collect()),
+        ],
+        (0.0, 1.05),
+    )?;
+    figures.push(("E2 success per obstacle count".into(), "e2_success.png".into()));
+    done(started);
+
+    // E3: mass groups.
+    let started = step("E3 base and payload masses");
+    let base = experiments::e3(&mut agent, MassKind::Base, &counts.base_masses, counts.e3, args.seed)?;
+    let payload = experiments::e3(&mut agent, MassKind::Payload, &counts.payload_masses, counts.e3, args.seed)?;
+    let mut e3_csv = String::from("kind,mass_kg,episodes,success_rate,return_mean,ceiling\n");
+    for (kind, rows) in [("base", &base), ("payload", &payload)] {
+        for r in rows.iter() {
+            writeln!(e3_csv, "{kind},{},{},{},{},{}", r.mass_kg, r.episodes, r.success_rate, r.return_mean, r.ceiling)?;
+        }
+        let cats: Vec<String> = rows.iter().map(|r| format!("{:.0}", r.mass_kg)).collect();
+        bars(
+            &out.join(format!("e3_{kind}_success.png")),
+            &format!("E3 (Fig. 12): success per {kind} mass [kg]"),
+            "rate",
+            &cats,
+            &[
+                ("agent success".into(), rows.iter().map(|r| r.success_rate).collect()),
+                ("oracle ceiling".into(), rows.iter().map(|r| r.ceiling).collect()),
+            ],
+            (0.0, 1.05),
+        )?;
+        let lo = rows.iter().map(|r| r.return_mean).fold(0.0f64, f64::min) * 1.1 - 1.0;
+        bars(
+            &out.join(format!("e3_{kind}_return.png")),
+            &format!("E3 (Fig. 12): mean return per {kind} mass [kg]"),
+            "return",
+            &cats,
+            &[("mean return".into(), rows.iter().map(|r| r.return_mean).collect())],
+            (lo, 0.0),
+        )?;
+        figures.push((format!("E3 success per {kind} mass"), format!("e3_{kind}_success.png")));
+        figures.push((format!("E3 mean return per {kind} mass"), format!("e3_{kind}_return.png")));
+    }
+    std::fs::write(out.join("e3.csv"), &e3_csv)?;
+    done(started);
+
+    // E4: RL vs GPM vs GPM-FD.
+    let started = step("E4 RL vs GPM vs GPM-FD");
+    let mut e4 = Vec::new();
+    for d in [Distribution::Free, Distribution::NearStart] {
+        let c = experiments::e4(&mut agent, d, counts.e4, args.seed)?;
+        if d == Distribution::Free {
+            c.set.save(&out.join("episodes.json"))?;
+        } else {
+            c.set.save(&out.join("episodes_near-start.json"))?;
+        }
+        e4.push((d, c));
+    }
+    let mut e4_csv =
+        String::from("distribution,method,episodes,success_rate,oracle_ceiling,fraction_of_ceiling,step_us_median\n");
+    for (d, c) in &e4 {
+        for (m, ev) in [("rl", &c.rl), ("gpm", &c.gpm), ("gpm_fd", &c.gpm_fd)] {
+            writeln!(
+                e4_csv,
+                "{},{m},{},{},{},{},{}",
+                d.name(),
+                ev.episodes,
+                ev.success_rate(),
+                ev.ceiling(),
+                ev.fraction_of_ceiling(),
+                ev.step_us_median
+            )?;
+        }
+    }
+    std::fs::write(out.join("e4.csv"), &e4_csv)?;
+    done(started);
+
+    // E5: the dynamic scenario.
+    let started = step("E5 dynamic scenario: none, RL, GPM");
+    let none = experiments::e5(&mut ZeroPolicy)?;
+    let rl = experiments::e5(&mut agent)?;
+    let gpm = experiments::e5(&mut Gpm::new(GpmConfig::default(), 3))?;
+    let scenario = Scenario::paper_dynamic();
+    let robot = spacebot_dyn::FreeFloatingRobot::new(scenario.robot.clone())?;
+    let safe = scenario.geometry.safe_distance;
+    for (tag, run) in [("none", &none), ("rl", &rl), ("gpm", &gpm)] {
+        run.trace.write_csv(&out.join(format!("e5_trajectory_{tag}.csv")))?;
+        let name = format!("e5_{tag}.png");
+        crate::plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
+        figures.push((format!("E5 (Figs. 14-20) with policy {tag}"), name));
+    }
+    done(started);
+
+    // Performance, measured in this run.
+    let started = step("performance: SAC update rate");
+    let sac_rate = {
+        let mut sac = spacebot_rl::Sac::new(14, 3, SacConfig::default(), 0)?;
+        let mut buffer = spacebot_rl::ReplayBuffer::new(14, 3, 2000);
+        for i in 0..2000 {
+            let x = i as f32 * 0.003;
+            let o: Vec<f32> = (0..14).map(|k| (x + k as f32).sin()).collect();
+            buffer.push(&o, &[x.sin(), x.cos(), 0.1], -x.sin(), &o, i % 40 == 0)?;
+        }
+        let n = if args.quick { 20 } else { 300 };
+        let t = Instant::now();
+        for _ in 0..n {
+            sac.update(&buffer)?;
+        }
+        n as f64 / t.elapsed().as_secs_f64()
+    };
+    done(started);
+
+    // The report.
+    let (cur_s, cur_c) = cur.tail(50);
+    let (rnd_s, rnd_c) = rnd.tail(50);
+    let base_mean = mean(&base.iter().map(|r| r.success_rate).collect::<Vec<_>>());
+    let payload_mean = mean(&payload.iter().map(|r| r.success_rate).collect::<Vec<_>>());
+    let e3_return = mean(&base.iter().chain(payload.iter()).map(|r| r.return_mean).collect::<Vec<_>>());
+    let free = &e4[0].1;
+    let near = &e4[1].1;
+    let ms = |us: f64| format!("{us:.2} us ({:.5} ms)", us / 1000.0);
+    let opt = |c: Option<f64>| c.map(pct).unwrap_or_else(|| "-".into());
+    let mut md = String::new();
+    writeln!(md, "# spacebot reproduction report\n")?;
+    writeln!(
+        md,
+        "Seed {}, revision `{revision}`, agent `{model_label}` (training CSVs: `{}`, `{}`){}. Total time {{TOTAL}}.\n",
+        args.seed,
+        models.join("curriculum/train.csv").display(),
+        models.join("random-init/train.csv").display(),
+        if args.quick { ", **quick run: small counts, numbers are not meaningful**" } else { "" }
+    )?;
+    writeln!(md, "## The paper's numbers and ours\n")?;
+    writeln!(md, "| experiment | quantity | paper | ours | why they differ |")?;
+    writeln!(md, "|---|---|---|---|---|")?;
+    writeln!(
+        md,
+        "| E1 | curriculum test success, last 50 epochs | about 90% | {} (ceiling {}) | our episodes admit only obstacles some null motion can clear; the ceiling is the yardstick |",
+        pct(cur_s),
+        opt(cur_c)
+    )?;
+    writeln!(
+        md,
+        "| E1 | random-init test success, last 50 epochs | about 83% | {} (ceiling {}) | as above |",
+        pct(rnd_s),
+        opt(rnd_c)
+    )?;
+    writeln!(
+        md,
+        "| E1 | curriculum converges | after about 300 epochs | epoch {} (95% of the final 20-epoch mean) | definition of convergence ours |",
+        cur.convergence_epoch().map(|e| format!("{e:.0}")).unwrap_or_else(|| "-".into())
+    )?;
+    for (r, _) in &e2 {
+        writeln!(
+            md,
+            "| E2 | success with {} obstacles ({} episodes) | works | {} (ceiling {}, {} of it) | paper gives no number |",
+            r.obstacles,
+            r.episodes,
+            pct(r.success_rate),
+            pct(r.ceiling),
+            pct(r.fraction_of_ceiling)
+        )?;
+    }
+    writeln!(
+        md,
+        "| E3 | mean success over base-mass groups | 91.2% | {} | `free` episodes, our ceiling |",
+        pct(base_mean)
+    )?;
+    writeln!(md, "| E3 | mean success over payload groups | 89.3% | {} | as above |", pct(payload_mean))?;
+    writeln!(
+        md,
+        "| E3 | mean return | about -130 | {e3_return:.1} | episodes end at first clearance, reward as SPEC 5 |"
+    )?;
+    for (name, c) in [("free", free), ("near-start", near)] {
+        writeln!(
+            md,
+            "| E4 | RL success, {name} ({} episodes) | 91.4% | {} (ceiling {}, {} of it) | the paper's distribution is unknown; SPEC 8 |",
+            c.rl.episodes,
+            pct(c.rl.success_rate()),
+            pct(c.rl.ceiling()),
+            pct(c.rl.fraction_of_ceiling())
+        )?;
+        writeln!(
+            md,
+            "| E4 | GPM / GPM-FD success, {name} | 91.4% | {} / {} | our GPM is the analytic log-barrier of decisions.md |",
+            pct(c.gpm.success_rate()),
+            pct(c.gpm_fd.success_rate())
+        )?;
+    }
+    writeln!(
+        md,
+        "| E4 | time to produce phi_dot, RL vs GPM | 0.753 ms vs 2.367 ms | {} vs {} (GPM-FD {}) | Rust on one core vs the paper's Python; our GPM is analytic |",
+        ms(free.rl.step_us_median),
+        ms(free.gpm.step_us_median),
+        ms(free.gpm_fd.step_us_median)
+    )?;
+    let t = |v: Option<f64>| v.map(|x| format!("{x:.1} s")).unwrap_or_else(|| "none".into());
+    writeln!(
+        md,
+        "| E5 | no avoidance: first breach of d_s | 11.9 s | {} | durations calibrated (decisions.md) |",
+        t(none.summary.first_breach)
+    )?;
+    writeln!(md, "| E5 | no avoidance: link 2 collides | 27.5 s | {} | as above |", t(none.link2_collision_s))?;
+    writeln!(
+        md,
+        "| E5 | RL: minimum clearance (goal >= d_s - 2 mm = 18 mm), collision | kept at about d_s | {:.2} mm, {} | |",
+        rl.summary.min_clearance * 1000.0,
+        if rl.summary.collision.is_some() { "collision" } else { "no collision" }
+    )?;
+    writeln!(
+        md,
+        "| E5 | GPM: minimum clearance, collision | - | {:.2} mm, {} | |",
+        gpm.summary.min_clearance * 1000.0,
+        if gpm.summary.collision.is_some() { "collision" } else { "no collision" }
+    )?;
+    writeln!(
+        md,
+        "| E5 | end-effector error, RL / GPM | on its line | {:.2e} m / {:.2e} m | |\n",
+        rl.summary.max_ee_error, gpm.summary.max_ee_error
+    )?;
+    writeln!(md, "## E4 in full\n")?;
+    writeln!(
+        md,
+        "| distribution | episodes | oracle ceiling | RL | GPM | GPM-FD | RL / ceiling | GPM / ceiling | both solve | RL step | GPM step | RL/GPM time |"
+    )?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+    for (name, c) in [("free", free), ("near-start", near)] {
+        writeln!(
+            md,
+            "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} us | {:.2} us | {:.1} |",
+            c.rl.episodes,
+            pct(c.rl.ceiling()),
+            pct(c.rl.success_rate()),
+            pct(c.gpm.success_rate()),
+            pct(c.gpm_fd.success_rate()),
+            pct(c.rl.fraction_of_ceiling()),
+            pct(c.gpm.fraction_of_ceiling()),
+            c.both_succeeded,
+            c.rl.step_us_median,
+            c.gpm.step_us_median,
+            c.rl.step_us_median / c.gpm.step_us_median.max(1e-12)
+        )?;
+    }
+    writeln!(md, "\n## Training (E1)\n")?;
+    writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
+    writeln!(md, "|---|---|---|---|---|---|---|")?;
+    for (name, c, s, ceil) in [("curriculum", &cur, cur_s, cur_c), ("random-init", &rnd, rnd_s, rnd_c)] {
+        writeln!(
+            md,
+            "| {name} | {} | {:.0} | {:.0} s | {} | {} | {} |",
+            c.epoch.len(),
+            c.env_steps,
+            c.wall_s,
+            pct(s),
+            opt(ceil),
+            ceil.map(|x| format!("{:.3}", s / x)).unwrap_or_else(|| "-".into())
+        )?;
+    }
+    writeln!(md, "\n## Performance (this machine, one thread)\n")?;
+    writeln!(md, "| what | measured |")?;
+    writeln!(md, "|---|---|")?;
+    writeln!(md, "| SAC gradient steps per second (paper networks, batch 100), in this run | {sac_rate:.0} |")?;
+    writeln!(md, "| RL policy step (median, E4 free) | {:.2} us |", free.rl.step_us_median)?;
+    writeln!(
+        md,
+        "| GPM / GPM-FD step (median, E4 free) | {:.2} us / {:.2} us |",
+        free.gpm.step_us_median, free.gpm_fd.step_us_median
+    )?;
+    writeln!(md, "| criterion benchmarks | see README.md's performance table (`cargo bench`) |\n")?;
+    writeln!(md, "## Figures\n")?;
+    for (caption, file) in &figures {
+        writeln!(md, "### {caption}\n\n![{caption}]({file})\n")?;
+    }
+
+    let eval_json = |ev: &spacebot_bench::Evaluation| json!({"success_rate": ev.success_rate(), "step_us_median": ev.step_us_median});
+    let e4_json = |c: &experiments::MethodComparison| {
+        json!({
+            "episodes": c.rl.episodes,
+            "oracle_feasible": c.rl.ceiling(),
+            "rl": eval_json(&c.rl),
+            "gpm": eval_json(&c.gpm),
+            "gpm_fd": eval_json(&c.gpm_fd),
+            "both_succeeded": c.both_succeeded,
+        })
+    };
+    let e1_json = |c: &Curves| {
+        json!({
+            "epochs": c.epoch.len(),
+            "success": c.success,
+            "return_mean": c.ret_mean,
+            "return_min": c.ret_min,
+            "return_max": c.ret_max,
+            "ceiling": c.ceiling,
+        })
+    };
+    let mass_json = |rows: &[experiments::MassGroupResult]| -> Vec<Value> {
+        rows.iter()
+            .map(|r| json!({"mass_kg": r.mass_kg, "episodes": r.episodes, "success_rate": r.success_rate, "return_mean": r.return_mean, "ceiling": r.ceiling}))
+            .collect()
+    };
+    let e5_json = |r: &experiments::DynamicRun| {
+        json!({
+            "first_breach_s": r.summary.first_breach,
+            "collision_s": r.summary.collision.as_ref().map(|c| c.time),
+            "min_clearance_m": r.summary.min_clearance,
+            "max_ee_error_m": r.summary.max_ee_error,
+        })
+    };
+    let report = json!({
+        "schema": 1,
+        "git_rev": revision,
+        "seed": args.seed,
+        "quick": args.quick,
+        "model": model_label,
+        "e1": {"curriculum": e1_json(&cur), "random_init": e1_json(&rnd)},
+        "e2": e2.iter().map(|(r, _)| json!({"obstacles": r.obstacles, "episodes": r.episodes, "success_rate": r.success_rate, "ceiling": r.ceiling})).collect::<Vec<_>>(),
+        "e3": {"base_mass": mass_json(&base), "payload_mass": mass_json(&payload)},
+        "e4": {"free": e4_json(free), "near-start": e4_json(near)},
+        "e5": {"no_avoidance": e5_json(&none), "rl": e5_json(&rl), "gpm": e5_json(&gpm)},
+        "performance": {"sac_updates_per_s": sac_rate},
+        "total_s": total.elapsed().as_secs_f64(),
+    });
+    let md = md.replace("{TOTAL}", &format!("{:.0} s", total.elapsed().as_secs_f64()));
+    spacebot_rl::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    spacebot_rl::io::write_atomic(&out.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    println!("[reproduce] report: {} ({:.0} s)", out.join("report.md").display(), total.elapsed().as_secs_f64());
+    Ok(())
+}
