@@ -57,8 +57,11 @@ fn done(started: Instant) {
     println!("[reproduce]   done in {:.1} s", started.elapsed().as_secs_f64());
 }
 
-/// Columns of a CSV by header name.
-fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<Option<f64>>>)> {
+/// Rows of a numeric CSV; empty or non-numeric fields are `None`.
+type CsvRows = Vec<Vec<Option<f64>>>;
+
+/// The header and rows of a CSV.
+fn read_csv(path: &Path) -> Result<(Vec<String>, CsvRows)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
@@ -67,7 +70,7 @@ fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<Option<f64>>>)> {
     Ok((header, rows))
 }
 
-fn csv_column(header: &[String], rows: &[Vec<Option<f64>>], name: &str) -> Result<Vec<Option<f64>>> {
+fn csv_column(header: &[String], rows: &CsvRows, name: &str) -> Result<Vec<Option<f64>>> {
     let k = header.iter().position(|h| h == name).with_context(|| format!("training CSV has no column {name}"))?;
     Ok(rows.iter().map(|r| r.get(k).copied().flatten()).collect())
 }

@@ -98,7 +98,7 @@ impl ActorModel {
                 ),
             });
         }
-        if shape.output % 2 != 0 || shape.output / 2 != info.act_dim || shape.input != info.obs_dim {
+        if !shape.output.is_multiple_of(2) || shape.output / 2 != info.act_dim || shape.input != info.obs_dim {
             return Err(Error::InvalidConfig { message: format!("actor widths {shape:?} do not fit {info:?}") });
         }
         if info.observation_scale.len() != info.obs_dim {

@@ -73,7 +73,9 @@ impl SacConfig {
         if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
             return bad("initial_alpha must be positive");
         }
-        if !(self.log_std_min < self.log_std_max) || !self.target_entropy.is_finite() {
+        if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less)
+            || !self.target_entropy.is_finite()
+        {
             return bad("log_std_min must be below log_std_max and target_entropy finite");
         }
         if self.gradient_steps == 0 {

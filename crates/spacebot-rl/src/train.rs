@@ -141,7 +141,7 @@ impl TrainConfig {
                 message: "episodes_per_epoch, max_steps and obstacles must be >= 1".into(),
             });
         }
-        if !self.return_threshold.is_finite() || !(self.curriculum_step_deg >= 0.0) {
+        if !self.return_threshold.is_finite() || self.curriculum_step_deg.is_nan() || self.curriculum_step_deg < 0.0 {
             return Err(Error::InvalidConfig {
                 message: "return_threshold must be finite and curriculum_step_deg >= 0".into(),
             });
@@ -430,7 +430,7 @@ impl Trainer {
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
     fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode> {
         let robot = self.env.simulator().robot().clone();
-        let geometry = self.env.geometry().clone();
+        let geometry = *self.env.geometry();
         let k = self.config.obstacles;
         match self.config.strategy {
             Strategy::RandomInit => {
@@ -614,11 +614,11 @@ impl Trainer {
             None => None,
         };
         let (mut free_success, mut free_ceiling) = (None, None);
-        if self.config.free_eval_every > 0 && epoch % self.config.free_eval_every == 0 {
+        if self.config.free_eval_every > 0 && epoch.is_multiple_of(self.config.free_eval_every) {
             let set = self.free_set()?.episodes.clone();
             free_success = Some(self.success_rate(&set)?);
             if self.progress.free_ceiling.is_none()
-                && let Some(o) = oracle.as_deref_mut()
+                && let Some(o) = oracle
             {
                 self.progress.free_ceiling = Some(o.feasible(&robot, &set)? as Real / set.len().max(1) as Real);
             }
@@ -662,7 +662,7 @@ impl Trainer {
     pub fn free_set(&mut self) -> Result<&EpisodeSet> {
         if self.free_set.is_none() {
             let robot = self.robot().clone();
-            let geometry = self.env.geometry().clone();
+            let geometry = *self.env.geometry();
             let set = episodes::generate(
                 &robot,
                 &geometry,
