@@ -197,7 +197,10 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             payload_masses: (1..=10).map(|k| 50.0 * k as f64).collect(),
         }
     };
-    let mut agent = ModelPolicy::load(&model_dir).with_context(|| format!("loading {}", model_dir.display()))?;
+    let model =
+        spacebot_rl::ActorModel::load(&model_dir).with_context(|| format!("loading {}", model_dir.display()))?;
+    let provenance: Vec<String> = model.info().provenance.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let mut agent = ModelPolicy::new(&model, format!("model:{}", model_dir.display()));
     let mut figures: Vec<(String, String)> = Vec::new();
 
     // E1: training curves.
@@ -419,8 +422,9 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     writeln!(md, "# spacebot reproduction report\n")?;
     writeln!(
         md,
-        "Seed {}, revision `{revision}`, agent `{model_label}` (training CSVs: `{}`, `{}`){}. Total time {{TOTAL}}.\n",
+        "Seed {}, revision `{revision}`, agent `{model_label}` ({}; training CSVs: `{}`, `{}`){}. Total time {{TOTAL}}.\n",
         args.seed,
+        provenance.join(", "),
         models.join("curriculum/train.csv").display(),
         models.join("random-init/train.csv").display(),
         if args.quick { ", **quick run: small counts, numbers are not meaningful**" } else { "" }

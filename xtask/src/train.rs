@@ -113,8 +113,19 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                     row.alpha,
                     row.env_steps
                 ));
-                if row.epoch % config.checkpoint_every.max(1) == 0 || trainer.finished() {
+                if row.epoch.is_multiple_of(config.checkpoint_every.max(1)) || trainer.finished() {
                     trainer.save(&out, &revision)?;
+                    if bar.is_hidden() {
+                        // No terminal (a log file): one line per checkpoint instead of the bar.
+                        println!(
+                            "epoch {} test success {:.2} ceiling {} env steps {} wall {:.0} s",
+                            row.epoch,
+                            row.test_success,
+                            row.test_ceiling.map(|c| format!("{c:.2}")).unwrap_or_else(|| "-".into()),
+                            row.env_steps,
+                            row.wall_s
+                        );
+                    }
                 }
             }
             EpochOutcome::Interrupted => {

@@ -396,6 +396,11 @@ impl Trainer {
         &self.sac
     }
 
+    /// The learner and its replay buffer (benchmarks on a real run's data).
+    pub fn learner_and_buffer(&mut self) -> (&mut Sac, &ReplayBuffer) {
+        (&mut self.sac, &self.buffer)
+    }
+
     /// Changes the number of epochs (to extend a resumed run).
     pub fn set_epochs(&mut self, epochs: usize) {
         self.config.epochs = epochs;
