@@ -475,7 +475,8 @@ impl Trainer {
         }
     }
 
-    /// `q + uniform(-step, step)` per joint within the limits; `q` itself if that self-intersects.
+    /// `q + uniform(-step, step)` per joint, reflected at the joint limits; `q` itself if that
+    /// self-intersects.
     fn curriculum_step(&mut self, q: &[Real], rng: &mut StdRng) -> Result<Vec<Real>> {
         let robot = self.env.simulator().robot().clone();
         let step = self.config.curriculum_step_deg.to_radians();
@@ -484,7 +485,7 @@ impl Trainer {
             .enumerate()
             .map(|(j, v)| {
                 let d = if step > 0.0 { rng.random_range(-step..step) } else { 0.0 };
-                (v + d).clamp(robot.q_min()[j], robot.q_max()[j])
+                reflect_into(v + d, robot.q_min()[j], robot.q_max()[j])
             })
             .collect();
         let state =
@@ -715,6 +716,20 @@ impl Trainer {
     }
 }
 
+/// `x` folded back into `[lo, hi]` by reflection at the bounds (clamped if it overshoots by more than
+/// the width). The curriculum's walk uses it to stay within the joint limits: clipping instead would
+/// park `q_m0` exactly at a limit, where the joint cannot move and most obstacles cannot be cleared.
+pub fn reflect_into(x: Real, lo: Real, hi: Real) -> Real {
+    let folded = if x > hi {
+        2.0 * hi - x
+    } else if x < lo {
+        2.0 * lo - x
+    } else {
+        x
+    };
+    folded.clamp(lo, hi)
+}
+
 /// Multiplies the raw state by the fixed normalisation, into f32.
 fn scale_into(raw: &[Real], scale: &[f32], out: &mut [f32]) {
     for ((o, r), s) in out.iter_mut().zip(raw).zip(scale) {
@@ -869,5 +884,26 @@ impl Checkpoint {
         }
         let sac = Sac::from_state(od, ad, config.sac.clone(), state)?;
         Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::reflect_into;
+
+    #[test]
+    fn reflection_folds_overshoot_back_inside() {
+        assert_eq!(reflect_into(0.5, 0.0, 1.0), 0.5);
+        assert!((reflect_into(1.2, 0.0, 1.0) - 0.8).abs() < 1e-15);
+        assert!((reflect_into(-0.3, 0.0, 1.0) - 0.3).abs() < 1e-15);
+        assert_eq!(reflect_into(5.0, 0.0, 1.0), 0.0);
+        // A walk from the limit leaves it: never parked at the bound.
+        let mut x = 1.0;
+        let mut at_bound = 0;
+        for k in 0..1000 {
+            x = reflect_into(x + 0.2 * ((k as f64 * 0.7).sin()), 0.0, 1.0);
+            at_bound += usize::from(x == 0.0 || x == 1.0);
+        }
+        assert!(at_bound < 5, "{at_bound} steps at a bound");
     }
 }
