@@ -35,4 +35,6 @@ pub use model::{ActorModel, ModelInfo, ModelPolicy, observation_scale};
 #[cfg(feature = "training")]
 pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats};
 #[cfg(feature = "training")]
-pub use train::{CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into};
+pub use train::{
+    CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into,
+};
