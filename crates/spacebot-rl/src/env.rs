@@ -18,7 +18,8 @@ use spacebot_planner::{Scenario, Simulator};
 use crate::error::{Error, Result};
 
 /// The reward of Eq. (14)-(16) with the paper's constants (Table 4) as defaults.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
     /// `lambda_1`, the weight of the obstacle term `r_o`.
     pub lambda_1: Real,

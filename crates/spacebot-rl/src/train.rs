@@ -21,7 +21,7 @@ use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
 use spacebot_geom::Clearances;
 use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
 
-use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
+use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv, RewardConfig};
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
 use crate::mlp::{Mlp, MlpShape};
@@ -91,6 +91,8 @@ pub struct TrainConfig {
     pub free_eval_seed: u64,
     /// Write a checkpoint every this many epochs (and at the end).
     pub checkpoint_every: usize,
+    /// The reward (the paper's constants by default).
+    pub reward: RewardConfig,
     /// The learner.
     pub sac: SacConfig,
 }
@@ -111,6 +113,7 @@ impl Default for TrainConfig {
             free_eval_episodes: 100,
             free_eval_seed: 7,
             checkpoint_every: 10,
+            reward: RewardConfig::default(),
             sac: SacConfig::default(),
         }
     }
@@ -340,7 +343,7 @@ impl Trainer {
         let robot = ParameterSet::Paper.description();
         let n = robot.joints.len();
         let start = RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::zeros(n));
-        let env_config = EnvConfig { robot, max_steps: config.max_steps, ..EnvConfig::default() };
+        let env_config = EnvConfig { robot, max_steps: config.max_steps, reward: config.reward };
         NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
     }
 
