@@ -161,3 +161,23 @@ fn the_deployed_actor_matches_the_candle_actor_to_1e_5() {
     }
     assert!(worst < 1e-5, "deployed actor differs from candle by {worst}");
 }
+
+#[test]
+fn training_configs_read_from_toml_and_name_bad_keys() {
+    let dir = std::env::temp_dir().join(format!("spacebot-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = dir.join("good.toml");
+    std::fs::write(&good, "epochs = 7\n[reward]\ncollision_penalty = -4000.0\n[sac]\nbatch_size = 64\n").unwrap();
+    let config = TrainConfig::load(&good).unwrap();
+    assert_eq!(config.epochs, 7);
+    assert_eq!(config.reward.collision_penalty, -4000.0);
+    assert_eq!(config.reward.lambda_1, 10.0, "unnamed keys keep the paper's values");
+    assert_eq!(config.sac.batch_size, 64);
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "epochs = 7\nepohcs = 8\n").unwrap();
+    let e = TrainConfig::load(&bad).err().expect("unknown key accepted");
+    assert!(matches!(e, Error::InvalidConfig { .. }) && e.to_string().contains("epohcs"), "{e}");
+    std::fs::write(&bad, "[sac]\nbatch_size = 0\n").unwrap();
+    assert!(matches!(TrainConfig::load(&bad), Err(Error::InvalidConfig { .. })));
+    let _ = std::fs::remove_dir_all(&dir);
+}
