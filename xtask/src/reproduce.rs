@@ -389,8 +389,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     }
     done(started);
 
+    let free = &e4[0].1;
+    let near = &e4[1].1;
+
     // Performance, measured in this run.
-    let started = step("performance: SAC update rate");
+    let started = step("performance: SAC update rate, environment step");
     let sac_rate = {
         let mut sac = spacebot_rl::Sac::new(14, 3, SacConfig::default(), 0)?;
         let mut buffer = spacebot_rl::ReplayBuffer::new(14, 3, 2000);
@@ -406,6 +409,24 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         }
         n as f64 / t.elapsed().as_secs_f64()
     };
+    let env_step_us = {
+        use spacebot_rl::Environment;
+        let e = &free.set.episodes[0];
+        let source =
+            spacebot_rl::FixedEpisode { state: e.state(), obstacles: e.discs().iter().map(|d| d.center).collect() };
+        let mut env = spacebot_rl::NullSpaceEnv::new(spacebot_rl::EnvConfig::default(), source)?;
+        let mut obs = vec![0.0; env.observation_len()];
+        env.reset(0, &mut obs)?;
+        let n = if args.quick { 200 } else { 5000 };
+        let t = Instant::now();
+        for _ in 0..n {
+            let tr = env.step(&[0.3, -0.2, 0.1], &mut obs)?;
+            if tr.terminated || tr.truncated {
+                env.reset(0, &mut obs)?;
+            }
+        }
+        t.elapsed().as_secs_f64() / n as f64 * 1e6
+    };
     done(started);
 
     // The report.
@@ -414,8 +435,6 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let base_mean = mean(&base.iter().map(|r| r.success_rate).collect::<Vec<_>>());
     let payload_mean = mean(&payload.iter().map(|r| r.success_rate).collect::<Vec<_>>());
     let e3_return = mean(&base.iter().chain(payload.iter()).map(|r| r.return_mean).collect::<Vec<_>>());
-    let free = &e4[0].1;
-    let near = &e4[1].1;
     let ms = |us: f64| format!("{us:.2} us ({:.5} ms)", us / 1000.0);
     let opt = |c: Option<f64>| c.map(pct).unwrap_or_else(|| "-".into());
     let mut md = String::new();
@@ -559,6 +578,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     writeln!(md, "| what | measured |")?;
     writeln!(md, "|---|---|")?;
     writeln!(md, "| SAC gradient steps per second (paper networks, batch 100), in this run | {sac_rate:.0} |")?;
+    writeln!(md, "| RL environment step (physics, collision checks, p_i, reward), mean | {env_step_us:.1} us |")?;
     writeln!(md, "| RL policy step (median, E4 free) | {:.2} us |", free.rl.step_us_median)?;
     writeln!(
         md,
@@ -616,7 +636,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "e3": {"base_mass": mass_json(&base), "payload_mass": mass_json(&payload)},
         "e4": {"free": e4_json(free), "near-start": e4_json(near)},
         "e5": {"no_avoidance": e5_json(&none), "rl": e5_json(&rl), "gpm": e5_json(&gpm)},
-        "performance": {"sac_updates_per_s": sac_rate},
+        "performance": {"sac_updates_per_s": sac_rate, "env_step_us": env_step_us},
         "total_s": total.elapsed().as_secs_f64(),
     });
     let md = md.replace("{TOTAL}", &format!("{:.0} s", total.elapsed().as_secs_f64()));

@@ -753,6 +753,9 @@ struct CheckpointJson {
     rows: Vec<EpochRow>,
     obs_dim: usize,
     act_dim: usize,
+    /// The fixed input normalisation the learner saw (checked on resume).
+    #[serde(default)]
+    observation_scale: Vec<f32>,
     log_alpha: f32,
     adam_steps: [u64; 4],
     rng: TrainRng,
@@ -815,6 +818,7 @@ impl Checkpoint {
             rows: trainer.rows.clone(),
             obs_dim: od,
             act_dim: ad,
+            observation_scale: trainer.scale.clone(),
             log_alpha: state.log_alpha,
             adam_steps: [state.adam[0].t, state.adam[1].t, state.adam[2].t, state.adam[3].t],
             rng: state.rng.clone(),
@@ -886,7 +890,14 @@ impl Checkpoint {
             return Err(bad(format!("{}: the checkpoint is for another robot", json.display())));
         }
         let sac = Sac::from_state(od, ad, config.sac.clone(), state)?;
-        Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)
+        let trainer = Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)?;
+        if !body.observation_scale.is_empty() && body.observation_scale != trainer.scale {
+            return Err(bad(format!(
+                "{}: the checkpoint was trained with another input normalisation",
+                json.display()
+            )));
+        }
+        Ok(trainer)
     }
 }
 
