@@ -175,7 +175,7 @@ fn training_configs_read_from_toml_and_name_bad_keys() {
     assert_eq!(config.sac.batch_size, 64);
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "epochs = 7\nepohcs = 8\n").unwrap();
-    let e = TrainConfig::load(&bad).err().expect("unknown key accepted");
+    let e = TrainConfig::load(&bad).expect_err("unknown key accepted");
     assert!(matches!(e, Error::InvalidConfig { .. }) && e.to_string().contains("epohcs"), "{e}");
     std::fs::write(&bad, "[sac]\nbatch_size = 0\n").unwrap();
     assert!(matches!(TrainConfig::load(&bad), Err(Error::InvalidConfig { .. })));
