@@ -536,6 +536,39 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "| E5 | end-effector error, RL / GPM | on its line | {:.2e} m / {:.2e} m | |\n",
         rl.summary.max_ee_error, gpm.summary.max_ee_error
     )?;
+    writeln!(md, "## Goals of the project's issues\n")?;
+    writeln!(md, "| goal | measured | met |")?;
+    writeln!(md, "|---|---|---|")?;
+    let yes = |ok: bool| if ok { "yes" } else { "no" };
+    let ratio = cur_c.map(|c| cur_s / c);
+    writeln!(
+        md,
+        "| curriculum: last-50 test success / last-50 ceiling >= 0.95 | {} | {} |",
+        ratio.map(|r| format!("{r:.3}")).unwrap_or_else(|| "-".into()),
+        yes(ratio.is_some_and(|r| r >= 0.95))
+    )?;
+    writeln!(
+        md,
+        "| agent >= 97% of the oracle ceiling on the `free` episodes of E4 | {} | {} |",
+        pct(free.rl.fraction_of_ceiling()),
+        yes(free.rl.fraction_of_ceiling() >= 0.97)
+    )?;
+    let e5_ok = rl.summary.collision.is_none() && rl.summary.min_clearance >= safe - 0.002;
+    writeln!(
+        md,
+        "| E5 with RL: no collision, minimum clearance >= d_s - 2 mm | {:.2} mm, {} | {} |",
+        rl.summary.min_clearance * 1000.0,
+        if rl.summary.collision.is_some() { "collision" } else { "no collision" },
+        yes(e5_ok)
+    )?;
+    writeln!(md, "| SAC >= 280 updates/s on one thread | {sac_rate:.0} | {} |", yes(sac_rate >= 280.0))?;
+    writeln!(
+        md,
+        "| RL policy step <= 5 us (median, E4 free) | {:.2} us | {} |",
+        free.rl.step_us_median,
+        yes(free.rl.step_us_median <= 5.0)
+    )?;
+    writeln!(md, "| default run <= 10 minutes | {{TOTAL}} | {{TOTAL_OK}} |\n")?;
     writeln!(md, "## E4 in full\n")?;
     writeln!(
         md,
@@ -639,7 +672,17 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "performance": {"sac_updates_per_s": sac_rate, "env_step_us": env_step_us},
         "total_s": total.elapsed().as_secs_f64(),
     });
-    let md = md.replace("{TOTAL}", &format!("{:.0} s", total.elapsed().as_secs_f64()));
+    let seconds = total.elapsed().as_secs_f64();
+    let md = md.replace("{TOTAL}", &format!("{seconds:.0} s")).replace(
+        "{TOTAL_OK}",
+        if args.quick {
+            "(quick run)"
+        } else if seconds <= 600.0 {
+            "yes"
+        } else {
+            "no"
+        },
+    );
     spacebot_rl::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
     spacebot_rl::io::write_atomic(&out.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
     println!("[reproduce] report: {} ({:.0} s)", out.join("report.md").display(), total.elapsed().as_secs_f64());
