@@ -231,17 +231,46 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         ],
         None,
     )?;
-    let ceiling_line = |c: &Curves| c.epoch.iter().zip(&c.ceiling).filter_map(|(e, v)| v.map(|v| (*e, v))).collect();
+    // Success and ceiling as 10-epoch moving means (the raw rows are in the CSVs).
+    let smooth = |epochs: &[f64], v: &[Option<f64>]| -> Vec<(f64, f64)> {
+        (0..v.len())
+            .filter_map(|i| {
+                let window: Vec<f64> = v[i.saturating_sub(9)..=i].iter().filter_map(|x| *x).collect();
+                (!window.is_empty()).then(|| (epochs[i], mean(&window)))
+            })
+            .collect()
+    };
+    let some = |v: &[f64]| v.iter().map(|x| Some(*x)).collect::<Vec<_>>();
     lines(
         &out.join("e1_success.png"),
-        "E1: test success per epoch, oracle ceiling of the same episodes, fixed free set (dots)",
+        "E1: test success and its oracle ceiling (10-epoch means); dots: the fixed free set",
         "epoch",
         "rate",
         &[
-            Series { name: "curriculum success".into(), points: line(&cur, &cur.success), band: None, markers: false },
-            Series { name: "random-init success".into(), points: line(&rnd, &rnd.success), band: None, markers: false },
-            Series { name: "curriculum ceiling".into(), points: ceiling_line(&cur), band: None, markers: false },
-            Series { name: "random-init ceiling".into(), points: ceiling_line(&rnd), band: None, markers: false },
+            Series {
+                name: "curriculum success".into(),
+                points: smooth(&cur.epoch, &some(&cur.success)),
+                band: None,
+                markers: false,
+            },
+            Series {
+                name: "random-init success".into(),
+                points: smooth(&rnd.epoch, &some(&rnd.success)),
+                band: None,
+                markers: false,
+            },
+            Series {
+                name: "curriculum ceiling".into(),
+                points: smooth(&cur.epoch, &cur.ceiling),
+                band: None,
+                markers: false,
+            },
+            Series {
+                name: "random-init ceiling".into(),
+                points: smooth(&rnd.epoch, &rnd.ceiling),
+                band: None,
+                markers: false,
+            },
             Series {
                 name: "curriculum on free".into(),
                 points: cur.free.iter().map(|f| (f.0, f.1)).collect(),
