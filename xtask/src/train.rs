@@ -12,9 +12,9 @@ use spacebot_rl::{EpochOutcome, Strategy, TrainConfig, Trainer};
 /// Arguments of `cargo xtask train`.
 #[derive(clap::Args)]
 pub struct TrainArgs {
-    /// `curriculum` (the paper's) or `random-init`.
-    #[arg(long, default_value = "curriculum")]
-    strategy: String,
+    /// `curriculum` (the paper's; the default unless --config names one) or `random-init`.
+    #[arg(long)]
+    strategy: Option<String>,
     /// Epochs (the paper: 600).
     #[arg(long)]
     epochs: Option<usize>,
@@ -59,7 +59,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                 Some(path) => TrainConfig::load(path).with_context(|| format!("reading {}", path.display()))?,
                 None => TrainConfig::default(),
             };
-            config.strategy = Strategy::from_name(&args.strategy)?;
+            if let Some(name) = &args.strategy {
+                config.strategy = Strategy::from_name(name)?;
+            }
             if let Some(e) = args.epochs {
                 config.epochs = e;
             }
