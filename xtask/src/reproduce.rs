@@ -133,8 +133,9 @@ impl Curves {
     }
 }
 
+/// Trains both strategies side by side, one thread each (each learner is single-threaded).
 fn retrain(out: &Path, seed: u64, quick: bool) -> Result<()> {
-    for strategy in [Strategy::Curriculum, Strategy::RandomInit] {
+    let train_one = |strategy: Strategy| -> Result<()> {
         let mut config = TrainConfig { strategy, seed, ..TrainConfig::default() };
         if quick {
             config = TrainConfig {
@@ -154,11 +155,19 @@ fn retrain(out: &Path, seed: u64, quick: bool) -> Result<()> {
         let stop = AtomicBool::new(false);
         while !trainer.finished() {
             trainer.run_epoch(Some(&mut oracle), &stop)?;
+            let epoch = trainer.progress().epochs_done;
+            if epoch.is_multiple_of(config.checkpoint_every.max(1)) || trainer.finished() {
+                trainer.save(&out.join(strategy.name()), &git_revision())?;
+                println!("[reproduce]   {} epoch {epoch}/{}", strategy.name(), config.epochs);
+            }
         }
-        trainer.save(&out.join(strategy.name()), &git_revision())?;
-        done(started);
-    }
-    Ok(())
+        println!("[reproduce]   {} done in {:.1} s", strategy.name(), started.elapsed().as_secs_f64());
+        Ok(())
+    };
+    std::thread::scope(|scope| {
+        let handles = [Strategy::Curriculum, Strategy::RandomInit].map(|s| scope.spawn(move || train_one(s)));
+        handles.into_iter().try_for_each(|h| h.join().map_err(|_| anyhow::anyhow!("a training thread panicked"))?)
+    })
 }
 
 fn pct(x: f64) -> String {
