@@ -119,30 +119,35 @@ fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
 #[test]
 fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
     use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
-    use spacebot_rl::{ActorModel, ModelPolicy, Sac, SacConfig, observation_scale};
+    use spacebot_rl::{ActorModel, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
 
-    let mut sac = Sac::new(14, 3, SacConfig::default(), 1).unwrap();
-    let model = ActorModel::new(
-        sac.actor().clone(),
-        observation_scale(3, 10f64.to_radians(), 0.1),
-        10f64.to_radians(),
-        Default::default(),
-    )
-    .unwrap();
-    let mut policy = ModelPolicy::new(&model, "model:test");
-    let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
-    let mut phi = JointVector::zeros(3);
-    sim.reset().unwrap();
-    let mut action = [0.0f32; 3];
-    policy.act(&sim.observation(), &mut phi).unwrap();
-    let before = allocations();
-    for _ in 0..50 {
+    for state in StateKind::ALL {
+        let width = state.len(3);
+        let mut sac = Sac::new(width, 3, SacConfig::default(), 1).unwrap();
+        let model = ActorModel::new(
+            sac.actor().clone(),
+            state,
+            observation_scale(3, 10f64.to_radians(), 0.1, state),
+            10f64.to_radians(),
+            Default::default(),
+        )
+        .unwrap();
+        let mut policy = ModelPolicy::new(&model, "model:test");
+        let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
+        let mut phi = JointVector::zeros(3);
+        sim.reset().unwrap();
+        let mut action = [0.0f32; 3];
+        let input = vec![0.1; width];
         policy.act(&sim.observation(), &mut phi).unwrap();
-        sim.advance(&phi).unwrap();
-        sac.act(&[0.1; 14], false, &mut action).unwrap();
-        sac.act(&[0.1; 14], true, &mut action).unwrap();
+        let before = allocations();
+        for _ in 0..50 {
+            policy.act(&sim.observation(), &mut phi).unwrap();
+            sim.advance(&phi).unwrap();
+            sac.act(&input, false, &mut action).unwrap();
+            sac.act(&input, true, &mut action).unwrap();
+        }
+        let after = allocations();
+        assert!(phi.norm() > 0.0, "the policy produced a command");
+        assert_eq!(after - before, 0, "{state:?}: policy inference allocated {} times", after - before);
     }
-    let after = allocations();
-    assert!(phi.norm() > 0.0, "the policy produced a command");
-    assert_eq!(after - before, 0, "policy inference allocated {} times", after - before);
 }

@@ -202,9 +202,7 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     let mut policy = policy_by_name(&args.policy, sim.robot().joints())?;
     let (summary, trace) = sim.run(policy.as_mut())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let policy_tag: String =
-        args.policy.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
-    let stem = format!("{}_{}", sim.scenario().name, policy_tag);
+    let stem = format!("{}_{}", sim.scenario().name, policy_tag(&args.policy));
     let csv = args.out.join(format!("{stem}.csv"));
     trace.write_csv(&csv)?;
     let svg = args.out.join(format!("{stem}.svg"));
@@ -235,6 +233,11 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     Ok(())
 }
 
+/// A policy name as a file-name part: `model:models/curriculum` -> `model_models_curriculum`.
+fn policy_tag(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect()
+}
+
 fn evaluate(args: &EvaluateArgs) -> Result<()> {
     use spacebot_bench::{Distribution, EpisodeSet};
     let description = spacebot_dyn::ParameterSet::Paper.description();
@@ -261,10 +264,13 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     })?;
     bar.finish_and_clear();
     if let Some(out) = &args.out {
-        std::fs::create_dir_all(out)?;
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         set.save(&out.join("episodes.json"))?;
         let text = serde_json::to_string_pretty(&result)?;
-        spacebot_dyn::write_atomic(&out.join(format!("evaluation_{}.json", args.policy)), text.as_bytes())?;
+        let path = out.join(format!("evaluation_{}.json", policy_tag(&args.policy)));
+        spacebot_dyn::write_atomic(&path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        println!("wrote {}", path.display());
     }
     if args.json {
         let value = serde_json::json!({
@@ -292,6 +298,14 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         "outcomes          {} success, {} collision, {} timeout",
         result.successes, result.collisions, result.timeouts
     );
+    let feasible: Vec<_> = result.outcomes.iter().filter(|o| o.feasible).collect();
+    println!(
+        "  of which feasible {} success, {} collision, {} timeout (of {})",
+        feasible.iter().filter(|o| o.success).count(),
+        feasible.iter().filter(|o| o.collision).count(),
+        feasible.iter().filter(|o| !o.success && !o.collision).count(),
+        feasible.len()
+    );
     println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
     println!("median step time  {:.2} us to produce phi_dot", result.step_us_median);
     let r = set.rejections;
@@ -300,4 +314,16 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         r.self_intersection, r.near_end_effector, r.collision, r.no_link_within_safe_distance
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::policy_tag;
+
+    #[test]
+    fn policy_tags_are_single_file_name_parts() {
+        assert_eq!(policy_tag("gpm-fd"), "gpm-fd");
+        assert_eq!(policy_tag("model:models/curriculum"), "model_models_curriculum");
+        assert!(!policy_tag("model:../a/b\\c").contains(['/', '\\', '.', ':']));
+    }
 }

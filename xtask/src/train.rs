@@ -18,6 +18,10 @@ pub struct TrainArgs {
     /// Epochs (the paper: 600).
     #[arg(long)]
     epochs: Option<usize>,
+    /// The state the policy sees: `paper` (Eq. (13), the default unless --config names one) or
+    /// `null-space-gradients` (Eq. (13) plus each component's clearance gradient projected into the null space).
+    #[arg(long)]
+    state: Option<String>,
     /// Seed of everything.
     #[arg(long)]
     seed: Option<u64>,
@@ -65,6 +69,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             if let Some(e) = args.epochs {
                 config.epochs = e;
             }
+            if let Some(name) = &args.state {
+                config.state = spacebot_rl::StateKind::from_name(name)?;
+            }
             if let Some(s) = args.seed {
                 config.seed = s;
             }
@@ -95,9 +102,10 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     bar.set_prefix(config.strategy.name());
     bar.set_position(trainer.progress().epochs_done as u64);
     println!(
-        "training {} seed {} for {} epochs into {} (revision {revision})",
+        "training {} seed {} state {} for {} epochs into {} (revision {revision})",
         config.strategy.name(),
         config.seed,
+        config.state.name(),
         config.epochs,
         out.display()
     );

@@ -53,7 +53,12 @@ pub struct Rollout {
 pub fn rollouts(description: &RobotDescription, set: &EpisodeSet, policy: &mut ModelPolicy) -> Result<Vec<Rollout>> {
     let first = set.episodes.first().map(|e| e.state());
     let Some(state) = first else { return Ok(Vec::new()) };
-    let config = EnvConfig { robot: description.clone(), max_steps: EPISODE_STEPS, ..EnvConfig::default() };
+    let config = EnvConfig {
+        robot: description.clone(),
+        max_steps: EPISODE_STEPS,
+        state: policy.info().state,
+        ..EnvConfig::default()
+    };
     let mut env = NullSpaceEnv::new(config, FixedEpisode { state, obstacles: Vec::new() })?;
     let n = env.action_len();
     let mut obs = vec![0.0; env.observation_len()];

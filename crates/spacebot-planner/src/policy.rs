@@ -1,7 +1,7 @@
 //! The `NullSpacePolicy` seam: an observation in, a null-space velocity `phi_dot` out. No tensor types.
 
-use spacebot_dyn::math::{JointVector, Real};
-use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotState};
+use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
+use spacebot_dyn::{BodyId, FreeFloatingRobot, GeneralizedJacobian, RobotState};
 use spacebot_geom::{Clearances, Obstacle};
 
 use crate::error::Result;
@@ -50,6 +50,120 @@ impl Observation<'_> {
         out[..n].copy_from_slice(self.state.q.as_slice());
         out[n..2 * n].copy_from_slice(self.qdot.as_slice());
         self.clearances.write_p(&mut out[2 * n..])?;
+        Ok(())
+    }
+}
+
+/// Which state a learned policy sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StateKind {
+    /// The paper's state of Eq. (13): `[q_m, q_m_dot, p_0, ..., p_n]`, `4n + 2` numbers.
+    #[default]
+    Paper,
+    /// Eq. (13) followed by, for every component `i = 0..n`, the null-space projection `N_f grad_q d_i`
+    /// of the gradient of its clearance (through the generalized Jacobian of its closest point, base
+    /// coupling included; zero with no obstacle), n numbers each, m/rad: `4n + 2 + n (n + 1)` numbers
+    /// (26 for 3 joints). `phi_dot . N_f grad_q d_i` is the rate at which `phi_dot` changes clearance `i`,
+    /// so the policy need not learn the kinematics to know which way is away from an obstacle.
+    NullSpaceGradients,
+}
+
+impl StateKind {
+    /// Every kind, in a fixed order.
+    pub const ALL: [Self; 2] = [Self::Paper, Self::NullSpaceGradients];
+
+    /// The name in configuration files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::NullSpaceGradients => "null-space-gradients",
+        }
+    }
+
+    /// The kind of a name.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] naming the known kinds.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
+            message: format!("unknown state kind `{name}` (known: paper, null-space-gradients)"),
+        })
+    }
+
+    /// The state length for a robot with `joints` joints.
+    pub fn len(self, joints: usize) -> usize {
+        let paper = 2 * joints + 2 * (joints + 1);
+        match self {
+            Self::Paper => paper,
+            Self::NullSpaceGradients => paper + joints * (joints + 1),
+        }
+    }
+}
+
+/// Writes the state of a [`StateKind`], allocation-free after construction.
+#[derive(Debug, Clone)]
+pub struct StateWriter {
+    kind: StateKind,
+    point_jacobian: Matrix2xN,
+    gradient: JointVector,
+    projected: JointVector,
+}
+
+impl StateWriter {
+    /// A writer for `kind` and a robot with `joints` joints.
+    pub fn new(kind: StateKind, joints: usize) -> Self {
+        Self {
+            kind,
+            point_jacobian: Matrix2xN::zeros(joints),
+            gradient: JointVector::zeros(joints),
+            projected: JointVector::zeros(joints),
+        }
+    }
+
+    /// The kind.
+    pub fn kind(&self) -> StateKind {
+        self.kind
+    }
+
+    /// The state length.
+    pub fn len(&self) -> usize {
+        self.kind.len(self.gradient.len())
+    }
+
+    /// Always false: a state has at least the joint angles.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Writes the state of `observation` into `out`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Geom`] if `out` does not have [`StateWriter::len`] entries or the robot has another
+    /// number of joints; the Jacobian's errors.
+    pub fn write(&mut self, observation: &Observation<'_>, out: &mut [Real]) -> Result<()> {
+        let n = self.gradient.len();
+        if observation.robot.joints() != n || out.len() != self.len() {
+            return Err(spacebot_geom::Error::DimensionMismatch { expected: self.len(), got: out.len() }.into());
+        }
+        let paper = observation.state_len();
+        observation.write_state(&mut out[..paper])?;
+        if self.kind == StateKind::Paper {
+            return Ok(());
+        }
+        let projector = observation.jacobian.null_projector();
+        for (i, c) in observation.clearances.components().iter().enumerate() {
+            let slot = &mut out[paper + i * n..paper + (i + 1) * n];
+            if c.nearest.is_none() {
+                slot.fill(0.0);
+                continue;
+            }
+            observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
+            // grad_q d_i = -J_p^T u_i (the envelope theorem, see spacebot-bench's GPM).
+            self.gradient.gemv_tr(-1.0, &self.point_jacobian, &c.direction, 0.0);
+            self.projected.gemv(1.0, projector, &self.gradient, 0.0);
+            slot.copy_from_slice(self.projected.as_slice());
+        }
         Ok(())
     }
 }

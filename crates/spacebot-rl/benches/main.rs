@@ -5,7 +5,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use spacebot_rl::reference::CandleSac;
-use spacebot_rl::{ActorModel, ModelPolicy, ReplayBuffer, Sac, SacConfig, observation_scale};
+use spacebot_rl::{ActorModel, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, observation_scale};
 
 fn buffer() -> ReplayBuffer {
     let mut buffer = ReplayBuffer::new(14, 3, 10_000);
@@ -33,8 +33,14 @@ fn sac(c: &mut Criterion) {
     c.bench_function("Sac::act deterministic, one state", |b| {
         b.iter(|| learner.act(black_box(&obs), true, &mut action).expect("ok"))
     });
-    let model = ActorModel::new(learner.actor().clone(), observation_scale(3, 0.1745, 0.1), 0.1745, Default::default())
-        .expect("valid");
+    let model = ActorModel::new(
+        learner.actor().clone(),
+        StateKind::Paper,
+        observation_scale(3, 0.1745, 0.1, StateKind::Paper),
+        0.1745,
+        Default::default(),
+    )
+    .expect("valid");
     let mut policy = ModelPolicy::new(&model, "bench");
     let state: Vec<f64> = (0..14).map(|k| (k as f64 * 0.3).sin() * 0.05).collect();
     c.bench_function("ModelPolicy inference (deployed actor), one state", |b| {

@@ -1,7 +1,8 @@
 //! The null-space obstacle-avoidance environment of SPEC section 5 on top of the planner's simulator.
 //!
 //! * State (Eq. (13)): `[q_m (n), q_m_dot (n), p_0, ..., p_n (2 each)]`, 14 numbers for 3 joints, in rad,
-//!   rad/s and m, unnormalised (normalisation belongs to the learner and is saved with its model).
+//!   rad/s and m, unnormalised (normalisation belongs to the learner and is saved with its model);
+//!   [`EnvConfig::state`] can append the null-space clearance gradients ([`StateKind`]).
 //! * Action (Eq. (7)): `a` in `[-1, 1]^n`, the tanh-squashed output of a policy; the environment applies
 //!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s).
 //! * Reward (Eq. (14)-(17)): `r = lambda_1 r_o + lambda_2 r_a + c r_c`, see [`RewardConfig`].
@@ -13,7 +14,7 @@ use rand::rngs::StdRng;
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::{Scenario, Simulator};
+use spacebot_planner::{Scenario, Simulator, StateKind, StateWriter};
 
 use crate::error::{Error, Result};
 
@@ -66,11 +67,18 @@ pub struct EnvConfig {
     pub max_steps: usize,
     /// The reward.
     pub reward: RewardConfig,
+    /// The state the policy sees (the paper's Eq. (13) by default).
+    pub state: StateKind,
 }
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        Self { robot: spacebot_dyn::ParameterSet::Paper.description(), max_steps: 600, reward: RewardConfig::default() }
+        Self {
+            robot: spacebot_dyn::ParameterSet::Paper.description(),
+            max_steps: 600,
+            reward: RewardConfig::default(),
+            state: StateKind::Paper,
+        }
     }
 }
 
@@ -157,6 +165,7 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     source: S,
     simulator: Simulator,
     geometry: RobotGeometry,
+    writer: StateWriter,
     phi: JointVector,
     null_motion: JointVector,
     steps: usize,
@@ -177,6 +186,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         Ok(Self {
             simulator: Simulator::new(scenario)?,
             geometry,
+            writer: StateWriter::new(config.state, n),
             source,
             phi: JointVector::zeros(n),
             null_motion: JointVector::zeros(n),
@@ -206,14 +216,14 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         &self.config
     }
 
-    fn write_observation(&self, observation: &mut [Real]) -> Result<()> {
-        self.simulator.observation().write_state(observation).map_err(Error::from)
+    fn write_observation(&mut self, observation: &mut [Real]) -> Result<()> {
+        self.writer.write(&self.simulator.observation(), observation).map_err(Error::from)
     }
 }
 
 impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
     fn observation_len(&self) -> usize {
-        self.simulator.observation().state_len()
+        self.writer.len()
     }
 
     fn action_len(&self) -> usize {

@@ -34,6 +34,7 @@ pub use error::{Error, Result};
 pub use model::{ActorModel, ModelInfo, ModelPolicy, observation_scale};
 #[cfg(feature = "training")]
 pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats};
+pub use spacebot_planner::StateKind;
 #[cfg(feature = "training")]
 pub use train::{
     CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into,

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{JointVector, Real};
-use spacebot_planner::{NullSpacePolicy, Observation};
+use spacebot_planner::{NullSpacePolicy, Observation, StateKind, StateWriter};
 
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
@@ -23,11 +23,13 @@ pub const MODEL_FORMAT: &str = "spacebot-actor";
 
 /// The fixed input normalisation of SPEC section 5: the network sees `x_k * scale_k` of the state of
 /// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
-/// that every input lies in about `[-1, 1]`.
-pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real) -> Vec<f32> {
+/// that every input lies in about `[-1, 1]`; the null-space clearance gradients of
+/// [`StateKind::NullSpaceGradients`] (m/rad, at most the arm's reach) are taken as they are.
+pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
     let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
     scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
     scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
+    scale.resize(state.len(joints), 1.0);
     scale
 }
 
@@ -39,8 +41,11 @@ pub struct ModelInfo {
     pub format: String,
     /// File format version (1).
     pub version: u32,
-    /// Observation width (14 for 3 joints).
+    /// Observation width (14 for 3 joints with the paper's state).
     pub obs_dim: usize,
+    /// Which state the network reads (`paper` when absent: files written before the field existed).
+    #[serde(default)]
+    pub state: StateKind,
     /// Action width (joints).
     pub act_dim: usize,
     /// Hidden width.
@@ -69,6 +74,7 @@ impl ActorModel {
     /// an odd output width or a non-positive `phi_max`.
     pub fn new(
         mlp: Mlp,
+        state: StateKind,
         observation_scale: Vec<f32>,
         phi_max: Real,
         provenance: BTreeMap<String, String>,
@@ -78,6 +84,7 @@ impl ActorModel {
             format: MODEL_FORMAT.into(),
             version: 1,
             obs_dim: shape.input,
+            state,
             act_dim: shape.output / 2,
             hidden: shape.hidden,
             observation_scale,
@@ -98,7 +105,11 @@ impl ActorModel {
                 ),
             });
         }
-        if !shape.output.is_multiple_of(2) || shape.output / 2 != info.act_dim || shape.input != info.obs_dim {
+        if !shape.output.is_multiple_of(2)
+            || shape.output / 2 != info.act_dim
+            || shape.input != info.obs_dim
+            || info.state.len(info.act_dim) != info.obs_dim
+        {
             return Err(Error::InvalidConfig { message: format!("actor widths {shape:?} do not fit {info:?}") });
         }
         if info.observation_scale.len() != info.obs_dim {
@@ -255,6 +266,7 @@ pub struct ModelPolicy {
     name: String,
     info: ModelInfo,
     net: FrozenMlp,
+    writer: StateWriter,
     state: Vec<Real>,
     x: Vec<f32>,
     h1: Vec<f32>,
@@ -270,6 +282,7 @@ impl ModelPolicy {
         Self {
             name: name.into(),
             net: FrozenMlp::new(model.mlp()),
+            writer: StateWriter::new(info.state, info.act_dim),
             state: vec![0.0; info.obs_dim],
             x: vec![0.0; info.obs_dim],
             h1: vec![0.0; h],
@@ -277,6 +290,11 @@ impl ModelPolicy {
             out: vec![0.0; 2 * info.act_dim],
             info,
         }
+    }
+
+    /// The model's description.
+    pub fn info(&self) -> &ModelInfo {
+        &self.info
     }
 
     /// Loads `dir` and names the policy `model:<dir>`.
@@ -317,16 +335,15 @@ impl NullSpacePolicy for ModelPolicy {
 
     fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         let policy_error = |message: String| spacebot_planner::Error::Policy { policy: self.name.clone(), message };
-        if observation.state_len() != self.info.obs_dim || phi_dot.len() != self.info.act_dim {
+        if observation.robot.joints() != self.info.act_dim || phi_dot.len() != self.info.act_dim {
             return Err(policy_error(format!(
-                "the model takes {} inputs and {} joints; the robot gives {} and {}",
-                self.info.obs_dim,
+                "the model drives {} joints; the robot has {} and asks for {}",
                 self.info.act_dim,
-                observation.state_len(),
+                observation.robot.joints(),
                 phi_dot.len()
             )));
         }
-        observation.write_state(&mut self.state)?;
+        self.writer.write(observation, &mut self.state)?;
         for ((x, s), k) in self.x.iter_mut().zip(&self.state).zip(&self.info.observation_scale) {
             *x = (*s as f32) * k;
         }

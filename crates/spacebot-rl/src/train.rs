@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
 use spacebot_geom::Clearances;
+use spacebot_planner::StateKind;
 use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
 
 use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv, RewardConfig};
@@ -93,6 +94,8 @@ pub struct TrainConfig {
     pub checkpoint_every: usize,
     /// The reward (the paper's constants by default).
     pub reward: RewardConfig,
+    /// The state the policy sees: `paper` (Eq. (13), the default) or `null-space-gradients`.
+    pub state: StateKind,
     /// The learner.
     pub sac: SacConfig,
 }
@@ -114,6 +117,7 @@ impl Default for TrainConfig {
             free_eval_seed: 7,
             checkpoint_every: 10,
             reward: RewardConfig::default(),
+            state: StateKind::Paper,
             sac: SacConfig::default(),
         }
     }
@@ -343,7 +347,7 @@ impl Trainer {
         let robot = ParameterSet::Paper.description();
         let n = robot.joints.len();
         let start = RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::zeros(n));
-        let env_config = EnvConfig { robot, max_steps: config.max_steps, reward: config.reward };
+        let env_config = EnvConfig { robot, max_steps: config.max_steps, reward: config.reward, state: config.state };
         NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
     }
 
@@ -357,7 +361,7 @@ impl Trainer {
     ) -> Result<Self> {
         let (obs_dim, act_dim) = (env.observation_len(), env.action_len());
         let phi_max = env.simulator().scenario().phi_max;
-        let scale = observation_scale(act_dim, phi_max, env.geometry().config().sensing_range);
+        let scale = observation_scale(act_dim, phi_max, env.geometry().config().sensing_range, config.state);
         let robot = env.simulator().robot().clone();
         Ok(Self {
             frames: Frames::new(&robot),
@@ -432,7 +436,8 @@ impl Trainer {
         provenance.insert("gradient_steps".into(), self.progress.gradient_steps.to_string());
         provenance.insert("revision".into(), revision.into());
         let phi_max = self.env.simulator().scenario().phi_max;
-        ActorModel::new(self.sac.actor().clone(), self.scale.clone(), phi_max, provenance)
+        provenance.insert("state".into(), self.config.state.name().into());
+        ActorModel::new(self.sac.actor().clone(), self.config.state, self.scale.clone(), phi_max, provenance)
     }
 
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).

@@ -5,8 +5,8 @@ use std::sync::atomic::AtomicBool;
 
 use spacebot_rl::reference::CandleSac;
 use spacebot_rl::{
-    ActorModel, Checkpoint, EpochOutcome, Error, ModelPolicy, ReplayBuffer, Sac, SacConfig, Strategy, TrainConfig,
-    Trainer,
+    ActorModel, Checkpoint, EpochOutcome, Error, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, Strategy,
+    TrainConfig, Trainer,
 };
 
 fn tiny(strategy: Strategy) -> TrainConfig {
@@ -143,7 +143,8 @@ fn the_deployed_actor_matches_the_candle_actor_to_1e_5() {
         fast.update(&buffer).unwrap();
         reference.update(&buffer).unwrap();
     }
-    let model = ActorModel::new(fast.actor().clone(), vec![1.0; 14], 0.2, Default::default()).unwrap();
+    let model =
+        ActorModel::new(fast.actor().clone(), StateKind::Paper, vec![1.0; 14], 0.2, Default::default()).unwrap();
     let dir = std::env::temp_dir().join(format!("spacebot-model-{}", std::process::id()));
     model.save(&dir).unwrap();
     let mut policy = ModelPolicy::load(&dir).unwrap();
@@ -179,5 +180,33 @@ fn training_configs_read_from_toml_and_name_bad_keys() {
     assert!(matches!(e, Error::InvalidConfig { .. }) && e.to_string().contains("epohcs"), "{e}");
     std::fs::write(&bad, "[sac]\nbatch_size = 0\n").unwrap();
     assert!(matches!(TrainConfig::load(&bad), Err(Error::InvalidConfig { .. })));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_null_space_gradient_state_travels_with_checkpoints_and_models() {
+    let dir = std::env::temp_dir().join(format!("spacebot-nsg-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = TrainConfig { state: StateKind::NullSpaceGradients, ..tiny(Strategy::RandomInit) };
+    let mut trainer = Trainer::new(config).unwrap();
+    assert_eq!(trainer.sac().actor().shape().input, 26);
+    run(&mut trainer, 1);
+    trainer.save(&dir, "test").unwrap();
+    let resumed = Trainer::resume(&dir).unwrap();
+    assert_eq!(resumed.config().state, StateKind::NullSpaceGradients);
+    let policy = ModelPolicy::load(&dir).unwrap();
+    assert_eq!((policy.info().state, policy.info().obs_dim), (StateKind::NullSpaceGradients, 26));
+    // A model file whose state kind does not fit its input width is refused.
+    let (_, info) = ActorModel::files(&dir);
+    let text = std::fs::read_to_string(&info).unwrap();
+    std::fs::write(&info, text.replace("\"null-space-gradients\"", "\"paper\"")).unwrap();
+    assert!(matches!(ActorModel::load(&dir), Err(Error::InvalidConfig { .. })));
+    // Files written before the field existed are the paper's state.
+    let old =
+        text.replace(",\n  \"state\": \"null-space-gradients\"", "").replace("\"obs_dim\": 26", "\"obs_dim\": 14");
+    let value: serde_json::Value = serde_json::from_str(&old).unwrap();
+    assert!(value.get("state").is_none(), "{old}");
+    let info_old: spacebot_rl::ModelInfo = serde_json::from_str(&old).unwrap();
+    assert_eq!(info_old.state, StateKind::Paper);
     let _ = std::fs::remove_dir_all(&dir);
 }

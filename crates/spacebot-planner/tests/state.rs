@@ -1,0 +1,108 @@
+//! The states a learned policy can see: the null-space clearance gradients against finite differences of
+//! the clearances along null-space motions (base following the momentum map).
+
+use nalgebra::Vector3;
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, ParameterSet, RobotState};
+use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
+use spacebot_planner::{Observation, StateKind, StateWriter};
+
+/// The state of `kind` at `state` with `obstacles`.
+fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], kind: StateKind) -> Vec<Real> {
+    let mut jac = GeneralizedJacobian::new(robot);
+    jac.update(robot, state).unwrap();
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let mut clearances = Clearances::new(robot);
+    geometry.compute(jac.frames(), obstacles, &mut clearances).unwrap();
+    let qdot = JointVector::from_column_slice(&[0.01, -0.02, 0.03]);
+    let observation = Observation {
+        time: 0.0,
+        robot,
+        state,
+        qdot: &qdot,
+        clearances: &clearances,
+        obstacles,
+        jacobian: &jac,
+        phi_max: 10f64.to_radians(),
+        safe_distance: 0.02,
+    };
+    let mut writer = StateWriter::new(kind, robot.joints());
+    let mut out = vec![f64::NAN; writer.len()];
+    writer.write(&observation, &mut out).unwrap();
+    assert_eq!(out.len(), kind.len(robot.joints()));
+    out
+}
+
+/// Every component's clearance at `state`.
+fn clearances(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle]) -> Vec<Real> {
+    let frames = robot.frames(state).unwrap();
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let mut c = Clearances::new(robot);
+    geometry.compute(&frames, obstacles, &mut c).unwrap();
+    c.components().iter().map(|c| c.clearance).collect()
+}
+
+#[test]
+fn null_space_gradients_are_the_rates_of_the_clearances_along_null_space_motion() {
+    let (mut checked, mut checked_components) = (0, 0);
+    for set in ParameterSet::ALL {
+        let robot = FreeFloatingRobot::new(set.description()).unwrap();
+        let n = robot.joints();
+        for q in [[-45.0, -90.0, 45.0], [20.0, -130.0, 140.0], [36.5, 122.5, 25.6]] {
+            let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.3), &q);
+            let frames = robot.frames(&state).unwrap();
+            for link in 1..=3 {
+                let (a, b) = frames.link_segment(link);
+                let normal = spacebot_dyn::math::perp((b - a).normalize());
+                let obstacles = [Obstacle::new((a * 0.3 + b * 0.7) + normal * 0.02, 0.005).unwrap()];
+                let paper = write(&robot, &state, &obstacles, StateKind::Paper);
+                let full = write(&robot, &state, &obstacles, StateKind::NullSpaceGradients);
+                assert_eq!(&full[..paper.len()], &paper[..], "the paper's state comes first, unchanged");
+                let mut jac = GeneralizedJacobian::new(&robot);
+                jac.update(&robot, &state).unwrap();
+                // A null-space motion v = N_f w for an arbitrary w.
+                let w = JointVector::from_column_slice(&[0.3, -0.7, 0.5]);
+                let v = jac.null_projector() * &w;
+                let h = 1e-6;
+                let moved = |sign: Real| {
+                    let mut s = state.clone();
+                    s.q += &v * (sign * h);
+                    s.base += jac.j_bm() * &v * (sign * h);
+                    clearances(&robot, &s, &obstacles)
+                };
+                let (plus, minus) = (moved(1.0), moved(-1.0));
+                let here = clearances(&robot, &state, &obstacles);
+                // Components in contact (clearance 0, e.g. link 3 folded onto link 2) have no rate to check.
+                for i in (0..=n).filter(|i| here[*i] > 1e-4) {
+                    let slot = &full[paper.len() + i * n..paper.len() + (i + 1) * n];
+                    let predicted: Real = slot.iter().zip(w.iter()).map(|(f, w)| f * w).sum();
+                    let fd = (plus[i] - minus[i]) / (2.0 * h);
+                    assert!(
+                        (predicted - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                        "{set:?} q {q:?} obstacle at link {link}, component {i}: {predicted} vs {fd}"
+                    );
+                    // The gradient lies in the null space: N_f f = f.
+                    let f = JointVector::from_column_slice(slot);
+                    assert!((jac.null_projector() * &f - &f).norm() < 1e-9 * (1.0 + f.norm()));
+                }
+                checked += 1;
+                checked_components += (0..=n).filter(|i| here[*i] > 1e-4).count();
+            }
+        }
+    }
+    assert_eq!(checked, 18);
+    assert!(checked_components >= 60, "only {checked_components} components checked");
+}
+
+#[test]
+fn without_obstacles_the_gradients_are_zero_and_bad_lengths_are_errors() {
+    let robot = FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap();
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let full = write(&robot, &state, &[], StateKind::NullSpaceGradients);
+    assert_eq!(full.len(), 26);
+    assert!(full[14..].iter().all(|x| *x == 0.0));
+    assert!(full.iter().all(|x| x.is_finite()));
+    assert_eq!(StateKind::from_name("null-space-gradients").unwrap(), StateKind::NullSpaceGradients);
+    assert!(StateKind::from_name("pixels").unwrap_err().to_string().contains("pixels"));
+    assert_eq!(StateKind::Paper.len(3), 14);
+}
