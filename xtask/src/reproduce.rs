@@ -25,7 +25,8 @@ pub struct ReproduceArgs {
     /// Seed of the test episodes (and of the training with --retrain).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Folder holding the trained strategies (`curriculum/`, `random-init/`: actor and train.csv).
+    /// Folder holding the trained strategies (`curriculum/`, `random-init/`: actor and train.csv) and,
+    /// under `beyond/`, agents trained with options beyond the paper (each evaluated in E4 and E5 too).
     #[arg(long, default_value = "models")]
     models: PathBuf,
     /// The agent of E2-E5 (default: MODELS/curriculum).
@@ -170,6 +171,50 @@ fn retrain(out: &Path, seed: u64, quick: bool) -> Result<()> {
     })
 }
 
+/// An agent trained with options beyond the paper (`MODELS/beyond/<name>`).
+struct BeyondAgent {
+    name: String,
+    dir: PathBuf,
+    policy: ModelPolicy,
+    /// What it was trained with, from its `config.toml` (or the model's provenance).
+    options: String,
+    /// Its training curves, when `train.csv` is there.
+    curves: Option<Curves>,
+}
+
+/// Every agent under `dir` (sorted by name; none when `dir` does not exist).
+fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(Vec::new()) };
+    let mut dirs: Vec<PathBuf> =
+        entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("actor.json").exists()).collect();
+    dirs.sort();
+    dirs.into_iter()
+        .map(|d| {
+            let name = d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let model = spacebot_rl::ActorModel::load(&d).with_context(|| format!("loading {}", d.display()))?;
+            let config = d.join("config.toml");
+            let options = if config.exists() {
+                let c = TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?;
+                format!(
+                    "{}, seed {}, state `{}`, reward lambda_1 {} lambda_2 {} r_c {}",
+                    c.strategy.name(),
+                    c.seed,
+                    c.state.name(),
+                    c.reward.lambda_1,
+                    c.reward.lambda_2,
+                    c.reward.collision_penalty
+                )
+            } else {
+                format!("state `{}`", model.info().state.name())
+            };
+            let csv = d.join("train.csv");
+            let curves = if csv.exists() { Some(curves(&csv)?) } else { None };
+            let policy = ModelPolicy::new(&model, format!("model:{}", d.display()));
+            Ok(BeyondAgent { name, dir: d, policy, options, curves })
+        })
+        .collect()
+}
+
 fn pct(x: f64) -> String {
     if x.is_finite() { format!("{:.1}%", 100.0 * x) } else { "-".into() }
 }
@@ -210,6 +255,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         spacebot_rl::ActorModel::load(&model_dir).with_context(|| format!("loading {}", model_dir.display()))?;
     let provenance: Vec<String> = model.info().provenance.iter().map(|(k, v)| format!("{k} {v}")).collect();
     let mut agent = ModelPolicy::new(&model, format!("model:{}", model_dir.display()));
+    let mut beyond = if args.retrain { Vec::new() } else { beyond_agents(&models.join("beyond"))? };
     let mut figures: Vec<(String, String)> = Vec::new();
 
     // E1: training curves.
@@ -390,12 +436,27 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         } else {
             c.set.save(&out.join("episodes_near-start.json"))?;
         }
-        e4.push((d, c));
+        let extra = beyond
+            .iter_mut()
+            .map(|b| {
+                spacebot_bench::evaluate_known(
+                    &experiments::paper_robot(),
+                    &c.set,
+                    &c.feasible,
+                    &mut b.policy,
+                    experiments::EPISODE_STEPS,
+                    |_, _| {},
+                )
+            })
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        e4.push((d, c, extra));
     }
     let mut e4_csv =
         String::from("distribution,method,episodes,success_rate,oracle_ceiling,fraction_of_ceiling,step_us_median\n");
-    for (d, c) in &e4 {
-        for (m, ev) in [("rl", &c.rl), ("gpm", &c.gpm), ("gpm_fd", &c.gpm_fd)] {
+    for (d, c, extra) in &e4 {
+        let named = beyond.iter().zip(extra).map(|(b, ev)| (format!("beyond:{}", b.name), ev));
+        let methods = [("rl".to_string(), &c.rl), ("gpm".into(), &c.gpm), ("gpm_fd".into(), &c.gpm_fd)];
+        for (m, ev) in methods.into_iter().chain(named) {
             writeln!(
                 e4_csv,
                 "{},{m},{},{},{},{},{}",
@@ -416,6 +477,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let none = experiments::e5(&mut ZeroPolicy)?;
     let rl = experiments::e5(&mut agent)?;
     let gpm = experiments::e5(&mut Gpm::new(GpmConfig::default(), 3))?;
+    let beyond_e5 =
+        beyond.iter_mut().map(|b| experiments::e5(&mut b.policy)).collect::<std::result::Result<Vec<_>, _>>()?;
     let scenario = Scenario::paper_dynamic();
     let robot = spacebot_dyn::FreeFloatingRobot::new(scenario.robot.clone())?;
     let safe = scenario.geometry.safe_distance;
@@ -425,10 +488,17 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         crate::plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
         figures.push((format!("E5 (Figs. 14-20) with policy {tag}"), name));
     }
+    for (b, run) in beyond.iter().zip(&beyond_e5) {
+        run.trace.write_csv(&out.join(format!("e5_trajectory_beyond_{}.csv", b.name)))?;
+        let name = format!("e5_beyond_{}.png", b.name);
+        crate::plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
+        figures.push((format!("E5 with the agent beyond the paper `{}`", b.name), name));
+    }
     done(started);
 
     let free = &e4[0].1;
     let near = &e4[1].1;
+    let (free_beyond, near_beyond) = (&e4[0].2, &e4[1].2);
 
     // Performance, measured in this run.
     let started = step("performance: SAC update rate, environment step");
@@ -630,6 +700,38 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             c.rl.step_us_median / c.gpm.step_us_median.max(1e-12)
         )?;
     }
+    if !beyond.is_empty() {
+        writeln!(md, "\n## Beyond the paper\n")?;
+        writeln!(
+            md,
+            "Agents trained with options the paper does not have (docs/decisions.md), on the same E4 episodes \
+             and oracle verdicts and the same E5 scenario as the paper's agents.\n"
+        )?;
+        writeln!(
+            md,
+            "| agent | trained with | E4 free: success (of ceiling) | E4 near-start: success (of ceiling) | E5: min clearance, collision | last-50 test success / ceiling |"
+        )?;
+        writeln!(md, "|---|---|---|---|---|---|")?;
+        for (((b, f), n), run) in beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5) {
+            let tail = b.curves.as_ref().map(|c| c.tail(50));
+            writeln!(
+                md,
+                "| `{}` | {} | {} ({}) | {} ({}) | {:.2} mm, {} | {} |",
+                b.dir.display(),
+                b.options,
+                pct(f.success_rate()),
+                pct(f.fraction_of_ceiling()),
+                pct(n.success_rate()),
+                pct(n.fraction_of_ceiling()),
+                run.summary.min_clearance * 1000.0,
+                if run.summary.collision.is_some() { "collision" } else { "no collision" },
+                match tail {
+                    Some((s, Some(c))) => format!("{} / {} = {:.3}", pct(s), pct(c), s / c),
+                    _ => "-".into(),
+                }
+            )?;
+        }
+    }
     writeln!(md, "\n## Training (E1)\n")?;
     writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
@@ -707,6 +809,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "e3": {"base_mass": mass_json(&base), "payload_mass": mass_json(&payload)},
         "e4": {"free": e4_json(free), "near-start": e4_json(near)},
         "e5": {"no_avoidance": e5_json(&none), "rl": e5_json(&rl), "gpm": e5_json(&gpm)},
+        "beyond": beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5).map(|(((b, f), n), run)| json!({
+            "name": b.name,
+            "dir": b.dir.display().to_string(),
+            "options": b.options,
+            "e4": {"free": eval_json(f), "near-start": eval_json(n)},
+            "e5": e5_json(run),
+        })).collect::<Vec<_>>(),
         "performance": {"sac_updates_per_s": sac_rate, "env_step_us": env_step_us},
         "total_s": total.elapsed().as_secs_f64(),
     });

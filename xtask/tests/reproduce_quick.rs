@@ -103,3 +103,40 @@ fn quick_reproduce_writes_the_report_schema_and_valid_figures() {
     assert!(!episodes["episodes"].as_array().unwrap().is_empty());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn agents_beyond_the_paper_are_evaluated_on_the_same_episodes() {
+    // The committed agents, with the curriculum agent also filed as an agent beyond the paper: its E4
+    // and E5 numbers must then equal the main agent's, episode set and oracle verdicts being shared.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let dir = std::env::temp_dir().join(format!("spacebot-beyond-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    for (from, to) in [("curriculum", "curriculum"), ("random-init", "random-init"), ("curriculum", "beyond/copy")] {
+        std::fs::create_dir_all(dir.join("models").join(to)).unwrap();
+        for file in ["actor.json", "actor.safetensors", "train.csv", "config.toml"] {
+            std::fs::copy(root.join(from).join(file), dir.join("models").join(to).join(file)).unwrap();
+        }
+    }
+    let out = dir.join("out");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["reproduce", "--quick", "--models"])
+        .arg(dir.join("models"))
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .expect("xtask runs");
+    assert!(status.success());
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let beyond = report["beyond"].as_array().unwrap();
+    assert_eq!(beyond.len(), 1);
+    assert_eq!(beyond[0]["name"], "copy");
+    for d in ["free", "near-start"] {
+        assert_eq!(beyond[0]["e4"][d]["success_rate"], report["e4"][d]["rl"]["success_rate"], "E4 {d}");
+    }
+    assert_eq!(beyond[0]["e5"]["min_clearance_m"], report["e5"]["rl"]["min_clearance_m"]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Beyond the paper") && md.contains("e5_beyond_copy.png"));
+    assert_valid_png(&out.join("e5_beyond_copy.png"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
