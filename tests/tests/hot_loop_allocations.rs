@@ -119,14 +119,16 @@ fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
 #[test]
 fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
     use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
-    use spacebot_rl::{ActorModel, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
+    use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
 
-    for state in StateKind::ALL {
-        let width = state.len(3);
-        let mut sac = Sac::new(width, 3, SacConfig::default(), 1).unwrap();
+    let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a)));
+    for (state, action) in kinds {
+        let interface = Interface { joints: 3, state, action };
+        let width = interface.obs_dim();
+        let mut sac = Sac::new(width, interface.act_dim(), SacConfig::default(), 1).unwrap();
         let model = ActorModel::new(
             sac.actor().clone(),
-            state,
+            interface,
             observation_scale(3, 10f64.to_radians(), 0.1, state),
             10f64.to_radians(),
             Default::default(),
@@ -136,18 +138,18 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
         let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
         let mut phi = JointVector::zeros(3);
         sim.reset().unwrap();
-        let mut action = [0.0f32; 3];
+        let mut act = vec![0.0f32; interface.act_dim()];
         let input = vec![0.1; width];
         policy.act(&sim.observation(), &mut phi).unwrap();
         let before = allocations();
         for _ in 0..50 {
             policy.act(&sim.observation(), &mut phi).unwrap();
             sim.advance(&phi).unwrap();
-            sac.act(&input, false, &mut action).unwrap();
-            sac.act(&input, true, &mut action).unwrap();
+            sac.act(&input, false, &mut act).unwrap();
+            sac.act(&input, true, &mut act).unwrap();
         }
         let after = allocations();
         assert!(phi.norm() > 0.0, "the policy produced a command");
-        assert_eq!(after - before, 0, "{state:?}: policy inference allocated {} times", after - before);
+        assert_eq!(after - before, 0, "{state:?} {action:?}: policy inference allocated {} times", after - before);
     }
 }

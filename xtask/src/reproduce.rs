@@ -196,16 +196,17 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
             let options = if config.exists() {
                 let c = TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?;
                 format!(
-                    "{}, seed {}, state `{}`, reward lambda_1 {} lambda_2 {} r_c {}",
+                    "{}, seed {}, state `{}`, action `{}`, reward lambda_1 {} lambda_2 {} r_c {}",
                     c.strategy.name(),
                     c.seed,
                     c.state.name(),
+                    c.action.name(),
                     c.reward.lambda_1,
                     c.reward.lambda_2,
                     c.reward.collision_penalty
                 )
             } else {
-                format!("state `{}`", model.info().state.name())
+                format!("state `{}`, action `{}`", model.info().state.name(), model.info().action.name())
             };
             let csv = d.join("train.csv");
             let curves = if csv.exists() { Some(curves(&csv)?) } else { None };

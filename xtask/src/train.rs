@@ -22,6 +22,10 @@ pub struct TrainArgs {
     /// `null-space-gradients` (Eq. (13) plus each component's clearance gradient projected into the null space).
     #[arg(long)]
     state: Option<String>,
+    /// What an action means: `joint` (Eq. (7), the default unless --config names one) or `null-speed`
+    /// (one speed along the null vector of J_f).
+    #[arg(long)]
+    action: Option<String>,
     /// Seed of everything.
     #[arg(long)]
     seed: Option<u64>,
@@ -72,6 +76,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             if let Some(name) = &args.state {
                 config.state = spacebot_rl::StateKind::from_name(name)?;
             }
+            if let Some(name) = &args.action {
+                config.action = spacebot_rl::ActionKind::from_name(name)?;
+            }
             if let Some(s) = args.seed {
                 config.seed = s;
             }
@@ -102,10 +109,11 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     bar.set_prefix(config.strategy.name());
     bar.set_position(trainer.progress().epochs_done as u64);
     println!(
-        "training {} seed {} state {} for {} epochs into {} (revision {revision})",
+        "training {} seed {} state {} action {} for {} epochs into {} (revision {revision})",
         config.strategy.name(),
         config.seed,
         config.state.name(),
+        config.action.name(),
         config.epochs,
         out.display()
     );

@@ -57,6 +57,7 @@ pub fn rollouts(description: &RobotDescription, set: &EpisodeSet, policy: &mut M
         robot: description.clone(),
         max_steps: EPISODE_STEPS,
         state: policy.info().state,
+        action: policy.info().action,
         ..EnvConfig::default()
     };
     let mut env = NullSpaceEnv::new(config, FixedEpisode { state, obstacles: Vec::new() })?;

@@ -3,14 +3,14 @@
 
 use spacebot_bench::experiments::{self, MassKind};
 use spacebot_bench::{Distribution, evaluate_known, feasibility};
-use spacebot_rl::{ActorModel, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
+use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
 
-fn untrained_agent(state: StateKind) -> ModelPolicy {
-    let sac = Sac::new(state.len(3), 3, SacConfig::default(), 3).unwrap();
+fn untrained_agent(interface: Interface) -> ModelPolicy {
+    let sac = Sac::new(interface.obs_dim(), interface.act_dim(), SacConfig::default(), 3).unwrap();
     let model = ActorModel::new(
         sac.actor().clone(),
-        state,
-        observation_scale(3, 10f64.to_radians(), 0.1, state),
+        interface,
+        observation_scale(3, 10f64.to_radians(), 0.1, interface.state),
         10f64.to_radians(),
         Default::default(),
     )
@@ -22,15 +22,16 @@ fn untrained_agent(state: StateKind) -> ModelPolicy {
 fn environment_and_simulator_agree_on_every_outcome() {
     let description = experiments::paper_robot();
     let set = experiments::episodes(&description, Distribution::Free, 30, 1, 4).unwrap();
-    for state in StateKind::ALL {
-        let mut agent = untrained_agent(state);
+    let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a)));
+    for (state, action) in kinds {
+        let mut agent = untrained_agent(Interface { joints: 3, state, action });
         let runs = experiments::rollouts(&description, &set, &mut agent).unwrap();
         let feasible = vec![true; set.episodes.len()];
         let eval =
             evaluate_known(&description, &set, &feasible, &mut agent, experiments::EPISODE_STEPS, |_, _| {}).unwrap();
         let mut successes = 0;
         for (i, (r, o)) in runs.iter().zip(&eval.outcomes).enumerate() {
-            assert_eq!(r.success, o.success, "{state:?} episode {i}: environment and simulator disagree");
+            assert_eq!(r.success, o.success, "{state:?} {action:?} episode {i}: environment and simulator disagree");
             successes += usize::from(r.success);
             assert!(r.ret <= 0.0, "every reward term is non-positive");
         }
@@ -40,7 +41,7 @@ fn environment_and_simulator_agree_on_every_outcome() {
 
 #[test]
 fn mass_groups_use_one_episode_set_and_the_oracle_of_their_own_robot() {
-    let mut agent = untrained_agent(StateKind::Paper);
+    let mut agent = untrained_agent(Interface::paper(3));
     let groups = experiments::e3(&mut agent, MassKind::Base, &[100.0, 1000.0], 10, 2).unwrap();
     assert_eq!(groups.len(), 2);
     assert!(groups.iter().all(|g| g.episodes == 10 && (0.0..=1.0).contains(&g.success_rate)));

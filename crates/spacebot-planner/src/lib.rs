@@ -24,7 +24,7 @@ pub mod simulator;
 
 pub use error::{Error, Result};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
-pub use policy::{NullSpacePolicy, Observation, StateKind, StateWriter, ZeroPolicy};
+pub use policy::{ActionKind, NullSpacePolicy, Observation, StateKind, StateWriter, ZeroPolicy};
 pub use scenario::{
     InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
 };

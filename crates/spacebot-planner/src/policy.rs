@@ -67,17 +67,23 @@ pub enum StateKind {
     /// (26 for 3 joints). `phi_dot . N_f grad_q d_i` is the rate at which `phi_dot` changes clearance `i`,
     /// so the policy need not learn the kinematics to know which way is away from an obstacle.
     NullSpaceGradients,
+    /// Eq. (13) followed by, for every component `i = 0..n`, the rate `n . grad_q d_i` (m/rad) at which its
+    /// clearance changes along the unit null vector `n` of `J_f` (signed so that `det([J_f; n^T]) > 0`;
+    /// zero with no obstacle): `4n + 2 + n + 1` numbers (18 for 3 joints). One redundant joint only; the
+    /// natural state for [`ActionKind::NullSpeed`].
+    NullSpaceRates,
 }
 
 impl StateKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 2] = [Self::Paper, Self::NullSpaceGradients];
+    pub const ALL: [Self; 3] = [Self::Paper, Self::NullSpaceGradients, Self::NullSpaceRates];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
         match self {
             Self::Paper => "paper",
             Self::NullSpaceGradients => "null-space-gradients",
+            Self::NullSpaceRates => "null-space-rates",
         }
     }
 
@@ -87,7 +93,7 @@ impl StateKind {
     /// [`crate::Error::InvalidScenario`] naming the known kinds.
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
-            message: format!("unknown state kind `{name}` (known: paper, null-space-gradients)"),
+            message: format!("unknown state kind `{name}` (known: paper, null-space-gradients, null-space-rates)"),
         })
     }
 
@@ -97,6 +103,7 @@ impl StateKind {
         match self {
             Self::Paper => paper,
             Self::NullSpaceGradients => paper + joints * (joints + 1),
+            Self::NullSpaceRates => paper + joints + 1,
         }
     }
 }
@@ -151,9 +158,14 @@ impl StateWriter {
         if self.kind == StateKind::Paper {
             return Ok(());
         }
+        let null = match self.kind {
+            StateKind::NullSpaceRates => Some(observation.jacobian.null_vector()?),
+            _ => None,
+        };
+        let width = if null.is_some() { 1 } else { n };
         let projector = observation.jacobian.null_projector();
         for (i, c) in observation.clearances.components().iter().enumerate() {
-            let slot = &mut out[paper + i * n..paper + (i + 1) * n];
+            let slot = &mut out[paper + i * width..paper + (i + 1) * width];
             if c.nearest.is_none() {
                 slot.fill(0.0);
                 continue;
@@ -161,8 +173,94 @@ impl StateWriter {
             observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
             // grad_q d_i = -J_p^T u_i (the envelope theorem, see spacebot-bench's GPM).
             self.gradient.gemv_tr(-1.0, &self.point_jacobian, &c.direction, 0.0);
-            self.projected.gemv(1.0, projector, &self.gradient, 0.0);
-            slot.copy_from_slice(self.projected.as_slice());
+            match &null {
+                Some(v) => slot[0] = (0..n).map(|j| v[j] * self.gradient[j]).sum(),
+                None => {
+                    self.projected.gemv(1.0, projector, &self.gradient, 0.0);
+                    slot.copy_from_slice(self.projected.as_slice());
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What a learned policy's action means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionKind {
+    /// The paper's Eq. (7): `a` in `[-1, 1]^n`, `phi_dot = phi_max a`, projected by `N_f`.
+    #[default]
+    Joint,
+    /// One number `s` in `[-1, 1]`: `phi_dot = phi_max s n / ||n||_inf` with `n` the unit null vector of
+    /// `J_f` (one redundant joint only). The fastest motion along the self-motion curve allowed by the
+    /// bounds, in the direction and at the fraction `s` the policy chooses; `N_f phi_dot = phi_dot`. A
+    /// subset of the paper's actions: the ones that do not waste speed outside the null space.
+    NullSpeed,
+}
+
+impl ActionKind {
+    /// Every kind, in a fixed order.
+    pub const ALL: [Self; 2] = [Self::Joint, Self::NullSpeed];
+
+    /// The name in configuration files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::NullSpeed => "null-speed",
+        }
+    }
+
+    /// The kind of a name.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] naming the known kinds.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
+            message: format!("unknown action kind `{name}` (known: joint, null-speed)"),
+        })
+    }
+
+    /// The action length for a robot with `joints` joints.
+    pub fn len(self, joints: usize) -> usize {
+        match self {
+            Self::Joint => joints,
+            Self::NullSpeed => 1,
+        }
+    }
+
+    /// `phi_dot` (rad/s) for `action` (each entry clipped to `[-1, 1]`) at the state of `jacobian`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Geom`] for a wrong action or `phi_dot` length; for [`ActionKind::NullSpeed`] the
+    /// null vector's errors (more than one redundant joint, a singular `J_f`).
+    pub fn phi_dot(
+        self,
+        jacobian: &GeneralizedJacobian,
+        action: &[Real],
+        phi_max: Real,
+        phi_dot: &mut JointVector,
+    ) -> Result<()> {
+        let n = phi_dot.len();
+        if action.len() != self.len(n) {
+            return Err(spacebot_geom::Error::DimensionMismatch { expected: self.len(n), got: action.len() }.into());
+        }
+        match self {
+            Self::Joint => {
+                for j in 0..n {
+                    phi_dot[j] = phi_max * action[j].clamp(-1.0, 1.0);
+                }
+            }
+            Self::NullSpeed => {
+                let v = jacobian.null_vector()?;
+                if v.len() != n {
+                    return Err(spacebot_geom::Error::DimensionMismatch { expected: v.len(), got: n }.into());
+                }
+                let scale = phi_max * action[0].clamp(-1.0, 1.0) / v.amax();
+                for j in 0..n {
+                    phi_dot[j] = scale * v[j];
+                }
+            }
         }
         Ok(())
     }

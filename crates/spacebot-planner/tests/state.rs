@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use spacebot_dyn::math::{JointVector, Real};
 use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, ParameterSet, RobotState};
 use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
-use spacebot_planner::{Observation, StateKind, StateWriter};
+use spacebot_planner::{ActionKind, Observation, StateKind, StateWriter};
 
 /// The state of `kind` at `state` with `obstacles`.
 fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], kind: StateKind) -> Vec<Real> {
@@ -85,6 +85,25 @@ fn null_space_gradients_are_the_rates_of_the_clearances_along_null_space_motion(
                     let f = JointVector::from_column_slice(slot);
                     assert!((jac.null_projector() * &f - &f).norm() < 1e-9 * (1.0 + f.norm()));
                 }
+                // The rates: the same derivative along the unit null vector itself.
+                let rates = write(&robot, &state, &obstacles, StateKind::NullSpaceRates);
+                assert_eq!(&rates[..paper.len()], &paper[..]);
+                let null = jac.null_vector().unwrap();
+                let along = |sign: Real| {
+                    let mut s = state.clone();
+                    s.q += null * (sign * h);
+                    s.base += jac.j_bm() * null * (sign * h);
+                    clearances(&robot, &s, &obstacles)
+                };
+                let (plus, minus) = (along(1.0), along(-1.0));
+                for i in (0..=n).filter(|i| here[*i] > 1e-4) {
+                    let fd = (plus[i] - minus[i]) / (2.0 * h);
+                    let rate = rates[paper.len() + i];
+                    assert!(
+                        (rate - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                        "{set:?} q {q:?} component {i}: {rate} vs {fd}"
+                    );
+                }
                 checked += 1;
                 checked_components += (0..=n).filter(|i| here[*i] > 1e-4).count();
             }
@@ -105,4 +124,37 @@ fn without_obstacles_the_gradients_are_zero_and_bad_lengths_are_errors() {
     assert_eq!(StateKind::from_name("null-space-gradients").unwrap(), StateKind::NullSpaceGradients);
     assert!(StateKind::from_name("pixels").unwrap_err().to_string().contains("pixels"));
     assert_eq!(StateKind::Paper.len(3), 14);
+}
+
+#[test]
+fn a_null_speed_action_moves_along_the_null_vector_at_the_bound() {
+    let robot = FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap();
+    let phi_max = 10f64.to_radians();
+    let mut phi = JointVector::zeros(3);
+    for q in [[-45.0, -90.0, 45.0], [20.0, -130.0, 140.0], [36.5, 122.5, 25.6]] {
+        let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.3), &q);
+        let mut jac = GeneralizedJacobian::new(&robot);
+        jac.update(&robot, &state).unwrap();
+        for s in [1.0, -0.4, 0.0, 3.0] {
+            ActionKind::NullSpeed.phi_dot(&jac, &[s], phi_max, &mut phi).unwrap();
+            // In the null space of J_f: the end-effector does not move.
+            assert!((jac.j_f() * &phi).norm() < 1e-12, "{q:?} {s}: J_f phi = {}", jac.j_f() * &phi);
+            // The largest component is phi_max |s| (s clipped to [-1, 1]), the sign that of s along n.
+            let s_clipped = f64::clamp(s, -1.0, 1.0);
+            assert!((phi.amax() - phi_max * s_clipped.abs()).abs() < 1e-15);
+            let n = jac.null_vector().unwrap();
+            assert!(n.dot(&phi) * s_clipped >= 0.0);
+        }
+        ActionKind::Joint.phi_dot(&jac, &[2.0, -0.5, 0.1], phi_max, &mut phi).unwrap();
+        assert_eq!(phi.as_slice(), &[phi_max, -0.5 * phi_max, 0.1 * phi_max]);
+    }
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let mut jac = GeneralizedJacobian::new(&robot);
+    jac.update(&robot, &state).unwrap();
+    assert!(ActionKind::NullSpeed.phi_dot(&jac, &[0.1, 0.2], phi_max, &mut phi).is_err());
+    assert!(ActionKind::Joint.phi_dot(&jac, &[0.1], phi_max, &mut phi).is_err());
+    assert_eq!(ActionKind::from_name("null-speed").unwrap(), ActionKind::NullSpeed);
+    assert!(ActionKind::from_name("torque").unwrap_err().to_string().contains("torque"));
+    assert_eq!((ActionKind::Joint.len(3), ActionKind::NullSpeed.len(3)), (3, 1));
+    assert_eq!(StateKind::NullSpaceRates.len(3), 18);
 }

@@ -5,7 +5,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use spacebot_rl::reference::CandleSac;
-use spacebot_rl::{ActorModel, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, observation_scale};
+use spacebot_rl::{ActorModel, Interface, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, observation_scale};
 
 fn buffer() -> ReplayBuffer {
     let mut buffer = ReplayBuffer::new(14, 3, 10_000);
@@ -35,7 +35,7 @@ fn sac(c: &mut Criterion) {
     });
     let model = ActorModel::new(
         learner.actor().clone(),
-        StateKind::Paper,
+        Interface::paper(3),
         observation_scale(3, 0.1745, 0.1, StateKind::Paper),
         0.1745,
         Default::default(),

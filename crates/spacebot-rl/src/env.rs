@@ -4,7 +4,8 @@
 //!   rad/s and m, unnormalised (normalisation belongs to the learner and is saved with its model);
 //!   [`EnvConfig::state`] can append the null-space clearance gradients ([`StateKind`]).
 //! * Action (Eq. (7)): `a` in `[-1, 1]^n`, the tanh-squashed output of a policy; the environment applies
-//!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s).
+//!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s); [`EnvConfig::action`] can make it one
+//!   speed along the null vector instead ([`ActionKind`]).
 //! * Reward (Eq. (14)-(17)): `r = lambda_1 r_o + lambda_2 r_a + c r_c`, see [`RewardConfig`].
 //! * Termination: success when every component's clearance exceeds `d_s`, failure on collision;
 //!   truncation (not termination, for bootstrapping) after `max_steps` steps.
@@ -14,7 +15,7 @@ use rand::rngs::StdRng;
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::{Scenario, Simulator, StateKind, StateWriter};
+use spacebot_planner::{ActionKind, Scenario, Simulator, StateKind, StateWriter};
 
 use crate::error::{Error, Result};
 
@@ -69,6 +70,8 @@ pub struct EnvConfig {
     pub reward: RewardConfig,
     /// The state the policy sees (the paper's Eq. (13) by default).
     pub state: StateKind,
+    /// What an action means (the paper's joint-space `phi_dot` by default).
+    pub action: ActionKind,
 }
 
 impl Default for EnvConfig {
@@ -78,6 +81,7 @@ impl Default for EnvConfig {
             max_steps: 600,
             reward: RewardConfig::default(),
             state: StateKind::Paper,
+            action: ActionKind::Joint,
         }
     }
 }
@@ -227,7 +231,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
     }
 
     fn action_len(&self) -> usize {
-        self.simulator.robot().joints()
+        self.config.action.len(self.simulator.robot().joints())
     }
 
     fn reset(&mut self, seed: u64, observation: &mut [Real]) -> Result<()> {
@@ -251,9 +255,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
             return Err(Error::NonFinite { what: "action", index });
         }
         let phi_max = self.simulator.scenario().phi_max;
-        for j in 0..n {
-            self.phi[j] = phi_max * action[j].clamp(-1.0, 1.0);
-        }
+        self.config.action.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
         // Eq. (16) with N_f at the state the action is taken in.
         self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
         let motion_reward = -self.null_motion.norm();

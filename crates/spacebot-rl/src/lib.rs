@@ -31,10 +31,10 @@ pub mod train;
 
 pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
 pub use error::{Error, Result};
-pub use model::{ActorModel, ModelInfo, ModelPolicy, observation_scale};
+pub use model::{ActorModel, Interface, ModelInfo, ModelPolicy, observation_scale};
 #[cfg(feature = "training")]
 pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats};
-pub use spacebot_planner::StateKind;
+pub use spacebot_planner::{ActionKind, StateKind};
 #[cfg(feature = "training")]
 pub use train::{
     CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into,

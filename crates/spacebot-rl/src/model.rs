@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{JointVector, Real};
-use spacebot_planner::{NullSpacePolicy, Observation, StateKind, StateWriter};
+use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, StateKind, StateWriter};
 
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
@@ -33,6 +33,34 @@ pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, stat
     scale
 }
 
+/// What a model reads and writes: the robot's joint count, the state and the action kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Interface {
+    /// Joints of the robot the model drives.
+    pub joints: usize,
+    /// The state it reads.
+    pub state: StateKind,
+    /// What its action means.
+    pub action: ActionKind,
+}
+
+impl Interface {
+    /// The paper's: Eq. (13) in, joint-space `phi_dot` out.
+    pub fn paper(joints: usize) -> Self {
+        Self { joints, state: StateKind::Paper, action: ActionKind::Joint }
+    }
+
+    /// The network's input width.
+    pub fn obs_dim(&self) -> usize {
+        self.state.len(self.joints)
+    }
+
+    /// The action width.
+    pub fn act_dim(&self) -> usize {
+        self.action.len(self.joints)
+    }
+}
+
 /// `actor.json`: what a model needs beside its weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -46,6 +74,12 @@ pub struct ModelInfo {
     /// Which state the network reads (`paper` when absent: files written before the field existed).
     #[serde(default)]
     pub state: StateKind,
+    /// What its action means (`joint` when absent).
+    #[serde(default)]
+    pub action: ActionKind,
+    /// Joints of the robot (when absent: `act_dim`, the joint-space action's width).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints: Option<usize>,
     /// Action width (joints).
     pub act_dim: usize,
     /// Hidden width.
@@ -57,6 +91,13 @@ pub struct ModelInfo {
     /// Where the model came from (strategy, seed, epochs, revision, ...).
     #[serde(default)]
     pub provenance: BTreeMap<String, String>,
+}
+
+impl ModelInfo {
+    /// What the model reads and writes.
+    pub fn interface(&self) -> Interface {
+        Interface { joints: self.joints.unwrap_or(self.act_dim), state: self.state, action: self.action }
+    }
 }
 
 /// A trained actor.
@@ -74,7 +115,7 @@ impl ActorModel {
     /// an odd output width or a non-positive `phi_max`.
     pub fn new(
         mlp: Mlp,
-        state: StateKind,
+        interface: Interface,
         observation_scale: Vec<f32>,
         phi_max: Real,
         provenance: BTreeMap<String, String>,
@@ -84,7 +125,9 @@ impl ActorModel {
             format: MODEL_FORMAT.into(),
             version: 1,
             obs_dim: shape.input,
-            state,
+            state: interface.state,
+            action: interface.action,
+            joints: (interface.action != ActionKind::Joint).then_some(interface.joints),
             act_dim: shape.output / 2,
             hidden: shape.hidden,
             observation_scale,
@@ -108,7 +151,8 @@ impl ActorModel {
         if !shape.output.is_multiple_of(2)
             || shape.output / 2 != info.act_dim
             || shape.input != info.obs_dim
-            || info.state.len(info.act_dim) != info.obs_dim
+            || info.interface().obs_dim() != info.obs_dim
+            || info.interface().act_dim() != info.act_dim
         {
             return Err(Error::InvalidConfig { message: format!("actor widths {shape:?} do not fit {info:?}") });
         }
@@ -267,6 +311,7 @@ pub struct ModelPolicy {
     info: ModelInfo,
     net: FrozenMlp,
     writer: StateWriter,
+    action: Vec<Real>,
     state: Vec<Real>,
     x: Vec<f32>,
     h1: Vec<f32>,
@@ -282,7 +327,8 @@ impl ModelPolicy {
         Self {
             name: name.into(),
             net: FrozenMlp::new(model.mlp()),
-            writer: StateWriter::new(info.state, info.act_dim),
+            writer: StateWriter::new(info.state, info.interface().joints),
+            action: vec![0.0; info.act_dim],
             state: vec![0.0; info.obs_dim],
             x: vec![0.0; info.obs_dim],
             h1: vec![0.0; h],
@@ -310,12 +356,11 @@ impl ModelPolicy {
     /// # Errors
     /// [`Error::DimensionMismatch`] for wrong lengths.
     pub fn action(&mut self, state: &[Real], action: &mut [f32]) -> Result<()> {
-        if state.len() != self.info.obs_dim || action.len() != self.info.act_dim {
-            return Err(Error::DimensionMismatch {
-                what: "state or action",
-                expected: self.info.obs_dim,
-                got: state.len(),
-            });
+        if state.len() != self.info.obs_dim {
+            return Err(Error::DimensionMismatch { what: "state", expected: self.info.obs_dim, got: state.len() });
+        }
+        if action.len() != self.info.act_dim {
+            return Err(Error::DimensionMismatch { what: "action", expected: self.info.act_dim, got: action.len() });
         }
         for ((x, s), k) in self.x.iter_mut().zip(state).zip(&self.info.observation_scale) {
             *x = (*s as f32) * k;
@@ -335,10 +380,11 @@ impl NullSpacePolicy for ModelPolicy {
 
     fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         let policy_error = |message: String| spacebot_planner::Error::Policy { policy: self.name.clone(), message };
-        if observation.robot.joints() != self.info.act_dim || phi_dot.len() != self.info.act_dim {
+        let joints = self.info.interface().joints;
+        if observation.robot.joints() != joints || phi_dot.len() != joints {
             return Err(policy_error(format!(
                 "the model drives {} joints; the robot has {} and asks for {}",
-                self.info.act_dim,
+                joints,
                 observation.robot.joints(),
                 phi_dot.len()
             )));
@@ -349,9 +395,9 @@ impl NullSpacePolicy for ModelPolicy {
         }
         self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
         let phi_max = self.info.phi_max.min(observation.phi_max);
-        for j in 0..self.info.act_dim {
-            phi_dot[j] = phi_max * Real::from(self.out[j].tanh());
+        for (a, m) in self.action.iter_mut().zip(&self.out) {
+            *a = Real::from(m.tanh());
         }
-        Ok(())
+        self.info.action.phi_dot(observation.jacobian, &self.action, phi_max, phi_dot)
     }
 }

@@ -19,14 +19,14 @@ use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
 use spacebot_geom::Clearances;
-use spacebot_planner::StateKind;
 use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
+use spacebot_planner::{ActionKind, StateKind};
 
 use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv, RewardConfig};
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
 use crate::mlp::{Mlp, MlpShape};
-use crate::model::{ActorModel, observation_scale};
+use crate::model::{ActorModel, Interface, observation_scale};
 use crate::rng::TrainRng;
 use crate::sac::{Adam, ReplayBuffer, Sac, SacConfig, SacState};
 
@@ -96,6 +96,8 @@ pub struct TrainConfig {
     pub reward: RewardConfig,
     /// The state the policy sees: `paper` (Eq. (13), the default) or `null-space-gradients`.
     pub state: StateKind,
+    /// What an action means: `joint` (Eq. (7), the default) or `null-speed`.
+    pub action: ActionKind,
     /// The learner.
     pub sac: SacConfig,
 }
@@ -118,6 +120,7 @@ impl Default for TrainConfig {
             checkpoint_every: 10,
             reward: RewardConfig::default(),
             state: StateKind::Paper,
+            action: ActionKind::Joint,
             sac: SacConfig::default(),
         }
     }
@@ -329,7 +332,8 @@ impl Trainer {
         let act_dim = env.action_len();
         let sac = Sac::new(obs_dim, act_dim, config.sac.clone(), config.seed)?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
-        let q_m0 = Q_M0_DEG.iter().take(act_dim).map(|d| d.to_radians()).collect();
+        let joints = env.simulator().robot().joints();
+        let q_m0 = Q_M0_DEG.iter().take(joints).map(|d| d.to_radians()).collect();
         let progress = Progress {
             epochs_done: 0,
             episode_in_epoch: 0,
@@ -347,7 +351,13 @@ impl Trainer {
         let robot = ParameterSet::Paper.description();
         let n = robot.joints.len();
         let start = RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::zeros(n));
-        let env_config = EnvConfig { robot, max_steps: config.max_steps, reward: config.reward, state: config.state };
+        let env_config = EnvConfig {
+            robot,
+            max_steps: config.max_steps,
+            reward: config.reward,
+            state: config.state,
+            action: config.action,
+        };
         NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
     }
 
@@ -361,7 +371,8 @@ impl Trainer {
     ) -> Result<Self> {
         let (obs_dim, act_dim) = (env.observation_len(), env.action_len());
         let phi_max = env.simulator().scenario().phi_max;
-        let scale = observation_scale(act_dim, phi_max, env.geometry().config().sensing_range, config.state);
+        let joints = env.simulator().robot().joints();
+        let scale = observation_scale(joints, phi_max, env.geometry().config().sensing_range, config.state);
         let robot = env.simulator().robot().clone();
         Ok(Self {
             frames: Frames::new(&robot),
@@ -437,7 +448,10 @@ impl Trainer {
         provenance.insert("revision".into(), revision.into());
         let phi_max = self.env.simulator().scenario().phi_max;
         provenance.insert("state".into(), self.config.state.name().into());
-        ActorModel::new(self.sac.actor().clone(), self.config.state, self.scale.clone(), phi_max, provenance)
+        provenance.insert("action".into(), self.config.action.name().into());
+        let joints = self.env.simulator().robot().joints();
+        let interface = Interface { joints, state: self.config.state, action: self.config.action };
+        ActorModel::new(self.sac.actor().clone(), interface, self.scale.clone(), phi_max, provenance)
     }
 
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
@@ -692,7 +706,7 @@ impl Trainer {
 
     /// The training CSV of the finished epochs.
     pub fn csv(&self) -> String {
-        let mut text = EpochRow::csv_header(self.env.action_len());
+        let mut text = EpochRow::csv_header(self.env.simulator().robot().joints());
         text.push('\n');
         for row in &self.rows {
             text.push_str(&row.csv_line());

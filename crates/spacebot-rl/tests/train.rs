@@ -5,8 +5,8 @@ use std::sync::atomic::AtomicBool;
 
 use spacebot_rl::reference::CandleSac;
 use spacebot_rl::{
-    ActorModel, Checkpoint, EpochOutcome, Error, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, Strategy,
-    TrainConfig, Trainer,
+    ActionKind, ActorModel, Checkpoint, EpochOutcome, Error, Interface, ModelPolicy, ReplayBuffer, Sac, SacConfig,
+    StateKind, Strategy, TrainConfig, Trainer,
 };
 
 fn tiny(strategy: Strategy) -> TrainConfig {
@@ -144,7 +144,7 @@ fn the_deployed_actor_matches_the_candle_actor_to_1e_5() {
         reference.update(&buffer).unwrap();
     }
     let model =
-        ActorModel::new(fast.actor().clone(), StateKind::Paper, vec![1.0; 14], 0.2, Default::default()).unwrap();
+        ActorModel::new(fast.actor().clone(), Interface::paper(3), vec![1.0; 14], 0.2, Default::default()).unwrap();
     let dir = std::env::temp_dir().join(format!("spacebot-model-{}", std::process::id()));
     model.save(&dir).unwrap();
     let mut policy = ModelPolicy::load(&dir).unwrap();
@@ -184,29 +184,36 @@ fn training_configs_read_from_toml_and_name_bad_keys() {
 }
 
 #[test]
-fn the_null_space_gradient_state_travels_with_checkpoints_and_models() {
-    let dir = std::env::temp_dir().join(format!("spacebot-nsg-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let config = TrainConfig { state: StateKind::NullSpaceGradients, ..tiny(Strategy::RandomInit) };
-    let mut trainer = Trainer::new(config).unwrap();
-    assert_eq!(trainer.sac().actor().shape().input, 26);
-    run(&mut trainer, 1);
-    trainer.save(&dir, "test").unwrap();
-    let resumed = Trainer::resume(&dir).unwrap();
-    assert_eq!(resumed.config().state, StateKind::NullSpaceGradients);
-    let policy = ModelPolicy::load(&dir).unwrap();
-    assert_eq!((policy.info().state, policy.info().obs_dim), (StateKind::NullSpaceGradients, 26));
-    // A model file whose state kind does not fit its input width is refused.
-    let (_, info) = ActorModel::files(&dir);
-    let text = std::fs::read_to_string(&info).unwrap();
-    std::fs::write(&info, text.replace("\"null-space-gradients\"", "\"paper\"")).unwrap();
-    assert!(matches!(ActorModel::load(&dir), Err(Error::InvalidConfig { .. })));
-    // Files written before the field existed are the paper's state.
-    let old =
-        text.replace(",\n  \"state\": \"null-space-gradients\"", "").replace("\"obs_dim\": 26", "\"obs_dim\": 14");
-    let value: serde_json::Value = serde_json::from_str(&old).unwrap();
-    assert!(value.get("state").is_none(), "{old}");
-    let info_old: spacebot_rl::ModelInfo = serde_json::from_str(&old).unwrap();
-    assert_eq!(info_old.state, StateKind::Paper);
-    let _ = std::fs::remove_dir_all(&dir);
+fn states_and_actions_beyond_the_paper_travel_with_checkpoints_and_models() {
+    for (state, action, width, act) in [
+        (StateKind::NullSpaceGradients, ActionKind::Joint, 26, 3),
+        (StateKind::NullSpaceRates, ActionKind::NullSpeed, 18, 1),
+    ] {
+        let dir = std::env::temp_dir().join(format!("spacebot-kinds-{}-{}", std::process::id(), state.name()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let config = TrainConfig { state, action, ..tiny(Strategy::RandomInit) };
+        let mut trainer = Trainer::new(config).unwrap();
+        assert_eq!((trainer.sac().actor().shape().input, trainer.sac().actor().shape().output), (width, 2 * act));
+        run(&mut trainer, 1);
+        trainer.save(&dir, "test").unwrap();
+        let resumed = Trainer::resume(&dir).unwrap();
+        assert_eq!((resumed.config().state, resumed.config().action), (state, action));
+        let policy = ModelPolicy::load(&dir).unwrap();
+        let info = policy.info();
+        assert_eq!(info.interface(), Interface { joints: 3, state, action });
+        assert_eq!((info.obs_dim, info.act_dim), (width, act));
+        // A model file whose state kind does not fit its input width is refused.
+        let (_, file) = ActorModel::files(&dir);
+        let text = std::fs::read_to_string(&file).unwrap();
+        let wrong = text.replacen(&format!("\"state\": \"{}\"", state.name()), "\"state\": \"paper\"", 1);
+        assert_ne!(wrong, text);
+        std::fs::write(&file, wrong).unwrap();
+        assert!(matches!(ActorModel::load(&dir), Err(Error::InvalidConfig { .. })));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    // Files written before the fields existed are the paper's interface.
+    let old = r#"{"format": "spacebot-actor", "version": 1, "obs_dim": 14, "act_dim": 3, "hidden": 8,
+        "observation_scale": [1,1,1,1,1,1,1,1,1,1,1,1,1,1], "phi_max": 0.17}"#;
+    let info: spacebot_rl::ModelInfo = serde_json::from_str(old).unwrap();
+    assert_eq!(info.interface(), Interface::paper(3));
 }
