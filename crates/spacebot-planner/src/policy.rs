@@ -34,8 +34,7 @@ pub struct Observation<'a> {
 impl Observation<'_> {
     /// The length of the state of Eq. (13) for this robot: `n + n + 2 (n + 1)` (14 for 3 joints).
     pub fn state_len(&self) -> usize {
-        let n = self.robot.joints();
-        2 * n + 2 * (n + 1)
+        StateKind::Paper.len(self.robot.joints())
     }
 
     /// Writes the state of Eq. (13), `[q_m, q_m_dot, p_0, ..., p_n]` (rad, rad/s, m), into `out`.

@@ -2,7 +2,7 @@
 //!
 //! * State (Eq. (13)): `[q_m (n), q_m_dot (n), p_0, ..., p_n (2 each)]`, 14 numbers for 3 joints, in rad,
 //!   rad/s and m, unnormalised (normalisation belongs to the learner and is saved with its model);
-//!   [`EnvConfig::state`] can append the null-space clearance gradients ([`StateKind`]).
+//!   [`EnvConfig::state`] can append the null-space clearance gradients or rates ([`StateKind`]).
 //! * Action (Eq. (7)): `a` in `[-1, 1]^n`, the tanh-squashed output of a policy; the environment applies
 //!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s); [`EnvConfig::action`] can make it one
 //!   speed along the null vector instead ([`ActionKind`]).

@@ -23,8 +23,9 @@ pub const MODEL_FORMAT: &str = "spacebot-actor";
 
 /// The fixed input normalisation of SPEC section 5: the network sees `x_k * scale_k` of the state of
 /// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
-/// that every input lies in about `[-1, 1]`; the null-space clearance gradients of
-/// [`StateKind::NullSpaceGradients`] (m/rad, at most the arm's reach) are taken as they are.
+/// that every input lies in about `[-1, 1]`; the null-space clearance gradients and rates of
+/// [`StateKind::NullSpaceGradients`] and [`StateKind::NullSpaceRates`] (m/rad, at most the arm's reach)
+/// are taken as they are.
 pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
     let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
     scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
@@ -338,6 +339,14 @@ impl ModelPolicy {
         }
     }
 
+    /// The network's output for `self.state`: scaled into `x`, forward into `out`. Allocation-free.
+    fn infer(&mut self) {
+        for ((x, s), k) in self.x.iter_mut().zip(&self.state).zip(&self.info.observation_scale) {
+            *x = (*s as f32) * k;
+        }
+        self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
+    }
+
     /// The model's description.
     pub fn info(&self) -> &ModelInfo {
         &self.info
@@ -362,10 +371,8 @@ impl ModelPolicy {
         if action.len() != self.info.act_dim {
             return Err(Error::DimensionMismatch { what: "action", expected: self.info.act_dim, got: action.len() });
         }
-        for ((x, s), k) in self.x.iter_mut().zip(state).zip(&self.info.observation_scale) {
-            *x = (*s as f32) * k;
-        }
-        self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
+        self.state.copy_from_slice(state);
+        self.infer();
         for (a, m) in action.iter_mut().zip(&self.out) {
             *a = m.tanh();
         }
@@ -390,10 +397,7 @@ impl NullSpacePolicy for ModelPolicy {
             )));
         }
         self.writer.write(observation, &mut self.state)?;
-        for ((x, s), k) in self.x.iter_mut().zip(&self.state).zip(&self.info.observation_scale) {
-            *x = (*s as f32) * k;
-        }
-        self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
+        self.infer();
         let phi_max = self.info.phi_max.min(observation.phi_max);
         for (a, m) in self.action.iter_mut().zip(&self.out) {
             *a = Real::from(m.tanh());
