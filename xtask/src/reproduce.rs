@@ -196,11 +196,13 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
             let options = if config.exists() {
                 let c = TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?;
                 format!(
-                    "{}, seed {}, state `{}`, action `{}`, reward lambda_1 {} lambda_2 {} r_c {}",
+                    "{}, seed {}, state `{}`, action `{}` held {} period(s), gamma {}, reward lambda_1 {} lambda_2 {} r_c {}",
                     c.strategy.name(),
                     c.seed,
                     c.state.name(),
                     c.action.name(),
+                    c.action_repeat,
+                    c.sac.gamma,
                     c.reward.lambda_1,
                     c.reward.lambda_2,
                     c.reward.collision_penalty

@@ -26,6 +26,9 @@ pub struct TrainArgs {
     /// (one speed along the null vector of J_f).
     #[arg(long)]
     action: Option<String>,
+    /// Control periods each action is held for (the paper: 1, the default unless --config names one).
+    #[arg(long)]
+    action_repeat: Option<usize>,
     /// Seed of everything.
     #[arg(long)]
     seed: Option<u64>,
@@ -79,6 +82,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             if let Some(name) = &args.action {
                 config.action = spacebot_rl::ActionKind::from_name(name)?;
             }
+            if let Some(k) = args.action_repeat {
+                config.action_repeat = k;
+            }
             if let Some(s) = args.seed {
                 config.seed = s;
             }
@@ -109,11 +115,12 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     bar.set_prefix(config.strategy.name());
     bar.set_position(trainer.progress().epochs_done as u64);
     println!(
-        "training {} seed {} state {} action {} for {} epochs into {} (revision {revision})",
+        "training {} seed {} state {} action {} (repeat {}) for {} epochs into {} (revision {revision})",
         config.strategy.name(),
         config.seed,
         config.state.name(),
         config.action.name(),
+        config.action_repeat,
         config.epochs,
         out.display()
     );

@@ -4,8 +4,9 @@
 //! episodes in which the best plan by return is not the clearing one: there, a return-maximising agent
 //! does not succeed.
 //!
-//! Run: `cargo run --release -p spacebot-bench --example reward_optimal -- [episodes] [lambda_1 lambda_2 r_c]`
-//! (default: 300 episodes, the paper's reward 10 0.3 -100).
+//! Run: `cargo run --release -p spacebot-bench --example reward_optimal -- [episodes] [lambda_1 lambda_2 r_c
+//! [success_reward [speed]]]` (default: 300 episodes, the paper's reward 10 0.3 -100 0, speed 1: the
+//! fraction of the largest command along `n` that the moving plans use).
 use spacebot_bench::*;
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
@@ -45,6 +46,10 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         reward.lambda_2 = args[3].parse()?;
         reward.collision_penalty = args[4].parse()?;
     }
+    if let Some(bonus) = args.get(5) {
+        reward.success_reward = bonus.parse()?;
+    }
+    let speed: f64 = args.get(6).map_or(Ok(1.0), |s| s.parse())?;
     let d = ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(d.clone())?;
     let geometry = RobotGeometry::new(GeometryConfig::default())?;
@@ -65,8 +70,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         let source = env.source_mut();
         source.state = e.state();
         source.obstacles = e.discs().iter().map(|o| o.center).collect();
-        let toward = plan(&mut env, f64::from(direction))?;
-        let away = plan(&mut env, -f64::from(direction))?;
+        let toward = plan(&mut env, speed * f64::from(direction))?;
+        let away = plan(&mut env, -speed * f64::from(direction))?;
         let still = plan(&mut env, 0.0)?;
         let best = [toward, away, still].into_iter().max_by(|a, b| a.0.total_cmp(&b.0)).unwrap_or(toward);
         match best.1 {
@@ -76,9 +81,10 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!(
-        "reward lambda_1 {} lambda_2 {} r_c {}: of {feasible} feasible `free` episodes (of {count}), the plan with the best \
-         discounted return clears in {best_clears}, collides in {best_collides}, waits out the 600 steps in {best_waits}",
-        reward.lambda_1, reward.lambda_2, reward.collision_penalty
+        "reward lambda_1 {} lambda_2 {} r_c {} success {}, plans at speed {speed}: of {feasible} feasible `free` episodes \
+         (of {count}), the plan with the best discounted return clears in {best_clears}, collides in {best_collides}, \
+         waits out the 600 steps in {best_waits}",
+        reward.lambda_1, reward.lambda_2, reward.collision_penalty, reward.success_reward
     );
     Ok(())
 }

@@ -58,6 +58,7 @@ pub fn rollouts(description: &RobotDescription, set: &EpisodeSet, policy: &mut M
         max_steps: EPISODE_STEPS,
         state: policy.info().state,
         action: policy.info().action,
+        action_repeat: policy.info().action_repeat,
         ..EnvConfig::default()
     };
     let mut env = NullSpaceEnv::new(config, FixedEpisode { state, obstacles: Vec::new() })?;

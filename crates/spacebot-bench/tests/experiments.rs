@@ -22,16 +22,21 @@ fn untrained_agent(interface: Interface) -> ModelPolicy {
 fn environment_and_simulator_agree_on_every_outcome() {
     let description = experiments::paper_robot();
     let set = experiments::episodes(&description, Distribution::Free, 30, 1, 4).unwrap();
-    let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a)));
-    for (state, action) in kinds {
-        let mut agent = untrained_agent(Interface { joints: 3, state, action });
+    // Every state and action kind, and a held action (decisions every third period) for the last state.
+    let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a, 1)));
+    let held = ActionKind::ALL.map(|a| (StateKind::NullSpaceRates, a, 3));
+    for (state, action, action_repeat) in kinds.chain(held) {
+        let mut agent = untrained_agent(Interface { joints: 3, state, action, action_repeat });
         let runs = experiments::rollouts(&description, &set, &mut agent).unwrap();
         let feasible = vec![true; set.episodes.len()];
         let eval =
             evaluate_known(&description, &set, &feasible, &mut agent, experiments::EPISODE_STEPS, |_, _| {}).unwrap();
         let mut successes = 0;
         for (i, (r, o)) in runs.iter().zip(&eval.outcomes).enumerate() {
-            assert_eq!(r.success, o.success, "{state:?} {action:?} episode {i}: environment and simulator disagree");
+            assert_eq!(
+                r.success, o.success,
+                "{state:?} {action:?} x{action_repeat} episode {i}: environment and simulator disagree"
+            );
             successes += usize::from(r.success);
             assert!(r.ret <= 0.0, "every reward term is non-positive");
         }

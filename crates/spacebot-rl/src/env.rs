@@ -6,9 +6,13 @@
 //! * Action (Eq. (7)): `a` in `[-1, 1]^n`, the tanh-squashed output of a policy; the environment applies
 //!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s); [`EnvConfig::action`] can make it one
 //!   speed along the null vector instead ([`ActionKind`]).
-//! * Reward (Eq. (14)-(17)): `r = lambda_1 r_o + lambda_2 r_a + c r_c`, see [`RewardConfig`].
+//! * Reward (Eq. (14)-(17)): `r = lambda_1 r_o + lambda_2 r_a + c r_c`, see [`RewardConfig`] (which can
+//!   add a reward for the step that ends in success, 0 in the paper).
 //! * Termination: success when every component's clearance exceeds `d_s`, failure on collision;
 //!   truncation (not termination, for bootstrapping) after `max_steps` steps.
+//! * Action repeat ([`EnvConfig::action_repeat`], 1 in the paper): one environment step holds the action
+//!   for that many control periods and returns the sum of their rewards; it ends early on termination
+//!   or truncation, and `max_steps` still counts control periods.
 
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -29,6 +33,9 @@ pub struct RewardConfig {
     pub lambda_2: Real,
     /// `r_c`, the collision penalty, paid in the step in which a collision happens.
     pub collision_penalty: Real,
+    /// A reward paid in the step that ends the episode in success (0 in the paper, whose episodes end on
+    /// success without one).
+    pub success_reward: Real,
     /// The scoping value `a` of Eq. (15).
     pub a: Real,
     /// The scoping value `b` of Eq. (15).
@@ -40,7 +47,15 @@ pub struct RewardConfig {
 
 impl Default for RewardConfig {
     fn default() -> Self {
-        Self { lambda_1: 10.0, lambda_2: 0.3, collision_penalty: -100.0, a: -1.0, b: 0.0, links_only: false }
+        Self {
+            lambda_1: 10.0,
+            lambda_2: 0.3,
+            collision_penalty: -100.0,
+            success_reward: 0.0,
+            a: -1.0,
+            b: 0.0,
+            links_only: false,
+        }
     }
 }
 
@@ -72,6 +87,9 @@ pub struct EnvConfig {
     pub state: StateKind,
     /// What an action means (the paper's joint-space `phi_dot` by default).
     pub action: ActionKind,
+    /// Control periods one action is held for (1: the paper's, a decision every period). With the
+    /// null-speed action the held value is the speed `s`, so the motion stays in the null space.
+    pub action_repeat: usize,
 }
 
 impl Default for EnvConfig {
@@ -82,6 +100,7 @@ impl Default for EnvConfig {
             reward: RewardConfig::default(),
             state: StateKind::Paper,
             action: ActionKind::Joint,
+            action_repeat: 1,
         }
     }
 }
@@ -95,11 +114,11 @@ pub struct StepInfo {
     pub collision: bool,
     /// The smallest clearance at the end of the step, m.
     pub min_clearance: Real,
-    /// Steps taken in this episode.
+    /// Control periods taken in this episode.
     pub steps: usize,
-    /// `r_o` of this step.
+    /// `r_o` of this step (summed over its control periods).
     pub obstacle_reward: Real,
-    /// `r_a` of this step.
+    /// `r_a` of this step (summed over its control periods).
     pub motion_reward: Real,
 }
 
@@ -182,6 +201,14 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
     /// # Errors
     /// The robot's validation errors.
     pub fn new(config: EnvConfig, source: S) -> Result<Self> {
+        if config.action_repeat == 0 || config.max_steps == 0 {
+            return Err(Error::InvalidConfig {
+                message: format!(
+                    "action_repeat ({}) and max_steps ({}) must be >= 1",
+                    config.action_repeat, config.max_steps
+                ),
+            });
+        }
         let robot = FreeFloatingRobot::new(config.robot.clone())?;
         let n = robot.joints();
         let start = RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(n));
@@ -255,23 +282,39 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
             return Err(Error::NonFinite { what: "action", index });
         }
         let phi_max = self.simulator.scenario().phi_max;
-        self.config.action.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
-        // Eq. (16) with N_f at the state the action is taken in.
-        self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
-        let motion_reward = -self.null_motion.norm();
-        let period = self.simulator.advance(&self.phi)?;
-        self.steps += 1;
         let safe = self.simulator.scenario().geometry.safe_distance;
-        let clearances = self.simulator.clearances();
-        let collision = period.collision.is_some() || clearances.collision();
-        let success = !collision && clearances.all_clear(safe);
-        let reward_config = &self.config.reward;
-        let obstacle_reward = reward_config.obstacle_reward(clearances, safe);
-        let penalty = if collision { reward_config.collision_penalty } else { 0.0 };
-        let reward = reward_config.lambda_1 * obstacle_reward + reward_config.lambda_2 * motion_reward + penalty;
+        let reward_config = self.config.reward;
+        let (mut reward, mut obstacle_reward, mut motion_reward) = (0.0, 0.0, 0.0);
+        let (mut success, mut collision) = (false, false);
+        for _ in 0..self.config.action_repeat {
+            self.config.action.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
+            // Eq. (16) with N_f at the state the action is taken in.
+            self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
+            let motion = -self.null_motion.norm();
+            let period = self.simulator.advance(&self.phi)?;
+            self.steps += 1;
+            let clearances = self.simulator.clearances();
+            collision = period.collision.is_some() || clearances.collision();
+            success = !collision && clearances.all_clear(safe);
+            let obstacle = reward_config.obstacle_reward(clearances, safe);
+            let penalty = if collision {
+                reward_config.collision_penalty
+            } else if success {
+                reward_config.success_reward
+            } else {
+                0.0
+            };
+            reward += reward_config.lambda_1 * obstacle + reward_config.lambda_2 * motion + penalty;
+            obstacle_reward += obstacle;
+            motion_reward += motion;
+            if success || collision || self.steps >= self.config.max_steps {
+                break;
+            }
+        }
         let terminated = success || collision;
         let truncated = !terminated && self.steps >= self.config.max_steps;
         self.done = terminated || truncated;
+        let clearances = self.simulator.clearances();
         let info = StepInfo {
             success,
             collision,

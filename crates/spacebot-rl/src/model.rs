@@ -43,12 +43,14 @@ pub struct Interface {
     pub state: StateKind,
     /// What its action means.
     pub action: ActionKind,
+    /// Control periods each decision is held for (1: the paper's, a decision every period).
+    pub action_repeat: usize,
 }
 
 impl Interface {
-    /// The paper's: Eq. (13) in, joint-space `phi_dot` out.
+    /// The paper's: Eq. (13) in, joint-space `phi_dot` out, a decision every control period.
     pub fn paper(joints: usize) -> Self {
-        Self { joints, state: StateKind::Paper, action: ActionKind::Joint }
+        Self { joints, state: StateKind::Paper, action: ActionKind::Joint, action_repeat: 1 }
     }
 
     /// The network's input width.
@@ -81,6 +83,9 @@ pub struct ModelInfo {
     /// Joints of the robot (when absent: `act_dim`, the joint-space action's width).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joints: Option<usize>,
+    /// Control periods each decision is held for (1 when absent).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub action_repeat: usize,
     /// Action width (joints).
     pub act_dim: usize,
     /// Hidden width.
@@ -94,10 +99,24 @@ pub struct ModelInfo {
     pub provenance: BTreeMap<String, String>,
 }
 
+fn one() -> usize {
+    1
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's `skip_serializing_if` passes a reference
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
 impl ModelInfo {
     /// What the model reads and writes.
     pub fn interface(&self) -> Interface {
-        Interface { joints: self.joints.unwrap_or(self.act_dim), state: self.state, action: self.action }
+        Interface {
+            joints: self.joints.unwrap_or(self.act_dim),
+            state: self.state,
+            action: self.action,
+            action_repeat: self.action_repeat,
+        }
     }
 }
 
@@ -129,6 +148,7 @@ impl ActorModel {
             state: interface.state,
             action: interface.action,
             joints: (interface.action != ActionKind::Joint).then_some(interface.joints),
+            action_repeat: interface.action_repeat,
             act_dim: shape.output / 2,
             hidden: shape.hidden,
             observation_scale,
@@ -156,6 +176,9 @@ impl ActorModel {
             || info.interface().act_dim() != info.act_dim
         {
             return Err(Error::InvalidConfig { message: format!("actor widths {shape:?} do not fit {info:?}") });
+        }
+        if info.action_repeat == 0 {
+            return Err(Error::InvalidConfig { message: "action_repeat must be >= 1".into() });
         }
         if info.observation_scale.len() != info.obs_dim {
             return Err(Error::DimensionMismatch {
@@ -305,7 +328,9 @@ fn rows_sum(wt: &[f32], b: &[f32], x: &[f32], y: &mut [f32], relu: bool) {
 }
 
 /// A trained actor as a [`NullSpacePolicy`]: `phi_dot = phi_max tanh(mean(scale * s))`, deterministic,
-/// allocation-free after construction.
+/// allocation-free after construction. A model trained with an action repeat `k` decides at every
+/// `k`-th control period from [`NullSpacePolicy::reset`] on and holds its action in between, as in
+/// training.
 #[derive(Debug, Clone)]
 pub struct ModelPolicy {
     name: String,
@@ -318,6 +343,8 @@ pub struct ModelPolicy {
     h1: Vec<f32>,
     h2: Vec<f32>,
     out: Vec<f32>,
+    /// Control periods since the last decision.
+    held: usize,
 }
 
 impl ModelPolicy {
@@ -335,6 +362,7 @@ impl ModelPolicy {
             h1: vec![0.0; h],
             h2: vec![0.0; h],
             out: vec![0.0; 2 * info.act_dim],
+            held: 0,
             info,
         }
     }
@@ -396,12 +424,19 @@ impl NullSpacePolicy for ModelPolicy {
                 phi_dot.len()
             )));
         }
-        self.writer.write(observation, &mut self.state)?;
-        self.infer();
-        let phi_max = self.info.phi_max.min(observation.phi_max);
-        for (a, m) in self.action.iter_mut().zip(&self.out) {
-            *a = Real::from(m.tanh());
+        if self.held == 0 {
+            self.writer.write(observation, &mut self.state)?;
+            self.infer();
+            for (a, m) in self.action.iter_mut().zip(&self.out) {
+                *a = Real::from(m.tanh());
+            }
         }
+        self.held = (self.held + 1) % self.info.action_repeat;
+        let phi_max = self.info.phi_max.min(observation.phi_max);
         self.info.action.phi_dot(observation.jacobian, &self.action, phi_max, phi_dot)
+    }
+
+    fn reset(&mut self) {
+        self.held = 0;
     }
 }

@@ -98,6 +98,8 @@ pub struct TrainConfig {
     pub state: StateKind,
     /// What an action means: `joint` (Eq. (7), the default) or `null-speed`.
     pub action: ActionKind,
+    /// Control periods each action is held for (1, the paper's, by default).
+    pub action_repeat: usize,
     /// The learner.
     pub sac: SacConfig,
 }
@@ -121,6 +123,7 @@ impl Default for TrainConfig {
             reward: RewardConfig::default(),
             state: StateKind::Paper,
             action: ActionKind::Joint,
+            action_repeat: 1,
             sac: SacConfig::default(),
         }
     }
@@ -146,9 +149,9 @@ impl TrainConfig {
     /// [`Error::InvalidConfig`].
     pub fn validate(&self) -> Result<()> {
         self.sac.validate()?;
-        if self.episodes_per_epoch == 0 || self.max_steps == 0 || self.obstacles == 0 {
+        if self.episodes_per_epoch == 0 || self.max_steps == 0 || self.obstacles == 0 || self.action_repeat == 0 {
             return Err(Error::InvalidConfig {
-                message: "episodes_per_epoch, max_steps and obstacles must be >= 1".into(),
+                message: "episodes_per_epoch, max_steps, obstacles and action_repeat must be >= 1".into(),
             });
         }
         if !self.return_threshold.is_finite() || self.curriculum_step_deg.is_nan() || self.curriculum_step_deg < 0.0 {
@@ -357,6 +360,7 @@ impl Trainer {
             reward: config.reward,
             state: config.state,
             action: config.action,
+            action_repeat: config.action_repeat,
         };
         NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
     }
@@ -449,8 +453,14 @@ impl Trainer {
         let phi_max = self.env.simulator().scenario().phi_max;
         provenance.insert("state".into(), self.config.state.name().into());
         provenance.insert("action".into(), self.config.action.name().into());
+        provenance.insert("action_repeat".into(), self.config.action_repeat.to_string());
         let joints = self.env.simulator().robot().joints();
-        let interface = Interface { joints, state: self.config.state, action: self.config.action };
+        let interface = Interface {
+            joints,
+            state: self.config.state,
+            action: self.config.action,
+            action_repeat: self.config.action_repeat,
+        };
         ActorModel::new(self.sac.actor().clone(), interface, self.scale.clone(), phi_max, provenance)
     }
 

@@ -125,3 +125,42 @@ fn bad_actions_are_typed_errors() {
     assert!(matches!(env.step(&[0.0, f64::NAN, 0.0], &mut obs), Err(Error::NonFinite { index: 1, .. })));
     assert!(env.reset(0, &mut [0.0; 13]).is_err());
 }
+
+#[test]
+fn a_repeated_action_is_that_many_single_steps_summed() {
+    // Second formulation: an environment holding each action for k periods against one taking a step per
+    // period with the same action k times: same observations, summed rewards, same ends.
+    for (k, action) in [(4, [0.7, -0.4, 0.2]), (3, [-0.9, 0.5, 0.8])] {
+        let (source, _) = episode(0.01, 1.0);
+        let mut single = NullSpaceEnv::new(EnvConfig::default(), source.clone()).unwrap();
+        let mut held = NullSpaceEnv::new(EnvConfig { action_repeat: k, ..EnvConfig::default() }, source).unwrap();
+        let (mut a, mut b) = (vec![0.0; 14], vec![0.0; 14]);
+        single.reset(0, &mut a).unwrap();
+        held.reset(0, &mut b).unwrap();
+        let mut decisions = 0;
+        let periods = loop {
+            let t = held.step(&action, &mut b).unwrap();
+            decisions += 1;
+            let (mut reward, mut last) = (0.0, None);
+            for _ in 0..k {
+                let s = single.step(&action, &mut a).unwrap();
+                reward += s.reward;
+                last = Some(s);
+                if s.terminated || s.truncated {
+                    break;
+                }
+            }
+            let s = last.unwrap();
+            assert_eq!(a, b, "observation after decision {decisions}");
+            assert!((reward - t.reward).abs() <= 1e-9 * reward.abs().max(1.0), "{reward} vs {}", t.reward);
+            assert_eq!((s.terminated, s.truncated, s.info.steps), (t.terminated, t.truncated, t.info.steps));
+            if t.terminated || t.truncated {
+                break t.info.steps;
+            }
+        };
+        // The episode ended inside a decision or at its end, and took ceil(periods / k) decisions.
+        assert!(decisions > 1);
+        assert_eq!(decisions, periods.div_ceil(k), "k = {k}");
+    }
+    assert!(NullSpaceEnv::new(EnvConfig { action_repeat: 0, ..EnvConfig::default() }, episode(0.01, 1.0).0).is_err());
+}

@@ -185,22 +185,23 @@ fn training_configs_read_from_toml_and_name_bad_keys() {
 
 #[test]
 fn states_and_actions_beyond_the_paper_travel_with_checkpoints_and_models() {
-    for (state, action, width, act) in [
-        (StateKind::NullSpaceGradients, ActionKind::Joint, 26, 3),
-        (StateKind::NullSpaceRates, ActionKind::NullSpeed, 18, 1),
+    for (state, action, action_repeat, width, act) in [
+        (StateKind::NullSpaceGradients, ActionKind::Joint, 1, 26, 3),
+        (StateKind::NullSpaceRates, ActionKind::NullSpeed, 4, 18, 1),
     ] {
         let dir = std::env::temp_dir().join(format!("spacebot-kinds-{}-{}", std::process::id(), state.name()));
         let _ = std::fs::remove_dir_all(&dir);
-        let config = TrainConfig { state, action, ..tiny(Strategy::RandomInit) };
+        let config = TrainConfig { state, action, action_repeat, ..tiny(Strategy::RandomInit) };
         let mut trainer = Trainer::new(config).unwrap();
         assert_eq!((trainer.sac().actor().shape().input, trainer.sac().actor().shape().output), (width, 2 * act));
         run(&mut trainer, 1);
         trainer.save(&dir, "test").unwrap();
         let resumed = Trainer::resume(&dir).unwrap();
         assert_eq!((resumed.config().state, resumed.config().action), (state, action));
+        assert_eq!(resumed.config().action_repeat, action_repeat);
         let policy = ModelPolicy::load(&dir).unwrap();
         let info = policy.info();
-        assert_eq!(info.interface(), Interface { joints: 3, state, action });
+        assert_eq!(info.interface(), Interface { joints: 3, state, action, action_repeat });
         assert_eq!((info.obs_dim, info.act_dim), (width, act));
         // A model file whose state kind does not fit its input width is refused.
         let (_, file) = ActorModel::files(&dir);
