@@ -98,7 +98,8 @@ fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
     }
     let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
     let source = FixedEpisode { state, obstacles: vec![Vector2::new(-0.12, -0.09)] };
-    let mut env = NullSpaceEnv::new(EnvConfig::default(), source).unwrap();
+    // Each environment step holds its action for 3 periods (the inner loop of the action repeat).
+    let mut env = NullSpaceEnv::new(EnvConfig { action_repeat: 3, ..EnvConfig::default() }, source).unwrap();
     let mut obs = [0.0; 14];
     env.reset(0, &mut obs).unwrap();
     let before = allocations();
@@ -122,8 +123,9 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
     use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
 
     let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a)));
-    for (state, action) in kinds {
-        let interface = Interface { joints: 3, state, action };
+    // Decisions every period and, held, every third.
+    for ((state, action), action_repeat) in kinds.flat_map(|k| [(k, 1), (k, 3)]) {
+        let interface = Interface { joints: 3, state, action, action_repeat };
         let width = interface.obs_dim();
         let mut sac = Sac::new(width, interface.act_dim(), SacConfig::default(), 1).unwrap();
         let model = ActorModel::new(
@@ -150,6 +152,11 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
         }
         let after = allocations();
         assert!(phi.norm() > 0.0, "the policy produced a command");
-        assert_eq!(after - before, 0, "{state:?} {action:?}: policy inference allocated {} times", after - before);
+        assert_eq!(
+            after - before,
+            0,
+            "{state:?} {action:?} x{action_repeat}: policy inference allocated {} times",
+            after - before
+        );
     }
 }

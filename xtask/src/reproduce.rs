@@ -677,6 +677,36 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         if rl.summary.collision.is_some() { "collision" } else { "no collision" },
         yes(e5_ok)
     )?;
+    // The same quality goals for every agent trained beyond the paper's formulation.
+    for (((b, f), _), run) in beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5) {
+        let ratio = b.curves.as_ref().and_then(|c| match c.tail(50) {
+            (s, Some(c)) if c > 0.0 => Some(s / c),
+            _ => None,
+        });
+        writeln!(
+            md,
+            "| `{}`: last-50 test success / last-50 ceiling >= 0.95 | {} | {} |",
+            b.name,
+            ratio.map(|r| format!("{r:.3}")).unwrap_or_else(|| "-".into()),
+            yes(ratio.is_some_and(|r| r >= 0.95))
+        )?;
+        writeln!(
+            md,
+            "| `{}`: >= 97% of the oracle ceiling on the `free` episodes of E4 | {} | {} |",
+            b.name,
+            pct(f.fraction_of_ceiling()),
+            yes(f.fraction_of_ceiling() >= 0.97)
+        )?;
+        let ok = run.summary.collision.is_none() && run.summary.min_clearance >= safe - 0.002;
+        writeln!(
+            md,
+            "| `{}`: E5 no collision, minimum clearance >= d_s - 2 mm | {:.2} mm, {} | {} |",
+            b.name,
+            run.summary.min_clearance * 1000.0,
+            if run.summary.collision.is_some() { "collision" } else { "no collision" },
+            yes(ok)
+        )?;
+    }
     writeln!(md, "| SAC >= 280 updates/s on one thread | {sac_rate:.0} | {} |", yes(sac_rate >= 280.0))?;
     writeln!(
         md,
