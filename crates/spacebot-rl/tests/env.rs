@@ -164,3 +164,20 @@ fn a_repeated_action_is_that_many_single_steps_summed() {
     }
     assert!(NullSpaceEnv::new(EnvConfig { action_repeat: 0, ..EnvConfig::default() }, episode(0.01, 1.0).0).is_err());
 }
+
+#[test]
+fn the_success_reward_is_paid_in_the_step_that_ends_in_success() {
+    let reward = RewardConfig { success_reward: 50.0, ..RewardConfig::default() };
+    let mut outcomes = Vec::new();
+    for sign in [1.0, -1.0] {
+        let (source, _) = episode(0.01, 1.0);
+        let mut paper = NullSpaceEnv::new(EnvConfig::default(), source.clone()).unwrap();
+        let mut bonus = NullSpaceEnv::new(EnvConfig { reward, ..EnvConfig::default() }, source).unwrap();
+        let (ta, tb) = (walk(&mut paper, sign), walk(&mut bonus, sign));
+        let paid = if ta.info.success { 50.0 } else { 0.0 };
+        assert!((tb.reward - ta.reward - paid).abs() < 1e-9, "{sign}: {} vs {}", tb.reward, ta.reward);
+        outcomes.push(ta.info.success);
+    }
+    // One way succeeds, the other collides (and is paid nothing extra).
+    assert_eq!(outcomes.iter().filter(|s| **s).count(), 1);
+}
