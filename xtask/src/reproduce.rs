@@ -116,6 +116,14 @@ fn curves(csv: &Path) -> Result<Curves> {
 
 impl Curves {
     /// Mean test success and mean ceiling over the last `n` epochs.
+    /// Mean test success over the last 50 epochs divided by their mean ceiling, when there is one.
+    fn tail_ratio(&self) -> Option<f64> {
+        match self.tail(50) {
+            (s, Some(c)) if c > 0.0 => Some(s / c),
+            _ => None,
+        }
+    }
+
     fn tail(&self, n: usize) -> (f64, Option<f64>) {
         let k = self.success.len().saturating_sub(n);
         let c: Vec<f64> = self.ceiling[k..].iter().filter_map(|c| *c).collect();
@@ -216,6 +224,36 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
             Ok(BeyondAgent { name, dir: d, policy, options, curves })
         })
         .collect()
+}
+
+/// The three quality rows of the goals table for one agent, labelled `labels`: the last-50 ratio of
+/// test success to ceiling (>= 0.95), the fraction of the E4 `free` ceiling (>= 97%), and E5 (no
+/// collision, minimum clearance >= `d_s` - 2 mm).
+fn quality_goals(
+    md: &mut String,
+    labels: [String; 3],
+    ratio: Option<f64>,
+    fraction_of_ceiling: f64,
+    e5: &spacebot_planner::RunSummary,
+    safe: f64,
+) -> std::fmt::Result {
+    let yes = |ok: bool| if ok { "yes" } else { "no" };
+    let [ratio_label, fraction_label, e5_label] = labels;
+    writeln!(
+        md,
+        "| {ratio_label} | {} | {} |",
+        ratio.map(|r| format!("{r:.3}")).unwrap_or_else(|| "-".into()),
+        yes(ratio.is_some_and(|r| r >= 0.95))
+    )?;
+    writeln!(md, "| {fraction_label} | {} | {} |", pct(fraction_of_ceiling), yes(fraction_of_ceiling >= 0.97))?;
+    let ok = e5.collision.is_none() && e5.min_clearance >= safe - 0.002;
+    writeln!(
+        md,
+        "| {e5_label} | {:.2} mm, {} | {} |",
+        e5.min_clearance * 1000.0,
+        if e5.collision.is_some() { "collision" } else { "no collision" },
+        yes(ok)
+    )
 }
 
 fn pct(x: f64) -> String {
@@ -656,55 +694,31 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     writeln!(md, "| goal | measured | met |")?;
     writeln!(md, "|---|---|---|")?;
     let yes = |ok: bool| if ok { "yes" } else { "no" };
-    let ratio = cur_c.map(|c| cur_s / c);
-    writeln!(
-        md,
-        "| curriculum: last-50 test success / last-50 ceiling >= 0.95 | {} | {} |",
-        ratio.map(|r| format!("{r:.3}")).unwrap_or_else(|| "-".into()),
-        yes(ratio.is_some_and(|r| r >= 0.95))
-    )?;
-    writeln!(
-        md,
-        "| agent >= 97% of the oracle ceiling on the `free` episodes of E4 | {} | {} |",
-        pct(free.rl.fraction_of_ceiling()),
-        yes(free.rl.fraction_of_ceiling() >= 0.97)
-    )?;
-    let e5_ok = rl.summary.collision.is_none() && rl.summary.min_clearance >= safe - 0.002;
-    writeln!(
-        md,
-        "| E5 with RL: no collision, minimum clearance >= d_s - 2 mm | {:.2} mm, {} | {} |",
-        rl.summary.min_clearance * 1000.0,
-        if rl.summary.collision.is_some() { "collision" } else { "no collision" },
-        yes(e5_ok)
+    quality_goals(
+        &mut md,
+        [
+            "curriculum: last-50 test success / last-50 ceiling >= 0.95".into(),
+            "agent >= 97% of the oracle ceiling on the `free` episodes of E4".into(),
+            "E5 with RL: no collision, minimum clearance >= d_s - 2 mm".into(),
+        ],
+        cur_c.map(|c| cur_s / c),
+        free.rl.fraction_of_ceiling(),
+        &rl.summary,
+        safe,
     )?;
     // The same quality goals for every agent trained beyond the paper's formulation.
-    for (((b, f), _), run) in beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5) {
-        let ratio = b.curves.as_ref().and_then(|c| match c.tail(50) {
-            (s, Some(c)) if c > 0.0 => Some(s / c),
-            _ => None,
-        });
-        writeln!(
-            md,
-            "| `{}`: last-50 test success / last-50 ceiling >= 0.95 | {} | {} |",
-            b.name,
-            ratio.map(|r| format!("{r:.3}")).unwrap_or_else(|| "-".into()),
-            yes(ratio.is_some_and(|r| r >= 0.95))
-        )?;
-        writeln!(
-            md,
-            "| `{}`: >= 97% of the oracle ceiling on the `free` episodes of E4 | {} | {} |",
-            b.name,
-            pct(f.fraction_of_ceiling()),
-            yes(f.fraction_of_ceiling() >= 0.97)
-        )?;
-        let ok = run.summary.collision.is_none() && run.summary.min_clearance >= safe - 0.002;
-        writeln!(
-            md,
-            "| `{}`: E5 no collision, minimum clearance >= d_s - 2 mm | {:.2} mm, {} | {} |",
-            b.name,
-            run.summary.min_clearance * 1000.0,
-            if run.summary.collision.is_some() { "collision" } else { "no collision" },
-            yes(ok)
+    for ((b, f), run) in beyond.iter().zip(free_beyond).zip(&beyond_e5) {
+        quality_goals(
+            &mut md,
+            [
+                format!("`{}`: last-50 test success / last-50 ceiling >= 0.95", b.name),
+                format!("`{}`: >= 97% of the oracle ceiling on the `free` episodes of E4", b.name),
+                format!("`{}`: E5 no collision, minimum clearance >= d_s - 2 mm", b.name),
+            ],
+            b.curves.as_ref().and_then(Curves::tail_ratio),
+            f.fraction_of_ceiling(),
+            &run.summary,
+            safe,
         )?;
     }
     writeln!(md, "| SAC >= 280 updates/s on one thread | {sac_rate:.0} | {} |", yes(sac_rate >= 280.0))?;
