@@ -71,11 +71,17 @@ pub enum StateKind {
     /// zero with no obstacle): `4n + 2 + n + 1` numbers (18 for 3 joints). One redundant joint only; the
     /// natural state for [`ActionKind::NullSpeed`].
     NullSpaceRates,
+    /// [`StateKind::NullSpaceRates`] followed by, for every component `i = 0..n`, its margin to the safe
+    /// distance in units of it, `(||p_i|| - d_s) / d_s` (`p_i` saturated at the sensing range, so the
+    /// margin is at most `range / d_s - 1`; `-1` on contact): `4n + 2 + 2 (n + 1)` numbers (22 for 3
+    /// joints). The clearances are in Eq. (13) only as the norms of the `p_i`; with the margins and the
+    /// rates side by side, how far a motion along the curve is from success is one division away.
+    NullSpaceMargins,
 }
 
 impl StateKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 3] = [Self::Paper, Self::NullSpaceGradients, Self::NullSpaceRates];
+    pub const ALL: [Self; 4] = [Self::Paper, Self::NullSpaceGradients, Self::NullSpaceRates, Self::NullSpaceMargins];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
@@ -83,6 +89,7 @@ impl StateKind {
             Self::Paper => "paper",
             Self::NullSpaceGradients => "null-space-gradients",
             Self::NullSpaceRates => "null-space-rates",
+            Self::NullSpaceMargins => "null-space-margins",
         }
     }
 
@@ -92,7 +99,9 @@ impl StateKind {
     /// [`crate::Error::InvalidScenario`] naming the known kinds.
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
-            message: format!("unknown state kind `{name}` (known: paper, null-space-gradients, null-space-rates)"),
+            message: format!(
+                "unknown state kind `{name}` (known: paper, null-space-gradients, null-space-rates, null-space-margins)"
+            ),
         })
     }
 
@@ -103,6 +112,7 @@ impl StateKind {
             Self::Paper => paper,
             Self::NullSpaceGradients => paper + joints * (joints + 1),
             Self::NullSpaceRates => paper + joints + 1,
+            Self::NullSpaceMargins => paper + 2 * (joints + 1),
         }
     }
 }
@@ -158,7 +168,7 @@ impl StateWriter {
             return Ok(());
         }
         let null = match self.kind {
-            StateKind::NullSpaceRates => Some(observation.jacobian.null_vector()?),
+            StateKind::NullSpaceRates | StateKind::NullSpaceMargins => Some(observation.jacobian.null_vector()?),
             _ => None,
         };
         let width = if null.is_some() { 1 } else { n };
@@ -178,6 +188,21 @@ impl StateWriter {
                     self.projected.gemv(1.0, projector, &self.gradient, 0.0);
                     slot.copy_from_slice(self.projected.as_slice());
                 }
+            }
+        }
+        if self.kind == StateKind::NullSpaceMargins {
+            let d_s = observation.safe_distance;
+            if !(d_s.is_finite() && d_s > 0.0) {
+                return Err(spacebot_geom::Error::InvalidConfig {
+                    field: "safe_distance",
+                    value: d_s,
+                    reason: "must be finite and > 0",
+                }
+                .into());
+            }
+            let margins = paper + n + 1;
+            for (i, c) in observation.clearances.components().iter().enumerate() {
+                out[margins + i] = (c.p.norm() - d_s) / d_s;
             }
         }
         Ok(())

@@ -104,6 +104,17 @@ fn null_space_gradients_are_the_rates_of_the_clearances_along_null_space_motion(
                         "{set:?} q {q:?} component {i}: {rate} vs {fd}"
                     );
                 }
+                // The margins: the rates first, unchanged, then (min(clearance, range) - d_s) / d_s, the
+                // obstacle's own link at the closed-form clearance 0.02 - 0.005 = 0.015 m.
+                let margins = write(&robot, &state, &obstacles, StateKind::NullSpaceMargins);
+                assert_eq!(&margins[..rates.len()], &rates[..]);
+                for i in 0..=n {
+                    let expected = (here[i].min(0.1) - 0.02) / 0.02;
+                    let got = margins[rates.len() + i];
+                    assert!((got - expected).abs() < 1e-9, "component {i}: margin {got} vs {expected}");
+                }
+                let own = margins[rates.len() + link];
+                assert!((own + 0.25).abs() < 1e-9, "link {link}: margin {own}, expected -0.25");
                 checked += 1;
                 checked_components += (0..=n).filter(|i| here[*i] > 1e-4).count();
             }
@@ -124,6 +135,9 @@ fn without_obstacles_the_gradients_are_zero_and_bad_lengths_are_errors() {
     assert_eq!(StateKind::from_name("null-space-gradients").unwrap(), StateKind::NullSpaceGradients);
     assert!(StateKind::from_name("pixels").unwrap_err().to_string().contains("pixels"));
     assert_eq!(StateKind::Paper.len(3), 14);
+    // No obstacle: every p_i is saturated at the sensing range, the margin (0.1 - 0.02) / 0.02 = 4.
+    let margins = write(&robot, &state, &[], StateKind::NullSpaceMargins);
+    assert!(margins[18..].iter().all(|m| (m - 4.0).abs() < 1e-12), "{:?}", &margins[18..]);
 }
 
 #[test]
@@ -157,4 +171,6 @@ fn a_null_speed_action_moves_along_the_null_vector_at_the_bound() {
     assert!(ActionKind::from_name("torque").unwrap_err().to_string().contains("torque"));
     assert_eq!((ActionKind::Joint.len(3), ActionKind::NullSpeed.len(3)), (3, 1));
     assert_eq!(StateKind::NullSpaceRates.len(3), 18);
+    assert_eq!(StateKind::NullSpaceMargins.len(3), 22);
+    assert_eq!(StateKind::from_name("null-space-margins").unwrap(), StateKind::NullSpaceMargins);
 }
