@@ -3,7 +3,9 @@
 //! clearances and the oracle's verdict at the start and at the stall, and the critic's
 //! `min(Q1, Q2)` at the stall for null speeds -1, -0.5, 0, 0.5, 1 (the action's own units, along the
 //! signed null vector). A critic that prefers the oracle's way where the actor stands still points
-//! at the actor; one that prefers standing still points at value learning.
+//! at the actor; one that prefers standing still points at value learning. Last, it runs every
+//! feasible episode again with the critic's own greedy choice (the best of 21 null speeds by
+//! `min(Q1, Q2)`, held like the actor's) and counts how many each policy clears.
 //!
 //! Run: `cargo run --release -p spacebot-bench --example stall_trace -- CHECKPOINT_DIR [episodes]`
 //! (a `null-speed` checkpoint).
@@ -11,8 +13,89 @@ use spacebot_bench::*;
 use spacebot_dyn::math::JointVector;
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{Clearances, GeometryConfig, RobotGeometry};
-use spacebot_planner::{ActionKind, NullSpacePolicy, Scenario, Simulator, StateWriter};
+use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, StateWriter};
 use spacebot_rl::Trainer;
+use spacebot_rl::mlp::Mlp;
+
+/// `min(Q1, Q2)(x, a)` for a one-number action.
+fn min_q(critics: &[Mlp; 2], x: &[f32], a: f32, input: &mut Vec<f32>, scratch: &mut [f32]) -> f32 {
+    input.clear();
+    input.extend_from_slice(x);
+    input.push(a);
+    let mut best = f32::INFINITY;
+    for c in critics {
+        let mut out = [0.0f32];
+        c.forward_one(input, scratch, &mut out);
+        best = best.min(out[0]);
+    }
+    best
+}
+
+/// The critic's greedy policy: every `repeat` periods the null speed of 21 with the highest `min(Q1, Q2)`.
+struct CriticGreedy {
+    critics: [Mlp; 2],
+    writer: StateWriter,
+    scale: Vec<f32>,
+    raw: Vec<f64>,
+    x: Vec<f32>,
+    input: Vec<f32>,
+    scratch: Vec<f32>,
+    repeat: usize,
+    held: usize,
+    action: [f64; 1],
+}
+
+impl NullSpacePolicy for CriticGreedy {
+    fn name(&self) -> &str {
+        "critic-greedy"
+    }
+
+    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        if self.held == 0 {
+            self.writer.write(observation, &mut self.raw)?;
+            for ((x, r), s) in self.x.iter_mut().zip(&self.raw).zip(&self.scale) {
+                *x = (*r as f32) * s;
+            }
+            let mut best = (f32::NEG_INFINITY, 0.0f32);
+            for k in 0..21 {
+                let a = -1.0 + 0.1 * k as f32;
+                let q = min_q(&self.critics, &self.x, a, &mut self.input, &mut self.scratch);
+                if q > best.0 {
+                    best = (q, a);
+                }
+            }
+            self.action[0] = f64::from(best.1);
+        }
+        self.held = (self.held + 1) % self.repeat;
+        ActionKind::NullSpeed.phi_dot(observation.jacobian, &self.action, observation.phi_max, phi_dot)
+    }
+
+    fn reset(&mut self) {
+        self.held = 0;
+    }
+}
+
+/// Whether `policy` clears the episode within 600 periods; the simulator at the end.
+fn clears(
+    sim: &mut Simulator,
+    policy: &mut dyn NullSpacePolicy,
+) -> std::result::Result<bool, Box<dyn std::error::Error>> {
+    sim.reset()?;
+    policy.reset();
+    let mut phi = JointVector::zeros(3);
+    let safe = sim.scenario().geometry.safe_distance;
+    for _ in 0..600 {
+        policy.act(&sim.observation(), &mut phi)?;
+        sim.advance(&phi)?;
+        if sim.clearances().collision() {
+            return Ok(false);
+        }
+        if sim.clearances().all_clear(safe) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
 
 fn clearances_mm(c: &Clearances) -> String {
     let v: Vec<String> = c
@@ -60,20 +143,9 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         let centres: Vec<_> = e.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), e.state(), &centres, 600))?;
         sim.reset()?;
-        policy.reset();
         let start = clearances_mm(sim.clearances());
-        let mut phi = JointVector::zeros(3);
-        let safe = sim.scenario().geometry.safe_distance;
-        let mut timeout = true;
-        for _ in 0..600 {
-            policy.act(&sim.observation(), &mut phi)?;
-            sim.advance(&phi)?;
-            if sim.clearances().collision() || sim.clearances().all_clear(safe) {
-                timeout = false;
-                break;
-            }
-        }
-        if !timeout {
+        let done = clears(&mut sim, &mut policy)?;
+        if done || sim.clearances().collision() {
             continue;
         }
         stalls += 1;
@@ -82,19 +154,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         for ((x, r), s) in x.iter_mut().zip(&raw).zip(&scale) {
             *x = (*r as f32) * s;
         }
-        let mut qs = Vec::new();
-        for a in speeds {
-            input.clear();
-            input.extend_from_slice(&x);
-            input.push(a);
-            let mut best = f32::INFINITY;
-            for c in &state.critics {
-                let mut out = [0.0f32];
-                c.forward_one(&input, &mut scratch, &mut out);
-                best = best.min(out[0]);
-            }
-            qs.push(best);
-        }
+        let qs: Vec<f32> = speeds.iter().map(|&a| min_q(&state.critics, &x, a, &mut input, &mut scratch)).collect();
         let (argmax, _) =
             qs.iter().enumerate().fold((0, f32::NEG_INFINITY), |b, (i, &q)| if q > b.1 { (i, q) } else { b });
         if let Feasibility::Feasible { direction: way, .. } = now
@@ -108,5 +168,32 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         println!("             Q at null speed -1 -0.5 0 0.5 1: {}", q.join(" "));
     }
     println!("{stalls} stalls; the critic prefers moving the oracle's way at {critic_moves} of them");
+    let mut greedy = CriticGreedy {
+        critics: state.critics.clone(),
+        writer: StateWriter::new(config.state, 3),
+        scale: scale.clone(),
+        raw: vec![0.0; writer.len()],
+        x: vec![0.0; writer.len()],
+        input: Vec::new(),
+        scratch: vec![0.0; 2 * h + 2],
+        repeat: config.action_repeat,
+        held: 0,
+        action: [0.0],
+    };
+    let (mut feasible, mut by_actor, mut by_critic) = (0, 0, 0);
+    for e in &set.episodes {
+        let Feasibility::Feasible { direction, .. } = oracle.decide(&robot, &e.state(), &e.discs())? else {
+            continue;
+        };
+        if direction == 0 {
+            continue;
+        }
+        feasible += 1;
+        let centres: Vec<_> = e.discs().iter().map(|o| o.center).collect();
+        let mut sim = Simulator::new(Scenario::hold(d.clone(), e.state(), &centres, 600))?;
+        by_actor += usize::from(clears(&mut sim, &mut policy)?);
+        by_critic += usize::from(clears(&mut sim, &mut greedy)?);
+    }
+    println!("of {feasible} feasible episodes the actor clears {by_actor}, the critic's greedy choice {by_critic}");
     Ok(())
 }
