@@ -56,13 +56,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     // the actor following the critic.
     let (mut feasible, mut critic_ok, mut actor_ok, mut greedy_ok, mut actor_follows) = (0, 0, 0, 0, 0);
     let mut gaps = Vec::new();
-    for e in &set.episodes {
-        let Feasibility::Feasible { direction, .. } = oracle.decide(&robot, &e.state(), &e.discs())? else {
-            continue;
-        };
-        if direction == 0 {
-            continue;
-        }
+    for t in oracle.episodes_to_clear(&robot, &set.episodes)? {
+        let (e, direction) = (t.episode, t.direction);
         feasible += 1;
         let centres: Vec<_> = e.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), e.state(), &centres, 600))?;

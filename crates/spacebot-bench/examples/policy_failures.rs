@@ -26,13 +26,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let mut table = [[0usize; 3]; 2];
     let mut speed = [[0.0f64; 3]; 2];
     let mut oracle_steps = [[0usize; 3]; 2];
-    for e in &set.episodes {
-        let Feasibility::Feasible { direction, steps } = oracle.decide(&robot, &e.state(), &e.discs())? else {
-            continue;
-        };
-        if direction == 0 {
-            continue;
-        }
+    for t in oracle.episodes_to_clear(&robot, &set.episodes)? {
+        let (e, direction, steps) = (t.episode, t.direction, t.steps);
         let centres: Vec<_> = e.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), e.state(), &centres, 600))?;
         sim.reset()?;

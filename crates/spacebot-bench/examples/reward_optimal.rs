@@ -59,13 +59,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let config = EnvConfig { robot: d.clone(), reward, ..EnvConfig::default() };
     let mut env = NullSpaceEnv::new(config, FixedEpisode { state: first, obstacles: Vec::new() })?;
     let (mut feasible, mut best_clears, mut best_collides, mut best_waits) = (0, 0, 0, 0);
-    for e in &set.episodes {
-        let Feasibility::Feasible { direction, .. } = oracle.decide(&robot, &e.state(), &e.discs())? else {
-            continue;
-        };
-        if direction == 0 {
-            continue;
-        }
+    for t in oracle.episodes_to_clear(&robot, &set.episodes)? {
+        let (e, direction) = (t.episode, t.direction);
         feasible += 1;
         let source = env.source_mut();
         source.state = e.state();

@@ -133,13 +133,9 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let (mut input, mut scratch) = (Vec::new(), vec![0.0f32; 2 * h + 2]);
     let speeds = [-1.0f32, -0.5, 0.0, 0.5, 1.0];
     let (mut stalls, mut critic_moves) = (0, 0);
-    for (k, e) in set.episodes.iter().enumerate() {
-        let Feasibility::Feasible { direction, steps } = oracle.decide(&robot, &e.state(), &e.discs())? else {
-            continue;
-        };
-        if direction == 0 {
-            continue;
-        }
+    let to_clear = oracle.episodes_to_clear(&robot, &set.episodes)?;
+    for t in &to_clear {
+        let (k, e, direction, steps) = (t.index, t.episode, t.direction, t.steps);
         let centres: Vec<_> = e.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), e.state(), &centres, 600))?;
         sim.reset()?;
@@ -180,20 +176,17 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         held: 0,
         action: [0.0],
     };
-    let (mut feasible, mut by_actor, mut by_critic) = (0, 0, 0);
-    for e in &set.episodes {
-        let Feasibility::Feasible { direction, .. } = oracle.decide(&robot, &e.state(), &e.discs())? else {
-            continue;
-        };
-        if direction == 0 {
-            continue;
-        }
-        feasible += 1;
+    let (mut by_actor, mut by_critic) = (0, 0);
+    for t in &to_clear {
+        let e = t.episode;
         let centres: Vec<_> = e.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), e.state(), &centres, 600))?;
         by_actor += usize::from(clears(&mut sim, &mut policy)?);
         by_critic += usize::from(clears(&mut sim, &mut greedy)?);
     }
-    println!("of {feasible} feasible episodes the actor clears {by_actor}, the critic's greedy choice {by_critic}");
+    println!(
+        "of {} feasible episodes the actor clears {by_actor}, the critic's greedy choice {by_critic}",
+        to_clear.len()
+    );
     Ok(())
 }

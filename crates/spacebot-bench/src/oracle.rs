@@ -11,6 +11,7 @@ use std::ops::ControlFlow;
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{Command, FreeFloatingRobot, GeneralizedJacobian, PropagationConfig, Propagator, RobotState};
 use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+use spacebot_planner::episodes::Episode;
 
 use crate::error::{Error, Result};
 
@@ -45,6 +46,20 @@ pub enum Feasibility {
     },
     /// No motion that keeps the end-effector fixed can succeed.
     Infeasible,
+}
+
+/// An episode that motion along the self-motion curve can clear and that is not clear at its start:
+/// where a null-space method has a choice to make. See [`Oracle::episodes_to_clear`].
+#[derive(Debug, Clone, Copy)]
+pub struct ToClear<'a> {
+    /// Index of the episode in the slice it came from.
+    pub index: usize,
+    /// The episode.
+    pub episode: &'a Episode,
+    /// The oracle's way along the null vector, `+1` or `-1`.
+    pub direction: i8,
+    /// Control steps the oracle needs at full speed (at least 1).
+    pub steps: usize,
 }
 
 impl Feasibility {
@@ -120,6 +135,28 @@ impl Oracle {
             Some((steps, direction)) => Feasibility::Feasible { steps, direction },
             None => Feasibility::Infeasible,
         })
+    }
+
+    /// The episodes of `episodes` that are feasible and not clear at their start, in order, with the
+    /// oracle's way and step count: the set that the failure analyses of a policy study.
+    ///
+    /// # Errors
+    /// As [`Oracle::decide`].
+    pub fn episodes_to_clear<'a>(
+        &mut self,
+        robot: &FreeFloatingRobot,
+        episodes: &'a [Episode],
+    ) -> Result<Vec<ToClear<'a>>> {
+        let mut out = Vec::new();
+        for (index, episode) in episodes.iter().enumerate() {
+            if let Feasibility::Feasible { steps, direction } =
+                self.decide(robot, &episode.state(), &episode.discs())?
+                && direction != 0
+            {
+                out.push(ToClear { index, episode, direction, steps });
+            }
+        }
+        Ok(out)
     }
 
     /// Walks the curve in one direction; the control step at which every clearance exceeds `d_s`.

@@ -36,13 +36,12 @@ fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
     let set = generate(&robot, &geometry, Distribution::Free, 40, 1, 7).unwrap();
     let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
     let mut confirmed = 0;
-    for e in &set.episodes {
-        let Feasibility::Feasible { steps, direction } = oracle.decide(&robot, &e.state(), &e.discs()).unwrap() else {
-            continue;
-        };
-        if steps == 0 {
-            continue;
-        }
+    let to_clear = oracle.episodes_to_clear(&robot, &set.episodes).unwrap();
+    let needs_motion = |e: &spacebot_bench::Episode| matches!(oracle.decide(&robot, &e.state(), &e.discs()).unwrap(), Feasibility::Feasible { steps, .. } if steps > 0);
+    assert_eq!(to_clear.len(), set.episodes.iter().filter(|e| needs_motion(e)).count());
+    for t in &to_clear {
+        let (e, steps, direction) = (t.episode, t.steps, t.direction);
+        assert!(steps > 0 && direction.abs() == 1 && std::ptr::eq(e, &set.episodes[t.index]));
         struct Walk(f64);
         impl spacebot_planner::NullSpacePolicy for Walk {
             fn name(&self) -> &str {
