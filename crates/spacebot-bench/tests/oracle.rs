@@ -37,7 +37,7 @@ fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
     let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
     let mut confirmed = 0;
     let to_clear = oracle.episodes_to_clear(&robot, &set.episodes).unwrap();
-    let needs_motion = |e: &spacebot_bench::Episode| matches!(oracle.decide(&robot, &e.state(), &e.discs()).unwrap(), Feasibility::Feasible { steps, .. } if steps > 0);
+    let mut needs_motion = |e: &spacebot_bench::Episode| matches!(oracle.decide(&robot, &e.state(), &e.discs()).unwrap(), Feasibility::Feasible { steps, .. } if steps > 0);
     assert_eq!(to_clear.len(), set.episodes.iter().filter(|e| needs_motion(e)).count());
     for t in &to_clear {
         let (e, steps, direction) = (t.episode, t.steps, t.direction);
