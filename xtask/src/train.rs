@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use spacebot_bench::OracleCeiling;
+use spacebot_bench::{OracleCeiling, OraclePotential};
 use spacebot_rl::{EpochOutcome, Strategy, TrainConfig, Trainer};
 
 /// Arguments of `cargo xtask train`.
@@ -99,6 +99,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             (Trainer::new(config)?, out)
         }
     };
+    // The shaping potential is not part of a checkpoint: attach it for new and resumed runs alike.
+    OraclePotential::attach(&mut trainer);
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);

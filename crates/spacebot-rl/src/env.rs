@@ -13,13 +13,16 @@
 //! * Action repeat ([`EnvConfig::action_repeat`], 1 in the paper): one environment step holds the action
 //!   for that many control periods and returns the sum of their rewards; it ends early on termination
 //!   or truncation, and `max_steps` still counts control periods.
+//! * Reward shaping (beyond the paper, off by default): with a [`Potential`] attached and
+//!   [`RewardConfig::progress_shaping`] `= k`, every step adds `k (Phi(s') - Phi(s))`
+//!   (potential-based shaping, Ng, Harada and Russell 1999), reported apart in [`StepInfo::shaping`].
 
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::{ActionKind, Scenario, Simulator, StateKind, StateWriter};
+use spacebot_planner::{ActionKind, Observation, Scenario, Simulator, StateKind, StateWriter};
 
 use crate::error::{Error, Result};
 
@@ -43,6 +46,12 @@ pub struct RewardConfig {
     /// Sum `r_o` over links 1..n only (the literal Eq. (15)) instead of every component, base included
     /// (the text: "the base or the links").
     pub links_only: bool,
+    /// `k` of the potential-based shaping term `k (Phi(s') - Phi(s))` added to every step (0: none, the
+    /// paper). Needs a [`Potential`] attached to the environment.
+    pub progress_shaping: Real,
+    /// The look-ahead of the oracle's potential, control steps: `Phi = -min(steps to clear, horizon)`
+    /// (read by the potential's builder, `spacebot_bench::OraclePotential`).
+    pub shaping_horizon: usize,
 }
 
 impl Default for RewardConfig {
@@ -55,6 +64,8 @@ impl Default for RewardConfig {
             a: -1.0,
             b: 0.0,
             links_only: false,
+            progress_shaping: 0.0,
+            shaping_horizon: 100,
         }
     }
 }
@@ -120,6 +131,9 @@ pub struct StepInfo {
     pub obstacle_reward: Real,
     /// `r_a` of this step (summed over its control periods).
     pub motion_reward: Real,
+    /// The shaping term included in the reward, `k (Phi(s') - Phi(s))` (0 without shaping); the
+    /// reward of Eq. (14) is `reward - shaping`.
+    pub shaping: Real,
 }
 
 /// The result of one environment step.
@@ -151,6 +165,17 @@ pub trait Environment {
     /// # Errors
     /// Bad action lengths or values, or numerical errors below.
     fn step(&mut self, action: &[Real], observation: &mut [Real]) -> Result<Transition>;
+}
+
+/// A potential `Phi(s)` for reward shaping, evaluated at the start of an episode and after every step
+/// (terminal states included). The feasibility oracle's distance to success is the one this project
+/// ships (`spacebot_bench::OraclePotential`: it lives a layer above this crate).
+pub trait Potential: Send {
+    /// `Phi` at `observation`.
+    ///
+    /// # Errors
+    /// Whatever the potential fails with.
+    fn value(&mut self, observation: &Observation<'_>) -> Result<Real>;
 }
 
 /// Where the episodes of a [`NullSpaceEnv`] come from: a start state and static obstacle centres.
@@ -193,6 +218,9 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     null_motion: JointVector,
     steps: usize,
     done: bool,
+    potential: Option<Box<dyn Potential>>,
+    /// `Phi` of the current state (0 without a potential).
+    phi_now: Real,
 }
 
 impl<S: EpisodeSource> NullSpaceEnv<S> {
@@ -223,8 +251,39 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
             null_motion: JointVector::zeros(n),
             steps: 0,
             done: true,
+            potential: None,
+            phi_now: 0.0,
             config,
         })
+    }
+
+    /// Attaches (or with `None` removes) the potential of [`RewardConfig::progress_shaping`].
+    pub fn set_potential(&mut self, potential: Option<Box<dyn Potential>>) {
+        self.potential = potential;
+    }
+
+    /// Whether a potential is attached.
+    pub fn has_potential(&self) -> bool {
+        self.potential.is_some()
+    }
+
+    /// `Phi` of the current state, 0 without shaping.
+    fn potential_now(&mut self) -> Result<Real> {
+        if self.config.reward.progress_shaping == 0.0 {
+            return Ok(0.0);
+        }
+        let Some(p) = self.potential.as_mut() else {
+            return Err(Error::InvalidConfig {
+                message: "progress_shaping is set but no potential is attached (cargo xtask train attaches the \
+                          oracle's)"
+                    .into(),
+            });
+        };
+        let phi = p.value(&self.simulator.observation())?;
+        if !phi.is_finite() {
+            return Err(Error::NonFinite { what: "potential", index: 0 });
+        }
+        Ok(phi)
     }
 
     /// The simulator (state, clearances, Jacobian of the current step).
@@ -266,6 +325,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let (state, obstacles) = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
         self.simulator.reset_episode(state, &obstacles)?;
         self.steps = 0;
+        self.phi_now = self.potential_now()?;
         self.done = false;
         self.write_observation(observation)
     }
@@ -314,6 +374,10 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let terminated = success || collision;
         let truncated = !terminated && self.steps >= self.config.max_steps;
         self.done = terminated || truncated;
+        let phi_next = self.potential_now()?;
+        let shaping = reward_config.progress_shaping * (phi_next - self.phi_now);
+        self.phi_now = phi_next;
+        reward += shaping;
         let clearances = self.simulator.clearances();
         let info = StepInfo {
             success,
@@ -322,6 +386,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
             steps: self.steps,
             obstacle_reward,
             motion_reward,
+            shaping,
         };
         self.write_observation(observation)?;
         Ok(Transition { reward, terminated, truncated, info })

@@ -29,7 +29,9 @@ pub mod sac;
 #[cfg(feature = "training")]
 pub mod train;
 
-pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
+pub use env::{
+    EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, Potential, RewardConfig, StepInfo, Transition,
+};
 pub use error::{Error, Result};
 pub use model::{ActorModel, Interface, ModelInfo, ModelPolicy, observation_scale};
 #[cfg(feature = "training")]

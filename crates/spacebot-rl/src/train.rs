@@ -154,6 +154,11 @@ impl TrainConfig {
                 message: "episodes_per_epoch, max_steps, obstacles and action_repeat must be >= 1".into(),
             });
         }
+        if !self.reward.progress_shaping.is_finite() || self.reward.shaping_horizon == 0 {
+            return Err(Error::InvalidConfig {
+                message: "reward.progress_shaping must be finite and reward.shaping_horizon >= 1".into(),
+            });
+        }
         if !self.return_threshold.is_finite() || self.curriculum_step_deg.is_nan() || self.curriculum_step_deg < 0.0 {
             return Err(Error::InvalidConfig {
                 message: "return_threshold must be finite and curriculum_step_deg >= 0".into(),
@@ -398,6 +403,13 @@ impl Trainer {
         })
     }
 
+    /// Attaches the potential of `reward.progress_shaping` to the environment (see
+    /// [`crate::Potential`]); a run with shaping fails at its first episode without one. Not saved in
+    /// checkpoints: attach it again after [`Trainer::resume`].
+    pub fn set_potential(&mut self, potential: Box<dyn crate::Potential>) {
+        self.env.set_potential(Some(potential));
+    }
+
     /// The configuration.
     pub fn config(&self) -> &TrainConfig {
         &self.config
@@ -560,7 +572,8 @@ impl Trainer {
             scale_into(&self.next_obs, &self.scale, &mut self.next_obs_f);
             self.buffer.push(&self.obs_f, &self.action, t.reward as f32, &self.next_obs_f, t.terminated)?;
             self.progress.env_steps += 1;
-            total += t.reward;
+            // Returns are Eq. (14)'s: the shaping term is the learner's, not the task's.
+            total += t.reward - t.info.shaping;
             if self.progress.env_steps >= warmup && self.buffer.len() >= self.config.sac.batch_size {
                 for _ in 0..self.config.sac.gradient_steps {
                     let stats = self.sac.update(&self.buffer)?;
@@ -588,7 +601,7 @@ impl Trainer {
             }
             let t = self.env.step(&self.action_f64, &mut self.obs)?;
             scale_into(&self.obs, &self.scale, &mut self.obs_f);
-            total += t.reward;
+            total += t.reward - t.info.shaping;
             if t.terminated || t.truncated {
                 return Ok((total, t.info.success));
             }

@@ -181,3 +181,52 @@ fn the_success_reward_is_paid_in_the_step_that_ends_in_success() {
     // One way succeeds, the other collides (and is paid nothing extra).
     assert_eq!(outcomes.iter().filter(|s| **s).count(), 1);
 }
+
+/// A closed-form potential for the shaping test: 1000 times the smallest clearance, m.
+struct MinClearance;
+
+impl spacebot_rl::Potential for MinClearance {
+    fn value(&mut self, o: &spacebot_planner::Observation<'_>) -> spacebot_rl::Result<f64> {
+        Ok(1000.0 * o.clearances.min_clearance())
+    }
+}
+
+#[test]
+fn shaping_adds_k_times_the_change_of_the_potential_and_telescopes() {
+    let k = 3.0;
+    let reward = RewardConfig { progress_shaping: k, ..RewardConfig::default() };
+    for sign in [1.0, -1.0] {
+        let (source, _) = episode(0.01, 1.0);
+        let mut paper = NullSpaceEnv::new(EnvConfig::default(), source.clone()).unwrap();
+        let mut shaped = NullSpaceEnv::new(EnvConfig { reward, ..EnvConfig::default() }, source).unwrap();
+        shaped.set_potential(Some(Box::new(MinClearance)));
+        let (mut a, mut b) = (vec![0.0; 14], vec![0.0; 14]);
+        paper.reset(0, &mut a).unwrap();
+        shaped.reset(0, &mut b).unwrap();
+        let phi_0 = 1000.0 * shaped.simulator().clearances().min_clearance();
+        let (mut before, mut total) = (phi_0, 0.0);
+        loop {
+            let n = shaped.simulator().jacobian().null_vector().unwrap();
+            let action = [sign * n[0].signum(), sign * n[1].signum(), sign * n[2].signum()];
+            let (ta, tb) = (paper.step(&action, &mut a).unwrap(), shaped.step(&action, &mut b).unwrap());
+            // Read independently of the environment's bookkeeping: the clearances after the step.
+            let after = 1000.0 * shaped.simulator().clearances().min_clearance();
+            assert!((tb.info.shaping - k * (after - before)).abs() < 1e-9);
+            assert!((tb.reward - ta.reward - tb.info.shaping).abs() < 1e-9, "{} {}", tb.reward, ta.reward);
+            assert_eq!((ta.terminated, ta.truncated, ta.info.shaping), (tb.terminated, tb.truncated, 0.0));
+            assert_eq!(a, b, "shaping changes rewards only");
+            total += tb.info.shaping;
+            before = after;
+            if tb.terminated || tb.truncated {
+                break;
+            }
+        }
+        // Potential-based shaping telescopes: the episode's shaping is k (Phi(s_T) - Phi(s_0)).
+        assert!((total - k * (before - phi_0)).abs() < 1e-9);
+        assert!(total != 0.0);
+    }
+    // Shaping without a potential is a clear error at reset, naming the setting.
+    let mut orphan = NullSpaceEnv::new(EnvConfig { reward, ..EnvConfig::default() }, episode(0.01, 1.0).0).unwrap();
+    let err = orphan.reset(0, &mut [0.0; 14]).unwrap_err();
+    assert!(err.to_string().contains("progress_shaping"), "{err}");
+}
