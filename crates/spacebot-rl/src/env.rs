@@ -219,6 +219,8 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     steps: usize,
     done: bool,
     potential: Option<Box<dyn Potential>>,
+    /// Whether shaping is applied (with `progress_shaping != 0`); off for evaluation episodes.
+    shaping_on: bool,
     /// `Phi` of the current state (0 without a potential).
     phi_now: Real,
 }
@@ -252,6 +254,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
             steps: 0,
             done: true,
             potential: None,
+            shaping_on: true,
             phi_now: 0.0,
             config,
         })
@@ -262,6 +265,12 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         self.potential = potential;
     }
 
+    /// Turns shaping off (or back on) from the next reset: evaluation episodes need no potential, and
+    /// their rewards are then exactly Eq. (14)'s.
+    pub fn set_shaping(&mut self, on: bool) {
+        self.shaping_on = on;
+    }
+
     /// Whether a potential is attached.
     pub fn has_potential(&self) -> bool {
         self.potential.is_some()
@@ -269,7 +278,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
 
     /// `Phi` of the current state, 0 without shaping.
     fn potential_now(&mut self) -> Result<Real> {
-        if self.config.reward.progress_shaping == 0.0 {
+        if self.config.reward.progress_shaping == 0.0 || !self.shaping_on {
             return Ok(0.0);
         }
         let Some(p) = self.potential.as_mut() else {

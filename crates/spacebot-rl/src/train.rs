@@ -590,8 +590,16 @@ impl Trainer {
         }
     }
 
-    /// Runs one deterministic episode of the current actor. Returns `(return, success)`.
+    /// Runs one deterministic episode of the current actor, without shaping (its rewards teach nothing).
+    /// Returns `(return, success)`.
     fn test_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+        self.env.set_shaping(false);
+        let result = self.unshaped_test_episode(episode);
+        self.env.set_shaping(true);
+        result
+    }
+
+    fn unshaped_test_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
         self.start(episode)?;
         let mut total = 0.0;
         loop {

@@ -225,6 +225,14 @@ fn shaping_adds_k_times_the_change_of_the_potential_and_telescopes() {
         assert!((total - k * (before - phi_0)).abs() < 1e-9);
         assert!(total != 0.0);
     }
+    // Switched off (evaluation episodes), the shaped environment pays Eq. (14) exactly.
+    let (source, _) = episode(0.01, 1.0);
+    let mut paper = NullSpaceEnv::new(EnvConfig::default(), source.clone()).unwrap();
+    let mut off = NullSpaceEnv::new(EnvConfig { reward, ..EnvConfig::default() }, source).unwrap();
+    off.set_potential(Some(Box::new(MinClearance)));
+    off.set_shaping(false);
+    let (ta, tb) = (walk(&mut paper, 1.0), walk(&mut off, 1.0));
+    assert_eq!((ta.reward, tb.info.shaping), (tb.reward, 0.0));
     // Shaping without a potential is a clear error at reset, naming the setting.
     let mut orphan = NullSpaceEnv::new(EnvConfig { reward, ..EnvConfig::default() }, episode(0.01, 1.0).0).unwrap();
     let err = orphan.reset(0, &mut [0.0; 14]).unwrap_err();
