@@ -162,6 +162,14 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         println!("episode {k:3}: oracle {direction:+} in {steps:3} steps; start [{start}] mm");
         println!("             stall [{}] mm, oracle there {now:?}", clearances_mm(sim.clearances()));
         println!("             Q at null speed -1 -0.5 0 0.5 1: {}", q.join(" "));
+        // The actor's Gaussian before the tanh: mean and standard deviation.
+        let mut head = [0.0f32; 2];
+        state.actor.forward_one(&x, &mut scratch[..2 * h], &mut head);
+        println!(
+            "             actor: mean {:+.3}, std {:.3} (before tanh)",
+            head[0],
+            head[1].clamp(config.sac.log_std_min as f32, config.sac.log_std_max as f32).exp()
+        );
     }
     println!("{stalls} stalls; the critic prefers moving the oracle's way at {critic_moves} of them");
     let mut greedy = CriticGreedy {
