@@ -12,30 +12,12 @@ use spacebot_dyn::math::{JointVector, Real};
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::{ActionKind, Scenario, Simulator, StateKind, StateWriter};
-use spacebot_rl::Trainer;
-use spacebot_rl::mlp::Mlp;
-
-/// `min(Q1, Q2)(x, a)` with scratch buffers.
-fn q(critics: &[Mlp; 2], x: &[f32], a: &[f32], input: &mut Vec<f32>, scratch: &mut [f32]) -> f32 {
-    input.clear();
-    input.extend_from_slice(x);
-    input.extend_from_slice(a);
-    let mut out = [0.0f32];
-    let mut best = f32::INFINITY;
-    for c in critics {
-        c.forward_one(input, scratch, &mut out);
-        best = best.min(out[0]);
-    }
-    best
-}
+#[path = "common/critic.rs"]
+mod common;
+use common::min_q;
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let Some(dir) = args.get(1) else {
-        return Err("usage: critic_probe CHECKPOINT_DIR [episodes]".into());
-    };
-    let count: usize = args.get(2).map_or(Ok(300), |s| s.parse())?;
-    let trainer = Trainer::resume(std::path::Path::new(dir))?;
+    let (dir, count, trainer) = common::open("critic_probe")?;
     let config = trainer.config().clone();
     let model = trainer.model("probe")?;
     let scale = model.info().observation_scale.clone();
@@ -77,8 +59,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
                 ActionKind::Joint => n.iter().map(|v| (sigma * v / n_inf) as f32).collect(),
             }
         };
-        let q_oracle = q(&state.critics, &x, &action_for(Real::from(direction)), &mut input, &mut scratch);
-        let q_other = q(&state.critics, &x, &action_for(-Real::from(direction)), &mut input, &mut scratch);
+        let q_oracle = min_q(&state.critics, &x, &action_for(Real::from(direction)), &mut input, &mut scratch);
+        let q_other = min_q(&state.critics, &x, &action_for(-Real::from(direction)), &mut input, &mut scratch);
         state.actor.forward_one(&x, &mut scratch[..2 * h], &mut head);
         let mut phi = JointVector::zeros(3);
         let mean: Vec<Real> = head[..config.action.len(3)].iter().map(|m| Real::from(m.tanh())).collect();

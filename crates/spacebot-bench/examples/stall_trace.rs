@@ -14,22 +14,11 @@ use spacebot_dyn::math::JointVector;
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{Clearances, GeometryConfig, RobotGeometry};
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, StateWriter};
-use spacebot_rl::Trainer;
 use spacebot_rl::mlp::Mlp;
 
-/// `min(Q1, Q2)(x, a)` for a one-number action.
-fn min_q(critics: &[Mlp; 2], x: &[f32], a: f32, input: &mut Vec<f32>, scratch: &mut [f32]) -> f32 {
-    input.clear();
-    input.extend_from_slice(x);
-    input.push(a);
-    let mut best = f32::INFINITY;
-    for c in critics {
-        let mut out = [0.0f32];
-        c.forward_one(input, scratch, &mut out);
-        best = best.min(out[0]);
-    }
-    best
-}
+#[path = "common/critic.rs"]
+mod common;
+use common::min_q;
 
 /// The critic's greedy policy: every `repeat` periods the null speed of 21 with the highest `min(Q1, Q2)`.
 struct CriticGreedy {
@@ -59,7 +48,7 @@ impl NullSpacePolicy for CriticGreedy {
             let mut best = (f32::NEG_INFINITY, 0.0f32);
             for k in 0..21 {
                 let a = -1.0 + 0.1 * k as f32;
-                let q = min_q(&self.critics, &self.x, a, &mut self.input, &mut self.scratch);
+                let q = min_q(&self.critics, &self.x, &[a], &mut self.input, &mut self.scratch);
                 if q > best.0 {
                     best = (q, a);
                 }
@@ -107,12 +96,7 @@ fn clearances_mm(c: &Clearances) -> String {
 }
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let Some(dir) = args.get(1) else {
-        return Err("usage: stall_trace CHECKPOINT_DIR [episodes]".into());
-    };
-    let count: usize = args.get(2).map_or(Ok(300), |s| s.parse())?;
-    let trainer = Trainer::resume(std::path::Path::new(dir))?;
+    let (_, count, trainer) = common::open("stall_trace")?;
     let config = trainer.config().clone();
     if config.action != ActionKind::NullSpeed {
         return Err("stall_trace needs a `null-speed` checkpoint".into());
@@ -150,7 +134,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         for ((x, r), s) in x.iter_mut().zip(&raw).zip(&scale) {
             *x = (*r as f32) * s;
         }
-        let qs: Vec<f32> = speeds.iter().map(|&a| min_q(&state.critics, &x, a, &mut input, &mut scratch)).collect();
+        let qs: Vec<f32> = speeds.iter().map(|&a| min_q(&state.critics, &x, &[a], &mut input, &mut scratch)).collect();
         let (argmax, _) =
             qs.iter().enumerate().fold((0, f32::NEG_INFINITY), |b, (i, &q)| if q > b.1 { (i, q) } else { b });
         if let Feasibility::Feasible { direction: way, .. } = now
