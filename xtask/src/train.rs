@@ -18,8 +18,11 @@ pub struct TrainArgs {
     /// Epochs (the paper: 600).
     #[arg(long)]
     epochs: Option<usize>,
-    /// The state the policy sees: `paper` (Eq. (13), the default unless --config names one) or
-    /// `null-space-gradients` (Eq. (13) plus each component's clearance gradient projected into the null space).
+    /// The state the policy sees: `paper` (Eq. (13), the default unless --config names one),
+    /// `null-space-gradients` (plus each clearance's gradient projected into the null space),
+    /// `null-space-rates` (plus each clearance's rate along the null vector), `null-space-margins` (the
+    /// rates plus each clearance's margin to d_s) or `null-space-margins-task` (the margins state with
+    /// q_m_dot reduced to its task part).
     #[arg(long)]
     state: Option<String>,
     /// What an action means: `joint` (Eq. (7), the default unless --config names one) or `null-speed`

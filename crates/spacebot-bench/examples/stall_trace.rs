@@ -154,6 +154,24 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             head[0],
             head[1].clamp(config.sac.log_std_min as f32, config.sac.log_std_max as f32).exp()
         );
+        // The same state, but with the last command's null part (the `q_m_dot` of Eq. (13)) replaced by
+        // that of null speed -1, 0 or +1: how much the stall is the actor's memory of its own speed.
+        let observation = sim.observation();
+        let v = observation.jacobian.null_vector()?;
+        let held = observation.qdot.dot(&v);
+        let means: Vec<String> = [-1.0, 0.0, 1.0]
+            .iter()
+            .map(|&speed| {
+                let mut y = x.clone();
+                for j in 0..3 {
+                    let rate = observation.qdot[j] + (speed * observation.phi_max / v.amax() - held) * v[j];
+                    y[3 + j] = (rate as f32) * scale[3 + j];
+                }
+                state.actor.forward_one(&y, &mut scratch[..2 * h], &mut head);
+                format!("{:+.3}", head[0])
+            })
+            .collect();
+        println!("             actor mean with the last command at null speed -1 0 +1: {}", means.join(" "));
     }
     println!("{stalls} stalls; the critic prefers moving the oracle's way at {critic_moves} of them");
     let mut greedy = CriticGreedy {

@@ -77,11 +77,24 @@ pub enum StateKind {
     /// joints). The clearances are in Eq. (13) only as the norms of the `p_i`; with the margins and the
     /// rates side by side, how far a motion along the curve is from success is one division away.
     NullSpaceMargins,
+    /// [`StateKind::NullSpaceMargins`] with the `q_m_dot` slot reduced to its task part,
+    /// `q_m_dot - n (n . q_m_dot)`: the null-space part of the last command (the policy's own last null
+    /// speed) is left out, so the state says nothing about how fast the arm was moving along the curve
+    /// (22 numbers for 3 joints). The simulator is kinematic at the velocity level, so that part does not
+    /// change what any action does next; a policy that cannot read it cannot learn to hold a speed of 0
+    /// because it held it before.
+    NullSpaceMarginsTask,
 }
 
 impl StateKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 4] = [Self::Paper, Self::NullSpaceGradients, Self::NullSpaceRates, Self::NullSpaceMargins];
+    pub const ALL: [Self; 5] = [
+        Self::Paper,
+        Self::NullSpaceGradients,
+        Self::NullSpaceRates,
+        Self::NullSpaceMargins,
+        Self::NullSpaceMarginsTask,
+    ];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
@@ -90,6 +103,7 @@ impl StateKind {
             Self::NullSpaceGradients => "null-space-gradients",
             Self::NullSpaceRates => "null-space-rates",
             Self::NullSpaceMargins => "null-space-margins",
+            Self::NullSpaceMarginsTask => "null-space-margins-task",
         }
     }
 
@@ -100,7 +114,8 @@ impl StateKind {
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
             message: format!(
-                "unknown state kind `{name}` (known: paper, null-space-gradients, null-space-rates, null-space-margins)"
+                "unknown state kind `{name}` (known: paper, null-space-gradients, null-space-rates, \
+                 null-space-margins, null-space-margins-task)"
             ),
         })
     }
@@ -112,7 +127,7 @@ impl StateKind {
             Self::Paper => paper,
             Self::NullSpaceGradients => paper + joints * (joints + 1),
             Self::NullSpaceRates => paper + joints + 1,
-            Self::NullSpaceMargins => paper + 2 * (joints + 1),
+            Self::NullSpaceMargins | Self::NullSpaceMarginsTask => paper + 2 * (joints + 1),
         }
     }
 }
@@ -167,10 +182,19 @@ impl StateWriter {
         if self.kind == StateKind::Paper {
             return Ok(());
         }
+        let margins = matches!(self.kind, StateKind::NullSpaceMargins | StateKind::NullSpaceMarginsTask);
         let null = match self.kind {
-            StateKind::NullSpaceRates | StateKind::NullSpaceMargins => Some(observation.jacobian.null_vector()?),
+            StateKind::NullSpaceRates | StateKind::NullSpaceMargins | StateKind::NullSpaceMarginsTask => {
+                Some(observation.jacobian.null_vector()?)
+            }
             _ => None,
         };
+        if let (StateKind::NullSpaceMarginsTask, Some(v)) = (self.kind, &null) {
+            let along: Real = (0..n).map(|j| v[j] * out[n + j]).sum();
+            for j in 0..n {
+                out[n + j] -= along * v[j];
+            }
+        }
         let width = if null.is_some() { 1 } else { n };
         let projector = observation.jacobian.null_projector();
         for (i, c) in observation.clearances.components().iter().enumerate() {
@@ -190,7 +214,7 @@ impl StateWriter {
                 }
             }
         }
-        if self.kind == StateKind::NullSpaceMargins {
+        if margins {
             let d_s = observation.safe_distance;
             if !(d_s.is_finite() && d_s > 0.0) {
                 return Err(spacebot_geom::Error::InvalidConfig {

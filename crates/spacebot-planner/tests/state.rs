@@ -174,3 +174,43 @@ fn a_null_speed_action_moves_along_the_null_vector_at_the_bound() {
     assert_eq!(StateKind::NullSpaceMargins.len(3), 22);
     assert_eq!(StateKind::from_name("null-space-margins").unwrap(), StateKind::NullSpaceMargins);
 }
+
+#[test]
+fn the_task_margins_state_keeps_only_the_task_part_of_the_last_command() {
+    let qdot = JointVector::from_column_slice(&[0.01, -0.02, 0.03]); // the command `write` observes
+    let mut checked = 0;
+    for set in ParameterSet::ALL {
+        let robot = FreeFloatingRobot::new(set.description()).unwrap();
+        for q in [[-45.0, -90.0, 45.0], [20.0, -130.0, 140.0], [36.5, 122.5, 25.6]] {
+            let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.3), &q);
+            let frames = robot.frames(&state).unwrap();
+            let (a, b) = frames.link_segment(2);
+            let obstacles = [Obstacle::new((a + b) * 0.5 + spacebot_dyn::math::perp((b - a).normalize()) * 0.03, 0.005)
+                .unwrap()];
+            let margins = write(&robot, &state, &obstacles, StateKind::NullSpaceMargins);
+            let task = write(&robot, &state, &obstacles, StateKind::NullSpaceMarginsTask);
+            assert_eq!(task.len(), 22);
+            // Everything but the q_m_dot slot is the margins state's.
+            assert_eq!(&task[..3], &margins[..3]);
+            assert_eq!(&task[6..], &margins[6..]);
+            // The slot: the same end-effector velocity as the command (J_f x = J_f q_m_dot), and nothing
+            // in the null space of J_f, by the projector N_f = I - J_f^+ J_f (an SVD pseudoinverse, not
+            // the cross product the writer uses).
+            let mut jac = GeneralizedJacobian::new(&robot);
+            jac.update(&robot, &state).unwrap();
+            let slot = JointVector::from_column_slice(&task[3..6]);
+            let ee = jac.j_f() * &slot - jac.j_f() * &qdot;
+            assert!(ee.norm() < 1e-15, "{set:?} {q:?}: end-effector velocity changed by {ee}");
+            let null_part = jac.null_projector() * &slot;
+            assert!(null_part.norm() < 1e-12, "{set:?} {q:?}: {null_part} left in the null space");
+            // What was taken away is the command's own null part, which is not small here.
+            let removed = &qdot - &slot;
+            let expected = jac.null_projector() * &qdot;
+            assert!(expected.norm() > 1e-3 && (&removed - &expected).norm() < 1e-12, "{removed} vs {expected}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 6);
+    assert_eq!(StateKind::from_name("null-space-margins-task").unwrap(), StateKind::NullSpaceMarginsTask);
+    assert!(StateKind::from_name("null-space").unwrap_err().to_string().contains("null-space-margins-task"));
+}

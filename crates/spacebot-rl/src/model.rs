@@ -25,7 +25,8 @@ pub const MODEL_FORMAT: &str = "spacebot-actor";
 /// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
 /// that every input lies in about `[-1, 1]`; the null-space clearance gradients and rates of
 /// [`StateKind::NullSpaceGradients`] and [`StateKind::NullSpaceRates`] (m/rad, at most the arm's reach)
-/// and the margins of [`StateKind::NullSpaceMargins`] (already in units of `d_s`) are taken as they are.
+/// and the margins of [`StateKind::NullSpaceMargins`] and [`StateKind::NullSpaceMarginsTask`] (already in
+/// units of `d_s`) are taken as they are.
 pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
     let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
     scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
