@@ -2,7 +2,8 @@
 //! critic thinks there. For each feasible `free` episode that ends in a timeout it prints the
 //! clearances and the oracle's verdict at the start and at the stall, and the critic's
 //! `min(Q1, Q2)` at the stall for null speeds -1, -0.5, 0, 0.5, 1 (the action's own units, along the
-//! signed null vector). A critic that prefers the oracle's way where the actor stands still points
+//! signed null vector), and the actor's mean there with the last command's null part set to -1, 0, +1
+//! (how much the actor keys on its own last speed). A critic that prefers the oracle's way where the actor stands still points
 //! at the actor; one that prefers standing still points at value learning. Last, it runs every
 //! feasible episode again with the critic's own greedy choice (the best of 21 null speeds by
 //! `min(Q1, Q2)`, held like the actor's) and counts how many each policy clears.
@@ -13,7 +14,7 @@ use spacebot_bench::*;
 use spacebot_dyn::math::JointVector;
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{Clearances, GeometryConfig, RobotGeometry};
-use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, StateWriter};
+use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, StateKind, StateWriter};
 use spacebot_rl::mlp::Mlp;
 
 #[path = "common/critic.rs"]
@@ -155,7 +156,11 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             head[1].clamp(config.sac.log_std_min as f32, config.sac.log_std_max as f32).exp()
         );
         // The same state, but with the last command's null part (the `q_m_dot` of Eq. (13)) replaced by
-        // that of null speed -1, 0 or +1: how much the stall is the actor's memory of its own speed.
+        // that of null speed -1, 0 or +1: how much the stall is the actor's memory of its own speed (not
+        // for a state without that part, whose actor never saw it).
+        if config.state == StateKind::NullSpaceMarginsTask {
+            continue;
+        }
         let observation = sim.observation();
         let v = observation.jacobian.null_vector()?;
         let held = observation.qdot.dot(&v);

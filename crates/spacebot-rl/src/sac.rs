@@ -46,6 +46,11 @@ pub struct SacConfig {
     pub warmup_steps: usize,
     /// Gradient steps per environment step.
     pub gradient_steps: usize,
+    /// Beyond the paper (0, the paper's, by default): after the warm-up, the probability with which a
+    /// training step takes a uniform action in `[-1, 1]^m` instead of the actor's sample. SAC learns off
+    /// policy, so these steps only widen what the critic sees (for example moving where the actor, with
+    /// a small standard deviation, stands still). No random number is drawn when it is 0.
+    pub exploration_epsilon: f64,
 }
 
 impl SacConfig {
@@ -81,6 +86,9 @@ impl SacConfig {
         if self.gradient_steps == 0 {
             return bad("gradient_steps must be >= 1");
         }
+        if !(0.0..=1.0).contains(&self.exploration_epsilon) {
+            return bad("exploration_epsilon must be in [0, 1]");
+        }
         Ok(())
     }
 }
@@ -100,6 +108,7 @@ impl Default for SacConfig {
             log_std_max: 2.0,
             warmup_steps: 1000,
             gradient_steps: 1,
+            exploration_epsilon: 0.0,
         }
     }
 }

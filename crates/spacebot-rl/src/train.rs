@@ -557,7 +557,10 @@ impl Trainer {
         let warmup = self.config.sac.warmup_steps as u64;
         let mut total = 0.0;
         loop {
-            if self.progress.env_steps < warmup {
+            let epsilon = self.config.sac.exploration_epsilon;
+            let uniform = self.progress.env_steps < warmup
+                || (epsilon > 0.0 && self.sac.rng_mut().random_range(0.0..1.0) < epsilon);
+            if uniform {
                 let rng: &mut TrainRng = self.sac.rng_mut();
                 for a in &mut self.action {
                     *a = rng.random_range(-1.0f32..1.0);

@@ -218,3 +218,61 @@ fn states_and_actions_beyond_the_paper_travel_with_checkpoints_and_models() {
     let info: spacebot_rl::ModelInfo = serde_json::from_str(old).unwrap();
     assert_eq!(info.interface(), Interface::paper(3));
 }
+
+/// Kolmogorov-Smirnov distance of `x` from the uniform distribution on `[-1, 1]`.
+fn ks_uniform(x: &mut [f32]) -> f64 {
+    x.sort_by(f32::total_cmp);
+    let n = x.len() as f64;
+    x.iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let cdf = ((f64::from(v) + 1.0) / 2.0).clamp(0.0, 1.0);
+            (cdf - i as f64 / n).abs().max(((i + 1) as f64 / n - cdf).abs())
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn exploration_epsilon_replaces_that_share_of_the_actors_actions_by_uniform_ones() {
+    // (share of post-warm-up steps whose action is not the actor's, KS distance of all their actions)
+    let run_with = |epsilon: f64| {
+        let mut config = tiny(Strategy::RandomInit);
+        config.epochs = 8;
+        // A nearly deterministic actor that barely learns, so the actor's action at a stored state now is
+        // the one it took then.
+        config.sac = SacConfig {
+            buffer_size: 5000,
+            log_std_max: -8.0,
+            learning_rate: 1e-12,
+            exploration_epsilon: epsilon,
+            ..config.sac.clone()
+        };
+        let mut trainer = Trainer::new(config).unwrap();
+        run(&mut trainer, 8);
+        let (sac, buffer) = trainer.learner_and_buffer();
+        let [obs, act, ..] = buffer.columns();
+        let (obs_dim, act_dim) = buffer.dims();
+        let steps = 40..buffer.len();
+        assert!(steps.len() >= 400, "only {} steps after the warm-up", steps.len());
+        let mut own = vec![0.0f32; act_dim];
+        let mut replaced = 0;
+        for k in steps.clone() {
+            sac.act(&obs[k * obs_dim..(k + 1) * obs_dim], true, &mut own).unwrap();
+            let stored = &act[k * act_dim..(k + 1) * act_dim];
+            replaced += usize::from(stored.iter().zip(&own).any(|(a, b)| (a - b).abs() > 0.01));
+        }
+        let mut actions = act[steps.start * act_dim..steps.end * act_dim].to_vec();
+        (replaced as f64 / steps.len() as f64, ks_uniform(&mut actions))
+    };
+    for epsilon in [0.0, 0.3, 1.0] {
+        let (share, ks) = run_with(epsilon);
+        assert!((share - epsilon).abs() < 0.08, "epsilon {epsilon}: {share} of the actions were not the actor's");
+        if epsilon == 1.0 {
+            assert!(ks < 0.1, "epsilon 1: KS distance {ks} from uniform");
+        }
+    }
+    let mut bad = tiny(Strategy::RandomInit);
+    bad.sac.exploration_epsilon = 1.5;
+    let message = Trainer::new(bad).err().expect("epsilon 1.5 is refused").to_string();
+    assert!(message.contains("exploration_epsilon"), "{message}");
+}
