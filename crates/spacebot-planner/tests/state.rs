@@ -185,8 +185,8 @@ fn the_task_margins_state_keeps_only_the_task_part_of_the_last_command() {
             let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.3), &q);
             let frames = robot.frames(&state).unwrap();
             let (a, b) = frames.link_segment(2);
-            let obstacles = [Obstacle::new((a + b) * 0.5 + spacebot_dyn::math::perp((b - a).normalize()) * 0.03, 0.005)
-                .unwrap()];
+            let obstacles =
+                [Obstacle::new((a + b) * 0.5 + spacebot_dyn::math::perp((b - a).normalize()) * 0.03, 0.005).unwrap()];
             let margins = write(&robot, &state, &obstacles, StateKind::NullSpaceMargins);
             let task = write(&robot, &state, &obstacles, StateKind::NullSpaceMarginsTask);
             assert_eq!(task.len(), 22);

@@ -223,11 +223,11 @@ impl CandleSac {
         let not_done = Tensor::from_slice(&self.batch.terminated, (b, 1), dev)?.affine(-1.0, 1.0)?;
         let alpha = self.log_alpha.as_tensor().exp()?.detach();
 
-        // Critic target: r + gamma (1 - d) (min Q'(s', a') - alpha log pi(a'|s')).
+        // Critic target: r + gamma^n (1 - d) (min Q'(s', a') - alpha log pi(a'|s')), n = n_step.
         let (next_act, next_log_prob) = self.sample(&next_obs)?;
         let next_q = self.q_min(&self.q1_target, &self.q2_target, &next_obs, &next_act)?;
         let soft = (next_q - next_log_prob.broadcast_mul(&alpha)?)?;
-        let target = (reward + (not_done * soft)?.affine(self.config.gamma, 0.0)?)?.detach();
+        let target = (reward + (not_done * soft)?.affine(self.config.bootstrap_discount(), 0.0)?)?.detach();
         let x = Tensor::cat(&[&obs, &act], 1)?;
         let critic_loss = ((self.q1.forward(&x)? - &target)?.sqr()?.mean_all()?
             + (self.q2.forward(&x)? - &target)?.sqr()?.mean_all()?)?;

@@ -51,6 +51,12 @@ pub struct SacConfig {
     /// policy, so these steps only widen what the critic sees (for example moving where the actor, with
     /// a small standard deviation, stands still). No random number is drawn when it is 0.
     pub exploration_epsilon: f64,
+    /// Beyond the paper (1, the paper's one-step target, by default): each stored transition spans this
+    /// many environment steps, `r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1}` with bootstrapping
+    /// from `s_{t+n}` by `gamma^n` (see [`SacConfig::bootstrap_discount`]); a transition whose episode
+    /// terminates within its n steps keeps its shorter sum and does not bootstrap, and the last n - 1
+    /// steps before a truncation are not stored (they would need a shorter discount).
+    pub n_step: usize,
 }
 
 impl SacConfig {
@@ -86,6 +92,9 @@ impl SacConfig {
         if self.gradient_steps == 0 {
             return bad("gradient_steps must be >= 1");
         }
+        if self.n_step == 0 {
+            return bad("n_step must be >= 1");
+        }
         if !(0.0..=1.0).contains(&self.exploration_epsilon) {
             return bad("exploration_epsilon must be in [0, 1]");
         }
@@ -109,7 +118,16 @@ impl Default for SacConfig {
             warmup_steps: 1000,
             gradient_steps: 1,
             exploration_epsilon: 0.0,
+            n_step: 1,
         }
+    }
+}
+
+impl SacConfig {
+    /// The discount of the bootstrapped value in the critic's target, `gamma^n_step` (`gamma` for the
+    /// paper's one-step target).
+    pub fn bootstrap_discount(&self) -> f64 {
+        if self.n_step == 1 { self.gamma } else { self.gamma.powi(i32::try_from(self.n_step).unwrap_or(i32::MAX)) }
     }
 }
 
@@ -726,11 +744,11 @@ impl Sac {
         buffer.sample(&mut self.state.rng, &mut self.batch);
         let (od, ad) = (self.obs_dim, self.act_dim);
         let alpha = self.alpha();
-        let gamma = self.config.gamma as f32;
+        let gamma = self.config.bootstrap_discount() as f32;
         let lr = self.config.learning_rate;
         let inv_b = 1.0 / b as f32;
 
-        // Critic target: r + gamma (1 - d) (min Q'(s', a') - alpha log pi(a'|s')).
+        // Critic target: r + gamma^n (1 - d) (min Q'(s', a') - alpha log pi(a'|s')), n = n_step.
         self.actor_work.x.copy_from_slice(&self.batch.next_obs);
         self.actor_work.forward(&self.state.actor);
         self.sample_batch();

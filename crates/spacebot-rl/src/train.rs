@@ -289,6 +289,93 @@ pub enum EpochOutcome {
     Interrupted,
 }
 
+/// The steps of the current episode not yet stored: the n-step transitions of [`SacConfig::n_step`],
+/// built without allocating (a ring of `n_step` steps).
+#[derive(Debug, Clone)]
+struct Pending {
+    n: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rewards: Vec<Real>,
+    /// Held steps, the oldest at `head`.
+    count: usize,
+    head: usize,
+}
+
+impl Pending {
+    fn new(n: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            n,
+            obs_dim,
+            act_dim,
+            obs: vec![0.0; n * obs_dim],
+            act: vec![0.0; n * act_dim],
+            rewards: vec![0.0; n],
+            count: 0,
+            head: 0,
+        }
+    }
+
+    /// Takes one step `(obs, act, reward) -> next_obs` and stores what it completes: on termination
+    /// every held step with its sum to the end (no bootstrapping); otherwise the oldest once `n` are
+    /// held; on truncation the rest is dropped. With `n = 1` every step is stored as it is.
+    fn store(
+        &mut self,
+        (obs, act, reward): (&[f32], &[f32], Real),
+        next_obs: &[f32],
+        (terminated, truncated): (bool, bool),
+        buffer: &mut ReplayBuffer,
+        gamma: Real,
+    ) -> Result<()> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let slot = (self.head + self.count) % self.n;
+        self.obs[slot * od..(slot + 1) * od].copy_from_slice(obs);
+        self.act[slot * ad..(slot + 1) * ad].copy_from_slice(act);
+        self.rewards[slot] = reward;
+        self.count += 1;
+        if terminated {
+            while self.count > 0 {
+                self.emit(next_obs, true, buffer, gamma)?;
+            }
+            return Ok(());
+        }
+        if self.count == self.n {
+            self.emit(next_obs, false, buffer, gamma)?;
+        }
+        if truncated {
+            self.clear();
+        }
+        Ok(())
+    }
+
+    /// Forgets every held step (the start of an episode).
+    fn clear(&mut self) {
+        (self.count, self.head) = (0, 0);
+    }
+
+    /// Stores the oldest held step with the discounted sum of the held rewards.
+    fn emit(&mut self, next_obs: &[f32], terminated: bool, buffer: &mut ReplayBuffer, gamma: Real) -> Result<()> {
+        let (od, ad, h) = (self.obs_dim, self.act_dim, self.head);
+        let (mut sum, mut discount) = (self.rewards[h], gamma);
+        for k in 1..self.count {
+            sum += discount * self.rewards[(h + k) % self.n];
+            discount *= gamma;
+        }
+        buffer.push(
+            &self.obs[h * od..(h + 1) * od],
+            &self.act[h * ad..(h + 1) * ad],
+            sum as f32,
+            next_obs,
+            terminated,
+        )?;
+        self.head = (h + 1) % self.n;
+        self.count -= 1;
+        Ok(())
+    }
+}
+
 /// A training run.
 pub struct Trainer {
     config: TrainConfig,
@@ -305,6 +392,7 @@ pub struct Trainer {
     next_obs_f: Vec<f32>,
     action: Vec<f32>,
     action_f64: Vec<Real>,
+    pending: Pending,
     frames: Frames,
     clearances: Clearances,
 }
@@ -383,6 +471,7 @@ impl Trainer {
         let joints = env.simulator().robot().joints();
         let scale = observation_scale(joints, phi_max, env.geometry().config().sensing_range, config.state);
         let robot = env.simulator().robot().clone();
+        let config_n_step = config.sac.n_step;
         Ok(Self {
             frames: Frames::new(&robot),
             clearances: Clearances::new(&robot),
@@ -399,6 +488,7 @@ impl Trainer {
             next_obs_f: vec![0.0; obs_dim],
             action: vec![0.0; act_dim],
             action_f64: vec![0.0; act_dim],
+            pending: Pending::new(config_n_step, obs_dim, act_dim),
             env,
         })
     }
@@ -554,7 +644,9 @@ impl Trainer {
     /// Runs one training episode: explore, store, learn. Returns `(return, success)`.
     fn train_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
         self.start(episode)?;
+        self.pending.clear();
         let warmup = self.config.sac.warmup_steps as u64;
+        let gamma = self.config.sac.gamma;
         let mut total = 0.0;
         loop {
             let epsilon = self.config.sac.exploration_epsilon;
@@ -573,7 +665,8 @@ impl Trainer {
             }
             let t = self.env.step(&self.action_f64, &mut self.next_obs)?;
             scale_into(&self.next_obs, &self.scale, &mut self.next_obs_f);
-            self.buffer.push(&self.obs_f, &self.action, t.reward as f32, &self.next_obs_f, t.terminated)?;
+            let step = (self.obs_f.as_slice(), self.action.as_slice(), t.reward);
+            self.pending.store(step, &self.next_obs_f, (t.terminated, t.truncated), &mut self.buffer, gamma)?;
             self.progress.env_steps += 1;
             // Returns are Eq. (14)'s: the shaping term is the learner's, not the task's.
             total += t.reward - t.info.shaping;

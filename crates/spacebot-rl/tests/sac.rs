@@ -192,3 +192,28 @@ fn the_same_seed_gives_the_same_learner() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn an_n_step_learner_bootstraps_by_gamma_to_the_n() {
+    let buffer = filled_buffer(6, 2, 500);
+    let learner = |gamma: f64, n_step: usize| {
+        let config = SacConfig { hidden: 32, gamma, n_step, ..SacConfig::default() };
+        let mut sac = Sac::new(6, 2, config, 5).unwrap();
+        for _ in 0..5 {
+            sac.update(&buffer).unwrap();
+        }
+        sac.state().clone()
+    };
+    // 0.5^3 = 0.125 exactly: the three-step learner with 0.5 is the one-step learner with 0.125.
+    assert_eq!(learner(0.5, 3), learner(0.125, 1));
+    assert_ne!(learner(0.5, 3), learner(0.5, 1));
+    assert_eq!(SacConfig { gamma: 0.9, n_step: 2, ..SacConfig::default() }.bootstrap_discount(), 0.9f64.powi(2));
+    // The autograd reference uses the same discount.
+    let config = SacConfig { hidden: 32, gamma: 0.5, n_step: 3, ..SacConfig::default() };
+    let mut fast = Sac::new(6, 2, config.clone(), 5).unwrap();
+    let mut reference = CandleSac::new(6, 2, config, 5).unwrap();
+    for _ in 0..3 {
+        let (a, b) = (fast.update(&buffer).unwrap(), reference.update(&buffer).unwrap());
+        assert!((a.critic_loss - b.critic_loss).abs() <= 2e-4 * (1.0 + a.critic_loss.abs()));
+    }
+}

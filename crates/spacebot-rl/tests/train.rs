@@ -276,3 +276,65 @@ fn exploration_epsilon_replaces_that_share_of_the_actors_actions_by_uniform_ones
     let message = Trainer::new(bad).err().expect("epsilon 1.5 is refused").to_string();
     assert!(message.contains("exploration_epsilon"), "{message}");
 }
+
+#[test]
+fn n_step_transitions_are_the_discounted_sums_of_the_one_step_ones() {
+    // No gradient step (the warm-up outlasts the run), so both runs take the same uniform actions in the
+    // same episodes; the n-step buffer is then a function of the one-step buffer, computed here.
+    let buffer_of = |n_step: usize| {
+        let mut config = tiny(Strategy::RandomInit);
+        // Null-speed decisions held for 4 periods: 15 decisions an episode, some of which end it.
+        (config.max_steps, config.epochs, config.action, config.action_repeat) = (60, 6, ActionKind::NullSpeed, 4);
+        config.state = StateKind::NullSpaceRates;
+        config.sac = SacConfig { buffer_size: 5000, warmup_steps: 100_000, n_step, gamma: 0.9, ..config.sac.clone() };
+        let mut trainer = Trainer::new(config).unwrap();
+        run(&mut trainer, 6);
+        let (_, buffer) = trainer.learner_and_buffer();
+        let (od, ad) = buffer.dims();
+        let [obs, act, reward, next, done] = buffer.columns();
+        (0..buffer.len())
+            .map(|k| {
+                let row = |c: &[f32], w: usize| c[k * w..(k + 1) * w].to_vec();
+                (row(obs, od), row(act, ad), reward[k], row(next, od), done[k] == 1.0)
+            })
+            .collect::<Vec<_>>()
+    };
+    let one = buffer_of(1);
+    let (n, gamma) = (3, 0.9f64);
+    // Episodes: a step ends one when it terminated or the next step does not start from its successor.
+    let mut episodes = vec![Vec::new()];
+    for (k, step) in one.iter().enumerate() {
+        episodes.last_mut().unwrap().push(k);
+        if step.4 || one.get(k + 1).is_some_and(|s| s.0 != step.3) {
+            episodes.push(Vec::new());
+        }
+    }
+    let mut expected = Vec::new();
+    let (mut terminated, mut truncated) = (0, 0);
+    for steps in episodes.iter().filter(|e| !e.is_empty()) {
+        let ends_terminated = one[*steps.last().unwrap()].4;
+        (terminated, truncated) =
+            (terminated + usize::from(ends_terminated), truncated + usize::from(!ends_terminated));
+        for t in 0..steps.len() {
+            let last = (t + n - 1).min(steps.len() - 1);
+            if last < t + n - 1 && !ends_terminated {
+                continue; // a truncated tail is not stored
+            }
+            let sum: f64 = (t..=last).map(|j| gamma.powi((j - t) as i32) * f64::from(one[steps[j]].2)).sum();
+            let done = ends_terminated && last == steps.len() - 1;
+            let (s, a) = (&one[steps[t]].0, &one[steps[t]].1);
+            expected.push((s.clone(), a.clone(), sum, one[steps[last]].3.clone(), done));
+        }
+    }
+    assert!(terminated > 0 && truncated > 0, "{terminated} terminated and {truncated} truncated episodes");
+    assert!(expected.len() > 100, "only {} transitions", expected.len());
+    let got = buffer_of(n);
+    assert_eq!(got.len(), expected.len());
+    for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
+        assert_eq!((&g.0, &g.1, &g.3, g.4), (&e.0, &e.1, &e.3, e.4), "transition {k}");
+        assert!((f64::from(g.2) - e.2).abs() < 1e-4 * (1.0 + e.2.abs()), "transition {k}: {} vs {}", g.2, e.2);
+    }
+    let mut bad = tiny(Strategy::RandomInit);
+    bad.sac.n_step = 0;
+    assert!(Trainer::new(bad).err().expect("n_step 0 is refused").to_string().contains("n_step"));
+}
