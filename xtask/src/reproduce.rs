@@ -215,7 +215,7 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
                     c.reward.lambda_1,
                     c.reward.lambda_2,
                     c.reward.collision_penalty
-                )
+                ) + &sac_options(&c.sac)
             } else {
                 format!("state `{}`, action `{}`", model.info().state.name(), model.info().action.name())
             };
@@ -225,6 +225,28 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
             Ok(BeyondAgent { name, dir: d, policy, options, curves })
         })
         .collect()
+}
+
+/// The SAC settings that differ from the paper's, each as `, name value` (empty when none does).
+fn sac_options(sac: &spacebot_rl::SacConfig) -> String {
+    let paper = spacebot_rl::SacConfig::default();
+    let mut out = String::new();
+    if sac.learning_rate != paper.learning_rate {
+        out += &format!(", learning rate {}", sac.learning_rate);
+    }
+    if sac.target_entropy != paper.target_entropy {
+        out += &format!(", target entropy {}", sac.target_entropy);
+    }
+    if sac.gradient_steps != paper.gradient_steps {
+        out += &format!(", {} gradient steps per step", sac.gradient_steps);
+    }
+    if sac.n_step != paper.n_step {
+        out += &format!(", {}-step targets", sac.n_step);
+    }
+    if sac.exploration_epsilon != paper.exploration_epsilon {
+        out += &format!(", exploration epsilon {}", sac.exploration_epsilon);
+    }
+    out
 }
 
 /// The three quality rows of the goals table for one agent, labelled `labels`: the last-50 ratio of
