@@ -100,6 +100,12 @@ impl SacConfig {
         }
         Ok(())
     }
+
+    /// The discount of the bootstrapped value in the critic's target, `gamma^n_step` (exactly `gamma`
+    /// for the paper's one-step target).
+    pub fn bootstrap_discount(&self) -> f64 {
+        self.gamma.powi(i32::try_from(self.n_step).unwrap_or(i32::MAX))
+    }
 }
 
 impl Default for SacConfig {
@@ -120,14 +126,6 @@ impl Default for SacConfig {
             exploration_epsilon: 0.0,
             n_step: 1,
         }
-    }
-}
-
-impl SacConfig {
-    /// The discount of the bootstrapped value in the critic's target, `gamma^n_step` (`gamma` for the
-    /// paper's one-step target).
-    pub fn bootstrap_discount(&self) -> f64 {
-        if self.n_step == 1 { self.gamma } else { self.gamma.powi(i32::try_from(self.n_step).unwrap_or(i32::MAX)) }
     }
 }
 

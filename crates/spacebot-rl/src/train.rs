@@ -294,6 +294,7 @@ pub enum EpochOutcome {
 #[derive(Debug, Clone)]
 struct Pending {
     n: usize,
+    gamma: Real,
     obs_dim: usize,
     act_dim: usize,
     obs: Vec<f32>,
@@ -305,9 +306,10 @@ struct Pending {
 }
 
 impl Pending {
-    fn new(n: usize, obs_dim: usize, act_dim: usize) -> Self {
+    fn new(n: usize, gamma: Real, obs_dim: usize, act_dim: usize) -> Self {
         Self {
             n,
+            gamma,
             obs_dim,
             act_dim,
             obs: vec![0.0; n * obs_dim],
@@ -327,7 +329,6 @@ impl Pending {
         next_obs: &[f32],
         (terminated, truncated): (bool, bool),
         buffer: &mut ReplayBuffer,
-        gamma: Real,
     ) -> Result<()> {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let slot = (self.head + self.count) % self.n;
@@ -337,12 +338,12 @@ impl Pending {
         self.count += 1;
         if terminated {
             while self.count > 0 {
-                self.emit(next_obs, true, buffer, gamma)?;
+                self.emit(next_obs, true, buffer)?;
             }
             return Ok(());
         }
         if self.count == self.n {
-            self.emit(next_obs, false, buffer, gamma)?;
+            self.emit(next_obs, false, buffer)?;
         }
         if truncated {
             self.clear();
@@ -356,12 +357,12 @@ impl Pending {
     }
 
     /// Stores the oldest held step with the discounted sum of the held rewards.
-    fn emit(&mut self, next_obs: &[f32], terminated: bool, buffer: &mut ReplayBuffer, gamma: Real) -> Result<()> {
+    fn emit(&mut self, next_obs: &[f32], terminated: bool, buffer: &mut ReplayBuffer) -> Result<()> {
         let (od, ad, h) = (self.obs_dim, self.act_dim, self.head);
-        let (mut sum, mut discount) = (self.rewards[h], gamma);
+        let (mut sum, mut discount) = (self.rewards[h], self.gamma);
         for k in 1..self.count {
             sum += discount * self.rewards[(h + k) % self.n];
-            discount *= gamma;
+            discount *= self.gamma;
         }
         buffer.push(
             &self.obs[h * od..(h + 1) * od],
@@ -471,7 +472,7 @@ impl Trainer {
         let joints = env.simulator().robot().joints();
         let scale = observation_scale(joints, phi_max, env.geometry().config().sensing_range, config.state);
         let robot = env.simulator().robot().clone();
-        let config_n_step = config.sac.n_step;
+        let pending = Pending::new(config.sac.n_step, config.sac.gamma, obs_dim, act_dim);
         Ok(Self {
             frames: Frames::new(&robot),
             clearances: Clearances::new(&robot),
@@ -488,7 +489,7 @@ impl Trainer {
             next_obs_f: vec![0.0; obs_dim],
             action: vec![0.0; act_dim],
             action_f64: vec![0.0; act_dim],
-            pending: Pending::new(config_n_step, obs_dim, act_dim),
+            pending,
             env,
         })
     }
@@ -646,10 +647,9 @@ impl Trainer {
         self.start(episode)?;
         self.pending.clear();
         let warmup = self.config.sac.warmup_steps as u64;
-        let gamma = self.config.sac.gamma;
+        let epsilon = self.config.sac.exploration_epsilon;
         let mut total = 0.0;
         loop {
-            let epsilon = self.config.sac.exploration_epsilon;
             let uniform = self.progress.env_steps < warmup
                 || (epsilon > 0.0 && self.sac.rng_mut().random_range(0.0..1.0) < epsilon);
             if uniform {
@@ -666,7 +666,7 @@ impl Trainer {
             let t = self.env.step(&self.action_f64, &mut self.next_obs)?;
             scale_into(&self.next_obs, &self.scale, &mut self.next_obs_f);
             let step = (self.obs_f.as_slice(), self.action.as_slice(), t.reward);
-            self.pending.store(step, &self.next_obs_f, (t.terminated, t.truncated), &mut self.buffer, gamma)?;
+            self.pending.store(step, &self.next_obs_f, (t.terminated, t.truncated), &mut self.buffer)?;
             self.progress.env_steps += 1;
             // Returns are Eq. (14)'s: the shaping term is the learner's, not the task's.
             total += t.reward - t.info.shaping;
