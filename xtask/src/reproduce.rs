@@ -246,6 +246,12 @@ fn sac_options(sac: &spacebot_rl::SacConfig) -> String {
     if sac.exploration_epsilon != paper.exploration_epsilon {
         out += &format!(", exploration epsilon {}", sac.exploration_epsilon);
     }
+    if sac.action_search != paper.action_search {
+        out += &format!(
+            ", action search over {} candidates (weight {}, margin {})",
+            sac.action_search, sac.action_search_weight, sac.action_search_margin
+        );
+    }
     out
 }
 

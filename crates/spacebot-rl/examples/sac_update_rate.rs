@@ -2,6 +2,8 @@
 //! 17 -> 256 -> 256 -> 1 critics, batch 100), the hand-written learner beside the candle reference, and
 //! deterministic single-state inference. Run on one thread:
 //! `RAYON_NUM_THREADS=1 cargo run --release -p spacebot-rl --example sac_update_rate`.
+//! `-- --action-search K` also measures the hand-written learner with the action search over `K`
+//! candidates ([`SacConfig::action_search`]).
 
 use std::time::Instant;
 
@@ -38,7 +40,18 @@ fn main() -> Result<(), spacebot_rl::Error> {
         sac.act(&[0.1; 14], true, &mut action)?;
     }
     let inference_us = start.elapsed().as_secs_f64() / 20_000.0 * 1e6;
-    if std::env::args().any(|a| a == "--hand-written-only") {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(k) = args.iter().position(|a| a == "--action-search").and_then(|i| args.get(i + 1)) {
+        let Ok(k) = k.parse::<usize>() else {
+            return Err(spacebot_rl::Error::InvalidConfig {
+                message: format!("--action-search takes a count, not `{k}`"),
+            });
+        };
+        let mut searching = Sac::new(14, 3, SacConfig { action_search: k, ..SacConfig::default() }, 0)?;
+        let rate_k = rate(|| searching.update(&buffer).map(|_| ()), 2000)?;
+        println!("SAC updates/s with the action search over {k} candidates: {rate_k:.1} (without: {fast:.1})");
+    }
+    if args.iter().any(|a| a == "--hand-written-only") {
         println!("SAC updates/s: hand-written {fast:.1}; inference {inference_us:.2} us");
         return Ok(());
     }

@@ -101,8 +101,14 @@ impl CandleSac {
     /// A learner for `obs_dim` observations and `act_dim` actions, all randomness from `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a non-positive batch, buffer or width, or a `tau` outside `(0, 1]`.
+    /// [`Error::InvalidConfig`] for a non-positive batch, buffer or width, a `tau` outside `(0, 1]`, or
+    /// the action search (the reference computes the paper's update only).
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
+        if config.action_search > 0 {
+            return Err(Error::InvalidConfig {
+                message: "the candle reference has no action search (SAC setting action_search must be 0)".into(),
+            });
+        }
         if config.batch_size == 0
             || config.buffer_size == 0
             || config.hidden == 0

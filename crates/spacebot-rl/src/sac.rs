@@ -57,6 +57,21 @@ pub struct SacConfig {
     /// terminates within its n steps keeps its shorter sum and does not bootstrap, and the last n - 1
     /// steps before a truncation are not stored (they would need a shorter discount).
     pub n_step: usize,
+    /// Beyond the paper (0, off, by default): candidate actions per minibatch state for the actor's
+    /// action search. The reparameterised actor gradient only sees the critic's slope at the actor's own
+    /// sample; where `Q(s, .)` is flat there and higher further off (one held full-speed decision clears
+    /// the obstacle, a small one does not), it never moves. With `K > 0` every actor step also evaluates
+    /// `min(Q1, Q2)` at `K` actions drawn uniformly in `[-1, 1]^m` (from the learner's RNG) for every
+    /// state of the minibatch and, where the best of them beats the actor's sample by more than
+    /// [`SacConfig::action_search_margin`], adds `action_search_weight |tanh(mean) - a_best|^2` (mean
+    /// over the batch) to the actor's loss: the greedy improvement step of MPO or QT-Opt, taken only
+    /// where the critic sees a clear gain.
+    pub action_search: usize,
+    /// Weight of the action search's regression term (see [`SacConfig::action_search`]).
+    pub action_search_weight: f64,
+    /// How much higher (in return) the best candidate's `min(Q1, Q2)` must be than the actor sample's
+    /// for the action search to pull the actor towards it.
+    pub action_search_margin: f64,
 }
 
 impl SacConfig {
@@ -98,6 +113,11 @@ impl SacConfig {
         if !(0.0..=1.0).contains(&self.exploration_epsilon) {
             return bad("exploration_epsilon must be in [0, 1]");
         }
+        if !(self.action_search_weight.is_finite() && self.action_search_weight >= 0.0)
+            || !(self.action_search_margin.is_finite() && self.action_search_margin >= 0.0)
+        {
+            return bad("action_search_weight and action_search_margin must be finite and >= 0");
+        }
         Ok(())
     }
 
@@ -125,6 +145,9 @@ impl Default for SacConfig {
             gradient_steps: 1,
             exploration_epsilon: 0.0,
             n_step: 1,
+            action_search: 0,
+            action_search_weight: 10.0,
+            action_search_margin: 5.0,
         }
     }
 }
@@ -566,6 +589,11 @@ pub struct Sac {
     d_out: Vec<f32>,
     target: Vec<f32>,
     dq: [Vec<f32>; 2],
+    /// The action search's scratch (empty when it is off): both critics over `batch x K` candidate rows,
+    /// the candidates, and the minimum of the critics at the actor's samples.
+    search_work: [MlpWork; 2],
+    candidates: Vec<f32>,
+    sample_q: Vec<f32>,
 }
 
 impl Sac {
@@ -617,6 +645,7 @@ impl Sac {
             });
         }
         let b = config.batch_size;
+        let k = config.action_search;
         Ok(Self {
             obs_dim,
             act_dim,
@@ -631,6 +660,9 @@ impl Sac {
             d_out: vec![0.0; b * 2 * act_dim],
             target: vec![0.0; b],
             dq: [vec![0.0; b], vec![0.0; b]],
+            search_work: [MlpWork::new(q_shape, b * k), MlpWork::new(q_shape, b * k)],
+            candidates: vec![0.0; b * k * act_dim],
+            sample_q: vec![0.0; b],
             state,
             config,
         })
@@ -789,6 +821,7 @@ impl Sac {
         for i in 0..b {
             let (q1, q2) = (self.critic_work[0].y[i], self.critic_work[1].y[i]);
             let q = q1.min(q2);
+            self.sample_q[i] = q;
             actor_loss += (alpha * self.log_prob[i] - q) * inv_b;
             // The gradient of min flows to whichever critic attains it (both on a tie, as candle does).
             self.dq[0][i] = if q1 == q { -inv_b } else { 0.0 };
@@ -816,6 +849,9 @@ impl Sac {
                     if in_range { dl_du * std * self.eps[k] - alpha * inv_b } else { 0.0 };
             }
         }
+        if self.config.action_search > 0 {
+            actor_loss += self.action_search(inv_b);
+        }
         self.actor_work.backward(&self.state.actor, &self.d_out, true, false);
         self.state.adam[0].step(lr, self.state.actor.params_mut(), &self.actor_work.grad);
 
@@ -831,5 +867,49 @@ impl Sac {
         }
         self.state.updates += 1;
         Ok(UpdateStats { critic_loss, actor_loss, alpha: self.alpha() })
+    }
+
+    /// The action search of [`SacConfig::action_search`] for the actor step in progress: draws the
+    /// candidates, evaluates both critics at them, and adds the regression term's gradient to the mean
+    /// part of `self.d_out`. Returns the term's contribution to the actor loss.
+    #[inline(always)]
+    fn action_search(&mut self, inv_b: f32) -> f32 {
+        let (od, ad, k) = (self.obs_dim, self.act_dim, self.config.action_search);
+        let (weight, margin) = (self.config.action_search_weight as f32, self.config.action_search_margin as f32);
+        for c in &mut self.candidates {
+            *c = self.state.rng.random_range(-1.0f32..1.0);
+        }
+        for work in &mut self.search_work {
+            for (row, x) in work.x.chunks_exact_mut(od + ad).enumerate() {
+                let i = row / k;
+                x[..od].copy_from_slice(&self.batch.obs[i * od..(i + 1) * od]);
+                x[od..].copy_from_slice(&self.candidates[row * ad..(row + 1) * ad]);
+            }
+        }
+        for (work, net) in self.search_work.iter_mut().zip(&self.state.critics) {
+            work.forward(net);
+        }
+        let mut loss = 0.0;
+        for i in 0..self.batch.len() {
+            let (mut best, mut best_q) = (0, f32::NEG_INFINITY);
+            for c in 0..k {
+                let row = i * k + c;
+                let q = self.search_work[0].y[row].min(self.search_work[1].y[row]);
+                if q > best_q {
+                    (best, best_q) = (row, q);
+                }
+            }
+            if best_q <= self.sample_q[i] + margin {
+                continue;
+            }
+            let out = &self.actor_work.y[i * 2 * ad..(i + 1) * 2 * ad];
+            for j in 0..ad {
+                let mean = out[j].tanh();
+                let gap = mean - self.candidates[best * ad + j];
+                loss += weight * gap * gap * inv_b;
+                self.d_out[i * 2 * ad + j] += weight * inv_b * 2.0 * gap * (1.0 - mean * mean);
+            }
+        }
+        loss
     }
 }

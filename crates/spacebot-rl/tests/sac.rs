@@ -217,3 +217,70 @@ fn an_n_step_learner_bootstraps_by_gamma_to_the_n() {
         assert!((a.critic_loss - b.critic_loss).abs() <= 2e-4 * (1.0 + a.critic_loss.abs()));
     }
 }
+
+/// A one-step bandit (every transition terminates) whose reward is flat about `a = 0` with a small peak
+/// at `a = -0.45` and a higher one at `a = 0.65`: where the critic is flat the actor's gradient has
+/// nothing to climb, as at the trained agents' stalls.
+fn two_peaks(a: f32) -> f32 {
+    0.6 * (-((a + 0.45) / 0.12).powi(2)).exp() + (-((a - 0.65) / 0.12).powi(2)).exp()
+}
+
+/// The deterministic actions at a few states after `updates` gradient steps on actions uniform in
+/// `[-1, 0.2]` (only the small peak is seen) and then as many on actions uniform in `[-1, 1]`.
+fn learned_actions(action_search: usize, updates: usize) -> Vec<f32> {
+    let config = SacConfig {
+        hidden: 64,
+        batch_size: 64,
+        buffer_size: 4000,
+        target_entropy: -3.0,
+        initial_alpha: 0.01,
+        // A nearly deterministic actor (standard deviation at most 0.05 before the tanh): it sees the
+        // critic's slope at its mean only, as the trained agents do at their stalls.
+        log_std_max: -3.0,
+        learning_rate: 3e-3,
+        action_search,
+        action_search_weight: 10.0,
+        action_search_margin: 0.1,
+        ..SacConfig::default()
+    };
+    let mut sac = Sac::new(1, 1, config, 3).unwrap();
+    let mut rng = StdRng::seed_from_u64(4);
+    for highest in [0.2f32, 1.0] {
+        let mut buffer = ReplayBuffer::new(1, 1, 4000);
+        for _ in 0..4000 {
+            let (s, a) = ([rng.random_range(-1.0f32..1.0)], [rng.random_range(-1.0f32..highest)]);
+            buffer.push(&s, &a, two_peaks(a[0]), &s, true).unwrap();
+        }
+        for _ in 0..updates {
+            sac.update(&buffer).unwrap();
+        }
+    }
+    let mut out = [0.0f32];
+    (0..5)
+        .map(|k| {
+            sac.act(&[-0.8 + 0.4 * k as f32], true, &mut out).unwrap();
+            out[0]
+        })
+        .collect()
+}
+
+#[test]
+fn the_action_search_leaves_a_local_optimum_the_actor_gradient_keeps() {
+    // The actor settles on the small peak first; once the critic sees the higher one the plain actor
+    // stays where it is (the critic is flat between the peaks), the searching actor moves over, for
+    // every state.
+    let plain = learned_actions(0, 1500);
+    assert!(plain.iter().all(|a| *a < 0.4), "the plain actor should miss the higher peak: {plain:?}");
+    let searching = learned_actions(16, 1500);
+    assert!(searching.iter().all(|a| (a - 0.65).abs() < 0.1), "the searching actor should find it: {searching:?}");
+}
+
+#[test]
+fn the_action_search_is_refused_where_it_cannot_run() {
+    let config = SacConfig { action_search: 4, ..SacConfig::default() };
+    let message = CandleSac::new(2, 1, config, 0).err().expect("the reference refuses it").to_string();
+    assert!(message.contains("action_search"), "{message}");
+    let bad = SacConfig { action_search: 4, action_search_weight: f64::NAN, ..SacConfig::default() };
+    let message = Sac::new(2, 1, bad, 0).err().expect("a NaN weight is refused").to_string();
+    assert!(message.contains("action_search_weight"), "{message}");
+}
