@@ -113,9 +113,8 @@ impl SacConfig {
         if !(0.0..=1.0).contains(&self.exploration_epsilon) {
             return bad("exploration_epsilon must be in [0, 1]");
         }
-        if !(self.action_search_weight.is_finite() && self.action_search_weight >= 0.0)
-            || !(self.action_search_margin.is_finite() && self.action_search_margin >= 0.0)
-        {
+        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
+        if !(non_negative(self.action_search_weight) && non_negative(self.action_search_margin)) {
             return bad("action_search_weight and action_search_margin must be finite and >= 0");
         }
         Ok(())
