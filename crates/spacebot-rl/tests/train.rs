@@ -38,13 +38,18 @@ fn rows_without_time(trainer: &Trainer) -> Vec<String> {
 
 #[test]
 fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
-    for strategy in [Strategy::Curriculum, Strategy::RandomInit] {
-        let mut straight = Trainer::new(tiny(strategy)).unwrap();
+    // Both strategies with the paper's SAC, and the SAC options beyond it that keep state between steps
+    // (n-step transitions) or draw from the learner's RNG (exploration steps, the action search).
+    let mut beyond = tiny(Strategy::RandomInit);
+    beyond.sac = SacConfig { n_step: 3, exploration_epsilon: 0.2, action_search: 4, ..beyond.sac };
+    for (k, config) in [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond].into_iter().enumerate() {
+        let strategy = config.strategy;
+        let mut straight = Trainer::new(config.clone()).unwrap();
         run(&mut straight, 4);
 
-        let dir = std::env::temp_dir().join(format!("spacebot-resume-{}-{}", strategy.name(), std::process::id()));
+        let dir = std::env::temp_dir().join(format!("spacebot-resume-{k}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let mut first = Trainer::new(tiny(strategy)).unwrap();
+        let mut first = Trainer::new(config).unwrap();
         run(&mut first, 2);
         first.save(&dir, "test").unwrap();
         drop(first);
