@@ -484,12 +484,14 @@ impl MlpWork {
     }
 }
 
-/// Writes `[obs, action]` rows into both critics' inputs.
+/// Writes `[obs, action]` rows into both critics' inputs: `per_obs` consecutive rows (actions) for
+/// every observation (1 for the minibatch itself, `K` for the action search's candidates).
 #[inline(always)]
-fn critic_inputs(works: &mut [MlpWork; 2], obs: &[f32], act: &[f32], od: usize, ad: usize) {
+fn critic_inputs(works: &mut [MlpWork; 2], obs: &[f32], act: &[f32], od: usize, ad: usize, per_obs: usize) {
     for work in works {
         for (row, x) in work.x.chunks_exact_mut(od + ad).enumerate() {
-            x[..od].copy_from_slice(&obs[row * od..(row + 1) * od]);
+            let i = row / per_obs;
+            x[..od].copy_from_slice(&obs[i * od..(i + 1) * od]);
             x[od..].copy_from_slice(&act[row * ad..(row + 1) * ad]);
         }
     }
@@ -781,7 +783,7 @@ impl Sac {
         self.actor_work.x.copy_from_slice(&self.batch.next_obs);
         self.actor_work.forward(&self.state.actor);
         self.sample_batch();
-        critic_inputs(&mut self.critic_work, &self.batch.next_obs, &self.a, od, ad);
+        critic_inputs(&mut self.critic_work, &self.batch.next_obs, &self.a, od, ad, 1);
         for k in 0..2 {
             self.critic_work[k].forward(&self.state.targets[k]);
         }
@@ -792,7 +794,7 @@ impl Sac {
         }
 
         // Critics: mean (Q_k - y)^2 each, summed.
-        critic_inputs(&mut self.critic_work, &self.batch.obs, &self.batch.act, od, ad);
+        critic_inputs(&mut self.critic_work, &self.batch.obs, &self.batch.act, od, ad, 1);
         let mut critic_loss = 0.0;
         for k in 0..2 {
             let work = &mut self.critic_work[k];
@@ -812,7 +814,7 @@ impl Sac {
         self.actor_work.x.copy_from_slice(&self.batch.obs);
         self.actor_work.forward(&self.state.actor);
         self.sample_batch();
-        critic_inputs(&mut self.critic_work, &self.batch.obs, &self.a, od, ad);
+        critic_inputs(&mut self.critic_work, &self.batch.obs, &self.a, od, ad, 1);
         for k in 0..2 {
             self.critic_work[k].forward(&self.state.critics[k]);
         }
@@ -878,13 +880,7 @@ impl Sac {
         for c in &mut self.candidates {
             *c = self.state.rng.random_range(-1.0f32..1.0);
         }
-        for work in &mut self.search_work {
-            for (row, x) in work.x.chunks_exact_mut(od + ad).enumerate() {
-                let i = row / k;
-                x[..od].copy_from_slice(&self.batch.obs[i * od..(i + 1) * od]);
-                x[od..].copy_from_slice(&self.candidates[row * ad..(row + 1) * ad]);
-            }
-        }
+        critic_inputs(&mut self.search_work, &self.batch.obs, &self.candidates, od, ad, k);
         for (work, net) in self.search_work.iter_mut().zip(&self.state.critics) {
             work.forward(net);
         }
