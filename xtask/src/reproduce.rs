@@ -234,6 +234,9 @@ fn sac_options(sac: &spacebot_rl::SacConfig) -> String {
     if sac.learning_rate != paper.learning_rate {
         out += &format!(", learning rate {}", sac.learning_rate);
     }
+    if let Some(end) = sac.final_learning_rate {
+        out += &format!(", learning rate falling linearly to {end} by the last epoch");
+    }
     if sac.target_entropy != paper.target_entropy {
         out += &format!(", target entropy {}", sac.target_entropy);
     }

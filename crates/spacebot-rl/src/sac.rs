@@ -22,8 +22,15 @@ use crate::rng::TrainRng;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SacConfig {
-    /// Adam learning rate of every network and of `log alpha`.
+    /// Adam learning rate of every network and of `log alpha` (in the first epoch, where
+    /// [`SacConfig::final_learning_rate`] sets a schedule).
     pub learning_rate: f64,
+    /// Beyond the paper (unset, a constant rate, by default): the trainer lowers the learning rate
+    /// linearly with the epoch, from `learning_rate` in the first epoch to this in the last (see
+    /// [`SacConfig::learning_rate_at`]), so that the last epochs refine the agent instead of moving it
+    /// about. The schedule spans the run's epochs: extending a resumed run stretches what is left.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_learning_rate: Option<f64>,
     /// Discount factor `gamma`.
     pub gamma: f64,
     /// Polyak factor `tau`: `target <- tau source + (1 - tau) target`.
@@ -84,6 +91,9 @@ impl SacConfig {
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return bad("learning_rate must be positive");
         }
+        if self.final_learning_rate.is_some_and(|lr| !(lr.is_finite() && lr >= 0.0)) {
+            return bad("final_learning_rate must be finite and >= 0");
+        }
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma must be in [0, 1]");
         }
@@ -120,6 +130,20 @@ impl SacConfig {
         Ok(())
     }
 
+    /// The learning rate of epoch `epoch` (1-based) of a run of `epochs`: `learning_rate` throughout
+    /// without a [`SacConfig::final_learning_rate`], else the straight line from `learning_rate` at
+    /// epoch 1 to the final rate at epoch `epochs` (and the final rate past it; a one-epoch run keeps
+    /// `learning_rate`).
+    pub fn learning_rate_at(&self, epoch: usize, epochs: usize) -> f64 {
+        match self.final_learning_rate {
+            Some(end) if epochs > 1 => {
+                let t = (epoch.saturating_sub(1) as f64 / (epochs - 1) as f64).min(1.0);
+                self.learning_rate + (end - self.learning_rate) * t
+            }
+            _ => self.learning_rate,
+        }
+    }
+
     /// The discount of the bootstrapped value in the critic's target, `gamma^n_step` (exactly `gamma`
     /// for the paper's one-step target).
     pub fn bootstrap_discount(&self) -> f64 {
@@ -131,6 +155,7 @@ impl Default for SacConfig {
     fn default() -> Self {
         Self {
             learning_rate: 1e-3,
+            final_learning_rate: None,
             gamma: 0.99,
             tau: 0.005,
             buffer_size: 100_000,
@@ -574,6 +599,8 @@ pub struct SacState {
 /// The SAC learner.
 pub struct Sac {
     config: SacConfig,
+    /// The Adam step size of the next updates (`config.learning_rate` until [`Sac::set_learning_rate`]).
+    learning_rate: f64,
     obs_dim: usize,
     act_dim: usize,
     state: SacState,
@@ -665,6 +692,7 @@ impl Sac {
             candidates: vec![0.0; b * k * act_dim],
             sample_q: vec![0.0; b],
             state,
+            learning_rate: config.learning_rate,
             config,
         })
     }
@@ -672,6 +700,26 @@ impl Sac {
     /// The configuration.
     pub fn config(&self) -> &SacConfig {
         &self.config
+    }
+
+    /// The Adam step size of the next updates.
+    pub fn learning_rate(&self) -> f64 {
+        self.learning_rate
+    }
+
+    /// Sets the Adam step size of the next updates (every network and `ln alpha`), for a schedule such
+    /// as [`SacConfig::learning_rate_at`]; the optimisers' moments are kept.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a rate that is negative or not finite.
+    pub fn set_learning_rate(&mut self, learning_rate: f64) -> Result<()> {
+        if !(learning_rate.is_finite() && learning_rate >= 0.0) {
+            return Err(Error::InvalidConfig {
+                message: format!("learning rate {learning_rate} must be finite and >= 0"),
+            });
+        }
+        self.learning_rate = learning_rate;
+        Ok(())
     }
 
     /// The learner's state (networks, optimisers, RNG, counters).
@@ -776,7 +824,7 @@ impl Sac {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let alpha = self.alpha();
         let gamma = self.config.bootstrap_discount() as f32;
-        let lr = self.config.learning_rate;
+        let lr = self.learning_rate;
         let inv_b = 1.0 / b as f32;
 
         // Critic target: r + gamma^n (1 - d) (min Q'(s', a') - alpha log pi(a'|s')), n = n_step.

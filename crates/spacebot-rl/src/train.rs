@@ -732,6 +732,7 @@ impl Trainer {
     pub fn run_epoch(&mut self, mut oracle: Option<&mut dyn CeilingOracle>, stop: &AtomicBool) -> Result<EpochOutcome> {
         let started = Instant::now();
         let epoch = self.progress.epochs_done + 1;
+        self.sac.set_learning_rate(self.config.sac.learning_rate_at(epoch, self.config.epochs))?;
         while self.progress.episode_in_epoch < self.config.episodes_per_epoch {
             if stop.load(Ordering::Relaxed) {
                 self.progress.wall_s += started.elapsed().as_secs_f64();

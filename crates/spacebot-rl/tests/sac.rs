@@ -218,6 +218,48 @@ fn an_n_step_learner_bootstraps_by_gamma_to_the_n() {
     }
 }
 
+#[test]
+fn a_set_learning_rate_is_the_configured_one_and_a_schedule_is_a_straight_line() {
+    let buffer = filled_buffer(6, 2, 500);
+    let learner = |configured: f64, set: Option<f64>| {
+        let mut sac =
+            Sac::new(6, 2, SacConfig { hidden: 32, learning_rate: configured, ..SacConfig::default() }, 9).unwrap();
+        if let Some(lr) = set {
+            sac.set_learning_rate(lr).unwrap();
+        }
+        for _ in 0..4 {
+            sac.update(&buffer).unwrap();
+        }
+        sac.state().clone()
+    };
+    // The rate only enters the Adam steps: set later or configured, the updates are the same.
+    assert_eq!(learner(1e-3, Some(3e-3)), learner(3e-3, None));
+    assert_ne!(learner(1e-3, None), learner(3e-3, None));
+    // At 0 nothing moves (the optimiser's moments do).
+    let frozen = learner(1e-3, Some(0.0));
+    let start = Sac::new(6, 2, SacConfig { hidden: 32, ..SacConfig::default() }, 9).unwrap();
+    assert_eq!(frozen.actor, start.state().actor);
+    assert_eq!(frozen.critics, start.state().critics);
+    assert_eq!(frozen.log_alpha, start.state().log_alpha);
+    let mut sac = Sac::new(6, 2, SacConfig::default(), 9).unwrap();
+    for bad in [-1e-3, f64::NAN, f64::INFINITY] {
+        assert!(sac.set_learning_rate(bad).is_err(), "{bad} accepted");
+    }
+
+    let constant = SacConfig { learning_rate: 1e-3, ..SacConfig::default() };
+    assert_eq!(constant.learning_rate_at(1, 600), 1e-3);
+    assert_eq!(constant.learning_rate_at(600, 600), 1e-3);
+    let falling = SacConfig { final_learning_rate: Some(1e-4), ..constant };
+    assert_eq!(falling.learning_rate_at(1, 11), 1e-3);
+    assert!((falling.learning_rate_at(6, 11) - 5.5e-4).abs() < 1e-15, "halfway, the mean of both ends");
+    assert!((falling.learning_rate_at(11, 11) - 1e-4).abs() < 1e-15);
+    assert!((falling.learning_rate_at(20, 11) - 1e-4).abs() < 1e-15, "past the end, the final rate");
+    assert_eq!(falling.learning_rate_at(1, 1), 1e-3, "one epoch keeps the first rate");
+    for bad in [-1.0, f64::NAN] {
+        assert!(SacConfig { final_learning_rate: Some(bad), ..SacConfig::default() }.validate().is_err());
+    }
+}
+
 /// A one-step bandit (every transition terminates) whose reward is flat about `a = 0` with a small peak
 /// at `a = -0.45` and a higher one at `a = 0.65`: where the critic is flat the actor's gradient has
 /// nothing to climb, as at the trained agents' stalls.

@@ -39,9 +39,16 @@ fn rows_without_time(trainer: &Trainer) -> Vec<String> {
 #[test]
 fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
     // Both strategies with the paper's SAC, and the SAC options beyond it that keep state between steps
-    // (n-step transitions) or draw from the learner's RNG (exploration steps, the action search).
+    // (n-step transitions), draw from the learner's RNG (exploration steps, the action search) or
+    // depend on the epoch (a falling learning rate).
     let mut beyond = tiny(Strategy::RandomInit);
-    beyond.sac = SacConfig { n_step: 3, exploration_epsilon: 0.2, action_search: 4, ..beyond.sac };
+    beyond.sac = SacConfig {
+        n_step: 3,
+        exploration_epsilon: 0.2,
+        action_search: 4,
+        final_learning_rate: Some(2e-4),
+        ..beyond.sac
+    };
     for (k, config) in [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond].into_iter().enumerate() {
         let strategy = config.strategy;
         let mut straight = Trainer::new(config.clone()).unwrap();
@@ -67,6 +74,34 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         assert_eq!(csv.lines().count(), 3, "header and the two epochs saved");
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+#[test]
+fn the_trainer_lowers_the_learning_rate_epoch_by_epoch() {
+    // Three epochs from 1e-3 down to 0: 1e-3, 5e-4, 0; in the last the networks stand still.
+    let config = TrainConfig {
+        epochs: 3,
+        sac: SacConfig { final_learning_rate: Some(0.0), ..tiny(Strategy::RandomInit).sac },
+        ..tiny(Strategy::RandomInit)
+    };
+    let mut trainer = Trainer::new(config.clone()).unwrap();
+    let mut actors = Vec::new();
+    for expected in [1e-3, 5e-4, 0.0] {
+        run(&mut trainer, 1);
+        assert_eq!(trainer.sac().learning_rate(), expected);
+        actors.push(trainer.sac().actor().clone());
+    }
+    let steps = trainer.rows().iter().map(|r| r.gradient_steps).collect::<Vec<_>>();
+    assert!(steps[2] > steps[1] && steps[1] > 0, "gradient steps in every epoch: {steps:?}");
+    assert_ne!(actors[0], actors[1], "the actor learns at 5e-4");
+    assert_eq!(actors[1], actors[2], "and stands still at 0");
+    // Without a schedule the last epoch moves it.
+    let mut constant = Trainer::new(TrainConfig { sac: tiny(Strategy::RandomInit).sac, ..config }).unwrap();
+    run(&mut constant, 2);
+    let second = constant.sac().actor().clone();
+    run(&mut constant, 1);
+    assert_eq!(constant.sac().learning_rate(), 1e-3);
+    assert_ne!(&second, constant.sac().actor());
 }
 
 #[test]
