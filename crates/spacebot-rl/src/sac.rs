@@ -91,7 +91,7 @@ impl SacConfig {
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return bad("learning_rate must be positive");
         }
-        if self.final_learning_rate.is_some_and(|lr| !(lr.is_finite() && lr >= 0.0)) {
+        if self.final_learning_rate.is_some_and(|lr| !non_negative(lr)) {
             return bad("final_learning_rate must be finite and >= 0");
         }
         if !(0.0..=1.0).contains(&self.gamma) {
@@ -123,7 +123,6 @@ impl SacConfig {
         if !(0.0..=1.0).contains(&self.exploration_epsilon) {
             return bad("exploration_epsilon must be in [0, 1]");
         }
-        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
         if !(non_negative(self.action_search_weight) && non_negative(self.action_search_margin)) {
             return bad("action_search_weight and action_search_margin must be finite and >= 0");
         }
@@ -174,6 +173,11 @@ impl Default for SacConfig {
             action_search_margin: 5.0,
         }
     }
+}
+
+/// Finite and `>= 0` (a rate, weight or margin that may be zero).
+fn non_negative(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
 }
 
 /// A preallocated ring buffer of transitions (f32).
@@ -713,7 +717,7 @@ impl Sac {
     /// # Errors
     /// [`Error::InvalidConfig`] for a rate that is negative or not finite.
     pub fn set_learning_rate(&mut self, learning_rate: f64) -> Result<()> {
-        if !(learning_rate.is_finite() && learning_rate >= 0.0) {
+        if !non_negative(learning_rate) {
             return Err(Error::InvalidConfig {
                 message: format!("learning rate {learning_rate} must be finite and >= 0"),
             });
