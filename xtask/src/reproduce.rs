@@ -249,6 +249,9 @@ fn sac_options(sac: &spacebot_rl::SacConfig) -> String {
     if sac.exploration_epsilon != paper.exploration_epsilon {
         out += &format!(", exploration epsilon {}", sac.exploration_epsilon);
     }
+    if sac.exploration_hold != paper.exploration_hold {
+        out += &format!(", exploration actions held up to {} decisions", sac.exploration_hold);
+    }
     if sac.action_search != paper.action_search {
         out += &format!(
             ", action search over {} candidates (weight {}, margin {})",

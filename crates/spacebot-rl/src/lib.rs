@@ -35,7 +35,7 @@ pub use env::{
 pub use error::{Error, Result};
 pub use model::{ActorModel, Interface, ModelInfo, ModelPolicy, observation_scale};
 #[cfg(feature = "training")]
-pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats};
+pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats, exploration_duration};
 pub use spacebot_planner::{ActionKind, StateKind};
 #[cfg(feature = "training")]
 pub use train::{

@@ -58,6 +58,15 @@ pub struct SacConfig {
     /// policy, so these steps only widen what the critic sees (for example moving where the actor, with
     /// a small standard deviation, stands still). No random number is drawn when it is 0.
     pub exploration_epsilon: f64,
+    /// Beyond the paper (1, the paper's single decision, by default): the longest run of decisions one
+    /// exploration step holds its uniform action for, temporally extended epsilon-greedy (Dabney,
+    /// Ostrovski and Barreto 2021). Each exploration step draws its duration `k` in
+    /// `1..=exploration_hold` with probability proportional to `k^-2` (their zeta distribution with
+    /// `mu = 2`, cut here; see [`exploration_duration`]) and takes the same action for `k` decisions (not
+    /// past the episode's end), drawing no epsilon meanwhile. One decision from a stall moves the arm a
+    /// little along the self-motion curve; a held run can carry it across a dip of the clearance reward
+    /// to where the episode clears, which the n-step targets then see. With 1 no duration is drawn.
+    pub exploration_hold: usize,
     /// Beyond the paper (1, the paper's one-step target, by default): each stored transition spans this
     /// many environment steps, `r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1}` with bootstrapping
     /// from `s_{t+n}` by `gamma^n` (see [`SacConfig::bootstrap_discount`]); a transition whose episode
@@ -123,6 +132,9 @@ impl SacConfig {
         if !(0.0..=1.0).contains(&self.exploration_epsilon) {
             return bad("exploration_epsilon must be in [0, 1]");
         }
+        if self.exploration_hold == 0 {
+            return bad("exploration_hold must be >= 1");
+        }
         if !(non_negative(self.action_search_weight) && non_negative(self.action_search_margin)) {
             return bad("action_search_weight and action_search_margin must be finite and >= 0");
         }
@@ -167,12 +179,32 @@ impl Default for SacConfig {
             warmup_steps: 1000,
             gradient_steps: 1,
             exploration_epsilon: 0.0,
+            exploration_hold: 1,
             n_step: 1,
             action_search: 0,
             action_search_weight: 10.0,
             action_search_margin: 5.0,
         }
     }
+}
+
+/// The duration of an exploration step (see [`SacConfig::exploration_hold`]) for a uniform draw `u` in
+/// `[0, 1)`: the `k` in `1..=max` with `sum_{j<k} j^-2 <= u Z < sum_{j<=k} j^-2`, `Z = sum_{j<=max} j^-2`,
+/// so `k` has probability `k^-2 / Z` (the zeta distribution with `mu = 2` cut at `max`). `max = 0` and a
+/// `u` outside `[0, 1)` (clamped) give a valid duration too; nothing is allocated.
+pub fn exploration_duration(u: f64, max: usize) -> usize {
+    let max = max.max(1);
+    let weight = |k: usize| 1.0 / (k as f64 * k as f64);
+    let total: f64 = (1..=max).map(weight).sum();
+    let target = u.clamp(0.0, 1.0) * total;
+    let mut below = 0.0;
+    for k in 1..max {
+        below += weight(k);
+        if target < below {
+            return k;
+        }
+    }
+    max
 }
 
 /// Finite and `>= 0` (a rate, weight or margin that may be zero).

@@ -28,7 +28,7 @@ use crate::io::{TensorFile, TensorWriter, write_atomic};
 use crate::mlp::{Mlp, MlpShape};
 use crate::model::{ActorModel, Interface, observation_scale};
 use crate::rng::TrainRng;
-use crate::sac::{Adam, ReplayBuffer, Sac, SacConfig, SacState};
+use crate::sac::{Adam, ReplayBuffer, Sac, SacConfig, SacState, exploration_duration};
 
 /// How training episodes start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -394,6 +394,8 @@ pub struct Trainer {
     action: Vec<f32>,
     action_f64: Vec<Real>,
     pending: Pending,
+    /// Decisions the current exploration step still holds its action for ([`SacConfig::exploration_hold`]).
+    explore_left: usize,
     frames: Frames,
     clearances: Clearances,
 }
@@ -490,6 +492,7 @@ impl Trainer {
             action: vec![0.0; act_dim],
             action_f64: vec![0.0; act_dim],
             pending,
+            explore_left: 0,
             env,
         })
     }
@@ -646,16 +649,23 @@ impl Trainer {
     fn train_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
         self.start(episode)?;
         self.pending.clear();
+        self.explore_left = 0;
         let warmup = self.config.sac.warmup_steps as u64;
-        let epsilon = self.config.sac.exploration_epsilon;
+        let (epsilon, hold) = (self.config.sac.exploration_epsilon, self.config.sac.exploration_hold);
         let mut total = 0.0;
         loop {
-            let uniform = self.progress.env_steps < warmup
-                || (epsilon > 0.0 && self.sac.rng_mut().random_range(0.0..1.0) < epsilon);
-            if uniform {
+            if self.progress.env_steps >= warmup && self.explore_left > 0 {
+                // An exploration step's action, held: `self.action` still has it.
+                self.explore_left -= 1;
+            } else if self.progress.env_steps < warmup
+                || (epsilon > 0.0 && self.sac.rng_mut().random_range(0.0..1.0) < epsilon)
+            {
                 let rng: &mut TrainRng = self.sac.rng_mut();
                 for a in &mut self.action {
                     *a = rng.random_range(-1.0f32..1.0);
+                }
+                if hold > 1 && self.progress.env_steps >= warmup {
+                    self.explore_left = exploration_duration(rng.random_range(0.0..1.0), hold) - 1;
                 }
             } else {
                 self.sac.act(&self.obs_f, false, &mut self.action)?;

@@ -6,7 +6,7 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use spacebot_rl::reference::{CandleSac, polyak_tensors, tanh_gaussian_log_prob};
 use spacebot_rl::sac::{polyak, tanh_gaussian_log_density};
-use spacebot_rl::{ReplayBuffer, Sac, SacConfig};
+use spacebot_rl::{ReplayBuffer, Sac, SacConfig, exploration_duration};
 
 /// A buffer of smooth pseudo-transitions, some terminated.
 fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
@@ -258,6 +258,36 @@ fn a_set_learning_rate_is_the_configured_one_and_a_schedule_is_a_straight_line()
     for bad in [-1.0, f64::NAN] {
         assert!(SacConfig { final_learning_rate: Some(bad), ..SacConfig::default() }.validate().is_err());
     }
+}
+
+#[test]
+fn exploration_durations_follow_the_cut_zeta_distribution() {
+    // P(k) = k^-2 / sum_{j<=max} j^-2: over an even grid of u the share of each duration is its
+    // probability to within the grid's resolution.
+    for max in [1usize, 4, 20] {
+        let z: f64 = (1..=max).map(|k| 1.0 / (k * k) as f64).sum();
+        let points = 200_000;
+        let mut counts = vec![0usize; max + 1];
+        for i in 0..points {
+            let k = exploration_duration((i as f64 + 0.5) / points as f64, max);
+            assert!((1..=max).contains(&k), "duration {k} outside 1..={max}");
+            counts[k] += 1;
+        }
+        for (k, &c) in counts.iter().enumerate().skip(1) {
+            let expected = 1.0 / ((k * k) as f64 * z);
+            let share = c as f64 / points as f64;
+            assert!((share - expected).abs() < 3.0 / points as f64, "max {max}, k {k}: {share} against {expected}");
+        }
+    }
+    // The ends and out-of-range draws stay valid durations.
+    assert_eq!(exploration_duration(0.0, 20), 1);
+    assert_eq!(exploration_duration(0.999_999_999, 20), 20);
+    assert_eq!(exploration_duration(2.0, 20), 20);
+    assert!((1..=20).contains(&exploration_duration(f64::NAN, 20)));
+    assert_eq!(exploration_duration(-3.0, 20), 1);
+    assert_eq!(exploration_duration(0.7, 0), 1);
+    let message = SacConfig { exploration_hold: 0, ..SacConfig::default() }.validate().unwrap_err().to_string();
+    assert!(message.contains("exploration_hold"), "{message}");
 }
 
 /// A one-step bandit (every transition terminates) whose reward is flat about `a = 0` with a small peak

@@ -39,12 +39,14 @@ fn rows_without_time(trainer: &Trainer) -> Vec<String> {
 #[test]
 fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
     // Both strategies with the paper's SAC, and the SAC options beyond it that keep state between steps
-    // (n-step transitions), draw from the learner's RNG (exploration steps, the action search) or
+    // (n-step transitions), draw from the learner's RNG (exploration steps held for several decisions,
+    // the action search) or
     // depend on the epoch (a falling learning rate).
     let mut beyond = tiny(Strategy::RandomInit);
     beyond.sac = SacConfig {
         n_step: 3,
         exploration_epsilon: 0.2,
+        exploration_hold: 3,
         action_search: 4,
         final_learning_rate: Some(2e-4),
         ..beyond.sac
@@ -270,6 +272,41 @@ fn ks_uniform(x: &mut [f32]) -> f64 {
             (cdf - i as f64 / n).abs().max(((i + 1) as f64 / n - cdf).abs())
         })
         .fold(0.0, f64::max)
+}
+
+#[test]
+fn exploration_hold_repeats_each_uniform_action_for_a_zeta_distributed_run() {
+    // With epsilon 1 every decision after the warm-up explores, so the stored actions (one-step
+    // transitions, in order) come in runs of one uniform draw each, cut at episode ends.
+    // (share of stored actions equal to the one before, longest run)
+    let run_with = |hold: usize| {
+        let mut config = tiny(Strategy::RandomInit);
+        config.sac = SacConfig { buffer_size: 5000, exploration_epsilon: 1.0, exploration_hold: hold, ..config.sac };
+        let mut trainer = Trainer::new(config).unwrap();
+        run(&mut trainer, 4);
+        let (_, buffer) = trainer.learner_and_buffer();
+        let [_, act, ..] = buffer.columns();
+        let m = buffer.dims().1;
+        let steps = 40..buffer.len();
+        assert!(steps.len() >= 150, "only {} steps after the warm-up", steps.len());
+        let (mut repeats, mut run, mut longest) = (0usize, 1usize, 1usize);
+        for k in steps.start + 1..steps.end {
+            if act[k * m..(k + 1) * m] == act[(k - 1) * m..k * m] {
+                repeats += 1;
+                run += 1;
+                longest = longest.max(run);
+            } else {
+                run = 1;
+            }
+        }
+        (repeats as f64 / (steps.len() - 1) as f64, longest)
+    };
+    assert_eq!(run_with(1), (0.0, 1), "a hold of 1 is the one-decision exploration");
+    // Durations k in 1..=4 with P(k) ~ k^-2: a share 1 - 1/E[k] = 0.317 of the decisions repeat the one
+    // before (a little less where an episode ends inside a run).
+    let (share, longest) = run_with(4);
+    assert!((0.22..0.34).contains(&share), "hold 4: {share} of the actions repeated");
+    assert!((2..=4).contains(&longest), "hold 4: a run of {longest}");
 }
 
 #[test]
