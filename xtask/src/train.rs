@@ -191,6 +191,14 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         success.unwrap_or(f64::NAN),
         ceiling.map(|c| format!("{c:.3} (ratio {:.3})", success.unwrap_or(0.0) / c)).unwrap_or_else(|| "-".into())
     );
+    if let Some((best, _)) = trainer.best() {
+        println!(
+            "best on the fixed free set: {:.3} after epoch {} (actor in {})",
+            best.success,
+            best.epoch,
+            out.join("best").display()
+        );
+    }
     println!("model, checkpoint and train.csv in {}", out.display());
     Ok(())
 }

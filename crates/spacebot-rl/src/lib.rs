@@ -39,5 +39,5 @@ pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats, explor
 pub use spacebot_planner::{ActionKind, StateKind};
 #[cfg(feature = "training")]
 pub use train::{
-    CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into,
+    BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into,
 };

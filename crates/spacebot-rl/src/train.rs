@@ -278,6 +278,19 @@ pub struct Progress {
     pub wall_s: Real,
     /// The oracle ceiling of the fixed `free` set, once computed.
     pub free_ceiling: Option<Real>,
+    /// The evaluation of the fixed `free` set with the highest success so far (the later one of equals),
+    /// whose actor the trainer keeps (see [`Trainer::best`]).
+    #[serde(default)]
+    pub best_free: Option<BestFree>,
+}
+
+/// The best evaluation of the fixed `free` set so far.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BestFree {
+    /// The epoch after which it was evaluated.
+    pub epoch: usize,
+    /// Its success rate on the fixed set.
+    pub success: Real,
 }
 
 /// The outcome of [`Trainer::run_epoch`].
@@ -396,6 +409,8 @@ pub struct Trainer {
     pending: Pending,
     /// Decisions the current exploration step still holds its action for ([`SacConfig::exploration_hold`]).
     explore_left: usize,
+    /// The actor of [`Progress::best_free`].
+    best_actor: Option<Mlp>,
     frames: Frames,
     clearances: Clearances,
 }
@@ -442,6 +457,7 @@ impl Trainer {
             epoch_sums: [0.0; 5],
             wall_s: 0.0,
             free_ceiling: None,
+            best_free: None,
         };
         Self::assemble(config, env, sac, buffer, progress, Vec::new())
     }
@@ -493,6 +509,7 @@ impl Trainer {
             action_f64: vec![0.0; act_dim],
             pending,
             explore_left: 0,
+            best_actor: None,
             env,
         })
     }
@@ -544,17 +561,56 @@ impl Trainer {
         self.env.simulator().robot()
     }
 
+    /// The epoch, success rate and actor of the best evaluation of the fixed `free` set so far (the
+    /// later one of equal rates): the model selection of SB3's `EvalCallback`, on a set that the
+    /// evaluations of `cargo xtask evaluate` (another seed) do not share. `None` before the first
+    /// evaluation.
+    pub fn best(&self) -> Option<(BestFree, &Mlp)> {
+        self.progress.best_free.zip(self.best_actor.as_ref())
+    }
+
     /// The current actor as a deployable model, with its provenance.
     ///
     /// # Errors
     /// As [`ActorModel::new`].
     pub fn model(&self, revision: &str) -> Result<ActorModel> {
+        self.model_of(self.sac.actor(), None, revision)
+    }
+
+    /// The actor of [`Trainer::best`] as a deployable model; its provenance names the epoch and the
+    /// fixed set's success rate (`selected`).
+    ///
+    /// # Errors
+    /// As [`ActorModel::new`].
+    pub fn best_model(&self, revision: &str) -> Result<Option<ActorModel>> {
+        self.best().map(|(best, mlp)| self.model_of(mlp, Some(best), revision)).transpose()
+    }
+
+    fn model_of(&self, actor: &Mlp, best: Option<BestFree>, revision: &str) -> Result<ActorModel> {
         let mut provenance = std::collections::BTreeMap::new();
         provenance.insert("strategy".into(), self.config.strategy.name().into());
         provenance.insert("seed".into(), self.config.seed.to_string());
-        provenance.insert("epochs".into(), self.progress.epochs_done.to_string());
-        provenance.insert("env_steps".into(), self.progress.env_steps.to_string());
-        provenance.insert("gradient_steps".into(), self.progress.gradient_steps.to_string());
+        match best {
+            Some(b) => {
+                provenance.insert("epochs".into(), b.epoch.to_string());
+                provenance.insert(
+                    "selected".into(),
+                    format!(
+                        "best success {} on the fixed free set ({} episodes, seed {}) after epoch {} of {} done",
+                        b.success,
+                        self.config.free_eval_episodes,
+                        self.config.free_eval_seed,
+                        b.epoch,
+                        self.progress.epochs_done
+                    ),
+                );
+            }
+            None => {
+                provenance.insert("epochs".into(), self.progress.epochs_done.to_string());
+                provenance.insert("env_steps".into(), self.progress.env_steps.to_string());
+                provenance.insert("gradient_steps".into(), self.progress.gradient_steps.to_string());
+            }
+        }
         provenance.insert("revision".into(), revision.into());
         let phi_max = self.env.simulator().scenario().phi_max;
         provenance.insert("state".into(), self.config.state.name().into());
@@ -567,7 +623,7 @@ impl Trainer {
             action: self.config.action,
             action_repeat: self.config.action_repeat,
         };
-        ActorModel::new(self.sac.actor().clone(), interface, self.scale.clone(), phi_max, provenance)
+        ActorModel::new(actor.clone(), interface, self.scale.clone(), phi_max, provenance)
     }
 
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
@@ -782,7 +838,12 @@ impl Trainer {
         let (mut free_success, mut free_ceiling) = (None, None);
         if self.config.free_eval_every > 0 && epoch.is_multiple_of(self.config.free_eval_every) {
             let set = self.free_set()?.episodes.clone();
-            free_success = Some(self.success_rate(&set)?);
+            let success = self.success_rate(&set)?;
+            free_success = Some(success);
+            if self.progress.best_free.is_none_or(|b| success >= b.success) {
+                self.progress.best_free = Some(BestFree { epoch, success });
+                self.best_actor = Some(self.sac.actor().clone());
+            }
             if self.progress.free_ceiling.is_none()
                 && let Some(o) = oracle
             {
@@ -853,13 +914,19 @@ impl Trainer {
         text
     }
 
-    /// Writes `dir/checkpoint.safetensors`, `dir/checkpoint.json` (with the replay buffer: exact
-    /// resume), the training CSV `dir/train.csv`, the configuration `dir/config.toml` and the current
-    /// actor (`dir/actor.safetensors`, `dir/actor.json`), each file atomically.
+    /// Writes `dir/checkpoint.safetensors`, `dir/checkpoint.json` (with the replay buffer and the best
+    /// actor: exact resume), the training CSV `dir/train.csv`, the configuration `dir/config.toml`, the
+    /// current actor (`dir/actor.safetensors`, `dir/actor.json`) and, once the fixed `free` set has been
+    /// evaluated, the actor of [`Trainer::best`] (`dir/best/actor.*`), each file atomically.
     ///
     /// # Errors
     /// [`Error::Io`].
     pub fn save(&self, dir: &Path, revision: &str) -> Result<()> {
+        if let Some(best) = self.best_model(revision)? {
+            let best_dir = dir.join("best");
+            std::fs::create_dir_all(&best_dir).map_err(|source| Error::Io { path: best_dir.clone(), source })?;
+            best.save(&best_dir)?;
+        }
         Checkpoint::write(self, dir)?;
         write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
         let toml = toml::to_string(&self.config).map_err(|e| Error::InvalidConfig { message: e.to_string() })?;
@@ -948,6 +1015,9 @@ impl Checkpoint {
         ];
         for (name, net) in nets {
             w.add(name, &[net.params().len()], net.params());
+        }
+        if let Some(best) = &trainer.best_actor {
+            w.add("best_actor", &[best.params().len()], best.params());
         }
         for (k, adam) in state.adam.iter().enumerate() {
             w.add(format!("adam{k}.m"), &[adam.m.len()], &adam.m);
@@ -1047,7 +1117,12 @@ impl Checkpoint {
             return Err(bad(format!("{}: the checkpoint is for another robot", json.display())));
         }
         let sac = Sac::from_state(od, ad, config.sac.clone(), state)?;
-        let trainer = Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)?;
+        let best_actor = match body.progress.best_free {
+            Some(_) => Some(net("best_actor", actor_shape)?),
+            None => None,
+        };
+        let mut trainer = Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)?;
+        trainer.best_actor = best_actor;
         if !body.observation_scale.is_empty() && body.observation_scale != trainer.scale {
             return Err(bad(format!(
                 "{}: the checkpoint was trained with another input normalisation",

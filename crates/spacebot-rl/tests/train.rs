@@ -71,11 +71,44 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         assert_eq!(straight.sac().state(), resumed.sac().state(), "{}: learner state", strategy.name());
         assert_eq!(rows_without_time(&straight), rows_without_time(&resumed), "{}: rows", strategy.name());
         assert_eq!(straight.progress().q_m0, resumed.progress().q_m0);
+        let (best, actor) = straight.best().expect("the fixed set was evaluated");
+        assert_eq!(Some((best, actor)), resumed.best(), "{}: the best actor", strategy.name());
+        assert!(dir.join("best").join("actor.json").is_file(), "the best actor saved beside the checkpoint");
         let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
         assert!(csv.starts_with("epoch,env_steps,gradient_steps,"));
         assert_eq!(csv.lines().count(), 3, "header and the two epochs saved");
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+#[test]
+fn the_trainer_keeps_the_actor_of_its_best_free_evaluation() {
+    // Every epoch evaluates the fixed set; the kept actor is the one after the epoch with the highest
+    // success, the later of equals, and it is what `best/` deploys.
+    let mut config = tiny(Strategy::RandomInit);
+    config.epochs = 8;
+    config.free_eval_every = 1;
+    config.free_eval_episodes = 6;
+    let mut trainer = Trainer::new(config).unwrap();
+    assert!(trainer.best().is_none(), "nothing evaluated yet");
+    let stop = AtomicBool::new(false);
+    let mut evaluated = Vec::new();
+    for _ in 0..8 {
+        let EpochOutcome::Finished(row) = trainer.run_epoch(None, &stop).unwrap() else { panic!("interrupted") };
+        evaluated.push((row.epoch, row.free_success.expect("evaluated every epoch"), trainer.sac().actor().clone()));
+    }
+    let top = evaluated.iter().map(|e| e.1).fold(f64::NEG_INFINITY, f64::max);
+    let (epoch, success, actor) = evaluated.iter().rev().find(|e| e.1 == top).unwrap();
+    let (best, kept) = trainer.best().unwrap();
+    assert_eq!((best.epoch, best.success), (*epoch, *success));
+    assert_eq!(kept, actor);
+    let dir = std::env::temp_dir().join(format!("spacebot-best-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    trainer.save(&dir, "test").unwrap();
+    let model = ActorModel::load(&dir.join("best")).unwrap();
+    assert_eq!(model.mlp(), actor);
+    assert_eq!(model.info().provenance.get("epochs"), Some(&epoch.to_string()));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
