@@ -593,6 +593,10 @@ impl Trainer {
         match best {
             Some(b) => {
                 provenance.insert("epochs".into(), b.epoch.to_string());
+                if let Some(row) = self.rows.iter().find(|r| r.epoch == b.epoch) {
+                    provenance.insert("env_steps".into(), row.env_steps.to_string());
+                    provenance.insert("gradient_steps".into(), row.gradient_steps.to_string());
+                }
                 provenance.insert(
                     "selected".into(),
                     format!(

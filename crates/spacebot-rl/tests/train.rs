@@ -108,6 +108,8 @@ fn the_trainer_keeps_the_actor_of_its_best_free_evaluation() {
     let model = ActorModel::load(&dir.join("best")).unwrap();
     assert_eq!(model.mlp(), actor);
     assert_eq!(model.info().provenance.get("epochs"), Some(&epoch.to_string()));
+    let row = &trainer.rows()[epoch - 1];
+    assert_eq!(model.info().provenance.get("env_steps"), Some(&row.env_steps.to_string()));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
