@@ -714,8 +714,8 @@ impl Trainer {
         let (epsilon, hold) = (self.config.sac.exploration_epsilon, self.config.sac.exploration_hold);
         let mut total = 0.0;
         loop {
-            if self.progress.env_steps >= warmup && self.explore_left > 0 {
-                // An exploration step's action, held: `self.action` still has it.
+            if self.explore_left > 0 {
+                // An exploration step's action, held (only drawn after the warm-up): `self.action` still has it.
                 self.explore_left -= 1;
             } else if self.progress.env_steps < warmup
                 || (epsilon > 0.0 && self.sac.rng_mut().random_range(0.0..1.0) < epsilon)
