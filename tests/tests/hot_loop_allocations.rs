@@ -136,27 +136,46 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
             Default::default(),
         )
         .unwrap();
-        let mut policy = ModelPolicy::new(&model, "model:test");
-        let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
-        let mut phi = JointVector::zeros(3);
-        sim.reset().unwrap();
-        let mut act = vec![0.0f32; interface.act_dim()];
-        let input = vec![0.1; width];
-        policy.act(&sim.observation(), &mut phi).unwrap();
-        let before = allocations();
-        for _ in 0..50 {
+        // A single actor and a median ensemble of three (the same interface, other weights).
+        let others: Vec<_> = (2..4)
+            .map(|seed| {
+                let net = Sac::new(width, interface.act_dim(), SacConfig::default(), seed).unwrap();
+                ActorModel::new(
+                    net.actor().clone(),
+                    interface,
+                    model.info().observation_scale.clone(),
+                    model.info().phi_max,
+                    Default::default(),
+                )
+                .unwrap()
+            })
+            .collect();
+        let members = [vec![model.clone()], others].concat();
+        for mut policy in
+            [ModelPolicy::new(&model, "model:test"), ModelPolicy::from_members(&members, "ensemble").unwrap()]
+        {
+            let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
+            let mut phi = JointVector::zeros(3);
+            sim.reset().unwrap();
+            let mut act = vec![0.0f32; interface.act_dim()];
+            let input = vec![0.1; width];
             policy.act(&sim.observation(), &mut phi).unwrap();
-            sim.advance(&phi).unwrap();
-            sac.act(&input, false, &mut act).unwrap();
-            sac.act(&input, true, &mut act).unwrap();
+            let before = allocations();
+            for _ in 0..50 {
+                policy.act(&sim.observation(), &mut phi).unwrap();
+                sim.advance(&phi).unwrap();
+                sac.act(&input, false, &mut act).unwrap();
+                sac.act(&input, true, &mut act).unwrap();
+            }
+            let after = allocations();
+            assert!(phi.norm() > 0.0, "the policy produced a command");
+            assert_eq!(
+                after - before,
+                0,
+                "{state:?} {action:?} x{action_repeat}, {} member(s): policy inference allocated {} times",
+                policy.members(),
+                after - before
+            );
         }
-        let after = allocations();
-        assert!(phi.norm() > 0.0, "the policy produced a command");
-        assert_eq!(
-            after - before,
-            0,
-            "{state:?} {action:?} x{action_repeat}: policy inference allocated {} times",
-            after - before
-        );
     }
 }

@@ -31,6 +31,21 @@ enum Command {
     Train(train::TrainArgs),
     /// Run E1-E5 and write the report with figures, CSVs and episodes.
     Reproduce(reproduce::ReproduceArgs),
+    /// Combine trained models into a median ensemble directory (deployed as `model:DIR`).
+    Ensemble(EnsembleArgs),
+}
+
+#[derive(clap::Args)]
+struct EnsembleArgs {
+    /// The ensemble directory to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// How the members were chosen, recorded in `ensemble.json`.
+    #[arg(long, default_value = "")]
+    note: String,
+    /// Model directories (at least one; all with the same state, action and action repeat).
+    #[arg(required = true)]
+    members: Vec<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -38,7 +53,7 @@ struct SimulateArgs {
     /// `paper-dynamic` or a scenario TOML file.
     #[arg(long, default_value = "paper-dynamic")]
     scenario: String,
-    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor).
+    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor or an ensemble of them).
     #[arg(long, default_value = "none")]
     policy: String,
     /// Output folder.
@@ -48,7 +63,7 @@ struct SimulateArgs {
 
 #[derive(clap::Args)]
 struct EvaluateArgs {
-    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor).
+    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor or an ensemble of them).
     #[arg(long, default_value = "gpm")]
     policy: String,
     /// `free` or `near-start`.
@@ -97,6 +112,7 @@ fn main() -> Result<()> {
         Command::Evaluate(args) => evaluate(&args),
         Command::Train(args) => train::train(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
+        Command::Ensemble(args) => ensemble(&args),
     }
 }
 
@@ -191,6 +207,30 @@ fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner:
             None => bail!("unknown policy `{other}` (none, gpm, gpm-fd, model:DIR)"),
         },
     })
+}
+
+fn ensemble(args: &EnsembleArgs) -> Result<()> {
+    if spacebot_rl::EnsembleInfo::is_ensemble(&args.out) || args.out.join("actor.json").exists() {
+        bail!("{} already holds a model; choose a new directory", args.out.display());
+    }
+    let mut provenance = std::collections::BTreeMap::from([
+        ("rule".to_string(), "componentwise median of the members' deterministic actions".to_string()),
+        ("revision".to_string(), train::git_revision()),
+        ("sources".to_string(), args.members.iter().map(|m| m.display().to_string()).collect::<Vec<_>>().join(", ")),
+    ]);
+    if !args.note.is_empty() {
+        provenance.insert("note".into(), args.note.clone());
+    }
+    let sources: Vec<&std::path::Path> = args.members.iter().map(PathBuf::as_path).collect();
+    let info = spacebot_rl::EnsembleInfo::assemble(&args.out, &sources, provenance)
+        .with_context(|| format!("assembling the ensemble in {}", args.out.display()))?;
+    println!(
+        "wrote {} with {} members; deploy it as --policy model:{}",
+        args.out.display(),
+        info.members.len(),
+        args.out.display()
+    );
+    Ok(())
 }
 
 fn simulate(args: &SimulateArgs) -> Result<()> {

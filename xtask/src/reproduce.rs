@@ -11,7 +11,7 @@ use serde_json::{Value, json};
 use spacebot_bench::experiments::{self, MassKind};
 use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OraclePotential};
 use spacebot_planner::{Scenario, Simulator, ZeroPolicy};
-use spacebot_rl::{ModelPolicy, SacConfig, Strategy, TrainConfig, Trainer};
+use spacebot_rl::{EnsembleInfo, ModelPolicy, SacConfig, Strategy, TrainConfig, Trainer};
 
 use crate::charts::{Series, bars, lines};
 use crate::train::git_revision;
@@ -191,40 +191,57 @@ struct BeyondAgent {
     curves: Option<Curves>,
 }
 
-/// Every agent under `dir` (sorted by name; none when `dir` does not exist).
+/// Every agent under `dir`, single models and median ensembles (sorted by name; none when `dir` does
+/// not exist).
 fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
     let Ok(entries) = std::fs::read_dir(dir) else { return Ok(Vec::new()) };
-    let mut dirs: Vec<PathBuf> =
-        entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("actor.json").exists()).collect();
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("actor.json").exists() || EnsembleInfo::is_ensemble(p))
+        .collect();
     dirs.sort();
     dirs.into_iter()
         .map(|d| {
             let name = d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let model = spacebot_rl::ActorModel::load(&d).with_context(|| format!("loading {}", d.display()))?;
-            let config = d.join("config.toml");
-            let options = if config.exists() {
-                let c = TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?;
-                format!(
-                    "{}, seed {}, state `{}`, action `{}` held {} period(s), gamma {}, reward lambda_1 {} lambda_2 {} r_c {}",
-                    c.strategy.name(),
-                    c.seed,
-                    c.state.name(),
-                    c.action.name(),
-                    c.action_repeat,
-                    c.sac.gamma,
-                    c.reward.lambda_1,
-                    c.reward.lambda_2,
-                    c.reward.collision_penalty
-                ) + &sac_options(&c.sac)
-            } else {
-                format!("state `{}`, action `{}`", model.info().state.name(), model.info().action.name())
+            let policy = ModelPolicy::load(&d).with_context(|| format!("loading {}", d.display()))?;
+            let options = match policy.ensemble_info() {
+                Some(ensemble) => {
+                    let members = ensemble
+                        .members
+                        .iter()
+                        .map(|m| Ok(format!("`{}` ({})", m.display(), training_options(&d.join(m), &policy)?)))
+                        .collect::<Result<Vec<_>>>()?;
+                    format!("the componentwise median of {} actors: {}", members.len(), members.join("; "))
+                }
+                None => training_options(&d, &policy)?,
             };
             let csv = d.join("train.csv");
             let curves = if csv.exists() { Some(curves(&csv)?) } else { None };
-            let policy = ModelPolicy::new(&model, format!("model:{}", d.display()));
             Ok(BeyondAgent { name, dir: d, policy, options, curves })
         })
         .collect()
+}
+
+/// What the model in `dir` was trained with, from its `config.toml` (or the model's interface).
+fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
+    let config = dir.join("config.toml");
+    if !config.exists() {
+        let info = policy.info();
+        return Ok(format!("state `{}`, action `{}`", info.state.name(), info.action.name()));
+    }
+    let c = TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?;
+    Ok(format!(
+        "{}, seed {}, state `{}`, action `{}` held {} period(s), gamma {}, reward lambda_1 {} lambda_2 {} r_c {}",
+        c.strategy.name(),
+        c.seed,
+        c.state.name(),
+        c.action.name(),
+        c.action_repeat,
+        c.sac.gamma,
+        c.reward.lambda_1,
+        c.reward.lambda_2,
+        c.reward.collision_penalty
+    ) + &sac_options(&c.sac))
 }
 
 /// The SAC settings that differ from the paper's, each as `, name value` (empty when none does).

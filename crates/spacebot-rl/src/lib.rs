@@ -33,7 +33,9 @@ pub use env::{
     EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, Potential, RewardConfig, StepInfo, Transition,
 };
 pub use error::{Error, Result};
-pub use model::{ActorModel, Interface, ModelInfo, ModelPolicy, observation_scale};
+pub use model::{
+    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, Interface, ModelInfo, ModelPolicy, observation_scale,
+};
 #[cfg(feature = "training")]
 pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats, exploration_duration};
 pub use spacebot_planner::{ActionKind, StateKind};

@@ -6,6 +6,10 @@
 //! `l1.weight`, `l1.bias`, `l2.weight` `(2 act, hidden)`, `l2.bias`: PyTorch's `Linear` layout; the first
 //! `act` outputs are the Gaussian mean, the rest the log standard deviation) and `actor.json`
 //! ([`ModelInfo`]: widths, the observation scale, `phi_max`, and where the model came from).
+//!
+//! An ensemble is a directory with `ensemble.json` ([`EnsembleInfo`]) naming member model directories;
+//! its policy acts on the componentwise median of its members' deterministic actions
+//! ([`ModelPolicy::from_members`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -235,7 +239,8 @@ impl ActorModel {
     /// # Errors
     /// [`Error::Io`] for a missing file; [`Error::Checkpoint`] for a truncated, foreign or mismatched one.
     pub fn load(path: &Path) -> Result<Self> {
-        let dir = if path.is_dir() { path } else { path.parent().unwrap_or(Path::new(".")) };
+        // A file's directory; a path that is not there names itself in the error.
+        let dir = if path.is_file() { path.parent().unwrap_or(Path::new(".")) } else { path };
         let (weights, json) = Self::files(dir);
         let text = crate::io::read(&json)?;
         let info: ModelInfo = serde_json::from_slice(&text)
@@ -328,15 +333,20 @@ fn rows_sum(wt: &[f32], b: &[f32], x: &[f32], y: &mut [f32], relu: bool) {
     }
 }
 
-/// A trained actor as a [`NullSpacePolicy`]: `phi_dot = phi_max tanh(mean(scale * s))`, deterministic,
-/// allocation-free after construction. A model trained with an action repeat `k` decides at every
-/// `k`-th control period from [`NullSpacePolicy::reset`] on and holds its action in between, as in
-/// training.
+/// A trained actor, or the median of several, as a [`NullSpacePolicy`]:
+/// `phi_dot = phi_max tanh(mean(scale * s))`, deterministic, allocation-free after construction. A
+/// model trained with an action repeat `k` decides at every `k`-th control period from
+/// [`NullSpacePolicy::reset`] on and holds its action in between, as in training. An ensemble
+/// ([`ModelPolicy::from_members`]) computes the state once, runs every member's network on it and takes,
+/// per action component, the median of the members' `tanh(mean)` (the mean of the middle two for an
+/// even count); for the one-number `null-speed` action that is the median signed speed along the curve.
 #[derive(Debug, Clone)]
 pub struct ModelPolicy {
     name: String,
+    /// The first member's description (every member shares its interface, scale and `phi_max`).
     info: ModelInfo,
-    net: FrozenMlp,
+    ensemble: Option<EnsembleInfo>,
+    nets: Vec<FrozenMlp>,
     writer: StateWriter,
     action: Vec<Real>,
     state: Vec<Real>,
@@ -344,6 +354,10 @@ pub struct ModelPolicy {
     h1: Vec<f32>,
     h2: Vec<f32>,
     out: Vec<f32>,
+    /// Per action component, every member's `tanh(mean)` (component-major).
+    votes: Vec<f32>,
+    /// The combined action in `[-1, 1]`.
+    decided: Vec<f32>,
     /// Control periods since the last decision.
     held: usize,
 }
@@ -351,11 +365,45 @@ pub struct ModelPolicy {
 impl ModelPolicy {
     /// The policy of `model`, reported as `name`.
     pub fn new(model: &ActorModel, name: impl Into<String>) -> Self {
-        let info = model.info().clone();
-        let h = info.hidden;
+        Self::build(std::slice::from_ref(model), name.into())
+    }
+
+    /// The median ensemble of `members`, reported as `name`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for no member, or a member whose interface (joints, state, action,
+    /// action repeat), `phi_max` or observation scale differs from the first member's.
+    pub fn from_members(members: &[ActorModel], name: impl Into<String>) -> Result<Self> {
+        let Some(first) = members.first() else {
+            return Err(Error::InvalidConfig { message: "an ensemble needs at least one member".into() });
+        };
+        let reference = first.info();
+        for (k, m) in members.iter().enumerate().skip(1) {
+            let info = m.info();
+            let differs = if info.interface() != reference.interface() {
+                Some(format!("interface {:?} (member 0: {:?})", info.interface(), reference.interface()))
+            } else if info.phi_max != reference.phi_max {
+                Some(format!("phi_max {} (member 0: {})", info.phi_max, reference.phi_max))
+            } else if info.observation_scale != reference.observation_scale {
+                Some("observation scale".into())
+            } else {
+                None
+            };
+            if let Some(what) = differs {
+                return Err(Error::InvalidConfig { message: format!("ensemble member {k} differs in its {what}") });
+            }
+        }
+        Ok(Self::build(members, name.into()))
+    }
+
+    /// Members already checked to agree.
+    fn build(members: &[ActorModel], name: String) -> Self {
+        let info = members[0].info().clone();
+        let h = members.iter().map(|m| m.info().hidden).max().unwrap_or(0);
         Self {
-            name: name.into(),
-            net: FrozenMlp::new(model.mlp()),
+            name,
+            ensemble: None,
+            nets: members.iter().map(|m| FrozenMlp::new(m.mlp())).collect(),
             writer: StateWriter::new(info.state, info.interface().joints),
             action: vec![0.0; info.act_dim],
             state: vec![0.0; info.obs_dim],
@@ -363,30 +411,62 @@ impl ModelPolicy {
             h1: vec![0.0; h],
             h2: vec![0.0; h],
             out: vec![0.0; 2 * info.act_dim],
+            votes: vec![0.0; members.len() * info.act_dim],
+            decided: vec![0.0; info.act_dim],
             held: 0,
             info,
         }
     }
 
-    /// The network's output for `self.state`: scaled into `x`, forward into `out`. Allocation-free.
+    /// The combined action for `self.state` into `decided`: scaled into `x`, each member forward into
+    /// `out`, its `tanh(mean)` into `votes`, the median per component. Allocation-free.
     fn infer(&mut self) {
         for ((x, s), k) in self.x.iter_mut().zip(&self.state).zip(&self.info.observation_scale) {
             *x = (*s as f32) * k;
         }
-        self.net.forward(&self.x, &mut self.h1, &mut self.h2, &mut self.out);
+        let count = self.nets.len();
+        for (m, net) in self.nets.iter().enumerate() {
+            let h = net.shape.hidden;
+            net.forward(&self.x, &mut self.h1[..h], &mut self.h2[..h], &mut self.out);
+            for (j, mean) in self.out[..self.decided.len()].iter().enumerate() {
+                self.votes[j * count + m] = mean.tanh();
+            }
+        }
+        for (d, votes) in self.decided.iter_mut().zip(self.votes.chunks_exact_mut(count)) {
+            *d = median(votes);
+        }
     }
 
-    /// The model's description.
+    /// The description of the (first) member: the interface every member shares.
     pub fn info(&self) -> &ModelInfo {
         &self.info
     }
 
-    /// Loads `dir` and names the policy `model:<dir>`.
+    /// How many actors vote (1 for a single model).
+    pub fn members(&self) -> usize {
+        self.nets.len()
+    }
+
+    /// The `ensemble.json` the policy was loaded from, if it was.
+    pub fn ensemble_info(&self) -> Option<&EnsembleInfo> {
+        self.ensemble.as_ref()
+    }
+
+    /// Loads `dir` (a model, or an ensemble when it holds `ensemble.json`) and names the policy
+    /// `model:<dir>`.
     ///
     /// # Errors
-    /// As [`ActorModel::load`].
+    /// As [`ActorModel::load`] and [`EnsembleInfo::load`]; [`ModelPolicy::from_members`]'s for members
+    /// that do not agree.
     pub fn load(dir: &Path) -> Result<Self> {
-        Ok(Self::new(&ActorModel::load(dir)?, format!("model:{}", dir.display())))
+        let name = format!("model:{}", dir.display());
+        if !EnsembleInfo::is_ensemble(dir) {
+            return Ok(Self::new(&ActorModel::load(dir)?, name));
+        }
+        let ensemble = EnsembleInfo::load(dir)?;
+        let mut policy = Self::from_members(&ensemble.load_members(dir)?, name)?;
+        policy.ensemble = Some(ensemble);
+        Ok(policy)
     }
 
     /// The deterministic action in `[-1, 1]` for a raw state of Eq. (13). Allocation-free.
@@ -402,11 +482,17 @@ impl ModelPolicy {
         }
         self.state.copy_from_slice(state);
         self.infer();
-        for (a, m) in action.iter_mut().zip(&self.out) {
-            *a = m.tanh();
-        }
+        action.copy_from_slice(&self.decided);
         Ok(())
     }
+}
+
+/// The median of `v` (the mean of the middle two for an even length), sorting `v` in place; NaN sorts
+/// last. Allocation-free; `v` must not be empty.
+fn median(v: &mut [f32]) -> f32 {
+    v.sort_unstable_by(f32::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 impl NullSpacePolicy for ModelPolicy {
@@ -428,8 +514,8 @@ impl NullSpacePolicy for ModelPolicy {
         if self.held == 0 {
             self.writer.write(observation, &mut self.state)?;
             self.infer();
-            for (a, m) in self.action.iter_mut().zip(&self.out) {
-                *a = Real::from(m.tanh());
+            for (a, d) in self.action.iter_mut().zip(&self.decided) {
+                *a = Real::from(*d);
             }
         }
         self.held = (self.held + 1) % self.info.action_repeat;
@@ -439,5 +525,117 @@ impl NullSpacePolicy for ModelPolicy {
 
     fn reset(&mut self) {
         self.held = 0;
+    }
+}
+
+/// The `format` field of every `ensemble.json`.
+pub const ENSEMBLE_FORMAT: &str = "spacebot-ensemble";
+
+/// The file that makes a directory an ensemble.
+pub const ENSEMBLE_FILE: &str = "ensemble.json";
+
+/// `ensemble.json`: the member model directories of a median ensemble ([`ModelPolicy::from_members`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnsembleInfo {
+    /// Always [`ENSEMBLE_FORMAT`].
+    pub format: String,
+    /// File format version (1).
+    pub version: u32,
+    /// The member model directories, relative to the ensemble's directory (an absolute path stays as
+    /// it is).
+    pub members: Vec<PathBuf>,
+    /// Where the ensemble came from (how the members were chosen, revision, ...).
+    #[serde(default)]
+    pub provenance: BTreeMap<String, String>,
+}
+
+impl EnsembleInfo {
+    /// An ensemble of `members` (directories relative to where it is saved).
+    pub fn new(members: Vec<PathBuf>, provenance: BTreeMap<String, String>) -> Self {
+        Self { format: ENSEMBLE_FORMAT.into(), version: 1, members, provenance }
+    }
+
+    /// Whether `dir` holds an `ensemble.json`.
+    pub fn is_ensemble(dir: &Path) -> bool {
+        dir.join(ENSEMBLE_FILE).is_file()
+    }
+
+    /// Reads `dir/ensemble.json`.
+    ///
+    /// # Errors
+    /// [`Error::Io`] for a missing file; [`Error::Checkpoint`] for a malformed or foreign one, or one
+    /// that names no member.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let path = dir.join(ENSEMBLE_FILE);
+        let text = crate::io::read(&path)?;
+        let bad = |message: String| Error::Checkpoint { message: format!("{}: {message}", path.display()) };
+        let info: Self = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
+        if info.format != ENSEMBLE_FORMAT || info.version != 1 {
+            return Err(bad(format!(
+                "not a {ENSEMBLE_FORMAT} version 1 file (format {:?}, version {})",
+                info.format, info.version
+            )));
+        }
+        if info.members.is_empty() {
+            return Err(bad("names no member".into()));
+        }
+        Ok(info)
+    }
+
+    /// Writes `dir/ensemble.json` atomically.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
+        write_atomic(&dir.join(ENSEMBLE_FILE), text.as_bytes())
+    }
+
+    /// Loads every member, resolved against `dir`.
+    ///
+    /// # Errors
+    /// As [`ActorModel::load`], the message naming the member.
+    pub fn load_members(&self, dir: &Path) -> Result<Vec<ActorModel>> {
+        self.members
+            .iter()
+            .map(|m| {
+                let path = dir.join(m);
+                ActorModel::load(&path).map_err(|e| match e {
+                    Error::Checkpoint { message } => {
+                        Error::Checkpoint { message: format!("ensemble member {}: {message}", path.display()) }
+                    }
+                    other => other,
+                })
+            })
+            .collect()
+    }
+
+    /// Builds the ensemble directory `dir` from the model directories `sources`: copies each model's
+    /// files (`actor.json`, `actor.safetensors`, and `config.toml` and `train.csv` where present) into
+    /// `dir/<k>-<source name>`, writes `ensemble.json` naming them, and checks that the result loads.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; as [`ActorModel::load`] for a source that is not a model; as
+    /// [`ModelPolicy::from_members`] for sources that do not agree.
+    pub fn assemble(dir: &Path, sources: &[&Path], provenance: BTreeMap<String, String>) -> Result<Self> {
+        let models = sources.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
+        ModelPolicy::from_members(&models, "ensemble")?;
+        let mut members = Vec::with_capacity(sources.len());
+        for (k, source) in sources.iter().enumerate() {
+            let stem = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let member = PathBuf::from(format!("{k}-{stem}"));
+            for file in ["actor.json", "actor.safetensors", "config.toml", "train.csv"] {
+                let from = source.join(file);
+                if from.is_file() {
+                    write_atomic(&dir.join(&member).join(file), &crate::io::read(&from)?)?;
+                }
+            }
+            members.push(member);
+        }
+        let info = Self::new(members, provenance);
+        info.save(dir)?;
+        ModelPolicy::load(dir)?;
+        Ok(info)
     }
 }
