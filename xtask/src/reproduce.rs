@@ -942,3 +942,47 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     println!("[reproduce] report: {} ({:.0} s)", out.join("report.md").display(), total.elapsed().as_secs_f64());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_beyond_section_lists_single_agents_and_ensembles_with_their_members() {
+        let root = std::env::temp_dir().join(format!("spacebot-beyond-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let interface = spacebot_rl::Interface {
+            joints: 3,
+            state: spacebot_rl::StateKind::NullSpaceMargins,
+            action: spacebot_rl::ActionKind::NullSpeed,
+            action_repeat: 5,
+        };
+        let sources: Vec<PathBuf> = (0..2).map(|k| root.join(format!("src/run{k}"))).collect();
+        for (seed, dir) in sources.iter().enumerate() {
+            let sac = spacebot_rl::Sac::new(interface.obs_dim(), 1, SacConfig::default(), seed as u64).unwrap();
+            let scale = spacebot_rl::observation_scale(3, 0.1745, 0.1, interface.state);
+            let model = spacebot_rl::ActorModel::new(sac.actor().clone(), interface, scale, 0.1745, Default::default())
+                .unwrap();
+            model.save(dir).unwrap();
+            std::fs::write(dir.join("config.toml"), format!("strategy = \"random-init\"\nseed = {}\n", seed + 4))
+                .unwrap();
+        }
+        let beyond = root.join("beyond");
+        spacebot_rl::ActorModel::load(&sources[0]).unwrap().save(&beyond.join("single")).unwrap();
+        let refs: Vec<&Path> = sources.iter().map(PathBuf::as_path).collect();
+        EnsembleInfo::assemble(&beyond.join("vote"), &refs, Default::default()).unwrap();
+        std::fs::create_dir_all(beyond.join("empty")).unwrap();
+        let agents = beyond_agents(&beyond).unwrap();
+        let names: Vec<_> = agents.iter().map(|a| a.name.as_str()).collect();
+        assert_eq!(names, ["single", "vote"], "a folder with neither file is not an agent");
+        assert_eq!((agents[0].policy.members(), agents[1].policy.members()), (1, 2));
+        let options = &agents[1].options;
+        assert!(options.starts_with("the componentwise median of 2 actors"), "{options}");
+        assert!(
+            options.contains("`0-run0` (random-init, seed 4") && options.contains("`1-run1` (random-init, seed 5"),
+            "{options}"
+        );
+        assert!(agents[1].curves.is_none());
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}

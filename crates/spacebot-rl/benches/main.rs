@@ -1,4 +1,4 @@
-//! SAC update rate and policy inference, paper networks, batch 100, one thread:
+//! SAC update rate and policy inference (one actor, a median of five), paper networks, batch 100, one thread:
 //! `cargo bench -p spacebot-rl --bench main`.
 
 use std::hint::black_box;
@@ -45,6 +45,24 @@ fn sac(c: &mut Criterion) {
     let state: Vec<f64> = (0..14).map(|k| (k as f64 * 0.3).sin() * 0.05).collect();
     c.bench_function("ModelPolicy inference (deployed actor), one state", |b| {
         b.iter(|| policy.action(black_box(&state), &mut action).expect("ok"))
+    });
+    // The median of five actors (the size of `models/beyond/median5-random-init`).
+    let members: Vec<ActorModel> = (0..5)
+        .map(|seed| {
+            let net = Sac::new(14, 3, SacConfig::default(), seed).expect("valid");
+            ActorModel::new(
+                net.actor().clone(),
+                Interface::paper(3),
+                model.info().observation_scale.clone(),
+                0.1745,
+                Default::default(),
+            )
+            .expect("valid")
+        })
+        .collect();
+    let mut ensemble = ModelPolicy::from_members(&members, "bench").expect("agree");
+    c.bench_function("ModelPolicy inference (median of 5 actors), one state", |b| {
+        b.iter(|| ensemble.action(black_box(&state), &mut action).expect("ok"))
     });
 }
 
