@@ -1,0 +1,95 @@
+//! Why a policy's failures fail: on the feasible episodes of seeded `free` episodes, the policy's first
+//! way along the self-motion curve (with the oracle's or against it) and its outcome, against what a
+//! full-speed walk the other way from the oracle's does there (clears too, collides, stops at a joint
+//! limit for 3 periods, or times out). An `against` row whose other way clears is a start the oracle
+//! would also have taken; one whose other way collides is a wrong choice of direction.
+//!
+//! Run: `cargo run --release -p spacebot-bench --example wrong_way -- MODEL_DIR [episodes]` (a model or
+//! an ensemble directory).
+use spacebot_bench::*;
+use spacebot_dyn::math::JointVector;
+use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
+use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+
+fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let dir = args.get(1).ok_or("usage: wrong_way MODEL_DIR [episodes]")?;
+    let count: usize = args.get(2).map_or(Ok(300), |s| s.parse())?;
+    let d = ParameterSet::Paper.description();
+    let robot = FreeFloatingRobot::new(d.clone())?;
+    let geometry = RobotGeometry::new(GeometryConfig::default())?;
+    let set = generate(&robot, &geometry, Distribution::Free, count, 1, 0)?;
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default())?;
+    let mut policy = spacebot_rl::ModelPolicy::load(std::path::Path::new(dir))?;
+    // [policy started with oracle?][policy outcome 0 clear 1 coll 2 timeout][other way: 0 clear 1 coll 2 limit 3 timeout]
+    let mut table = [[[0usize; 4]; 3]; 2];
+    for t in oracle.episodes_to_clear(&robot, &set.episodes)? {
+        let centres: Vec<_> = t.episode.discs().iter().map(|o| o.center).collect();
+        let mut sim = Simulator::new(Scenario::hold(d.clone(), t.episode.state(), &centres, 600))?;
+        let safe = sim.scenario().geometry.safe_distance;
+        // The other way at full speed.
+        sim.reset()?;
+        let mut phi = JointVector::zeros(3);
+        let mut limited = 0;
+        let mut steps = 0;
+        let other = loop {
+            steps += 1;
+            let n = sim.jacobian().null_vector()?;
+            let s = -f64::from(t.direction);
+            let scale = sim.scenario().phi_max / n.amax();
+            phi.copy_from(&(n * (s * scale)));
+            let p = sim.advance(&phi)?;
+            if p.limit {
+                limited += 1
+            } else {
+                limited = 0
+            }
+            if p.collision.is_some() || sim.clearances().collision() {
+                break 1;
+            }
+            if sim.clearances().all_clear(safe) {
+                break 0;
+            }
+            if limited >= 3 {
+                break 2;
+            }
+            if steps >= 600 {
+                break 3;
+            }
+        };
+        sim.reset()?;
+        policy.reset();
+        let mut first = 0i8;
+        let mut k = 0;
+        let outcome = loop {
+            policy.act(&sim.observation(), &mut phi)?;
+            let n = sim.jacobian().null_vector()?;
+            if k == 0 {
+                first = n.dot(&phi).signum() as i8;
+            }
+            k += 1;
+            let p = sim.advance(&phi)?;
+            if p.collision.is_some() || sim.clearances().collision() {
+                break 1;
+            }
+            if sim.clearances().all_clear(safe) {
+                break 0;
+            }
+            if k >= 600 {
+                break 2;
+            }
+        };
+        table[usize::from(first == t.direction)][outcome][other] += 1;
+    }
+    println!("{dir} on the feasible episodes of {count} `free` episodes (seed 0)");
+    println!(
+        "policy start / outcome: [the other way from the oracle's at full speed: clears, collides, joint limit, timeout]"
+    );
+    for (w, wl) in ["against", "with"].iter().enumerate() {
+        for (o, ol) in ["clear", "collision", "timeout"].iter().enumerate() {
+            println!("{wl:<8} {ol:<10} {:?}", table[w][o]);
+        }
+    }
+    Ok(())
+}
