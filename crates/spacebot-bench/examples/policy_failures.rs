@@ -3,21 +3,17 @@
 //! null-space speed it uses (`|n . phi_dot| / (phi_max ||n||_1)`, 1 for a bang-bang command along `n`).
 //!
 //! Run: `cargo run --release -p spacebot-bench --example policy_failures -- [gpm|model:DIR] [episodes]`.
+#[path = "common/closed_loop.rs"]
+mod common;
 use spacebot_bench::*;
 use spacebot_dyn::math::JointVector;
-use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
-use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let name = args.get(1).map_or("gpm", String::as_str);
     let count: usize = args.get(2).map_or(Ok(300), |s| s.parse())?;
-    let d = ParameterSet::Paper.description();
-    let robot = FreeFloatingRobot::new(d.clone())?;
-    let geometry = RobotGeometry::new(GeometryConfig::default())?;
-    let set = generate(&robot, &geometry, Distribution::Free, count, 1, 0)?;
-    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default())?;
+    let (d, robot, set, mut oracle) = common::free_episodes(count)?;
     let mut policy: Box<dyn NullSpacePolicy> = match name.strip_prefix("model:") {
         Some(dir) => Box::new(spacebot_rl::ModelPolicy::load(std::path::Path::new(dir))?),
         None => Box::new(Gpm::new(GpmConfig::default(), 3)),
@@ -44,15 +40,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             used += along.abs() / (sim.scenario().phi_max * n.lp_norm(1));
             n_steps += 1;
             let period = sim.advance(&phi)?;
-            let safe = sim.scenario().geometry.safe_distance;
-            if period.collision.is_some() || sim.clearances().collision() {
-                break 1;
-            }
-            if sim.clearances().all_clear(safe) {
-                break 0;
-            }
-            if n_steps >= 600 {
-                break 2;
+            if let Some(end) = common::end(&sim, &period, n_steps) {
+                break end as usize;
             }
         };
         let way = usize::from(first != direction);

@@ -6,28 +6,22 @@
 //!
 //! Run: `cargo run --release -p spacebot-bench --example wrong_way -- MODEL_DIR [episodes]` (a model or
 //! an ensemble directory).
-use spacebot_bench::*;
+#[path = "common/closed_loop.rs"]
+mod common;
 use spacebot_dyn::math::JointVector;
-use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
-use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let dir = args.get(1).ok_or("usage: wrong_way MODEL_DIR [episodes]")?;
     let count: usize = args.get(2).map_or(Ok(300), |s| s.parse())?;
-    let d = ParameterSet::Paper.description();
-    let robot = FreeFloatingRobot::new(d.clone())?;
-    let geometry = RobotGeometry::new(GeometryConfig::default())?;
-    let set = generate(&robot, &geometry, Distribution::Free, count, 1, 0)?;
-    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default())?;
+    let (d, robot, set, mut oracle) = common::free_episodes(count)?;
     let mut policy = spacebot_rl::ModelPolicy::load(std::path::Path::new(dir))?;
     // [policy started with oracle?][policy outcome 0 clear 1 coll 2 timeout][other way: 0 clear 1 coll 2 limit 3 timeout]
     let mut table = [[[0usize; 4]; 3]; 2];
     for t in oracle.episodes_to_clear(&robot, &set.episodes)? {
         let centres: Vec<_> = t.episode.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), t.episode.state(), &centres, 600))?;
-        let safe = sim.scenario().geometry.safe_distance;
         // The other way at full speed.
         sim.reset()?;
         let mut phi = JointVector::zeros(3);
@@ -40,22 +34,12 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             let scale = sim.scenario().phi_max / n.amax();
             phi.copy_from(&(n * (s * scale)));
             let p = sim.advance(&phi)?;
-            if p.limit {
-                limited += 1
-            } else {
-                limited = 0
-            }
-            if p.collision.is_some() || sim.clearances().collision() {
-                break 1;
-            }
-            if sim.clearances().all_clear(safe) {
-                break 0;
-            }
-            if limited >= 3 {
-                break 2;
-            }
-            if steps >= 600 {
-                break 3;
+            limited = if p.limit { limited + 1 } else { 0 };
+            match common::end(&sim, &p, steps) {
+                Some(end @ (common::End::Clear | common::End::Collision)) => break end as usize,
+                _ if limited >= 3 => break 2,
+                Some(common::End::Timeout) => break 3,
+                None => {}
             }
         };
         sim.reset()?;
@@ -70,14 +54,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             }
             k += 1;
             let p = sim.advance(&phi)?;
-            if p.collision.is_some() || sim.clearances().collision() {
-                break 1;
-            }
-            if sim.clearances().all_clear(safe) {
-                break 0;
-            }
-            if k >= 600 {
-                break 2;
+            if let Some(end) = common::end(&sim, &p, k) {
+                break end as usize;
             }
         };
         table[usize::from(first == t.direction)][outcome][other] += 1;
