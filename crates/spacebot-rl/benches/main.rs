@@ -1,4 +1,4 @@
-//! SAC update rate and policy inference (one actor, a median of five), paper networks, batch 100, one thread:
+//! SAC update rate and policy inference (one actor, a median of seven), paper networks, batch 100, one thread:
 //! `cargo bench -p spacebot-rl --bench main`.
 
 use std::hint::black_box;
@@ -46,8 +46,8 @@ fn sac(c: &mut Criterion) {
     c.bench_function("ModelPolicy inference (deployed actor), one state", |b| {
         b.iter(|| policy.action(black_box(&state), &mut action).expect("ok"))
     });
-    // The median of five actors (the size of `models/beyond/median5-random-init`).
-    let members: Vec<ActorModel> = (0..5)
+    // The median of seven actors (the size of `models/beyond/median7-random-init`).
+    let members: Vec<ActorModel> = (0..7)
         .map(|seed| {
             let net = Sac::new(14, 3, SacConfig::default(), seed).expect("valid");
             ActorModel::new(
@@ -61,7 +61,7 @@ fn sac(c: &mut Criterion) {
         })
         .collect();
     let mut ensemble = ModelPolicy::from_members(&members, "bench").expect("agree");
-    c.bench_function("ModelPolicy inference (median of 5 actors), one state", |b| {
+    c.bench_function("ModelPolicy inference (median of 7 actors), one state", |b| {
         b.iter(|| ensemble.action(black_box(&state), &mut action).expect("ok"))
     });
 }
