@@ -1,13 +1,14 @@
 //! Why a policy's failures fail: on the feasible episodes of seeded `free` episodes, the policy's first
 //! way along the self-motion curve (with the oracle's or against it) and its outcome, against what a
-//! full-speed walk the other way from the oracle's does there (clears too, collides, stops at a joint
-//! limit for 3 periods, or times out). An `against` row whose other way clears is a start the oracle
+//! full-speed walk the other way from the oracle's does there ([`spacebot_bench::Oracle::walk_way`]: clears
+//! too, collides, ends at a joint limit, or times out). An `against` row whose other way clears is a start the oracle
 //! would also have taken; one whose other way collides is a wrong choice of direction.
 //!
 //! Run: `cargo run --release -p spacebot-bench --example wrong_way -- MODEL_DIR [episodes]` (a model or
 //! an ensemble directory).
 #[path = "common/closed_loop.rs"]
 mod common;
+use spacebot_bench::WayEnd;
 use spacebot_dyn::math::JointVector;
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
 
@@ -22,26 +23,14 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     for t in oracle.episodes_to_clear(&robot, &set.episodes)? {
         let centres: Vec<_> = t.episode.discs().iter().map(|o| o.center).collect();
         let mut sim = Simulator::new(Scenario::hold(d.clone(), t.episode.state(), &centres, 600))?;
-        // The other way at full speed.
-        sim.reset()?;
-        let mut phi = JointVector::zeros(3);
-        let mut limited = 0;
-        let mut steps = 0;
-        let other = loop {
-            steps += 1;
-            let n = sim.jacobian().null_vector()?;
-            let s = -f64::from(t.direction);
-            let scale = sim.scenario().phi_max / n.amax();
-            phi.copy_from(&(n * (s * scale)));
-            let p = sim.advance(&phi)?;
-            limited = if p.limit { limited + 1 } else { 0 };
-            match common::end(&sim, &p, steps) {
-                Some(end @ (common::End::Clear | common::End::Collision)) => break end as usize,
-                _ if limited >= 3 => break 2,
-                Some(common::End::Timeout) => break 3,
-                None => {}
-            }
+        // The other way, walked by the oracle.
+        let other = match oracle.walk_way(&robot, &t.episode.state(), &t.episode.discs(), -t.direction)? {
+            WayEnd::Clear(_) => 0,
+            WayEnd::Collision => 1,
+            WayEnd::JointLimit => 2,
+            WayEnd::Timeout | WayEnd::Singular => 3,
         };
+        let mut phi = JointVector::zeros(3);
         sim.reset()?;
         policy.reset();
         let mut first = 0i8;

@@ -20,7 +20,7 @@ pub use ceiling::{OracleCeiling, OraclePotential};
 pub use error::{Error, Result};
 pub use evaluate::{EpisodeOutcome, Evaluation, evaluate, evaluate_known, feasibility};
 pub use gpm::{Gpm, GpmConfig, GradientMethod};
-pub use oracle::{Feasibility, Oracle, OracleConfig, ToClear};
+pub use oracle::{Feasibility, Oracle, OracleConfig, ToClear, WayEnd};
 /// The test-episode distributions live in spacebot-planner, so that the learning strategies can use the
 /// obstacle rule too; they are re-exported here, where the experiments use them.
 pub use spacebot_planner::episodes::{self, Distribution, Episode, EpisodeSet, Rejections, generate, place_obstacles};

@@ -48,6 +48,21 @@ pub enum Feasibility {
     Infeasible,
 }
 
+/// How one way along the self-motion curve ends for the oracle's full-speed walk ([`Oracle::walk_way`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WayEnd {
+    /// Every clearance exceeds `d_s` after this many control steps.
+    Clear(usize),
+    /// A component collides on the way.
+    Collision,
+    /// A joint limit stops the walk for a whole control period: the curve ends there in this direction.
+    JointLimit,
+    /// The step budget (or the bound searched) runs out first.
+    Timeout,
+    /// `J_f` loses rank on the way, so the null direction is undefined.
+    Singular,
+}
+
 /// An episode that motion along the self-motion curve can clear and that is not clear at its start:
 /// where a null-space method has a choice to make. See [`Oracle::episodes_to_clear`].
 #[derive(Debug, Clone, Copy)]
@@ -125,7 +140,7 @@ impl Oracle {
         let mut best: Option<(usize, i8)> = None;
         for direction in [1i8, -1] {
             let found = self.walk(robot, state, obstacles, x0, direction, best.map(|b| b.0))?;
-            if let Some(steps) = found
+            if let WayEnd::Clear(steps) = found
                 && best.is_none_or(|b| steps < b.0)
             {
                 best = Some((steps, direction));
@@ -159,7 +174,37 @@ impl Oracle {
         Ok(out)
     }
 
-    /// Walks the curve in one direction; the control step at which every clearance exceeds `d_s`.
+    /// Walks the curve from `state` in one `direction` (`+1` along the null vector, `-1` against it) at
+    /// full speed for up to the configured step count, as [`Oracle::decide`] does, and says how that way
+    /// ends. A start that is already clear reads `Clear(0)`, one in collision `Collision`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a direction other than `+-1`; numerical errors of the layers below.
+    pub fn walk_way(
+        &mut self,
+        robot: &FreeFloatingRobot,
+        state: &RobotState,
+        obstacles: &[Obstacle],
+        direction: i8,
+    ) -> Result<WayEnd> {
+        if direction.abs() != 1 {
+            return Err(Error::InvalidConfig {
+                message: format!("a way along the curve is +1 or -1, not {direction}"),
+            });
+        }
+        self.jacobian.update(robot, state)?;
+        self.geometry.compute(self.jacobian.frames(), obstacles, &mut self.clearances)?;
+        if self.clearances.collision() {
+            return Ok(WayEnd::Collision);
+        }
+        if self.clearances.all_clear(self.geometry.config().safe_distance) {
+            return Ok(WayEnd::Clear(0));
+        }
+        let x0 = self.jacobian.frames().end_effector;
+        self.walk(robot, state, obstacles, x0, direction, None)
+    }
+
+    /// Walks the curve in one direction for up to `better_than` (or the configured) steps.
     fn walk(
         &mut self,
         robot: &FreeFloatingRobot,
@@ -168,7 +213,7 @@ impl Oracle {
         x0: Vec2,
         direction: i8,
         better_than: Option<usize>,
-    ) -> Result<Option<usize>> {
+    ) -> Result<WayEnd> {
         let safe = self.geometry.config().safe_distance;
         let h = self.config.dt / self.config.refinements as Real;
         let limit = better_than.unwrap_or(self.config.steps).min(self.config.steps);
@@ -179,7 +224,7 @@ impl Oracle {
             let mut stuck = true;
             for _ in 0..self.config.refinements {
                 self.jacobian.update(robot, &state)?;
-                let Ok(n) = self.jacobian.null_vector() else { return Ok(None) };
+                let Ok(n) = self.jacobian.null_vector() else { return Ok(WayEnd::Singular) };
                 for j in 0..3 {
                     self.phi[j] = sign * self.config.phi_max * n[j].signum();
                 }
@@ -201,19 +246,19 @@ impl Oracle {
                 )?;
                 stuck &= report.null_scale == 0.0;
                 if collided {
-                    return Ok(None);
+                    return Ok(WayEnd::Collision);
                 }
             }
             self.jacobian.update(robot, &state)?;
             self.geometry.compute(self.jacobian.frames(), obstacles, &mut self.clearances)?;
             if self.clearances.all_clear(safe) {
-                return Ok(Some(step));
+                return Ok(WayEnd::Clear(step));
             }
             if stuck {
                 // The curve ends at a joint limit in this direction.
-                return Ok(None);
+                return Ok(WayEnd::JointLimit);
             }
         }
-        Ok(None)
+        Ok(WayEnd::Timeout)
     }
 }

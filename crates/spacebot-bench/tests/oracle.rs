@@ -29,6 +29,67 @@ fn an_obstacle_near_the_end_effector_is_infeasible_and_a_clear_start_needs_no_st
     assert_eq!(oracle.decide(&robot, &state, &[]).unwrap(), Feasibility::Feasible { steps: 0, direction: 0 });
 }
 
+/// The oracle's walk at the control rate through the planner: full speed along `direction` times `n`.
+struct Walk(f64);
+
+impl spacebot_planner::NullSpacePolicy for Walk {
+    fn name(&self) -> &str {
+        "walk"
+    }
+    fn act(
+        &mut self,
+        o: &spacebot_planner::Observation<'_>,
+        phi: &mut spacebot_dyn::math::JointVector,
+    ) -> spacebot_planner::Result<()> {
+        let n = o.jacobian.null_vector()?;
+        for j in 0..3 {
+            phi[j] = self.0 * o.phi_max * n[j].signum();
+        }
+        Ok(())
+    }
+}
+
+/// `e` walked one way in the simulator for up to 600 control steps.
+fn replay(e: &spacebot_bench::Episode, direction: i8) -> (spacebot_planner::RunSummary, spacebot_planner::Trace) {
+    let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
+    let mut sim = Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap();
+    sim.run(&mut Walk(f64::from(direction))).unwrap()
+}
+
+#[test]
+fn each_way_along_the_curve_ends_as_the_verdict_and_the_simulator_say() {
+    use spacebot_bench::WayEnd;
+    let (robot, geometry) = paper();
+    let set = generate(&robot, &geometry, Distribution::Free, 40, 1, 7).unwrap();
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
+    let (mut collisions, mut replayed) = (0, 0);
+    for e in &set.episodes {
+        let (state, discs) = (e.state(), e.discs());
+        let ways = [1, -1].map(|d| oracle.walk_way(&robot, &state, &discs, d).unwrap());
+        match oracle.decide(&robot, &state, &discs).unwrap() {
+            Feasibility::Infeasible => assert!(ways.iter().all(|w| !matches!(w, WayEnd::Clear(_))), "{ways:?}"),
+            Feasibility::Feasible { steps: 0, .. } => assert_eq!(ways, [WayEnd::Clear(0); 2]),
+            Feasibility::Feasible { steps, direction } => {
+                let chosen = ways[usize::from(direction == -1)];
+                assert_eq!(chosen, WayEnd::Clear(steps), "the verdict's way");
+                let other = ways[usize::from(direction == 1)];
+                assert!(!matches!(other, WayEnd::Clear(s) if s < steps), "the verdict takes the shorter way");
+            }
+        }
+        // A way the oracle's walk sees collide collides when replayed at the control rate too.
+        for (way, d) in ways.iter().zip([1i8, -1]) {
+            if *way == WayEnd::Collision {
+                replayed += 1;
+                collisions += usize::from(replay(e, d).0.termination == Termination::Collision);
+            }
+        }
+    }
+    assert!(replayed >= 10, "only {replayed} colliding ways");
+    assert!(collisions * 10 >= replayed * 9, "{collisions} of {replayed} colliding ways collide in the simulator");
+    let state = set.episodes[0].state();
+    assert!(matches!(oracle.walk_way(&robot, &state, &set.episodes[0].discs(), 0), Err(Error::InvalidConfig { .. })));
+}
+
 #[test]
 fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
     // The oracle's walk, replayed at the control rate through the planner: full speed along +-n.
@@ -42,27 +103,7 @@ fn a_feasible_verdict_is_reproduced_by_walking_the_curve_in_the_simulator() {
     for t in &to_clear {
         let (e, steps, direction) = (t.episode, t.steps, t.direction);
         assert!(steps > 0 && direction.abs() == 1 && std::ptr::eq(e, &set.episodes[t.index]));
-        struct Walk(f64);
-        impl spacebot_planner::NullSpacePolicy for Walk {
-            fn name(&self) -> &str {
-                "walk"
-            }
-            fn act(
-                &mut self,
-                o: &spacebot_planner::Observation<'_>,
-                phi: &mut spacebot_dyn::math::JointVector,
-            ) -> spacebot_planner::Result<()> {
-                let n = o.jacobian.null_vector()?;
-                for j in 0..3 {
-                    phi[j] = self.0 * o.phi_max * n[j].signum();
-                }
-                Ok(())
-            }
-        }
-        let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
-        let mut sim =
-            Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap();
-        let (summary, _) = sim.run(&mut Walk(f64::from(direction))).unwrap();
+        let (summary, _) = replay(e, direction);
         assert_eq!(summary.termination, Termination::Clear, "oracle said {steps} steps");
         // Stepping at 0.1 s the walk takes about as long as the oracle's finer walk.
         assert!(summary.steps.abs_diff(steps) <= 2 + steps / 10, "{} vs {steps}", summary.steps);

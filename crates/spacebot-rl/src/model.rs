@@ -374,6 +374,12 @@ impl ModelPolicy {
     /// [`Error::InvalidConfig`] for no member, or a member whose interface (joints, state, action,
     /// action repeat), `phi_max` or observation scale differs from the first member's.
     pub fn from_members(members: &[ActorModel], name: impl Into<String>) -> Result<Self> {
+        Self::check_members(members)?;
+        Ok(Self::build(members, name.into()))
+    }
+
+    /// That `members` is not empty and every member agrees with the first (see [`Self::from_members`]).
+    fn check_members(members: &[ActorModel]) -> Result<()> {
         let Some(first) = members.first() else {
             return Err(Error::InvalidConfig { message: "an ensemble needs at least one member".into() });
         };
@@ -393,7 +399,7 @@ impl ModelPolicy {
                 return Err(Error::InvalidConfig { message: format!("ensemble member {k} differs in its {what}") });
             }
         }
-        Ok(Self::build(members, name.into()))
+        Ok(())
     }
 
     /// Members already checked to agree.
@@ -620,7 +626,7 @@ impl EnsembleInfo {
     /// [`ModelPolicy::from_members`] for sources that do not agree.
     pub fn assemble(dir: &Path, sources: &[&Path], provenance: BTreeMap<String, String>) -> Result<Self> {
         let models = sources.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
-        ModelPolicy::from_members(&models, "ensemble")?;
+        ModelPolicy::check_members(&models)?;
         let mut members = Vec::with_capacity(sources.len());
         for (k, source) in sources.iter().enumerate() {
             let stem = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
