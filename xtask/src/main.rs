@@ -33,6 +33,24 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Combine trained models into a median ensemble directory (deployed as `model:DIR`).
     Ensemble(EnsembleArgs),
+    /// Distil a model or an ensemble into one actor by DAgger (a model directory deployed as `model:DIR`).
+    Distil(DistilArgs),
+}
+
+#[derive(clap::Args)]
+struct DistilArgs {
+    /// The teacher: a model or an ensemble directory.
+    #[arg(long)]
+    teacher: PathBuf,
+    /// The student's model directory to write (`actor.*`, `distil.toml`, `distil.csv`).
+    #[arg(long)]
+    out: PathBuf,
+    /// A `DistilConfig` TOML (absent keys take the defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Overrides the configuration's seed.
+    #[arg(long)]
+    seed: Option<u64>,
 }
 
 #[derive(clap::Args)]
@@ -113,6 +131,7 @@ fn main() -> Result<()> {
         Command::Train(args) => train::train(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Ensemble(args) => ensemble(&args),
+        Command::Distil(args) => distil(&args),
     }
 }
 
@@ -230,6 +249,37 @@ fn ensemble(args: &EnsembleArgs) -> Result<()> {
         info.members.len(),
         args.out.display()
     );
+    Ok(())
+}
+
+fn distil(args: &DistilArgs) -> Result<()> {
+    if spacebot_rl::EnsembleInfo::is_ensemble(&args.out) || args.out.join("actor.json").exists() {
+        bail!("{} already holds a model; choose a new directory", args.out.display());
+    }
+    let mut config = match &args.config {
+        Some(path) => spacebot_rl::DistilConfig::load(path)?,
+        None => spacebot_rl::DistilConfig::default(),
+    };
+    if let Some(seed) = args.seed {
+        config.seed = seed;
+    }
+    let provenance = std::collections::BTreeMap::from([("revision".to_string(), train::git_revision())]);
+    println!(
+        "distilling {} by DAgger: {} rounds of {} episodes, {} Adam steps each, seed {}",
+        args.teacher.display(),
+        config.rounds,
+        config.episodes_per_round,
+        config.gradient_steps,
+        config.seed
+    );
+    println!("{}", spacebot_rl::RoundRow::CSV_HEADER);
+    let done = spacebot_rl::distil(&args.teacher, &config, provenance, |row| println!("{}", row.csv_line()))
+        .with_context(|| format!("distilling {}", args.teacher.display()))?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    spacebot_rl::io::write_atomic(&args.out.join("distil.toml"), config.to_toml()?.as_bytes())?;
+    spacebot_rl::io::write_atomic(&args.out.join("distil.csv"), done.csv().as_bytes())?;
+    done.model.save(&args.out)?;
+    println!("wrote {}; deploy it as --policy model:{}", args.out.display(), args.out.display());
     Ok(())
 }
 

@@ -222,8 +222,26 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
         .collect()
 }
 
-/// What the model in `dir` was trained with, from its `config.toml` (or the model's interface).
+/// What the model in `dir` was trained with, from its `config.toml`, or for a distilled model its
+/// `distil.toml` and teacher (else the model's interface).
 fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
+    let distil = dir.join("distil.toml");
+    if distil.exists() {
+        let c = spacebot_rl::DistilConfig::load(&distil).with_context(|| format!("reading {}", distil.display()))?;
+        let teacher = policy.info().provenance.get("distilled_from").map_or("?", String::as_str);
+        return Ok(format!(
+            "one actor distilled by DAgger from `{teacher}`: {} rounds of {} `free` episodes after the teacher's, \
+             {} Adam steps each, seed {}, starting from {}",
+            c.rounds,
+            c.episodes_per_round,
+            c.gradient_steps,
+            c.seed,
+            match c.init {
+                spacebot_rl::StudentInit::FirstMember => "the first member's weights",
+                spacebot_rl::StudentInit::Random => "fresh weights",
+            }
+        ));
+    }
     let config = dir.join("config.toml");
     if !config.exists() {
         let info = policy.info();
@@ -948,7 +966,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_beyond_section_lists_single_agents_and_ensembles_with_their_members() {
+    fn the_beyond_section_lists_single_agents_distilled_actors_and_ensembles() {
         let root = std::env::temp_dir().join(format!("spacebot-beyond-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let interface = spacebot_rl::Interface {
@@ -972,9 +990,29 @@ mod tests {
         let refs: Vec<&Path> = sources.iter().map(PathBuf::as_path).collect();
         EnsembleInfo::assemble(&beyond.join("vote"), &refs, Default::default()).unwrap();
         std::fs::create_dir_all(beyond.join("empty")).unwrap();
+        let distilled = beyond.join("student");
+        let mut provenance = std::collections::BTreeMap::new();
+        provenance.insert("distilled_from".to_string(), "models/beyond/vote".to_string());
+        let student = spacebot_rl::ActorModel::load(&sources[1]).unwrap();
+        let info = student.info();
+        spacebot_rl::ActorModel::new(
+            student.mlp().clone(),
+            info.interface(),
+            info.observation_scale.clone(),
+            info.phi_max,
+            provenance,
+        )
+        .unwrap()
+        .save(&distilled)
+        .unwrap();
+        let config = spacebot_rl::DistilConfig { rounds: 3, ..Default::default() };
+        std::fs::write(distilled.join("distil.toml"), config.to_toml().unwrap()).unwrap();
         let agents = beyond_agents(&beyond).unwrap();
         let names: Vec<_> = agents.iter().map(|a| a.name.as_str()).collect();
-        assert_eq!(names, ["single", "vote"], "a folder with neither file is not an agent");
+        assert_eq!(names, ["single", "student", "vote"], "a folder with neither file is not an agent");
+        let options = &agents[1].options;
+        assert!(options.starts_with("one actor distilled by DAgger from `models/beyond/vote`: 3 rounds"), "{options}");
+        let agents = [&agents[0], &agents[2]];
         assert_eq!((agents[0].policy.members(), agents[1].policy.members()), (1, 2));
         let options = &agents[1].options;
         assert!(options.starts_with("the componentwise median of 2 actors"), "{options}");

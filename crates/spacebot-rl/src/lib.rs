@@ -16,6 +16,8 @@
 //! assert!(r.obstacle_term(0.02, 0.02).abs() < 1e-15);
 //! ```
 
+#[cfg(feature = "training")]
+pub mod distil;
 pub mod env;
 pub mod error;
 pub mod io;
@@ -29,6 +31,8 @@ pub mod sac;
 #[cfg(feature = "training")]
 pub mod train;
 
+#[cfg(feature = "training")]
+pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
 pub use env::{
     EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, Potential, RewardConfig, StepInfo, Transition,
 };

@@ -463,26 +463,26 @@ fn mm_input_grad(dy: &[f32], w: &[f32], dx: &mut [f32], rows: usize, i: usize, o
 
 /// The activations of one perceptron over a batch, kept for its backward pass, and the gradient buffers.
 #[derive(Debug, Clone)]
-struct MlpWork {
+pub(crate) struct MlpWork {
     shape: MlpShape,
     rows: usize,
     /// Input, `rows x input`.
-    x: Vec<f32>,
+    pub(crate) x: Vec<f32>,
     /// Hidden activations after ReLU.
     h1: Vec<f32>,
     h2: Vec<f32>,
     /// Output, `rows x output`.
-    y: Vec<f32>,
+    pub(crate) y: Vec<f32>,
     /// Gradient scratch: `d h2`, `d h1`, input gradient.
     dh2: Vec<f32>,
     dh1: Vec<f32>,
     dx: Vec<f32>,
     /// Parameter gradient, the layout of [`Mlp::params`].
-    grad: Vec<f32>,
+    pub(crate) grad: Vec<f32>,
 }
 
 impl MlpWork {
-    fn new(shape: MlpShape, rows: usize) -> Self {
+    pub(crate) fn new(shape: MlpShape, rows: usize) -> Self {
         let h = shape.hidden;
         Self {
             shape,
@@ -500,7 +500,7 @@ impl MlpWork {
 
     /// Forward pass of `net` over `self.x`.
     #[inline(always)]
-    fn forward(&mut self, net: &Mlp) {
+    pub(crate) fn forward(&mut self, net: &Mlp) {
         let (r, s) = (self.rows, self.shape);
         let (w, b) = net.layer(0);
         mm_forward(&self.x, w, &mut self.h1, r, s.input, s.hidden);
@@ -516,7 +516,7 @@ impl MlpWork {
     /// Backward pass from `dy` (`rows x output`, the loss gradient of the output). Writes the parameter
     /// gradient when `param_grad`, the input gradient into `self.dx` when `input_grad`.
     #[inline(always)]
-    fn backward(&mut self, net: &Mlp, dy: &[f32], param_grad: bool, input_grad: bool) {
+    pub(crate) fn backward(&mut self, net: &Mlp, dy: &[f32], param_grad: bool, input_grad: bool) {
         let (r, s) = (self.rows, self.shape);
         let h = s.hidden;
         let offsets = [s.offsets(0), s.offsets(1), s.offsets(2)];
