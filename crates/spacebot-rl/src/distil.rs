@@ -94,10 +94,7 @@ impl DistilConfig {
     /// [`Error::Io`] for an unreadable file, [`Error::InvalidConfig`] naming the file for bad TOML or
     /// an unknown key, and [`DistilConfig::validate`]'s errors.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = crate::io::read(path)?;
-        let text = String::from_utf8_lossy(&text);
-        let config: Self =
-            toml::from_str(&text).map_err(|e| Error::InvalidConfig { message: format!("{}: {e}", path.display()) })?;
+        let config: Self = crate::io::read_toml(path)?;
         config.validate()?;
         Ok(config)
     }

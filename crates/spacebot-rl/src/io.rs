@@ -34,6 +34,18 @@ pub fn read(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })
 }
 
+/// Reads a settings file in TOML: unknown keys and bad values are [`Error::InvalidConfig`] naming the
+/// file and the key.
+///
+/// # Errors
+/// [`Error::Io`] for an unreadable file; [`Error::InvalidConfig`].
+#[cfg(feature = "training")]
+pub fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = read(path)?;
+    toml::from_str(&String::from_utf8_lossy(&text))
+        .map_err(|e| Error::InvalidConfig { message: format!("{}: {e}", path.display()) })
+}
+
 /// One `f32` tensor to write.
 struct F32View {
     shape: Vec<usize>,

@@ -135,10 +135,7 @@ impl TrainConfig {
     /// # Errors
     /// [`Error::Io`], or [`Error::InvalidConfig`] naming the key.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = crate::io::read(path)?;
-        let text = String::from_utf8_lossy(&text);
-        let config: Self =
-            toml::from_str(&text).map_err(|e| Error::InvalidConfig { message: format!("{}: {e}", path.display()) })?;
+        let config: Self = crate::io::read_toml(path)?;
         config.validate()?;
         Ok(config)
     }
