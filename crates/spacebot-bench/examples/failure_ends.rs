@@ -43,8 +43,11 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         let with = oracle.walk_way(&robot, sim.state(), &t.episode.discs(), t.direction)?;
         let against = oracle.walk_way(&robot, sim.state(), &t.episode.discs(), -t.direction)?;
         let mean = speed.iter().sum::<f64>() / speed.len() as f64;
-        let at: Vec<_> =
-            [0, 100, 200, 300, 400, 500, 599].iter().filter_map(|&i| speed.get(i)).map(|s| format!("{s:5.2}")).collect();
+        let at: Vec<_> = [0, 100, 200, 300, 400, 500, 599]
+            .iter()
+            .filter_map(|&i| speed.get(i))
+            .map(|s| format!("{s:5.2}"))
+            .collect();
         println!(
             "{:7} {:<9} {:12} | {:?}, {:?} | {mean:5.2} | {}",
             t.index,
