@@ -283,12 +283,13 @@ impl Rollouts {
                 sim.reset_episode(episode.state(), &centres)?;
                 sim
             }
-            none => none.insert(Simulator::new(Scenario::hold(
-                self.description.clone(),
-                episode.state(),
-                &centres,
-                self.max_steps,
-            ))?),
+            none => {
+                let scenario = Scenario::hold(self.description.clone(), episode.state(), &centres, self.max_steps);
+                let sim = none.insert(Simulator::new(scenario)?);
+                // `new` prepares the buffers; `reset` observes the start (its clearances among them).
+                sim.reset()?;
+                sim
+            }
         };
         driver.reset();
         let safe = sim.scenario().geometry.safe_distance;

@@ -102,6 +102,12 @@ pub struct TrainConfig {
     pub action_repeat: usize,
     /// The learner.
     pub sac: SacConfig,
+    /// Beyond the paper (0, none, by default): the probability with which a training episode starts,
+    /// instead of from a fresh draw, from a state where a deterministic test episode of an earlier
+    /// epoch timed out (a stall), with that episode's obstacles; see [`Progress::restarts`].
+    pub restart_fraction: Real,
+    /// The most stall states kept for restarts (the oldest leaves first).
+    pub restart_pool: usize,
 }
 
 impl Default for TrainConfig {
@@ -125,6 +131,8 @@ impl Default for TrainConfig {
             action: ActionKind::Joint,
             action_repeat: 1,
             sac: SacConfig::default(),
+            restart_fraction: 0.0,
+            restart_pool: 64,
         }
     }
 }
@@ -154,6 +162,11 @@ impl TrainConfig {
         if !self.reward.progress_shaping.is_finite() || self.reward.shaping_horizon == 0 {
             return Err(Error::InvalidConfig {
                 message: "reward.progress_shaping must be finite and reward.shaping_horizon >= 1".into(),
+            });
+        }
+        if !(0.0..=1.0).contains(&self.restart_fraction) || (self.restart_fraction > 0.0 && self.restart_pool == 0) {
+            return Err(Error::InvalidConfig {
+                message: "restart_fraction must lie in [0, 1] and restart_pool be >= 1 when it is above 0".into(),
             });
         }
         if !self.return_threshold.is_finite() || self.curriculum_step_deg.is_nan() || self.curriculum_step_deg < 0.0 {
@@ -279,6 +292,12 @@ pub struct Progress {
     /// whose actor the trainer keeps (see [`Trainer::best`]).
     #[serde(default)]
     pub best_free: Option<BestFree>,
+    /// The stall states training episodes may restart from ([`TrainConfig::restart_fraction`]): the
+    /// last state of each deterministic test episode that timed out, with its obstacles, kept when the
+    /// oracle (if the run has one) calls the episode still feasible from there; oldest first, at most
+    /// [`TrainConfig::restart_pool`].
+    #[serde(default)]
+    pub restarts: Vec<Episode>,
 }
 
 /// The best evaluation of the fixed `free` set so far.
@@ -418,6 +437,7 @@ enum Purpose {
     Train = 1,
     Test = 2,
     Step = 3,
+    Restart = 4,
 }
 
 /// A seed for `(seed, purpose, epoch, index)` (SplitMix64 finaliser over the combination).
@@ -455,6 +475,7 @@ impl Trainer {
             wall_s: 0.0,
             free_ceiling: None,
             best_free: None,
+            restarts: Vec::new(),
         };
         Self::assemble(config, env, sac, buffer, progress, Vec::new())
     }
@@ -753,16 +774,29 @@ impl Trainer {
         }
     }
 
+    /// A stall state to start training episode `index` of `epoch` from, with probability
+    /// [`TrainConfig::restart_fraction`] while there is one (drawn from a generator of its own, so that
+    /// runs without restarts draw nothing and a resumed run draws the same).
+    fn restart(&self, epoch: usize, index: usize) -> Option<Episode> {
+        let pool = &self.progress.restarts;
+        if self.config.restart_fraction <= 0.0 || pool.is_empty() {
+            return None;
+        }
+        let mut rng = StdRng::seed_from_u64(derive_seed(self.config.seed, Purpose::Restart, epoch, index));
+        (rng.random_range(0.0..1.0) < self.config.restart_fraction)
+            .then(|| pool[rng.random_range(0..pool.len())].clone())
+    }
+
     /// Runs one deterministic episode of the current actor, without shaping (its rewards teach nothing).
-    /// Returns `(return, success)`.
-    fn test_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+    /// Returns `(return, success, truncated)`.
+    fn test_episode(&mut self, episode: &Episode) -> Result<(Real, bool, bool)> {
         self.env.set_shaping(false);
         let result = self.unshaped_test_episode(episode);
         self.env.set_shaping(true);
         result
     }
 
-    fn unshaped_test_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+    fn unshaped_test_episode(&mut self, episode: &Episode) -> Result<(Real, bool, bool)> {
         self.start(episode)?;
         let mut total = 0.0;
         loop {
@@ -774,7 +808,7 @@ impl Trainer {
             scale_into(&self.obs, &self.scale, &mut self.obs_f);
             total += t.reward - t.info.shaping;
             if t.terminated || t.truncated {
-                return Ok((total, t.info.success));
+                return Ok((total, t.info.success, t.truncated));
             }
         }
     }
@@ -807,11 +841,16 @@ impl Trainer {
             }
             let index = self.progress.episode_in_epoch;
             let q_m0 = self.progress.q_m0.clone();
-            let episode = self.draw(derive_seed(self.config.seed, Purpose::Train, epoch, index), &q_m0)?;
+            let restart = self.restart(epoch, index);
+            let episode = match &restart {
+                Some(e) => e.clone(),
+                None => self.draw(derive_seed(self.config.seed, Purpose::Train, epoch, index), &q_m0)?,
+            };
             let (ret, success) = self.train_episode(&episode)?;
             self.progress.epoch_sums[3] += ret;
             self.progress.epoch_sums[4] += f64::from(u8::from(success));
-            if self.config.strategy == Strategy::Curriculum && ret > self.config.return_threshold {
+            // Only the curriculum's own episodes move its start configuration.
+            if self.config.strategy == Strategy::Curriculum && restart.is_none() && ret > self.config.return_threshold {
                 let mut rng = StdRng::seed_from_u64(derive_seed(self.config.seed, Purpose::Step, epoch, index));
                 self.progress.q_m0 = self.curriculum_step(&q_m0, &mut rng)?;
             }
@@ -826,12 +865,34 @@ impl Trainer {
         }
         let mut returns = Vec::with_capacity(tests.len());
         let mut successes = 0usize;
+        let mut stalls = Vec::new();
         for e in &tests {
-            let (r, s) = self.test_episode(e)?;
+            let (r, s, truncated) = self.test_episode(e)?;
             returns.push(r);
             successes += usize::from(s);
+            if truncated && self.config.restart_fraction > 0.0 {
+                let state = self.env.simulator().state();
+                let b = state.base;
+                stalls.push(Episode {
+                    base: [b.x, b.y, b.z],
+                    q: state.q.iter().copied().collect(),
+                    obstacles: e.obstacles.clone(),
+                });
+            }
         }
         let robot = self.robot().clone();
+        for stall in stalls {
+            let feasible = match oracle.as_deref_mut() {
+                Some(o) => o.feasible(&robot, std::slice::from_ref(&stall))? == 1,
+                None => true,
+            };
+            if feasible {
+                if self.progress.restarts.len() >= self.config.restart_pool {
+                    self.progress.restarts.remove(0);
+                }
+                self.progress.restarts.push(stall);
+            }
+        }
         let test_ceiling = match oracle.as_deref_mut() {
             Some(o) => Some(o.feasible(&robot, &tests)? as Real / tests.len().max(1) as Real),
             None => None,

@@ -41,8 +41,11 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
     // Both strategies with the paper's SAC, and the SAC options beyond it that keep state between steps
     // (n-step transitions), draw from the learner's RNG (exploration steps held for several decisions,
     // the action search) or
-    // depend on the epoch (a falling learning rate).
+    // depend on the epoch (a falling learning rate), and restarts from stall states (a pool that grows
+    // with the test episodes and draws of its own).
     let mut beyond = tiny(Strategy::RandomInit);
+    beyond.restart_fraction = 0.5;
+    beyond.restart_pool = 3;
     beyond.sac = SacConfig {
         n_step: 3,
         exploration_epsilon: 0.2,
@@ -71,6 +74,10 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         assert_eq!(straight.sac().state(), resumed.sac().state(), "{}: learner state", strategy.name());
         assert_eq!(rows_without_time(&straight), rows_without_time(&resumed), "{}: rows", strategy.name());
         assert_eq!(straight.progress().q_m0, resumed.progress().q_m0);
+        assert_eq!(straight.progress().restarts, resumed.progress().restarts);
+        if k == 2 {
+            assert!(!straight.progress().restarts.is_empty(), "short episodes time out, so stalls were kept");
+        }
         let (best, actor) = straight.best().expect("the fixed set was evaluated");
         assert_eq!(Some((best, actor)), resumed.best(), "{}: the best actor", strategy.name());
         assert!(dir.join("best").join("actor.json").is_file(), "the best actor saved beside the checkpoint");
@@ -79,6 +86,59 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         assert_eq!(csv.lines().count(), 3, "header and the two epochs saved");
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// An oracle that calls every episode feasible or none, and counts what it was asked.
+struct Fixed(bool, usize);
+
+impl spacebot_rl::CeilingOracle for Fixed {
+    fn feasible(
+        &mut self,
+        _: &spacebot_dyn::FreeFloatingRobot,
+        episodes: &[spacebot_planner::episodes::Episode],
+    ) -> spacebot_rl::Result<usize> {
+        self.1 += episodes.len();
+        Ok(if self.0 { episodes.len() } else { 0 })
+    }
+}
+
+#[test]
+fn timed_out_test_episodes_become_restart_states_unless_the_oracle_calls_them_infeasible() {
+    let mut config = tiny(Strategy::RandomInit);
+    config.restart_fraction = 1.0;
+    config.restart_pool = 4;
+    config.test_episodes = 4;
+    config.free_eval_every = 0;
+    let stop = AtomicBool::new(false);
+    let mut kept = Trainer::new(config.clone()).unwrap();
+    let mut yes = Fixed(true, 0);
+    for _ in 0..3 {
+        kept.run_epoch(Some(&mut yes), &stop).unwrap();
+    }
+    let pool = &kept.progress().restarts;
+    assert!(!pool.is_empty() && pool.len() <= 4, "{} stall states", pool.len());
+    // Each is a genuine unsolved state of the robot: inside the joint limits, clear of collision, and
+    // with some clearance still below d_s (else its test episode would have succeeded).
+    let d = spacebot_dyn::ParameterSet::Paper.description();
+    for e in pool {
+        let centres: Vec<_> = e.obstacles.iter().map(|o| spacebot_dyn::math::Vec2::new(o[0], o[1])).collect();
+        let mut sim =
+            spacebot_planner::Simulator::new(spacebot_planner::Scenario::hold(d.clone(), e.state(), &centres, 1))
+                .expect("a valid start state");
+        sim.reset().unwrap();
+        let safe = sim.scenario().geometry.safe_distance;
+        assert!(!sim.clearances().collision() && !sim.clearances().all_clear(safe));
+    }
+    // The test episodes that timed out were put to the oracle (besides its ceiling calls, one per test).
+    assert!(yes.1 > 3 * 4, "oracle asked {} times", yes.1);
+    let mut none = Trainer::new(config).unwrap();
+    let mut no = Fixed(false, 0);
+    for _ in 0..3 {
+        none.run_epoch(Some(&mut no), &stop).unwrap();
+    }
+    assert!(none.progress().restarts.is_empty());
+    let bad = TrainConfig { restart_fraction: 1.5, ..tiny(Strategy::RandomInit) };
+    assert!(matches!(Trainer::new(bad), Err(Error::InvalidConfig { message }) if message.contains("restart_fraction")));
 }
 
 #[test]
