@@ -842,15 +842,16 @@ impl Trainer {
             let index = self.progress.episode_in_epoch;
             let q_m0 = self.progress.q_m0.clone();
             let restart = self.restart(epoch, index);
-            let episode = match &restart {
-                Some(e) => e.clone(),
+            let restarted = restart.is_some();
+            let episode = match restart {
+                Some(e) => e,
                 None => self.draw(derive_seed(self.config.seed, Purpose::Train, epoch, index), &q_m0)?,
             };
             let (ret, success) = self.train_episode(&episode)?;
             self.progress.epoch_sums[3] += ret;
             self.progress.epoch_sums[4] += f64::from(u8::from(success));
             // Only the curriculum's own episodes move its start configuration.
-            if self.config.strategy == Strategy::Curriculum && restart.is_none() && ret > self.config.return_threshold {
+            if self.config.strategy == Strategy::Curriculum && !restarted && ret > self.config.return_threshold {
                 let mut rng = StdRng::seed_from_u64(derive_seed(self.config.seed, Purpose::Step, epoch, index));
                 self.progress.q_m0 = self.curriculum_step(&q_m0, &mut rng)?;
             }
