@@ -229,9 +229,7 @@ fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner:
 }
 
 fn ensemble(args: &EnsembleArgs) -> Result<()> {
-    if spacebot_rl::EnsembleInfo::is_ensemble(&args.out) || args.out.join("actor.json").exists() {
-        bail!("{} already holds a model; choose a new directory", args.out.display());
-    }
+    refuse_occupied(&args.out)?;
     let mut provenance = std::collections::BTreeMap::from([
         ("rule".to_string(), "componentwise median of the members' deterministic actions".to_string()),
         ("revision".to_string(), train::git_revision()),
@@ -252,10 +250,16 @@ fn ensemble(args: &EnsembleArgs) -> Result<()> {
     Ok(())
 }
 
-fn distil(args: &DistilArgs) -> Result<()> {
-    if spacebot_rl::EnsembleInfo::is_ensemble(&args.out) || args.out.join("actor.json").exists() {
-        bail!("{} already holds a model; choose a new directory", args.out.display());
+/// Refuses to write a model into `out` when it already holds one (a model or an ensemble).
+fn refuse_occupied(out: &std::path::Path) -> Result<()> {
+    if spacebot_rl::EnsembleInfo::is_ensemble(out) || out.join("actor.json").exists() {
+        bail!("{} already holds a model; choose a new directory", out.display());
     }
+    Ok(())
+}
+
+fn distil(args: &DistilArgs) -> Result<()> {
+    refuse_occupied(&args.out)?;
     let mut config = match &args.config {
         Some(path) => spacebot_rl::DistilConfig::load(path)?,
         None => spacebot_rl::DistilConfig::default(),
