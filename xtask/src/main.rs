@@ -269,15 +269,17 @@ fn distil(args: &DistilArgs) -> Result<()> {
     }
     let provenance = std::collections::BTreeMap::from([("revision".to_string(), train::git_revision())]);
     println!(
-        "distilling {} by DAgger: {} rounds of {} episodes, {} Adam steps each, seed {}",
+        "distilling {} by DAgger{}: {} rounds of {} episodes, {} Adam steps each, seed {}",
         args.teacher.display(),
+        if config.oracle_correction { " with the oracle's corrections" } else { "" },
         config.rounds,
         config.episodes_per_round,
         config.gradient_steps,
         config.seed
     );
     println!("{}", spacebot_rl::RoundRow::CSV_HEADER);
-    let done = spacebot_rl::distil(&args.teacher, &config, provenance, |row| println!("{}", row.csv_line()))
+    let relabel = spacebot_bench::OracleRelabel::for_config(&config);
+    let done = spacebot_rl::distil(&args.teacher, &config, provenance, relabel, |row| println!("{}", row.csv_line()))
         .with_context(|| format!("distilling {}", args.teacher.display()))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     spacebot_rl::io::write_atomic(&args.out.join("distil.toml"), config.to_toml()?.as_bytes())?;

@@ -1,6 +1,7 @@
 //! The feasibility oracle as the training loop's hooks: its ceiling ([`spacebot_rl::CeilingOracle`]:
-//! the `test_ceiling` and `free_ceiling` columns of the training CSV) and its distance to success as a
-//! shaping potential ([`spacebot_rl::Potential`]).
+//! the `test_ceiling` and `free_ceiling` columns of the training CSV), its distance to success as a
+//! shaping potential ([`spacebot_rl::Potential`]) and its way as a correction of a distillation
+//! teacher's labels ([`spacebot_rl::distil::Relabel`]).
 
 use spacebot_dyn::FreeFloatingRobot;
 use spacebot_dyn::math::Real;
@@ -8,7 +9,7 @@ use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::Observation;
 use spacebot_planner::episodes::Episode;
 
-use crate::oracle::{Feasibility, Oracle, OracleConfig};
+use crate::oracle::{Feasibility, Oracle, OracleConfig, WayEnd};
 
 /// `Phi(s) = -min(D(s), H)`: minus the control steps the oracle needs from `s` to clear every
 /// component at full speed along the self-motion curve (the better way), capped at the horizon `H`
@@ -84,5 +85,71 @@ impl spacebot_rl::CeilingOracle for OracleCeiling {
             feasible += usize::from(oracle.decide(robot, &e.state(), &e.discs()).map_err(to_rl)?.is_feasible());
         }
         Ok(feasible)
+    }
+}
+
+/// Corrects a distillation teacher's null-speed labels by the oracle (`oracle_correction` of a
+/// [`spacebot_rl::DistilConfig`]): a label that stands still (`|a|` below the minimum speed) becomes
+/// full speed the oracle's way (the quicker one to clear) wherever some way clears; a label that
+/// heads a way whose full-speed walk does not clear becomes full speed the other way when that one
+/// does. Every other label, and every label in a state no way clears, stays the teacher's.
+///
+/// One call walks at most two ways of up to the oracle's step budget (the ceiling's settings).
+pub struct OracleRelabel {
+    oracle: Option<Oracle>,
+    config: OracleConfig,
+    min_speed: f32,
+}
+
+impl OracleRelabel {
+    /// A correction that treats labels below `min_speed` as standing still, walking up to `steps`
+    /// control steps each way.
+    pub fn new(min_speed: Real, steps: usize) -> Self {
+        Self { oracle: None, config: OracleConfig { steps, ..OracleConfig::default() }, min_speed: min_speed as f32 }
+    }
+
+    /// The correction `config` asks for: `None` unless `oracle_correction` is set.
+    pub fn for_config(config: &spacebot_rl::DistilConfig) -> Option<Box<dyn spacebot_rl::distil::Relabel>> {
+        config.oracle_correction.then(|| Box::new(Self::new(config.correction_min_speed, config.max_steps)) as Box<_>)
+    }
+}
+
+impl spacebot_rl::distil::Relabel for OracleRelabel {
+    fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
+        let to_rl = |e: crate::Error| spacebot_rl::Error::InvalidConfig { message: format!("oracle relabel: {e}") };
+        if label.len() != 1 {
+            return Err(spacebot_rl::Error::InvalidConfig {
+                message: format!(
+                    "oracle relabel: the correction is for null-speed teachers (1 action), not {} actions",
+                    label.len()
+                ),
+            });
+        }
+        if self.oracle.is_none() {
+            let geometry = RobotGeometry::new(GeometryConfig {
+                safe_distance: observation.safe_distance,
+                ..GeometryConfig::default()
+            })?;
+            self.oracle = Some(Oracle::new(observation.robot, geometry, self.config).map_err(to_rl)?);
+        }
+        let oracle = self.oracle.as_mut().expect("built above");
+        let (robot, state, obstacles) = (observation.robot, observation.state, observation.obstacles);
+        let way = if label[0].abs() < self.min_speed {
+            match oracle.decide(robot, state, obstacles).map_err(to_rl)? {
+                Feasibility::Feasible { direction, .. } if direction != 0 => direction,
+                _ => return Ok(false),
+            }
+        } else {
+            let teacher = if label[0] > 0.0 { 1 } else { -1 };
+            if matches!(oracle.walk_way(robot, state, obstacles, teacher).map_err(to_rl)?, WayEnd::Clear(_)) {
+                return Ok(false);
+            }
+            match oracle.walk_way(robot, state, obstacles, -teacher).map_err(to_rl)? {
+                WayEnd::Clear(_) => -teacher,
+                _ => return Ok(false),
+            }
+        };
+        label[0] = f32::from(way);
+        Ok(true)
     }
 }

@@ -14,6 +14,13 @@
 //! are fitted: the log standard deviation outputs are left to drift, so a distilled actor is for
 //! deterministic deployment, not for resuming SAC.
 //!
+//! Optionally (`oracle_correction`, beyond DAgger) a [`Relabel`] hook corrects the teacher's labels
+//! before they are stored: the feasibility oracle's (`spacebot_bench::OracleRelabel`, a layer above
+//! this crate) replaces an action that stands still, or heads a way that does not clear, by full speed
+//! the way that does, wherever one does. The teacher's fixed points near success (decisions.md, "Why
+//! the agents stay below the ceiling", point 6) are then not what the student learns. The oracle is
+//! the training's only: the student reads the same state as its teacher.
+//!
 //! The episodes of round `r` are `generate(free, episodes_per_round, 1 obstacle, seed)` with
 //! `seed = 1_000_000 + 1000 * config.seed + r`, and the validation set uses `+ 999`: disjoint from the
 //! evaluation sets of the experiments (seeds 0-2) and the trainer's fixed set (seed 7).
@@ -28,7 +35,7 @@ use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet, RobotDescription};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::episodes::{self, Distribution, Episode};
-use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, StateWriter};
+use spacebot_planner::{NullSpacePolicy, Observation, Scenario, Simulator, StateWriter};
 
 use crate::error::{Error, Result};
 use crate::mlp::Mlp;
@@ -45,6 +52,16 @@ pub enum StudentInit {
     FirstMember,
     /// PyTorch's default initialisation, drawn from the run's seed.
     Random,
+}
+
+/// A correction of the teacher's labels while they are collected (see the module documentation).
+pub trait Relabel {
+    /// May replace `label`, the teacher's action (the model's action units, each in `[-1, 1]`) at
+    /// `observation`; returns whether it did.
+    ///
+    /// # Errors
+    /// Whatever the correction fails with.
+    fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> Result<bool>;
 }
 
 /// Every setting of a distillation run (TOML: `cargo xtask distil --config FILE`).
@@ -69,6 +86,12 @@ pub struct DistilConfig {
     pub validation_episodes: usize,
     /// Control periods per episode (the experiments' 600).
     pub max_steps: usize,
+    /// Whether the teacher's labels are corrected by the feasibility oracle ([`Relabel`]; `cargo xtask
+    /// distil` attaches it). Off by default: plain DAgger.
+    pub oracle_correction: bool,
+    /// With `oracle_correction`: a label below this speed (`|a|`, action units) counts as standing still
+    /// and is replaced by the oracle's way wherever some way clears.
+    pub correction_min_speed: f64,
 }
 
 impl Default for DistilConfig {
@@ -83,6 +106,8 @@ impl Default for DistilConfig {
             init: StudentInit::FirstMember,
             validation_episodes: 200,
             max_steps: 600,
+            oracle_correction: false,
+            correction_min_speed: 0.25,
         }
     }
 }
@@ -125,6 +150,9 @@ impl DistilConfig {
         if self.max_steps == 0 {
             return bad("max_steps must be >= 1");
         }
+        if !(self.correction_min_speed.is_finite() && (0.0..=1.0).contains(&self.correction_min_speed)) {
+            return bad("correction_min_speed must be in [0, 1]");
+        }
         if self.rounds > 999 {
             return bad("rounds must be at most 999 (the episode seeds of a run stay apart)");
         }
@@ -146,6 +174,8 @@ pub struct RoundRow {
     pub teacher_drove: bool,
     /// Decisions added this round.
     pub added: usize,
+    /// Of those, labels the [`Relabel`] hook replaced.
+    pub corrected: usize,
     /// Decisions in the aggregated data set.
     pub samples: usize,
     /// Mean squared action error over the last 100 minibatches of the round's fit.
@@ -160,15 +190,17 @@ pub struct RoundRow {
 
 impl RoundRow {
     /// The CSV header of [`RoundRow::csv_line`].
-    pub const CSV_HEADER: &str = "round,driver,added,samples,loss,validation_success,teacher_validation_success,wall_s";
+    pub const CSV_HEADER: &str =
+        "round,driver,added,corrected,samples,loss,validation_success,teacher_validation_success,wall_s";
 
     /// The row as CSV.
     pub fn csv_line(&self) -> String {
         format!(
-            "{},{},{},{},{:.6e},{:.4},{:.4},{:.1}",
+            "{},{},{},{},{},{:.6e},{:.4},{:.4},{:.1}",
             self.round,
             if self.teacher_drove { "teacher" } else { "student" },
             self.added,
+            self.corrected,
             self.samples,
             self.loss,
             self.validation_success,
@@ -217,6 +249,8 @@ pub fn load_members(dir: &Path) -> Result<Vec<ActorModel>> {
 struct Data {
     x: Vec<f32>,
     y: Vec<f32>,
+    /// Labels replaced by the [`Relabel`] hook.
+    corrected: usize,
     obs_dim: usize,
     act_dim: usize,
 }
@@ -242,10 +276,11 @@ struct Rollouts {
     scale: Vec<f32>,
     repeat: usize,
     max_steps: usize,
+    relabel: Option<Box<dyn Relabel>>,
 }
 
 impl Rollouts {
-    fn new(info: &ModelInfo, max_steps: usize) -> Result<Self> {
+    fn new(info: &ModelInfo, max_steps: usize, relabel: Option<Box<dyn Relabel>>) -> Result<Self> {
         let description = ParameterSet::Paper.description();
         let robot = FreeFloatingRobot::new(description.clone())?;
         let geometry = RobotGeometry::new(GeometryConfig::default())?;
@@ -262,6 +297,7 @@ impl Rollouts {
             scale: info.observation_scale.clone(),
             repeat: interface.action_repeat,
             max_steps,
+            relabel,
         })
     }
 
@@ -303,6 +339,9 @@ impl Rollouts {
             {
                 self.writer.write(&observation, &mut self.raw)?;
                 teacher.action(&self.raw, &mut self.label)?;
+                if let Some(relabel) = self.relabel.as_mut() {
+                    data.corrected += usize::from(relabel.relabel(&observation, &mut self.label)?);
+                }
                 data.x.extend(self.raw.iter().zip(&self.scale).map(|(r, s)| (*r as f32) * s));
                 data.y.extend_from_slice(&self.label);
             }
@@ -387,18 +426,29 @@ fn fit(net: &mut Mlp, adam: &mut Adam, data: &Data, config: &DistilConfig, rng: 
 
 /// Distils the policy in `teacher_dir` (a model or an ensemble) into one actor by DAgger (see the
 /// module documentation), calling `on_round` after each round. `provenance` goes into the student's
-/// `actor.json` together with the teacher's path and the run's settings.
+/// `actor.json` together with the teacher's path and the run's settings. `relabel` is the correction
+/// that `config.oracle_correction` asks for.
 ///
 /// # Errors
-/// [`DistilConfig::validate`]'s errors; the teacher's loading errors; numerical errors of the
-/// simulation below.
+/// [`DistilConfig::validate`]'s errors; [`Error::InvalidConfig`] naming `oracle_correction` when it
+/// and `relabel` disagree; the teacher's loading errors; numerical errors of the simulation below.
 pub fn distil(
     teacher_dir: &Path,
     config: &DistilConfig,
     mut provenance: BTreeMap<String, String>,
+    relabel: Option<Box<dyn Relabel>>,
     mut on_round: impl FnMut(&RoundRow),
 ) -> Result<Distilled> {
     config.validate()?;
+    if config.oracle_correction != relabel.is_some() {
+        return Err(Error::InvalidConfig {
+            message: format!(
+                "distil: oracle_correction = {} but {} correction was given (cargo xtask distil attaches the oracle's)",
+                config.oracle_correction,
+                if relabel.is_some() { "a" } else { "no" }
+            ),
+        });
+    }
     let start = Instant::now();
     let members = load_members(teacher_dir)?;
     let mut teacher = ModelPolicy::from_members(&members, format!("model:{}", teacher_dir.display()))?;
@@ -410,13 +460,22 @@ pub fn distil(
         StudentInit::Random => Mlp::init(first.mlp().shape(), &mut rng),
     };
     let mut adam = Adam::new(net.params().len());
-    let mut rollouts = Rollouts::new(&info, config.max_steps)?;
+    let mut rollouts = Rollouts::new(&info, config.max_steps, relabel)?;
     let validation = rollouts.episodes(config.validation_episodes, config.episode_seed(999))?;
     let teacher_success = rollouts.success(&validation, &mut teacher)?;
     let mut data = Data { obs_dim: info.obs_dim, act_dim: info.act_dim, ..Data::default() };
     provenance.insert("distilled_from".into(), teacher_dir.display().to_string());
     provenance.insert("teacher_members".into(), members.len().to_string());
-    provenance.insert("method".into(), "DAgger on the teacher's deterministic actions (mean squared error)".into());
+    let method = if config.oracle_correction {
+        format!(
+            "DAgger on the teacher's deterministic actions (mean squared error), corrected by the feasibility \
+             oracle where they stand still (below {}) or head a way that does not clear",
+            config.correction_min_speed
+        )
+    } else {
+        "DAgger on the teacher's deterministic actions (mean squared error)".into()
+    };
+    provenance.insert("method".into(), method);
     provenance.insert("distil_seed".into(), config.seed.to_string());
     provenance.insert("distil_rounds".into(), config.rounds.to_string());
     let student = |net: &Mlp| {
@@ -427,7 +486,7 @@ pub fn distil(
     // copy's `action`, so that labelling leaves the driving untouched.
     let mut labeller = teacher.clone();
     for round in 0..=config.rounds {
-        let before = data.len();
+        let (before, corrected_before) = (data.len(), data.corrected);
         let mut driver = ModelPolicy::new(&student(&net)?, "student");
         for episode in rollouts.episodes(config.episodes_per_round, config.episode_seed(round))? {
             if round == 0 {
@@ -442,6 +501,7 @@ pub fn distil(
             round,
             teacher_drove: round == 0,
             added: data.len() - before,
+            corrected: data.corrected - corrected_before,
             samples: data.len(),
             loss,
             validation_success: rollouts.success(&validation, &mut fitted)?,

@@ -32,7 +32,7 @@ pub mod sac;
 pub mod train;
 
 #[cfg(feature = "training")]
-pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
+pub use distil::{DistilConfig, Distilled, Relabel, RoundRow, StudentInit, distil};
 pub use env::{
     EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, Potential, RewardConfig, StepInfo, Transition,
 };

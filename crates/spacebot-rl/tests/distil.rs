@@ -126,7 +126,7 @@ fn the_imitation_gradient_matches_finite_differences() {
 fn a_student_learns_its_teacher_on_states_it_was_not_fitted_on() {
     let dir = teacher("learns", 21);
     let mut rows = Vec::new();
-    let done = distil(&dir, &small(), Default::default(), |r| rows.push(*r)).unwrap();
+    let done = distil(&dir, &small(), Default::default(), None, |r| rows.push(*r)).unwrap();
     assert_eq!(done.rows, rows);
     assert_eq!(rows.len(), 3);
     assert!(rows[0].teacher_drove && !rows[1].teacher_drove && !rows[2].teacher_drove);
@@ -157,7 +157,7 @@ fn a_student_learns_its_teacher_on_states_it_was_not_fitted_on() {
 fn a_teacher_distilled_from_its_own_weights_stays_itself() {
     let dir = teacher("self", 31);
     let config = DistilConfig { init: StudentInit::FirstMember, learning_rate: 1e-7, ..small() };
-    let done = distil(&dir, &config, Default::default(), |_| {}).unwrap();
+    let done = distil(&dir, &config, Default::default(), None, |_| {}).unwrap();
     // The error starts at rounding level. Adam normalises each step by the gradient's size, so even
     // rounding noise moves a weight by about the learning rate per step; at this tiny rate the student
     // stays the teacher, while a state recorded against another state's label would read as an error
@@ -174,10 +174,10 @@ fn the_same_seed_distils_the_same_student_and_another_seed_does_not() {
     let dir = teacher("seeded", 41);
     let config =
         DistilConfig { rounds: 1, episodes_per_round: 4, gradient_steps: 50, validation_episodes: 2, ..small() };
-    let a = distil(&dir, &config, Default::default(), |_| {}).unwrap();
-    let b = distil(&dir, &config, Default::default(), |_| {}).unwrap();
+    let a = distil(&dir, &config, Default::default(), None, |_| {}).unwrap();
+    let b = distil(&dir, &config, Default::default(), None, |_| {}).unwrap();
     assert_eq!(a.model.mlp().params(), b.model.mlp().params());
-    let c = distil(&dir, &DistilConfig { seed: 1, ..config }, Default::default(), |_| {}).unwrap();
+    let c = distil(&dir, &DistilConfig { seed: 1, ..config }, Default::default(), None, |_| {}).unwrap();
     assert_ne!(a.model.mlp().params(), c.model.mlp().params());
 }
 
@@ -190,11 +190,11 @@ fn bad_settings_and_teachers_are_named_errors() {
         (DistilConfig { learning_rate: f64::NAN, ..small() }, "learning_rate"),
         (DistilConfig { max_steps: 0, ..small() }, "max_steps"),
     ] {
-        let e = distil(&dir, &config, Default::default(), |_| {}).unwrap_err();
+        let e = distil(&dir, &config, Default::default(), None, |_| {}).unwrap_err();
         assert!(matches!(&e, Error::InvalidConfig { message } if message.contains(what)), "{what}: {e}");
     }
     let missing = dir.join("no-such-model");
-    let e = distil(&missing, &small(), Default::default(), |_| {}).unwrap_err();
+    let e = distil(&missing, &small(), Default::default(), None, |_| {}).unwrap_err();
     assert!(e.to_string().contains("no-such-model"), "{e}");
     // The TOML form round-trips, and an unknown key names the file.
     let path = dir.join("distil.toml");
