@@ -244,3 +244,83 @@ fn the_oracle_potential_rises_by_about_one_per_period_along_the_oracles_walk() {
     assert!(sim.clearances().collision());
     assert_eq!(potential.value(&sim.observation()).unwrap(), -(horizon as f64));
 }
+
+/// A null-speed action held for a whole run (the models' action: `s phi_max n / max|n|`).
+struct Hold(f64);
+
+impl spacebot_planner::NullSpacePolicy for Hold {
+    fn name(&self) -> &str {
+        "hold"
+    }
+    fn act(
+        &mut self,
+        o: &spacebot_planner::Observation<'_>,
+        phi: &mut spacebot_dyn::math::JointVector,
+    ) -> spacebot_planner::Result<()> {
+        spacebot_planner::ActionKind::NullSpeed.phi_dot(o.jacobian, &[self.0], o.phi_max, phi)
+    }
+}
+
+#[test]
+fn the_oracle_relabel_replaces_standing_and_failing_labels_by_a_way_the_simulator_clears() {
+    use spacebot_rl::Relabel;
+    let (robot, geometry) = paper();
+    let set = generate(&robot, &geometry, Distribution::Free, 40, 1, 7).unwrap();
+    let mut relabel = spacebot_bench::OracleRelabel::new(0.25, 600);
+    let (mut standing, mut flipped, mut kept, mut confirmed, mut replays) = (0, 0, 0, 0, 0);
+    for e in &set.episodes {
+        let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
+        let scenario = || Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600);
+        let mut sim = Simulator::new(scenario()).unwrap();
+        sim.reset().unwrap();
+        let replay = |s: f64| Simulator::new(scenario()).unwrap().run(&mut Hold(s)).unwrap().0.termination;
+        let clear = sim.clearances().all_clear(0.02);
+        for teacher in [0.1f32, 1.0, -1.0] {
+            let mut label = [teacher];
+            let changed = relabel.relabel(&sim.observation(), &mut label).unwrap();
+            if clear {
+                assert!(!changed && label == [teacher], "a clear start keeps its label");
+                continue;
+            }
+            if changed {
+                // Full speed, and where the teacher moved, the other way.
+                assert!(
+                    label[0].abs() == 1.0 && (teacher.abs() < 0.25 || label[0] == -teacher),
+                    "{teacher} -> {label:?}"
+                );
+                standing += usize::from(teacher.abs() < 0.25);
+                flipped += usize::from(teacher.abs() >= 0.25);
+            } else {
+                assert_eq!(label, [teacher], "an unchanged label is the teacher's");
+                kept += usize::from(teacher.abs() >= 0.25);
+            }
+            // The simulator at the control rate, holding the (corrected) label: a change leads to a
+            // clear run; a full-speed label kept clears too, or neither way does.
+            if changed || teacher.abs() == 1.0 {
+                replays += 1;
+                let mine = replay(f64::from(label[0]));
+                let ok = if changed || mine == Termination::Clear {
+                    mine == Termination::Clear
+                } else {
+                    replay(-f64::from(label[0])) != Termination::Clear
+                };
+                confirmed += usize::from(ok);
+            }
+        }
+    }
+    assert!(standing >= 10 && flipped >= 5 && kept >= 10, "standing {standing}, flipped {flipped}, kept {kept}");
+    // The null-speed action is a little slower than the oracle's walk on the box corner, and the
+    // control rate leaves the curve by a hair: allow a few long episodes to end otherwise.
+    assert!(confirmed * 10 >= replays * 9, "{confirmed} of {replays} replays as the correction says");
+    let mut joint = [0.0f32; 3];
+    let mut sim = Simulator::new(Scenario::hold(
+        ParameterSet::Paper.description(),
+        set.episodes[0].state(),
+        &set.episodes[0].discs().iter().map(|d| d.center).collect::<Vec<_>>(),
+        600,
+    ))
+    .unwrap();
+    sim.reset().unwrap();
+    let e = relabel.relabel(&sim.observation(), &mut joint).unwrap_err();
+    assert!(e.to_string().contains("null-speed"), "{e}");
+}

@@ -193,6 +193,15 @@ fn bad_settings_and_teachers_are_named_errors() {
         let e = distil(&dir, &config, Default::default(), None, |_| {}).unwrap_err();
         assert!(matches!(&e, Error::InvalidConfig { message } if message.contains(what)), "{what}: {e}");
     }
+    // `oracle_correction` and the correction given must agree.
+    let asks = DistilConfig { oracle_correction: true, ..small() };
+    let e = distil(&dir, &asks, Default::default(), None, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("oracle_correction"), "{e}");
+    let e = distil(&dir, &small(), Default::default(), Some(Box::new(Towards(1.0))), |_| {}).unwrap_err();
+    assert!(e.to_string().contains("oracle_correction"), "{e}");
+    let e = distil(&dir, &DistilConfig { correction_min_speed: 1.5, ..asks }, Default::default(), None, |_| {})
+        .unwrap_err();
+    assert!(e.to_string().contains("correction_min_speed"), "{e}");
     let missing = dir.join("no-such-model");
     let e = distil(&missing, &small(), Default::default(), None, |_| {}).unwrap_err();
     assert!(e.to_string().contains("no-such-model"), "{e}");
@@ -203,4 +212,37 @@ fn bad_settings_and_teachers_are_named_errors() {
     std::fs::write(&path, "rounds = 2\nepisodes = 3\n").unwrap();
     let e = DistilConfig::load(&path).unwrap_err();
     assert!(e.to_string().contains("distil.toml") && e.to_string().contains("episodes"), "{e}");
+}
+
+/// A correction that replaces every label by one constant action, counting its calls.
+struct Towards(f32);
+
+impl spacebot_rl::Relabel for Towards {
+    fn relabel(&mut self, o: &spacebot_planner::Observation<'_>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
+        assert!(o.clearances.min_clearance().is_finite(), "the observation is of a reset simulator");
+        label.fill(self.0);
+        Ok(true)
+    }
+}
+
+#[test]
+fn corrected_labels_are_what_the_student_learns_and_each_round_counts_them() {
+    let dir = teacher("relabel", 61);
+    let config = DistilConfig { oracle_correction: true, ..small() };
+    let done = distil(&dir, &config, Default::default(), Some(Box::new(Towards(0.5))), |_| {}).unwrap();
+    assert!(done.rows.iter().all(|r| r.corrected == r.added && r.added > 0), "{:?}", done.rows);
+    assert!(done.model.info().provenance["method"].contains("oracle"));
+    // The student answers the correction, not its teacher, on states from another seed.
+    let mut teacher_policy = ModelPolicy::load(&dir).unwrap();
+    let states = visited_states(&mut teacher_policy, 8, 5);
+    let mut student = ModelPolicy::new(&done.model, "student");
+    let mut action = [0.0f32];
+    let mut worst = 0.0f32;
+    for s in &states {
+        student.action(s, &mut action).unwrap();
+        worst = worst.max((action[0] - 0.5).abs());
+    }
+    assert!(worst < 0.05, "the student's action is up to {worst} from the corrected 0.5");
+    let far = mean_abs_difference(&mut student, &mut teacher_policy, &states);
+    assert!(far > 0.1, "the student stayed its teacher ({far})");
 }
