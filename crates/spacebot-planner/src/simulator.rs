@@ -141,10 +141,11 @@ pub struct Simulator {
 }
 
 impl Simulator {
-    /// Validates the scenario and prepares every buffer.
+    /// Validates the scenario, prepares every buffer and observes the start: its kinematics and
+    /// clearances are ready before the first step, as after [`Simulator::reset`].
     ///
     /// # Errors
-    /// The scenario's validation errors.
+    /// The scenario's validation errors; numerical errors of the start's kinematics and distances.
     pub fn new(scenario: Scenario) -> Result<Self> {
         scenario.validate()?;
         let robot = FreeFloatingRobot::new(scenario.robot.clone())?;
@@ -163,7 +164,7 @@ impl Simulator {
         let n = robot.joints();
         let obstacles =
             scenario.obstacles.iter().map(|o| Obstacle { center: o.motion.position(0.0), radius: o.radius }).collect();
-        Ok(Self {
+        let mut sim = Self {
             propagator: Propagator::new(&robot, scenario.propagation),
             clearances: Clearances::new(&robot),
             sub_clearances: Clearances::new(&robot),
@@ -179,7 +180,9 @@ impl Simulator {
             jacobian,
             robot,
             scenario,
-        })
+        };
+        sim.observe()?;
+        Ok(sim)
     }
 
     /// The robot model.

@@ -85,3 +85,23 @@ fn e5_without_avoidance_breaches_at_11_9_s_and_link_2_collides_at_27_5_s() {
     // Without avoidance the end-effector still follows its line.
     assert!(summary.max_ee_error < 1e-4);
 }
+
+#[test]
+fn a_new_simulator_observes_its_start() {
+    use spacebot_dyn::{FreeFloatingRobot, ParameterSet, RobotState};
+    use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
+    let state = RobotState::from_degrees(nalgebra::Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let robot = FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap();
+    let (a, b) = robot.frames(&state).unwrap().link_segment(2);
+    // An obstacle 10 mm beside the middle of link 2: within d_s of it, so not all clear.
+    let centre = (a + b) / 2.0 + (b - a).normalize().yx().component_mul(&nalgebra::Vector2::new(-0.01, 0.01));
+    let sim = Simulator::new(Scenario::hold(ParameterSet::Paper.description(), state.clone(), &[centre], 600)).unwrap();
+    // The distances straight from the geometry layer, without the simulator.
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let mut truth = Clearances::new(&robot);
+    let obstacles = [Obstacle::new(centre, Obstacle::PAPER_RADIUS).unwrap()];
+    geometry.compute(&robot.frames(&state).unwrap(), &obstacles, &mut truth).unwrap();
+    assert!(!sim.clearances().all_clear(0.02) && !truth.all_clear(0.02));
+    assert_eq!(sim.clearances().min_clearance(), truth.min_clearance());
+    assert!((sim.observation().clearances.min_clearance() - (0.01 - Obstacle::PAPER_RADIUS)).abs() < 1e-9);
+}

@@ -321,10 +321,7 @@ impl Rollouts {
             }
             none => {
                 let scenario = Scenario::hold(self.description.clone(), episode.state(), &centres, self.max_steps);
-                let sim = none.insert(Simulator::new(scenario)?);
-                // `new` prepares the buffers; `reset` observes the start (its clearances among them).
-                sim.reset()?;
-                sim
+                none.insert(Simulator::new(scenario)?)
             }
         };
         driver.reset();
