@@ -11,6 +11,22 @@ use spacebot_planner::episodes::Episode;
 
 use crate::oracle::{Feasibility, Oracle, OracleConfig, WayEnd};
 
+/// The oracle in `slot`, built at the first call for the observation's robot and safe distance.
+fn oracle_for<'a>(
+    slot: &'a mut Option<Oracle>,
+    observation: &Observation<'_>,
+    config: OracleConfig,
+) -> crate::Result<&'a mut Oracle> {
+    if slot.is_none() {
+        let geometry = RobotGeometry::new(GeometryConfig {
+            safe_distance: observation.safe_distance,
+            ..GeometryConfig::default()
+        })?;
+        *slot = Some(Oracle::new(observation.robot, geometry, config)?);
+    }
+    Ok(slot.as_mut().expect("built above"))
+}
+
 /// `Phi(s) = -min(D(s), H)`: minus the control steps the oracle needs from `s` to clear every
 /// component at full speed along the self-motion curve (the better way), capped at the horizon `H`
 /// (also for infeasible states and collisions, so that the potential never rewards a collision).
@@ -43,14 +59,7 @@ impl OraclePotential {
 impl spacebot_rl::Potential for OraclePotential {
     fn value(&mut self, observation: &Observation<'_>) -> spacebot_rl::Result<Real> {
         let to_rl = |e: crate::Error| spacebot_rl::Error::InvalidConfig { message: format!("oracle potential: {e}") };
-        if self.oracle.is_none() {
-            let geometry = RobotGeometry::new(GeometryConfig {
-                safe_distance: observation.safe_distance,
-                ..GeometryConfig::default()
-            })?;
-            self.oracle = Some(Oracle::new(observation.robot, geometry, self.config).map_err(to_rl)?);
-        }
-        let oracle = self.oracle.as_mut().expect("built above");
+        let oracle = oracle_for(&mut self.oracle, observation, self.config).map_err(to_rl)?;
         let horizon = self.config.steps as Real;
         Ok(match oracle.decide(observation.robot, observation.state, observation.obstacles).map_err(to_rl)? {
             Feasibility::Feasible { steps, .. } => -(steps as Real).min(horizon),
@@ -125,14 +134,7 @@ impl spacebot_rl::distil::Relabel for OracleRelabel {
                 ),
             });
         }
-        if self.oracle.is_none() {
-            let geometry = RobotGeometry::new(GeometryConfig {
-                safe_distance: observation.safe_distance,
-                ..GeometryConfig::default()
-            })?;
-            self.oracle = Some(Oracle::new(observation.robot, geometry, self.config).map_err(to_rl)?);
-        }
-        let oracle = self.oracle.as_mut().expect("built above");
+        let oracle = oracle_for(&mut self.oracle, observation, self.config).map_err(to_rl)?;
         let (robot, state, obstacles) = (observation.robot, observation.state, observation.obstacles);
         let way = if label[0].abs() < self.min_speed {
             match oracle.decide(robot, state, obstacles).map_err(to_rl)? {
