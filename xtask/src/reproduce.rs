@@ -231,7 +231,7 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
         let teacher = policy.info().provenance.get("distilled_from").map_or("?", String::as_str);
         return Ok(format!(
             "one actor distilled by DAgger from `{teacher}`: {} rounds of {} `free` episodes after the teacher's, \
-             {} Adam steps each, seed {}, starting from {}",
+             {} Adam steps each, seed {}, starting from {}{}",
             c.rounds,
             c.episodes_per_round,
             c.gradient_steps,
@@ -239,6 +239,15 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
             match c.init {
                 spacebot_rl::StudentInit::FirstMember => "the first member's weights",
                 spacebot_rl::StudentInit::Random => "fresh weights",
+            },
+            if c.oracle_correction {
+                format!(
+                    ", labels corrected by the feasibility oracle where they stand still (below {}) or head a way \
+                     that does not clear",
+                    c.correction_min_speed
+                )
+            } else {
+                String::new()
             }
         ));
     }
@@ -259,7 +268,27 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
         c.reward.lambda_1,
         c.reward.lambda_2,
         c.reward.collision_penalty
-    ) + &sac_options(&c.sac))
+    ) + &reward_options(&c)
+        + &sac_options(&c.sac))
+}
+
+/// The reward and episode settings beyond `r_c` that differ from the paper's, each as `, name value`.
+fn reward_options(c: &TrainConfig) -> String {
+    let paper = spacebot_rl::RewardConfig::default();
+    let mut out = String::new();
+    if c.reward.success_reward != paper.success_reward {
+        out += &format!(", success reward {}", c.reward.success_reward);
+    }
+    if c.reward.links_only != paper.links_only {
+        out += ", links only (the literal Eq. (15))";
+    }
+    if c.reward.progress_shaping != paper.progress_shaping {
+        out += &format!(", oracle shaping {} over {} steps", c.reward.progress_shaping, c.reward.shaping_horizon);
+    }
+    if c.restart_fraction != TrainConfig::default().restart_fraction {
+        out += &format!(", {} of the episodes restarted from stall states", c.restart_fraction);
+    }
+    out
 }
 
 /// The SAC settings that differ from the paper's, each as `, name value` (empty when none does).
@@ -982,8 +1011,15 @@ mod tests {
             let model = spacebot_rl::ActorModel::new(sac.actor().clone(), interface, scale, 0.1745, Default::default())
                 .unwrap();
             model.save(dir).unwrap();
-            std::fs::write(dir.join("config.toml"), format!("strategy = \"random-init\"\nseed = {}\n", seed + 4))
-                .unwrap();
+            std::fs::write(
+                dir.join("config.toml"),
+                format!(
+                    "strategy = \"random-init\"\nseed = {}\n[reward]\nsuccess_reward = {}.0\n",
+                    seed + 4,
+                    100 * seed
+                ),
+            )
+            .unwrap();
         }
         let beyond = root.join("beyond");
         spacebot_rl::ActorModel::load(&sources[0]).unwrap().save(&beyond.join("single")).unwrap();
@@ -1005,13 +1041,14 @@ mod tests {
         .unwrap()
         .save(&distilled)
         .unwrap();
-        let config = spacebot_rl::DistilConfig { rounds: 3, ..Default::default() };
+        let config = spacebot_rl::DistilConfig { rounds: 3, oracle_correction: true, ..Default::default() };
         std::fs::write(distilled.join("distil.toml"), config.to_toml().unwrap()).unwrap();
         let agents = beyond_agents(&beyond).unwrap();
         let names: Vec<_> = agents.iter().map(|a| a.name.as_str()).collect();
         assert_eq!(names, ["single", "student", "vote"], "a folder with neither file is not an agent");
         let options = &agents[1].options;
         assert!(options.starts_with("one actor distilled by DAgger from `models/beyond/vote`: 3 rounds"), "{options}");
+        assert!(options.contains("corrected by the feasibility oracle"), "{options}");
         let agents = [&agents[0], &agents[2]];
         assert_eq!((agents[0].policy.members(), agents[1].policy.members()), (1, 2));
         let options = &agents[1].options;
@@ -1020,6 +1057,8 @@ mod tests {
             options.contains("`0-run0` (random-init, seed 4") && options.contains("`1-run1` (random-init, seed 5"),
             "{options}"
         );
+        // A setting beyond the paper's reward is named for the member that has it, and only there.
+        assert_eq!(options.matches("success reward 100").count(), 1, "{options}");
         assert!(agents[1].curves.is_none());
         let _ = std::fs::remove_dir_all(&root);
     }
