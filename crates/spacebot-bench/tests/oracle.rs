@@ -267,13 +267,15 @@ fn the_oracle_relabel_replaces_standing_and_failing_labels_by_a_way_the_simulato
     let (robot, geometry) = paper();
     let set = generate(&robot, &geometry, Distribution::Free, 40, 1, 7).unwrap();
     let mut relabel = spacebot_bench::OracleRelabel::new(0.25, 600);
+    // A new simulator observes its start: the observation a teacher labels there.
+    let start = |e: &spacebot_bench::Episode| {
+        let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
+        Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap()
+    };
     let (mut standing, mut flipped, mut kept, mut confirmed, mut replays) = (0, 0, 0, 0, 0);
     for e in &set.episodes {
-        let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
-        let scenario = || Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600);
-        let mut sim = Simulator::new(scenario()).unwrap();
-        sim.reset().unwrap();
-        let replay = |s: f64| Simulator::new(scenario()).unwrap().run(&mut Hold(s)).unwrap().0.termination;
+        let sim = start(e);
+        let replay = |s: f64| start(e).run(&mut Hold(s)).unwrap().0.termination;
         let clear = sim.clearances().all_clear(0.02);
         for teacher in [0.1f32, 1.0, -1.0] {
             let mut label = [teacher];
@@ -313,14 +315,6 @@ fn the_oracle_relabel_replaces_standing_and_failing_labels_by_a_way_the_simulato
     // control rate leaves the curve by a hair: allow a few long episodes to end otherwise.
     assert!(confirmed * 10 >= replays * 9, "{confirmed} of {replays} replays as the correction says");
     let mut joint = [0.0f32; 3];
-    let mut sim = Simulator::new(Scenario::hold(
-        ParameterSet::Paper.description(),
-        set.episodes[0].state(),
-        &set.episodes[0].discs().iter().map(|d| d.center).collect::<Vec<_>>(),
-        600,
-    ))
-    .unwrap();
-    sim.reset().unwrap();
-    let e = relabel.relabel(&sim.observation(), &mut joint).unwrap_err();
+    let e = relabel.relabel(&start(&set.episodes[0]).observation(), &mut joint).unwrap_err();
     assert!(e.to_string().contains("null-speed"), "{e}");
 }

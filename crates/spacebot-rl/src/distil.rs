@@ -463,15 +463,14 @@ pub fn distil(
     let mut data = Data { obs_dim: info.obs_dim, act_dim: info.act_dim, ..Data::default() };
     provenance.insert("distilled_from".into(), teacher_dir.display().to_string());
     provenance.insert("teacher_members".into(), members.len().to_string());
-    let method = if config.oracle_correction {
-        format!(
-            "DAgger on the teacher's deterministic actions (mean squared error), corrected by the feasibility \
-             oracle where they stand still (below {}) or head a way that does not clear",
+    let mut method = String::from("DAgger on the teacher's deterministic actions (mean squared error)");
+    if config.oracle_correction {
+        method += &format!(
+            ", corrected by the feasibility oracle where they stand still (below {}) or head a way that does not \
+             clear",
             config.correction_min_speed
-        )
-    } else {
-        "DAgger on the teacher's deterministic actions (mean squared error)".into()
-    };
+        );
+    }
     provenance.insert("method".into(), method);
     provenance.insert("distil_seed".into(), config.seed.to_string());
     provenance.insert("distil_rounds".into(), config.rounds.to_string());
