@@ -143,7 +143,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                     row.alpha,
                     row.env_steps
                 ));
-                if row.epoch.is_multiple_of(config.checkpoint_every.max(1)) || trainer.finished() {
+                let snapshot = config.snapshot_every > 0 && row.epoch.is_multiple_of(config.snapshot_every);
+                if row.epoch.is_multiple_of(config.checkpoint_every.max(1)) || snapshot || trainer.finished() {
                     trainer.save(&out, &revision)?;
                     if bar.is_hidden() {
                         // No terminal (a log file): one line per checkpoint instead of the bar.

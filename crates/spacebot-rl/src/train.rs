@@ -92,6 +92,10 @@ pub struct TrainConfig {
     pub free_eval_seed: u64,
     /// Write a checkpoint every this many epochs (and at the end).
     pub checkpoint_every: usize,
+    /// Keep the actor of every this many epochs as `snapshots/epochNNNN/actor.*` beside the checkpoint
+    /// (0, none, by default): the checkpoints of one run, to measure how much a deployed actor's figures
+    /// move between them. [`Trainer::save`] writes the one due.
+    pub snapshot_every: usize,
     /// The reward (the paper's constants by default).
     pub reward: RewardConfig,
     /// The state the policy sees: `paper` (Eq. (13), the default) or `null-space-gradients`.
@@ -126,6 +130,7 @@ impl Default for TrainConfig {
             free_eval_episodes: 100,
             free_eval_seed: 7,
             checkpoint_every: 10,
+            snapshot_every: 0,
             reward: RewardConfig::default(),
             state: StateKind::Paper,
             action: ActionKind::Joint,
@@ -980,21 +985,37 @@ impl Trainer {
     /// Writes `dir/checkpoint.safetensors`, `dir/checkpoint.json` (with the replay buffer and the best
     /// actor: exact resume), the training CSV `dir/train.csv`, the configuration `dir/config.toml`, the
     /// current actor (`dir/actor.safetensors`, `dir/actor.json`) and, once the fixed `free` set has been
-    /// evaluated, the actor of [`Trainer::best`] (`dir/best/actor.*`), each file atomically.
+    /// evaluated, the actor of [`Trainer::best`] (`dir/best/actor.*`), each file atomically; at the end
+    /// of an epoch that [`TrainConfig::snapshot_every`] divides, also that epoch's actor in
+    /// [`Trainer::snapshot_dir`].
     ///
     /// # Errors
     /// [`Error::Io`].
     pub fn save(&self, dir: &Path, revision: &str) -> Result<()> {
+        let create =
+            |d: &Path| std::fs::create_dir_all(d).map_err(|source| Error::Io { path: d.to_path_buf(), source });
         if let Some(best) = self.best_model(revision)? {
             let best_dir = dir.join("best");
-            std::fs::create_dir_all(&best_dir).map_err(|source| Error::Io { path: best_dir.clone(), source })?;
+            create(&best_dir)?;
             best.save(&best_dir)?;
+        }
+        let (epoch, every) = (self.progress.epochs_done, self.config.snapshot_every);
+        if every > 0 && epoch > 0 && self.progress.episode_in_epoch == 0 && epoch.is_multiple_of(every) {
+            let snapshot = Self::snapshot_dir(dir, epoch);
+            create(&snapshot)?;
+            self.model(revision)?.save(&snapshot)?;
         }
         Checkpoint::write(self, dir)?;
         write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
         let toml = toml::to_string(&self.config).map_err(|e| Error::InvalidConfig { message: e.to_string() })?;
         write_atomic(&dir.join("config.toml"), toml.as_bytes())?;
         self.model(revision)?.save(dir)
+    }
+
+    /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
+    /// (`dir/snapshots/epochNNNN`).
+    pub fn snapshot_dir(dir: &Path, epoch: usize) -> PathBuf {
+        dir.join("snapshots").join(format!("epoch{epoch:04}"))
     }
 
     /// Continues the run saved in `dir`.

@@ -174,6 +174,34 @@ fn the_trainer_keeps_the_actor_of_its_best_free_evaluation() {
 }
 
 #[test]
+fn snapshots_keep_the_actor_of_every_nth_epoch_and_only_those() {
+    let config = TrainConfig { snapshot_every: 2, free_eval_every: 0, ..tiny(Strategy::RandomInit) };
+    let mut trainer = Trainer::new(config).unwrap();
+    let dir = std::env::temp_dir().join(format!("spacebot-snapshots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut actors = Vec::new();
+    for _ in 0..4 {
+        run(&mut trainer, 1);
+        actors.push(trainer.sac().actor().clone());
+        // Saved after every epoch, as a run with checkpoint_every = 1 would be.
+        trainer.save(&dir, "test").unwrap();
+    }
+    for (i, actor) in actors.iter().enumerate() {
+        let epoch = i + 1;
+        let snapshot = Trainer::snapshot_dir(&dir, epoch);
+        if epoch % 2 == 0 {
+            let model = ActorModel::load(&snapshot).unwrap();
+            assert_eq!(model.mlp(), actor, "epoch {epoch}: the actor after that epoch");
+            assert_eq!(model.info().provenance.get("epochs"), Some(&epoch.to_string()));
+        } else {
+            assert!(!snapshot.exists(), "epoch {epoch} is not a multiple of 2");
+        }
+    }
+    assert_ne!(actors[1], actors[3], "the two snapshots differ, so the comparison above could fail");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn the_trainer_lowers_the_learning_rate_epoch_by_epoch() {
     // Three epochs from 1e-3 down to 0: 1e-3, 5e-4, 0; in the last the networks stand still.
     let config = TrainConfig {
