@@ -240,15 +240,7 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
                 spacebot_rl::StudentInit::FirstMember => "the first member's weights",
                 spacebot_rl::StudentInit::Random => "fresh weights",
             },
-            if c.oracle_correction {
-                format!(
-                    ", labels corrected by the feasibility oracle where they stand still (below {}) or head a way \
-                     that does not clear",
-                    c.correction_min_speed
-                )
-            } else {
-                String::new()
-            }
+            c.correction_phrase().map(|p| format!(", labels {p}")).unwrap_or_default()
         ));
     }
     let config = dir.join("config.toml");

@@ -143,7 +143,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                     row.alpha,
                     row.env_steps
                 ));
-                let snapshot = config.snapshot_every > 0 && row.epoch.is_multiple_of(config.snapshot_every);
+                let snapshot = config.snapshot_due(row.epoch);
                 if row.epoch.is_multiple_of(config.checkpoint_every.max(1)) || snapshot || trainer.finished() {
                     trainer.save(&out, &revision)?;
                     if bar.is_hidden() {

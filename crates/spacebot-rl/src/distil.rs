@@ -124,6 +124,18 @@ impl DistilConfig {
         Ok(config)
     }
 
+    /// How the oracle's correction changes the labels, in words (`None` when it is off): the one
+    /// phrase the student's provenance and the report both use.
+    pub fn correction_phrase(&self) -> Option<String> {
+        self.oracle_correction.then(|| {
+            format!(
+                "corrected by the feasibility oracle where they stand still (below {}) or head a way that does \
+                 not clear",
+                self.correction_min_speed
+            )
+        })
+    }
+
     /// The settings as TOML.
     ///
     /// # Errors
@@ -464,12 +476,8 @@ pub fn distil(
     provenance.insert("distilled_from".into(), teacher_dir.display().to_string());
     provenance.insert("teacher_members".into(), members.len().to_string());
     let mut method = String::from("DAgger on the teacher's deterministic actions (mean squared error)");
-    if config.oracle_correction {
-        method += &format!(
-            ", corrected by the feasibility oracle where they stand still (below {}) or head a way that does not \
-             clear",
-            config.correction_min_speed
-        );
+    if let Some(phrase) = config.correction_phrase() {
+        method += &format!(", {phrase}");
     }
     provenance.insert("method".into(), method);
     provenance.insert("distil_seed".into(), config.seed.to_string());

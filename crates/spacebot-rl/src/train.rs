@@ -153,6 +153,11 @@ impl TrainConfig {
         Ok(config)
     }
 
+    /// Whether the end of `epoch` (from 1) is one whose actor [`TrainConfig::snapshot_every`] keeps.
+    pub fn snapshot_due(&self, epoch: usize) -> bool {
+        self.snapshot_every > 0 && epoch > 0 && epoch.is_multiple_of(self.snapshot_every)
+    }
+
     /// Checks the domains.
     ///
     /// # Errors
@@ -999,17 +1004,18 @@ impl Trainer {
             create(&best_dir)?;
             best.save(&best_dir)?;
         }
-        let (epoch, every) = (self.progress.epochs_done, self.config.snapshot_every);
-        if every > 0 && epoch > 0 && self.progress.episode_in_epoch == 0 && epoch.is_multiple_of(every) {
+        let model = self.model(revision)?;
+        let epoch = self.progress.epochs_done;
+        if self.progress.episode_in_epoch == 0 && self.config.snapshot_due(epoch) {
             let snapshot = Self::snapshot_dir(dir, epoch);
             create(&snapshot)?;
-            self.model(revision)?.save(&snapshot)?;
+            model.save(&snapshot)?;
         }
         Checkpoint::write(self, dir)?;
         write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
         let toml = toml::to_string(&self.config).map_err(|e| Error::InvalidConfig { message: e.to_string() })?;
         write_atomic(&dir.join("config.toml"), toml.as_bytes())?;
-        self.model(revision)?.save(dir)
+        model.save(dir)
     }
 
     /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
