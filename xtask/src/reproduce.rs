@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use spacebot_bench::experiments::{self, MassKind};
-use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OraclePotential};
+use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OraclePotential, OracleRelabel};
 use spacebot_planner::{Scenario, Simulator, ZeroPolicy};
 use spacebot_rl::{EnsembleInfo, ModelPolicy, SacConfig, Strategy, TrainConfig, Trainer};
 
@@ -161,6 +161,7 @@ fn retrain(out: &Path, seed: u64, quick: bool) -> Result<()> {
         let started = step(&format!("training {} ({} epochs)", strategy.name(), config.epochs));
         let mut trainer = Trainer::new(config.clone())?;
         OraclePotential::attach(&mut trainer);
+        OracleRelabel::attach(&mut trainer);
         let mut oracle = OracleCeiling::new(config.max_steps);
         let stop = AtomicBool::new(false);
         while !trainer.finished() {

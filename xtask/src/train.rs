@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use spacebot_bench::{OracleCeiling, OraclePotential};
+use spacebot_bench::{OracleCeiling, OraclePotential, OracleRelabel};
 use spacebot_rl::{EpochOutcome, Strategy, TrainConfig, Trainer};
 
 /// Arguments of `cargo xtask train`.
@@ -104,6 +104,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     };
     // The shaping potential is not part of a checkpoint: attach it for new and resumed runs alike.
     OraclePotential::attach(&mut trainer);
+    OracleRelabel::attach(&mut trainer);
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);
@@ -148,8 +149,14 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                     trainer.save(&out, &revision)?;
                     if bar.is_hidden() {
                         // No terminal (a log file): one line per checkpoint instead of the bar.
+                        let p = trainer.progress();
+                        let guided = if config.guide_fraction > 0.0 {
+                            format!(" guide {} of {} corrected", p.guide_corrections, p.guide_queries)
+                        } else {
+                            String::new()
+                        };
                         println!(
-                            "epoch {} test success {:.2} ceiling {} env steps {} wall {:.0} s",
+                            "epoch {} test success {:.2} ceiling {} env steps {} wall {:.0} s{guided}",
                             row.epoch,
                             row.test_success,
                             row.test_ceiling.map(|c| format!("{c:.2}")).unwrap_or_else(|| "-".into()),

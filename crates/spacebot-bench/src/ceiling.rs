@@ -117,6 +117,16 @@ impl OracleRelabel {
         Self { oracle: None, config: OracleConfig { steps, ..OracleConfig::default() }, min_speed: min_speed as f32 }
     }
 
+    /// Attaches this correction to `trainer` as its guide when its configuration asks for guidance
+    /// (`guide_fraction > 0`, with its `guide_min_speed` and `max_steps`); nothing otherwise.
+    pub fn attach(trainer: &mut spacebot_rl::Trainer) {
+        let config = trainer.config();
+        if config.guide_fraction > 0.0 {
+            let guide = Self::new(config.guide_min_speed, config.max_steps);
+            trainer.set_guide(Box::new(guide));
+        }
+    }
+
     /// The correction `config` asks for: `None` unless `oracle_correction` is set.
     pub fn for_config(config: &spacebot_rl::DistilConfig) -> Option<Box<dyn spacebot_rl::distil::Relabel>> {
         config.oracle_correction.then(|| Box::new(Self::new(config.correction_min_speed, config.max_steps)) as Box<_>)

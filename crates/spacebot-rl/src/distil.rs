@@ -385,8 +385,9 @@ pub fn imitation_loss(net: &Mlp, x: &[f32], labels: &[f32]) -> (f32, Vec<f32>) {
     (loss, work.grad)
 }
 
-/// Forward and backward pass of the imitation loss over one minibatch `x` (rows of `work`).
-fn fit_gradient(net: &Mlp, work: &mut MlpWork, x: &[f32], labels: &[f32], dy: &mut [f32]) -> f32 {
+/// Forward and backward pass of the imitation loss over one minibatch `x` (rows of `work`); the
+/// gradient is left in `work.grad`. Also the guidance term of [`crate::Sac::update_guided`].
+pub(crate) fn fit_gradient(net: &Mlp, work: &mut MlpWork, x: &[f32], labels: &[f32], dy: &mut [f32]) -> f32 {
     let shape = net.shape();
     let act = shape.output / 2;
     let rows = x.len() / shape.input;

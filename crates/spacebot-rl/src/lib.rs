@@ -41,7 +41,7 @@ pub use model::{
     ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, Interface, ModelInfo, ModelPolicy, observation_scale,
 };
 #[cfg(feature = "training")]
-pub use sac::{Batch, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats, exploration_duration};
+pub use sac::{Batch, GuideBuffer, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats, exploration_duration};
 pub use spacebot_planner::{ActionKind, StateKind};
 #[cfg(feature = "training")]
 pub use train::{

@@ -88,6 +88,14 @@ pub struct SacConfig {
     /// How much higher (in return) the best candidate's `min(Q1, Q2)` must be than the actor sample's
     /// for the action search to pull the actor towards it.
     pub action_search_margin: f64,
+    /// Weight of the oracle's guidance in the actor's loss (beyond the paper; used only by a run with
+    /// `guide_fraction > 0`, [`crate::TrainConfig::guide_fraction`]): every actor step adds
+    /// `guide_weight` times the mean of `|tanh(mean) - label|^2` over [`SacConfig::guide_batch`] states
+    /// drawn from the [`GuideBuffer`], whose labels say which way the oracle clears from where the
+    /// actor stood still or headed a failing way ([`Sac::update_guided`]).
+    pub guide_weight: f64,
+    /// States drawn from the [`GuideBuffer`] for each actor step's guidance term.
+    pub guide_batch: usize,
 }
 
 impl SacConfig {
@@ -138,6 +146,9 @@ impl SacConfig {
         if !(non_negative(self.action_search_weight) && non_negative(self.action_search_margin)) {
             return bad("action_search_weight and action_search_margin must be finite and >= 0");
         }
+        if !non_negative(self.guide_weight) || self.guide_batch == 0 {
+            return bad("guide_weight must be finite and >= 0 and guide_batch >= 1");
+        }
         Ok(())
     }
 
@@ -184,6 +195,8 @@ impl Default for SacConfig {
             action_search: 0,
             action_search_weight: 10.0,
             action_search_margin: 5.0,
+            guide_weight: 10.0,
+            guide_batch: 32,
         }
     }
 }
@@ -336,6 +349,121 @@ impl ReplayBuffer {
             return Err(Error::Checkpoint { message: "replay buffer columns do not fit its dimensions".into() });
         }
         Ok(Self { obs_dim, act_dim, capacity, len, next: cursor, obs, act, reward, next_obs, terminated })
+    }
+}
+
+/// A preallocated ring of guided states: scaled observations with the action the oracle asks for there
+/// (beyond the paper; [`crate::TrainConfig::guide_fraction`]). [`Sac::update_guided`] regresses the
+/// actor's deterministic action towards the labels of a minibatch drawn from it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GuideBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    label: Vec<f32>,
+}
+
+impl GuideBuffer {
+    /// A ring for `capacity` labelled states (0: a buffer that stays empty).
+    pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
+        Self {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            label: vec![0.0; capacity * act_dim],
+        }
+    }
+
+    /// Stored states.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Capacity, states.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The ring position of the next write.
+    pub fn cursor(&self) -> usize {
+        self.next
+    }
+
+    /// Stores one labelled state, overwriting the oldest when full (nothing at capacity 0).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for slices of the wrong length; [`Error::NonFinite`] for a label
+    /// that is not finite.
+    pub fn push(&mut self, obs: &[f32], label: &[f32]) -> Result<()> {
+        if obs.len() != self.obs_dim {
+            return Err(Error::DimensionMismatch {
+                what: "guided observation",
+                expected: self.obs_dim,
+                got: obs.len(),
+            });
+        }
+        if label.len() != self.act_dim {
+            return Err(Error::DimensionMismatch { what: "guide label", expected: self.act_dim, got: label.len() });
+        }
+        if let Some(index) = label.iter().position(|l| !l.is_finite()) {
+            return Err(Error::NonFinite { what: "guide label", index });
+        }
+        if self.capacity == 0 {
+            return Ok(());
+        }
+        let (od, ad, i) = (self.obs_dim, self.act_dim, self.next);
+        self.obs[i * od..(i + 1) * od].copy_from_slice(obs);
+        self.label[i * ad..(i + 1) * ad].copy_from_slice(label);
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        Ok(())
+    }
+
+    /// Draws `x.len() / obs_dim` rows uniformly with replacement into `x` and their labels into `y`.
+    fn sample(&self, rng: &mut TrainRng, x: &mut [f32], y: &mut [f32]) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        for (xr, yr) in x.chunks_exact_mut(od).zip(y.chunks_exact_mut(ad)) {
+            let k = rng.random_range(0..self.len);
+            xr.copy_from_slice(&self.obs[k * od..(k + 1) * od]);
+            yr.copy_from_slice(&self.label[k * ad..(k + 1) * ad]);
+        }
+    }
+
+    /// The stored columns, full capacity: observations, labels (checkpoints).
+    pub fn columns(&self) -> [&[f32]; 2] {
+        [&self.obs, &self.label]
+    }
+
+    /// A ring restored from its columns, length and cursor (checkpoints).
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] when the columns do not fit the dimensions, or the length or cursor exceed
+    /// the capacity.
+    pub fn from_columns(
+        (obs_dim, act_dim, capacity): (usize, usize, usize),
+        len: usize,
+        cursor: usize,
+        [obs, label]: [Vec<f32>; 2],
+    ) -> Result<Self> {
+        let fits = obs.len() == capacity * obs_dim
+            && label.len() == capacity * act_dim
+            && len <= capacity
+            && cursor < capacity.max(1);
+        if !fits {
+            return Err(Error::Checkpoint { message: "guide buffer columns do not fit its dimensions".into() });
+        }
+        Ok(Self { obs_dim, act_dim, capacity, len, next: cursor, obs, label })
     }
 }
 
@@ -658,6 +786,12 @@ pub struct Sac {
     search_work: [MlpWork; 2],
     candidates: Vec<f32>,
     sample_q: Vec<f32>,
+    /// The guidance term's scratch ([`Sac::update_guided`]): the actor over `guide_batch` rows, their
+    /// states, labels and output gradient.
+    guide_work: MlpWork,
+    guide_x: Vec<f32>,
+    guide_y: Vec<f32>,
+    guide_dy: Vec<f32>,
 }
 
 impl Sac {
@@ -727,6 +861,10 @@ impl Sac {
             search_work: [MlpWork::new(q_shape, b * k), MlpWork::new(q_shape, b * k)],
             candidates: vec![0.0; b * k * act_dim],
             sample_q: vec![0.0; b],
+            guide_work: MlpWork::new(actor_shape, config.guide_batch),
+            guide_x: vec![0.0; config.guide_batch * obs_dim],
+            guide_y: vec![0.0; config.guide_batch * act_dim],
+            guide_dy: vec![0.0; config.guide_batch * 2 * act_dim],
             state,
             learning_rate: config.learning_rate,
             config,
@@ -834,21 +972,40 @@ impl Sac {
     /// # Errors
     /// [`Error::InvalidConfig`] if the buffer holds fewer transitions than a batch, or its widths differ.
     pub fn update(&mut self, buffer: &ReplayBuffer) -> Result<UpdateStats> {
+        self.dispatch(buffer, None)
+    }
+
+    /// [`Sac::update`] with the oracle's guidance: the actor's loss also holds
+    /// [`SacConfig::guide_weight`] times the mean squared error between `tanh(mean)` and the labels of
+    /// [`SacConfig::guide_batch`] states drawn (after everything else the step draws) from `guide`, the
+    /// imitation loss of [`crate::distil`]. With an empty `guide` this is exactly [`Sac::update`] (no
+    /// random number is drawn for it).
+    ///
+    /// # Errors
+    /// As [`Sac::update`]; [`Error::InvalidConfig`] when `guide`'s widths differ from the learner's.
+    pub fn update_guided(&mut self, buffer: &ReplayBuffer, guide: &GuideBuffer) -> Result<UpdateStats> {
+        if (guide.obs_dim, guide.act_dim) != (self.obs_dim, self.act_dim) {
+            return Err(Error::InvalidConfig { message: "guide buffer widths differ from the learner's".into() });
+        }
+        self.dispatch(buffer, (!guide.is_empty()).then_some(guide))
+    }
+
+    fn dispatch(&mut self, buffer: &ReplayBuffer, guide: Option<&GuideBuffer>) -> Result<UpdateStats> {
         // Compiled for AVX-512 or AVX2 where the processor has them (pulp checks at run time); the
         // arithmetic is the same in every variant, so results do not depend on the machine.
-        struct Op<'a>(&'a mut Sac, &'a ReplayBuffer);
+        struct Op<'a>(&'a mut Sac, &'a ReplayBuffer, Option<&'a GuideBuffer>);
         impl pulp::WithSimd for Op<'_> {
             type Output = Result<UpdateStats>;
             #[inline(always)]
             fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
-                self.0.update_inner(self.1)
+                self.0.update_inner(self.1, self.2)
             }
         }
-        pulp::Arch::new().dispatch(Op(self, buffer))
+        pulp::Arch::new().dispatch(Op(self, buffer, guide))
     }
 
     #[inline(always)]
-    fn update_inner(&mut self, buffer: &ReplayBuffer) -> Result<UpdateStats> {
+    fn update_inner(&mut self, buffer: &ReplayBuffer, guide: Option<&GuideBuffer>) -> Result<UpdateStats> {
         let b = self.config.batch_size;
         if buffer.len() < b {
             return Err(Error::InvalidConfig { message: format!("replay buffer holds {} < batch {b}", buffer.len()) });
@@ -938,6 +1095,16 @@ impl Sac {
             actor_loss += self.action_search(inv_b);
         }
         self.actor_work.backward(&self.state.actor, &self.d_out, true, false);
+        if let Some(guide) = guide {
+            guide.sample(&mut self.state.rng, &mut self.guide_x, &mut self.guide_y);
+            let (x, y, dy) = (&self.guide_x, &self.guide_y, &mut self.guide_dy);
+            let loss = crate::distil::fit_gradient(&self.state.actor, &mut self.guide_work, x, y, dy);
+            let weight = self.config.guide_weight as f32;
+            actor_loss += weight * loss;
+            for (g, d) in self.actor_work.grad.iter_mut().zip(&self.guide_work.grad) {
+                *g += weight * d;
+            }
+        }
         self.state.adam[0].step(lr, self.state.actor.params_mut(), &self.actor_work.grad);
 
         // Temperature, Eq. (18): J(alpha) = E[-ln alpha (log pi + H_bar)], on ln alpha.

@@ -22,13 +22,14 @@ use spacebot_geom::Clearances;
 use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
 use spacebot_planner::{ActionKind, StateKind};
 
+use crate::distil::Relabel;
 use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv, RewardConfig};
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
 use crate::mlp::{Mlp, MlpShape};
 use crate::model::{ActorModel, Interface, observation_scale};
 use crate::rng::TrainRng;
-use crate::sac::{Adam, ReplayBuffer, Sac, SacConfig, SacState, exploration_duration};
+use crate::sac::{Adam, GuideBuffer, ReplayBuffer, Sac, SacConfig, SacState, exploration_duration};
 
 /// How training episodes start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -112,6 +113,18 @@ pub struct TrainConfig {
     pub restart_fraction: Real,
     /// The most stall states kept for restarts (the oldest leaves first).
     pub restart_pool: usize,
+    /// Beyond the paper (0, none, by default): the probability with which a training decision after the
+    /// warm-up asks the guide ([`Trainer::set_guide`]; `cargo xtask train` attaches the feasibility
+    /// oracle's correction, `spacebot_bench::OracleRelabel`) about the actor's deterministic action in
+    /// the current state. Where the guide replaces it (the actor stands still, or heads a way that does
+    /// not clear, while a way clears), the state and the guide's action go into the [`GuideBuffer`], and
+    /// every actor step then regresses towards them ([`SacConfig::guide_weight`], DAgger inside SAC).
+    /// No random number is drawn at 0.
+    pub guide_fraction: Real,
+    /// The most guided states kept (the oldest leaves first).
+    pub guide_capacity: usize,
+    /// Below this speed (in action units) the oracle's correction treats the actor as standing still.
+    pub guide_min_speed: Real,
 }
 
 impl Default for TrainConfig {
@@ -138,6 +151,9 @@ impl Default for TrainConfig {
             sac: SacConfig::default(),
             restart_fraction: 0.0,
             restart_pool: 64,
+            guide_fraction: 0.0,
+            guide_capacity: 20_000,
+            guide_min_speed: 0.25,
         }
     }
 }
@@ -151,6 +167,11 @@ impl TrainConfig {
         let config: Self = crate::io::read_toml(path)?;
         config.validate()?;
         Ok(config)
+    }
+
+    /// The guided states a run keeps: [`TrainConfig::guide_capacity`] with guidance, else 0.
+    pub fn guide_slots(&self) -> usize {
+        if self.guide_fraction > 0.0 { self.guide_capacity } else { 0 }
     }
 
     /// Whether the end of `epoch` (from 1) is one whose actor [`TrainConfig::snapshot_every`] keeps.
@@ -177,6 +198,16 @@ impl TrainConfig {
         if !(0.0..=1.0).contains(&self.restart_fraction) || (self.restart_fraction > 0.0 && self.restart_pool == 0) {
             return Err(Error::InvalidConfig {
                 message: "restart_fraction must lie in [0, 1] and restart_pool be >= 1 when it is above 0".into(),
+            });
+        }
+        if !(0.0..=1.0).contains(&self.guide_fraction)
+            || (self.guide_fraction > 0.0 && self.guide_capacity == 0)
+            || !(0.0..=1.0).contains(&self.guide_min_speed)
+        {
+            return Err(Error::InvalidConfig {
+                message: "guide_fraction and guide_min_speed must lie in [0, 1] and guide_capacity be >= 1 when \
+                          guide_fraction is above 0"
+                    .into(),
             });
         }
         if !self.return_threshold.is_finite() || self.curriculum_step_deg.is_nan() || self.curriculum_step_deg < 0.0 {
@@ -308,6 +339,12 @@ pub struct Progress {
     /// [`TrainConfig::restart_pool`].
     #[serde(default)]
     pub restarts: Vec<Episode>,
+    /// Decisions at which the guide was asked ([`TrainConfig::guide_fraction`]).
+    #[serde(default)]
+    pub guide_queries: u64,
+    /// Of those, the ones where it replaced the actor's action (each stored in the [`GuideBuffer`]).
+    #[serde(default)]
+    pub guide_corrections: u64,
 }
 
 /// The best evaluation of the fixed `free` set so far.
@@ -439,6 +476,10 @@ pub struct Trainer {
     best_actor: Option<Mlp>,
     frames: Frames,
     clearances: Clearances,
+    /// The guide of [`TrainConfig::guide_fraction`], its labelled states, and the label scratch.
+    guide: Option<Box<dyn Relabel>>,
+    guide_buffer: GuideBuffer,
+    guide_label: Vec<f32>,
 }
 
 /// The purposes episode seeds are derived for.
@@ -486,6 +527,8 @@ impl Trainer {
             free_ceiling: None,
             best_free: None,
             restarts: Vec::new(),
+            guide_queries: 0,
+            guide_corrections: 0,
         };
         Self::assemble(config, env, sac, buffer, progress, Vec::new())
     }
@@ -519,7 +562,11 @@ impl Trainer {
         let scale = observation_scale(joints, phi_max, env.geometry().config().sensing_range, config.state);
         let robot = env.simulator().robot().clone();
         let pending = Pending::new(config.sac.n_step, config.sac.gamma, obs_dim, act_dim);
+        let guide_buffer = GuideBuffer::new(obs_dim, act_dim, config.guide_slots());
         Ok(Self {
+            guide: None,
+            guide_buffer,
+            guide_label: vec![0.0; act_dim],
             frames: Frames::new(&robot),
             clearances: Clearances::new(&robot),
             config,
@@ -547,6 +594,18 @@ impl Trainer {
     /// checkpoints: attach it again after [`Trainer::resume`].
     pub fn set_potential(&mut self, potential: Box<dyn crate::Potential>) {
         self.env.set_potential(Some(potential));
+    }
+
+    /// Attaches the guide of [`TrainConfig::guide_fraction`] (see there); a run with guidance fails at
+    /// its first guided decision without one. Not saved in checkpoints (the labelled states are):
+    /// attach it again after [`Trainer::resume`].
+    pub fn set_guide(&mut self, guide: Box<dyn Relabel>) {
+        self.guide = Some(guide);
+    }
+
+    /// The guided states so far ([`TrainConfig::guide_fraction`]).
+    pub fn guide_buffer(&self) -> &GuideBuffer {
+        &self.guide_buffer
     }
 
     /// The configuration.
@@ -644,6 +703,18 @@ impl Trainer {
             }
         }
         provenance.insert("revision".into(), revision.into());
+        if self.config.guide_fraction > 0.0 {
+            provenance.insert(
+                "guided".into(),
+                format!(
+                    "{} of {} queried decisions corrected by the guide (guide_fraction {}, guide_weight {})",
+                    self.progress.guide_corrections,
+                    self.progress.guide_queries,
+                    self.config.guide_fraction,
+                    self.config.sac.guide_weight
+                ),
+            );
+        }
         let phi_max = self.env.simulator().scenario().phi_max;
         provenance.insert("state".into(), self.config.state.name().into());
         provenance.insert("action".into(), self.config.action.name().into());
@@ -758,6 +829,10 @@ impl Trainer {
             } else {
                 self.sac.act(&self.obs_f, false, &mut self.action)?;
             }
+            let guided = self.config.guide_fraction > 0.0 && self.progress.env_steps >= warmup;
+            if guided && self.sac.rng_mut().random_range(0.0..1.0) < self.config.guide_fraction {
+                self.ask_guide()?;
+            }
             for (d, s) in self.action_f64.iter_mut().zip(&self.action) {
                 *d = Real::from(*s);
             }
@@ -770,7 +845,11 @@ impl Trainer {
             total += t.reward - t.info.shaping;
             if self.progress.env_steps >= warmup && self.buffer.len() >= self.config.sac.batch_size {
                 for _ in 0..self.config.sac.gradient_steps {
-                    let stats = self.sac.update(&self.buffer)?;
+                    let stats = if guided {
+                        self.sac.update_guided(&self.buffer, &self.guide_buffer)?
+                    } else {
+                        self.sac.update(&self.buffer)?
+                    };
                     self.progress.gradient_steps += 1;
                     self.progress.epoch_sums[0] += f64::from(stats.critic_loss);
                     self.progress.epoch_sums[1] += f64::from(stats.actor_loss);
@@ -782,6 +861,24 @@ impl Trainer {
                 return Ok((total, t.info.success));
             }
         }
+    }
+
+    /// Asks the guide about the actor's deterministic action in the current state and stores the state
+    /// with the guide's action where it replaces it ([`TrainConfig::guide_fraction`]).
+    fn ask_guide(&mut self) -> Result<()> {
+        let Some(guide) = self.guide.as_mut() else {
+            return Err(Error::InvalidConfig {
+                message: "guide_fraction is set but no guide is attached (cargo xtask train attaches the oracle's)"
+                    .into(),
+            });
+        };
+        self.sac.act(&self.obs_f, true, &mut self.guide_label)?;
+        self.progress.guide_queries += 1;
+        if guide.relabel(&self.env.simulator().observation(), &mut self.guide_label)? {
+            self.progress.guide_corrections += 1;
+            self.guide_buffer.push(&self.obs_f, &self.guide_label)?;
+        }
+        Ok(())
     }
 
     /// A stall state to start training episode `index` of `epoch` from, with probability
@@ -1076,6 +1173,11 @@ struct CheckpointJson {
     updates: u64,
     buffer_len: usize,
     buffer_cursor: usize,
+    /// The [`GuideBuffer`]'s length and cursor (0 without guidance).
+    #[serde(default)]
+    guide_len: usize,
+    #[serde(default)]
+    guide_cursor: usize,
 }
 
 /// The checkpoint files of a training run.
@@ -1124,6 +1226,12 @@ impl Checkpoint {
         {
             w.add(name, &shape, column);
         }
+        let slots = trainer.guide_buffer.capacity();
+        if slots > 0 {
+            let [obs, label] = trainer.guide_buffer.columns();
+            w.add("guide.obs", &[slots, od], obs);
+            w.add("guide.label", &[slots, ad], label);
+        }
         w.meta("format", Self::FORMAT);
         w.meta("token", token.clone());
         let body = CheckpointJson {
@@ -1142,6 +1250,8 @@ impl Checkpoint {
             updates: state.updates,
             buffer_len: trainer.buffer.len(),
             buffer_cursor: trainer.buffer.cursor(),
+            guide_len: trainer.guide_buffer.len(),
+            guide_cursor: trainer.guide_buffer.cursor(),
         };
         let text = serde_json::to_string(&body).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
         w.write(&tensors)?;
@@ -1211,8 +1321,16 @@ impl Checkpoint {
             Some(_) => Some(net("best_actor", actor_shape)?),
             None => None,
         };
+        let slots = config.guide_slots();
+        let guide_buffer = if slots > 0 {
+            let columns = [file.get("guide.obs", &[slots, od])?, file.get("guide.label", &[slots, ad])?];
+            GuideBuffer::from_columns((od, ad, slots), body.guide_len, body.guide_cursor, columns)?
+        } else {
+            GuideBuffer::new(od, ad, 0)
+        };
         let mut trainer = Trainer::assemble(config, env, sac, buffer, body.progress, body.rows)?;
         trainer.best_actor = best_actor;
+        trainer.guide_buffer = guide_buffer;
         if !body.observation_scale.is_empty() && body.observation_scale != trainer.scale {
             return Err(bad(format!(
                 "{}: the checkpoint was trained with another input normalisation",

@@ -6,7 +6,7 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use spacebot_rl::reference::{CandleSac, polyak_tensors, tanh_gaussian_log_prob};
 use spacebot_rl::sac::{polyak, tanh_gaussian_log_density};
-use spacebot_rl::{ReplayBuffer, Sac, SacConfig, exploration_duration};
+use spacebot_rl::{GuideBuffer, ReplayBuffer, Sac, SacConfig, exploration_duration};
 
 /// A buffer of smooth pseudo-transitions, some terminated.
 fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
@@ -355,4 +355,95 @@ fn the_action_search_is_refused_where_it_cannot_run() {
     let bad = SacConfig { action_search: 4, action_search_weight: f64::NAN, ..SacConfig::default() };
     let message = Sac::new(2, 1, bad, 0).err().expect("a NaN weight is refused").to_string();
     assert!(message.contains("action_search_weight"), "{message}");
+}
+
+/// A guide of `states` states in `[-1, 1]`, every one labelled `label`.
+fn guide_of(states: usize, label: f32) -> GuideBuffer {
+    let mut guide = GuideBuffer::new(1, 1, states);
+    for k in 0..states {
+        guide.push(&[-1.0 + 2.0 * k as f32 / (states - 1).max(1) as f32], &[label]).unwrap();
+    }
+    guide
+}
+
+#[test]
+fn guidance_moves_the_actor_off_a_local_optimum_to_the_guides_action() {
+    // The bandit of the action search: the plain actor stays on the small peak (the test above). With
+    // guided states labelled with the higher peak's action, the actor goes there at every state.
+    let config = SacConfig {
+        hidden: 64,
+        batch_size: 64,
+        buffer_size: 4000,
+        target_entropy: -3.0,
+        initial_alpha: 0.01,
+        log_std_max: -3.0,
+        learning_rate: 3e-3,
+        ..SacConfig::default()
+    };
+    let mut sac = Sac::new(1, 1, config, 3).unwrap();
+    let guide = guide_of(21, 0.65);
+    let mut rng = StdRng::seed_from_u64(4);
+    let mut buffer = ReplayBuffer::new(1, 1, 4000);
+    for _ in 0..4000 {
+        let (s, a) = ([rng.random_range(-1.0f32..1.0)], [rng.random_range(-1.0f32..0.2)]);
+        buffer.push(&s, &a, two_peaks(a[0]), &s, true).unwrap();
+    }
+    for _ in 0..1500 {
+        sac.update(&buffer).unwrap();
+    }
+    let mut out = [0.0f32];
+    sac.act(&[0.0], true, &mut out).unwrap();
+    assert!(out[0] < 0.0, "before guidance the actor sits on the small peak: {}", out[0]);
+    for _ in 0..1500 {
+        sac.update_guided(&buffer, &guide).unwrap();
+    }
+    for k in 0..5 {
+        sac.act(&[-0.8 + 0.4 * k as f32], true, &mut out).unwrap();
+        assert!((out[0] - 0.65).abs() < 0.1, "state {k}: the guided actor should take 0.65, takes {}", out[0]);
+    }
+}
+
+#[test]
+fn the_guidance_term_is_its_weight_times_the_imitation_loss_and_nothing_without_states() {
+    let config = SacConfig { hidden: 32, batch_size: 50, guide_batch: 8, guide_weight: 3.5, ..SacConfig::default() };
+    let buffer = filled_buffer(1, 1, 500);
+    // An empty guide changes nothing: bit for bit the plain update, no random number drawn.
+    let mut plain = Sac::new(1, 1, config.clone(), 5).unwrap();
+    let mut empty = Sac::new(1, 1, config.clone(), 5).unwrap();
+    for _ in 0..5 {
+        assert_eq!(plain.update(&buffer).unwrap(), empty.update_guided(&buffer, &GuideBuffer::new(1, 1, 10)).unwrap());
+    }
+    assert_eq!(plain.state(), empty.state());
+    // One guided state: every guide row is it, so the term is `weight (tanh(mean(s)) - label)^2` of the
+    // actor before the step, added to the plain actor loss (the guide is drawn after everything else).
+    let mut guided = Sac::new(1, 1, config.clone(), 5).unwrap();
+    let mut plain = Sac::new(1, 1, config, 5).unwrap();
+    let mut guide = GuideBuffer::new(1, 1, 4);
+    guide.push(&[0.3], &[-0.9]).unwrap();
+    for step in 0..3 {
+        let (loss, _) = spacebot_rl::distil::imitation_loss(guided.actor(), &[0.3], &[-0.9]);
+        let mut mean = [0.0f32];
+        guided.act(&[0.3], true, &mut mean).unwrap();
+        assert!((loss - (mean[0] + 0.9).powi(2)).abs() < 1e-6, "the imitation loss is the squared gap");
+        let a = guided.update_guided(&buffer, &guide).unwrap();
+        let b = plain.update(&buffer).unwrap();
+        if step == 0 {
+            // Same weights before the first step: the losses differ by the term alone.
+            assert_eq!(a.critic_loss, b.critic_loss);
+            let term = a.actor_loss - b.actor_loss;
+            assert!((term - 3.5 * loss).abs() < 1e-4 * (1.0 + term.abs()), "term {term} vs 3.5 x {loss}");
+        }
+    }
+    assert_ne!(guided.actor().params(), plain.actor().params(), "the term moved the actor");
+    // Widths are checked, and bad settings are named.
+    assert!(guided.update_guided(&buffer, &GuideBuffer::new(2, 1, 4)).is_err());
+    for bad in
+        [SacConfig { guide_weight: -1.0, ..SacConfig::default() }, SacConfig { guide_batch: 0, ..SacConfig::default() }]
+    {
+        let message = Sac::new(1, 1, bad, 0).err().expect("refused").to_string();
+        assert!(message.contains("guide_weight"), "{message}");
+    }
+    let mut guide = GuideBuffer::new(1, 1, 2);
+    assert!(guide.push(&[0.0], &[f32::NAN]).is_err(), "a NaN label is refused");
+    assert!(guide.push(&[0.0, 1.0], &[0.5]).is_err(), "a wrong width is refused");
 }

@@ -54,18 +54,24 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         final_learning_rate: Some(2e-4),
         ..beyond.sac
     };
-    for (k, config) in [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond].into_iter().enumerate() {
+    // The oracle's guidance (a ring small enough to wrap, labelled states drawn by every update).
+    let mut guided = tiny(Strategy::RandomInit);
+    guided.guide_fraction = 0.5;
+    guided.guide_capacity = 7;
+    guided.sac.guide_batch = 4;
+    let configs = [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond, guided];
+    for (k, config) in configs.into_iter().enumerate() {
         let strategy = config.strategy;
-        let mut straight = Trainer::new(config.clone()).unwrap();
+        let mut straight = guided_trainer(Trainer::new(config.clone()).unwrap());
         run(&mut straight, 4);
 
         let dir = std::env::temp_dir().join(format!("spacebot-resume-{k}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let mut first = Trainer::new(config).unwrap();
+        let mut first = guided_trainer(Trainer::new(config).unwrap());
         run(&mut first, 2);
         first.save(&dir, "test").unwrap();
         drop(first);
-        let mut resumed = Trainer::resume(&dir).unwrap();
+        let mut resumed = guided_trainer(Trainer::resume(&dir).unwrap());
         assert_eq!(resumed.progress().epochs_done, 2);
         run(&mut resumed, 2);
         assert!(resumed.finished());
@@ -78,6 +84,12 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         if k == 2 {
             assert!(!straight.progress().restarts.is_empty(), "short episodes time out, so stalls were kept");
         }
+        assert_eq!(straight.guide_buffer(), resumed.guide_buffer(), "{}: guided states", strategy.name());
+        assert_eq!(straight.progress().guide_corrections, resumed.progress().guide_corrections);
+        if k == 3 {
+            assert!(straight.progress().guide_corrections > 7, "the guide ring wrapped");
+            assert_eq!(straight.guide_buffer().len(), 7);
+        }
         let (best, actor) = straight.best().expect("the fixed set was evaluated");
         assert_eq!(Some((best, actor)), resumed.best(), "{}: the best actor", strategy.name());
         assert!(dir.join("best").join("actor.json").is_file(), "the best actor saved beside the checkpoint");
@@ -85,6 +97,70 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         assert!(csv.starts_with("epoch,env_steps,gradient_steps,"));
         assert_eq!(csv.lines().count(), 3, "header and the two epochs saved");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// A guide that replaces an action whose first component is below 0.3 by full speed (1) in every
+/// component, and counts what it was asked.
+struct Eager(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl spacebot_rl::Relabel for Eager {
+    fn relabel(&mut self, _: &spacebot_planner::Observation<'_>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if label[0] >= 0.3 {
+            return Ok(false);
+        }
+        label.fill(1.0);
+        Ok(true)
+    }
+}
+
+/// `trainer` with the [`Eager`] guide attached when its configuration asks for guidance.
+fn guided_trainer(mut trainer: Trainer) -> Trainer {
+    if trainer.config().guide_fraction > 0.0 {
+        trainer.set_guide(Box::new(Eager(Default::default())));
+    }
+    trainer
+}
+
+#[test]
+fn guidance_asks_its_share_of_the_decisions_after_the_warm_up_and_keeps_the_replaced_labels() {
+    let config = TrainConfig { guide_fraction: 0.25, free_eval_every: 0, ..tiny(Strategy::RandomInit) };
+    let warmup = config.sac.warmup_steps as u64;
+    // Without a guide the first guided decision is an error naming the setting.
+    let mut bare = Trainer::new(config.clone()).unwrap();
+    let e = bare.run_epoch(None, &AtomicBool::new(false)).expect_err("no guide attached");
+    assert!(e.to_string().contains("guide_fraction"), "{e}");
+    let asked = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut trainer = Trainer::new(config).unwrap();
+    trainer.set_guide(Box::new(Eager(asked.clone())));
+    run(&mut trainer, 4);
+    let p = trainer.progress();
+    let decisions = (p.env_steps - warmup) as f64;
+    let queries = p.guide_queries as f64;
+    assert_eq!(
+        asked.load(std::sync::atomic::Ordering::Relaxed) as u64,
+        p.guide_queries,
+        "every query reached the guide"
+    );
+    // Binomial(decisions, 0.25): within four standard deviations.
+    let sd = (decisions * 0.25 * 0.75).sqrt();
+    assert!((queries - 0.25 * decisions).abs() < 4.0 * sd, "{queries} queries of {decisions} decisions");
+    assert!(p.guide_corrections > 0 && p.guide_corrections < p.guide_queries, "some actions were replaced, not all");
+    let guide = trainer.guide_buffer();
+    assert_eq!(guide.len() as u64, p.guide_corrections.min(guide.capacity() as u64));
+    // The model says it was guided.
+    let model = trainer.model("test").unwrap();
+    let note = model.info().provenance.get("guided").expect("provenance names the guidance");
+    assert!(note.starts_with(&format!("{} of {} queried", p.guide_corrections, p.guide_queries)), "{note}");
+    let base = TrainConfig::default();
+    for bad in [
+        TrainConfig { guide_fraction: 1.5, ..base.clone() },
+        TrainConfig { guide_fraction: 0.1, guide_capacity: 0, ..base.clone() },
+        TrainConfig { guide_min_speed: f64::NAN, ..base },
+    ] {
+        let e = bad.validate().expect_err("refused");
+        assert!(e.to_string().contains("guide_fraction"), "{e}");
     }
 }
 
