@@ -225,14 +225,39 @@ fn non_negative(x: f64) -> bool {
     x.is_finite() && x >= 0.0
 }
 
+/// The bookkeeping of a preallocated ring: capacity, filled length and the next slot to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Ring {
+    capacity: usize,
+    len: usize,
+    next: usize,
+}
+
+impl Ring {
+    fn new(capacity: usize) -> Self {
+        Self { capacity, len: 0, next: 0 }
+    }
+
+    /// A ring at `len` and `cursor` (checkpoints), if they fit `capacity`.
+    fn restore(capacity: usize, len: usize, cursor: usize) -> Option<Self> {
+        (len <= capacity && cursor < capacity.max(1)).then_some(Self { capacity, len, next: cursor })
+    }
+
+    /// The slot to write now (the oldest once full); moves on. Needs a capacity of at least 1.
+    fn advance(&mut self) -> usize {
+        let i = self.next;
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        i
+    }
+}
+
 /// A preallocated ring buffer of transitions (f32).
 #[derive(Debug, Clone)]
 pub struct ReplayBuffer {
     obs_dim: usize,
     act_dim: usize,
-    capacity: usize,
-    len: usize,
-    next: usize,
+    ring: Ring,
     obs: Vec<f32>,
     act: Vec<f32>,
     reward: Vec<f32>,
@@ -246,9 +271,7 @@ impl ReplayBuffer {
         Self {
             obs_dim,
             act_dim,
-            capacity,
-            len: 0,
-            next: 0,
+            ring: Ring::new(capacity),
             obs: vec![0.0; capacity * obs_dim],
             act: vec![0.0; capacity * act_dim],
             reward: vec![0.0; capacity],
@@ -259,12 +282,12 @@ impl ReplayBuffer {
 
     /// Stored transitions.
     pub fn len(&self) -> usize {
-        self.len
+        self.ring.len
     }
 
     /// Whether the buffer is empty.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.ring.len == 0
     }
 
     /// Stores one transition, overwriting the oldest when full. `terminated` cuts bootstrapping;
@@ -279,14 +302,12 @@ impl ReplayBuffer {
         check("observation", self.obs_dim, obs.len())?;
         check("next observation", self.obs_dim, next_obs.len())?;
         check("action", self.act_dim, act.len())?;
-        let i = self.next;
+        let i = self.ring.advance();
         self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
         self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
         self.act[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(act);
         self.reward[i] = reward;
         self.terminated[i] = f32::from(u8::from(terminated));
-        self.next = (self.next + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
         Ok(())
     }
 
@@ -294,7 +315,7 @@ impl ReplayBuffer {
     pub fn sample(&self, rng: &mut TrainRng, batch: &mut Batch) {
         let (od, ad) = (self.obs_dim, self.act_dim);
         for row in 0..batch.size {
-            let k = rng.random_range(0..self.len);
+            let k = rng.random_range(0..self.ring.len);
             batch.obs[row * od..(row + 1) * od].copy_from_slice(&self.obs[k * od..(k + 1) * od]);
             batch.act[row * ad..(row + 1) * ad].copy_from_slice(&self.act[k * ad..(k + 1) * ad]);
             batch.reward[row] = self.reward[k];
@@ -310,12 +331,12 @@ impl ReplayBuffer {
 
     /// Capacity, transitions.
     pub fn capacity(&self) -> usize {
-        self.capacity
+        self.ring.capacity
     }
 
     /// The ring position of the next write.
     pub fn cursor(&self) -> usize {
-        self.next
+        self.ring.next
     }
 
     /// The stored columns, full capacity: observations, actions, rewards, next observations, termination
@@ -342,13 +363,11 @@ impl ReplayBuffer {
             && next_obs.len() == capacity * obs_dim
             && act.len() == capacity * act_dim
             && reward.len() == capacity
-            && terminated.len() == capacity
-            && len <= capacity
-            && cursor < capacity.max(1);
-        if !fits {
+            && terminated.len() == capacity;
+        let Some(ring) = Ring::restore(capacity, len, cursor).filter(|_| fits) else {
             return Err(Error::Checkpoint { message: "replay buffer columns do not fit its dimensions".into() });
-        }
-        Ok(Self { obs_dim, act_dim, capacity, len, next: cursor, obs, act, reward, next_obs, terminated })
+        };
+        Ok(Self { obs_dim, act_dim, ring, obs, act, reward, next_obs, terminated })
     }
 }
 
@@ -359,9 +378,7 @@ impl ReplayBuffer {
 pub struct GuideBuffer {
     obs_dim: usize,
     act_dim: usize,
-    capacity: usize,
-    len: usize,
-    next: usize,
+    ring: Ring,
     obs: Vec<f32>,
     label: Vec<f32>,
 }
@@ -372,9 +389,7 @@ impl GuideBuffer {
         Self {
             obs_dim,
             act_dim,
-            capacity,
-            len: 0,
-            next: 0,
+            ring: Ring::new(capacity),
             obs: vec![0.0; capacity * obs_dim],
             label: vec![0.0; capacity * act_dim],
         }
@@ -382,22 +397,22 @@ impl GuideBuffer {
 
     /// Stored states.
     pub fn len(&self) -> usize {
-        self.len
+        self.ring.len
     }
 
     /// Whether nothing is stored.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.ring.len == 0
     }
 
     /// Capacity, states.
     pub fn capacity(&self) -> usize {
-        self.capacity
+        self.ring.capacity
     }
 
     /// The ring position of the next write.
     pub fn cursor(&self) -> usize {
-        self.next
+        self.ring.next
     }
 
     /// Stores one labelled state, overwriting the oldest when full (nothing at capacity 0).
@@ -419,14 +434,12 @@ impl GuideBuffer {
         if let Some(index) = label.iter().position(|l| !l.is_finite()) {
             return Err(Error::NonFinite { what: "guide label", index });
         }
-        if self.capacity == 0 {
+        if self.ring.capacity == 0 {
             return Ok(());
         }
-        let (od, ad, i) = (self.obs_dim, self.act_dim, self.next);
+        let (od, ad, i) = (self.obs_dim, self.act_dim, self.ring.advance());
         self.obs[i * od..(i + 1) * od].copy_from_slice(obs);
         self.label[i * ad..(i + 1) * ad].copy_from_slice(label);
-        self.next = (self.next + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
         Ok(())
     }
 
@@ -434,7 +447,7 @@ impl GuideBuffer {
     fn sample(&self, rng: &mut TrainRng, x: &mut [f32], y: &mut [f32]) {
         let (od, ad) = (self.obs_dim, self.act_dim);
         for (xr, yr) in x.chunks_exact_mut(od).zip(y.chunks_exact_mut(ad)) {
-            let k = rng.random_range(0..self.len);
+            let k = rng.random_range(0..self.ring.len);
             xr.copy_from_slice(&self.obs[k * od..(k + 1) * od]);
             yr.copy_from_slice(&self.label[k * ad..(k + 1) * ad]);
         }
@@ -456,14 +469,11 @@ impl GuideBuffer {
         cursor: usize,
         [obs, label]: [Vec<f32>; 2],
     ) -> Result<Self> {
-        let fits = obs.len() == capacity * obs_dim
-            && label.len() == capacity * act_dim
-            && len <= capacity
-            && cursor < capacity.max(1);
-        if !fits {
+        let fits = obs.len() == capacity * obs_dim && label.len() == capacity * act_dim;
+        let Some(ring) = Ring::restore(capacity, len, cursor).filter(|_| fits) else {
             return Err(Error::Checkpoint { message: "guide buffer columns do not fit its dimensions".into() });
-        }
-        Ok(Self { obs_dim, act_dim, capacity, len, next: cursor, obs, label })
+        };
+        Ok(Self { obs_dim, act_dim, ring, obs, label })
     }
 }
 

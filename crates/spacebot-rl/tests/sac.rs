@@ -297,10 +297,9 @@ fn two_peaks(a: f32) -> f32 {
     0.6 * (-((a + 0.45) / 0.12).powi(2)).exp() + (-((a - 0.65) / 0.12).powi(2)).exp()
 }
 
-/// The deterministic actions at a few states after `updates` gradient steps on actions uniform in
-/// `[-1, 0.2]` (only the small peak is seen) and then as many on actions uniform in `[-1, 1]`.
-fn learned_actions(action_search: usize, updates: usize) -> Vec<f32> {
-    let config = SacConfig {
+/// The learner of the two-peaks bandit.
+fn bandit_config() -> SacConfig {
+    SacConfig {
         hidden: 64,
         batch_size: 64,
         buffer_size: 4000,
@@ -310,11 +309,14 @@ fn learned_actions(action_search: usize, updates: usize) -> Vec<f32> {
         // critic's slope at its mean only, as the trained agents do at their stalls.
         log_std_max: -3.0,
         learning_rate: 3e-3,
-        action_search,
-        action_search_weight: 10.0,
-        action_search_margin: 0.1,
         ..SacConfig::default()
-    };
+    }
+}
+
+/// The deterministic actions at a few states after `updates` gradient steps on actions uniform in
+/// `[-1, 0.2]` (only the small peak is seen) and then as many on actions uniform in `[-1, 1]`.
+fn learned_actions(action_search: usize, updates: usize) -> Vec<f32> {
+    let config = SacConfig { action_search, action_search_weight: 10.0, action_search_margin: 0.1, ..bandit_config() };
     let mut sac = Sac::new(1, 1, config, 3).unwrap();
     let mut rng = StdRng::seed_from_u64(4);
     for highest in [0.2f32, 1.0] {
@@ -370,17 +372,7 @@ fn guide_of(states: usize, label: f32) -> GuideBuffer {
 fn guidance_moves_the_actor_off_a_local_optimum_to_the_guides_action() {
     // The bandit of the action search: the plain actor stays on the small peak (the test above). With
     // guided states labelled with the higher peak's action, the actor goes there at every state.
-    let config = SacConfig {
-        hidden: 64,
-        batch_size: 64,
-        buffer_size: 4000,
-        target_entropy: -3.0,
-        initial_alpha: 0.01,
-        log_std_max: -3.0,
-        learning_rate: 3e-3,
-        ..SacConfig::default()
-    };
-    let mut sac = Sac::new(1, 1, config, 3).unwrap();
+    let mut sac = Sac::new(1, 1, bandit_config(), 3).unwrap();
     let guide = guide_of(21, 0.65);
     let mut rng = StdRng::seed_from_u64(4);
     let mut buffer = ReplayBuffer::new(1, 1, 4000);
