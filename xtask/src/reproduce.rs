@@ -281,6 +281,12 @@ fn reward_options(c: &TrainConfig) -> String {
     if c.restart_fraction != TrainConfig::default().restart_fraction {
         out += &format!(", {} of the episodes restarted from stall states", c.restart_fraction);
     }
+    if c.guide_fraction > 0.0 {
+        out += &format!(
+            ", the oracle's guidance on {} of the decisions (weight {}, {} states per actor step)",
+            c.guide_fraction, c.sac.guide_weight, c.sac.guide_batch
+        );
+    }
     out
 }
 
@@ -1007,8 +1013,9 @@ mod tests {
             std::fs::write(
                 dir.join("config.toml"),
                 format!(
-                    "strategy = \"random-init\"\nseed = {}\n[reward]\nsuccess_reward = {}.0\n",
+                    "strategy = \"random-init\"\nseed = {}\nguide_fraction = {}\n[reward]\nsuccess_reward = {}.0\n",
                     seed + 4,
+                    0.05 * seed as f64,
                     100 * seed
                 ),
             )
@@ -1052,6 +1059,7 @@ mod tests {
         );
         // A setting beyond the paper's reward is named for the member that has it, and only there.
         assert_eq!(options.matches("success reward 100").count(), 1, "{options}");
+        assert_eq!(options.matches("the oracle's guidance on 0.05 of the decisions").count(), 1, "{options}");
         assert!(agents[1].curves.is_none());
         let _ = std::fs::remove_dir_all(&root);
     }
