@@ -617,9 +617,21 @@ impl EnsembleInfo {
             .collect()
     }
 
+    /// The name a source model keeps as a member: its directory's name, less the `<k>-` position it had
+    /// when it is itself a member of another ensemble.
+    fn member_name(source: &Path) -> String {
+        let stem = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let in_ensemble = source.parent().is_some_and(Self::is_ensemble);
+        match stem.split_once('-') {
+            Some((k, rest)) if in_ensemble && !k.is_empty() && k.bytes().all(|c| c.is_ascii_digit()) => rest.into(),
+            _ => stem,
+        }
+    }
+
     /// Builds the ensemble directory `dir` from the model directories `sources`: copies each model's
     /// files (`actor.json`, `actor.safetensors`, and `config.toml` and `train.csv` where present) into
-    /// `dir/<k>-<source name>`, writes `ensemble.json` naming them, and checks that the result loads.
+    /// `dir/<k>-<source name>` (for a member of another ensemble, its name there less its old `<k>-`),
+    /// writes `ensemble.json` naming them, and checks that the result loads.
     ///
     /// # Errors
     /// [`Error::Io`]; as [`ActorModel::load`] for a source that is not a model; as
@@ -629,8 +641,7 @@ impl EnsembleInfo {
         ModelPolicy::check_members(&models)?;
         let mut members = Vec::with_capacity(sources.len());
         for (k, source) in sources.iter().enumerate() {
-            let stem = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let member = PathBuf::from(format!("{k}-{stem}"));
+            let member = PathBuf::from(format!("{k}-{}", Self::member_name(source)));
             for file in ["actor.json", "actor.safetensors", "config.toml", "train.csv"] {
                 let from = source.join(file);
                 if from.is_file() {

@@ -121,6 +121,12 @@ fn an_ensemble_directory_loads_its_members_and_deploys_their_median() {
     assert_eq!(loaded.members(), 3);
     assert_eq!(loaded.ensemble_info(), Some(&info));
     assert_eq!(loaded.info().interface(), null_speed());
+    // A member taken from another ensemble keeps its name, not its old position.
+    let regrouped = root.join("regrouped");
+    let from_ensemble = [dir.join("2-run2"), dir.join("0-run0")];
+    let refs: Vec<&Path> = from_ensemble.iter().map(PathBuf::as_path).collect();
+    let info = EnsembleInfo::assemble(&regrouped, &refs, Default::default()).unwrap();
+    assert_eq!(info.members, ["0-run2", "1-run0"].map(PathBuf::from));
     let mut built = ModelPolicy::from_members(&models, "built").unwrap();
     let (mut a, mut b) = ([0.0f32], [0.0f32]);
     for state in states(null_speed().obs_dim()) {
