@@ -281,7 +281,7 @@ fn reward_options(c: &TrainConfig) -> String {
     if c.restart_fraction != TrainConfig::default().restart_fraction {
         out += &format!(", {} of the episodes restarted from stall states", c.restart_fraction);
     }
-    if c.guide_fraction > 0.0 {
+    if c.guided() {
         out += &format!(
             ", the oracle's guidance on {} of the decisions (weight {}, {} states per actor step)",
             c.guide_fraction, c.sac.guide_weight, c.sac.guide_batch

@@ -150,7 +150,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                     if bar.is_hidden() {
                         // No terminal (a log file): one line per checkpoint instead of the bar.
                         let p = trainer.progress();
-                        let guided = if config.guide_fraction > 0.0 {
+                        let guided = if config.guided() {
                             format!(" guide {} of {} corrected", p.guide_corrections, p.guide_queries)
                         } else {
                             String::new()

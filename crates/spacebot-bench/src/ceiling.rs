@@ -121,7 +121,7 @@ impl OracleRelabel {
     /// (`guide_fraction > 0`, with its `guide_min_speed` and `max_steps`); nothing otherwise.
     pub fn attach(trainer: &mut spacebot_rl::Trainer) {
         let config = trainer.config();
-        if config.guide_fraction > 0.0 {
+        if config.guided() {
             let guide = Self::new(config.guide_min_speed, config.max_steps);
             trainer.set_guide(Box::new(guide));
         }

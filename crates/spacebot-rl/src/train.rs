@@ -169,9 +169,14 @@ impl TrainConfig {
         Ok(config)
     }
 
+    /// Whether the run takes the oracle's guidance (`guide_fraction > 0`).
+    pub fn guided(&self) -> bool {
+        self.guide_fraction > 0.0
+    }
+
     /// The guided states a run keeps: [`TrainConfig::guide_capacity`] with guidance, else 0.
     pub fn guide_slots(&self) -> usize {
-        if self.guide_fraction > 0.0 { self.guide_capacity } else { 0 }
+        if self.guided() { self.guide_capacity } else { 0 }
     }
 
     /// Whether the end of `epoch` (from 1) is one whose actor [`TrainConfig::snapshot_every`] keeps.
@@ -201,7 +206,7 @@ impl TrainConfig {
             });
         }
         if !(0.0..=1.0).contains(&self.guide_fraction)
-            || (self.guide_fraction > 0.0 && self.guide_capacity == 0)
+            || (self.guided() && self.guide_capacity == 0)
             || !(0.0..=1.0).contains(&self.guide_min_speed)
         {
             return Err(Error::InvalidConfig {
@@ -703,7 +708,7 @@ impl Trainer {
             }
         }
         provenance.insert("revision".into(), revision.into());
-        if self.config.guide_fraction > 0.0 {
+        if self.config.guided() {
             provenance.insert(
                 "guided".into(),
                 format!(
@@ -829,7 +834,7 @@ impl Trainer {
             } else {
                 self.sac.act(&self.obs_f, false, &mut self.action)?;
             }
-            let guided = self.config.guide_fraction > 0.0 && self.progress.env_steps >= warmup;
+            let guided = self.config.guided() && self.progress.env_steps >= warmup;
             if guided && self.sac.rng_mut().random_range(0.0..1.0) < self.config.guide_fraction {
                 self.ask_guide()?;
             }

@@ -117,7 +117,7 @@ impl spacebot_rl::Relabel for Eager {
 
 /// `trainer` with the [`Eager`] guide attached when its configuration asks for guidance.
 fn guided_trainer(mut trainer: Trainer) -> Trainer {
-    if trainer.config().guide_fraction > 0.0 {
+    if trainer.config().guided() {
         trainer.set_guide(Box::new(Eager(Default::default())));
     }
     trainer
