@@ -403,7 +403,20 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         feasible.len()
     );
     println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
-    println!("median step time  {:.2} us to produce phi_dot", result.step_us_median);
+    // A model that holds each decision for several control periods runs its networks once per hold;
+    // the median over control periods then times the held periods, so say so.
+    let held = match args.policy.strip_prefix("model:") {
+        Some(path) => spacebot_rl::ModelPolicy::load(std::path::Path::new(path)).map_or(1, |m| m.info().action_repeat),
+        None => 1,
+    };
+    if held > 1 {
+        println!(
+            "median step time  {:.2} us to produce phi_dot (per control period; the model decides once every {held} periods)",
+            result.step_us_median
+        );
+    } else {
+        println!("median step time  {:.2} us to produce phi_dot", result.step_us_median);
+    }
     let r = set.rejections;
     println!(
         "generator rejections: {} self-intersecting configurations, obstacles: {} near the end-effector, {} colliding, {} with no link within d_s",
