@@ -212,17 +212,21 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
     Ok(())
 }
 
-fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy>> {
+/// The policy named on the command line, and how many control periods it holds each decision (a
+/// model's `action_repeat`; 1 for the others).
+fn policy_by_name(name: &str, joints: usize) -> Result<(Box<dyn spacebot_planner::NullSpacePolicy>, usize)> {
     use spacebot_bench::{Gpm, GpmConfig, GradientMethod};
     Ok(match name {
-        "none" => Box::new(spacebot_planner::ZeroPolicy),
-        "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
-        "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
+        "none" => (Box::new(spacebot_planner::ZeroPolicy), 1),
+        "gpm" => (Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)), 1),
+        "gpm-fd" => (Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)), 1),
         other => match other.strip_prefix("model:") {
-            Some(path) => Box::new(
-                spacebot_rl::ModelPolicy::load(std::path::Path::new(path))
-                    .with_context(|| format!("loading the model in {path}"))?,
-            ),
+            Some(path) => {
+                let model = spacebot_rl::ModelPolicy::load(std::path::Path::new(path))
+                    .with_context(|| format!("loading the model in {path}"))?;
+                let held = model.info().action_repeat;
+                (Box::new(model), held)
+            }
             None => bail!("unknown policy `{other}` (none, gpm, gpm-fd, model:DIR)"),
         },
     })
@@ -295,7 +299,7 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     let safe = scenario.geometry.safe_distance;
     let obstacles = scenario.obstacles.len();
     let mut sim = spacebot_planner::Simulator::new(scenario)?;
-    let mut policy = policy_by_name(&args.policy, sim.robot().joints())?;
+    let (mut policy, _) = policy_by_name(&args.policy, sim.robot().joints())?;
     let (summary, trace) = sim.run(policy.as_mut())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let stem = format!("{}_{}", sim.scenario().name, policy_tag(&args.policy));
@@ -346,7 +350,7 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
             spacebot_bench::generate(&robot, &geometry, distribution, args.episodes, args.obstacles, args.seed)?
         }
     };
-    let mut policy = policy_by_name(&args.policy, robot.joints())?;
+    let (mut policy, held) = policy_by_name(&args.policy, robot.joints())?;
     let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}")
@@ -405,10 +409,6 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
     // A model that holds each decision for several control periods runs its networks once per hold;
     // the median over control periods then times the held periods, so say so.
-    let held = match args.policy.strip_prefix("model:") {
-        Some(path) => spacebot_rl::ModelPolicy::load(std::path::Path::new(path)).map_or(1, |m| m.info().action_repeat),
-        None => 1,
-    };
     if held > 1 {
         println!(
             "median step time  {:.2} us to produce phi_dot (per control period; the model decides once every {held} periods)",
