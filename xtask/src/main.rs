@@ -212,21 +212,18 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
     Ok(())
 }
 
-/// The policy named on the command line, and how many control periods it holds each decision (a
-/// model's `action_repeat`; 1 for the others).
-fn policy_by_name(name: &str, joints: usize) -> Result<(Box<dyn spacebot_planner::NullSpacePolicy>, usize)> {
+/// The policy named on the command line (it reports its own decision period).
+fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy>> {
     use spacebot_bench::{Gpm, GpmConfig, GradientMethod};
     Ok(match name {
-        "none" => (Box::new(spacebot_planner::ZeroPolicy), 1),
-        "gpm" => (Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)), 1),
-        "gpm-fd" => (Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)), 1),
+        "none" => Box::new(spacebot_planner::ZeroPolicy),
+        "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
+        "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
         other => match other.strip_prefix("model:") {
-            Some(path) => {
-                let model = spacebot_rl::ModelPolicy::load(std::path::Path::new(path))
-                    .with_context(|| format!("loading the model in {path}"))?;
-                let held = model.info().action_repeat;
-                (Box::new(model), held)
-            }
+            Some(path) => Box::new(
+                spacebot_rl::ModelPolicy::load(std::path::Path::new(path))
+                    .with_context(|| format!("loading the model in {path}"))?,
+            ),
             None => bail!("unknown policy `{other}` (none, gpm, gpm-fd, model:DIR)"),
         },
     })
@@ -273,17 +270,15 @@ fn distil(args: &DistilArgs) -> Result<()> {
     }
     let provenance = std::collections::BTreeMap::from([("revision".to_string(), train::git_revision())]);
     println!(
-        "distilling {} by DAgger{}: {} rounds of {} episodes, {} Adam steps each, seed {}",
+        "distilling {} by DAgger: {} rounds of {} episodes, {} Adam steps each, seed {}",
         args.teacher.display(),
-        if config.oracle_correction { " with the oracle's corrections" } else { "" },
         config.rounds,
         config.episodes_per_round,
         config.gradient_steps,
         config.seed
     );
     println!("{}", spacebot_rl::RoundRow::CSV_HEADER);
-    let relabel = spacebot_bench::OracleRelabel::for_config(&config);
-    let done = spacebot_rl::distil(&args.teacher, &config, provenance, relabel, |row| println!("{}", row.csv_line()))
+    let done = spacebot_rl::distil(&args.teacher, &config, provenance, |row| println!("{}", row.csv_line()))
         .with_context(|| format!("distilling {}", args.teacher.display()))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     spacebot_rl::io::write_atomic(&args.out.join("distil.toml"), config.to_toml()?.as_bytes())?;
@@ -299,7 +294,7 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     let safe = scenario.geometry.safe_distance;
     let obstacles = scenario.obstacles.len();
     let mut sim = spacebot_planner::Simulator::new(scenario)?;
-    let (mut policy, _) = policy_by_name(&args.policy, sim.robot().joints())?;
+    let mut policy = policy_by_name(&args.policy, sim.robot().joints())?;
     let (summary, trace) = sim.run(policy.as_mut())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let stem = format!("{}_{}", sim.scenario().name, policy_tag(&args.policy));
@@ -350,7 +345,8 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
             spacebot_bench::generate(&robot, &geometry, distribution, args.episodes, args.obstacles, args.seed)?
         }
     };
-    let (mut policy, held) = policy_by_name(&args.policy, robot.joints())?;
+    let mut policy = policy_by_name(&args.policy, robot.joints())?;
+    let held = policy.decision_period();
     let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}")

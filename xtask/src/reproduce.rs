@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use spacebot_bench::experiments::{self, MassKind};
-use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OraclePotential, OracleRelabel};
+use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OracleRelabel};
 use spacebot_planner::{Scenario, Simulator, ZeroPolicy};
 use spacebot_rl::{EnsembleInfo, ModelPolicy, SacConfig, Strategy, TrainConfig, Trainer};
 
@@ -154,13 +154,13 @@ fn retrain(out: &Path, seed: u64, quick: bool) -> Result<()> {
                 max_steps: 60,
                 free_eval_every: 3,
                 free_eval_episodes: 4,
-                sac: SacConfig { hidden: 32, batch_size: 32, warmup_steps: 100, ..SacConfig::default() },
+                sac: SacConfig { hidden: 32, batch_size: 32, ..SacConfig::default() },
+                explore: spacebot_rl::ExploreConfig { warmup_steps: 100, ..Default::default() },
                 ..config
             };
         }
         let started = step(&format!("training {} ({} epochs)", strategy.name(), config.epochs));
         let mut trainer = Trainer::new(config.clone())?;
-        OraclePotential::attach(&mut trainer);
         OracleRelabel::attach(&mut trainer);
         let mut oracle = OracleCeiling::new(config.max_steps);
         let stop = AtomicBool::new(false);
@@ -210,7 +210,11 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
                     let members = ensemble
                         .members
                         .iter()
-                        .map(|m| Ok(format!("`{}` ({})", m.display(), training_options(&d.join(m), &policy)?)))
+                        .map(|m| {
+                            let name =
+                                m.file_name().map_or_else(|| m.display().to_string(), |n| n.to_string_lossy().into());
+                            Ok(format!("`{name}` ({})", training_options(&d.join(m), &policy)?))
+                        })
                         .collect::<Result<Vec<_>>>()?;
                     format!("the componentwise median of {} actors: {}", members.len(), members.join("; "))
                 }
@@ -232,7 +236,7 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
         let teacher = policy.info().provenance.get("distilled_from").map_or("?", String::as_str);
         return Ok(format!(
             "one actor distilled by DAgger from `{teacher}`: {} rounds of {} `free` episodes after the teacher's, \
-             {} Adam steps each, seed {}, starting from {}{}",
+             {} Adam steps each, seed {}, starting from {}",
             c.rounds,
             c.episodes_per_round,
             c.gradient_steps,
@@ -241,7 +245,6 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
                 spacebot_rl::StudentInit::FirstMember => "the first member's weights",
                 spacebot_rl::StudentInit::Random => "fresh weights",
             },
-            c.correction_phrase().map(|p| format!(", labels {p}")).unwrap_or_default()
         ));
     }
     let config = dir.join("config.toml");
@@ -262,7 +265,8 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
         c.reward.lambda_2,
         c.reward.collision_penalty
     ) + &reward_options(&c)
-        + &sac_options(&c.sac))
+        + &sac_options(&c.sac)
+        + &explore_options(&c.explore))
 }
 
 /// The reward and episode settings beyond `r_c` that differ from the paper's, each as `, name value`.
@@ -275,16 +279,10 @@ fn reward_options(c: &TrainConfig) -> String {
     if c.reward.links_only != paper.links_only {
         out += ", links only (the literal Eq. (15))";
     }
-    if c.reward.progress_shaping != paper.progress_shaping {
-        out += &format!(", oracle shaping {} over {} steps", c.reward.progress_shaping, c.reward.shaping_horizon);
-    }
-    if c.restart_fraction != TrainConfig::default().restart_fraction {
-        out += &format!(", {} of the episodes restarted from stall states", c.restart_fraction);
-    }
     if c.guided() {
         out += &format!(
             ", the oracle's guidance on {} of the decisions (weight {}, {} states per actor step)",
-            c.guide_fraction, c.sac.guide_weight, c.sac.guide_batch
+            c.guide.fraction, c.guide.weight, c.guide.batch
         );
     }
     out
@@ -309,17 +307,21 @@ fn sac_options(sac: &spacebot_rl::SacConfig) -> String {
     if sac.n_step != paper.n_step {
         out += &format!(", {}-step targets", sac.n_step);
     }
-    if sac.exploration_epsilon != paper.exploration_epsilon {
-        out += &format!(", exploration epsilon {}", sac.exploration_epsilon);
+    out
+}
+
+/// The behaviour policy's settings that differ from the paper's, each as `, name value`.
+fn explore_options(explore: &spacebot_rl::ExploreConfig) -> String {
+    let paper = spacebot_rl::ExploreConfig::default();
+    let mut out = String::new();
+    if explore.warmup_steps != paper.warmup_steps {
+        out += &format!(", {} warm-up steps", explore.warmup_steps);
     }
-    if sac.exploration_hold != paper.exploration_hold {
-        out += &format!(", exploration actions held up to {} decisions", sac.exploration_hold);
+    if explore.epsilon != paper.epsilon {
+        out += &format!(", exploration epsilon {}", explore.epsilon);
     }
-    if sac.action_search != paper.action_search {
-        out += &format!(
-            ", action search over {} candidates (weight {}, margin {})",
-            sac.action_search, sac.action_search_weight, sac.action_search_margin
-        );
+    if explore.hold != paper.hold {
+        out += &format!(", exploration actions held up to {} decisions", explore.hold);
     }
     out
 }
@@ -332,7 +334,7 @@ fn quality_goals(
     labels: [String; 3],
     ratio: Option<f64>,
     fraction_of_ceiling: f64,
-    e5: &spacebot_planner::RunSummary,
+    e5: &spacebot_planner::Outcome,
     safe: f64,
 ) -> std::fmt::Result {
     let yes = |ok: bool| if ok { "yes" } else { "no" };
@@ -1041,20 +1043,19 @@ mod tests {
         .unwrap()
         .save(&distilled)
         .unwrap();
-        let config = spacebot_rl::DistilConfig { rounds: 3, oracle_correction: true, ..Default::default() };
+        let config = spacebot_rl::DistilConfig { rounds: 3, ..Default::default() };
         std::fs::write(distilled.join("distil.toml"), config.to_toml().unwrap()).unwrap();
         let agents = beyond_agents(&beyond).unwrap();
         let names: Vec<_> = agents.iter().map(|a| a.name.as_str()).collect();
         assert_eq!(names, ["single", "student", "vote"], "a folder with neither file is not an agent");
         let options = &agents[1].options;
         assert!(options.starts_with("one actor distilled by DAgger from `models/beyond/vote`: 3 rounds"), "{options}");
-        assert!(options.contains("corrected by the feasibility oracle"), "{options}");
         let agents = [&agents[0], &agents[2]];
         assert_eq!((agents[0].policy.members(), agents[1].policy.members()), (1, 2));
         let options = &agents[1].options;
         assert!(options.starts_with("the componentwise median of 2 actors"), "{options}");
         assert!(
-            options.contains("`0-run0` (random-init, seed 4") && options.contains("`1-run1` (random-init, seed 5"),
+            options.contains("`run0` (random-init, seed 4") && options.contains("`run1` (random-init, seed 5"),
             "{options}"
         );
         // A setting beyond the paper's reward is named for the member that has it, and only there.

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use spacebot_bench::{OracleCeiling, OraclePotential, OracleRelabel};
+use spacebot_bench::{OracleCeiling, OracleRelabel};
 use spacebot_rl::{EpochOutcome, Strategy, TrainConfig, Trainer};
 
 /// Arguments of `cargo xtask train`.
@@ -19,10 +19,8 @@ pub struct TrainArgs {
     #[arg(long)]
     epochs: Option<usize>,
     /// The state the policy sees: `paper` (Eq. (13), the default unless --config names one),
-    /// `null-space-gradients` (plus each clearance's gradient projected into the null space),
-    /// `null-space-rates` (plus each clearance's rate along the null vector), `null-space-margins` (the
-    /// rates plus each clearance's margin to d_s) or `null-space-margins-task` (the margins state with
-    /// q_m_dot reduced to its task part).
+    /// `null-space-rates` (plus each clearance's rate along the null vector) or `null-space-margins`
+    /// (the rates plus each clearance's margin to d_s).
     #[arg(long)]
     state: Option<String>,
     /// What an action means: `joint` (Eq. (7), the default unless --config names one) or `null-speed`
@@ -102,8 +100,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             (Trainer::new(config)?, out)
         }
     };
-    // The shaping potential is not part of a checkpoint: attach it for new and resumed runs alike.
-    OraclePotential::attach(&mut trainer);
+    // The guide is not part of a checkpoint: attach it for new and resumed runs alike.
     OracleRelabel::attach(&mut trainer);
     let stop = Arc::new(AtomicBool::new(false));
     {

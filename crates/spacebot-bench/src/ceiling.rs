@@ -1,7 +1,6 @@
 //! The feasibility oracle as the training loop's hooks: its ceiling ([`spacebot_rl::CeilingOracle`]:
-//! the `test_ceiling` and `free_ceiling` columns of the training CSV), its distance to success as a
-//! shaping potential ([`spacebot_rl::Potential`]) and its way as a correction of a distillation
-//! teacher's labels ([`spacebot_rl::distil::Relabel`]).
+//! the `test_ceiling` and `free_ceiling` columns of the training CSV) and its way as the guide of a
+//! guided run ([`spacebot_rl::Relabel`]).
 
 use spacebot_dyn::FreeFloatingRobot;
 use spacebot_dyn::math::Real;
@@ -25,47 +24,6 @@ fn oracle_for<'a>(
         *slot = Some(Oracle::new(observation.robot, geometry, config)?);
     }
     Ok(slot.as_mut().expect("built above"))
-}
-
-/// `Phi(s) = -min(D(s), H)`: minus the control steps the oracle needs from `s` to clear every
-/// component at full speed along the self-motion curve (the better way), capped at the horizon `H`
-/// (also for infeasible states and collisions, so that the potential never rewards a collision).
-/// Holding still keeps `Phi`; moving the right way at full speed raises it by about one per period.
-///
-/// One call walks at most `2 H` control steps with the null direction recomputed once per period (the
-/// ceiling's oracle: five times, for a fifth of the cost; over 200 `free` starts the two counts have
-/// the median ratio 1.000).
-pub struct OraclePotential {
-    oracle: Option<Oracle>,
-    config: OracleConfig,
-}
-
-impl OraclePotential {
-    /// A potential with horizon `horizon` control steps.
-    pub fn new(horizon: usize) -> Self {
-        Self { oracle: None, config: OracleConfig { steps: horizon, refinements: 1, ..OracleConfig::default() } }
-    }
-
-    /// Attaches an `OraclePotential` of the configured horizon to `trainer` when its configuration asks
-    /// for shaping (`reward.progress_shaping != 0`); nothing otherwise.
-    pub fn attach(trainer: &mut spacebot_rl::Trainer) {
-        let reward = trainer.config().reward;
-        if reward.progress_shaping != 0.0 {
-            trainer.set_potential(Box::new(Self::new(reward.shaping_horizon)));
-        }
-    }
-}
-
-impl spacebot_rl::Potential for OraclePotential {
-    fn value(&mut self, observation: &Observation<'_>) -> spacebot_rl::Result<Real> {
-        let to_rl = |e: crate::Error| spacebot_rl::Error::InvalidConfig { message: format!("oracle potential: {e}") };
-        let oracle = oracle_for(&mut self.oracle, observation, self.config).map_err(to_rl)?;
-        let horizon = self.config.steps as Real;
-        Ok(match oracle.decide(observation.robot, observation.state, observation.obstacles).map_err(to_rl)? {
-            Feasibility::Feasible { steps, .. } => -(steps as Real).min(horizon),
-            Feasibility::Infeasible => -horizon,
-        })
-    }
 }
 
 /// Counts feasible episodes with the [`Oracle`] (600 steps, both directions, full speed).
@@ -97,11 +55,11 @@ impl spacebot_rl::CeilingOracle for OracleCeiling {
     }
 }
 
-/// Corrects a distillation teacher's null-speed labels by the oracle (`oracle_correction` of a
-/// [`spacebot_rl::DistilConfig`]): a label that stands still (`|a|` below the minimum speed) becomes
-/// full speed the oracle's way (the quicker one to clear) wherever some way clears; a label that
-/// heads a way whose full-speed walk does not clear becomes full speed the other way when that one
-/// does. Every other label, and every label in a state no way clears, stays the teacher's.
+/// Corrects an actor's null-speed action by the oracle (the guide of a run with
+/// [`spacebot_rl::GuideConfig::fraction`] above 0): an action that stands still (`|a|` below the
+/// minimum speed) becomes full speed the oracle's way (the quicker one to clear) wherever some way
+/// clears; an action that heads a way whose full-speed walk does not clear becomes full speed the other
+/// way when that one does. Every other action, and every action in a state no way clears, stays.
 ///
 /// One call walks at most two ways of up to the oracle's step budget (the ceiling's settings).
 pub struct OracleRelabel {
@@ -118,28 +76,23 @@ impl OracleRelabel {
     }
 
     /// Attaches this correction to `trainer` as its guide when its configuration asks for guidance
-    /// (`guide_fraction > 0`, with its `guide_min_speed` and `max_steps`); nothing otherwise.
+    /// (`guide.fraction > 0`, with its `guide.min_speed` and `max_steps`); nothing otherwise.
     pub fn attach(trainer: &mut spacebot_rl::Trainer) {
         let config = trainer.config();
         if config.guided() {
-            let guide = Self::new(config.guide_min_speed, config.max_steps);
+            let guide = Self::new(config.guide.min_speed, config.max_steps);
             trainer.set_guide(Box::new(guide));
         }
     }
-
-    /// The correction `config` asks for: `None` unless `oracle_correction` is set.
-    pub fn for_config(config: &spacebot_rl::DistilConfig) -> Option<Box<dyn spacebot_rl::distil::Relabel>> {
-        config.oracle_correction.then(|| Box::new(Self::new(config.correction_min_speed, config.max_steps)) as Box<_>)
-    }
 }
 
-impl spacebot_rl::distil::Relabel for OracleRelabel {
+impl spacebot_rl::Relabel for OracleRelabel {
     fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
         let to_rl = |e: crate::Error| spacebot_rl::Error::InvalidConfig { message: format!("oracle relabel: {e}") };
         if label.len() != 1 {
             return Err(spacebot_rl::Error::InvalidConfig {
                 message: format!(
-                    "oracle relabel: the correction is for null-speed teachers (1 action), not {} actions",
+                    "oracle relabel: the correction is for null-speed actors (1 action), not {} actions",
                     label.len()
                 ),
             });

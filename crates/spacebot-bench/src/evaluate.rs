@@ -4,7 +4,7 @@ use serde::Serialize;
 use spacebot_dyn::math::{Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
-use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, Termination, median};
+use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
 
 use crate::error::Result;
 use crate::oracle::{Oracle, OracleConfig};
@@ -127,8 +127,8 @@ pub fn evaluate_known(
         let (summary, _) = sim.run(policy)?;
         step_times.push(summary.policy_time_median);
         let outcome = EpisodeOutcome {
-            success: summary.termination == Termination::Clear,
-            collision: summary.termination == Termination::Collision,
+            success: summary.success(),
+            collision: summary.collided(),
             steps: summary.steps,
             feasible,
             step_time_median: summary.policy_time_median,

@@ -6,7 +6,7 @@ use spacebot_dyn::math::{Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet, RobotDescription};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::episodes::{Distribution, EpisodeSet, generate};
-use spacebot_planner::{NullSpacePolicy, RunSummary, Scenario, Simulator, Trace};
+use spacebot_planner::{NullSpacePolicy, Outcome, Scenario, Simulator, Trace};
 use spacebot_rl::{EnvConfig, Environment, FixedEpisode, ModelPolicy, NullSpaceEnv};
 
 use crate::error::Result;
@@ -234,7 +234,7 @@ pub struct DynamicRun {
     /// The policy's name.
     pub policy: String,
     /// Events and extremes.
-    pub summary: RunSummary,
+    pub summary: Outcome,
     /// The per-step record.
     pub trace: Trace,
     /// The time link 2 first touches an obstacle, s (at control steps).

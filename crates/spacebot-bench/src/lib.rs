@@ -16,7 +16,7 @@ pub mod experiments;
 pub mod gpm;
 pub mod oracle;
 
-pub use ceiling::{OracleCeiling, OraclePotential, OracleRelabel};
+pub use ceiling::{OracleCeiling, OracleRelabel};
 pub use error::{Error, Result};
 pub use evaluate::{EpisodeOutcome, Evaluation, evaluate, evaluate_known, feasibility};
 pub use gpm::{Gpm, GpmConfig, GradientMethod};

@@ -50,7 +50,7 @@ impl spacebot_planner::NullSpacePolicy for Walk {
 }
 
 /// `e` walked one way in the simulator for up to 600 control steps.
-fn replay(e: &spacebot_bench::Episode, direction: i8) -> (spacebot_planner::RunSummary, spacebot_planner::Trace) {
+fn replay(e: &spacebot_bench::Episode, direction: i8) -> (spacebot_planner::Outcome, spacebot_planner::Trace) {
     let centres: Vec<_> = e.discs().iter().map(|d| d.center).collect();
     let mut sim = Simulator::new(Scenario::hold(ParameterSet::Paper.description(), e.state(), &centres, 600)).unwrap();
     sim.run(&mut Walk(f64::from(direction))).unwrap()
@@ -187,62 +187,6 @@ fn e5_with_gpm_avoids_the_moving_obstacle_and_keeps_the_end_effector_on_its_line
     let (summary, _) = sim.run(&mut gpm).unwrap();
     assert!(summary.collision.is_none(), "{:?}", summary.collision);
     assert!(summary.max_ee_error < 1e-4, "{}", summary.max_ee_error);
-}
-
-#[test]
-fn the_oracle_potential_rises_by_about_one_per_period_along_the_oracles_walk() {
-    use spacebot_rl::Potential;
-    let (robot, geometry) = paper();
-    let set = generate(&robot, &geometry, Distribution::Free, 30, 1, 3).unwrap();
-    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).unwrap();
-    let horizon = 100;
-    let mut potential = spacebot_bench::OraclePotential::new(horizon);
-    let mut walked = 0;
-    'episodes: for t in oracle.episodes_to_clear(&robot, &set.episodes).unwrap().into_iter().filter(|t| t.steps <= 60) {
-        let centres: Vec<_> = t.episode.discs().iter().map(|d| d.center).collect();
-        let mut sim =
-            Simulator::new(Scenario::hold(ParameterSet::Paper.description(), t.episode.state(), &centres, 600))
-                .unwrap();
-        sim.reset().unwrap();
-        let start = potential.value(&sim.observation()).unwrap();
-        // One refinement per period against the ceiling's five: the same count at most starts (the
-        // median ratio over 200 `free` starts is 1.000), further apart near joint limits and grazes.
-        let ceiling = t.steps as f64;
-        assert!(-start >= 0.5 * ceiling && -start <= 2.0 * ceiling, "{start} vs -{ceiling}");
-        let mut phi = spacebot_dyn::math::JointVector::zeros(3);
-        let mut period = 0;
-        while !sim.clearances().all_clear(0.02) {
-            let n = sim.jacobian().null_vector().unwrap();
-            for j in 0..3 {
-                phi[j] = f64::from(t.direction) * sim.scenario().phi_max * n[j].signum();
-            }
-            sim.advance(&phi).unwrap();
-            period += 1;
-            assert!(!sim.clearances().collision() && period <= t.steps + 5);
-            // At a joint limit the oracle ends the curve (its walk from there is stuck), while the
-            // simulator's clipped walk slides on: no distance to compare there.
-            let margin = 0.5f64.to_radians();
-            let q = &sim.state().q;
-            if (0..3).any(|j| q[j] < robot.q_min()[j] + margin || q[j] > robot.q_max()[j] - margin) {
-                continue 'episodes;
-            }
-            let now = potential.value(&sim.observation()).unwrap();
-            assert!((now - (start + period as f64)).abs() <= 2.0 + t.steps as f64 / 10.0, "period {period}: {now}");
-        }
-        // Clear: the potential is at its top, 0.
-        assert_eq!(potential.value(&sim.observation()).unwrap(), 0.0);
-        walked += 1;
-    }
-    assert!(walked >= 5, "only {walked} episodes walked");
-    // A collision sits at the bottom of the potential, -horizon, like an infeasible state.
-    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
-    let frames = robot.frames(&state).unwrap();
-    let (a, b) = frames.link_segment(2);
-    let mut sim =
-        Simulator::new(Scenario::hold(ParameterSet::Paper.description(), state, &[(a + b) / 2.0], 600)).unwrap();
-    sim.reset().unwrap();
-    assert!(sim.clearances().collision());
-    assert_eq!(potential.value(&sim.observation()).unwrap(), -(horizon as f64));
 }
 
 /// A null-speed action held for a whole run (the models' action: `s phi_max n / max|n|`).

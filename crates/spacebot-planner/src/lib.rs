@@ -17,15 +17,17 @@
 
 pub mod episodes;
 pub mod error;
+pub mod interface;
 pub mod lspb;
 pub mod policy;
 pub mod scenario;
 pub mod simulator;
 
 pub use error::{Error, Result};
+pub use interface::{ActionKind, Interface, StateKind, StateWriter, observation_scale, scale_into};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
-pub use policy::{ActionKind, NullSpacePolicy, Observation, StateKind, StateWriter, ZeroPolicy};
+pub use policy::{NullSpacePolicy, Observation, ZeroPolicy};
 pub use scenario::{
     InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
 };
-pub use simulator::{CollisionEvent, Period, RunSummary, Simulator, Termination, Trace, median};
+pub use simulator::{CollisionEvent, Outcome, Period, Simulator, Termination, Trace, median};

@@ -12,15 +12,16 @@ use crate::lspb::{EndEffectorTask, LineTrajectory, LspbProfile};
 use crate::policy::{NullSpacePolicy, Observation};
 use crate::scenario::{Scenario, TaskSpec};
 
-/// How a run ended.
+/// How an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Termination {
     /// Every clearance exceeded the safe distance (only with `stop_when_clear`).
     Clear,
     /// A component touched an obstacle (only with `stop_on_collision`).
     Collision,
-    /// The scenario's step count was reached.
-    EndOfScenario,
+    /// The scenario's step budget was spent.
+    Timeout,
 }
 
 /// A collision: when and which component (0 = base, `i` = link `i`).
@@ -32,9 +33,10 @@ pub struct CollisionEvent {
     pub component: usize,
 }
 
-/// The summary of one run.
+/// What one episode did: how it ended, and per-episode event counts and extremes.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RunSummary {
+#[non_exhaustive]
+pub struct Outcome {
     /// How it ended.
     pub termination: Termination,
     /// Control steps taken.
@@ -53,6 +55,18 @@ pub struct RunSummary {
     pub policy_time: Real,
     /// Median policy time per step, s.
     pub policy_time_median: Real,
+}
+
+impl Outcome {
+    /// Whether the episode ended clear of every obstacle.
+    pub fn success(&self) -> bool {
+        self.termination == Termination::Clear
+    }
+
+    /// Whether it ended in a collision.
+    pub fn collided(&self) -> bool {
+        self.termination == Termination::Collision
+    }
 }
 
 /// A recorded run: one row per control step (and the initial state), the CSV columns of SPEC section 10.
@@ -138,6 +152,8 @@ pub struct Simulator {
     hold_point: Vec2,
     policy_times: Vec<Real>,
     time: Real,
+    /// Control periods since the last reset.
+    steps: usize,
 }
 
 impl Simulator {
@@ -174,6 +190,7 @@ impl Simulator {
             hold_point: start,
             policy_times: Vec::with_capacity(scenario.steps),
             time: 0.0,
+            steps: 0,
             obstacles,
             geometry,
             task,
@@ -242,6 +259,7 @@ impl Simulator {
         self.state = self.scenario.initial.clone();
         self.qdot.fill(0.0);
         self.time = 0.0;
+        self.steps = 0;
         self.observe()?;
         self.hold_point = self.jacobian.frames().end_effector;
         Ok(())
@@ -360,8 +378,33 @@ impl Simulator {
         )?;
         self.qdot.copy_from(self.propagator.command_at_start());
         self.time = if report.stopped { collision.map(|c| c.time).unwrap_or(t + scenario.dt) } else { t + scenario.dt };
+        self.steps += 1;
         self.observe()?;
         Ok(Period { collision, stopped: report.stopped, limit: report.limit.is_some(), min_clearance })
+    }
+
+    /// Control periods since the last reset.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The one rule that ends an episode, applied at the start and after every control period
+    /// (`period`, the one just taken): a collision in the period or at the current state ends it with
+    /// `stop_on_collision`; otherwise every clearance above the safe distance ends it with
+    /// `stop_when_clear`; otherwise the scenario's step budget does. `None` while it goes on. The
+    /// closed-loop run, the RL environment, the evaluation, the distillation and the trainer's test
+    /// episodes all end their episodes by it.
+    pub fn termination(&self, period: Option<&Period>) -> Option<Termination> {
+        let collided = period.is_some_and(|p| p.collision.is_some()) || self.clearances.collision();
+        if collided && self.scenario.stop_on_collision {
+            Some(Termination::Collision)
+        } else if self.scenario.stop_when_clear && self.clearances.all_clear(self.scenario.geometry.safe_distance) {
+            Some(Termination::Clear)
+        } else if self.steps >= self.scenario.steps {
+            Some(Termination::Timeout)
+        } else {
+            None
+        }
     }
 
     /// The null-space velocity actually applied in the last period (after clipping), rad/s.
@@ -369,18 +412,19 @@ impl Simulator {
         &self.phi
     }
 
-    /// Runs the scenario from its initial state with `policy`, returning the summary and the trace.
+    /// Runs the scenario from its initial state with `policy` until [`Simulator::termination`] ends it,
+    /// returning the outcome and the trace.
     ///
     /// # Errors
     /// Policy errors and numerical errors of the layers below.
-    pub fn run(&mut self, policy: &mut dyn NullSpacePolicy) -> Result<(RunSummary, Trace)> {
+    pub fn run(&mut self, policy: &mut dyn NullSpacePolicy) -> Result<(Outcome, Trace)> {
         self.reset()?;
         self.policy_times.clear();
         policy.reset();
         let safe = self.scenario.geometry.safe_distance;
         let mut trace = Trace::new(self.robot.joints(), self.scenario.obstacles.len(), self.scenario.steps + 1);
-        let mut summary = RunSummary {
-            termination: Termination::EndOfScenario,
+        let mut outcome = Outcome {
+            termination: Termination::Timeout,
             steps: 0,
             collision: None,
             first_breach: None,
@@ -391,29 +435,22 @@ impl Simulator {
             policy_time_median: 0.0,
         };
         let mut action = JointVector::zeros(self.robot.joints());
-        for step in 0..=self.scenario.steps {
+        loop {
             let t = self.time;
             self.record(&mut trace, t);
             let x_des = self.desired_position();
             let min = self.clearances.min_clearance();
-            summary.min_clearance = summary.min_clearance.min(min);
-            summary.max_ee_error = summary.max_ee_error.max((self.jacobian.frames().end_effector - x_des).norm());
-            if min < safe && summary.first_breach.is_none() {
-                summary.first_breach = Some(t);
+            outcome.min_clearance = outcome.min_clearance.min(min);
+            outcome.max_ee_error = outcome.max_ee_error.max((self.jacobian.frames().end_effector - x_des).norm());
+            if min < safe && outcome.first_breach.is_none() {
+                outcome.first_breach = Some(t);
             }
-            if summary.collision.is_none() && self.clearances.collision() {
+            if outcome.collision.is_none() && self.clearances.collision() {
                 let component = self.clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
-                summary.collision = Some(CollisionEvent { time: t, component });
+                outcome.collision = Some(CollisionEvent { time: t, component });
             }
-            if self.scenario.stop_on_collision && summary.collision.is_some() {
-                summary.termination = Termination::Collision;
-                break;
-            }
-            if self.scenario.stop_when_clear && self.clearances.all_clear(safe) {
-                summary.termination = Termination::Clear;
-                break;
-            }
-            if step == self.scenario.steps {
+            if let Some(end) = self.termination(None) {
+                outcome.termination = end;
                 break;
             }
             let started = std::time::Instant::now();
@@ -423,22 +460,22 @@ impl Simulator {
                 Error::Policy { message, .. } => Error::Policy { policy: policy.name().into(), message },
                 other => other,
             })?;
-            summary.min_clearance = summary.min_clearance.min(period.min_clearance);
-            summary.limit_steps += usize::from(period.limit);
-            summary.steps = step + 1;
-            if summary.collision.is_none() {
-                summary.collision = period.collision;
+            outcome.min_clearance = outcome.min_clearance.min(period.min_clearance);
+            outcome.limit_steps += usize::from(period.limit);
+            outcome.steps = self.steps;
+            if outcome.collision.is_none() {
+                outcome.collision = period.collision;
             }
             if period.stopped {
                 // Stopped inside the period by a collision: record the state where it happened.
                 self.record(&mut trace, self.time);
-                summary.termination = Termination::Collision;
+                outcome.termination = Termination::Collision;
                 break;
             }
         }
-        summary.policy_time = self.policy_times.iter().sum();
-        summary.policy_time_median = median(&mut self.policy_times);
-        Ok((summary, trace))
+        outcome.policy_time = self.policy_times.iter().sum();
+        outcome.policy_time_median = median(&mut self.policy_times);
+        Ok((outcome, trace))
     }
 }
 

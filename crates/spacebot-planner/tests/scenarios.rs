@@ -30,7 +30,7 @@ fn a_scenario_file_runs_and_its_trace_has_the_spec_columns() {
     let scenario = Scenario::from_toml_str(FILE).unwrap();
     let mut sim = Simulator::new(scenario).unwrap();
     let (summary, trace) = sim.run(&mut ZeroPolicy).unwrap();
-    assert_eq!(summary.termination, Termination::EndOfScenario);
+    assert_eq!(summary.termination, Termination::Timeout);
     assert_eq!(summary.steps, 50);
     let expected = "t,x_b,y_b,theta_b,q1,q2,q3,x_e,y_e,x_e_des,y_e_des,ox1,oy1,ox2,oy2,clearance_base,clearance_link1,clearance_link2,clearance_link3";
     assert_eq!(trace.columns().join(","), expected);

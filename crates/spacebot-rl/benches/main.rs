@@ -4,7 +4,6 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use spacebot_rl::reference::CandleSac;
 use spacebot_rl::{ActorModel, Interface, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, observation_scale};
 
 fn buffer() -> ReplayBuffer {
@@ -21,13 +20,16 @@ fn sac(c: &mut Criterion) {
     let buffer = buffer();
     let mut learner = Sac::new(14, 3, SacConfig::default(), 0).expect("valid");
     c.bench_function("sac update (hand-written), batch 100", |b| b.iter(|| learner.update(&buffer).expect("ok")));
-    let mut reference = CandleSac::new(14, 3, SacConfig::default(), 0).expect("valid");
-    let mut group = c.benchmark_group("reference");
-    group.sample_size(20);
-    group.bench_function("sac update (candle reference), batch 100", |b| {
-        b.iter(|| reference.update(&buffer).expect("ok"))
-    });
-    group.finish();
+    #[cfg(feature = "candle")]
+    {
+        let mut reference = spacebot_rl::reference::CandleSac::new(14, 3, SacConfig::default(), 0).expect("valid");
+        let mut group = c.benchmark_group("reference");
+        group.sample_size(20);
+        group.bench_function("sac update (candle reference), batch 100", |b| {
+            b.iter(|| reference.update(&buffer).expect("ok"))
+        });
+        group.finish();
+    }
     let mut action = [0.0f32; 3];
     let obs = [0.1f32; 14];
     c.bench_function("Sac::act deterministic, one state", |b| {

@@ -14,13 +14,6 @@
 //! are fitted: the log standard deviation outputs are left to drift, so a distilled actor is for
 //! deterministic deployment, not for resuming SAC.
 //!
-//! Optionally (`oracle_correction`, beyond DAgger) a [`Relabel`] hook corrects the teacher's labels
-//! before they are stored: the feasibility oracle's (`spacebot_bench::OracleRelabel`, a layer above
-//! this crate) replaces an action that stands still, or heads a way that does not clear, by full speed
-//! the way that does, wherever one does. The teacher's fixed points near success (decisions.md, "Why
-//! the agents stay below the ceiling", point 6) are then not what the student learns. The oracle is
-//! the training's only: the student reads the same state as its teacher.
-//!
 //! The episodes of round `r` are `generate(free, episodes_per_round, 1 obstacle, seed)` with
 //! `seed = 1_000_000 + 1000 * config.seed + r`, and the validation set uses `+ 999`: disjoint from the
 //! evaluation sets of the experiments (seeds 0-2) and the trainer's fixed set (seed 7).
@@ -35,13 +28,13 @@ use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet, RobotDescription};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::episodes::{self, Distribution, Episode};
-use spacebot_planner::{NullSpacePolicy, Observation, Scenario, Simulator, StateWriter};
+use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, StateWriter, Termination, scale_into};
 
 use crate::error::{Error, Result};
-use crate::mlp::Mlp;
+use crate::mlp::MlpWork;
+use crate::mlp::{Adam, Mlp, fit_gradient};
 use crate::model::{ActorModel, EnsembleInfo, ModelInfo, ModelPolicy};
 use crate::rng::TrainRng;
-use crate::sac::{Adam, MlpWork};
 
 /// Where the student's weights start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -52,16 +45,6 @@ pub enum StudentInit {
     FirstMember,
     /// PyTorch's default initialisation, drawn from the run's seed.
     Random,
-}
-
-/// A correction of the teacher's labels while they are collected (see the module documentation).
-pub trait Relabel {
-    /// May replace `label`, the teacher's action (the model's action units, each in `[-1, 1]`) at
-    /// `observation`; returns whether it did.
-    ///
-    /// # Errors
-    /// Whatever the correction fails with.
-    fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> Result<bool>;
 }
 
 /// Every setting of a distillation run (TOML: `cargo xtask distil --config FILE`).
@@ -86,12 +69,6 @@ pub struct DistilConfig {
     pub validation_episodes: usize,
     /// Control periods per episode (the experiments' 600).
     pub max_steps: usize,
-    /// Whether the teacher's labels are corrected by the feasibility oracle ([`Relabel`]; `cargo xtask
-    /// distil` attaches it). Off by default: plain DAgger.
-    pub oracle_correction: bool,
-    /// With `oracle_correction`: a label below this speed (`|a|`, action units) counts as standing still
-    /// and is replaced by the oracle's way wherever some way clears.
-    pub correction_min_speed: f64,
 }
 
 impl Default for DistilConfig {
@@ -106,8 +83,6 @@ impl Default for DistilConfig {
             init: StudentInit::FirstMember,
             validation_episodes: 200,
             max_steps: 600,
-            oracle_correction: false,
-            correction_min_speed: 0.25,
         }
     }
 }
@@ -122,18 +97,6 @@ impl DistilConfig {
         let config: Self = crate::io::read_toml(path)?;
         config.validate()?;
         Ok(config)
-    }
-
-    /// How the oracle's correction changes the labels, in words (`None` when it is off): the one
-    /// phrase the student's provenance and the report both use.
-    pub fn correction_phrase(&self) -> Option<String> {
-        self.oracle_correction.then(|| {
-            format!(
-                "corrected by the feasibility oracle where they stand still (below {}) or head a way that does \
-                 not clear",
-                self.correction_min_speed
-            )
-        })
     }
 
     /// The settings as TOML.
@@ -162,9 +125,6 @@ impl DistilConfig {
         if self.max_steps == 0 {
             return bad("max_steps must be >= 1");
         }
-        if !(self.correction_min_speed.is_finite() && (0.0..=1.0).contains(&self.correction_min_speed)) {
-            return bad("correction_min_speed must be in [0, 1]");
-        }
         if self.rounds > 999 {
             return bad("rounds must be at most 999 (the episode seeds of a run stay apart)");
         }
@@ -186,8 +146,6 @@ pub struct RoundRow {
     pub teacher_drove: bool,
     /// Decisions added this round.
     pub added: usize,
-    /// Of those, labels the [`Relabel`] hook replaced.
-    pub corrected: usize,
     /// Decisions in the aggregated data set.
     pub samples: usize,
     /// Mean squared action error over the last 100 minibatches of the round's fit.
@@ -202,17 +160,15 @@ pub struct RoundRow {
 
 impl RoundRow {
     /// The CSV header of [`RoundRow::csv_line`].
-    pub const CSV_HEADER: &str =
-        "round,driver,added,corrected,samples,loss,validation_success,teacher_validation_success,wall_s";
+    pub const CSV_HEADER: &str = "round,driver,added,samples,loss,validation_success,teacher_validation_success,wall_s";
 
     /// The row as CSV.
     pub fn csv_line(&self) -> String {
         format!(
-            "{},{},{},{},{},{:.6e},{:.4},{:.4},{:.1}",
+            "{},{},{},{},{:.6e},{:.4},{:.4},{:.1}",
             self.round,
             if self.teacher_drove { "teacher" } else { "student" },
             self.added,
-            self.corrected,
             self.samples,
             self.loss,
             self.validation_success,
@@ -261,8 +217,6 @@ pub fn load_members(dir: &Path) -> Result<Vec<ActorModel>> {
 struct Data {
     x: Vec<f32>,
     y: Vec<f32>,
-    /// Labels replaced by the [`Relabel`] hook.
-    corrected: usize,
     obs_dim: usize,
     act_dim: usize,
 }
@@ -288,11 +242,10 @@ struct Rollouts {
     scale: Vec<f32>,
     repeat: usize,
     max_steps: usize,
-    relabel: Option<Box<dyn Relabel>>,
 }
 
 impl Rollouts {
-    fn new(info: &ModelInfo, max_steps: usize, relabel: Option<Box<dyn Relabel>>) -> Result<Self> {
+    fn new(info: &ModelInfo, max_steps: usize) -> Result<Self> {
         let description = ParameterSet::Paper.description();
         let robot = FreeFloatingRobot::new(description.clone())?;
         let geometry = RobotGeometry::new(GeometryConfig::default())?;
@@ -302,14 +255,13 @@ impl Rollouts {
             robot,
             geometry,
             sim: None,
-            writer: StateWriter::new(interface.state, interface.joints),
+            writer: interface.writer(),
             raw: vec![0.0; info.obs_dim],
             label: vec![0.0; info.act_dim],
             phi: JointVector::zeros(interface.joints),
             scale: info.observation_scale.clone(),
             repeat: interface.action_repeat,
             max_steps,
-            relabel,
         })
     }
 
@@ -337,30 +289,25 @@ impl Rollouts {
             }
         };
         driver.reset();
-        let safe = sim.scenario().geometry.safe_distance;
-        for k in 0..self.max_steps {
-            if sim.clearances().all_clear(safe) {
-                return Ok(true);
+        let mut period = None;
+        loop {
+            if let Some(end) = sim.termination(period.as_ref()) {
+                return Ok(end == Termination::Clear);
             }
             let observation = sim.observation();
             if let Some((teacher, data)) = record.as_mut()
-                && k % self.repeat == 0
+                && sim.steps() % self.repeat == 0
             {
                 self.writer.write(&observation, &mut self.raw)?;
                 teacher.action(&self.raw, &mut self.label)?;
-                if let Some(relabel) = self.relabel.as_mut() {
-                    data.corrected += usize::from(relabel.relabel(&observation, &mut self.label)?);
-                }
-                data.x.extend(self.raw.iter().zip(&self.scale).map(|(r, s)| (*r as f32) * s));
+                let start = data.x.len();
+                data.x.resize(start + self.raw.len(), 0.0);
+                scale_into(&self.raw, &self.scale, &mut data.x[start..]);
                 data.y.extend_from_slice(&self.label);
             }
             driver.act(&observation, &mut self.phi)?;
-            let period = sim.advance(&self.phi)?;
-            if period.collision.is_some() || sim.clearances().collision() {
-                return Ok(false);
-            }
+            period = Some(sim.advance(&self.phi)?);
         }
-        Ok(sim.clearances().all_clear(safe))
     }
 
     /// The fraction of `episodes` on which `policy` succeeds.
@@ -371,43 +318,6 @@ impl Rollouts {
         }
         Ok(wins as Real / episodes.len().max(1) as Real)
     }
-}
-
-/// The mean squared error between `tanh(mean)` of `net` and `labels` over the rows of `x`, and its
-/// gradient with respect to the parameters (the layout of [`Mlp::params`]): the loss the student
-/// is fitted with. Allocates (tests and tools; the fit reuses its buffers).
-pub fn imitation_loss(net: &Mlp, x: &[f32], labels: &[f32]) -> (f32, Vec<f32>) {
-    let shape = net.shape();
-    let rows = x.len() / shape.input;
-    let mut work = MlpWork::new(shape, rows);
-    let mut dy = vec![0.0; rows * shape.output];
-    let loss = fit_gradient(net, &mut work, x, labels, &mut dy);
-    (loss, work.grad)
-}
-
-/// Forward and backward pass of the imitation loss over one minibatch `x` (rows of `work`); the
-/// gradient is left in `work.grad`. Also the guidance term of [`crate::Sac::update_guided`].
-pub(crate) fn fit_gradient(net: &Mlp, work: &mut MlpWork, x: &[f32], labels: &[f32], dy: &mut [f32]) -> f32 {
-    let shape = net.shape();
-    let act = shape.output / 2;
-    let rows = x.len() / shape.input;
-    work.x.copy_from_slice(x);
-    work.forward(net);
-    let norm = 1.0 / (rows * act) as f32;
-    let mut loss = 0.0f32;
-    for ((y, d), l) in
-        work.y.chunks_exact(shape.output).zip(dy.chunks_exact_mut(shape.output)).zip(labels.chunks_exact(act))
-    {
-        for j in 0..act {
-            let t = y[j].tanh();
-            let e = t - l[j];
-            loss += e * e * norm;
-            d[j] = 2.0 * e * (1.0 - t * t) * norm;
-        }
-        d[act..].fill(0.0);
-    }
-    work.backward(net, dy, true, false);
-    loss
 }
 
 /// Fits `net` to `data` with `steps` Adam steps on uniform minibatches; the mean loss of the last 100.
@@ -436,29 +346,18 @@ fn fit(net: &mut Mlp, adam: &mut Adam, data: &Data, config: &DistilConfig, rng: 
 
 /// Distils the policy in `teacher_dir` (a model or an ensemble) into one actor by DAgger (see the
 /// module documentation), calling `on_round` after each round. `provenance` goes into the student's
-/// `actor.json` together with the teacher's path and the run's settings. `relabel` is the correction
-/// that `config.oracle_correction` asks for.
+/// `actor.json` together with the teacher's path and the run's settings.
 ///
 /// # Errors
-/// [`DistilConfig::validate`]'s errors; [`Error::InvalidConfig`] naming `oracle_correction` when it
-/// and `relabel` disagree; the teacher's loading errors; numerical errors of the simulation below.
+/// [`DistilConfig::validate`]'s errors; the teacher's loading errors; numerical errors of the
+/// simulation below.
 pub fn distil(
     teacher_dir: &Path,
     config: &DistilConfig,
     mut provenance: BTreeMap<String, String>,
-    relabel: Option<Box<dyn Relabel>>,
     mut on_round: impl FnMut(&RoundRow),
 ) -> Result<Distilled> {
     config.validate()?;
-    if config.oracle_correction != relabel.is_some() {
-        return Err(Error::InvalidConfig {
-            message: format!(
-                "distil: oracle_correction = {} but {} correction was given (cargo xtask distil attaches the oracle's)",
-                config.oracle_correction,
-                if relabel.is_some() { "a" } else { "no" }
-            ),
-        });
-    }
     let start = Instant::now();
     let members = load_members(teacher_dir)?;
     let mut teacher = ModelPolicy::from_members(&members, format!("model:{}", teacher_dir.display()))?;
@@ -470,17 +369,13 @@ pub fn distil(
         StudentInit::Random => Mlp::init(first.mlp().shape(), &mut rng),
     };
     let mut adam = Adam::new(net.params().len());
-    let mut rollouts = Rollouts::new(&info, config.max_steps, relabel)?;
+    let mut rollouts = Rollouts::new(&info, config.max_steps)?;
     let validation = rollouts.episodes(config.validation_episodes, config.episode_seed(999))?;
     let teacher_success = rollouts.success(&validation, &mut teacher)?;
     let mut data = Data { obs_dim: info.obs_dim, act_dim: info.act_dim, ..Data::default() };
     provenance.insert("distilled_from".into(), teacher_dir.display().to_string());
     provenance.insert("teacher_members".into(), members.len().to_string());
-    let mut method = String::from("DAgger on the teacher's deterministic actions (mean squared error)");
-    if let Some(phrase) = config.correction_phrase() {
-        method += &format!(", {phrase}");
-    }
-    provenance.insert("method".into(), method);
+    provenance.insert("method".into(), "DAgger on the teacher's deterministic actions (mean squared error)".into());
     provenance.insert("distil_seed".into(), config.seed.to_string());
     provenance.insert("distil_rounds".into(), config.rounds.to_string());
     let student = |net: &Mlp| {
@@ -491,7 +386,7 @@ pub fn distil(
     // copy's `action`, so that labelling leaves the driving untouched.
     let mut labeller = teacher.clone();
     for round in 0..=config.rounds {
-        let (before, corrected_before) = (data.len(), data.corrected);
+        let before = data.len();
         let mut driver = ModelPolicy::new(&student(&net)?, "student");
         for episode in rollouts.episodes(config.episodes_per_round, config.episode_seed(round))? {
             if round == 0 {
@@ -506,7 +401,6 @@ pub fn distil(
             round,
             teacher_drove: round == 0,
             added: data.len() - before,
-            corrected: data.corrected - corrected_before,
             samples: data.len(),
             loss,
             validation_success: rollouts.success(&validation, &mut fitted)?,

@@ -2,7 +2,7 @@
 //!
 //! * State (Eq. (13)): `[q_m (n), q_m_dot (n), p_0, ..., p_n (2 each)]`, 14 numbers for 3 joints, in rad,
 //!   rad/s and m, unnormalised (normalisation belongs to the learner and is saved with its model);
-//!   [`EnvConfig::state`] can append the null-space clearance gradients or rates ([`StateKind`]).
+//!   [`EnvConfig::state`] can append the null-space clearance rates and margins ([`StateKind`]).
 //! * Action (Eq. (7)): `a` in `[-1, 1]^n`, the tanh-squashed output of a policy; the environment applies
 //!   `phi_dot = phi_max a` (SPEC section 2: `phi_max` = 10 deg/s); [`EnvConfig::action`] can make it one
 //!   speed along the null vector instead ([`ActionKind`]).
@@ -13,16 +13,16 @@
 //! * Action repeat ([`EnvConfig::action_repeat`], 1 in the paper): one environment step holds the action
 //!   for that many control periods and returns the sum of their rewards; it ends early on termination
 //!   or truncation, and `max_steps` still counts control periods.
-//! * Reward shaping (beyond the paper, off by default): with a [`Potential`] attached and
-//!   [`RewardConfig::progress_shaping`] `= k`, every step adds `k (Phi(s') - Phi(s))`
-//!   (potential-based shaping, Ng, Harada and Russell 1999), reported apart in [`StepInfo::shaping`].
+//!
+//! The state, the action map and the action repeat are the planner's [`Interface`]; episodes end by the
+//! simulator's one rule ([`Simulator::termination`]).
 
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::{ActionKind, Observation, Scenario, Simulator, StateKind, StateWriter};
+use spacebot_planner::{ActionKind, Interface, Scenario, Simulator, StateKind, StateWriter, Termination};
 
 use crate::error::{Error, Result};
 
@@ -46,12 +46,6 @@ pub struct RewardConfig {
     /// Sum `r_o` over links 1..n only (the literal Eq. (15)) instead of every component, base included
     /// (the text: "the base or the links").
     pub links_only: bool,
-    /// `k` of the potential-based shaping term `k (Phi(s') - Phi(s))` added to every step (0: none, the
-    /// paper). Needs a [`Potential`] attached to the environment.
-    pub progress_shaping: Real,
-    /// The look-ahead of the oracle's potential, control steps: `Phi = -min(steps to clear, horizon)`
-    /// (read by the potential's builder, `spacebot_bench::OraclePotential`).
-    pub shaping_horizon: usize,
 }
 
 impl Default for RewardConfig {
@@ -64,8 +58,6 @@ impl Default for RewardConfig {
             a: -1.0,
             b: 0.0,
             links_only: false,
-            progress_shaping: 0.0,
-            shaping_horizon: 100,
         }
     }
 }
@@ -131,9 +123,6 @@ pub struct StepInfo {
     pub obstacle_reward: Real,
     /// `r_a` of this step (summed over its control periods).
     pub motion_reward: Real,
-    /// The shaping term included in the reward, `k (Phi(s') - Phi(s))` (0 without shaping); the
-    /// reward of Eq. (14) is `reward - shaping`.
-    pub shaping: Real,
 }
 
 /// The result of one environment step.
@@ -165,17 +154,6 @@ pub trait Environment {
     /// # Errors
     /// Bad action lengths or values, or numerical errors below.
     fn step(&mut self, action: &[Real], observation: &mut [Real]) -> Result<Transition>;
-}
-
-/// A potential `Phi(s)` for reward shaping, evaluated at the start of an episode and after every step
-/// (terminal states included). The feasibility oracle's distance to success is the one this project
-/// ships (`spacebot_bench::OraclePotential`: it lives a layer above this crate).
-pub trait Potential: Send {
-    /// `Phi` at `observation`.
-    ///
-    /// # Errors
-    /// Whatever the potential fails with.
-    fn value(&mut self, observation: &Observation<'_>) -> Result<Real>;
 }
 
 /// Where the episodes of a [`NullSpaceEnv`] come from: a start state and static obstacle centres.
@@ -213,16 +191,11 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     source: S,
     simulator: Simulator,
     geometry: RobotGeometry,
+    interface: Interface,
     writer: StateWriter,
     phi: JointVector,
     null_motion: JointVector,
-    steps: usize,
     done: bool,
-    potential: Option<Box<dyn Potential>>,
-    /// Whether shaping is applied (with `progress_shaping != 0`); off for evaluation episodes.
-    shaping_on: bool,
-    /// `Phi` of the current state (0 without a potential).
-    phi_now: Real,
 }
 
 impl<S: EpisodeSource> NullSpaceEnv<S> {
@@ -244,55 +217,29 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         let start = RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(n));
         let scenario = Scenario::hold(config.robot.clone(), start, &[], config.max_steps);
         let geometry = RobotGeometry::new(scenario.geometry)?;
+        let interface =
+            Interface { joints: n, state: config.state, action: config.action, action_repeat: config.action_repeat };
         Ok(Self {
             simulator: Simulator::new(scenario)?,
             geometry,
-            writer: StateWriter::new(config.state, n),
+            writer: interface.writer(),
+            interface,
             source,
             phi: JointVector::zeros(n),
             null_motion: JointVector::zeros(n),
-            steps: 0,
             done: true,
-            potential: None,
-            shaping_on: true,
-            phi_now: 0.0,
             config,
         })
     }
 
-    /// Attaches (or with `None` removes) the potential of [`RewardConfig::progress_shaping`].
-    pub fn set_potential(&mut self, potential: Option<Box<dyn Potential>>) {
-        self.potential = potential;
+    /// What a policy of this environment reads and writes.
+    pub fn interface(&self) -> Interface {
+        self.interface
     }
 
-    /// Turns shaping off (or back on) from the next reset: evaluation episodes need no potential, and
-    /// their rewards are then exactly Eq. (14)'s.
-    pub fn set_shaping(&mut self, on: bool) {
-        self.shaping_on = on;
-    }
-
-    /// Whether a potential is attached.
-    pub fn has_potential(&self) -> bool {
-        self.potential.is_some()
-    }
-
-    /// `Phi` of the current state, 0 without shaping.
-    fn potential_now(&mut self) -> Result<Real> {
-        if self.config.reward.progress_shaping == 0.0 || !self.shaping_on {
-            return Ok(0.0);
-        }
-        let Some(p) = self.potential.as_mut() else {
-            return Err(Error::InvalidConfig {
-                message: "progress_shaping is set but no potential is attached (cargo xtask train attaches the \
-                          oracle's)"
-                    .into(),
-            });
-        };
-        let phi = p.value(&self.simulator.observation())?;
-        if !phi.is_finite() {
-            return Err(Error::NonFinite { what: "potential", index: 0 });
-        }
-        Ok(phi)
+    /// The fixed input normalisation of this environment's states ([`Interface::observation_scale`]).
+    pub fn observation_scale(&self) -> Vec<f32> {
+        self.interface.observation_scale(self.simulator.scenario().phi_max, self.geometry.config().sensing_range)
     }
 
     /// The simulator (state, clearances, Jacobian of the current step).
@@ -326,15 +273,13 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
     }
 
     fn action_len(&self) -> usize {
-        self.config.action.len(self.simulator.robot().joints())
+        self.interface.act_dim()
     }
 
     fn reset(&mut self, seed: u64, observation: &mut [Real]) -> Result<()> {
         let mut rng = StdRng::seed_from_u64(seed);
         let (state, obstacles) = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
         self.simulator.reset_episode(state, &obstacles)?;
-        self.steps = 0;
-        self.phi_now = self.potential_now()?;
         self.done = false;
         self.write_observation(observation)
     }
@@ -354,48 +299,38 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let safe = self.simulator.scenario().geometry.safe_distance;
         let reward_config = self.config.reward;
         let (mut reward, mut obstacle_reward, mut motion_reward) = (0.0, 0.0, 0.0);
-        let (mut success, mut collision) = (false, false);
-        for _ in 0..self.config.action_repeat {
-            self.config.action.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
+        let mut end = None;
+        for _ in 0..self.interface.action_repeat {
+            self.interface.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
             // Eq. (16) with N_f at the state the action is taken in.
             self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
             let motion = -self.null_motion.norm();
             let period = self.simulator.advance(&self.phi)?;
-            self.steps += 1;
-            let clearances = self.simulator.clearances();
-            collision = period.collision.is_some() || clearances.collision();
-            success = !collision && clearances.all_clear(safe);
-            let obstacle = reward_config.obstacle_reward(clearances, safe);
-            let penalty = if collision {
-                reward_config.collision_penalty
-            } else if success {
-                reward_config.success_reward
-            } else {
-                0.0
+            end = self.simulator.termination(Some(&period));
+            let obstacle = reward_config.obstacle_reward(self.simulator.clearances(), safe);
+            let penalty = match end {
+                Some(Termination::Collision) => reward_config.collision_penalty,
+                Some(Termination::Clear) => reward_config.success_reward,
+                _ => 0.0,
             };
             reward += reward_config.lambda_1 * obstacle + reward_config.lambda_2 * motion + penalty;
             obstacle_reward += obstacle;
             motion_reward += motion;
-            if success || collision || self.steps >= self.config.max_steps {
+            if end.is_some() {
                 break;
             }
         }
+        let (success, collision) = (end == Some(Termination::Clear), end == Some(Termination::Collision));
         let terminated = success || collision;
-        let truncated = !terminated && self.steps >= self.config.max_steps;
+        let truncated = end == Some(Termination::Timeout);
         self.done = terminated || truncated;
-        let phi_next = self.potential_now()?;
-        let shaping = reward_config.progress_shaping * (phi_next - self.phi_now);
-        self.phi_now = phi_next;
-        reward += shaping;
-        let clearances = self.simulator.clearances();
         let info = StepInfo {
             success,
             collision,
-            min_clearance: clearances.min_clearance(),
-            steps: self.steps,
+            min_clearance: self.simulator.clearances().min_clearance(),
+            steps: self.simulator.steps(),
             obstacle_reward,
             motion_reward,
-            shaping,
         };
         self.write_observation(observation)?;
         Ok(Transition { reward, terminated, truncated, info })

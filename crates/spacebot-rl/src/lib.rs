@@ -17,14 +17,21 @@
 //! ```
 
 #[cfg(feature = "training")]
+pub mod config;
+#[cfg(feature = "training")]
 pub mod distil;
 pub mod env;
 pub mod error;
 pub mod io;
+#[cfg(feature = "training")]
+pub mod learner;
+pub mod manifest;
 pub mod mlp;
 pub mod model;
-#[cfg(feature = "training")]
+#[cfg(feature = "candle")]
 pub mod reference;
+#[cfg(feature = "training")]
+pub mod replay;
 pub mod rng;
 #[cfg(feature = "training")]
 pub mod sac;
@@ -32,18 +39,22 @@ pub mod sac;
 pub mod train;
 
 #[cfg(feature = "training")]
-pub use distil::{DistilConfig, Distilled, Relabel, RoundRow, StudentInit, distil};
-pub use env::{
-    EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, Potential, RewardConfig, StepInfo, Transition,
-};
-pub use error::{Error, Result};
-pub use model::{
-    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, Interface, ModelInfo, ModelPolicy, observation_scale,
-};
+pub use config::{CONFIG_VERSION, ExploreConfig, GuideConfig, LearnerKind, Strategy, TrainConfig};
 #[cfg(feature = "training")]
-pub use sac::{Batch, GuideBuffer, ReplayBuffer, Sac, SacConfig, SacState, UpdateStats, exploration_duration};
-pub use spacebot_planner::{ActionKind, StateKind};
+pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
+pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
+pub use error::{Error, Result};
+#[cfg(feature = "training")]
+pub use learner::{GuideTerm, Learner, UpdateStats};
+pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
+pub use model::{ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, ModelInfo, ModelPolicy};
+#[cfg(feature = "training")]
+pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};
+#[cfg(feature = "training")]
+pub use sac::{Sac, SacConfig, SacState};
+pub use spacebot_planner::{ActionKind, Interface, StateKind, observation_scale};
 #[cfg(feature = "training")]
 pub use train::{
-    BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, Progress, Strategy, TrainConfig, Trainer, reflect_into,
+    BehaviourPolicy, BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, EpochSums, Progress, Relabel,
+    Trainer, exploration_duration, reflect_into,
 };

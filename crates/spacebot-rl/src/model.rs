@@ -16,58 +16,15 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{JointVector, Real};
-use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, StateKind, StateWriter};
+use spacebot_planner::{ActionKind, Interface, NullSpacePolicy, Observation, StateKind, StateWriter, scale_into};
 
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
+use crate::manifest::{Manifest, ManifestKind, ManifestMember, relative_path};
 use crate::mlp::{Mlp, MlpShape};
 
 /// The `format` field of every `actor.json`.
 pub const MODEL_FORMAT: &str = "spacebot-actor";
-
-/// The fixed input normalisation of SPEC section 5: the network sees `x_k * scale_k` of the state of
-/// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
-/// that every input lies in about `[-1, 1]`; the null-space clearance gradients and rates of
-/// [`StateKind::NullSpaceGradients`] and [`StateKind::NullSpaceRates`] (m/rad, at most the arm's reach)
-/// and the margins of [`StateKind::NullSpaceMargins`] and [`StateKind::NullSpaceMarginsTask`] (already in
-/// units of `d_s`) are taken as they are.
-pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
-    let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
-    scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
-    scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
-    scale.resize(state.len(joints), 1.0);
-    scale
-}
-
-/// What a model reads and writes: the robot's joint count, the state and the action kind.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Interface {
-    /// Joints of the robot the model drives.
-    pub joints: usize,
-    /// The state it reads.
-    pub state: StateKind,
-    /// What its action means.
-    pub action: ActionKind,
-    /// Control periods each decision is held for (1: the paper's, a decision every period).
-    pub action_repeat: usize,
-}
-
-impl Interface {
-    /// The paper's: Eq. (13) in, joint-space `phi_dot` out, a decision every control period.
-    pub fn paper(joints: usize) -> Self {
-        Self { joints, state: StateKind::Paper, action: ActionKind::Joint, action_repeat: 1 }
-    }
-
-    /// The network's input width.
-    pub fn obs_dim(&self) -> usize {
-        self.state.len(self.joints)
-    }
-
-    /// The action width.
-    pub fn act_dim(&self) -> usize {
-        self.action.len(self.joints)
-    }
-}
 
 /// `actor.json`: what a model needs beside its weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -215,11 +172,24 @@ impl ActorModel {
         (dir.join("actor.safetensors"), dir.join("actor.json"))
     }
 
-    /// Writes `dir/actor.safetensors` and `dir/actor.json`, each atomically.
+    /// The files a model directory's manifest lists (the actor, and its run's `config.toml` and
+    /// `train.csv` where present).
+    pub const FILES: [&'static str; 4] = ["actor.safetensors", "actor.json", "config.toml", "train.csv"];
+
+    /// Writes `dir/actor.safetensors` and `dir/actor.json`, each atomically, then the directory's
+    /// manifest (hashes of [`ActorModel::FILES`] present).
     ///
     /// # Errors
     /// [`Error::Io`].
     pub fn save(&self, dir: &Path) -> Result<()> {
+        self.save_versioned(dir, None)
+    }
+
+    /// [`ActorModel::save`], the manifest naming the configuration version of the run's `config.toml`.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn save_versioned(&self, dir: &Path, config_version: Option<u32>) -> Result<()> {
         let (weights, json) = Self::files(dir);
         let mut writer = TensorWriter::new();
         for (l, (i, o)) in self.mlp.shape().layers().into_iter().enumerate() {
@@ -231,16 +201,22 @@ impl ActorModel {
         writer.write(&weights)?;
         let text =
             serde_json::to_string_pretty(&self.info).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
-        write_atomic(&json, text.as_bytes())
+        write_atomic(&json, text.as_bytes())?;
+        Manifest::of_files(dir, ManifestKind::Model, config_version, &Self::FILES)?.save(dir)
     }
 
-    /// Reads a model directory (or the path of either of its two files).
+    /// Reads a model directory (or the path of either of its two files), checking the two files against
+    /// the directory's manifest where it has one.
     ///
     /// # Errors
-    /// [`Error::Io`] for a missing file; [`Error::Checkpoint`] for a truncated, foreign or mismatched one.
+    /// [`Error::Io`] for a missing file; [`Error::Checkpoint`] for a truncated, foreign or mismatched one,
+    /// or one whose content differs from the manifest.
     pub fn load(path: &Path) -> Result<Self> {
         // A file's directory; a path that is not there names itself in the error.
         let dir = if path.is_file() { path.parent().unwrap_or(Path::new(".")) } else { path };
+        if let Some(manifest) = Manifest::load(dir)? {
+            manifest.verify(dir, &Self::FILES[..2])?;
+        }
         let (weights, json) = Self::files(dir);
         let text = crate::io::read(&json)?;
         let info: ModelInfo = serde_json::from_slice(&text)
@@ -410,7 +386,7 @@ impl ModelPolicy {
             name,
             ensemble: None,
             nets: members.iter().map(|m| FrozenMlp::new(m.mlp())).collect(),
-            writer: StateWriter::new(info.state, info.interface().joints),
+            writer: info.interface().writer(),
             action: vec![0.0; info.act_dim],
             state: vec![0.0; info.obs_dim],
             x: vec![0.0; info.obs_dim],
@@ -427,9 +403,7 @@ impl ModelPolicy {
     /// The combined action for `self.state` into `decided`: scaled into `x`, each member forward into
     /// `out`, its `tanh(mean)` into `votes`, the median per component. Allocation-free.
     fn infer(&mut self) {
-        for ((x, s), k) in self.x.iter_mut().zip(&self.state).zip(&self.info.observation_scale) {
-            *x = (*s as f32) * k;
-        }
+        scale_into(&self.state, &self.info.observation_scale, &mut self.x);
         let count = self.nets.len();
         for (m, net) in self.nets.iter().enumerate() {
             let h = net.shape.hidden;
@@ -532,6 +506,10 @@ impl NullSpacePolicy for ModelPolicy {
     fn reset(&mut self) {
         self.held = 0;
     }
+
+    fn decision_period(&self) -> usize {
+        self.info.action_repeat
+    }
 }
 
 /// The `format` field of every `ensemble.json`.
@@ -573,6 +551,9 @@ impl EnsembleInfo {
     /// [`Error::Io`] for a missing file; [`Error::Checkpoint`] for a malformed or foreign one, or one
     /// that names no member.
     pub fn load(dir: &Path) -> Result<Self> {
+        if let Some(manifest) = Manifest::load(dir)? {
+            manifest.verify(dir, &[ENSEMBLE_FILE])?;
+        }
         let path = dir.join(ENSEMBLE_FILE);
         let text = crate::io::read(&path)?;
         let bad = |message: String| Error::Checkpoint { message: format!("{}: {message}", path.display()) };
@@ -603,10 +584,25 @@ impl EnsembleInfo {
     /// # Errors
     /// As [`ActorModel::load`], the message naming the member.
     pub fn load_members(&self, dir: &Path) -> Result<Vec<ActorModel>> {
+        let manifest = Manifest::load(dir)?;
         self.members
             .iter()
-            .map(|m| {
+            .enumerate()
+            .map(|(k, m)| {
                 let path = dir.join(m);
+                if let Some(listed) = manifest.as_ref().and_then(|mf| mf.members.get(k)) {
+                    let actual = Manifest::hash_of(&path)?;
+                    if listed.path != *m || listed.manifest != actual {
+                        return Err(Error::Checkpoint {
+                            message: format!(
+                                "ensemble member {}: its manifest is {actual}, the ensemble's manifest names {} with {}:                                  the member changed after the ensemble was assembled",
+                                path.display(),
+                                listed.path.display(),
+                                listed.manifest
+                            ),
+                        });
+                    }
+                }
                 ActorModel::load(&path).map_err(|e| match e {
                     Error::Checkpoint { message } => {
                         Error::Checkpoint { message: format!("ensemble member {}: {message}", path.display()) }
@@ -617,21 +613,10 @@ impl EnsembleInfo {
             .collect()
     }
 
-    /// The name a source model keeps as a member: its directory's name, less the `<k>-` position it had
-    /// when it is itself a member of another ensemble.
-    fn member_name(source: &Path) -> String {
-        let stem = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let in_ensemble = source.parent().is_some_and(Self::is_ensemble);
-        match stem.split_once('-') {
-            Some((k, rest)) if in_ensemble && !k.is_empty() && k.bytes().all(|c| c.is_ascii_digit()) => rest.into(),
-            _ => stem,
-        }
-    }
-
-    /// Builds the ensemble directory `dir` from the model directories `sources`: copies each model's
-    /// files (`actor.json`, `actor.safetensors`, and `config.toml` and `train.csv` where present) into
-    /// `dir/<k>-<source name>` (for a member of another ensemble, its name there less its old `<k>-`),
-    /// writes `ensemble.json` naming them, and checks that the result loads.
+    /// Builds the ensemble directory `dir` from the model directories `sources` without copying them:
+    /// `ensemble.json` names each source by its path relative to `dir`, and the ensemble's manifest
+    /// records the hash of each source's manifest (a source without one gets one first). Checks that the
+    /// result loads.
     ///
     /// # Errors
     /// [`Error::Io`]; as [`ActorModel::load`] for a source that is not a model; as
@@ -639,19 +624,22 @@ impl EnsembleInfo {
     pub fn assemble(dir: &Path, sources: &[&Path], provenance: BTreeMap<String, String>) -> Result<Self> {
         let models = sources.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
         ModelPolicy::check_members(&models)?;
+        std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
         let mut members = Vec::with_capacity(sources.len());
-        for (k, source) in sources.iter().enumerate() {
-            let member = PathBuf::from(format!("{k}-{}", Self::member_name(source)));
-            for file in ["actor.json", "actor.safetensors", "config.toml", "train.csv"] {
-                let from = source.join(file);
-                if from.is_file() {
-                    write_atomic(&dir.join(&member).join(file), &crate::io::read(&from)?)?;
-                }
+        let mut listed = Vec::with_capacity(sources.len());
+        for source in sources {
+            if !Manifest::exists(source) {
+                Manifest::of_files(source, ManifestKind::Model, None, &ActorModel::FILES)?.save(source)?;
             }
-            members.push(member);
+            let path = relative_path(dir, source)?;
+            listed.push(ManifestMember { path: path.clone(), manifest: Manifest::hash_of(source)? });
+            members.push(path);
         }
         let info = Self::new(members, provenance);
         info.save(dir)?;
+        let mut manifest = Manifest::of_files(dir, ManifestKind::Ensemble, None, &[ENSEMBLE_FILE])?;
+        manifest.members = listed;
+        manifest.save(dir)?;
         ModelPolicy::load(dir)?;
         Ok(info)
     }

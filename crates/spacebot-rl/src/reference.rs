@@ -1,15 +1,21 @@
-//! The reference soft actor-critic in candle, written with candle's autograd and `AdamW` (weight decay
-//! 0): the second formulation against which the hand-written learner of [`crate::sac`] is checked
-//! update for update (same seed, same minibatches, same noise; tests/sac.rs). It is slower (about 60
-//! updates/s on one core) and not used for training.
+//! The candle soft actor-critic (feature `candle`), written with candle's autograd and Adam on candle
+//! tensors: a [`Learner`] that trains for real through the same trainer (`learner = "candle"` in a
+//! training configuration), for other network shapes or candle's backends, and the second formulation
+//! against which the hand-written learner of [`crate::sac`] is checked update for update (same seed,
+//! same minibatches, same noise; tests/candle.rs). It is slower (about 60 updates/s on one core). Its
+//! whole state ([`SacState`]) goes to a checkpoint and back, so a resumed run continues exactly.
 
+use candle_core::backprop::GradStore;
 use candle_core::{D, Device, Tensor, Var};
-use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
+use candle_nn::{Linear, Module};
 use rand::RngExt;
 
 use crate::error::{Error, Result};
+use crate::learner::{GuideTerm, Learner, UpdateStats};
+use crate::mlp::{Adam, MlpShape};
+use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::{Batch, ReplayBuffer, SacConfig, UpdateStats};
+use crate::sac::{SacConfig, SacState};
 
 /// A fully connected layer and its parameters.
 struct Layer {
@@ -26,6 +32,14 @@ impl Layer {
         let b: Vec<f32> = (0..output).map(|_| rng.random_range(-bound..bound)).collect();
         let weight = Var::from_tensor(&Tensor::from_vec(w, (output, input), device)?)?;
         let bias = Var::from_tensor(&Tensor::from_vec(b, output, device)?)?;
+        let linear = Linear::new(weight.as_tensor().clone(), Some(bias.as_tensor().clone()));
+        Ok(Self { linear, weight, bias })
+    }
+
+    /// A layer with the given weights (`output x input`, row-major) and biases.
+    fn from_params(input: usize, output: usize, w: &[f32], b: &[f32], device: &Device) -> Result<Self> {
+        let weight = Var::from_tensor(&Tensor::from_slice(w, (output, input), device)?)?;
+        let bias = Var::from_tensor(&Tensor::from_slice(b, output, device)?)?;
         let linear = Linear::new(weight.as_tensor().clone(), Some(bias.as_tensor().clone()));
         Ok(Self { linear, weight, bias })
     }
@@ -49,6 +63,26 @@ impl Mlp {
                 Layer::new(hidden, output, rng, device)?,
             ],
         })
+    }
+
+    /// The network of the flat parameters of `net` (the layout of [`crate::mlp::Mlp`]).
+    fn from_mlp(net: &crate::mlp::Mlp, device: &Device) -> Result<Self> {
+        let shape = net.shape();
+        let layer = |l: usize| {
+            let (i, o) = shape.layers()[l];
+            let (w, b) = net.layer(l);
+            Layer::from_params(i, o, w, b, device)
+        };
+        Ok(Self { layers: [layer(0)?, layer(1)?, layer(2)?] })
+    }
+
+    /// The flat parameters in the layout of [`crate::mlp::Mlp`].
+    fn to_mlp(&self, shape: MlpShape) -> Result<crate::mlp::Mlp> {
+        let mut params = Vec::with_capacity(shape.len());
+        for v in self.vars() {
+            params.extend(v.as_tensor().flatten_all()?.to_vec1::<f32>()?);
+        }
+        crate::mlp::Mlp::from_params(shape, params)
     }
 
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
@@ -78,7 +112,76 @@ pub fn tanh_gaussian_log_prob(u: &Tensor, mean: &Tensor, log_std: &Tensor) -> Re
     Ok((gaussian - correction)?.sum_keepdim(D::Minus1)?)
 }
 
-/// The reference SAC learner in candle.
+/// Adam (weight decay 0) over candle variables with moments as tensors, the arithmetic of candle's
+/// `AdamW` and of [`Adam`], so that its state can be checkpointed.
+struct TensorAdam {
+    vars: Vec<Var>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    t: u64,
+    lr: f64,
+}
+
+impl TensorAdam {
+    fn new(vars: Vec<Var>, lr: f64) -> Result<Self> {
+        let zeros = |v: &Var| v.as_tensor().zeros_like().map_err(Error::from);
+        let m = vars.iter().map(zeros).collect::<Result<Vec<_>>>()?;
+        let v = vars.iter().map(zeros).collect::<Result<Vec<_>>>()?;
+        Ok(Self { vars, m, v, t: 0, lr })
+    }
+
+    /// An optimiser continuing from the flat moments of `state` (the layout of the variables, in order).
+    fn from_state(vars: Vec<Var>, state: &Adam, lr: f64) -> Result<Self> {
+        let mut at = 0;
+        let (mut m, mut v) = (Vec::with_capacity(vars.len()), Vec::with_capacity(vars.len()));
+        for var in &vars {
+            let n = var.as_tensor().elem_count();
+            let shape = var.as_tensor().shape().clone();
+            if at + n > state.m.len() || state.m.len() != state.v.len() {
+                return Err(Error::Checkpoint { message: "optimiser moments do not fit the networks".into() });
+            }
+            m.push(Tensor::from_slice(&state.m[at..at + n], shape.clone(), var.as_tensor().device())?);
+            v.push(Tensor::from_slice(&state.v[at..at + n], shape, var.as_tensor().device())?);
+            at += n;
+        }
+        if at != state.m.len() {
+            return Err(Error::Checkpoint { message: "optimiser moments do not fit the networks".into() });
+        }
+        Ok(Self { vars, m, v, t: state.t, lr })
+    }
+
+    /// The moments of the variables `range` (in order), flat, with the step count.
+    fn state(&self, range: std::ops::Range<usize>) -> Result<Adam> {
+        let (mut m, mut v) = (Vec::new(), Vec::new());
+        for k in range {
+            m.extend(self.m[k].flatten_all()?.to_vec1::<f32>()?);
+            v.extend(self.v[k].flatten_all()?.to_vec1::<f32>()?);
+        }
+        Ok(Adam { t: self.t, m, v })
+    }
+
+    fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
+        let grads = loss.backward()?;
+        self.step(&grads)
+    }
+
+    fn step(&mut self, grads: &GradStore) -> Result<()> {
+        let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-8f64);
+        self.t += 1;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let (scale_m, scale_v) = (1.0 / (1.0 - b1.powi(t)), 1.0 / (1.0 - b2.powi(t)));
+        for ((var, m), v) in self.vars.iter().zip(&mut self.m).zip(&mut self.v) {
+            let Some(g) = grads.get(var) else { continue };
+            *m = ((&*m * b1)? + (g * (1.0 - b1))?)?;
+            *v = ((&*v * b2)? + (g.sqr()? * (1.0 - b2))?)?;
+            let step = ((&*m * scale_m)? / ((&*v * scale_v)?.sqrt()? + eps)?)?;
+            var.set(&(var.as_tensor() - (step * self.lr)?)?)?;
+        }
+        Ok(())
+    }
+}
+
+/// The candle SAC learner.
 pub struct CandleSac {
     config: SacConfig,
     obs_dim: usize,
@@ -90,32 +193,24 @@ pub struct CandleSac {
     q1_target: Mlp,
     q2_target: Mlp,
     log_alpha: Var,
-    actor_opt: AdamW,
-    critic_opt: AdamW,
-    alpha_opt: AdamW,
+    actor_opt: TensorAdam,
+    critic_opt: TensorAdam,
+    alpha_opt: TensorAdam,
     rng: TrainRng,
     batch: Batch,
+    updates: u64,
+    guide_term: Option<GuideTerm>,
+    guide_x: Vec<f32>,
+    guide_y: Vec<f32>,
 }
 
 impl CandleSac {
     /// A learner for `obs_dim` observations and `act_dim` actions, all randomness from `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a non-positive batch, buffer or width, a `tau` outside `(0, 1]`, or
-    /// the action search (the reference computes the paper's update only).
+    /// [`Error::InvalidConfig`] for a configuration out of its domain.
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
-        if config.action_search > 0 {
-            return Err(Error::InvalidConfig {
-                message: "the candle reference has no action search (SAC setting action_search must be 0)".into(),
-            });
-        }
-        if config.batch_size == 0
-            || config.buffer_size == 0
-            || config.hidden == 0
-            || !(config.tau > 0.0 && config.tau <= 1.0)
-        {
-            return Err(Error::InvalidConfig { message: format!("bad SAC configuration {config:?}") });
-        }
+        config.validate()?;
         let device = Device::Cpu;
         let mut rng = TrainRng::seed_from_u64(seed);
         let h = config.hidden;
@@ -127,14 +222,18 @@ impl CandleSac {
         copy_into(&q1_target, &q1)?;
         copy_into(&q2_target, &q2)?;
         let log_alpha = Var::from_tensor(&Tensor::new(&[config.initial_alpha.ln() as f32], &device)?)?;
-        let adam = |lr| ParamsAdamW { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 };
-        let actor_opt = AdamW::new(actor.vars(), adam(config.learning_rate))?;
+        let lr = config.learning_rate;
+        let actor_opt = TensorAdam::new(actor.vars(), lr)?;
         let mut critic_vars = q1.vars();
         critic_vars.extend(q2.vars());
-        let critic_opt = AdamW::new(critic_vars, adam(config.learning_rate))?;
-        let alpha_opt = AdamW::new(vec![log_alpha.clone()], adam(config.learning_rate))?;
+        let critic_opt = TensorAdam::new(critic_vars, lr)?;
+        let alpha_opt = TensorAdam::new(vec![log_alpha.clone()], lr)?;
         let b = config.batch_size;
         Ok(Self {
+            updates: 0,
+            guide_term: None,
+            guide_x: Vec::new(),
+            guide_y: Vec::new(),
             obs_dim,
             act_dim,
             device,
@@ -149,6 +248,64 @@ impl CandleSac {
             alpha_opt,
             rng,
             batch: Batch::new(b, obs_dim, act_dim),
+            config,
+        })
+    }
+
+    /// A learner continuing from `state` (checkpoints; the layout of [`crate::Sac`]'s).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a bad configuration; [`Error::Checkpoint`] when the networks or
+    /// optimiser moments do not fit the dimensions and width.
+    pub fn from_state(obs_dim: usize, act_dim: usize, config: SacConfig, state: SacState) -> Result<Self> {
+        config.validate()?;
+        let h = config.hidden;
+        let actor_shape = MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim };
+        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
+        if state.actor.shape() != actor_shape
+            || state.critics.iter().chain(&state.targets).any(|q| q.shape() != q_shape)
+        {
+            return Err(Error::Checkpoint {
+                message: format!("learner state does not fit {obs_dim} observations, {act_dim} actions and width {h}"),
+            });
+        }
+        let device = Device::Cpu;
+        let actor = Mlp::from_mlp(&state.actor, &device)?;
+        let q1 = Mlp::from_mlp(&state.critics[0], &device)?;
+        let q2 = Mlp::from_mlp(&state.critics[1], &device)?;
+        let q1_target = Mlp::from_mlp(&state.targets[0], &device)?;
+        let q2_target = Mlp::from_mlp(&state.targets[1], &device)?;
+        let log_alpha = Var::from_tensor(&Tensor::new(&[state.log_alpha], &device)?)?;
+        let lr = config.learning_rate;
+        let actor_opt = TensorAdam::from_state(actor.vars(), &state.adam[0], lr)?;
+        let critics = Adam {
+            t: state.adam[1].t,
+            m: [state.adam[1].m.as_slice(), state.adam[2].m.as_slice()].concat(),
+            v: [state.adam[1].v.as_slice(), state.adam[2].v.as_slice()].concat(),
+        };
+        let mut critic_vars = q1.vars();
+        critic_vars.extend(q2.vars());
+        let critic_opt = TensorAdam::from_state(critic_vars, &critics, lr)?;
+        let alpha_opt = TensorAdam::from_state(vec![log_alpha.clone()], &state.adam[3], lr)?;
+        Ok(Self {
+            obs_dim,
+            act_dim,
+            device,
+            actor,
+            q1,
+            q2,
+            q1_target,
+            q2_target,
+            log_alpha,
+            actor_opt,
+            critic_opt,
+            alpha_opt,
+            rng: state.rng,
+            batch: Batch::new(config.batch_size, obs_dim, act_dim),
+            updates: state.updates,
+            guide_term: None,
+            guide_x: Vec::new(),
+            guide_y: Vec::new(),
             config,
         })
     }
@@ -215,13 +372,18 @@ impl CandleSac {
     /// # Errors
     /// [`Error::InvalidConfig`] if the buffer holds fewer transitions than a batch; tensor errors.
     pub fn update(&mut self, buffer: &ReplayBuffer) -> Result<UpdateStats> {
+        self.update_with(buffer, None)
+    }
+
+    fn update_with(&mut self, buffer: &ReplayBuffer, guide: Option<&GuideBuffer>) -> Result<UpdateStats> {
         let b = self.config.batch_size;
         if buffer.len() < b {
             return Err(Error::InvalidConfig { message: format!("replay buffer holds {} < batch {b}", buffer.len()) });
         }
         buffer.sample(&mut self.rng, &mut self.batch);
         let (od, ad) = (self.obs_dim, self.act_dim);
-        let dev = &self.device;
+        let device = self.device.clone();
+        let dev = &device;
         let obs = Tensor::from_slice(&self.batch.obs, (b, od), dev)?;
         let act = Tensor::from_slice(&self.batch.act, (b, ad), dev)?;
         let reward = Tensor::from_slice(&self.batch.reward, (b, 1), dev)?;
@@ -242,7 +404,15 @@ impl CandleSac {
         // Actor: E[alpha log pi(a|s) - min Q(s, a)], a reparameterised.
         let (new_act, log_prob) = self.sample(&obs)?;
         let q = self.q_min(&self.q1, &self.q2, &obs, &new_act)?;
-        let actor_loss = (log_prob.broadcast_mul(&alpha)? - q)?.mean_all()?;
+        let mut actor_loss = (log_prob.broadcast_mul(&alpha)? - q)?.mean_all()?;
+        if let (Some(guide), Some(term)) = (guide.filter(|g| !g.is_empty()), self.guide_term) {
+            // The guidance term: weight x mean |tanh(mean) - label|^2 over a minibatch of guided states.
+            guide.sample(&mut self.rng, &mut self.guide_x, &mut self.guide_y);
+            let x = Tensor::from_slice(&self.guide_x, (term.batch, od), dev)?;
+            let y = Tensor::from_slice(&self.guide_y, (term.batch, ad), dev)?;
+            let imitation = (self.actor_head(&x)?.0.tanh()? - y)?.sqr()?.mean_all()?;
+            actor_loss = (actor_loss + imitation.affine(term.weight, 0.0)?)?;
+        }
         // Only the actor's variables step; the critics' gradients from this loss are discarded.
         self.actor_opt.backward_step(&actor_loss)?;
 
@@ -253,6 +423,7 @@ impl CandleSac {
 
         polyak(&self.q1_target, &self.q1, self.config.tau)?;
         polyak(&self.q2_target, &self.q2, self.config.tau)?;
+        self.updates += 1;
         Ok(UpdateStats {
             critic_loss: critic_loss.to_scalar::<f32>()?,
             actor_loss: actor_loss.to_scalar::<f32>()?,
@@ -270,6 +441,80 @@ impl CandleSac {
             out.extend(v.as_tensor().flatten_all()?.to_vec1::<f32>()?);
         }
         Ok(out)
+    }
+}
+
+impl Learner for CandleSac {
+    fn name(&self) -> &'static str {
+        "candle"
+    }
+
+    fn act(&mut self, obs: &[f32], deterministic: bool, out: &mut [f32]) -> Result<()> {
+        CandleSac::act(self, obs, deterministic, out)
+    }
+
+    fn update(&mut self, replay: &ReplayBuffer, guide: Option<&GuideBuffer>) -> Result<UpdateStats> {
+        if guide.is_some_and(|g| !g.is_empty()) && self.guide_term.is_none() {
+            return Err(Error::InvalidConfig {
+                message: "a guided update needs a guide term (guide.weight, guide.batch)".into(),
+            });
+        }
+        self.update_with(replay, guide)
+    }
+
+    fn set_guide_term(&mut self, term: GuideTerm) {
+        self.guide_x = vec![0.0; term.batch * self.obs_dim];
+        self.guide_y = vec![0.0; term.batch * self.act_dim];
+        self.guide_term = Some(term);
+    }
+
+    fn learning_rate(&self) -> f64 {
+        self.actor_opt.lr
+    }
+
+    fn set_learning_rate(&mut self, learning_rate: f64) -> Result<()> {
+        if !(learning_rate.is_finite() && learning_rate >= 0.0) {
+            return Err(Error::InvalidConfig {
+                message: format!("learning rate {learning_rate} must be finite and >= 0"),
+            });
+        }
+        for opt in [&mut self.actor_opt, &mut self.critic_opt, &mut self.alpha_opt] {
+            opt.lr = learning_rate;
+        }
+        Ok(())
+    }
+
+    fn alpha(&self) -> f32 {
+        CandleSac::alpha(self).unwrap_or(f32::NAN)
+    }
+
+    fn actor(&self) -> Result<crate::mlp::Mlp> {
+        self.actor.to_mlp(MlpShape { input: self.obs_dim, hidden: self.config.hidden, output: 2 * self.act_dim })
+    }
+
+    fn rng_mut(&mut self) -> &mut TrainRng {
+        &mut self.rng
+    }
+
+    fn state(&self) -> Result<SacState> {
+        let h = self.config.hidden;
+        let q_shape = MlpShape { input: self.obs_dim + self.act_dim, hidden: h, output: 1 };
+        let critic_vars = self.q1.vars().len();
+        let both = self.critic_opt.vars.len();
+        Ok(SacState {
+            actor: Learner::actor(self)?,
+            critics: [self.q1.to_mlp(q_shape)?, self.q2.to_mlp(q_shape)?],
+            targets: [self.q1_target.to_mlp(q_shape)?, self.q2_target.to_mlp(q_shape)?],
+            log_alpha: self.log_alpha.as_tensor().to_vec1::<f32>()?[0],
+            adam: [
+                self.actor_opt.state(0..self.actor_opt.vars.len())?,
+                self.critic_opt.state(0..critic_vars)?,
+                self.critic_opt.state(critic_vars..both)?,
+                self.alpha_opt.state(0..1)?,
+            ],
+            rng: self.rng.clone(),
+            updates: self.updates,
+        })
     }
 }
 

@@ -8,7 +8,7 @@ use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::episodes::{Distribution, generate};
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, StateWriter};
-use spacebot_rl::distil::imitation_loss;
+use spacebot_rl::mlp::imitation_loss;
 use spacebot_rl::mlp::{Mlp, MlpShape};
 use spacebot_rl::rng::TrainRng;
 use spacebot_rl::{
@@ -126,7 +126,7 @@ fn the_imitation_gradient_matches_finite_differences() {
 fn a_student_learns_its_teacher_on_states_it_was_not_fitted_on() {
     let dir = teacher("learns", 21);
     let mut rows = Vec::new();
-    let done = distil(&dir, &small(), Default::default(), None, |r| rows.push(*r)).unwrap();
+    let done = distil(&dir, &small(), Default::default(), |r| rows.push(*r)).unwrap();
     assert_eq!(done.rows, rows);
     assert_eq!(rows.len(), 3);
     assert!(rows[0].teacher_drove && !rows[1].teacher_drove && !rows[2].teacher_drove);
@@ -157,7 +157,7 @@ fn a_student_learns_its_teacher_on_states_it_was_not_fitted_on() {
 fn a_teacher_distilled_from_its_own_weights_stays_itself() {
     let dir = teacher("self", 31);
     let config = DistilConfig { init: StudentInit::FirstMember, learning_rate: 1e-7, ..small() };
-    let done = distil(&dir, &config, Default::default(), None, |_| {}).unwrap();
+    let done = distil(&dir, &config, Default::default(), |_| {}).unwrap();
     // The error starts at rounding level. Adam normalises each step by the gradient's size, so even
     // rounding noise moves a weight by about the learning rate per step; at this tiny rate the student
     // stays the teacher, while a state recorded against another state's label would read as an error
@@ -174,10 +174,10 @@ fn the_same_seed_distils_the_same_student_and_another_seed_does_not() {
     let dir = teacher("seeded", 41);
     let config =
         DistilConfig { rounds: 1, episodes_per_round: 4, gradient_steps: 50, validation_episodes: 2, ..small() };
-    let a = distil(&dir, &config, Default::default(), None, |_| {}).unwrap();
-    let b = distil(&dir, &config, Default::default(), None, |_| {}).unwrap();
+    let a = distil(&dir, &config, Default::default(), |_| {}).unwrap();
+    let b = distil(&dir, &config, Default::default(), |_| {}).unwrap();
     assert_eq!(a.model.mlp().params(), b.model.mlp().params());
-    let c = distil(&dir, &DistilConfig { seed: 1, ..config }, Default::default(), None, |_| {}).unwrap();
+    let c = distil(&dir, &DistilConfig { seed: 1, ..config }, Default::default(), |_| {}).unwrap();
     assert_ne!(a.model.mlp().params(), c.model.mlp().params());
 }
 
@@ -190,20 +190,11 @@ fn bad_settings_and_teachers_are_named_errors() {
         (DistilConfig { learning_rate: f64::NAN, ..small() }, "learning_rate"),
         (DistilConfig { max_steps: 0, ..small() }, "max_steps"),
     ] {
-        let e = distil(&dir, &config, Default::default(), None, |_| {}).unwrap_err();
+        let e = distil(&dir, &config, Default::default(), |_| {}).unwrap_err();
         assert!(matches!(&e, Error::InvalidConfig { message } if message.contains(what)), "{what}: {e}");
     }
-    // `oracle_correction` and the correction given must agree.
-    let asks = DistilConfig { oracle_correction: true, ..small() };
-    let e = distil(&dir, &asks, Default::default(), None, |_| {}).unwrap_err();
-    assert!(e.to_string().contains("oracle_correction"), "{e}");
-    let e = distil(&dir, &small(), Default::default(), Some(Box::new(Towards(1.0))), |_| {}).unwrap_err();
-    assert!(e.to_string().contains("oracle_correction"), "{e}");
-    let e = distil(&dir, &DistilConfig { correction_min_speed: 1.5, ..asks }, Default::default(), None, |_| {})
-        .unwrap_err();
-    assert!(e.to_string().contains("correction_min_speed"), "{e}");
     let missing = dir.join("no-such-model");
-    let e = distil(&missing, &small(), Default::default(), None, |_| {}).unwrap_err();
+    let e = distil(&missing, &small(), Default::default(), |_| {}).unwrap_err();
     assert!(e.to_string().contains("no-such-model"), "{e}");
     // The TOML form round-trips, and an unknown key names the file.
     let path = dir.join("distil.toml");
@@ -212,37 +203,4 @@ fn bad_settings_and_teachers_are_named_errors() {
     std::fs::write(&path, "rounds = 2\nepisodes = 3\n").unwrap();
     let e = DistilConfig::load(&path).unwrap_err();
     assert!(e.to_string().contains("distil.toml") && e.to_string().contains("episodes"), "{e}");
-}
-
-/// A correction that replaces every label by one constant action, counting its calls.
-struct Towards(f32);
-
-impl spacebot_rl::Relabel for Towards {
-    fn relabel(&mut self, o: &spacebot_planner::Observation<'_>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
-        assert!(o.clearances.min_clearance().is_finite(), "the observation is of a reset simulator");
-        label.fill(self.0);
-        Ok(true)
-    }
-}
-
-#[test]
-fn corrected_labels_are_what_the_student_learns_and_each_round_counts_them() {
-    let dir = teacher("relabel", 61);
-    let config = DistilConfig { oracle_correction: true, ..small() };
-    let done = distil(&dir, &config, Default::default(), Some(Box::new(Towards(0.5))), |_| {}).unwrap();
-    assert!(done.rows.iter().all(|r| r.corrected == r.added && r.added > 0), "{:?}", done.rows);
-    assert!(done.model.info().provenance["method"].contains("oracle"));
-    // The student answers the correction, not its teacher, on states from another seed.
-    let mut teacher_policy = ModelPolicy::load(&dir).unwrap();
-    let states = visited_states(&mut teacher_policy, 8, 5);
-    let mut student = ModelPolicy::new(&done.model, "student");
-    let mut action = [0.0f32];
-    let mut worst = 0.0f32;
-    for s in &states {
-        student.action(s, &mut action).unwrap();
-        worst = worst.max((action[0] - 0.5).abs());
-    }
-    assert!(worst < 0.05, "the student's action is up to {worst} from the corrected 0.5");
-    let far = mean_abs_difference(&mut student, &mut teacher_policy, &states);
-    assert!(far > 0.1, "the student stayed its teacher ({far})");
 }

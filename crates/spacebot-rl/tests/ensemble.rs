@@ -107,26 +107,46 @@ fn an_ensemble_directory_loads_its_members_and_deploys_their_median() {
         m.save(dir).unwrap();
     }
     std::fs::write(sources[1].join("train.csv"), "epoch\n1\n").unwrap();
+    models[1].save(&sources[1]).unwrap(); // the manifest now lists the training curve too
     let dir = root.join("ensemble");
     let refs: Vec<&Path> = sources.iter().map(PathBuf::as_path).collect();
     let info = EnsembleInfo::assemble(&dir, &refs, [("rule".to_string(), "test".to_string())].into()).unwrap();
-    assert_eq!(info.members, ["0-run0", "1-run1", "2-run2"].map(PathBuf::from));
-    assert!(dir.join("1-run1/train.csv").is_file(), "the members' training curves travel with them");
+    // The members are referred to, not copied: by their paths relative to the ensemble, with the hashes
+    // of their manifests in the ensemble's.
+    assert_eq!(info.members, ["../run0", "../run1", "../run2"].map(PathBuf::from));
+    assert!(!dir.join("run1").exists() && !dir.join("0-run0").exists(), "no copy");
     assert!(EnsembleInfo::is_ensemble(&dir) && !EnsembleInfo::is_ensemble(&sources[0]));
-    // The sources can go: the ensemble directory holds its own copies.
-    for s in &sources {
-        std::fs::remove_dir_all(s).unwrap();
-    }
-    let mut loaded = ModelPolicy::load(&dir).unwrap();
+    let manifest = spacebot_rl::Manifest::load(&dir).unwrap().expect("written");
+    assert_eq!(manifest.kind, spacebot_rl::ManifestKind::Ensemble);
+    assert_eq!(manifest.members.len(), 3);
+    let member = spacebot_rl::Manifest::load(&sources[1]).unwrap().expect("written by save");
+    assert!(member.files.contains_key("actor.safetensors") && member.files.contains_key("train.csv"));
+    let loaded = ModelPolicy::load(&dir).unwrap();
     assert_eq!(loaded.members(), 3);
     assert_eq!(loaded.ensemble_info(), Some(&info));
     assert_eq!(loaded.info().interface(), null_speed());
-    // A member taken from another ensemble keeps its name, not its old position.
-    let regrouped = root.join("regrouped");
-    let from_ensemble = [dir.join("2-run2"), dir.join("0-run0")];
-    let refs: Vec<&Path> = from_ensemble.iter().map(PathBuf::as_path).collect();
-    let info = EnsembleInfo::assemble(&regrouped, &refs, Default::default()).unwrap();
-    assert_eq!(info.members, ["0-run2", "1-run0"].map(PathBuf::from));
+    // A member saved again after the ensemble was assembled is named, not silently used.
+    models[2].save(&sources[2]).unwrap();
+    std::fs::write(sources[2].join("train.csv"), "epoch\n2\n").unwrap();
+    spacebot_rl::Manifest::of_files(&sources[2], spacebot_rl::ManifestKind::Model, None, &ActorModel::FILES)
+        .unwrap()
+        .save(&sources[2])
+        .unwrap();
+    let e = ModelPolicy::load(&dir).unwrap_err();
+    assert!(e.to_string().contains("run2") && e.to_string().contains("changed after"), "{e}");
+    std::fs::remove_file(sources[2].join("train.csv")).unwrap();
+    models[2].save(&sources[2]).unwrap();
+    // A flipped byte in a member's weights is named by the file.
+    let weights = sources[0].join("actor.safetensors");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(&weights, &bytes).unwrap();
+    let e = ActorModel::load(&sources[0]).unwrap_err();
+    assert!(e.to_string().contains("actor.safetensors") && e.to_string().contains("manifest"), "{e}");
+    bytes[last] ^= 1;
+    std::fs::write(&weights, &bytes).unwrap();
+    let mut loaded = ModelPolicy::load(&dir).unwrap();
     let mut built = ModelPolicy::from_members(&models, "built").unwrap();
     let (mut a, mut b) = ([0.0f32], [0.0f32]);
     for state in states(null_speed().obs_dim()) {

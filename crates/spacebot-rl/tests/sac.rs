@@ -1,12 +1,10 @@
-//! SAC: the hand-written learner against the candle autograd learner (a second formulation), Polyak
-//! arithmetic, the tanh log-probability against a numerical density, learning a tiny task.
+//! SAC, the hand-written learner: Polyak arithmetic, the tanh log-density against its integral,
+//! learning tiny tasks, guidance. Its agreement with candle's autograd is in tests/candle.rs.
 
-use candle_core::{Device, Tensor, Var};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use spacebot_rl::reference::{CandleSac, polyak_tensors, tanh_gaussian_log_prob};
 use spacebot_rl::sac::{polyak, tanh_gaussian_log_density};
-use spacebot_rl::{GuideBuffer, ReplayBuffer, Sac, SacConfig, exploration_duration};
+use spacebot_rl::{GuideBuffer, GuideTerm, Learner, ReplayBuffer, Sac, SacConfig, exploration_duration};
 
 /// A buffer of smooth pseudo-transitions, some terminated.
 fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
@@ -19,41 +17,6 @@ fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
         buffer.push(&obs, &act, -(x.sin().abs()) * 3.0, &next, i % 7 == 3).unwrap();
     }
     buffer
-}
-
-#[test]
-fn hand_written_updates_match_candle_autograd() {
-    // The paper's networks, batch 100: 20 gradient steps of both learners from one seed draw the same
-    // weights, minibatches and noise; their parameters, losses and temperature must agree.
-    let config = SacConfig::default();
-    let buffer = filled_buffer(14, 3, 2_000);
-    let mut fast = Sac::new(14, 3, config.clone(), 3).unwrap();
-    let mut reference = CandleSac::new(14, 3, config, 3).unwrap();
-    assert_eq!(fast.actor().params(), &reference.actor_parameters().unwrap()[..], "initial weights");
-    for step in 0..20 {
-        let a = fast.update(&buffer).unwrap();
-        let b = reference.update(&buffer).unwrap();
-        let close = |x: f32, y: f32| (x - y).abs() <= 2e-4 * (1.0 + x.abs().max(y.abs()));
-        assert!(close(a.critic_loss, b.critic_loss), "step {step}: critic loss {} vs {}", a.critic_loss, b.critic_loss);
-        assert!(close(a.actor_loss, b.actor_loss), "step {step}: actor loss {} vs {}", a.actor_loss, b.actor_loss);
-        assert!(close(a.alpha, b.alpha), "step {step}: alpha {} vs {}", a.alpha, b.alpha);
-    }
-    let fast_params = fast.actor().params();
-    let reference_params = reference.actor_parameters().unwrap();
-    let worst = fast_params.iter().zip(&reference_params).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
-    // 20 Adam steps of lr 1e-3 move a weight by up to 2e-2; the two agree to f32 rounding.
-    assert!(worst < 1e-5, "actor parameters differ by up to {worst}");
-    let initial = Sac::new(14, 3, SacConfig::default(), 3).unwrap();
-    let moved = fast_params.iter().zip(initial.actor().params());
-    assert!(moved.map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max) > 1e-3, "the actor did not learn");
-    let mut act_fast = [0.0f32; 3];
-    let mut act_reference = [0.0f32; 3];
-    let obs = [0.1f32; 14];
-    fast.act(&obs, true, &mut act_fast).unwrap();
-    reference.act(&obs, true, &mut act_reference).unwrap();
-    for j in 0..3 {
-        assert!((act_fast[j] - act_reference[j]).abs() < 1e-5, "{act_fast:?} vs {act_reference:?}");
-    }
 }
 
 #[test]
@@ -80,66 +43,6 @@ fn hand_written_log_density_integrates_to_one() {
         total += f64::from(tanh_gaussian_log_density(eps, u, log_std)).exp() * 2.0 / n as f64;
     }
     assert!((total - 1.0).abs() < 2e-3, "integral {total}");
-}
-
-#[test]
-fn polyak_averaging_is_exactly_tau_src_plus_one_minus_tau_dst() {
-    let dev = Device::Cpu;
-    let src: Vec<f32> = (0..64).map(|i| (i as f32 * 0.37).sin()).collect();
-    let dst: Vec<f32> = (0..64).map(|i| (i as f32 * 0.11).cos()).collect();
-    let s = Var::from_tensor(&Tensor::from_slice(&src, 64, &dev).unwrap()).unwrap();
-    let t = Var::from_tensor(&Tensor::from_slice(&dst, 64, &dev).unwrap()).unwrap();
-    let tau = 0.005;
-    polyak_tensors(&t, &s, tau).unwrap();
-    let got = t.as_tensor().to_vec1::<f32>().unwrap();
-    for i in 0..64 {
-        // The same f32 arithmetic: tau * src + (1 - tau) * dst.
-        let expected = src[i] * tau as f32 + dst[i] * (1.0 - tau) as f32;
-        assert_eq!(got[i], expected, "element {i}");
-    }
-}
-
-#[test]
-fn tanh_log_prob_matches_a_numerical_density() {
-    // One action dimension, mean 0.3, std 0.8: sample a = tanh(u), histogram, compare with exp(log pi).
-    let dev = Device::Cpu;
-    let (mean, log_std) = (0.3f32, 0.8f32.ln());
-    let mut rng = StdRng::seed_from_u64(5);
-    let samples = 400_000;
-    let bins = 40;
-    let mut counts = vec![0usize; bins];
-    for _ in 0..samples {
-        let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-        let u2: f64 = rng.random_range(0.0..1.0);
-        let z = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
-        let a = (f64::from(mean) + 0.8 * z).tanh();
-        let k = (((a + 1.0) / 2.0) * bins as f64).floor() as usize;
-        counts[k.min(bins - 1)] += 1;
-    }
-    let width = 2.0 / bins as f64;
-    let mut checked = 0;
-    for k in 2..bins - 2 {
-        let a = -1.0 + (k as f64 + 0.5) * width;
-        let u = (a as f32).atanh();
-        let lp = tanh_gaussian_log_prob(
-            &Tensor::new(&[[u]], &dev).unwrap(),
-            &Tensor::new(&[[mean]], &dev).unwrap(),
-            &Tensor::new(&[[log_std]], &dev).unwrap(),
-        )
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap()[0];
-        let empirical = counts[k] as f64 / (samples as f64 * width);
-        let analytic = f64::from(lp).exp();
-        // Bins with enough samples: within 5% (the bin-centre approximation and sampling noise).
-        if counts[k] > 2000 {
-            assert!((empirical - analytic).abs() < 0.05 * analytic, "a = {a}: {empirical} vs {analytic}");
-            checked += 1;
-        }
-    }
-    assert!(checked > 20);
 }
 
 #[test]
@@ -191,31 +94,6 @@ fn the_same_seed_gives_the_same_learner() {
         (sac.actor().params().to_vec(), sac.state().rng.clone())
     };
     assert_eq!(run(), run());
-}
-
-#[test]
-fn an_n_step_learner_bootstraps_by_gamma_to_the_n() {
-    let buffer = filled_buffer(6, 2, 500);
-    let learner = |gamma: f64, n_step: usize| {
-        let config = SacConfig { hidden: 32, gamma, n_step, ..SacConfig::default() };
-        let mut sac = Sac::new(6, 2, config, 5).unwrap();
-        for _ in 0..5 {
-            sac.update(&buffer).unwrap();
-        }
-        sac.state().clone()
-    };
-    // 0.5^3 = 0.125 exactly: the three-step learner with 0.5 is the one-step learner with 0.125.
-    assert_eq!(learner(0.5, 3), learner(0.125, 1));
-    assert_ne!(learner(0.5, 3), learner(0.5, 1));
-    assert_eq!(SacConfig { gamma: 0.9, n_step: 2, ..SacConfig::default() }.bootstrap_discount(), 0.9f64.powi(2));
-    // The autograd reference uses the same discount.
-    let config = SacConfig { hidden: 32, gamma: 0.5, n_step: 3, ..SacConfig::default() };
-    let mut fast = Sac::new(6, 2, config.clone(), 5).unwrap();
-    let mut reference = CandleSac::new(6, 2, config, 5).unwrap();
-    for _ in 0..3 {
-        let (a, b) = (fast.update(&buffer).unwrap(), reference.update(&buffer).unwrap());
-        assert!((a.critic_loss - b.critic_loss).abs() <= 2e-4 * (1.0 + a.critic_loss.abs()));
-    }
 }
 
 #[test]
@@ -286,8 +164,10 @@ fn exploration_durations_follow_the_cut_zeta_distribution() {
     assert!((1..=20).contains(&exploration_duration(f64::NAN, 20)));
     assert_eq!(exploration_duration(-3.0, 20), 1);
     assert_eq!(exploration_duration(0.7, 0), 1);
-    let message = SacConfig { exploration_hold: 0, ..SacConfig::default() }.validate().unwrap_err().to_string();
-    assert!(message.contains("exploration_hold"), "{message}");
+    let mut config = spacebot_rl::TrainConfig::default();
+    config.explore.hold = 0;
+    let message = config.validate().unwrap_err().to_string();
+    assert!(message.contains("explore.hold"), "{message}");
 }
 
 /// A one-step bandit (every transition terminates) whose reward is flat about `a = 0` with a small peak
@@ -313,52 +193,6 @@ fn bandit_config() -> SacConfig {
     }
 }
 
-/// The deterministic actions at a few states after `updates` gradient steps on actions uniform in
-/// `[-1, 0.2]` (only the small peak is seen) and then as many on actions uniform in `[-1, 1]`.
-fn learned_actions(action_search: usize, updates: usize) -> Vec<f32> {
-    let config = SacConfig { action_search, action_search_weight: 10.0, action_search_margin: 0.1, ..bandit_config() };
-    let mut sac = Sac::new(1, 1, config, 3).unwrap();
-    let mut rng = StdRng::seed_from_u64(4);
-    for highest in [0.2f32, 1.0] {
-        let mut buffer = ReplayBuffer::new(1, 1, 4000);
-        for _ in 0..4000 {
-            let (s, a) = ([rng.random_range(-1.0f32..1.0)], [rng.random_range(-1.0f32..highest)]);
-            buffer.push(&s, &a, two_peaks(a[0]), &s, true).unwrap();
-        }
-        for _ in 0..updates {
-            sac.update(&buffer).unwrap();
-        }
-    }
-    let mut out = [0.0f32];
-    (0..5)
-        .map(|k| {
-            sac.act(&[-0.8 + 0.4 * k as f32], true, &mut out).unwrap();
-            out[0]
-        })
-        .collect()
-}
-
-#[test]
-fn the_action_search_leaves_a_local_optimum_the_actor_gradient_keeps() {
-    // The actor settles on the small peak first; once the critic sees the higher one the plain actor
-    // stays where it is (the critic is flat between the peaks), the searching actor moves over, for
-    // every state.
-    let plain = learned_actions(0, 1500);
-    assert!(plain.iter().all(|a| *a < 0.4), "the plain actor should miss the higher peak: {plain:?}");
-    let searching = learned_actions(16, 1500);
-    assert!(searching.iter().all(|a| (a - 0.65).abs() < 0.1), "the searching actor should find it: {searching:?}");
-}
-
-#[test]
-fn the_action_search_is_refused_where_it_cannot_run() {
-    let config = SacConfig { action_search: 4, ..SacConfig::default() };
-    let message = CandleSac::new(2, 1, config, 0).err().expect("the reference refuses it").to_string();
-    assert!(message.contains("action_search"), "{message}");
-    let bad = SacConfig { action_search: 4, action_search_weight: f64::NAN, ..SacConfig::default() };
-    let message = Sac::new(2, 1, bad, 0).err().expect("a NaN weight is refused").to_string();
-    assert!(message.contains("action_search_weight"), "{message}");
-}
-
 /// A guide of `states` states in `[-1, 1]`, every one labelled `label`.
 fn guide_of(states: usize, label: f32) -> GuideBuffer {
     let mut guide = GuideBuffer::new(1, 1, states);
@@ -373,6 +207,7 @@ fn guidance_moves_the_actor_off_a_local_optimum_to_the_guides_action() {
     // The bandit of the action search: the plain actor stays on the small peak (the test above). With
     // guided states labelled with the higher peak's action, the actor goes there at every state.
     let mut sac = Sac::new(1, 1, bandit_config(), 3).unwrap();
+    Learner::set_guide_term(&mut sac, GuideTerm { weight: 10.0, batch: 32 });
     let guide = guide_of(21, 0.65);
     let mut rng = StdRng::seed_from_u64(4);
     let mut buffer = ReplayBuffer::new(1, 1, 4000);
@@ -397,7 +232,8 @@ fn guidance_moves_the_actor_off_a_local_optimum_to_the_guides_action() {
 
 #[test]
 fn the_guidance_term_is_its_weight_times_the_imitation_loss_and_nothing_without_states() {
-    let config = SacConfig { hidden: 32, batch_size: 50, guide_batch: 8, guide_weight: 3.5, ..SacConfig::default() };
+    let config = SacConfig { hidden: 32, batch_size: 50, ..SacConfig::default() };
+    let term = GuideTerm { weight: 3.5, batch: 8 };
     let buffer = filled_buffer(1, 1, 500);
     // An empty guide changes nothing: bit for bit the plain update, no random number drawn.
     let mut plain = Sac::new(1, 1, config.clone(), 5).unwrap();
@@ -409,11 +245,15 @@ fn the_guidance_term_is_its_weight_times_the_imitation_loss_and_nothing_without_
     // One guided state: every guide row is it, so the term is `weight (tanh(mean(s)) - label)^2` of the
     // actor before the step, added to the plain actor loss (the guide is drawn after everything else).
     let mut guided = Sac::new(1, 1, config.clone(), 5).unwrap();
-    let mut plain = Sac::new(1, 1, config, 5).unwrap();
+    let mut plain = Sac::new(1, 1, config.clone(), 5).unwrap();
     let mut guide = GuideBuffer::new(1, 1, 4);
     guide.push(&[0.3], &[-0.9]).unwrap();
+    // A guided step needs the term.
+    let e = guided.update_guided(&buffer, &guide).unwrap_err();
+    assert!(e.to_string().contains("guide term"), "{e}");
+    Learner::set_guide_term(&mut guided, term);
     for step in 0..3 {
-        let (loss, _) = spacebot_rl::distil::imitation_loss(guided.actor(), &[0.3], &[-0.9]);
+        let (loss, _) = spacebot_rl::mlp::imitation_loss(guided.actor(), &[0.3], &[-0.9]);
         let mut mean = [0.0f32];
         guided.act(&[0.3], true, &mut mean).unwrap();
         assert!((loss - (mean[0] + 0.9).powi(2)).abs() < 1e-6, "the imitation loss is the squared gap");
@@ -429,12 +269,12 @@ fn the_guidance_term_is_its_weight_times_the_imitation_loss_and_nothing_without_
     assert_ne!(guided.actor().params(), plain.actor().params(), "the term moved the actor");
     // Widths are checked, and bad settings are named.
     assert!(guided.update_guided(&buffer, &GuideBuffer::new(2, 1, 4)).is_err());
-    for bad in
-        [SacConfig { guide_weight: -1.0, ..SacConfig::default() }, SacConfig { guide_batch: 0, ..SacConfig::default() }]
-    {
-        let message = Sac::new(1, 1, bad, 0).err().expect("refused").to_string();
-        assert!(message.contains("guide_weight"), "{message}");
-    }
+    let mut bad = spacebot_rl::TrainConfig::default();
+    bad.guide.weight = -1.0;
+    let message = bad.validate().unwrap_err().to_string();
+    assert!(message.contains("guide.weight"), "{message}");
+    bad.guide = spacebot_rl::GuideConfig { fraction: 0.1, batch: 0, ..Default::default() };
+    assert!(bad.validate().unwrap_err().to_string().contains("guide.batch"));
     let mut guide = GuideBuffer::new(1, 1, 2);
     assert!(guide.push(&[0.0], &[f32::NAN]).is_err(), "a NaN label is refused");
     assert!(guide.push(&[0.0, 1.0], &[0.5]).is_err(), "a wrong width is refused");

@@ -1,12 +1,10 @@
-//! Training runs: exact resume from a checkpoint, typed errors for damaged checkpoints, the deployed
-//! actor against the candle actor, the training CSV.
+//! Training runs: exact resume from a checkpoint, typed errors for damaged checkpoints, the training CSV.
 
 use std::sync::atomic::AtomicBool;
 
-use spacebot_rl::reference::CandleSac;
 use spacebot_rl::{
-    ActionKind, ActorModel, Checkpoint, EpochOutcome, Error, Interface, ModelPolicy, ReplayBuffer, Sac, SacConfig,
-    StateKind, Strategy, TrainConfig, Trainer,
+    ActionKind, ActorModel, Checkpoint, EpochOutcome, Error, ExploreConfig, GuideConfig, Interface, ModelPolicy,
+    SacConfig, StateKind, Strategy, TrainConfig, Trainer,
 };
 
 fn tiny(strategy: Strategy) -> TrainConfig {
@@ -19,7 +17,8 @@ fn tiny(strategy: Strategy) -> TrainConfig {
         max_steps: 25,
         free_eval_every: 2,
         free_eval_episodes: 3,
-        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 400, warmup_steps: 40, ..SacConfig::default() },
+        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 400, ..SacConfig::default() },
+        explore: ExploreConfig { warmup_steps: 40, ..ExploreConfig::default() },
         ..TrainConfig::default()
     }
 }
@@ -39,26 +38,14 @@ fn rows_without_time(trainer: &Trainer) -> Vec<String> {
 #[test]
 fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
     // Both strategies with the paper's SAC, and the SAC options beyond it that keep state between steps
-    // (n-step transitions), draw from the learner's RNG (exploration steps held for several decisions,
-    // the action search) or
-    // depend on the epoch (a falling learning rate), and restarts from stall states (a pool that grows
-    // with the test episodes and draws of its own).
+    // (n-step transitions), draw from the learner's RNG (exploration steps held for several decisions)
+    // or depend on the epoch (a falling learning rate).
     let mut beyond = tiny(Strategy::RandomInit);
-    beyond.restart_fraction = 0.5;
-    beyond.restart_pool = 3;
-    beyond.sac = SacConfig {
-        n_step: 3,
-        exploration_epsilon: 0.2,
-        exploration_hold: 3,
-        action_search: 4,
-        final_learning_rate: Some(2e-4),
-        ..beyond.sac
-    };
+    beyond.sac = SacConfig { n_step: 3, final_learning_rate: Some(2e-4), ..beyond.sac };
+    beyond.explore = ExploreConfig { epsilon: 0.2, hold: 3, ..beyond.explore };
     // The oracle's guidance (a ring small enough to wrap, labelled states drawn by every update).
     let mut guided = tiny(Strategy::RandomInit);
-    guided.guide_fraction = 0.5;
-    guided.guide_capacity = 7;
-    guided.sac.guide_batch = 4;
+    guided.guide = GuideConfig { fraction: 0.5, capacity: 7, batch: 4, ..GuideConfig::default() };
     let configs = [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond, guided];
     for (k, config) in configs.into_iter().enumerate() {
         let strategy = config.strategy;
@@ -77,13 +64,14 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         assert!(resumed.finished());
 
         assert!(straight.progress().gradient_steps > 0, "the learner took gradient steps");
-        assert_eq!(straight.sac().state(), resumed.sac().state(), "{}: learner state", strategy.name());
+        assert_eq!(
+            straight.learner().state().unwrap(),
+            resumed.learner().state().unwrap(),
+            "{}: learner state",
+            strategy.name()
+        );
         assert_eq!(rows_without_time(&straight), rows_without_time(&resumed), "{}: rows", strategy.name());
         assert_eq!(straight.progress().q_m0, resumed.progress().q_m0);
-        assert_eq!(straight.progress().restarts, resumed.progress().restarts);
-        if k == 2 {
-            assert!(!straight.progress().restarts.is_empty(), "short episodes time out, so stalls were kept");
-        }
         assert_eq!(straight.guide_buffer(), resumed.guide_buffer(), "{}: guided states", strategy.name());
         assert_eq!(straight.progress().guide_corrections, resumed.progress().guide_corrections);
         if k == 3 {
@@ -125,12 +113,13 @@ fn guided_trainer(mut trainer: Trainer) -> Trainer {
 
 #[test]
 fn guidance_asks_its_share_of_the_decisions_after_the_warm_up_and_keeps_the_replaced_labels() {
-    let config = TrainConfig { guide_fraction: 0.25, free_eval_every: 0, ..tiny(Strategy::RandomInit) };
-    let warmup = config.sac.warmup_steps as u64;
+    let guide = GuideConfig { fraction: 0.25, ..GuideConfig::default() };
+    let config = TrainConfig { guide, free_eval_every: 0, ..tiny(Strategy::RandomInit) };
+    let warmup = config.explore.warmup_steps as u64;
     // Without a guide the first guided decision is an error naming the setting.
     let mut bare = Trainer::new(config.clone()).unwrap();
     let e = bare.run_epoch(None, &AtomicBool::new(false)).expect_err("no guide attached");
-    assert!(e.to_string().contains("guide_fraction"), "{e}");
+    assert!(e.to_string().contains("guide.fraction"), "{e}");
     let asked = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let mut trainer = Trainer::new(config).unwrap();
     trainer.set_guide(Box::new(Eager(asked.clone())));
@@ -154,67 +143,14 @@ fn guidance_asks_its_share_of_the_decisions_after_the_warm_up_and_keeps_the_repl
     let note = model.info().provenance.get("guided").expect("provenance names the guidance");
     assert!(note.starts_with(&format!("{} of {} queried", p.guide_corrections, p.guide_queries)), "{note}");
     let base = TrainConfig::default();
-    for bad in [
-        TrainConfig { guide_fraction: 1.5, ..base.clone() },
-        TrainConfig { guide_fraction: 0.1, guide_capacity: 0, ..base.clone() },
-        TrainConfig { guide_min_speed: f64::NAN, ..base },
+    for guide in [
+        GuideConfig { fraction: 1.5, ..GuideConfig::default() },
+        GuideConfig { fraction: 0.1, capacity: 0, ..GuideConfig::default() },
+        GuideConfig { min_speed: f64::NAN, ..GuideConfig::default() },
     ] {
-        let e = bad.validate().expect_err("refused");
-        assert!(e.to_string().contains("guide_fraction"), "{e}");
+        let e = TrainConfig { guide, ..base.clone() }.validate().expect_err("refused");
+        assert!(e.to_string().contains("guide.fraction"), "{e}");
     }
-}
-
-/// An oracle that calls every episode feasible or none, and counts what it was asked.
-struct Fixed(bool, usize);
-
-impl spacebot_rl::CeilingOracle for Fixed {
-    fn feasible(
-        &mut self,
-        _: &spacebot_dyn::FreeFloatingRobot,
-        episodes: &[spacebot_planner::episodes::Episode],
-    ) -> spacebot_rl::Result<usize> {
-        self.1 += episodes.len();
-        Ok(if self.0 { episodes.len() } else { 0 })
-    }
-}
-
-#[test]
-fn timed_out_test_episodes_become_restart_states_unless_the_oracle_calls_them_infeasible() {
-    let mut config = tiny(Strategy::RandomInit);
-    config.restart_fraction = 1.0;
-    config.restart_pool = 4;
-    config.test_episodes = 4;
-    config.free_eval_every = 0;
-    let stop = AtomicBool::new(false);
-    let mut kept = Trainer::new(config.clone()).unwrap();
-    let mut yes = Fixed(true, 0);
-    for _ in 0..3 {
-        kept.run_epoch(Some(&mut yes), &stop).unwrap();
-    }
-    let pool = &kept.progress().restarts;
-    assert!(!pool.is_empty() && pool.len() <= 4, "{} stall states", pool.len());
-    // Each is a genuine unsolved state of the robot: inside the joint limits, clear of collision, and
-    // with some clearance still below d_s (else its test episode would have succeeded).
-    let d = spacebot_dyn::ParameterSet::Paper.description();
-    for e in pool {
-        let centres: Vec<_> = e.obstacles.iter().map(|o| spacebot_dyn::math::Vec2::new(o[0], o[1])).collect();
-        let mut sim =
-            spacebot_planner::Simulator::new(spacebot_planner::Scenario::hold(d.clone(), e.state(), &centres, 1))
-                .expect("a valid start state");
-        sim.reset().unwrap();
-        let safe = sim.scenario().geometry.safe_distance;
-        assert!(!sim.clearances().collision() && !sim.clearances().all_clear(safe));
-    }
-    // The test episodes that timed out were put to the oracle (besides its ceiling calls, one per test).
-    assert!(yes.1 > 3 * 4, "oracle asked {} times", yes.1);
-    let mut none = Trainer::new(config).unwrap();
-    let mut no = Fixed(false, 0);
-    for _ in 0..3 {
-        none.run_epoch(Some(&mut no), &stop).unwrap();
-    }
-    assert!(none.progress().restarts.is_empty());
-    let bad = TrainConfig { restart_fraction: 1.5, ..tiny(Strategy::RandomInit) };
-    assert!(matches!(Trainer::new(bad), Err(Error::InvalidConfig { message }) if message.contains("restart_fraction")));
 }
 
 #[test]
@@ -231,7 +167,11 @@ fn the_trainer_keeps_the_actor_of_its_best_free_evaluation() {
     let mut evaluated = Vec::new();
     for _ in 0..8 {
         let EpochOutcome::Finished(row) = trainer.run_epoch(None, &stop).unwrap() else { panic!("interrupted") };
-        evaluated.push((row.epoch, row.free_success.expect("evaluated every epoch"), trainer.sac().actor().clone()));
+        evaluated.push((
+            row.epoch,
+            row.free_success.expect("evaluated every epoch"),
+            trainer.learner().actor().unwrap(),
+        ));
     }
     let top = evaluated.iter().map(|e| e.1).fold(f64::NEG_INFINITY, f64::max);
     let (epoch, success, actor) = evaluated.iter().rev().find(|e| e.1 == top).unwrap();
@@ -258,7 +198,7 @@ fn snapshots_keep_the_actor_of_every_nth_epoch_and_only_those() {
     let mut actors = Vec::new();
     for _ in 0..4 {
         run(&mut trainer, 1);
-        actors.push(trainer.sac().actor().clone());
+        actors.push(trainer.learner().actor().unwrap());
         // Saved after every epoch, as a run with checkpoint_every = 1 would be.
         trainer.save(&dir, "test").unwrap();
     }
@@ -289,8 +229,8 @@ fn the_trainer_lowers_the_learning_rate_epoch_by_epoch() {
     let mut actors = Vec::new();
     for expected in [1e-3, 5e-4, 0.0] {
         run(&mut trainer, 1);
-        assert_eq!(trainer.sac().learning_rate(), expected);
-        actors.push(trainer.sac().actor().clone());
+        assert_eq!(trainer.learner().learning_rate(), expected);
+        actors.push(trainer.learner().actor().unwrap());
     }
     let steps = trainer.rows().iter().map(|r| r.gradient_steps).collect::<Vec<_>>();
     assert!(steps[2] > steps[1] && steps[1] > 0, "gradient steps in every epoch: {steps:?}");
@@ -299,10 +239,10 @@ fn the_trainer_lowers_the_learning_rate_epoch_by_epoch() {
     // Without a schedule the last epoch moves it.
     let mut constant = Trainer::new(TrainConfig { sac: tiny(Strategy::RandomInit).sac, ..config }).unwrap();
     run(&mut constant, 2);
-    let second = constant.sac().actor().clone();
+    let second = constant.learner().actor().unwrap();
     run(&mut constant, 1);
-    assert_eq!(constant.sac().learning_rate(), 1e-3);
-    assert_ne!(&second, constant.sac().actor());
+    assert_eq!(constant.learner().learning_rate(), 1e-3);
+    assert_ne!(second, constant.learner().actor().unwrap());
 }
 
 #[test]
@@ -368,43 +308,6 @@ fn damaged_or_foreign_checkpoints_are_typed_errors() {
 }
 
 #[test]
-fn the_deployed_actor_matches_the_candle_actor_to_1e_5() {
-    // Train both learners identically for 10 steps, deploy the hand-written one's actor, and compare the
-    // deterministic actions with candle's forward pass on 200 states.
-    let config = SacConfig::default();
-    let mut buffer = ReplayBuffer::new(14, 3, 500);
-    for i in 0..500 {
-        let x = i as f32 * 0.01;
-        let obs: Vec<f32> = (0..14).map(|k| (x + k as f32).sin()).collect();
-        buffer.push(&obs, &[x.cos(), -x.sin(), 0.3], -x.sin(), &obs, i % 9 == 0).unwrap();
-    }
-    let mut fast = Sac::new(14, 3, config.clone(), 5).unwrap();
-    let mut reference = CandleSac::new(14, 3, config, 5).unwrap();
-    for _ in 0..10 {
-        fast.update(&buffer).unwrap();
-        reference.update(&buffer).unwrap();
-    }
-    let model =
-        ActorModel::new(fast.actor().clone(), Interface::paper(3), vec![1.0; 14], 0.2, Default::default()).unwrap();
-    let dir = std::env::temp_dir().join(format!("spacebot-model-{}", std::process::id()));
-    model.save(&dir).unwrap();
-    let mut policy = ModelPolicy::load(&dir).unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
-    let mut worst = 0.0f32;
-    let (mut a, mut b) = ([0.0f32; 3], [0.0f32; 3]);
-    for s in 0..200 {
-        let state: Vec<f64> = (0..14).map(|k| ((s * 14 + k) as f64 * 0.37).sin() * 1.5).collect();
-        let state32: Vec<f32> = state.iter().map(|v| *v as f32).collect();
-        policy.action(&state, &mut a).unwrap();
-        reference.act(&state32, true, &mut b).unwrap();
-        for j in 0..3 {
-            worst = worst.max((a[j] - b[j]).abs());
-        }
-    }
-    assert!(worst < 1e-5, "deployed actor differs from candle by {worst}");
-}
-
-#[test]
 fn training_configs_read_from_toml_and_name_bad_keys() {
     let dir = std::env::temp_dir().join(format!("spacebot-config-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -427,14 +330,17 @@ fn training_configs_read_from_toml_and_name_bad_keys() {
 #[test]
 fn states_and_actions_beyond_the_paper_travel_with_checkpoints_and_models() {
     for (state, action, action_repeat, width, act) in [
-        (StateKind::NullSpaceGradients, ActionKind::Joint, 1, 26, 3),
+        (StateKind::NullSpaceMargins, ActionKind::Joint, 1, 22, 3),
         (StateKind::NullSpaceRates, ActionKind::NullSpeed, 4, 18, 1),
     ] {
         let dir = std::env::temp_dir().join(format!("spacebot-kinds-{}-{}", std::process::id(), state.name()));
         let _ = std::fs::remove_dir_all(&dir);
         let config = TrainConfig { state, action, action_repeat, ..tiny(Strategy::RandomInit) };
         let mut trainer = Trainer::new(config).unwrap();
-        assert_eq!((trainer.sac().actor().shape().input, trainer.sac().actor().shape().output), (width, 2 * act));
+        assert_eq!(
+            (trainer.learner().actor().unwrap().shape().input, trainer.learner().actor().unwrap().shape().output),
+            (width, 2 * act)
+        );
         run(&mut trainer, 1);
         trainer.save(&dir, "test").unwrap();
         let resumed = Trainer::resume(&dir).unwrap();
@@ -450,6 +356,9 @@ fn states_and_actions_beyond_the_paper_travel_with_checkpoints_and_models() {
         let wrong = text.replacen(&format!("\"state\": \"{}\"", state.name()), "\"state\": \"paper\"", 1);
         assert_ne!(wrong, text);
         std::fs::write(&file, wrong).unwrap();
+        // The manifest catches the edit first; without it, the widths do.
+        assert!(matches!(ActorModel::load(&dir), Err(Error::Checkpoint { message }) if message.contains("actor.json")));
+        std::fs::remove_file(dir.join(spacebot_rl::MANIFEST_FILE)).unwrap();
         assert!(matches!(ActorModel::load(&dir), Err(Error::InvalidConfig { .. })));
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -480,7 +389,8 @@ fn exploration_hold_repeats_each_uniform_action_for_a_zeta_distributed_run() {
     // (share of stored actions equal to the one before, longest run)
     let run_with = |hold: usize| {
         let mut config = tiny(Strategy::RandomInit);
-        config.sac = SacConfig { buffer_size: 5000, exploration_epsilon: 1.0, exploration_hold: hold, ..config.sac };
+        config.sac.buffer_size = 5000;
+        config.explore = ExploreConfig { epsilon: 1.0, hold, ..config.explore };
         let mut trainer = Trainer::new(config).unwrap();
         run(&mut trainer, 4);
         let (_, buffer) = trainer.learner_and_buffer();
@@ -516,13 +426,8 @@ fn exploration_epsilon_replaces_that_share_of_the_actors_actions_by_uniform_ones
         config.epochs = 8;
         // A nearly deterministic actor that barely learns, so the actor's action at a stored state now is
         // the one it took then.
-        config.sac = SacConfig {
-            buffer_size: 5000,
-            log_std_max: -8.0,
-            learning_rate: 1e-12,
-            exploration_epsilon: epsilon,
-            ..config.sac.clone()
-        };
+        config.sac = SacConfig { buffer_size: 5000, log_std_max: -8.0, learning_rate: 1e-12, ..config.sac.clone() };
+        config.explore.epsilon = epsilon;
         let mut trainer = Trainer::new(config).unwrap();
         run(&mut trainer, 8);
         let (sac, buffer) = trainer.learner_and_buffer();
@@ -548,9 +453,9 @@ fn exploration_epsilon_replaces_that_share_of_the_actors_actions_by_uniform_ones
         }
     }
     let mut bad = tiny(Strategy::RandomInit);
-    bad.sac.exploration_epsilon = 1.5;
+    bad.explore.epsilon = 1.5;
     let message = Trainer::new(bad).err().expect("epsilon 1.5 is refused").to_string();
-    assert!(message.contains("exploration_epsilon"), "{message}");
+    assert!(message.contains("explore.epsilon"), "{message}");
 }
 
 #[test]
@@ -562,7 +467,8 @@ fn n_step_transitions_are_the_discounted_sums_of_the_one_step_ones() {
         // Null-speed decisions held for 4 periods: 15 decisions an episode, some of which end it.
         (config.max_steps, config.epochs, config.action, config.action_repeat) = (60, 6, ActionKind::NullSpeed, 4);
         config.state = StateKind::NullSpaceRates;
-        config.sac = SacConfig { buffer_size: 5000, warmup_steps: 100_000, n_step, gamma: 0.9, ..config.sac.clone() };
+        config.sac = SacConfig { buffer_size: 5000, n_step, gamma: 0.9, ..config.sac.clone() };
+        config.explore.warmup_steps = 100_000;
         let mut trainer = Trainer::new(config).unwrap();
         run(&mut trainer, 6);
         let (_, buffer) = trainer.learner_and_buffer();

@@ -1,0 +1,295 @@
+//! The interface of a learned null-space policy, in one place: the state it reads ([`StateKind`],
+//! written by a [`StateWriter`]), the fixed scale of its network inputs ([`observation_scale`]), what its
+//! action means ([`ActionKind`]) and how many control periods each decision is held for. The RL
+//! environment, the trainer, the deployed model and the distillation all go through an [`Interface`],
+//! so that a model reads in deployment exactly what it read in training.
+
+use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
+use spacebot_dyn::{BodyId, GeneralizedJacobian};
+
+use crate::error::Result;
+use crate::policy::Observation;
+
+/// Which state a learned policy sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StateKind {
+    /// The paper's state of Eq. (13): `[q_m, q_m_dot, p_0, ..., p_n]`, `4n + 2` numbers.
+    #[default]
+    Paper,
+    /// Eq. (13) followed by, for every component `i = 0..n`, the rate `n . grad_q d_i` (m/rad) at which its
+    /// clearance changes along the unit null vector `n` of `J_f` (signed so that `det([J_f; n^T]) > 0`;
+    /// zero with no obstacle): `4n + 2 + n + 1` numbers (18 for 3 joints). One redundant joint only; the
+    /// natural state for [`ActionKind::NullSpeed`].
+    NullSpaceRates,
+    /// [`StateKind::NullSpaceRates`] followed by, for every component `i = 0..n`, its margin to the safe
+    /// distance in units of it, `(||p_i|| - d_s) / d_s` (`p_i` saturated at the sensing range, so the
+    /// margin is at most `range / d_s - 1`; `-1` on contact): `4n + 2 + 2 (n + 1)` numbers (22 for 3
+    /// joints). The clearances are in Eq. (13) only as the norms of the `p_i`; with the margins and the
+    /// rates side by side, how far a motion along the curve is from success is one division away.
+    NullSpaceMargins,
+}
+
+impl StateKind {
+    /// Every kind, in a fixed order.
+    pub const ALL: [Self; 3] = [Self::Paper, Self::NullSpaceRates, Self::NullSpaceMargins];
+
+    /// The name in configuration files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::NullSpaceRates => "null-space-rates",
+            Self::NullSpaceMargins => "null-space-margins",
+        }
+    }
+
+    /// The kind of a name.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] naming the known kinds.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
+            message: format!("unknown state kind `{name}` (known: paper, null-space-rates, null-space-margins)"),
+        })
+    }
+
+    /// The state length for a robot with `joints` joints.
+    pub fn len(self, joints: usize) -> usize {
+        let paper = 2 * joints + 2 * (joints + 1);
+        match self {
+            Self::Paper => paper,
+            Self::NullSpaceRates => paper + joints + 1,
+            Self::NullSpaceMargins => paper + 2 * (joints + 1),
+        }
+    }
+}
+
+/// Writes the state of a [`StateKind`], allocation-free after construction.
+#[derive(Debug, Clone)]
+pub struct StateWriter {
+    kind: StateKind,
+    point_jacobian: Matrix2xN,
+    gradient: JointVector,
+}
+
+impl StateWriter {
+    /// A writer for `kind` and a robot with `joints` joints.
+    pub fn new(kind: StateKind, joints: usize) -> Self {
+        Self { kind, point_jacobian: Matrix2xN::zeros(joints), gradient: JointVector::zeros(joints) }
+    }
+
+    /// The kind.
+    pub fn kind(&self) -> StateKind {
+        self.kind
+    }
+
+    /// The state length.
+    pub fn len(&self) -> usize {
+        self.kind.len(self.gradient.len())
+    }
+
+    /// Always false: a state has at least the joint angles.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Writes the state of `observation` into `out`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Geom`] if `out` does not have [`StateWriter::len`] entries or the robot has another
+    /// number of joints; the Jacobian's errors.
+    pub fn write(&mut self, observation: &Observation<'_>, out: &mut [Real]) -> Result<()> {
+        let n = self.gradient.len();
+        if observation.robot.joints() != n || out.len() != self.len() {
+            return Err(spacebot_geom::Error::DimensionMismatch { expected: self.len(), got: out.len() }.into());
+        }
+        let paper = observation.state_len();
+        observation.write_state(&mut out[..paper])?;
+        if self.kind == StateKind::Paper {
+            return Ok(());
+        }
+        let null = observation.jacobian.null_vector()?;
+        for (i, c) in observation.clearances.components().iter().enumerate() {
+            if c.nearest.is_none() {
+                out[paper + i] = 0.0;
+                continue;
+            }
+            observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
+            // grad_q d_i = -J_p^T u_i (the envelope theorem, see spacebot-bench's GPM).
+            self.gradient.gemv_tr(-1.0, &self.point_jacobian, &c.direction, 0.0);
+            out[paper + i] = (0..n).map(|j| null[j] * self.gradient[j]).sum();
+        }
+        if self.kind == StateKind::NullSpaceMargins {
+            let d_s = observation.safe_distance;
+            if !(d_s.is_finite() && d_s > 0.0) {
+                return Err(spacebot_geom::Error::InvalidConfig {
+                    field: "safe_distance",
+                    value: d_s,
+                    reason: "must be finite and > 0",
+                }
+                .into());
+            }
+            let margins = paper + n + 1;
+            for (i, c) in observation.clearances.components().iter().enumerate() {
+                out[margins + i] = (c.p.norm() - d_s) / d_s;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What a learned policy's action means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionKind {
+    /// The paper's Eq. (7): `a` in `[-1, 1]^n`, `phi_dot = phi_max a`, projected by `N_f`.
+    #[default]
+    Joint,
+    /// One number `s` in `[-1, 1]`: `phi_dot = phi_max s n / ||n||_inf` with `n` the unit null vector of
+    /// `J_f` (one redundant joint only). The fastest motion along the self-motion curve allowed by the
+    /// bounds, in the direction and at the fraction `s` the policy chooses; `N_f phi_dot = phi_dot`. A
+    /// subset of the paper's actions: the ones that do not waste speed outside the null space.
+    NullSpeed,
+}
+
+impl ActionKind {
+    /// Every kind, in a fixed order.
+    pub const ALL: [Self; 2] = [Self::Joint, Self::NullSpeed];
+
+    /// The name in configuration files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::NullSpeed => "null-speed",
+        }
+    }
+
+    /// The kind of a name.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] naming the known kinds.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
+            message: format!("unknown action kind `{name}` (known: joint, null-speed)"),
+        })
+    }
+
+    /// The action length for a robot with `joints` joints.
+    pub fn len(self, joints: usize) -> usize {
+        match self {
+            Self::Joint => joints,
+            Self::NullSpeed => 1,
+        }
+    }
+
+    /// `phi_dot` (rad/s) for `action` (each entry clipped to `[-1, 1]`) at the state of `jacobian`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Geom`] for a wrong action or `phi_dot` length; for [`ActionKind::NullSpeed`] the
+    /// null vector's errors (more than one redundant joint, a singular `J_f`).
+    pub fn phi_dot(
+        self,
+        jacobian: &GeneralizedJacobian,
+        action: &[Real],
+        phi_max: Real,
+        phi_dot: &mut JointVector,
+    ) -> Result<()> {
+        let n = phi_dot.len();
+        if action.len() != self.len(n) {
+            return Err(spacebot_geom::Error::DimensionMismatch { expected: self.len(n), got: action.len() }.into());
+        }
+        match self {
+            Self::Joint => {
+                for j in 0..n {
+                    phi_dot[j] = phi_max * action[j].clamp(-1.0, 1.0);
+                }
+            }
+            Self::NullSpeed => {
+                let v = jacobian.null_vector()?;
+                if v.len() != n {
+                    return Err(spacebot_geom::Error::DimensionMismatch { expected: v.len(), got: n }.into());
+                }
+                let scale = phi_max * action[0].clamp(-1.0, 1.0) / v.amax();
+                for j in 0..n {
+                    phi_dot[j] = scale * v[j];
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The fixed input normalisation of SPEC section 5: the network sees `x_k * scale_k` of the state of
+/// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
+/// that every input lies in about `[-1, 1]`; the null-space clearance rates of
+/// [`StateKind::NullSpaceRates`] (m/rad, at most the arm's reach) and the margins of
+/// [`StateKind::NullSpaceMargins`] (already in units of `d_s`) are taken as they are.
+pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
+    let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
+    scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
+    scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
+    scale.resize(state.len(joints), 1.0);
+    scale
+}
+
+/// Multiplies a raw state by the fixed normalisation, into f32 (the network's input). Allocation-free.
+pub fn scale_into(raw: &[Real], scale: &[f32], out: &mut [f32]) {
+    for ((o, r), s) in out.iter_mut().zip(raw).zip(scale) {
+        *o = (*r as f32) * s;
+    }
+}
+
+/// What a learned policy reads and writes: the robot's joint count, the state and the action kind, and
+/// the decision period (the action repeat).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Interface {
+    /// Joints of the robot the model drives.
+    pub joints: usize,
+    /// The state it reads.
+    pub state: StateKind,
+    /// What its action means.
+    pub action: ActionKind,
+    /// Control periods each decision is held for (1: the paper's, a decision every period).
+    pub action_repeat: usize,
+}
+
+impl Interface {
+    /// The paper's: Eq. (13) in, joint-space `phi_dot` out, a decision every control period.
+    pub fn paper(joints: usize) -> Self {
+        Self { joints, state: StateKind::Paper, action: ActionKind::Joint, action_repeat: 1 }
+    }
+
+    /// The network's input width.
+    pub fn obs_dim(&self) -> usize {
+        self.state.len(self.joints)
+    }
+
+    /// The action width.
+    pub fn act_dim(&self) -> usize {
+        self.action.len(self.joints)
+    }
+
+    /// The state writer of this interface.
+    pub fn writer(&self) -> StateWriter {
+        StateWriter::new(self.state, self.joints)
+    }
+
+    /// The input normalisation of this interface for a bound `phi_max` (rad/s) and a sensing range (m).
+    pub fn observation_scale(&self, phi_max: Real, sensing_range: Real) -> Vec<f32> {
+        observation_scale(self.joints, phi_max, sensing_range, self.state)
+    }
+
+    /// `phi_dot` for `action` ([`ActionKind::phi_dot`]).
+    ///
+    /// # Errors
+    /// As [`ActionKind::phi_dot`].
+    pub fn phi_dot(
+        &self,
+        jacobian: &GeneralizedJacobian,
+        action: &[Real],
+        phi_max: Real,
+        phi_dot: &mut JointVector,
+    ) -> Result<()> {
+        self.action.phi_dot(jacobian, action, phi_max, phi_dot)
+    }
+}

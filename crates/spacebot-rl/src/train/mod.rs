@@ -1,0 +1,957 @@
+//! The two training strategies of SPEC section 7 (paper section 3.3, Algorithm 1): the curriculum, whose
+//! episodes start at a start configuration `q_m0` that moves by a random step whenever an episode's
+//! return exceeds `R_s`, and the random initial configuration, whose episodes start anywhere within
+//! the joint limits. After each epoch of training episodes come deterministic test episodes drawn the
+//! same way, and every few epochs an evaluation on a fixed set of `free` episodes; each epoch is one
+//! [`EpochRow`] of the training CSV. A [`Checkpoint`] restores a run exactly.
+//!
+//! Every random choice is reproducible from the run's seed: episodes are drawn from seeds derived from
+//! `(seed, purpose, epoch, index)`, and the learner's [`crate::rng::TrainRng`] (minibatches, exploration
+//! noise, warm-up actions) is saved with every checkpoint.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
+use spacebot_geom::Clearances;
+use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
+use spacebot_planner::{Observation, scale_into};
+
+use crate::config::{CONFIG_VERSION, ExploreConfig, Strategy, TrainConfig};
+use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
+use crate::error::{Error, Result};
+use crate::io::write_atomic;
+use crate::learner::{GuideTerm, Learner};
+use crate::mlp::Mlp;
+use crate::model::ActorModel;
+use crate::replay::{GuideBuffer, NStepWriter, ReplayBuffer};
+use crate::sac::{Sac, SacState};
+
+mod checkpoint;
+pub use checkpoint::Checkpoint;
+
+/// One row of the training CSV: one epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochRow {
+    /// Epoch, from 1.
+    pub epoch: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Gradient steps so far.
+    pub gradient_steps: u64,
+    /// Mean return of the epoch's training episodes.
+    pub train_return_mean: Real,
+    /// Success rate of the epoch's training episodes.
+    pub train_success: Real,
+    /// Mean, minimum and maximum return of the deterministic test episodes.
+    pub test_return_mean: Real,
+    /// Minimum test return.
+    pub test_return_min: Real,
+    /// Maximum test return.
+    pub test_return_max: Real,
+    /// Test success rate.
+    pub test_success: Real,
+    /// Fraction of the test episodes the oracle calls feasible (`None` without an oracle).
+    pub test_ceiling: Option<Real>,
+    /// Temperature at the end of the epoch.
+    pub alpha: Real,
+    /// Mean critic loss of the epoch's gradient steps.
+    pub critic_loss: Real,
+    /// Mean actor loss.
+    pub actor_loss: Real,
+    /// Training wall time so far, s (not reproducible; everything else is).
+    pub wall_s: Real,
+    /// The curriculum's `q_m0` at the end of the epoch, degrees.
+    pub q_m0_deg: Vec<Real>,
+    /// Success on the fixed `free` set, every `free_eval_every` epochs.
+    pub free_success: Option<Real>,
+    /// Oracle ceiling of the fixed `free` set.
+    pub free_ceiling: Option<Real>,
+}
+
+impl EpochRow {
+    /// The CSV header for `joints` joints.
+    pub fn csv_header(joints: usize) -> String {
+        let mut h = String::from(
+            "epoch,env_steps,gradient_steps,train_return_mean,train_success,test_return_mean,test_return_min,\
+             test_return_max,test_success,test_ceiling,alpha,critic_loss,actor_loss,wall_s",
+        );
+        for j in 1..=joints {
+            h.push_str(&format!(",q_m0_{j}_deg"));
+        }
+        h.push_str(",free_success,free_ceiling");
+        h
+    }
+
+    /// The row as CSV (empty fields for values not measured this epoch).
+    pub fn csv_line(&self) -> String {
+        let opt = |v: Option<Real>| v.map(|x| x.to_string()).unwrap_or_default();
+        let mut line = format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.epoch,
+            self.env_steps,
+            self.gradient_steps,
+            self.train_return_mean,
+            self.train_success,
+            self.test_return_mean,
+            self.test_return_min,
+            self.test_return_max,
+            self.test_success,
+            opt(self.test_ceiling),
+            self.alpha,
+            self.critic_loss,
+            self.actor_loss,
+            self.wall_s
+        );
+        for q in &self.q_m0_deg {
+            line.push_str(&format!(",{q}"));
+        }
+        line.push_str(&format!(",{},{}", opt(self.free_success), opt(self.free_ceiling)));
+        line
+    }
+}
+
+/// Counts how many of a set of episodes the feasibility oracle can solve (filled in by the caller:
+/// the oracle lives in `spacebot-bench`, a layer above this crate).
+pub trait CeilingOracle {
+    /// Feasible episodes among `episodes`.
+    ///
+    /// # Errors
+    /// Whatever the oracle fails with, as [`Error::InvalidConfig`] or a layer error.
+    fn feasible(&mut self, robot: &FreeFloatingRobot, episodes: &[Episode]) -> Result<usize>;
+}
+
+/// A correction of the actor's action at a training decision (the guide of
+/// [`TrainConfig::guide`]; the feasibility oracle's is `spacebot_bench::OracleRelabel`, a layer
+/// above this crate).
+pub trait Relabel {
+    /// May replace `label`, the actor's deterministic action (action units, each in `[-1, 1]`) at
+    /// `observation`; returns whether it did.
+    ///
+    /// # Errors
+    /// Whatever the correction fails with.
+    fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> Result<bool>;
+}
+
+/// Where a run stands between episodes: everything beside the learner and the buffer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Completed epochs.
+    pub epochs_done: usize,
+    /// Training episodes done in the current epoch.
+    pub episode_in_epoch: usize,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Gradient steps so far.
+    pub gradient_steps: u64,
+    /// The curriculum's start configuration, rad.
+    pub q_m0: Vec<Real>,
+    /// Sums over the current epoch.
+    pub epoch_sums: EpochSums,
+    /// Wall time of completed work, s.
+    pub wall_s: Real,
+    /// The oracle ceiling of the fixed `free` set, once computed.
+    pub free_ceiling: Option<Real>,
+    /// The evaluation of the fixed `free` set with the highest success so far (the later one of equals),
+    /// whose actor the trainer keeps (see [`Trainer::best`]).
+    #[serde(default)]
+    pub best_free: Option<BestFree>,
+    /// Decisions at which the guide was asked ([`TrainConfig::guide`]).
+    #[serde(default)]
+    pub guide_queries: u64,
+    /// Of those, the ones where it replaced the actor's action (each stored in the [`GuideBuffer`]).
+    #[serde(default)]
+    pub guide_corrections: u64,
+}
+
+/// Sums over the training episodes of the current epoch: the named per-epoch statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpochSums {
+    /// Critic losses of the gradient steps.
+    pub critic_loss: f64,
+    /// Actor losses of the gradient steps.
+    pub actor_loss: f64,
+    /// Gradient steps.
+    pub updates: u64,
+    /// Returns of the training episodes.
+    pub train_return: f64,
+    /// Training episodes that ended in success.
+    pub successes: u64,
+}
+
+impl EpochSums {
+    /// `sum / updates` (0 before the first gradient step).
+    fn per_update(&self, sum: f64) -> f64 {
+        if self.updates > 0 { sum / self.updates as f64 } else { 0.0 }
+    }
+}
+
+/// The behaviour policy of the training episodes: uniform actions through the warm-up, then the
+/// actor's samples, with optional uniform exploration steps each held for several decisions
+/// ([`ExploreConfig`]). Every draw comes from the learner's RNG, so one checkpointed state covers both.
+#[derive(Debug, Clone)]
+pub struct BehaviourPolicy {
+    config: ExploreConfig,
+    /// Decisions the current exploration step still holds its action for.
+    left: usize,
+}
+
+impl BehaviourPolicy {
+    /// The behaviour of `config`.
+    pub fn new(config: ExploreConfig) -> Self {
+        Self { config, left: 0 }
+    }
+
+    /// Forgets a held exploration action (the start of an episode).
+    pub fn start_episode(&mut self) {
+        self.left = 0;
+    }
+
+    /// Whether `env_steps` steps are past the warm-up.
+    pub fn warmed_up(&self, env_steps: u64) -> bool {
+        env_steps >= self.config.warmup_steps as u64
+    }
+
+    /// The action of the training step after `env_steps` steps, into `action` (which still holds the
+    /// last action: a held exploration step leaves it). Allocation-free.
+    ///
+    /// # Errors
+    /// The learner's.
+    pub fn act(&mut self, learner: &mut dyn Learner, obs: &[f32], env_steps: u64, action: &mut [f32]) -> Result<()> {
+        let (epsilon, hold, warm) = (self.config.epsilon, self.config.hold, self.warmed_up(env_steps));
+        if self.left > 0 {
+            self.left -= 1;
+        } else if !warm || (epsilon > 0.0 && learner.rng_mut().random_range(0.0..1.0) < epsilon) {
+            let rng = learner.rng_mut();
+            for a in action.iter_mut() {
+                *a = rng.random_range(-1.0f32..1.0);
+            }
+            if hold > 1 && warm {
+                self.left = exploration_duration(rng.random_range(0.0..1.0), hold) - 1;
+            }
+        } else {
+            learner.act(obs, false, action)?;
+        }
+        Ok(())
+    }
+}
+
+/// The duration of an exploration step (see [`ExploreConfig::hold`]) for a uniform draw `u` in
+/// `[0, 1)`: the `k` in `1..=max` with `sum_{j<k} j^-2 <= u Z < sum_{j<=k} j^-2`, `Z = sum_{j<=max} j^-2`,
+/// so `k` has probability `k^-2 / Z` (the zeta distribution with `mu = 2` cut at `max`). `max = 0` and a
+/// `u` outside `[0, 1)` (clamped) give a valid duration too; nothing is allocated.
+pub fn exploration_duration(u: f64, max: usize) -> usize {
+    let max = max.max(1);
+    let weight = |k: usize| 1.0 / (k as f64 * k as f64);
+    let total: f64 = (1..=max).map(weight).sum();
+    let target = u.clamp(0.0, 1.0) * total;
+    let mut below = 0.0;
+    for k in 1..max {
+        below += weight(k);
+        if target < below {
+            return k;
+        }
+    }
+    max
+}
+
+/// The best evaluation of the fixed `free` set so far.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BestFree {
+    /// The epoch after which it was evaluated.
+    pub epoch: usize,
+    /// Its success rate on the fixed set.
+    pub success: Real,
+}
+
+/// The outcome of [`Trainer::run_epoch`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpochOutcome {
+    /// The epoch finished.
+    Finished(EpochRow),
+    /// The stop flag was raised between episodes; a checkpoint taken now resumes exactly.
+    Interrupted,
+}
+
+/// A training run.
+pub struct Trainer {
+    config: TrainConfig,
+    env: NullSpaceEnv<FixedEpisode>,
+    learner: Box<dyn Learner>,
+    buffer: ReplayBuffer,
+    progress: Progress,
+    rows: Vec<EpochRow>,
+    scale: Vec<f32>,
+    free_set: Option<EpisodeSet>,
+    obs: Vec<Real>,
+    next_obs: Vec<Real>,
+    obs_f: Vec<f32>,
+    next_obs_f: Vec<f32>,
+    action: Vec<f32>,
+    action_f64: Vec<Real>,
+    writer: NStepWriter,
+    behaviour: BehaviourPolicy,
+    /// The actor of [`Progress::best_free`].
+    best_actor: Option<Mlp>,
+    frames: Frames,
+    clearances: Clearances,
+    /// The guide of [`TrainConfig::guide`], its labelled states, and the label scratch.
+    guide: Option<Box<dyn Relabel>>,
+    guide_buffer: GuideBuffer,
+    guide_label: Vec<f32>,
+}
+
+/// The purposes episode seeds are derived for.
+#[derive(Clone, Copy)]
+enum Purpose {
+    Train = 1,
+    Test = 2,
+    Step = 3,
+}
+
+/// A seed for `(seed, purpose, epoch, index)` (SplitMix64 finaliser over the combination).
+fn derive_seed(seed: u64, purpose: Purpose, epoch: usize, index: usize) -> u64 {
+    let mut z = seed
+        ^ (purpose as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (epoch as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (index as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Trainer {
+    /// A fresh run with the paper's robot.
+    ///
+    /// # Errors
+    /// Bad configuration; the environment's errors.
+    pub fn new(config: TrainConfig) -> Result<Self> {
+        config.validate()?;
+        let env = Self::environment(&config)?;
+        let obs_dim = env.observation_len();
+        let act_dim = env.action_len();
+        let learner = Self::new_learner(&config, obs_dim, act_dim)?;
+        let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
+        let joints = env.simulator().robot().joints();
+        let q_m0 = Q_M0_DEG.iter().take(joints).map(|d| d.to_radians()).collect();
+        let progress = Progress {
+            epochs_done: 0,
+            episode_in_epoch: 0,
+            env_steps: 0,
+            gradient_steps: 0,
+            q_m0,
+            epoch_sums: EpochSums::default(),
+            wall_s: 0.0,
+            free_ceiling: None,
+            best_free: None,
+            guide_queries: 0,
+            guide_corrections: 0,
+        };
+        Self::assemble(config, env, learner, buffer, progress, Vec::new())
+    }
+
+    /// A fresh learner of the configured kind ([`TrainConfig::learner`]).
+    fn new_learner(config: &TrainConfig, obs_dim: usize, act_dim: usize) -> Result<Box<dyn Learner>> {
+        match config.learner {
+            crate::config::LearnerKind::HandWritten => {
+                Ok(Box::new(Sac::new(obs_dim, act_dim, config.sac.clone(), config.seed)?))
+            }
+            crate::config::LearnerKind::Candle => Self::candle_learner(config, obs_dim, act_dim),
+        }
+    }
+
+    /// A learner of the configured kind continuing from `state` (checkpoints).
+    fn learner_from_state(
+        config: &TrainConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        state: SacState,
+    ) -> Result<Box<dyn Learner>> {
+        match config.learner {
+            crate::config::LearnerKind::HandWritten => {
+                Ok(Box::new(Sac::from_state(obs_dim, act_dim, config.sac.clone(), state)?))
+            }
+            crate::config::LearnerKind::Candle => {
+                #[cfg(feature = "candle")]
+                return Ok(Box::new(crate::reference::CandleSac::from_state(
+                    obs_dim,
+                    act_dim,
+                    config.sac.clone(),
+                    state,
+                )?));
+                #[cfg(not(feature = "candle"))]
+                {
+                    let _ = state;
+                    Self::candle_learner(config, obs_dim, act_dim)
+                }
+            }
+        }
+    }
+
+    #[cfg(feature = "candle")]
+    fn candle_learner(config: &TrainConfig, obs_dim: usize, act_dim: usize) -> Result<Box<dyn Learner>> {
+        Ok(Box::new(crate::reference::CandleSac::new(obs_dim, act_dim, config.sac.clone(), config.seed)?))
+    }
+
+    #[cfg(not(feature = "candle"))]
+    fn candle_learner(_: &TrainConfig, _: usize, _: usize) -> Result<Box<dyn Learner>> {
+        Err(Error::InvalidConfig {
+            message: "learner = \"candle\" needs spacebot-rl's `candle` feature (cargo xtask train: \
+                      --features spacebot-rl/candle)"
+                .into(),
+        })
+    }
+
+    fn environment(config: &TrainConfig) -> Result<NullSpaceEnv<FixedEpisode>> {
+        let robot = ParameterSet::Paper.description();
+        let n = robot.joints.len();
+        let start = RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::zeros(n));
+        let env_config = EnvConfig {
+            robot,
+            max_steps: config.max_steps,
+            reward: config.reward,
+            state: config.state,
+            action: config.action,
+            action_repeat: config.action_repeat,
+        };
+        NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
+    }
+
+    fn assemble(
+        config: TrainConfig,
+        env: NullSpaceEnv<FixedEpisode>,
+        mut learner: Box<dyn Learner>,
+        buffer: ReplayBuffer,
+        progress: Progress,
+        rows: Vec<EpochRow>,
+    ) -> Result<Self> {
+        let (obs_dim, act_dim) = (env.observation_len(), env.action_len());
+        let scale = env.observation_scale();
+        let robot = env.simulator().robot().clone();
+        let writer = NStepWriter::new(config.sac.n_step, config.sac.gamma, obs_dim, act_dim);
+        let guide_buffer = GuideBuffer::new(obs_dim, act_dim, config.guide_slots());
+        if config.guided() {
+            learner.set_guide_term(GuideTerm { weight: config.guide.weight, batch: config.guide.batch });
+        }
+        let behaviour = BehaviourPolicy::new(config.explore.clone());
+        Ok(Self {
+            guide: None,
+            guide_buffer,
+            guide_label: vec![0.0; act_dim],
+            frames: Frames::new(&robot),
+            clearances: Clearances::new(&robot),
+            config,
+            learner,
+            buffer,
+            progress,
+            rows,
+            scale,
+            free_set: None,
+            obs: vec![0.0; obs_dim],
+            next_obs: vec![0.0; obs_dim],
+            obs_f: vec![0.0; obs_dim],
+            next_obs_f: vec![0.0; obs_dim],
+            action: vec![0.0; act_dim],
+            action_f64: vec![0.0; act_dim],
+            writer,
+            behaviour,
+            best_actor: None,
+            env,
+        })
+    }
+
+    /// Attaches the guide of [`TrainConfig::guide`] (see there); a run with guidance fails at
+    /// its first guided decision without one. Not saved in checkpoints (the labelled states are):
+    /// attach it again after [`Trainer::resume`].
+    pub fn set_guide(&mut self, guide: Box<dyn Relabel>) {
+        self.guide = Some(guide);
+    }
+
+    /// The guided states so far ([`TrainConfig::guide`]).
+    pub fn guide_buffer(&self) -> &GuideBuffer {
+        &self.guide_buffer
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Where the run stands.
+    pub fn progress(&self) -> &Progress {
+        &self.progress
+    }
+
+    /// The rows of the finished epochs.
+    pub fn rows(&self) -> &[EpochRow] {
+        &self.rows
+    }
+
+    /// The learner.
+    pub fn learner(&self) -> &dyn Learner {
+        self.learner.as_ref()
+    }
+
+    /// The learner and its replay buffer (benchmarks on a real run's data).
+    pub fn learner_and_buffer(&mut self) -> (&mut dyn Learner, &ReplayBuffer) {
+        (self.learner.as_mut(), &self.buffer)
+    }
+
+    /// Changes the number of epochs (to extend a resumed run).
+    pub fn set_epochs(&mut self, epochs: usize) {
+        self.config.epochs = epochs;
+    }
+
+    /// Whether every epoch is done.
+    pub fn finished(&self) -> bool {
+        self.progress.epochs_done >= self.config.epochs
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &FreeFloatingRobot {
+        self.env.simulator().robot()
+    }
+
+    /// The epoch, success rate and actor of the best evaluation of the fixed `free` set so far (the
+    /// later one of equal rates): the model selection of SB3's `EvalCallback`, on a set that the
+    /// evaluations of `cargo xtask evaluate` (another seed) do not share. `None` before the first
+    /// evaluation.
+    pub fn best(&self) -> Option<(BestFree, &Mlp)> {
+        self.progress.best_free.zip(self.best_actor.as_ref())
+    }
+
+    /// The current actor as a deployable model, with its provenance.
+    ///
+    /// # Errors
+    /// As [`ActorModel::new`].
+    pub fn model(&self, revision: &str) -> Result<ActorModel> {
+        self.model_of(&self.learner.actor()?, None, revision)
+    }
+
+    /// The actor of [`Trainer::best`] as a deployable model; its provenance names the epoch and the
+    /// fixed set's success rate (`selected`).
+    ///
+    /// # Errors
+    /// As [`ActorModel::new`].
+    pub fn best_model(&self, revision: &str) -> Result<Option<ActorModel>> {
+        self.best().map(|(best, mlp)| self.model_of(mlp, Some(best), revision)).transpose()
+    }
+
+    fn model_of(&self, actor: &Mlp, best: Option<BestFree>, revision: &str) -> Result<ActorModel> {
+        let mut provenance = std::collections::BTreeMap::new();
+        provenance.insert("strategy".into(), self.config.strategy.name().into());
+        provenance.insert("seed".into(), self.config.seed.to_string());
+        match best {
+            Some(b) => {
+                provenance.insert("epochs".into(), b.epoch.to_string());
+                if let Some(row) = self.rows.iter().find(|r| r.epoch == b.epoch) {
+                    provenance.insert("env_steps".into(), row.env_steps.to_string());
+                    provenance.insert("gradient_steps".into(), row.gradient_steps.to_string());
+                }
+                provenance.insert(
+                    "selected".into(),
+                    format!(
+                        "best success {} on the fixed free set ({} episodes, seed {}) after epoch {} of {} done",
+                        b.success,
+                        self.config.free_eval_episodes,
+                        self.config.free_eval_seed,
+                        b.epoch,
+                        self.progress.epochs_done
+                    ),
+                );
+            }
+            None => {
+                provenance.insert("epochs".into(), self.progress.epochs_done.to_string());
+                provenance.insert("env_steps".into(), self.progress.env_steps.to_string());
+                provenance.insert("gradient_steps".into(), self.progress.gradient_steps.to_string());
+            }
+        }
+        provenance.insert("revision".into(), revision.into());
+        if self.config.guided() {
+            provenance.insert(
+                "guided".into(),
+                format!(
+                    "{} of {} queried decisions corrected by the guide (guide.fraction {}, guide.weight {})",
+                    self.progress.guide_corrections,
+                    self.progress.guide_queries,
+                    self.config.guide.fraction,
+                    self.config.guide.weight
+                ),
+            );
+        }
+        let phi_max = self.env.simulator().scenario().phi_max;
+        provenance.insert("state".into(), self.config.state.name().into());
+        provenance.insert("action".into(), self.config.action.name().into());
+        provenance.insert("action_repeat".into(), self.config.action_repeat.to_string());
+        ActorModel::new(actor.clone(), self.env.interface(), self.scale.clone(), phi_max, provenance)
+    }
+
+    /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
+    fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode> {
+        let robot = self.env.simulator().robot().clone();
+        let geometry = *self.env.geometry();
+        let k = self.config.obstacles;
+        match self.config.strategy {
+            Strategy::RandomInit => {
+                let set = episodes::generate(&robot, &geometry, Distribution::Free, 1, k, seed)?;
+                Ok(set.episodes[0].clone())
+            }
+            Strategy::Curriculum => {
+                let mut rng = StdRng::seed_from_u64(seed);
+                let mut rejections = Rejections::default();
+                let mut q = q_m0.to_vec();
+                // The obstacle rule may admit no obstacle around a configuration (rare); then the start
+                // configuration takes a curriculum step and placement is tried again.
+                for _ in 0..100 {
+                    let state = RobotState::new(
+                        nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]),
+                        JointVector::from_column_slice(&q),
+                    );
+                    robot.update_frames(&state, &mut self.frames)?;
+                    if let Some(placed) = episodes::place_obstacles(
+                        &self.frames,
+                        &geometry,
+                        k,
+                        &mut rng,
+                        &mut self.clearances,
+                        &mut rejections,
+                    )? {
+                        return Ok(Episode {
+                            base: BASE,
+                            q,
+                            obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
+                        });
+                    }
+                    q = self.curriculum_step(&q, &mut rng)?;
+                }
+                Err(Error::InvalidConfig { message: format!("no obstacle can be placed near q_m0 = {q_m0:?}") })
+            }
+        }
+    }
+
+    /// `q + uniform(-step, step)` per joint, reflected at the joint limits; `q` itself if that
+    /// self-intersects.
+    fn curriculum_step(&mut self, q: &[Real], rng: &mut StdRng) -> Result<Vec<Real>> {
+        let robot = self.env.simulator().robot().clone();
+        let step = self.config.curriculum_step_deg.to_radians();
+        let next: Vec<Real> = q
+            .iter()
+            .enumerate()
+            .map(|(j, v)| {
+                let d = if step > 0.0 { rng.random_range(-step..step) } else { 0.0 };
+                reflect_into(v + d, robot.q_min()[j], robot.q_max()[j])
+            })
+            .collect();
+        let state =
+            RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::from_column_slice(&next));
+        robot.update_frames(&state, &mut self.frames)?;
+        let half = self.env.geometry().config().base_half_size;
+        Ok(if episodes::self_intersects(&self.frames, half) { q.to_vec() } else { next })
+    }
+
+    fn start(&mut self, episode: &Episode) -> Result<()> {
+        let source = self.env.source_mut();
+        source.state = episode.state();
+        source.obstacles = episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
+        let mut obs = std::mem::take(&mut self.obs);
+        let result = self.env.reset(0, &mut obs);
+        self.obs = obs;
+        result?;
+        scale_into(&self.obs, &self.scale, &mut self.obs_f);
+        Ok(())
+    }
+
+    /// Runs one training episode: explore, store, learn. Returns `(return, success)`.
+    fn train_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+        self.start(episode)?;
+        self.writer.clear();
+        self.behaviour.start_episode();
+        let mut total = 0.0;
+        loop {
+            let steps = self.progress.env_steps;
+            self.behaviour.act(self.learner.as_mut(), &self.obs_f, steps, &mut self.action)?;
+            let guided = self.config.guided() && self.behaviour.warmed_up(steps);
+            if guided && self.learner.rng_mut().random_range(0.0..1.0) < self.config.guide.fraction {
+                self.ask_guide()?;
+            }
+            for (d, s) in self.action_f64.iter_mut().zip(&self.action) {
+                *d = Real::from(*s);
+            }
+            let t = self.env.step(&self.action_f64, &mut self.next_obs)?;
+            scale_into(&self.next_obs, &self.scale, &mut self.next_obs_f);
+            let step = (self.obs_f.as_slice(), self.action.as_slice(), t.reward);
+            self.writer.store(step, &self.next_obs_f, (t.terminated, t.truncated), &mut self.buffer)?;
+            self.progress.env_steps += 1;
+            total += t.reward;
+            if self.behaviour.warmed_up(self.progress.env_steps) && self.buffer.len() >= self.config.sac.batch_size {
+                for _ in 0..self.config.sac.gradient_steps {
+                    let stats = self.learner.update(&self.buffer, guided.then_some(&self.guide_buffer))?;
+                    self.progress.gradient_steps += 1;
+                    let sums = &mut self.progress.epoch_sums;
+                    sums.critic_loss += f64::from(stats.critic_loss);
+                    sums.actor_loss += f64::from(stats.actor_loss);
+                    sums.updates += 1;
+                }
+            }
+            std::mem::swap(&mut self.obs_f, &mut self.next_obs_f);
+            if t.terminated || t.truncated {
+                return Ok((total, t.info.success));
+            }
+        }
+    }
+
+    /// Asks the guide about the actor's deterministic action in the current state and stores the state
+    /// with the guide's action where it replaces it ([`TrainConfig::guide`]).
+    fn ask_guide(&mut self) -> Result<()> {
+        let Some(guide) = self.guide.as_mut() else {
+            return Err(Error::InvalidConfig {
+                message: "guide.fraction is set but no guide is attached (cargo xtask train attaches the oracle's)"
+                    .into(),
+            });
+        };
+        self.learner.act(&self.obs_f, true, &mut self.guide_label)?;
+        self.progress.guide_queries += 1;
+        if guide.relabel(&self.env.simulator().observation(), &mut self.guide_label)? {
+            self.progress.guide_corrections += 1;
+            self.guide_buffer.push(&self.obs_f, &self.guide_label)?;
+        }
+        Ok(())
+    }
+
+    /// Runs one deterministic episode of the current actor. Returns `(return, success, truncated)`.
+    fn test_episode(&mut self, episode: &Episode) -> Result<(Real, bool, bool)> {
+        self.start(episode)?;
+        let mut total = 0.0;
+        loop {
+            self.learner.act(&self.obs_f, true, &mut self.action)?;
+            for (d, s) in self.action_f64.iter_mut().zip(&self.action) {
+                *d = Real::from(*s);
+            }
+            let t = self.env.step(&self.action_f64, &mut self.obs)?;
+            scale_into(&self.obs, &self.scale, &mut self.obs_f);
+            total += t.reward;
+            if t.terminated || t.truncated {
+                return Ok((total, t.info.success, t.truncated));
+            }
+        }
+    }
+
+    /// The success rate of the current actor on `episodes`.
+    ///
+    /// # Errors
+    /// The environment's errors.
+    pub fn success_rate(&mut self, episodes: &[Episode]) -> Result<Real> {
+        let mut ok = 0usize;
+        for e in episodes {
+            ok += usize::from(self.test_episode(e)?.1);
+        }
+        Ok(ok as Real / episodes.len().max(1) as Real)
+    }
+
+    /// Runs the rest of the current epoch: its training episodes (checking `stop` between them), then
+    /// the test episodes and, when due, the `free` evaluation.
+    ///
+    /// # Errors
+    /// Numerical or drawing errors; the oracle's errors.
+    pub fn run_epoch(&mut self, mut oracle: Option<&mut dyn CeilingOracle>, stop: &AtomicBool) -> Result<EpochOutcome> {
+        let started = Instant::now();
+        let epoch = self.progress.epochs_done + 1;
+        self.learner.set_learning_rate(self.config.sac.learning_rate_at(epoch, self.config.epochs))?;
+        while self.progress.episode_in_epoch < self.config.episodes_per_epoch {
+            if stop.load(Ordering::Relaxed) {
+                self.progress.wall_s += started.elapsed().as_secs_f64();
+                return Ok(EpochOutcome::Interrupted);
+            }
+            let index = self.progress.episode_in_epoch;
+            let q_m0 = self.progress.q_m0.clone();
+            let episode = self.draw(derive_seed(self.config.seed, Purpose::Train, epoch, index), &q_m0)?;
+            let (ret, success) = self.train_episode(&episode)?;
+            self.progress.epoch_sums.train_return += ret;
+            self.progress.epoch_sums.successes += u64::from(success);
+            if self.config.strategy == Strategy::Curriculum && ret > self.config.return_threshold {
+                let mut rng = StdRng::seed_from_u64(derive_seed(self.config.seed, Purpose::Step, epoch, index));
+                self.progress.q_m0 = self.curriculum_step(&q_m0, &mut rng)?;
+            }
+            self.progress.episode_in_epoch += 1;
+        }
+
+        // Deterministic test episodes drawn the way this strategy draws.
+        let q_m0 = self.progress.q_m0.clone();
+        let mut tests = Vec::with_capacity(self.config.test_episodes);
+        for i in 0..self.config.test_episodes {
+            tests.push(self.draw(derive_seed(self.config.seed, Purpose::Test, epoch, i), &q_m0)?);
+        }
+        let mut returns = Vec::with_capacity(tests.len());
+        let mut successes = 0usize;
+        for e in &tests {
+            let (r, s, _) = self.test_episode(e)?;
+            returns.push(r);
+            successes += usize::from(s);
+        }
+        let robot = self.robot().clone();
+        let test_ceiling = match oracle.as_deref_mut() {
+            Some(o) => Some(o.feasible(&robot, &tests)? as Real / tests.len().max(1) as Real),
+            None => None,
+        };
+        let (mut free_success, mut free_ceiling) = (None, None);
+        if self.config.free_eval_every > 0 && epoch.is_multiple_of(self.config.free_eval_every) {
+            let set = self.free_set()?.episodes.clone();
+            let success = self.success_rate(&set)?;
+            free_success = Some(success);
+            if self.progress.best_free.is_none_or(|b| success >= b.success) {
+                self.progress.best_free = Some(BestFree { epoch, success });
+                self.best_actor = Some(self.learner.actor()?);
+            }
+            if self.progress.free_ceiling.is_none()
+                && let Some(o) = oracle
+            {
+                self.progress.free_ceiling = Some(o.feasible(&robot, &set)? as Real / set.len().max(1) as Real);
+            }
+            free_ceiling = self.progress.free_ceiling;
+        }
+
+        let sums = self.progress.epoch_sums;
+        let n_tests = returns.len().max(1) as Real;
+        self.progress.wall_s += started.elapsed().as_secs_f64();
+        let row = EpochRow {
+            epoch,
+            env_steps: self.progress.env_steps,
+            gradient_steps: self.progress.gradient_steps,
+            train_return_mean: sums.train_return / self.config.episodes_per_epoch as Real,
+            train_success: sums.successes as Real / self.config.episodes_per_epoch as Real,
+            test_return_mean: returns.iter().sum::<Real>() / n_tests,
+            test_return_min: returns.iter().copied().fold(Real::INFINITY, Real::min),
+            test_return_max: returns.iter().copied().fold(Real::NEG_INFINITY, Real::max),
+            test_success: successes as Real / n_tests,
+            test_ceiling,
+            alpha: Real::from(self.learner.alpha()),
+            critic_loss: sums.per_update(sums.critic_loss),
+            actor_loss: sums.per_update(sums.actor_loss),
+            wall_s: self.progress.wall_s,
+            q_m0_deg: self.progress.q_m0.iter().map(|q| q.to_degrees()).collect(),
+            free_success,
+            free_ceiling,
+        };
+        self.progress.epochs_done = epoch;
+        self.progress.episode_in_epoch = 0;
+        self.progress.epoch_sums = EpochSums::default();
+        self.rows.push(row.clone());
+        Ok(EpochOutcome::Finished(row))
+    }
+
+    /// The fixed `free` evaluation set of SPEC section 7.
+    ///
+    /// # Errors
+    /// The generator's errors.
+    pub fn free_set(&mut self) -> Result<&EpisodeSet> {
+        if self.free_set.is_none() {
+            let robot = self.robot().clone();
+            let geometry = *self.env.geometry();
+            let set = episodes::generate(
+                &robot,
+                &geometry,
+                Distribution::Free,
+                self.config.free_eval_episodes,
+                self.config.obstacles,
+                self.config.free_eval_seed,
+            )?;
+            self.free_set = Some(set);
+        }
+        Ok(self.free_set.as_ref().expect("set above"))
+    }
+
+    /// The training CSV of the finished epochs.
+    pub fn csv(&self) -> String {
+        let mut text = EpochRow::csv_header(self.env.simulator().robot().joints());
+        text.push('\n');
+        for row in &self.rows {
+            text.push_str(&row.csv_line());
+            text.push('\n');
+        }
+        text
+    }
+
+    /// Writes `dir/checkpoint.safetensors`, `dir/checkpoint.json` (with the replay buffer and the best
+    /// actor: exact resume), the training CSV `dir/train.csv`, the configuration `dir/config.toml`, the
+    /// current actor (`dir/actor.safetensors`, `dir/actor.json`) and, once the fixed `free` set has been
+    /// evaluated, the actor of [`Trainer::best`] (`dir/best/actor.*`), each file atomically; at the end
+    /// of an epoch that [`TrainConfig::snapshot_every`] divides, also that epoch's actor in
+    /// [`Trainer::snapshot_dir`].
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn save(&self, dir: &Path, revision: &str) -> Result<()> {
+        let create =
+            |d: &Path| std::fs::create_dir_all(d).map_err(|source| Error::Io { path: d.to_path_buf(), source });
+        if let Some(best) = self.best_model(revision)? {
+            let best_dir = dir.join("best");
+            create(&best_dir)?;
+            best.save(&best_dir)?;
+        }
+        let model = self.model(revision)?;
+        let epoch = self.progress.epochs_done;
+        if self.progress.episode_in_epoch == 0 && self.config.snapshot_due(epoch) {
+            let snapshot = Self::snapshot_dir(dir, epoch);
+            create(&snapshot)?;
+            model.save(&snapshot)?;
+        }
+        Checkpoint::write(self, dir)?;
+        write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
+        write_atomic(&dir.join("config.toml"), self.config.to_toml()?.as_bytes())?;
+        model.save_versioned(dir, Some(CONFIG_VERSION))
+    }
+
+    /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
+    /// (`dir/snapshots/epochNNNN`).
+    pub fn snapshot_dir(dir: &Path, epoch: usize) -> PathBuf {
+        dir.join("snapshots").join(format!("epoch{epoch:04}"))
+    }
+
+    /// Continues the run saved in `dir`.
+    ///
+    /// # Errors
+    /// [`Error::Io`] for missing files, [`Error::Checkpoint`] for truncated, foreign or mismatched ones.
+    pub fn resume(dir: &Path) -> Result<Self> {
+        Checkpoint::read(dir)
+    }
+}
+
+/// `x` folded back into `[lo, hi]` by reflection at the bounds (clamped if it overshoots by more than
+/// the width). The curriculum's walk uses it to stay within the joint limits: clipping instead would
+/// park `q_m0` exactly at a limit, where the joint cannot move and most obstacles cannot be cleared.
+pub fn reflect_into(x: Real, lo: Real, hi: Real) -> Real {
+    let folded = if x > hi {
+        2.0 * hi - x
+    } else if x < lo {
+        2.0 * lo - x
+    } else {
+        x
+    };
+    folded.clamp(lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::reflect_into;
+
+    #[test]
+    fn reflection_folds_overshoot_back_inside() {
+        assert_eq!(reflect_into(0.5, 0.0, 1.0), 0.5);
+        assert!((reflect_into(1.2, 0.0, 1.0) - 0.8).abs() < 1e-15);
+        assert!((reflect_into(-0.3, 0.0, 1.0) - 0.3).abs() < 1e-15);
+        assert_eq!(reflect_into(5.0, 0.0, 1.0), 0.0);
+        // A walk from the limit leaves it: never parked at the bound.
+        let mut x = 1.0;
+        let mut at_bound = 0;
+        for k in 0..1000 {
+            x = reflect_into(x + 0.2 * ((k as f64 * 0.7).sin()), 0.0, 1.0);
+            at_bound += usize::from(x == 0.0 || x == 1.0);
+        }
+        assert!(at_bound < 5, "{at_bound} steps at a bound");
+    }
+}
