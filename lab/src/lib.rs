@@ -2,7 +2,7 @@
 //!
 //! Research probes that are not part of the library: they read its public API only, and nothing in
 //! `crates/` depends on this crate. Each probe is an example, run with
-//! `cargo run --release -p spacebot-lab --example NAME -- ARGS`:
+//! `cargo run -p spacebot-lab --example NAME -- ARGS` (the dev profile is optimised):
 //!
 //! * `policy_failures -- model:DIR`: a policy's feasible failures on seeded `free` episodes, by its
 //!   starting direction against the oracle's and by outcome;

@@ -190,6 +190,22 @@ struct BeyondAgent {
     options: String,
     /// Its training curves, when `train.csv` is there.
     curves: Option<Curves>,
+    /// Whether it (or a member) learned from the feasibility oracle (`guide.fraction > 0`).
+    guided: bool,
+}
+
+/// Whether the run in `dir` learned from the oracle (its `config.toml` has guidance on).
+fn guided_run(dir: &Path) -> Result<bool> {
+    let config = dir.join("config.toml");
+    Ok(config.exists() && TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?.guided())
+}
+
+/// The family of an agent: its name without a trailing `-seedN` (the seeds of one formulation).
+fn family(name: &str) -> &str {
+    match name.rsplit_once("-seed") {
+        Some((base, n)) if !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => base,
+        _ => name,
+    }
 }
 
 /// Every agent under `dir`, single models and median ensembles (sorted by name; none when `dir` does
@@ -220,9 +236,15 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
                 }
                 None => training_options(&d, &policy)?,
             };
+            let guided = match policy.ensemble_info() {
+                Some(ensemble) => {
+                    ensemble.members.iter().map(|m| guided_run(&d.join(m))).collect::<Result<Vec<_>>>()?.contains(&true)
+                }
+                None => guided_run(&d)?,
+            };
             let csv = d.join("train.csv");
             let curves = if csv.exists() { Some(curves(&csv)?) } else { None };
-            Ok(BeyondAgent { name, dir: d, policy, options, curves })
+            Ok(BeyondAgent { name, dir: d, policy, options, curves, guided })
         })
         .collect()
 }
@@ -254,76 +276,43 @@ fn training_options(dir: &Path, policy: &ModelPolicy) -> Result<String> {
     }
     let c = TrainConfig::load(&config).with_context(|| format!("reading {}", config.display()))?;
     Ok(format!(
-        "{}, seed {}, state `{}`, action `{}` held {} period(s), gamma {}, reward lambda_1 {} lambda_2 {} r_c {}",
-        c.strategy.name(),
-        c.seed,
-        c.state.name(),
-        c.action.name(),
-        c.action_repeat,
+        "{}, gamma {}, reward lambda_1 {} lambda_2 {} r_c {}",
+        c.describe(),
         c.sac.gamma,
         c.reward.lambda_1,
         c.reward.lambda_2,
         c.reward.collision_penalty
-    ) + &reward_options(&c)
-        + &sac_options(&c.sac)
-        + &explore_options(&c.explore))
+    ) + &options_beyond_the_paper(&c))
 }
 
-/// The reward and episode settings beyond `r_c` that differ from the paper's, each as `, name value`.
-fn reward_options(c: &TrainConfig) -> String {
-    let paper = spacebot_rl::RewardConfig::default();
-    let mut out = String::new();
-    if c.reward.success_reward != paper.success_reward {
-        out += &format!(", success reward {}", c.reward.success_reward);
-    }
-    if c.reward.links_only != paper.links_only {
-        out += ", links only (the literal Eq. (15))";
-    }
-    if c.guided() {
-        out += &format!(
-            ", the oracle's guidance on {} of the decisions (weight {}, {} states per actor step)",
-            c.guide.fraction, c.guide.weight, c.guide.batch
-        );
-    }
-    out
-}
-
-/// The SAC settings that differ from the paper's, each as `, name value` (empty when none does).
-fn sac_options(sac: &spacebot_rl::SacConfig) -> String {
-    let paper = spacebot_rl::SacConfig::default();
-    let mut out = String::new();
-    if sac.learning_rate != paper.learning_rate {
-        out += &format!(", learning rate {}", sac.learning_rate);
-    }
-    if let Some(end) = sac.final_learning_rate {
-        out += &format!(", learning rate falling linearly to {end} by the last epoch");
-    }
-    if sac.target_entropy != paper.target_entropy {
-        out += &format!(", target entropy {}", sac.target_entropy);
-    }
-    if sac.gradient_steps != paper.gradient_steps {
-        out += &format!(", {} gradient steps per step", sac.gradient_steps);
-    }
-    if sac.n_step != paper.n_step {
-        out += &format!(", {}-step targets", sac.n_step);
-    }
-    out
-}
-
-/// The behaviour policy's settings that differ from the paper's, each as `, name value`.
-fn explore_options(explore: &spacebot_rl::ExploreConfig) -> String {
-    let paper = spacebot_rl::ExploreConfig::default();
-    let mut out = String::new();
-    if explore.warmup_steps != paper.warmup_steps {
-        out += &format!(", {} warm-up steps", explore.warmup_steps);
-    }
-    if explore.epsilon != paper.epsilon {
-        out += &format!(", exploration epsilon {}", explore.epsilon);
-    }
-    if explore.hold != paper.hold {
-        out += &format!(", exploration actions held up to {} decisions", explore.hold);
-    }
-    out
+/// The settings beyond `r_c` that differ from the paper's, each as `, what value` (empty when none does).
+fn options_beyond_the_paper(c: &TrainConfig) -> String {
+    let paper = TrainConfig::default();
+    let (r, s, e) = (&c.reward, &c.sac, &c.explore);
+    let named = [
+        (r.success_reward != paper.reward.success_reward, format!("success reward {}", r.success_reward)),
+        (r.links_only, "links only (the literal Eq. (15))".to_string()),
+        (
+            c.guided(),
+            format!(
+                "the oracle's guidance on {} of the decisions (weight {}, {} states per actor step)",
+                c.guide.fraction, c.guide.weight, c.guide.batch
+            ),
+        ),
+        (s.learning_rate != paper.sac.learning_rate, format!("learning rate {}", s.learning_rate)),
+        (
+            s.final_learning_rate.is_some(),
+            format!("learning rate falling linearly to {} by the last epoch", s.final_learning_rate.unwrap_or(0.0)),
+        ),
+        (s.target_entropy != paper.sac.target_entropy, format!("target entropy {}", s.target_entropy)),
+        (s.gradient_steps != paper.sac.gradient_steps, format!("{} gradient steps per step", s.gradient_steps)),
+        (s.n_step != paper.sac.n_step, format!("{}-step targets", s.n_step)),
+        (e.warmup_steps != paper.explore.warmup_steps, format!("{} warm-up steps", e.warmup_steps)),
+        (e.epsilon != paper.explore.epsilon, format!("exploration epsilon {}", e.epsilon)),
+        (e.hold != paper.explore.hold, format!("exploration actions held up to {} decisions", e.hold)),
+        (c.learner != paper.learner, "the candle learner".to_string()),
+    ];
+    named.into_iter().filter(|(on, _)| *on).map(|(_, text)| format!(", {text}")).collect()
 }
 
 /// The three quality rows of the goals table for one agent, labelled `labels`: the last-50 ratio of
@@ -354,6 +343,99 @@ fn quality_goals(
         if e5.collision.is_some() { "collision" } else { "no collision" },
         yes(ok)
     )
+}
+
+/// The report's summary: one row per method, the single actors of one formulation (the seeds of a
+/// family) as their mean with the range, ensembles apart, the oracle-guided ones marked.
+fn summary_table(
+    md: &mut String,
+    free: &experiments::MethodComparison,
+    near: &experiments::MethodComparison,
+    rl_e5: &spacebot_planner::Outcome,
+    gpm_e5: &spacebot_planner::Outcome,
+    beyond: &[BeyondAgent],
+    free_beyond: &[spacebot_bench::Evaluation],
+    near_beyond: &[spacebot_bench::Evaluation],
+    beyond_e5: &[experiments::DynamicRun],
+) -> Result<()> {
+    let mm = |o: &spacebot_planner::Outcome| {
+        format!("{:.2} mm{}", o.min_clearance * 1000.0, if o.collision.is_some() { ", collision" } else { "" })
+    };
+    writeln!(md, "## Summary\n")?;
+    writeln!(
+        md,
+        "E4 `free` and `near-start` (500 episodes each, seed {}, the development episodes) as shares of the oracle \
+         ceiling; the seeds of one formulation as their mean with the range over seeds.\n",
+        free.set.seed
+    )?;
+    writeln!(
+        md,
+        "| method | learns from the oracle | E4 `free` | `near-start` | `free` collisions | E5 min clearance |"
+    )?;
+    writeln!(md, "|---|---|---|---|---|---|")?;
+    writeln!(
+        md,
+        "| paper formulation, curriculum (1 seed) | no | {} | {} | {} | {} |",
+        pct(free.rl.fraction_of_ceiling()),
+        pct(near.rl.fraction_of_ceiling()),
+        free.rl.collisions,
+        mm(rl_e5)
+    )?;
+    writeln!(
+        md,
+        "| GPM (log-barrier) | no | {} | {} | {} | {} |",
+        pct(free.gpm.fraction_of_ceiling()),
+        pct(near.gpm.fraction_of_ceiling()),
+        free.gpm.collisions,
+        mm(gpm_e5)
+    )?;
+    let mut families: Vec<&str> = Vec::new();
+    for b in beyond.iter().filter(|b| b.policy.members() == 1) {
+        if !families.contains(&family(&b.name)) {
+            families.push(family(&b.name));
+        }
+    }
+    let range = |v: &[f64]| {
+        let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(*x), h.max(*x)));
+        if v.len() == 1 { pct(v[0]) } else { format!("{} ({}-{})", pct(mean(v)), pct(lo), pct(hi)) }
+    };
+    for name in families {
+        let k: Vec<usize> =
+            (0..beyond.len()).filter(|&i| beyond[i].policy.members() == 1 && family(&beyond[i].name) == name).collect();
+        let f: Vec<f64> = k.iter().map(|&i| free_beyond[i].fraction_of_ceiling()).collect();
+        let n: Vec<f64> = k.iter().map(|&i| near_beyond[i].fraction_of_ceiling()).collect();
+        let collisions: Vec<f64> = k.iter().map(|&i| free_beyond[i].collisions as f64).collect();
+        let clearance: Vec<f64> = k.iter().map(|&i| beyond_e5[i].summary.min_clearance * 1000.0).collect();
+        let hits = k.iter().filter(|&&i| beyond_e5[i].summary.collision.is_some()).count();
+        writeln!(
+            md,
+            "| `{name}` ({} seed{}, single actors) | {} | {} | {} | {:.1} | {:.2} mm (min {:.2}){} |",
+            k.len(),
+            if k.len() == 1 { "" } else { "s" },
+            if beyond[k[0]].guided { "yes" } else { "no" },
+            range(&f),
+            range(&n),
+            mean(&collisions),
+            mean(&clearance),
+            clearance.iter().copied().fold(f64::INFINITY, f64::min),
+            if hits > 0 { format!(", {hits} collide") } else { String::new() }
+        )?;
+    }
+    for (i, b) in beyond.iter().enumerate().filter(|(_, b)| b.policy.members() > 1) {
+        writeln!(
+            md,
+            "| `{}` (median of {} actors) | {} | {} | {} | {} | {} |",
+            b.name,
+            b.policy.members(),
+            if b.guided { "yes (members)" } else { "no" },
+            pct(free_beyond[i].fraction_of_ceiling()),
+            pct(near_beyond[i].fraction_of_ceiling()),
+            free_beyond[i].collisions,
+            mm(&beyond_e5[i].summary)
+        )?;
+    }
+    writeln!(md)?;
+    Ok(())
 }
 
 fn pct(x: f64) -> String {
@@ -702,6 +784,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         models.join("random-init/train.csv").display(),
         if args.quick { ", **quick run: small counts, numbers are not meaningful**" } else { "" }
     )?;
+    summary_table(&mut md, free, near, &rl.summary, &gpm.summary, &beyond, free_beyond, near_beyond, &beyond_e5)?;
     writeln!(md, "## The paper's numbers and ours\n")?;
     writeln!(md, "| experiment | quantity | paper | ours | why they differ |")?;
     writeln!(md, "|---|---|---|---|---|")?;
@@ -1015,7 +1098,7 @@ mod tests {
             std::fs::write(
                 dir.join("config.toml"),
                 format!(
-                    "strategy = \"random-init\"\nseed = {}\nguide_fraction = {}\n[reward]\nsuccess_reward = {}.0\n",
+                    "version = 2\nstrategy = \"random-init\"\nseed = {}\n[guide]\nfraction = {}\n[reward]\nsuccess_reward = {}.0\n",
                     seed + 4,
                     0.05 * seed as f64,
                     100 * seed

@@ -118,13 +118,10 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     bar.set_prefix(config.strategy.name());
     bar.set_position(trainer.progress().epochs_done as u64);
     println!(
-        "training {} seed {} state {} action {} (repeat {}) for {} epochs into {} (revision {revision})",
-        config.strategy.name(),
-        config.seed,
-        config.state.name(),
-        config.action.name(),
-        config.action_repeat,
+        "training {} for {} epochs with the {} learner into {} (revision {revision})",
+        config.describe(),
         config.epochs,
+        trainer.learner().name(),
         out.display()
     );
     while !trainer.finished() {

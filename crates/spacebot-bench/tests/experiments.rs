@@ -1,5 +1,6 @@
-//! The experiment runners: the RL environment and the planner's simulator agree on success episode by
-//! episode (two formulations of the same closed loop), and E3's ceiling is the oracle of each group's robot.
+//! The experiment runners: a model driven through the RL environment (its raw state and action, as E2 and
+//! E3 and the trainer drive it) and through the simulator's closed loop (the deployed policy) reads the
+//! same interface and ends each episode the same way, and E3's ceiling is the oracle of each group's robot.
 
 use spacebot_bench::experiments::{self, MassKind};
 use spacebot_bench::{Distribution, evaluate_known, feasibility};

@@ -202,6 +202,81 @@ pub fn place_obstacles(
     Ok(if placed.len() == count { Some(placed) } else { None })
 }
 
+/// `x` folded back into `[lo, hi]` by reflection at the bounds (clamped if it overshoots by more than
+/// the width). The curriculum's walk uses it to stay within the joint limits: clipping instead would
+/// park `q_m0` exactly at a limit, where the joint cannot move and most obstacles cannot be cleared.
+pub fn reflect_into(x: Real, lo: Real, hi: Real) -> Real {
+    let folded = if x > hi {
+        2.0 * hi - x
+    } else if x < lo {
+        2.0 * lo - x
+    } else {
+        x
+    };
+    folded.clamp(lo, hi)
+}
+
+/// One step of the curriculum's walk of the start configuration (Algorithm 1): `q + uniform(-step,
+/// step)` per joint (`step_deg` degrees), reflected at the joint limits; `q` itself if that
+/// self-intersects. `frames` is scratch.
+///
+/// # Errors
+/// [`Error::Dyn`] for a `q` of the wrong length.
+pub fn curriculum_step(
+    robot: &FreeFloatingRobot,
+    geometry: &RobotGeometry,
+    q: &[Real],
+    step_deg: Real,
+    rng: &mut StdRng,
+    frames: &mut Frames,
+) -> Result<Vec<Real>> {
+    let step = step_deg.to_radians();
+    let next: Vec<Real> = q
+        .iter()
+        .enumerate()
+        .map(|(j, v)| {
+            let d = if step > 0.0 { rng.random_range(-step..step) } else { 0.0 };
+            reflect_into(v + d, robot.q_min()[j], robot.q_max()[j])
+        })
+        .collect();
+    let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::from_column_slice(&next));
+    robot.update_frames(&state, frames)?;
+    Ok(if self_intersects(frames, geometry.config().base_half_size) { q.to_vec() } else { next })
+}
+
+/// An episode of the curriculum at the start configuration `q_m0` (the base at [`BASE`]) with
+/// `obstacles` obstacles by the obstacle rule, drawn from `seed`. The rule may admit no obstacle around a
+/// configuration (rare); then the configuration takes a curriculum step and placement is tried again,
+/// up to 100 times (`None` after that). `frames` and `clearances` are scratch.
+///
+/// # Errors
+/// [`Error::Dyn`] and [`Error::Geom`] for a `q_m0` or scratch that does not fit the robot.
+pub fn curriculum_episode(
+    robot: &FreeFloatingRobot,
+    geometry: &RobotGeometry,
+    (q_m0, obstacles, step_deg): (&[Real], usize, Real),
+    seed: u64,
+    frames: &mut Frames,
+    clearances: &mut Clearances,
+) -> Result<Option<Episode>> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rejections = Rejections::default();
+    let mut q = q_m0.to_vec();
+    for _ in 0..100 {
+        let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::from_column_slice(&q));
+        robot.update_frames(&state, frames)?;
+        if let Some(placed) = place_obstacles(frames, geometry, obstacles, &mut rng, clearances, &mut rejections)? {
+            return Ok(Some(Episode {
+                base: BASE,
+                q,
+                obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
+            }));
+        }
+        q = curriculum_step(robot, geometry, &q, step_deg, &mut rng, frames)?;
+    }
+    Ok(None)
+}
+
 /// Generates `count` episodes with `obstacles` obstacles each.
 ///
 /// # Errors

@@ -311,6 +311,19 @@ impl TrainConfig {
         toml::to_string(self).map_err(|e| Error::InvalidConfig { message: e.to_string() })
     }
 
+    /// The strategy, seed and interface in words, as reports name a run: `random-init, seed 0, state
+    /// \`paper\`, action \`joint\` held 1 period(s)`.
+    pub fn describe(&self) -> String {
+        format!(
+            "{}, seed {}, state `{}`, action `{}` held {} period(s)",
+            self.strategy.name(),
+            self.seed,
+            self.state.name(),
+            self.action.name(),
+            self.action_repeat
+        )
+    }
+
     /// Whether the run takes the oracle's guidance.
     pub fn guided(&self) -> bool {
         self.guide.on()

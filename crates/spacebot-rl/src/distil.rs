@@ -30,11 +30,13 @@ use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::episodes::{self, Distribution, Episode};
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, StateWriter, Termination, scale_into};
 
+use crate::config::LearnerKind;
 use crate::error::{Error, Result};
-use crate::mlp::MlpWork;
-use crate::mlp::{Adam, Mlp, fit_gradient};
+use crate::learner::{Learner, SacState};
+use crate::mlp::Mlp;
 use crate::model::{ActorModel, EnsembleInfo, ModelInfo, ModelPolicy};
 use crate::rng::TrainRng;
+use crate::sac::SacConfig;
 
 /// Where the student's weights start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -69,6 +71,8 @@ pub struct DistilConfig {
     pub validation_episodes: usize,
     /// Control periods per episode (the experiments' 600).
     pub max_steps: usize,
+    /// Which learner fits the student (`hand-written`, or `candle` with the feature).
+    pub learner: LearnerKind,
 }
 
 impl Default for DistilConfig {
@@ -83,6 +87,7 @@ impl Default for DistilConfig {
             init: StudentInit::FirstMember,
             validation_episodes: 200,
             max_steps: 600,
+            learner: LearnerKind::HandWritten,
         }
     }
 }
@@ -320,12 +325,11 @@ impl Rollouts {
     }
 }
 
-/// Fits `net` to `data` with `steps` Adam steps on uniform minibatches; the mean loss of the last 100.
-fn fit(net: &mut Mlp, adam: &mut Adam, data: &Data, config: &DistilConfig, rng: &mut TrainRng) -> f32 {
+/// Fits the student's actor to `data` with `steps` imitation steps ([`Learner::imitate`]) on uniform
+/// minibatches; the mean loss of the last 100.
+fn fit(student: &mut dyn Learner, data: &Data, config: &DistilConfig, rng: &mut TrainRng) -> Result<f32> {
     let (od, ad) = (data.obs_dim, data.act_dim);
     let rows = config.batch_size;
-    let mut work = MlpWork::new(net.shape(), rows);
-    let mut dy = vec![0.0; rows * net.shape().output];
     let (mut bx, mut by) = (vec![0.0; rows * od], vec![0.0; rows * ad]);
     let mut recent = std::collections::VecDeque::with_capacity(100);
     for _ in 0..config.gradient_steps {
@@ -334,14 +338,13 @@ fn fit(net: &mut Mlp, adam: &mut Adam, data: &Data, config: &DistilConfig, rng: 
             bx[r * od..(r + 1) * od].copy_from_slice(&data.x[i * od..(i + 1) * od]);
             by[r * ad..(r + 1) * ad].copy_from_slice(&data.y[i * ad..(i + 1) * ad]);
         }
-        let loss = fit_gradient(net, &mut work, &bx, &by, &mut dy);
-        adam.step(config.learning_rate, net.params_mut(), &work.grad);
+        let loss = student.imitate(&bx, &by, config.learning_rate)?;
         if recent.len() == 100 {
             recent.pop_front();
         }
         recent.push_back(loss);
     }
-    if recent.is_empty() { f32::NAN } else { recent.iter().sum::<f32>() / recent.len() as f32 }
+    Ok(if recent.is_empty() { f32::NAN } else { recent.iter().sum::<f32>() / recent.len() as f32 })
 }
 
 /// Distils the policy in `teacher_dir` (a model or an ensemble) into one actor by DAgger (see the
@@ -364,11 +367,14 @@ pub fn distil(
     let first = &members[0];
     let info = first.info().clone();
     let mut rng = TrainRng::seed_from_u64(config.seed);
-    let mut net = match config.init {
+    let net = match config.init {
         StudentInit::FirstMember => first.mlp().clone(),
         StudentInit::Random => Mlp::init(first.mlp().shape(), &mut rng),
     };
-    let mut adam = Adam::new(net.params().len());
+    // The student is a learner whose actor starts at `net` (its critics are drawn and never used).
+    let sac = SacConfig { hidden: info.hidden, ..SacConfig::default() };
+    let state = SacState { actor: net, ..SacState::initial(info.obs_dim, info.act_dim, &sac, config.seed) };
+    let mut learner = crate::learner::build(config.learner, info.obs_dim, info.act_dim, sac, state)?;
     let mut rollouts = Rollouts::new(&info, config.max_steps)?;
     let validation = rollouts.episodes(config.validation_episodes, config.episode_seed(999))?;
     let teacher_success = rollouts.success(&validation, &mut teacher)?;
@@ -387,7 +393,7 @@ pub fn distil(
     let mut labeller = teacher.clone();
     for round in 0..=config.rounds {
         let before = data.len();
-        let mut driver = ModelPolicy::new(&student(&net)?, "student");
+        let mut driver = ModelPolicy::new(&student(&learner.actor()?)?, "student");
         for episode in rollouts.episodes(config.episodes_per_round, config.episode_seed(round))? {
             if round == 0 {
                 rollouts.run(&episode, &mut teacher, Some((&mut labeller, &mut data)))?;
@@ -395,8 +401,8 @@ pub fn distil(
                 rollouts.run(&episode, &mut driver, Some((&mut teacher, &mut data)))?;
             }
         }
-        let loss = if data.len() == 0 { f32::NAN } else { fit(&mut net, &mut adam, &data, config, &mut rng) };
-        let mut fitted = ModelPolicy::new(&student(&net)?, "student");
+        let loss = if data.len() == 0 { f32::NAN } else { fit(learner.as_mut(), &data, config, &mut rng)? };
+        let mut fitted = ModelPolicy::new(&student(&learner.actor()?)?, "student");
         let row = RoundRow {
             round,
             teacher_drove: round == 0,
@@ -410,5 +416,5 @@ pub fn distil(
         on_round(&row);
         rows.push(row);
     }
-    Ok(Distilled { model: student(&net)?, rows })
+    Ok(Distilled { model: student(&learner.actor()?)?, rows })
 }

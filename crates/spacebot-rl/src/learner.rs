@@ -2,11 +2,12 @@
 //! ([`crate::Sac`]) is the default; the candle learner (`crate::reference::CandleSac`, feature `candle`)
 //! trains through the same trainer for other network shapes or candle's backends.
 
-use crate::error::Result;
-use crate::mlp::Mlp;
+use crate::config::LearnerKind;
+use crate::error::{Error, Result};
+use crate::mlp::{Adam, Mlp, MlpShape};
 use crate::replay::{GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::SacState;
+use crate::sac::{Sac, SacConfig};
 
 /// Losses and temperature after one gradient step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,4 +79,102 @@ pub trait Learner {
     /// # Errors
     /// A backend's errors when reading its parameters.
     fn state(&self) -> Result<SacState>;
+
+    /// One Adam step of the actor alone on the imitation loss (the mean squared error between
+    /// `tanh(mean)` and `labels` over the rows of `x`, [`crate::mlp::fit_gradient`]) at `learning_rate`;
+    /// returns the loss before the step. The distillation fits its student with it.
+    ///
+    /// # Errors
+    /// Widths that do not fit.
+    fn imitate(&mut self, x: &[f32], labels: &[f32], learning_rate: f64) -> Result<f32>;
+}
+
+/// A learner of `kind` continuing from `state` (a fresh one from [`SacState::initial`]).
+///
+/// # Errors
+/// The learner's configuration and state errors; [`Error::InvalidConfig`] naming the `candle` feature
+/// for a candle learner in a build without it.
+pub fn build(
+    kind: LearnerKind,
+    obs_dim: usize,
+    act_dim: usize,
+    config: SacConfig,
+    state: SacState,
+) -> Result<Box<dyn Learner>> {
+    match kind {
+        LearnerKind::HandWritten => Ok(Box::new(Sac::from_state(obs_dim, act_dim, config, state)?)),
+        #[cfg(feature = "candle")]
+        LearnerKind::Candle => Ok(Box::new(crate::reference::CandleSac::from_state(obs_dim, act_dim, config, state)?)),
+        #[cfg(not(feature = "candle"))]
+        LearnerKind::Candle => Err(Error::InvalidConfig {
+            message: "learner = \"candle\" needs spacebot-rl's `candle` feature (cargo xtask: --features candle)"
+                .into(),
+        }),
+    }
+}
+
+/// Everything a checkpoint needs to continue a learner exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SacState {
+    /// The actor.
+    pub actor: Mlp,
+    /// The twin critics.
+    pub critics: [Mlp; 2],
+    /// Their Polyak targets.
+    pub targets: [Mlp; 2],
+    /// `ln alpha`.
+    pub log_alpha: f32,
+    /// Adam of the actor, of the two critics, of `ln alpha`.
+    pub adam: [Adam; 4],
+    /// The learner's RNG.
+    pub rng: TrainRng,
+    /// Gradient steps taken.
+    pub updates: u64,
+}
+
+impl SacState {
+    /// The state of a fresh learner: PyTorch's initialisation of the actor and the two critics drawn from
+    /// `seed` (then two target networks, drawn and overwritten by the critics, as the candle learner
+    /// draws them), zero optimiser moments, `alpha` at its initial value.
+    pub fn initial(obs_dim: usize, act_dim: usize, config: &SacConfig, seed: u64) -> Self {
+        let mut rng = TrainRng::seed_from_u64(seed);
+        let h = config.hidden;
+        let actor = Mlp::init(MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim }, &mut rng);
+        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
+        let q1 = Mlp::init(q_shape, &mut rng);
+        let q2 = Mlp::init(q_shape, &mut rng);
+        let _ = Mlp::init(q_shape, &mut rng);
+        let _ = Mlp::init(q_shape, &mut rng);
+        let adam = [Adam::new(actor.params().len()), Adam::new(q_shape.len()), Adam::new(q_shape.len()), Adam::new(1)];
+        Self {
+            targets: [q1.clone(), q2.clone()],
+            critics: [q1, q2],
+            actor,
+            log_alpha: config.initial_alpha.ln() as f32,
+            adam,
+            rng,
+            updates: 0,
+        }
+    }
+
+    /// The actor's and a critic's shapes for these widths, when every network and optimiser fits them.
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] naming the widths otherwise.
+    pub fn check(&self, obs_dim: usize, act_dim: usize, hidden: usize) -> Result<(MlpShape, MlpShape)> {
+        let actor_shape = MlpShape { input: obs_dim, hidden, output: 2 * act_dim };
+        let q_shape = MlpShape { input: obs_dim + act_dim, hidden, output: 1 };
+        let nets_fit =
+            self.actor.shape() == actor_shape && self.critics.iter().chain(&self.targets).all(|q| q.shape() == q_shape);
+        let lens = [actor_shape.len(), q_shape.len(), q_shape.len(), 1];
+        let adam_fits = self.adam.iter().zip(lens).all(|(a, n)| a.m.len() == n && a.v.len() == n);
+        if !nets_fit || !adam_fits {
+            return Err(Error::Checkpoint {
+                message: format!(
+                    "learner state does not fit {obs_dim} observations, {act_dim} actions and width {hidden}"
+                ),
+            });
+        }
+        Ok((actor_shape, q_shape))
+    }
 }

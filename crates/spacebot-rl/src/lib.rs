@@ -1,12 +1,15 @@
 //! # spacebot-rl
 //!
-//! Null-space obstacle avoidance by reinforcement learning (paper section 3). Today this crate holds the
-//! backend-neutral [`Environment`] trait, the null-space environment [`NullSpaceEnv`] of SPEC section 5
-//! (state Eq. (13), reward Eq. (14)-(17), termination versus truncation) on top of the planner's
-//! simulator, and, behind the default `training` feature, the soft actor-critic core in candle
-//! (`sac`: tanh-Gaussian actor, twin critics, Polyak targets, automatic temperature, replay buffer).
-//! The learning issue adds the curriculum (Algorithm 1) and random-initial-configuration strategies,
-//! checkpoints and the allocation-free deployment path; tensors appear only inside this crate.
+//! Null-space obstacle avoidance by reinforcement learning (paper section 3): the backend-neutral
+//! [`Environment`] trait and the null-space environment [`NullSpaceEnv`] of SPEC section 5 (reward
+//! Eq. (14)-(17), termination versus truncation; the state and action through the planner's
+//! [`Interface`]); the deployed models ([`ActorModel`], [`ModelPolicy`]: one actor or a median ensemble,
+//! allocation-free, no tensor library) with their [`Manifest`]s of content hashes. Behind the default
+//! `training` feature: the training configuration (`config`, `config.toml` version 2), the [`Learner`]
+//! seam with the hand-written soft actor-critic (`sac`), the replay buffer and n-step writer (`replay`),
+//! the curriculum (Algorithm 1) and random-init trainer with exact checkpoints (`train`), and the DAgger
+//! distillation (`distil`). The non-default `candle` feature adds the candle learner (`reference`), which
+//! trains through the same trainer and is the second formulation the hand-written one is checked against.
 //!
 //! ```
 //! use spacebot_rl::RewardConfig;
@@ -45,16 +48,16 @@ pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
 pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
 pub use error::{Error, Result};
 #[cfg(feature = "training")]
-pub use learner::{GuideTerm, Learner, UpdateStats};
+pub use learner::{GuideTerm, Learner, SacState, UpdateStats};
 pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
 pub use model::{ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, ModelInfo, ModelPolicy};
 #[cfg(feature = "training")]
 pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};
 #[cfg(feature = "training")]
-pub use sac::{Sac, SacConfig, SacState};
+pub use sac::{Sac, SacConfig};
 pub use spacebot_planner::{ActionKind, Interface, StateKind, observation_scale};
 #[cfg(feature = "training")]
 pub use train::{
     BehaviourPolicy, BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, EpochSums, Progress, Relabel,
-    Trainer, exploration_duration, reflect_into,
+    Trainer, exploration_duration,
 };

@@ -94,6 +94,18 @@ impl Manifest {
         dir.join(MANIFEST_FILE).is_file()
     }
 
+    /// Removes `dir/manifest.json` if there is one (before its files are rewritten).
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn remove(dir: &Path) -> Result<()> {
+        let path = dir.join(MANIFEST_FILE);
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::Io { path, source: e }),
+            _ => Ok(()),
+        }
+    }
+
     /// Writes `dir/manifest.json` atomically.
     ///
     /// # Errors

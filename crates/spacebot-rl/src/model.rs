@@ -190,6 +190,7 @@ impl ActorModel {
     /// # Errors
     /// [`Error::Io`].
     pub fn save_versioned(&self, dir: &Path, config_version: Option<u32>) -> Result<()> {
+        Manifest::remove(dir)?;
         let (weights, json) = Self::files(dir);
         let mut writer = TensorWriter::new();
         for (l, (i, o)) in self.mlp.shape().layers().into_iter().enumerate() {

@@ -8,14 +8,13 @@
 use candle_core::backprop::GradStore;
 use candle_core::{D, Device, Tensor, Var};
 use candle_nn::{Linear, Module};
-use rand::RngExt;
 
 use crate::error::{Error, Result};
-use crate::learner::{GuideTerm, Learner, UpdateStats};
+use crate::learner::{GuideTerm, Learner, SacState, UpdateStats};
 use crate::mlp::{Adam, MlpShape};
 use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::{SacConfig, SacState};
+use crate::sac::SacConfig;
 
 /// A fully connected layer and its parameters.
 struct Layer {
@@ -25,17 +24,6 @@ struct Layer {
 }
 
 impl Layer {
-    /// PyTorch's default initialisation: uniform in `+-1/sqrt(fan_in)` for weights and biases.
-    fn new(input: usize, output: usize, rng: &mut TrainRng, device: &Device) -> Result<Self> {
-        let bound = 1.0 / (input as f32).sqrt();
-        let w: Vec<f32> = (0..input * output).map(|_| rng.random_range(-bound..bound)).collect();
-        let b: Vec<f32> = (0..output).map(|_| rng.random_range(-bound..bound)).collect();
-        let weight = Var::from_tensor(&Tensor::from_vec(w, (output, input), device)?)?;
-        let bias = Var::from_tensor(&Tensor::from_vec(b, output, device)?)?;
-        let linear = Linear::new(weight.as_tensor().clone(), Some(bias.as_tensor().clone()));
-        Ok(Self { linear, weight, bias })
-    }
-
     /// A layer with the given weights (`output x input`, row-major) and biases.
     fn from_params(input: usize, output: usize, w: &[f32], b: &[f32], device: &Device) -> Result<Self> {
         let weight = Var::from_tensor(&Tensor::from_slice(w, (output, input), device)?)?;
@@ -55,16 +43,6 @@ struct Mlp {
 }
 
 impl Mlp {
-    fn new(input: usize, hidden: usize, output: usize, rng: &mut TrainRng, device: &Device) -> Result<Self> {
-        Ok(Self {
-            layers: [
-                Layer::new(input, hidden, rng, device)?,
-                Layer::new(hidden, hidden, rng, device)?,
-                Layer::new(hidden, output, rng, device)?,
-            ],
-        })
-    }
-
     /// The network of the flat parameters of `net` (the layout of [`crate::mlp::Mlp`]).
     fn from_mlp(net: &crate::mlp::Mlp, device: &Device) -> Result<Self> {
         let shape = net.shape();
@@ -123,13 +101,6 @@ struct TensorAdam {
 }
 
 impl TensorAdam {
-    fn new(vars: Vec<Var>, lr: f64) -> Result<Self> {
-        let zeros = |v: &Var| v.as_tensor().zeros_like().map_err(Error::from);
-        let m = vars.iter().map(zeros).collect::<Result<Vec<_>>>()?;
-        let v = vars.iter().map(zeros).collect::<Result<Vec<_>>>()?;
-        Ok(Self { vars, m, v, t: 0, lr })
-    }
-
     /// An optimiser continuing from the flat moments of `state` (the layout of the variables, in order).
     fn from_state(vars: Vec<Var>, state: &Adam, lr: f64) -> Result<Self> {
         let mut at = 0;
@@ -211,45 +182,8 @@ impl CandleSac {
     /// [`Error::InvalidConfig`] for a configuration out of its domain.
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
         config.validate()?;
-        let device = Device::Cpu;
-        let mut rng = TrainRng::seed_from_u64(seed);
-        let h = config.hidden;
-        let actor = Mlp::new(obs_dim, h, 2 * act_dim, &mut rng, &device)?;
-        let q1 = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        let q2 = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        let q1_target = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        let q2_target = Mlp::new(obs_dim + act_dim, h, 1, &mut rng, &device)?;
-        copy_into(&q1_target, &q1)?;
-        copy_into(&q2_target, &q2)?;
-        let log_alpha = Var::from_tensor(&Tensor::new(&[config.initial_alpha.ln() as f32], &device)?)?;
-        let lr = config.learning_rate;
-        let actor_opt = TensorAdam::new(actor.vars(), lr)?;
-        let mut critic_vars = q1.vars();
-        critic_vars.extend(q2.vars());
-        let critic_opt = TensorAdam::new(critic_vars, lr)?;
-        let alpha_opt = TensorAdam::new(vec![log_alpha.clone()], lr)?;
-        let b = config.batch_size;
-        Ok(Self {
-            updates: 0,
-            guide_term: None,
-            guide_x: Vec::new(),
-            guide_y: Vec::new(),
-            obs_dim,
-            act_dim,
-            device,
-            actor,
-            q1,
-            q2,
-            q1_target,
-            q2_target,
-            log_alpha,
-            actor_opt,
-            critic_opt,
-            alpha_opt,
-            rng,
-            batch: Batch::new(b, obs_dim, act_dim),
-            config,
-        })
+        let state = SacState::initial(obs_dim, act_dim, &config, seed);
+        Self::from_state(obs_dim, act_dim, config, state)
     }
 
     /// A learner continuing from `state` (checkpoints; the layout of [`crate::Sac`]'s).
@@ -259,16 +193,7 @@ impl CandleSac {
     /// optimiser moments do not fit the dimensions and width.
     pub fn from_state(obs_dim: usize, act_dim: usize, config: SacConfig, state: SacState) -> Result<Self> {
         config.validate()?;
-        let h = config.hidden;
-        let actor_shape = MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim };
-        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
-        if state.actor.shape() != actor_shape
-            || state.critics.iter().chain(&state.targets).any(|q| q.shape() != q_shape)
-        {
-            return Err(Error::Checkpoint {
-                message: format!("learner state does not fit {obs_dim} observations, {act_dim} actions and width {h}"),
-            });
-        }
+        state.check(obs_dim, act_dim, config.hidden)?;
         let device = Device::Cpu;
         let actor = Mlp::from_mlp(&state.actor, &device)?;
         let q1 = Mlp::from_mlp(&state.critics[0], &device)?;
@@ -516,14 +441,23 @@ impl Learner for CandleSac {
             updates: self.updates,
         })
     }
-}
-
-/// `target <- source`, parameter by parameter.
-fn copy_into(target: &Mlp, source: &Mlp) -> Result<()> {
-    for (t, s) in target.vars().iter().zip(source.vars()) {
-        t.set(s.as_tensor())?;
+    fn imitate(&mut self, x: &[f32], labels: &[f32], learning_rate: f64) -> Result<f32> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let rows = labels.len() / ad.max(1);
+        if x.len() != rows * od || labels.len() != rows * ad {
+            return Err(Error::DimensionMismatch { what: "imitation batch", expected: rows * od, got: x.len() });
+        }
+        let xs = Tensor::from_slice(x, (rows, od), &self.device)?;
+        let ys = Tensor::from_slice(labels, (rows, ad), &self.device)?;
+        let loss = (self.actor_head(&xs)?.0.tanh()? - ys)?.sqr()?.mean_all()?;
+        let value = loss.to_scalar::<f32>()?;
+        let lr = self.actor_opt.lr;
+        self.actor_opt.lr = learning_rate;
+        let stepped = self.actor_opt.backward_step(&loss);
+        self.actor_opt.lr = lr;
+        stepped?;
+        Ok(value)
     }
-    Ok(())
 }
 
 /// `target <- tau source + (1 - tau) target`, parameter by parameter.

@@ -1,19 +1,19 @@
 //! Soft actor-critic with automatic entropy tuning (SPEC section 6; Haarnoja et al. 2018), hand-written.
 //!
 //! A tanh-squashed Gaussian actor, twin Q networks with Polyak-averaged targets, a learned temperature
-//! `alpha` (Adam on `log alpha`, Eq. (18)-(19) of the paper), and a preallocated replay buffer. The
-//! forward and backward passes of the three small perceptrons are written out by hand over flat `f32`
-//! parameter vectors: matrix products through faer on one thread, everything element-wise fused into
-//! single loops, Adam over whole parameter vectors, every buffer allocated once. The candle learner of
-//! [`crate::reference`] computes the same update with autograd; tests/sac.rs checks that both agree
-//! update for update from the same seed. Every random number (initial weights, minibatches,
-//! exploration noise) comes from one [`TrainRng`], whose state a checkpoint saves.
+//! `alpha` (Adam on `log alpha`, Eq. (18)-(19) of the paper), trained from the preallocated buffers of
+//! [`crate::replay`]. The forward and backward passes of the three small perceptrons are written out by
+//! hand over flat `f32` parameter vectors ([`crate::mlp`]: faer's products on one thread, element-wise
+//! passes fused, every buffer allocated once). The candle learner (`crate::reference`, feature `candle`)
+//! computes the same update with autograd; tests/candle.rs checks that both agree update for update from
+//! the same seed. Every random number (initial weights, minibatches, exploration noise) comes from one
+//! [`TrainRng`], whose state a checkpoint saves.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::learner::{GuideTerm, Learner, UpdateStats};
-use crate::mlp::{Adam, Mlp, MlpShape, MlpWork};
+use crate::learner::{GuideTerm, Learner, SacState, UpdateStats};
+use crate::mlp::{Mlp, MlpWork};
 use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
 
@@ -181,25 +181,6 @@ pub fn tanh_gaussian_log_density(eps: f32, u: f32, log_std: f32) -> f32 {
     gaussian - 2.0 * (std::f32::consts::LN_2 - u - softplus(-2.0 * u))
 }
 
-/// Everything a checkpoint needs to continue a learner exactly.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SacState {
-    /// The actor.
-    pub actor: Mlp,
-    /// The twin critics.
-    pub critics: [Mlp; 2],
-    /// Their Polyak targets.
-    pub targets: [Mlp; 2],
-    /// `ln alpha`.
-    pub log_alpha: f32,
-    /// Adam of the actor, of the two critics, of `ln alpha`.
-    pub adam: [Adam; 4],
-    /// The learner's RNG.
-    pub rng: TrainRng,
-    /// Gradient steps taken.
-    pub updates: u64,
-}
-
 /// The SAC learner.
 pub struct Sac {
     config: SacConfig,
@@ -228,6 +209,9 @@ pub struct Sac {
     guide_x: Vec<f32>,
     guide_y: Vec<f32>,
     guide_dy: Vec<f32>,
+    /// The imitation step's scratch ([`Learner::imitate`]), sized at its first call.
+    imitate_work: MlpWork,
+    imitate_dy: Vec<f32>,
 }
 
 impl Sac {
@@ -237,25 +221,7 @@ impl Sac {
     /// [`Error::InvalidConfig`] for a configuration out of its domain.
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
         config.validate()?;
-        let mut rng = TrainRng::seed_from_u64(seed);
-        let h = config.hidden;
-        let actor = Mlp::init(MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim }, &mut rng);
-        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
-        let q1 = Mlp::init(q_shape, &mut rng);
-        let q2 = Mlp::init(q_shape, &mut rng);
-        // The targets are drawn (as the reference does) and then overwritten by the critics.
-        let _ = Mlp::init(q_shape, &mut rng);
-        let _ = Mlp::init(q_shape, &mut rng);
-        let adam = [Adam::new(actor.params().len()), Adam::new(q_shape.len()), Adam::new(q_shape.len()), Adam::new(1)];
-        let state = SacState {
-            targets: [q1.clone(), q2.clone()],
-            critics: [q1, q2],
-            actor,
-            log_alpha: config.initial_alpha.ln() as f32,
-            adam,
-            rng,
-            updates: 0,
-        };
+        let state = SacState::initial(obs_dim, act_dim, &config, seed);
         Self::from_state(obs_dim, act_dim, config, state)
     }
 
@@ -267,17 +233,7 @@ impl Sac {
     pub fn from_state(obs_dim: usize, act_dim: usize, config: SacConfig, state: SacState) -> Result<Self> {
         config.validate()?;
         let h = config.hidden;
-        let actor_shape = MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim };
-        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
-        let nets_fit = state.actor.shape() == actor_shape
-            && state.critics.iter().chain(&state.targets).all(|q| q.shape() == q_shape);
-        let lens = [actor_shape.len(), q_shape.len(), q_shape.len(), 1];
-        let adam_fits = state.adam.iter().zip(lens).all(|(a, n)| a.m.len() == n && a.v.len() == n);
-        if !nets_fit || !adam_fits {
-            return Err(Error::Checkpoint {
-                message: format!("learner state does not fit {obs_dim} observations, {act_dim} actions and width {h}"),
-            });
-        }
+        let (actor_shape, q_shape) = state.check(obs_dim, act_dim, h)?;
         let b = config.batch_size;
         Ok(Self {
             obs_dim,
@@ -298,6 +254,8 @@ impl Sac {
             guide_x: Vec::new(),
             guide_y: Vec::new(),
             guide_dy: Vec::new(),
+            imitate_work: MlpWork::new(actor_shape, 0),
+            imitate_dy: Vec::new(),
             state,
             learning_rate: config.learning_rate,
             config,
@@ -605,5 +563,20 @@ impl Learner for Sac {
 
     fn state(&self) -> Result<SacState> {
         Ok(self.state.clone())
+    }
+
+    fn imitate(&mut self, x: &[f32], labels: &[f32], learning_rate: f64) -> Result<f32> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let rows = labels.len() / ad.max(1);
+        if x.len() != rows * od || labels.len() != rows * ad {
+            return Err(Error::DimensionMismatch { what: "imitation batch", expected: rows * od, got: x.len() });
+        }
+        if self.imitate_dy.len() != rows * 2 * ad {
+            self.imitate_work = MlpWork::new(self.state.actor.shape(), rows);
+            self.imitate_dy = vec![0.0; rows * 2 * ad];
+        }
+        let loss = crate::mlp::fit_gradient(&self.state.actor, &mut self.imitate_work, x, labels, &mut self.imitate_dy);
+        self.state.adam[0].step(learning_rate, self.state.actor.params_mut(), &self.imitate_work.grad);
+        Ok(loss)
     }
 }

@@ -7,17 +7,8 @@ use rand::{RngExt, SeedableRng};
 use spacebot_rl::reference::{CandleSac, polyak_tensors, tanh_gaussian_log_prob};
 use spacebot_rl::{ActorModel, Interface, ModelPolicy, ReplayBuffer, Sac, SacConfig};
 
-fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
-    let mut buffer = ReplayBuffer::new(obs_dim, act_dim, n);
-    for i in 0..n {
-        let x = i as f32 * 0.013;
-        let obs: Vec<f32> = (0..obs_dim).map(|k| (x + k as f32 * 0.7).sin()).collect();
-        let act: Vec<f32> = (0..act_dim).map(|k| (x * 1.3 + k as f32).cos() * 0.9).collect();
-        let next: Vec<f32> = obs.iter().map(|o| o * 0.95 + 0.01).collect();
-        buffer.push(&obs, &act, -(x.sin().abs()) * 3.0, &next, i % 7 == 3).unwrap();
-    }
-    buffer
-}
+mod common;
+use common::filled_buffer;
 
 #[test]
 fn hand_written_updates_match_candle_autograd() {
@@ -174,4 +165,57 @@ fn the_deployed_actor_matches_the_candle_actor_to_1e_5() {
         }
     }
     assert!(worst < 1e-5, "deployed actor differs from candle by {worst}");
+}
+
+#[test]
+fn the_candle_learner_trains_through_the_trainer_and_resumes_exactly() {
+    use spacebot_rl::{EpochOutcome, ExploreConfig, LearnerKind, Strategy, TrainConfig, Trainer};
+    use std::sync::atomic::AtomicBool;
+    let config = TrainConfig {
+        strategy: Strategy::RandomInit,
+        seed: 3,
+        epochs: 3,
+        episodes_per_epoch: 2,
+        test_episodes: 2,
+        max_steps: 20,
+        free_eval_every: 0,
+        learner: LearnerKind::Candle,
+        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 300, ..SacConfig::default() },
+        explore: ExploreConfig { warmup_steps: 20, ..ExploreConfig::default() },
+        ..TrainConfig::default()
+    };
+    let stop = AtomicBool::new(false);
+    let run = |t: &mut Trainer, epochs: usize| {
+        for _ in 0..epochs {
+            assert!(matches!(t.run_epoch(None, &stop).unwrap(), EpochOutcome::Finished(_)));
+        }
+    };
+    let mut straight = Trainer::new(config.clone()).unwrap();
+    assert_eq!(straight.learner().name(), "candle");
+    let before = straight.learner().actor().unwrap();
+    run(&mut straight, 3);
+    assert!(straight.progress().gradient_steps > 0);
+    assert_ne!(straight.learner().actor().unwrap(), before, "it learned");
+    let dir = std::env::temp_dir().join(format!("spacebot-candle-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut first = Trainer::new(config).unwrap();
+    run(&mut first, 2);
+    first.save(&dir, "test").unwrap();
+    drop(first);
+    let mut resumed = Trainer::resume(&dir).unwrap();
+    assert_eq!(resumed.learner().name(), "candle");
+    run(&mut resumed, 1);
+    assert_eq!(straight.learner().state().unwrap(), resumed.learner().state().unwrap(), "exact resume");
+    // The saved actor deploys without candle.
+    let model = ModelPolicy::load(&dir).unwrap();
+    assert_eq!(model.info().obs_dim, 14);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_learner_setting_round_trips_through_config_toml() {
+    let config = spacebot_rl::TrainConfig { learner: spacebot_rl::LearnerKind::Candle, ..Default::default() };
+    let text = config.to_toml().unwrap();
+    assert!(text.contains("learner = \"candle\""), "{text}");
+    assert_eq!(spacebot_rl::TrainConfig::from_toml(&text, "t").unwrap(), config);
 }

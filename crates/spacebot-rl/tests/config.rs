@@ -95,3 +95,11 @@ fn version_1_keys_move_to_their_tables_and_unknown_versions_are_refused() {
     let e = TrainConfig::from_toml("[sac]\nlearning_rat = 0.1\n", "x.toml").unwrap_err().to_string();
     assert!(e.contains("learning_rat"), "{e}");
 }
+
+#[cfg(not(feature = "candle"))]
+#[test]
+fn a_candle_run_without_the_feature_is_an_error_naming_it() {
+    let config = TrainConfig { learner: spacebot_rl::LearnerKind::Candle, ..TrainConfig::default() };
+    let e = spacebot_rl::Trainer::new(config).err().expect("refused").to_string();
+    assert!(e.contains("candle") && e.contains("feature"), "{e}");
+}

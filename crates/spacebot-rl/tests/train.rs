@@ -279,6 +279,21 @@ fn damaged_or_foreign_checkpoints_are_typed_errors() {
 
     // Missing directory.
     assert!(matches!(Trainer::resume(&dir.join("nowhere")), Err(Error::Io { .. })));
+    // A flipped byte anywhere (here in the replay buffer, the file's last bytes) is named by the manifest.
+    let manifest = spacebot_rl::Manifest::load(&dir).unwrap().expect("written by save");
+    assert_eq!(manifest.kind, spacebot_rl::ManifestKind::Checkpoint);
+    assert!(manifest.files.contains_key("checkpoint.safetensors") && manifest.files.contains_key("actor.json"));
+    let mut bytes = std::fs::read(&tensors).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 4;
+    std::fs::write(&tensors, &bytes).unwrap();
+    let e = Trainer::resume(&dir).err().expect("a flipped byte accepted");
+    assert!(e.to_string().contains("checkpoint.safetensors") && e.to_string().contains("manifest"), "{e}");
+    bytes[last] ^= 4;
+    std::fs::write(&tensors, &bytes).unwrap();
+    assert!(Trainer::resume(&dir).is_ok());
+    // Without the manifest (a run stopped between its writes) the files are still checked themselves.
+    std::fs::remove_file(dir.join(spacebot_rl::MANIFEST_FILE)).unwrap();
     // Truncated weights.
     let bytes = std::fs::read(&tensors).unwrap();
     std::fs::write(&tensors, &bytes[..bytes.len() / 2]).unwrap();

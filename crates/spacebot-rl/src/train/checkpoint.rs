@@ -11,10 +11,10 @@ use crate::config::TrainConfig;
 use crate::env::Environment;
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
+use crate::learner::SacState;
 use crate::mlp::{Adam, Mlp, MlpShape};
 use crate::replay::{GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::SacState;
 
 /// The JSON half of a checkpoint.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -129,6 +129,10 @@ impl Checkpoint {
     pub(super) fn read(dir: &Path) -> Result<Trainer> {
         let (tensors, json) = Self::files(dir);
         let bad = |message: String| Error::Checkpoint { message };
+        if let Some(manifest) = crate::manifest::Manifest::load(dir)? {
+            let names = [&tensors, &json].map(|p| p.file_name().and_then(|n| n.to_str()).unwrap_or_default());
+            manifest.verify(dir, &names)?;
+        }
         let text = crate::io::read(&json)?;
         let value: serde_json::Value = serde_json::from_slice(&text)
             .map_err(|e| bad(format!("{} is not a spacebot checkpoint: {e}", json.display())))?;
@@ -197,7 +201,7 @@ impl Checkpoint {
         if env.observation_len() != od || env.action_len() != ad {
             return Err(bad(format!("{}: the checkpoint is for another robot", json.display())));
         }
-        let learner = Trainer::learner_from_state(&config, od, ad, state)?;
+        let learner = crate::learner::build(config.learner, od, ad, config.sac.clone(), state)?;
         let best_actor = match body.progress.best_free {
             Some(_) => Some(net("best_actor", actor_shape)?),
             None => None,

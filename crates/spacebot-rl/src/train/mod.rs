@@ -19,18 +19,18 @@ use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
 use spacebot_geom::Clearances;
-use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG, Rejections};
+use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG};
 use spacebot_planner::{Observation, scale_into};
 
 use crate::config::{CONFIG_VERSION, ExploreConfig, Strategy, TrainConfig};
 use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
 use crate::error::{Error, Result};
 use crate::io::write_atomic;
-use crate::learner::{GuideTerm, Learner};
+use crate::learner::{GuideTerm, Learner, SacState};
+use crate::manifest::{Manifest, ManifestKind};
 use crate::mlp::Mlp;
 use crate::model::ActorModel;
 use crate::replay::{GuideBuffer, NStepWriter, ReplayBuffer};
-use crate::sac::{Sac, SacState};
 
 mod checkpoint;
 pub use checkpoint::Checkpoint;
@@ -335,7 +335,8 @@ impl Trainer {
         let env = Self::environment(&config)?;
         let obs_dim = env.observation_len();
         let act_dim = env.action_len();
-        let learner = Self::new_learner(&config, obs_dim, act_dim)?;
+        let state = SacState::initial(obs_dim, act_dim, &config.sac, config.seed);
+        let learner = crate::learner::build(config.learner, obs_dim, act_dim, config.sac.clone(), state)?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
         let joints = env.simulator().robot().joints();
         let q_m0 = Q_M0_DEG.iter().take(joints).map(|d| d.to_radians()).collect();
@@ -353,58 +354,6 @@ impl Trainer {
             guide_corrections: 0,
         };
         Self::assemble(config, env, learner, buffer, progress, Vec::new())
-    }
-
-    /// A fresh learner of the configured kind ([`TrainConfig::learner`]).
-    fn new_learner(config: &TrainConfig, obs_dim: usize, act_dim: usize) -> Result<Box<dyn Learner>> {
-        match config.learner {
-            crate::config::LearnerKind::HandWritten => {
-                Ok(Box::new(Sac::new(obs_dim, act_dim, config.sac.clone(), config.seed)?))
-            }
-            crate::config::LearnerKind::Candle => Self::candle_learner(config, obs_dim, act_dim),
-        }
-    }
-
-    /// A learner of the configured kind continuing from `state` (checkpoints).
-    fn learner_from_state(
-        config: &TrainConfig,
-        obs_dim: usize,
-        act_dim: usize,
-        state: SacState,
-    ) -> Result<Box<dyn Learner>> {
-        match config.learner {
-            crate::config::LearnerKind::HandWritten => {
-                Ok(Box::new(Sac::from_state(obs_dim, act_dim, config.sac.clone(), state)?))
-            }
-            crate::config::LearnerKind::Candle => {
-                #[cfg(feature = "candle")]
-                return Ok(Box::new(crate::reference::CandleSac::from_state(
-                    obs_dim,
-                    act_dim,
-                    config.sac.clone(),
-                    state,
-                )?));
-                #[cfg(not(feature = "candle"))]
-                {
-                    let _ = state;
-                    Self::candle_learner(config, obs_dim, act_dim)
-                }
-            }
-        }
-    }
-
-    #[cfg(feature = "candle")]
-    fn candle_learner(config: &TrainConfig, obs_dim: usize, act_dim: usize) -> Result<Box<dyn Learner>> {
-        Ok(Box::new(crate::reference::CandleSac::new(obs_dim, act_dim, config.sac.clone(), config.seed)?))
-    }
-
-    #[cfg(not(feature = "candle"))]
-    fn candle_learner(_: &TrainConfig, _: usize, _: usize) -> Result<Box<dyn Learner>> {
-        Err(Error::InvalidConfig {
-            message: "learner = \"candle\" needs spacebot-rl's `candle` feature (cargo xtask train: \
-                      --features spacebot-rl/candle)"
-                .into(),
-        })
     }
 
     fn environment(config: &TrainConfig) -> Result<NullSpaceEnv<FixedEpisode>> {
@@ -602,56 +551,20 @@ impl Trainer {
                 Ok(set.episodes[0].clone())
             }
             Strategy::Curriculum => {
-                let mut rng = StdRng::seed_from_u64(seed);
-                let mut rejections = Rejections::default();
-                let mut q = q_m0.to_vec();
-                // The obstacle rule may admit no obstacle around a configuration (rare); then the start
-                // configuration takes a curriculum step and placement is tried again.
-                for _ in 0..100 {
-                    let state = RobotState::new(
-                        nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]),
-                        JointVector::from_column_slice(&q),
-                    );
-                    robot.update_frames(&state, &mut self.frames)?;
-                    if let Some(placed) = episodes::place_obstacles(
-                        &self.frames,
-                        &geometry,
-                        k,
-                        &mut rng,
-                        &mut self.clearances,
-                        &mut rejections,
-                    )? {
-                        return Ok(Episode {
-                            base: BASE,
-                            q,
-                            obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
-                        });
-                    }
-                    q = self.curriculum_step(&q, &mut rng)?;
-                }
-                Err(Error::InvalidConfig { message: format!("no obstacle can be placed near q_m0 = {q_m0:?}") })
+                let walk = (q_m0, k, self.config.curriculum_step_deg);
+                episodes::curriculum_episode(&robot, &geometry, walk, seed, &mut self.frames, &mut self.clearances)?
+                    .ok_or_else(|| Error::InvalidConfig {
+                        message: format!("no obstacle can be placed near q_m0 = {q_m0:?}"),
+                    })
             }
         }
     }
 
-    /// `q + uniform(-step, step)` per joint, reflected at the joint limits; `q` itself if that
-    /// self-intersects.
+    /// One step of the curriculum's walk of `q` ([`episodes::curriculum_step`]).
     fn curriculum_step(&mut self, q: &[Real], rng: &mut StdRng) -> Result<Vec<Real>> {
         let robot = self.env.simulator().robot().clone();
-        let step = self.config.curriculum_step_deg.to_radians();
-        let next: Vec<Real> = q
-            .iter()
-            .enumerate()
-            .map(|(j, v)| {
-                let d = if step > 0.0 { rng.random_range(-step..step) } else { 0.0 };
-                reflect_into(v + d, robot.q_min()[j], robot.q_max()[j])
-            })
-            .collect();
-        let state =
-            RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::from_column_slice(&next));
-        robot.update_frames(&state, &mut self.frames)?;
-        let half = self.env.geometry().config().base_half_size;
-        Ok(if episodes::self_intersects(&self.frames, half) { q.to_vec() } else { next })
+        let geometry = *self.env.geometry();
+        Ok(episodes::curriculum_step(&robot, &geometry, q, self.config.curriculum_step_deg, rng, &mut self.frames)?)
     }
 
     fn start(&mut self, episode: &Episode) -> Result<()> {
@@ -900,10 +813,16 @@ impl Trainer {
             create(&snapshot)?;
             model.save(&snapshot)?;
         }
+        // The manifest goes first and comes back last: a run stopped in between leaves none (the files
+        // then load unchecked, as before manifests) rather than one that no longer fits them.
+        Manifest::remove(dir)?;
         Checkpoint::write(self, dir)?;
         write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
         write_atomic(&dir.join("config.toml"), self.config.to_toml()?.as_bytes())?;
-        model.save_versioned(dir, Some(CONFIG_VERSION))
+        model.save_versioned(dir, Some(CONFIG_VERSION))?;
+        let (tensors, json) = Checkpoint::files(dir);
+        let names = [&ActorModel::FILES[..], &[file_name(&tensors), file_name(&json)]].concat();
+        Manifest::of_files(dir, ManifestKind::Checkpoint, Some(CONFIG_VERSION), &names)?.save(dir)
     }
 
     /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
@@ -921,37 +840,7 @@ impl Trainer {
     }
 }
 
-/// `x` folded back into `[lo, hi]` by reflection at the bounds (clamped if it overshoots by more than
-/// the width). The curriculum's walk uses it to stay within the joint limits: clipping instead would
-/// park `q_m0` exactly at a limit, where the joint cannot move and most obstacles cannot be cleared.
-pub fn reflect_into(x: Real, lo: Real, hi: Real) -> Real {
-    let folded = if x > hi {
-        2.0 * hi - x
-    } else if x < lo {
-        2.0 * lo - x
-    } else {
-        x
-    };
-    folded.clamp(lo, hi)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::reflect_into;
-
-    #[test]
-    fn reflection_folds_overshoot_back_inside() {
-        assert_eq!(reflect_into(0.5, 0.0, 1.0), 0.5);
-        assert!((reflect_into(1.2, 0.0, 1.0) - 0.8).abs() < 1e-15);
-        assert!((reflect_into(-0.3, 0.0, 1.0) - 0.3).abs() < 1e-15);
-        assert_eq!(reflect_into(5.0, 0.0, 1.0), 0.0);
-        // A walk from the limit leaves it: never parked at the bound.
-        let mut x = 1.0;
-        let mut at_bound = 0;
-        for k in 0..1000 {
-            x = reflect_into(x + 0.2 * ((k as f64 * 0.7).sin()), 0.0, 1.0);
-            at_bound += usize::from(x == 0.0 || x == 1.0);
-        }
-        assert!(at_bound < 5, "{at_bound} steps at a bound");
-    }
+/// The file name of `path` (the checkpoint's are fixed ASCII names).
+fn file_name(path: &Path) -> &str {
+    path.file_name().and_then(|n| n.to_str()).unwrap_or_default()
 }
