@@ -89,6 +89,18 @@ pub trait Learner {
     fn imitate(&mut self, x: &[f32], labels: &[f32], learning_rate: f64) -> Result<f32>;
 }
 
+/// The rows of an imitation batch (`x` of `obs_dim`, `labels` of `act_dim` per row).
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] when the two do not hold the same whole number of rows.
+pub fn imitation_rows(x: &[f32], labels: &[f32], (obs_dim, act_dim): (usize, usize)) -> Result<usize> {
+    let rows = labels.len() / act_dim.max(1);
+    if x.len() != rows * obs_dim || labels.len() != rows * act_dim {
+        return Err(Error::DimensionMismatch { what: "imitation batch", expected: rows * obs_dim, got: x.len() });
+    }
+    Ok(rows)
+}
+
 /// A learner of `kind` continuing from `state` (a fresh one from [`SacState::initial`]).
 ///
 /// # Errors

@@ -176,21 +176,19 @@ pub struct CandleSac {
 }
 
 impl CandleSac {
-    /// A learner for `obs_dim` observations and `act_dim` actions, all randomness from `seed`.
+    /// The candle twin of [`crate::Sac::new`]: the same initial weights from the same `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a configuration out of its domain.
+    /// As [`crate::Sac::new`].
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
-        config.validate()?;
         let state = SacState::initial(obs_dim, act_dim, &config, seed);
         Self::from_state(obs_dim, act_dim, config, state)
     }
 
-    /// A learner continuing from `state` (checkpoints; the layout of [`crate::Sac`]'s).
+    /// The candle twin of [`crate::Sac::from_state`] (checkpoints; the same layout).
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a bad configuration; [`Error::Checkpoint`] when the networks or
-    /// optimiser moments do not fit the dimensions and width.
+    /// As [`crate::Sac::from_state`].
     pub fn from_state(obs_dim: usize, act_dim: usize, config: SacConfig, state: SacState) -> Result<Self> {
         config.validate()?;
         state.check(obs_dim, act_dim, config.hidden)?;
@@ -443,10 +441,7 @@ impl Learner for CandleSac {
     }
     fn imitate(&mut self, x: &[f32], labels: &[f32], learning_rate: f64) -> Result<f32> {
         let (od, ad) = (self.obs_dim, self.act_dim);
-        let rows = labels.len() / ad.max(1);
-        if x.len() != rows * od || labels.len() != rows * ad {
-            return Err(Error::DimensionMismatch { what: "imitation batch", expected: rows * od, got: x.len() });
-        }
+        let rows = crate::learner::imitation_rows(x, labels, (od, ad))?;
         let xs = Tensor::from_slice(x, (rows, od), &self.device)?;
         let ys = Tensor::from_slice(labels, (rows, ad), &self.device)?;
         let loss = (self.actor_head(&xs)?.0.tanh()? - ys)?.sqr()?.mean_all()?;

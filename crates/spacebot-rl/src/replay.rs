@@ -40,26 +40,14 @@ pub struct ReplayBuffer {
     obs_dim: usize,
     act_dim: usize,
     ring: Ring,
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    reward: Vec<f32>,
-    next_obs: Vec<f32>,
-    terminated: Vec<f32>,
+    /// The stored transitions, one row per slot of the ring.
+    data: Batch,
 }
 
 impl ReplayBuffer {
     /// A buffer for `capacity` transitions.
     pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
-        Self {
-            obs_dim,
-            act_dim,
-            ring: Ring::new(capacity),
-            obs: vec![0.0; capacity * obs_dim],
-            act: vec![0.0; capacity * act_dim],
-            reward: vec![0.0; capacity],
-            next_obs: vec![0.0; capacity * obs_dim],
-            terminated: vec![0.0; capacity],
-        }
+        Self { obs_dim, act_dim, ring: Ring::new(capacity), data: Batch::new(capacity, obs_dim, act_dim) }
     }
 
     /// Stored transitions.
@@ -84,25 +72,25 @@ impl ReplayBuffer {
         check("observation", self.obs_dim, obs.len())?;
         check("next observation", self.obs_dim, next_obs.len())?;
         check("action", self.act_dim, act.len())?;
-        let i = self.ring.advance();
-        self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
-        self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
-        self.act[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(act);
-        self.reward[i] = reward;
-        self.terminated[i] = f32::from(u8::from(terminated));
+        let (i, d) = (self.ring.advance(), &mut self.data);
+        d.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
+        d.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
+        d.act[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(act);
+        d.reward[i] = reward;
+        d.terminated[i] = f32::from(u8::from(terminated));
         Ok(())
     }
 
     /// Draws a minibatch (indices uniform with replacement, `batch.len()` of them, from `rng`).
     pub fn sample(&self, rng: &mut TrainRng, batch: &mut Batch) {
-        let (od, ad) = (self.obs_dim, self.act_dim);
+        let (od, ad, d) = (self.obs_dim, self.act_dim, &self.data);
         for row in 0..batch.size {
             let k = rng.random_range(0..self.ring.len);
-            batch.obs[row * od..(row + 1) * od].copy_from_slice(&self.obs[k * od..(k + 1) * od]);
-            batch.act[row * ad..(row + 1) * ad].copy_from_slice(&self.act[k * ad..(k + 1) * ad]);
-            batch.reward[row] = self.reward[k];
-            batch.next_obs[row * od..(row + 1) * od].copy_from_slice(&self.next_obs[k * od..(k + 1) * od]);
-            batch.terminated[row] = self.terminated[k];
+            batch.obs[row * od..(row + 1) * od].copy_from_slice(&d.obs[k * od..(k + 1) * od]);
+            batch.act[row * ad..(row + 1) * ad].copy_from_slice(&d.act[k * ad..(k + 1) * ad]);
+            batch.reward[row] = d.reward[k];
+            batch.next_obs[row * od..(row + 1) * od].copy_from_slice(&d.next_obs[k * od..(k + 1) * od]);
+            batch.terminated[row] = d.terminated[k];
         }
     }
 
@@ -124,7 +112,8 @@ impl ReplayBuffer {
     /// The stored columns, full capacity: observations, actions, rewards, next observations, termination
     /// flags (checkpoints).
     pub fn columns(&self) -> [&[f32]; 5] {
-        [&self.obs, &self.act, &self.reward, &self.next_obs, &self.terminated]
+        let d = &self.data;
+        [&d.obs, &d.act, &d.reward, &d.next_obs, &d.terminated]
     }
 
     /// A buffer restored from its columns, length and cursor (checkpoints).
@@ -149,7 +138,7 @@ impl ReplayBuffer {
         let Some(ring) = Ring::restore(capacity, len, cursor).filter(|_| fits) else {
             return Err(Error::Checkpoint { message: "replay buffer columns do not fit its dimensions".into() });
         };
-        Ok(Self { obs_dim, act_dim, ring, obs, act, reward, next_obs, terminated })
+        Ok(Self { obs_dim, act_dim, ring, data: Batch { size: capacity, obs, act, reward, next_obs, terminated } })
     }
 }
 

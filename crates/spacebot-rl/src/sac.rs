@@ -567,10 +567,7 @@ impl Learner for Sac {
 
     fn imitate(&mut self, x: &[f32], labels: &[f32], learning_rate: f64) -> Result<f32> {
         let (od, ad) = (self.obs_dim, self.act_dim);
-        let rows = labels.len() / ad.max(1);
-        if x.len() != rows * od || labels.len() != rows * ad {
-            return Err(Error::DimensionMismatch { what: "imitation batch", expected: rows * od, got: x.len() });
-        }
+        let rows = crate::learner::imitation_rows(x, labels, (od, ad))?;
         if self.imitate_dy.len() != rows * 2 * ad {
             self.imitate_work = MlpWork::new(self.state.actor.shape(), rows);
             self.imitate_dy = vec![0.0; rows * 2 * ad];
