@@ -373,22 +373,14 @@ fn summary_table(
         "| method | learns from the oracle | E4 `free` | `near-start` | `free` collisions | E5 min clearance |"
     )?;
     writeln!(md, "|---|---|---|---|---|---|")?;
-    writeln!(
-        md,
-        "| paper formulation, curriculum (1 seed) | no | {} | {} | {} | {} |",
-        pct(free.rl.fraction_of_ceiling()),
-        pct(near.rl.fraction_of_ceiling()),
-        free.rl.collisions,
-        mm(rl_e5)
-    )?;
-    writeln!(
-        md,
-        "| GPM (log-barrier) | no | {} | {} | {} | {} |",
-        pct(free.gpm.fraction_of_ceiling()),
-        pct(near.gpm.fraction_of_ceiling()),
-        free.gpm.collisions,
-        mm(gpm_e5)
-    )?;
+    let classical = [
+        ("paper formulation, curriculum (1 seed)", &free.rl, &near.rl, rl_e5),
+        ("GPM (log-barrier)", &free.gpm, &near.gpm, gpm_e5),
+    ];
+    for (label, f, n, e5) in classical {
+        let (f_share, n_share) = (pct(f.fraction_of_ceiling()), pct(n.fraction_of_ceiling()));
+        writeln!(md, "| {label} | no | {f_share} | {n_share} | {} | {} |", f.collisions, mm(e5))?;
+    }
     let mut families: Vec<&str> = Vec::new();
     for b in beyond.iter().filter(|b| b.policy.members() == 1) {
         if !families.contains(&family(&b.name)) {

@@ -542,17 +542,16 @@ impl Trainer {
 
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
     fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode> {
-        let robot = self.env.simulator().robot().clone();
-        let geometry = *self.env.geometry();
+        let (robot, geometry) = (self.env.simulator().robot(), self.env.geometry());
         let k = self.config.obstacles;
         match self.config.strategy {
             Strategy::RandomInit => {
-                let set = episodes::generate(&robot, &geometry, Distribution::Free, 1, k, seed)?;
+                let set = episodes::generate(robot, geometry, Distribution::Free, 1, k, seed)?;
                 Ok(set.episodes[0].clone())
             }
             Strategy::Curriculum => {
                 let walk = (q_m0, k, self.config.curriculum_step_deg);
-                episodes::curriculum_episode(&robot, &geometry, walk, seed, &mut self.frames, &mut self.clearances)?
+                episodes::curriculum_episode(robot, geometry, walk, seed, &mut self.frames, &mut self.clearances)?
                     .ok_or_else(|| Error::InvalidConfig {
                         message: format!("no obstacle can be placed near q_m0 = {q_m0:?}"),
                     })
@@ -562,9 +561,8 @@ impl Trainer {
 
     /// One step of the curriculum's walk of `q` ([`episodes::curriculum_step`]).
     fn curriculum_step(&mut self, q: &[Real], rng: &mut StdRng) -> Result<Vec<Real>> {
-        let robot = self.env.simulator().robot().clone();
-        let geometry = *self.env.geometry();
-        Ok(episodes::curriculum_step(&robot, &geometry, q, self.config.curriculum_step_deg, rng, &mut self.frames)?)
+        let (robot, geometry) = (self.env.simulator().robot(), self.env.geometry());
+        Ok(episodes::curriculum_step(robot, geometry, q, self.config.curriculum_step_deg, rng, &mut self.frames)?)
     }
 
     fn start(&mut self, episode: &Episode) -> Result<()> {
