@@ -22,6 +22,7 @@ pub struct Inertial {
     /// Mass, kg.
     pub mass: f64,
     /// Centre of mass in the body's own frame, m.
+    #[serde(deserialize_with = "crate::math::exact_array")]
     pub centroid: [f64; 2],
     /// Moment of inertia about the z axis through the centre of mass, kg m^2.
     pub inertia: f64,
@@ -210,7 +211,7 @@ impl RobotDescription {
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
         let text = self.to_toml_string()?;
-        write_atomic(path, text.as_bytes()).map_err(|source| Error::Io { path: path.display().to_string(), source })
+        crate::files::write_atomic(path, text.as_bytes()).map_err(|source| Error::Io { path: path.display().to_string(), source })
     }
 
     /// A built-in description by name (`paper` or `uniform-rod`) or, failing that, a TOML file path.
@@ -319,23 +320,4 @@ fn check_inertial(prefix: &str, body: &Inertial) -> Result<()> {
     positive("inertia", body.inertia)?;
     check_finite_field(&format!("{prefix}.centroid[0]"), body.centroid[0])?;
     check_finite_field(&format!("{prefix}.centroid[1]"), body.centroid[1])
-}
-
-/// Writes `bytes` to `path` atomically: a temporary sibling file is written, flushed and renamed over
-/// `path`, so a reader sees either the old file or the new one, never a truncated one.
-///
-/// # Errors
-/// Any I/O error of the write or the rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
-    {
-        let mut file = std::fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-    }
-    std::fs::rename(&tmp, path).inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
 }

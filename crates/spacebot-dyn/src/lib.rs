@@ -3,14 +3,16 @@
 pub mod description;
 pub mod dynamics;
 pub mod error;
+pub mod files;
 pub mod jacobian;
 pub mod math;
 pub mod propagate;
 pub mod robot;
 
-pub use description::{EndEffector, Inertial, JointSpec, Mount, ParameterSet, RobotDescription, write_atomic};
+pub use description::{EndEffector, Inertial, JointSpec, Mount, ParameterSet, RobotDescription};
 pub use dynamics::Dynamics;
 pub use error::{Error, Result};
+pub use files::write_atomic;
 pub use jacobian::{GeneralizedJacobian, PseudoinverseConfig};
 pub use propagate::{Command, LimitEvent, PropagationConfig, Propagator, StepReport, SubStep};
 pub use robot::{BodyId, Frames, FreeFloatingRobot, MAX_JOINTS, RobotState};

@@ -46,3 +46,18 @@ pub fn rotate(theta: Real, v: Vec2) -> Vec2 {
     let (s, c) = theta.sin_cos();
     Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
 }
+
+/// Fixed-length arrays read from files with their length checked: TOML's reader fills a `[f64; N]`
+/// from the first `N` numbers of a longer array and drops the rest. Use as
+/// `#[serde(deserialize_with = "spacebot_dyn::math::exact_array")]`.
+///
+/// # Errors
+/// The deserialiser's error, naming the expected and the given length.
+pub fn exact_array<'de, D: serde::Deserializer<'de>, const N: usize>(d: D) -> std::result::Result<[f64; N], D::Error> {
+    use serde::Deserialize;
+    let values = Vec::<f64>::deserialize(d)?;
+    let len = values.len();
+    values.try_into().map_err(|_| {
+        serde::de::Error::invalid_length(len, &format!("an array of exactly {N} numbers").as_str())
+    })
+}

@@ -289,16 +289,27 @@ pub fn generate(
     obstacles: usize,
     seed: u64,
 ) -> Result<EpisodeSet> {
+    crate::check_count("episodes", count, crate::MAX_EPISODES)?;
+    crate::check_count("obstacles", obstacles, crate::MAX_OBSTACLES)?;
     let mut rng = StdRng::seed_from_u64(seed);
     let mut rejections = Rejections::default();
-    let mut episodes = Vec::with_capacity(count);
+    let mut episodes = Vec::with_capacity(count.min(1024));
     let mut frames = Frames::new(robot);
     let mut clearances = Clearances::new(robot);
     let n = robot.joints();
     const ATTEMPTS: usize = 100_000;
+    const FIRST_ATTEMPTS: usize = 2_000;
     let mut attempts = 0;
     while episodes.len() < count {
         attempts += 1;
+        if episodes.is_empty() && attempts > FIRST_ATTEMPTS {
+            return Err(Error::InvalidScenario {
+                message: format!(
+                    "no episode with {obstacles} obstacles in {FIRST_ATTEMPTS} configurations: the obstacle rule \
+                     cannot place that many around this arm (try fewer)"
+                ),
+            });
+        }
         if attempts > ATTEMPTS * count.max(1) {
             return Err(Error::InvalidScenario {
                 message: format!(
@@ -358,7 +369,9 @@ impl EpisodeSet {
             std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
         let set: Self =
             serde_json::from_str(&text).map_err(|e| Error::Parse { message: format!("episodes file: {e}") })?;
+        crate::check_count("episodes", set.episodes.len(), crate::MAX_EPISODES)?;
         for (i, e) in set.episodes.iter().enumerate() {
+            crate::check_count(&format!("episode {i}: obstacles"), e.obstacles.len(), crate::MAX_OBSTACLES)?;
             let finite = e.base.iter().chain(&e.q).chain(e.obstacles.iter().flatten()).all(|v| v.is_finite());
             if !finite {
                 return Err(Error::Parse { message: format!("episodes file: episode {i} has a non-finite number") });

@@ -132,13 +132,16 @@ pub enum ObstacleMotion {
     /// At rest.
     Static {
         /// Position, m.
+        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
         position: [Real; 2],
     },
     /// From `start` to `end` at constant speed over `duration` s, then at rest.
     Linear {
         /// Start, m.
+        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
         start: [Real; 2],
         /// End, m.
+        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
         end: [Real; 2],
         /// Travel time, s.
         duration: Real,
@@ -146,8 +149,10 @@ pub enum ObstacleMotion {
     /// From `start` to `end` on an LSPB profile.
     Lspb {
         /// Start, m.
+        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
         start: [Real; 2],
         /// End, m.
+        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
         end: [Real; 2],
         /// Travel time, s.
         duration: Real,

@@ -20,6 +20,7 @@ pub enum TaskSpec {
     /// A straight line from the initial end-effector position to `end` (m) on an LSPB profile.
     Line {
         /// Target, m.
+        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
         end: [Real; 2],
         /// Duration, s.
         duration: Real,
@@ -43,6 +44,7 @@ pub struct ObstacleSpec {
 #[serde(deny_unknown_fields)]
 pub struct InitialSpec {
     /// Base position, m.
+    #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
     pub base: [Real; 2],
     /// Base orientation, degrees.
     #[serde(default)]
@@ -246,6 +248,9 @@ impl Scenario {
     /// # Errors
     /// [`Error::InvalidScenario`] or [`Error::InvalidProfile`] saying what is wrong.
     pub fn validate(&self) -> Result<()> {
+        crate::check_name(&self.name)?;
+        crate::check_count("steps", self.steps, crate::MAX_STEPS)?;
+        crate::check_count("obstacles", self.obstacles.len(), crate::MAX_OBSTACLES)?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(Error::InvalidScenario { message: format!("dt = {} must be finite and > 0", self.dt) });
         }

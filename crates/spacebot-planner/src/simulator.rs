@@ -88,7 +88,7 @@ impl Trace {
         columns.push("clearance_base".into());
         columns.extend((1..=joints).map(|j| format!("clearance_link{j}")));
         let width = columns.len();
-        Self { columns, data: Vec::with_capacity(capacity * width) }
+        Self { columns, data: Vec::with_capacity(capacity.min(4096) * width) }
     }
 
     /// The column names.
@@ -188,7 +188,7 @@ impl Simulator {
             qdot: JointVector::zeros(n),
             phi: JointVector::zeros(n),
             hold_point: start,
-            policy_times: Vec::with_capacity(scenario.steps),
+            policy_times: Vec::with_capacity(scenario.steps.min(4096)),
             time: 0.0,
             steps: 0,
             obstacles,

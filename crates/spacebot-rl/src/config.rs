@@ -19,6 +19,9 @@ use crate::sac::SacConfig;
 /// The version [`TrainConfig`] writes.
 pub const CONFIG_VERSION: u32 = 2;
 
+/// Most epochs of a run, and most episodes of an epoch.
+pub const MAX_EPOCHS: usize = 1_000_000;
+
 /// The last revision that had the options version 2 removed.
 pub const REMOVED_AFTER: &str = "5293678";
 
@@ -349,6 +352,26 @@ impl TrainConfig {
             return bad("version must be 2 (a version-1 file is migrated by TrainConfig::load)");
         }
         self.sac.validate()?;
+        self.reward.validate()?;
+        if self.epochs == 0 {
+            return bad("epochs must be >= 1");
+        }
+        let counts = [
+            ("epochs", self.epochs, MAX_EPOCHS),
+            ("episodes_per_epoch", self.episodes_per_epoch, MAX_EPOCHS),
+            ("test_episodes", self.test_episodes, spacebot_planner::MAX_EPISODES),
+            ("free_eval_episodes", self.free_eval_episodes, spacebot_planner::MAX_EPISODES),
+            ("max_steps", self.max_steps, spacebot_planner::MAX_STEPS),
+            ("obstacles", self.obstacles, spacebot_planner::MAX_OBSTACLES),
+            ("action_repeat", self.action_repeat, spacebot_planner::MAX_STEPS),
+            ("guide.capacity", self.guide.capacity, crate::sac::MAX_BUFFER),
+            ("guide.batch", self.guide.batch, crate::sac::MAX_BATCH),
+        ];
+        for (what, value, max) in counts {
+            if value > max {
+                return Err(Error::InvalidConfig { message: format!("{what} = {value} is above the maximum {max}") });
+            }
+        }
         if self.episodes_per_epoch == 0 || self.max_steps == 0 || self.obstacles == 0 || self.action_repeat == 0 {
             return bad("episodes_per_epoch, max_steps, obstacles and action_repeat must be >= 1");
         }

@@ -63,6 +63,28 @@ impl Default for RewardConfig {
 }
 
 impl RewardConfig {
+    /// Checks that every constant is finite and `a < b` (Eq. (15) is defined).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the constant.
+    pub fn validate(&self) -> Result<()> {
+        let constants = [
+            ("lambda_1", self.lambda_1),
+            ("lambda_2", self.lambda_2),
+            ("collision_penalty", self.collision_penalty),
+            ("success_reward", self.success_reward),
+            ("a", self.a),
+            ("b", self.b),
+        ];
+        if let Some((name, value)) = constants.into_iter().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::InvalidConfig { message: format!("reward.{name} = {value} must be finite") });
+        }
+        if self.a >= self.b {
+            return Err(Error::InvalidConfig { message: format!("reward.a = {} must be below reward.b = {}", self.a, self.b) });
+        }
+        Ok(())
+    }
+
     /// One component's term of Eq. (15) for clearance `d` (m) and safe distance `d_s`:
     /// `min(ln(((e^b - e^a) / d_s) d + e^a) - b, 0)`: `a - b` at contact, 0 from `d_s` on.
     pub fn obstacle_term(&self, d: Real, safe_distance: Real) -> Real {

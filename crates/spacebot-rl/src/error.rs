@@ -14,6 +14,14 @@ pub enum Error {
         /// The length received.
         got: usize,
     },
+    /// Training produced a value that is not finite; the run stops before saving it.
+    #[error("training diverged in epoch {epoch}: {what} (the last good checkpoint is kept)")]
+    Diverged {
+        /// What diverged, and where.
+        what: String,
+        /// The epoch under way.
+        epoch: usize,
+    },
     /// A NaN or an infinity in an input.
     #[error("{what}[{index}] is not finite")]
     NonFinite {

@@ -10,20 +10,64 @@ use safetensors::tensor::{Dtype, SafeTensors, View};
 
 use crate::error::{Error, Result};
 
-/// Writes `bytes` to `path` atomically, creating the parent directory.
+/// Writes `bytes` to `path` atomically, creating the parent directory: the workspace's one
+/// [`spacebot_dyn::files::write_atomic`] (a synced temporary sibling renamed over `path`).
 ///
 /// # Errors
 /// [`Error::Io`] naming the file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |source| Error::Io { path: path.to_path_buf(), source };
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(io)?;
+    spacebot_dyn::files::write_atomic(path, bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// The file in a run's folder that names its current save (see [`resolve_saved`]).
+pub const CURRENT_FILE: &str = "CURRENT";
+
+/// The prefix of a save's folder name (`save-000012`).
+pub const SAVE_PREFIX: &str = "save-";
+
+/// Where the files of `path` are now. A training run's folder holds its checkpoint, actor, `train.csv`
+/// and `config.toml` in one save folder that `CURRENT` names, switched atomically at each save: for a
+/// run folder this is that save folder; for a path under a run folder that does not exist by itself
+/// (`run/best`, `run/train.csv`), the same path under the save folder; any other path is itself.
+///
+/// # Errors
+/// [`Error::Checkpoint`] for a `CURRENT` that names no save folder.
+pub fn resolve_saved(path: &Path) -> Result<PathBuf> {
+    if let Some(save) = current_save(path)? {
+        return Ok(save);
     }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp{}", std::process::id()));
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|source| Error::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, path).map_err(io)
+    if !path.exists()
+        && let (Some(parent), Some(name)) = (path.parent(), path.file_name())
+        && let Some(save) = current_save(parent)?
+    {
+        return Ok(save.join(name));
+    }
+    Ok(path.to_path_buf())
+}
+
+/// The save folder that `dir/CURRENT` names, `None` without one.
+///
+/// # Errors
+/// [`Error::Checkpoint`] for a `CURRENT` that is unreadable or names no save folder of `dir`.
+pub fn current_save(dir: &Path) -> Result<Option<PathBuf>> {
+    let pointer = dir.join(CURRENT_FILE);
+    if !pointer.is_file() {
+        return Ok(None);
+    }
+    let text = read(&pointer)?;
+    let name = String::from_utf8_lossy(&text).trim().to_string();
+    let valid = name.strip_prefix(SAVE_PREFIX).is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+    let save = dir.join(&name);
+    if !valid || !save.is_dir() {
+        return Err(Error::Checkpoint {
+            message: format!(
+                "{} names {name:?}, which is not a save folder of {}",
+                pointer.display(),
+                dir.display()
+            ),
+        });
+    }
+    Ok(Some(save))
 }
 
 /// Reads a whole file.
@@ -97,9 +141,16 @@ impl TensorWriter {
     /// # Errors
     /// [`Error::Io`]; [`Error::Checkpoint`] if safetensors refuses the data.
     pub fn write(self, path: &Path) -> Result<()> {
-        let bytes = safetensors::serialize(self.tensors, Some(self.metadata))
-            .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", path.display()) })?;
-        write_atomic(path, &bytes)
+        write_atomic(path, &self.to_bytes()?)
+    }
+
+    /// The file's bytes.
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] if safetensors refuses the data.
+    pub fn to_bytes(self) -> Result<Vec<u8>> {
+        safetensors::serialize(self.tensors, Some(self.metadata))
+            .map_err(|e| Error::Checkpoint { message: format!("safetensors refused the tensors: {e}") })
     }
 }
 

@@ -169,6 +169,32 @@ impl SacState {
         }
     }
 
+    /// The first value that is not finite, named (`critic1 parameter 12`, `adam2.v[5]`, `ln alpha`):
+    /// the optimiser moments first (where a divergence starts), then the networks.
+    pub fn first_non_finite(&self) -> Option<String> {
+        let first = |values: &[f32]| values.iter().position(|v| !v.is_finite());
+        for (k, adam) in self.adam.iter().enumerate() {
+            for (moment, values) in [("m", &adam.m), ("v", &adam.v)] {
+                if let Some(i) = first(values) {
+                    return Some(format!("optimiser moment adam{k}.{moment}[{i}] = {}", values[i]));
+                }
+            }
+        }
+        let nets = [
+            ("actor", &self.actor),
+            ("critic1", &self.critics[0]),
+            ("critic2", &self.critics[1]),
+            ("target1", &self.targets[0]),
+            ("target2", &self.targets[1]),
+        ];
+        for (name, net) in nets {
+            if let Some(i) = first(net.params()) {
+                return Some(format!("{name} parameter {i} = {}", net.params()[i]));
+            }
+        }
+        (!self.log_alpha.is_finite()).then(|| format!("ln alpha = {}", self.log_alpha))
+    }
+
     /// The actor's and a critic's shapes for these widths, when every network and optimiser fits them.
     ///
     /// # Errors

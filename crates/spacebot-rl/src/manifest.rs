@@ -111,8 +111,15 @@ impl Manifest {
     /// # Errors
     /// [`Error::Io`].
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
-        write_atomic(&dir.join(MANIFEST_FILE), text.as_bytes())
+        write_atomic(&dir.join(MANIFEST_FILE), &self.to_bytes()?)
+    }
+
+    /// The bytes of `manifest.json`.
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] if serialisation fails.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        serde_json::to_vec_pretty(self).map_err(|e| Error::Checkpoint { message: e.to_string() })
     }
 
     /// Reads `dir/manifest.json`, `None` when there is none (directories written before manifests).

@@ -15,6 +15,12 @@ use rand::{Rng, RngExt};
 
 use crate::error::{Error, Result};
 
+/// Widest hidden layer a configuration or a model file may ask for.
+pub const MAX_HIDDEN: usize = 4096;
+
+/// Most inputs or outputs of a network a model file may declare.
+pub const MAX_IO: usize = 1024;
+
 /// Input, hidden and output widths of an [`Mlp`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct MlpShape {

@@ -21,7 +21,7 @@ use spacebot_planner::{ActionKind, Interface, NullSpacePolicy, Observation, Stat
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
 use crate::manifest::{Manifest, ManifestKind, ManifestMember, relative_path};
-use crate::mlp::{Mlp, MlpShape};
+use crate::mlp::{MAX_HIDDEN, MAX_IO, Mlp, MlpShape};
 
 /// The `format` field of every `actor.json`.
 pub const MODEL_FORMAT: &str = "spacebot-actor";
@@ -192,6 +192,17 @@ impl ActorModel {
     pub fn save_versioned(&self, dir: &Path, config_version: Option<u32>) -> Result<()> {
         Manifest::remove(dir)?;
         let (weights, json) = Self::files(dir);
+        let [weight_bytes, json_bytes] = self.encode()?;
+        write_atomic(&weights, &weight_bytes)?;
+        write_atomic(&json, &json_bytes)?;
+        Manifest::of_files(dir, ManifestKind::Model, config_version, &Self::FILES)?.save(dir)
+    }
+
+    /// The bytes of `actor.safetensors` and `actor.json`.
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] if the serialisers refuse the data.
+    pub fn encode(&self) -> Result<[Vec<u8>; 2]> {
         let mut writer = TensorWriter::new();
         for (l, (i, o)) in self.mlp.shape().layers().into_iter().enumerate() {
             let (w, b) = self.mlp.layer(l);
@@ -199,11 +210,9 @@ impl ActorModel {
             writer.add(format!("l{l}.bias"), &[o], b);
         }
         writer.meta("format", MODEL_FORMAT);
-        writer.write(&weights)?;
         let text =
             serde_json::to_string_pretty(&self.info).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
-        write_atomic(&json, text.as_bytes())?;
-        Manifest::of_files(dir, ManifestKind::Model, config_version, &Self::FILES)?.save(dir)
+        Ok([writer.to_bytes()?, text.into_bytes()])
     }
 
     /// Reads a model directory (or the path of either of its two files), checking the two files against
@@ -214,7 +223,21 @@ impl ActorModel {
     /// or one whose content differs from the manifest.
     pub fn load(path: &Path) -> Result<Self> {
         // A file's directory; a path that is not there names itself in the error.
-        let dir = if path.is_file() { path.parent().unwrap_or(Path::new(".")) } else { path };
+        let path = &crate::io::resolve_saved(path)?;
+        let dir = if path.is_file() {
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+            if !Self::FILES[..2].contains(&name) {
+                return Err(Error::Checkpoint {
+                    message: format!(
+                        "{} is not a model: name a model folder, or its actor.json or actor.safetensors",
+                        path.display()
+                    ),
+                });
+            }
+            path.parent().unwrap_or(Path::new("."))
+        } else {
+            path
+        };
         if let Some(manifest) = Manifest::load(dir)? {
             manifest.verify(dir, &Self::FILES[..2])?;
         }
@@ -222,6 +245,15 @@ impl ActorModel {
         let text = crate::io::read(&json)?;
         let info: ModelInfo = serde_json::from_slice(&text)
             .map_err(|e| Error::Checkpoint { message: format!("{}: {e}", json.display()) })?;
+        let too_wide = |what: &str, value: usize, max: usize| {
+            (value == 0 || value > max).then(|| Error::Checkpoint {
+                message: format!("{}: {what} = {value} must lie in 1..={max}", json.display()),
+            })
+        };
+        let widths = [("hidden", info.hidden, MAX_HIDDEN), ("obs_dim", info.obs_dim, MAX_IO), ("act_dim", info.act_dim, MAX_IO)];
+        if let Some(e) = widths.into_iter().find_map(|(w, v, m)| too_wide(w, v, m)) {
+            return Err(e);
+        }
         let file = TensorFile::open(&weights)?;
         let shape = MlpShape { input: info.obs_dim, hidden: info.hidden, output: 2 * info.act_dim };
         let mut params = Vec::with_capacity(shape.len());
@@ -623,6 +655,9 @@ impl EnsembleInfo {
     /// [`Error::Io`]; as [`ActorModel::load`] for a source that is not a model; as
     /// [`ModelPolicy::from_members`] for sources that do not agree.
     pub fn assemble(dir: &Path, sources: &[&Path], provenance: BTreeMap<String, String>) -> Result<Self> {
+        // A training run's folder: its current save.
+        let resolved = sources.iter().map(|s| crate::io::resolve_saved(s)).collect::<Result<Vec<_>>>()?;
+        let sources: Vec<&Path> = resolved.iter().map(PathBuf::as_path).collect();
         let models = sources.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
         ModelPolicy::check_members(&models)?;
         std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;

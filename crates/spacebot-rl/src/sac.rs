@@ -17,6 +17,12 @@ use crate::mlp::{Mlp, MlpWork};
 use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
 
+/// Most transitions a replay buffer may hold (its columns are allocated whole).
+pub const MAX_BUFFER: usize = 10_000_000;
+
+/// Largest minibatch.
+pub const MAX_BATCH: usize = 65_536;
+
 /// Every SAC hyperparameter; the defaults are the paper's (Table 4) and SPEC section 6.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -80,8 +86,14 @@ impl SacConfig {
         if self.batch_size == 0 || self.buffer_size < self.batch_size {
             return bad("batch_size must be >= 1 and buffer_size >= batch_size");
         }
-        if self.hidden == 0 {
-            return bad("hidden must be >= 1");
+        if self.hidden == 0 || self.hidden > crate::mlp::MAX_HIDDEN {
+            return bad(&format!("hidden must lie in 1..={}", crate::mlp::MAX_HIDDEN));
+        }
+        if self.buffer_size > MAX_BUFFER || self.batch_size > MAX_BATCH {
+            return bad(&format!("buffer_size must be at most {MAX_BUFFER} and batch_size at most {MAX_BATCH}"));
+        }
+        if self.gradient_steps > 1000 || self.n_step > 1000 {
+            return bad("gradient_steps and n_step must be at most 1000");
         }
         if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
             return bad("initial_alpha must be positive");

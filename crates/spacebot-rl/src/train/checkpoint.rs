@@ -1,6 +1,7 @@
 //! The checkpoint of a training run: `checkpoint.safetensors` (networks, optimiser moments, replay and
 //! guide buffers, the best actor) and `checkpoint.json` (configuration, progress, rows, counters), tied
-//! by a token; [`Trainer::resume`] continues bit for bit.
+//! by a token, in the save folder that [`Trainer::save`] writes whole; [`Trainer::resume`] continues
+//! bit for bit.
 
 use std::path::{Path, PathBuf};
 
@@ -10,7 +11,7 @@ use super::{EpochRow, Progress, Trainer};
 use crate::config::TrainConfig;
 use crate::env::Environment;
 use crate::error::{Error, Result};
-use crate::io::{TensorFile, TensorWriter, write_atomic};
+use crate::io::{TensorFile, TensorWriter};
 use crate::learner::SacState;
 use crate::mlp::{Adam, Mlp, MlpShape};
 use crate::replay::{GuideBuffer, ReplayBuffer};
@@ -60,9 +61,8 @@ impl Checkpoint {
         (dir.join("checkpoint.safetensors"), dir.join("checkpoint.json"))
     }
 
-    pub(super) fn write(trainer: &Trainer, dir: &Path) -> Result<()> {
-        let (tensors, json) = Self::files(dir);
-        let state = trainer.learner.state()?;
+    /// The bytes of `checkpoint.safetensors` and `checkpoint.json`.
+    pub(super) fn encode(trainer: &Trainer, state: &SacState) -> Result<[Vec<u8>; 2]> {
         let p = &trainer.progress;
         let token = format!("{}-{}-{}-{}", p.epochs_done, p.episode_in_epoch, p.env_steps, state.updates);
         let mut w = TensorWriter::new();
@@ -122,11 +122,11 @@ impl Checkpoint {
             guide_cursor: trainer.guide_buffer.cursor(),
         };
         let text = serde_json::to_string(&body).map_err(|e| Error::Checkpoint { message: e.to_string() })?;
-        w.write(&tensors)?;
-        write_atomic(&json, text.as_bytes())
+        Ok([w.to_bytes()?, text.into_bytes()])
     }
 
     pub(super) fn read(dir: &Path) -> Result<Trainer> {
+        let dir = &crate::io::resolve_saved(dir)?;
         let (tensors, json) = Self::files(dir);
         let bad = |message: String| Error::Checkpoint { message };
         if let Some(manifest) = crate::manifest::Manifest::load(dir)? {
@@ -188,6 +188,9 @@ impl Checkpoint {
             rng: body.rng,
             updates: body.updates,
         };
+        if let Some(what) = state.first_non_finite() {
+            return Err(bad(format!("{}: {what} is not finite", tensors.display())));
+        }
         let cap = config.sac.buffer_size;
         let columns = [
             file.get("buffer.obs", &[cap, od])?,
@@ -199,7 +202,16 @@ impl Checkpoint {
         let buffer = ReplayBuffer::from_columns(od, ad, cap, body.buffer_len, body.buffer_cursor, columns)?;
         let env = Trainer::environment(&config)?;
         if env.observation_len() != od || env.action_len() != ad {
-            return Err(bad(format!("{}: the checkpoint is for another robot", json.display())));
+            return Err(bad(format!(
+                "{}: the networks take {od} observations and give {ad} actions, but the configuration (state {}, \
+                 action {}, {} joints) makes {} and {}",
+                json.display(),
+                config.state.name(),
+                config.action.name(),
+                env.simulator().robot().joints(),
+                env.observation_len(),
+                env.action_len()
+            )));
         }
         let learner = crate::learner::build(config.learner, od, ad, config.sac.clone(), state)?;
         let best_actor = match body.progress.best_free {

@@ -25,9 +25,10 @@ use spacebot_planner::{Observation, scale_into};
 use crate::config::{CONFIG_VERSION, ExploreConfig, Strategy, TrainConfig};
 use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
+use crate::io::{CURRENT_FILE, SAVE_PREFIX, write_atomic};
+use spacebot_dyn::files::{self, DirWriter};
 use crate::learner::{GuideTerm, Learner, SacState};
-use crate::manifest::{Manifest, ManifestKind};
+use crate::manifest::{MANIFEST_FILE, Manifest, ManifestKind};
 use crate::mlp::Mlp;
 use crate::model::ActorModel;
 use crate::replay::{GuideBuffer, NStepWriter, ReplayBuffer};
@@ -727,6 +728,7 @@ impl Trainer {
         }
 
         let sums = self.progress.epoch_sums;
+        self.check_finite(epoch)?;
         let n_tests = returns.len().max(1) as Real;
         self.progress.wall_s += started.elapsed().as_secs_f64();
         let row = EpochRow {
@@ -787,40 +789,123 @@ impl Trainer {
         text
     }
 
-    /// Writes `dir/checkpoint.safetensors`, `dir/checkpoint.json` (with the replay buffer and the best
-    /// actor: exact resume), the training CSV `dir/train.csv`, the configuration `dir/config.toml`, the
-    /// current actor (`dir/actor.safetensors`, `dir/actor.json`) and, once the fixed `free` set has been
-    /// evaluated, the actor of [`Trainer::best`] (`dir/best/actor.*`), each file atomically; at the end
-    /// of an epoch that [`TrainConfig::snapshot_every`] divides, also that epoch's actor in
-    /// [`Trainer::snapshot_dir`].
+    /// Saves the run into `dir` as one unit: a new save folder `dir/save-NNNNNN` holding the checkpoint
+    /// (`checkpoint.safetensors`, `checkpoint.json`: networks, optimiser, replay buffer, progress; exact
+    /// resume), the current actor (`actor.safetensors`, `actor.json`), `train.csv`, `config.toml`, the
+    /// actor of [`Trainer::best`] once the fixed `free` set has been evaluated (`best/`), and a manifest
+    /// of their hashes, is written under a temporary name, synced, renamed, and verified; then the
+    /// pointer `dir/CURRENT` is switched to it with one atomic rename, and only then is the previous save
+    /// removed. At every instant either the old or the new save loads whole. Leftovers of a write that
+    /// was killed are removed first. At the end of an epoch that [`TrainConfig::snapshot_every`]
+    /// divides, also that epoch's actor in [`Trainer::snapshot_dir`]. Loaders follow `CURRENT`
+    /// ([`crate::io::resolve_saved`]): `model:dir`, `--resume dir`, `dir/best`.
     ///
     /// # Errors
-    /// [`Error::Io`].
+    /// [`Error::Diverged`] (nothing is written) when a parameter, an optimiser moment or `ln alpha` is
+    /// not finite; [`Error::Io`].
     pub fn save(&self, dir: &Path, revision: &str) -> Result<()> {
-        let create =
-            |d: &Path| std::fs::create_dir_all(d).map_err(|source| Error::Io { path: d.to_path_buf(), source });
-        if let Some(best) = self.best_model(revision)? {
-            let best_dir = dir.join("best");
-            create(&best_dir)?;
-            best.save(&best_dir)?;
+        let state = self.learner.state()?;
+        if let Some(what) = state.first_non_finite() {
+            return Err(Error::Diverged { what, epoch: self.progress.epochs_done });
         }
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| Error::Io { path, source }
+        };
+        let previous = Self::clean_leftovers(dir)?;
         let model = self.model(revision)?;
         let epoch = self.progress.epochs_done;
         if self.progress.episode_in_epoch == 0 && self.config.snapshot_due(epoch) {
             let snapshot = Self::snapshot_dir(dir, epoch);
-            create(&snapshot)?;
-            model.save(&snapshot)?;
+            files::remove(&snapshot).map_err(io(&snapshot))?;
+            let unit = DirWriter::new(&snapshot).map_err(io(&snapshot))?;
+            write_model(&unit, "", &model, None)?;
+            unit.commit(&[]).map_err(io(&snapshot))?;
         }
-        // The manifest goes first and comes back last: a run stopped in between leaves none (the files
-        // then load unchecked, as before manifests) rather than one that no longer fits them.
-        Manifest::remove(dir)?;
-        Checkpoint::write(self, dir)?;
-        write_atomic(&dir.join("train.csv"), self.csv().as_bytes())?;
-        write_atomic(&dir.join("config.toml"), self.config.to_toml()?.as_bytes())?;
-        model.save_versioned(dir, Some(CONFIG_VERSION))?;
-        let (tensors, json) = Checkpoint::files(dir);
-        let names = [&ActorModel::FILES[..], &[file_name(&tensors), file_name(&json)]].concat();
-        Manifest::of_files(dir, ManifestKind::Checkpoint, Some(CONFIG_VERSION), &names)?.save(dir)
+        let number = previous.as_ref().map_or(0, |p| save_number(p).unwrap_or(0)) + 1;
+        let target = dir.join(format!("{SAVE_PREFIX}{number:06}"));
+        let unit = DirWriter::new(&target).map_err(io(&target))?;
+        let [tensors, json] = Checkpoint::encode(self, &state)?;
+        let (tensor_path, json_path) = Checkpoint::files(Path::new(""));
+        let put = |name: &str, bytes: &[u8]| unit.write(name, bytes).map_err(io(&unit.path().join(name)));
+        put(file_name(&tensor_path), &tensors)?;
+        put(file_name(&json_path), &json)?;
+        put("train.csv", self.csv().as_bytes())?;
+        put("config.toml", self.config.to_toml()?.as_bytes())?;
+        let mut subfolders = Vec::new();
+        if let Some(best) = self.best_model(revision)? {
+            write_model(&unit, "best", &best, None)?;
+            subfolders.push("best");
+        }
+        let [weights, info] = model.encode()?;
+        put(ActorModel::FILES[0], &weights)?;
+        put(ActorModel::FILES[1], &info)?;
+        let names = [&ActorModel::FILES[..], &[file_name(&tensor_path), file_name(&json_path)]].concat();
+        let manifest = Manifest::of_files(unit.path(), ManifestKind::Checkpoint, Some(CONFIG_VERSION), &names)?;
+        put(MANIFEST_FILE, &manifest.to_bytes()?)?;
+        let written = unit.commit(&subfolders).map_err(io(&target))?;
+        // Read back before the pointer moves: the previous save stays current until this one verifies.
+        Manifest::load(&written)?
+            .ok_or_else(|| Error::Checkpoint { message: format!("{} lost its manifest", written.display()) })?
+            .verify_all(&written)?;
+        let name = file_name(&written).to_string();
+        write_atomic(&dir.join(CURRENT_FILE), format!("{name}\n").as_bytes())?;
+        if let Some(previous) = previous {
+            files::remove(&previous).map_err(io(&previous))?;
+        }
+        Ok(())
+    }
+
+    /// The finiteness guard, run at the end of each epoch and before each save: every network
+    /// parameter, optimiser moment, `ln alpha` and the epoch's summed losses.
+    ///
+    /// # Errors
+    /// [`Error::Diverged`] naming the first value that is not finite.
+    fn check_finite(&self, epoch: usize) -> Result<()> {
+        let sums = &self.progress.epoch_sums;
+        let what = if !sums.critic_loss.is_finite() {
+            Some(format!("critic loss summed over the epoch = {}", sums.critic_loss))
+        } else if !sums.actor_loss.is_finite() {
+            Some(format!("actor loss summed over the epoch = {}", sums.actor_loss))
+        } else {
+            self.learner.state()?.first_non_finite()
+        };
+        what.map_or(Ok(()), |what| Err(Error::Diverged { what, epoch }))
+    }
+
+    /// Replaces the learner (a warm start from another run's state; a test's planted fault). Its
+    /// observation and action widths must be the environment's.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for other widths.
+    pub fn set_learner(&mut self, learner: Box<dyn Learner>) -> Result<()> {
+        let state = learner.state()?;
+        state.check(self.env.observation_len(), self.env.action_len(), self.config.sac.hidden).map_err(|e| {
+            Error::InvalidConfig { message: format!("the learner does not fit this run: {e}") }
+        })?;
+        self.learner = learner;
+        Ok(())
+    }
+
+    /// Removes from the run folder `dir` what a killed [`Trainer::save`] left: temporaries, and save
+    /// folders that `CURRENT` does not name (a new one renamed before the pointer switched, an old one
+    /// not yet removed after). Returns the current save folder, if any.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; [`Error::Checkpoint`] for a `CURRENT` that names no save folder.
+    pub fn clean_leftovers(dir: &Path) -> Result<Option<PathBuf>> {
+        let io = |source| Error::Io { path: dir.to_path_buf(), source };
+        files::remove_temporaries(dir).map_err(io)?;
+        files::remove_temporaries(&dir.join("snapshots")).map_err(io)?;
+        let current = crate::io::current_save(dir)?;
+        let Ok(entries) = std::fs::read_dir(dir) else { return Ok(current) };
+        for entry in entries {
+            let path = entry.map_err(io)?.path();
+            if save_number(&path).is_some() && Some(&path) != current.as_ref() && path.is_dir() {
+                files::remove(&path).map_err(io)?;
+            }
+        }
+        Ok(current)
     }
 
     /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
@@ -841,4 +926,23 @@ impl Trainer {
 /// The file name of `path` (the checkpoint's are fixed ASCII names).
 fn file_name(path: &Path) -> &str {
     path.file_name().and_then(|n| n.to_str()).unwrap_or_default()
+}
+
+/// `N` of a save folder `save-N`.
+fn save_number(path: &Path) -> Option<u64> {
+    file_name(path).strip_prefix(SAVE_PREFIX)?.parse().ok()
+}
+
+/// Writes `model` (its two files and a manifest) into `sub` of `unit` (`""`: the unit itself).
+fn write_model(unit: &DirWriter, sub: &str, model: &ActorModel, config_version: Option<u32>) -> Result<()> {
+    let folder = unit.path().join(sub);
+    let put = |name: &str, bytes: &[u8]| {
+        let path = Path::new(sub).join(name);
+        unit.write(&path.to_string_lossy(), bytes).map_err(|source| Error::Io { path: folder.join(name), source })
+    };
+    let [weights, info] = model.encode()?;
+    put(ActorModel::FILES[0], &weights)?;
+    put(ActorModel::FILES[1], &info)?;
+    let manifest = Manifest::of_files(&folder, ManifestKind::Model, config_version, &ActorModel::FILES)?;
+    put(MANIFEST_FILE, &manifest.to_bytes()?)
 }
