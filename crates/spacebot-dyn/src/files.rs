@@ -19,6 +19,7 @@ pub mod fault {
     thread_local! {
         static LEFT: Cell<Option<usize>> = const { Cell::new(None) };
         static DONE: Cell<usize> = const { Cell::new(0) };
+        static REFUSED: Cell<bool> = const { Cell::new(false) };
     }
 
     /// Lets `ops` more filesystem operations of this thread succeed; the next and every later one
@@ -26,12 +27,14 @@ pub mod fault {
     pub fn arm(ops: usize) {
         LEFT.with(|l| l.set(Some(ops)));
         DONE.with(|d| d.set(0));
+        REFUSED.with(|r| r.set(false));
     }
 
     /// Stops injecting faults; returns how many operations succeeded since [`arm`] (or the last
     /// `disarm`).
     pub fn disarm() -> usize {
         LEFT.with(|l| l.set(None));
+        REFUSED.with(|r| r.set(false));
         DONE.with(|d| d.replace(0))
     }
 
@@ -40,15 +43,18 @@ pub mod fault {
         arm(usize::MAX);
     }
 
-    /// Whether the hook has fired (every operation now fails).
+    /// Whether the hook has refused an operation since [`arm`].
     pub fn fired() -> bool {
-        LEFT.with(|l| l.get() == Some(0))
+        REFUSED.with(Cell::get)
     }
 
     /// Called before each operation.
     pub(crate) fn check(what: &str, path: &std::path::Path) -> std::io::Result<()> {
         LEFT.with(|l| match l.get() {
-            Some(0) => Err(std::io::Error::other(format!("injected fault before {what} {}", path.display()))),
+            Some(0) => {
+                REFUSED.with(|r| r.set(true));
+                Err(std::io::Error::other(format!("injected fault before {what} {}", path.display())))
+            }
             Some(n) => {
                 l.set(Some(n - 1));
                 DONE.with(|d| d.set(d.get() + 1));

@@ -80,8 +80,9 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
         }
         let (best, actor) = straight.best().expect("the fixed set was evaluated");
         assert_eq!(Some((best, actor)), resumed.best(), "{}: the best actor", strategy.name());
-        assert!(dir.join("best").join("actor.json").is_file(), "the best actor saved beside the checkpoint");
-        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        let saved = spacebot_rl::io::resolve_saved(&dir).unwrap();
+        assert!(saved.join("best").join("actor.json").is_file(), "the best actor saved beside the checkpoint");
+        let csv = std::fs::read_to_string(saved.join("train.csv")).unwrap();
         assert!(csv.starts_with("epoch,env_steps,gradient_steps,"));
         assert_eq!(csv.lines().count(), 3, "header and the two epochs saved");
         let _ = std::fs::remove_dir_all(&dir);
@@ -275,12 +276,13 @@ fn damaged_or_foreign_checkpoints_are_typed_errors() {
     let mut trainer = Trainer::new(tiny(Strategy::Curriculum)).unwrap();
     run(&mut trainer, 1);
     trainer.save(&dir, "test").unwrap();
-    let (tensors, json) = Checkpoint::files(&dir);
+    let saved = spacebot_rl::io::resolve_saved(&dir).unwrap();
+    let (tensors, json) = Checkpoint::files(&saved);
 
     // Missing directory.
     assert!(matches!(Trainer::resume(&dir.join("nowhere")), Err(Error::Io { .. })));
     // A flipped byte anywhere (here in the replay buffer, the file's last bytes) is named by the manifest.
-    let manifest = spacebot_rl::Manifest::load(&dir).unwrap().expect("written by save");
+    let manifest = spacebot_rl::Manifest::load(&saved).unwrap().expect("written by save");
     assert_eq!(manifest.kind, spacebot_rl::ManifestKind::Checkpoint);
     assert!(manifest.files.contains_key("checkpoint.safetensors") && manifest.files.contains_key("actor.json"));
     let mut bytes = std::fs::read(&tensors).unwrap();
@@ -293,7 +295,7 @@ fn damaged_or_foreign_checkpoints_are_typed_errors() {
     std::fs::write(&tensors, &bytes).unwrap();
     assert!(Trainer::resume(&dir).is_ok());
     // Without the manifest (a run stopped between its writes) the files are still checked themselves.
-    std::fs::remove_file(dir.join(spacebot_rl::MANIFEST_FILE)).unwrap();
+    std::fs::remove_file(saved.join(spacebot_rl::MANIFEST_FILE)).unwrap();
     // Truncated weights.
     let bytes = std::fs::read(&tensors).unwrap();
     std::fs::write(&tensors, &bytes[..bytes.len() / 2]).unwrap();
@@ -311,7 +313,7 @@ fn damaged_or_foreign_checkpoints_are_typed_errors() {
     std::fs::write(&json, "{\"hello\": 1}").unwrap();
     assert!(matches!(Trainer::resume(&dir), Err(Error::Checkpoint { .. })));
     // The model files: truncated weights, foreign JSON.
-    let (weights, info) = ActorModel::files(&dir);
+    let (weights, info) = ActorModel::files(&saved);
     let bytes = std::fs::read(&weights).unwrap();
     std::fs::write(&weights, &bytes[..100]).unwrap();
     assert!(matches!(ActorModel::load(&dir), Err(Error::Checkpoint { .. })));
@@ -366,14 +368,15 @@ fn states_and_actions_beyond_the_paper_travel_with_checkpoints_and_models() {
         assert_eq!(info.interface(), Interface { joints: 3, state, action, action_repeat });
         assert_eq!((info.obs_dim, info.act_dim), (width, act));
         // A model file whose state kind does not fit its input width is refused.
-        let (_, file) = ActorModel::files(&dir);
+        let saved = spacebot_rl::io::resolve_saved(&dir).unwrap();
+        let (_, file) = ActorModel::files(&saved);
         let text = std::fs::read_to_string(&file).unwrap();
         let wrong = text.replacen(&format!("\"state\": \"{}\"", state.name()), "\"state\": \"paper\"", 1);
         assert_ne!(wrong, text);
         std::fs::write(&file, wrong).unwrap();
         // The manifest catches the edit first; without it, the widths do.
         assert!(matches!(ActorModel::load(&dir), Err(Error::Checkpoint { message }) if message.contains("actor.json")));
-        std::fs::remove_file(dir.join(spacebot_rl::MANIFEST_FILE)).unwrap();
+        std::fs::remove_file(saved.join(spacebot_rl::MANIFEST_FILE)).unwrap();
         assert!(matches!(ActorModel::load(&dir), Err(Error::InvalidConfig { .. })));
         let _ = std::fs::remove_dir_all(&dir);
     }
