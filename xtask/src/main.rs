@@ -1,6 +1,7 @@
 //! `cargo xtask`: the spacebot command line. Thin: every computation lives in the library crates.
 
 mod charts;
+mod outdir;
 mod plot;
 mod reproduce;
 mod train;
@@ -39,6 +40,9 @@ enum Command {
 
 #[derive(clap::Args)]
 struct DistilArgs {
+    /// Replace the model that --out already holds (otherwise refused).
+    #[arg(long)]
+    force: bool,
     /// The teacher: a model or an ensemble directory.
     #[arg(long)]
     teacher: PathBuf,
@@ -55,6 +59,9 @@ struct DistilArgs {
 
 #[derive(clap::Args)]
 struct EnsembleArgs {
+    /// Replace the model that --out already holds (otherwise refused).
+    #[arg(long)]
+    force: bool,
     /// The ensemble directory to write.
     #[arg(long)]
     out: PathBuf,
@@ -230,7 +237,7 @@ fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner:
 }
 
 fn ensemble(args: &EnsembleArgs) -> Result<()> {
-    refuse_occupied(&args.out)?;
+    outdir::claim(&args.out, args.force, "ensemble")?;
     let mut provenance = std::collections::BTreeMap::from([
         ("rule".to_string(), "componentwise median of the members' deterministic actions".to_string()),
         ("revision".to_string(), train::git_revision()),
@@ -252,15 +259,7 @@ fn ensemble(args: &EnsembleArgs) -> Result<()> {
 }
 
 /// Refuses to write a model into `out` when it already holds one (a model or an ensemble).
-fn refuse_occupied(out: &std::path::Path) -> Result<()> {
-    if spacebot_rl::EnsembleInfo::is_ensemble(out) || out.join("actor.json").exists() {
-        bail!("{} already holds a model; choose a new directory", out.display());
-    }
-    Ok(())
-}
-
 fn distil(args: &DistilArgs) -> Result<()> {
-    refuse_occupied(&args.out)?;
     let mut config = match &args.config {
         Some(path) => spacebot_rl::DistilConfig::load(path)?,
         None => spacebot_rl::DistilConfig::default(),
@@ -268,6 +267,10 @@ fn distil(args: &DistilArgs) -> Result<()> {
     if let Some(seed) = args.seed {
         config.seed = seed;
     }
+    config.validate()?;
+    spacebot_rl::ModelPolicy::load(&args.teacher)
+        .with_context(|| format!("loading the teacher {}", args.teacher.display()))?;
+    outdir::claim(&args.out, args.force, "distil")?;
     let provenance = std::collections::BTreeMap::from([("revision".to_string(), train::git_revision())]);
     println!(
         "distilling {} by DAgger: {} rounds of {} episodes, {} Adam steps each, seed {}",
@@ -295,8 +298,8 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     let obstacles = scenario.obstacles.len();
     let mut sim = spacebot_planner::Simulator::new(scenario)?;
     let mut policy = policy_by_name(&args.policy, sim.robot().joints())?;
+    outdir::writable(&args.out)?;
     let (summary, trace) = sim.run(policy.as_mut())?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let stem = format!("{}_{}", sim.scenario().name, policy_tag(&args.policy));
     let csv = args.out.join(format!("{stem}.csv"));
     trace.write_csv(&csv)?;
@@ -337,6 +340,10 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     use spacebot_bench::{Distribution, EpisodeSet};
     let description = spacebot_dyn::ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(description.clone())?;
+    let mut policy = policy_by_name(&args.policy, robot.joints())?;
+    if let Some(out) = &args.out {
+        outdir::writable(out)?;
+    }
     let set = match &args.episodes_file {
         Some(path) => EpisodeSet::load(path)?,
         None => {
@@ -345,7 +352,6 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
             spacebot_bench::generate(&robot, &geometry, distribution, args.episodes, args.obstacles, args.seed)?
         }
     };
-    let mut policy = policy_by_name(&args.policy, robot.joints())?;
     let held = policy.decision_period();
     let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
     bar.set_style(

@@ -35,6 +35,9 @@ pub struct ReproduceArgs {
     /// Train both strategies first (into OUT/train) instead of using the committed models.
     #[arg(long)]
     retrain: bool,
+    /// With --retrain: replace the agents an earlier --retrain left in OUT/train (otherwise refused).
+    #[arg(long)]
+    force: bool,
     /// Small counts and, with --retrain, a few small training epochs: a smoke run of every experiment.
     #[arg(long)]
     quick: bool,
@@ -140,6 +143,12 @@ impl Curves {
         let last = *moving.last()?;
         moving.iter().position(|m| *m >= 0.95 * last).map(|i| self.epoch[i + w - 1])
     }
+}
+
+/// `file` of the run or model `dir/name`: in its current save when it is a training run's folder.
+fn run_file(dir: &Path, name: &str, file: &str) -> PathBuf {
+    let run = if name == "." { dir.to_path_buf() } else { dir.join(name) };
+    spacebot_rl::io::resolve_saved(&run).unwrap_or(run).join(file)
 }
 
 /// Trains both strategies side by side, one thread each (each learner is single-threaded).
@@ -441,6 +450,9 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let revision = git_revision();
     let models = if args.retrain {
         let dir = out.join("train");
+        for strategy in [Strategy::Curriculum, Strategy::RandomInit] {
+            crate::outdir::claim(&dir.join(strategy.name()), args.force, "reproduce --retrain")?;
+        }
         retrain(&dir, args.seed, args.quick)?;
         dir
     } else {
@@ -448,7 +460,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     };
     let model_dir = args.model.clone().unwrap_or_else(|| models.join("curriculum"));
     for need in
-        [model_dir.join("actor.json"), models.join("curriculum/train.csv"), models.join("random-init/train.csv")]
+        [run_file(&model_dir, ".", "actor.json"), run_file(&models, "curriculum", "train.csv"), run_file(&models, "random-init", "train.csv")]
     {
         if !need.exists() {
             bail!("{} is missing: train the agents (`cargo xtask train`) or pass --retrain", need.display());
@@ -475,8 +487,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
 
     // E1: training curves.
     let started = step("E1 training curves");
-    let cur = curves(&models.join("curriculum/train.csv"))?;
-    let rnd = curves(&models.join("random-init/train.csv"))?;
+    let cur = curves(&run_file(&models, "curriculum", "train.csv"))?;
+    let rnd = curves(&run_file(&models, "random-init", "train.csv"))?;
     let band =
         |c: &Curves| c.epoch.iter().zip(c.ret_min.iter().zip(&c.ret_max)).map(|(e, (a, b))| (*e, *a, *b)).collect();
     let line = |c: &Curves, v: &[f64]| c.epoch.iter().copied().zip(v.iter().copied()).collect::<Vec<_>>();
@@ -556,8 +568,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         ],
         Some((0.0, 1.05)),
     )?;
-    std::fs::copy(models.join("curriculum/train.csv"), out.join("e1_curriculum.csv"))?;
-    std::fs::copy(models.join("random-init/train.csv"), out.join("e1_random_init.csv"))?;
+    std::fs::copy(run_file(&models, "curriculum", "train.csv"), out.join("e1_curriculum.csv"))?;
+    std::fs::copy(run_file(&models, "random-init", "train.csv"), out.join("e1_random_init.csv"))?;
     figures.push(("E1 returns".into(), "e1_returns.png".into()));
     figures.push(("E1 success".into(), "e1_success.png".into()));
     done(started);
@@ -772,8 +784,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "Seed {}, revision `{revision}`, agent `{model_label}` ({}; training CSVs: `{}`, `{}`){}. Total time {{TOTAL}}.\n",
         args.seed,
         provenance.join(", "),
-        models.join("curriculum/train.csv").display(),
-        models.join("random-init/train.csv").display(),
+        run_file(&models, "curriculum", "train.csv").display(),
+        run_file(&models, "random-init", "train.csv").display(),
         if args.quick { ", **quick run: small counts, numbers are not meaningful**" } else { "" }
     )?;
     summary_table(&mut md, free, near, &rl.summary, &gpm.summary, &beyond, free_beyond, near_beyond, &beyond_e5)?;

@@ -45,6 +45,50 @@ pub struct TrainArgs {
     /// Skip the oracle ceiling columns (faster; the columns stay empty).
     #[arg(long)]
     no_ceiling: bool,
+    /// Replace the model or run that --out already holds (otherwise refused).
+    #[arg(long)]
+    force: bool,
+}
+
+impl TrainArgs {
+    /// The options given beside --resume that disagree with the checkpoint's configuration.
+    fn conflicts(&self, saved: &TrainConfig) -> Result<Vec<String>> {
+        let mut out = Vec::new();
+        let mut differs = |flag: &str, given: String, kept: String| {
+            if given != kept {
+                out.push(format!("{flag} {given} (the run has {kept})"));
+            }
+        };
+        if let Some(name) = &self.strategy {
+            differs("--strategy", Strategy::from_name(name)?.name().into(), saved.strategy.name().into());
+        }
+        if let Some(name) = &self.state {
+            differs("--state", spacebot_rl::StateKind::from_name(name)?.name().into(), saved.state.name().into());
+        }
+        if let Some(name) = &self.action {
+            differs("--action", spacebot_rl::ActionKind::from_name(name)?.name().into(), saved.action.name().into());
+        }
+        if let Some(k) = self.action_repeat {
+            differs("--action-repeat", k.to_string(), saved.action_repeat.to_string());
+        }
+        if let Some(seed) = self.seed {
+            differs("--seed", seed.to_string(), saved.seed.to_string());
+        }
+        if let Some(path) = &self.config {
+            let given = TrainConfig::load(path).with_context(|| format!("reading {}", path.display()))?;
+            let given = TrainConfig { epochs: saved.epochs, ..given };
+            if given != *saved {
+                let (a, b) = (given.to_toml()?, saved.to_toml()?);
+                let keys: Vec<&str> = a
+                    .lines()
+                    .filter(|l| !b.lines().any(|m| m == *l))
+                    .filter_map(|l| l.split('=').next().map(str::trim))
+                    .collect();
+                out.push(format!("--config {} (differs in {})", path.display(), keys.join(", ")));
+            }
+        }
+        Ok(out)
+    }
 }
 
 /// The git revision of the working tree, `unknown` outside git.
@@ -61,10 +105,31 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let (mut trainer, out) = match &args.resume {
         Some(dir) => {
             let mut t = Trainer::resume(dir).with_context(|| format!("resuming from {}", dir.display()))?;
+            let conflicts = args.conflicts(t.config())?;
+            if !conflicts.is_empty() {
+                bail!(
+                    "--resume {} continues the run as it was configured; these options conflict with it: {}",
+                    dir.display(),
+                    conflicts.join("; ")
+                );
+            }
             if let Some(e) = args.epochs {
+                let done = t.progress().epochs_done;
+                if e < done.max(1) {
+                    bail!("--epochs {e} is below the {done} epochs the run has done (raise it to extend the run)");
+                }
                 t.set_epochs(e);
             }
-            (t, args.out.clone().unwrap_or_else(|| dir.clone()))
+            let out = args.out.clone().unwrap_or_else(|| dir.clone());
+            let same = |a: &std::path::Path, b: &std::path::Path| {
+                a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(x, y)| x == y)
+            };
+            if same(&out, dir) {
+                crate::outdir::writable(&out)?;
+            } else {
+                crate::outdir::claim(&out, args.force, "train")?;
+            }
+            (t, out)
         }
         None => {
             let mut config = match &args.config {
@@ -91,15 +156,13 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             }
             let out =
                 args.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/train/{}", config.strategy.name())));
-            if spacebot_rl::Checkpoint::files(&out).1.exists() {
-                bail!(
-                    "{} already holds a checkpoint: pass --resume {0} to continue it, or another --out",
-                    out.display()
-                );
-            }
+            config.validate()?;
+            crate::outdir::claim(&out, args.force, "train")?;
             (Trainer::new(config)?, out)
         }
     };
+    // What a killed save left behind (temporaries, a save the pointer never reached).
+    Trainer::clean_leftovers(&out)?;
     // The guide is not part of a checkpoint: attach it for new and resumed runs alike.
     OracleRelabel::attach(&mut trainer);
     let stop = Arc::new(AtomicBool::new(false));
@@ -201,6 +264,14 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             out.join("best").display()
         );
     }
-    println!("model, checkpoint and train.csv in {}", out.display());
+    let saved = spacebot_rl::io::resolve_saved(&out)?;
+    println!(
+        "model, checkpoint and train.csv in {} (the save {} that {}/CURRENT names; model:{} and --resume {} follow it)",
+        saved.display(),
+        saved.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        out.display(),
+        out.display(),
+        out.display()
+    );
     Ok(())
 }

@@ -130,6 +130,17 @@ impl DistilConfig {
         if self.max_steps == 0 {
             return bad("max_steps must be >= 1");
         }
+        if self.episodes_per_round > spacebot_planner::MAX_EPISODES
+            || self.batch_size > crate::sac::MAX_BATCH
+            || self.max_steps > spacebot_planner::MAX_STEPS
+        {
+            return bad(&format!(
+                "episodes_per_round, batch_size and max_steps must be at most {}, {} and {}",
+                spacebot_planner::MAX_EPISODES,
+                crate::sac::MAX_BATCH,
+                spacebot_planner::MAX_STEPS
+            ));
+        }
         if self.rounds > 999 {
             return bad("rounds must be at most 999 (the episode seeds of a run stay apart)");
         }

@@ -1,0 +1,141 @@
+//! The command line as a hostile but ordinary user drives it: every bad input is a clear error (exit
+//! code 1 or 2, never a panic's 101 or an abort), refused before any work, and nothing is overwritten.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("spacebot-hostile-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs `cargo xtask ARGS`; returns (exit code, stdout + stderr).
+fn xtask(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask")).args(args).output().unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    (out.status.code().unwrap_or(-1), text)
+}
+
+/// Asserts a clean failure whose message contains every one of `needles`.
+fn refused(args: &[&str], needles: &[&str]) {
+    let (code, text) = xtask(args);
+    assert!(code == 1 || code == 2, "{args:?}: exit {code} (a panic is 101, an abort 134):\n{text}");
+    assert!(!text.contains("panicked"), "{args:?} panicked:\n{text}");
+    for needle in needles {
+        assert!(text.contains(needle), "{args:?}: the message does not name {needle:?}:\n{text}");
+    }
+}
+
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models")
+}
+
+/// A copy of the committed curriculum model in `dir/name`.
+fn model_copy(dir: &Path, name: &str) -> PathBuf {
+    let to = dir.join(name);
+    std::fs::create_dir_all(&to).unwrap();
+    for file in ["actor.json", "actor.safetensors", "config.toml", "train.csv", "manifest.json"] {
+        std::fs::copy(models().join("curriculum").join(file), to.join(file)).unwrap();
+    }
+    to
+}
+
+#[test]
+fn train_distil_and_ensemble_refuse_an_out_that_holds_a_model() {
+    let dir = scratch("clobber");
+    let model = model_copy(&dir, "model");
+    let before = std::fs::read(model.join("actor.safetensors")).unwrap();
+    let out = model.to_str().unwrap();
+    refused(&["train", "--epochs", "1", "--out", out], &["already holds", "--force"]);
+    refused(&["distil", "--teacher", out, "--out", out], &["already holds", "--force"]);
+    refused(&["ensemble", "--out", out, out], &["already holds", "--force"]);
+    assert_eq!(std::fs::read(model.join("actor.safetensors")).unwrap(), before, "the model was touched");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn huge_and_impossible_counts_are_errors_that_name_their_maximum() {
+    refused(&["evaluate", "--episodes", "18446744073709551615"], &["episodes", "maximum"]);
+    refused(&["evaluate", "--episodes", "100000000000"], &["episodes", "maximum"]);
+    refused(&["evaluate", "--obstacles", "1000", "--episodes", "1"], &["obstacles", "maximum"]);
+    refused(&["train", "--epochs", "0", "--out", scratch("epochs0").to_str().unwrap()], &["epochs"]);
+    let dir = scratch("steps");
+    let scenario = dir.join("long.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"long\"\nrobot = \"paper\"\nsteps = 100000000000\n[initial]\nbase = [-0.2, 0.0]\nq_deg = [20.0, -130.0, \
+         140.0]\n[task]\nkind = \"hold\"\n",
+    )
+    .unwrap();
+    refused(&["simulate", "--scenario", scenario.to_str().unwrap(), "--out", dir.to_str().unwrap()], &[
+        "steps", "maximum",
+    ]);
+    // An actor.json with an absurd width.
+    let model = model_copy(&dir, "wide");
+    std::fs::remove_file(model.join("manifest.json")).unwrap();
+    let text = std::fs::read_to_string(model.join("actor.json")).unwrap();
+    let hidden = text.lines().find(|l| l.contains("\"hidden\"")).unwrap().to_string();
+    std::fs::write(model.join("actor.json"), text.replace(&hidden, "  \"hidden\": 1000000000000,")).unwrap();
+    let policy = format!("model:{}", model.display());
+    refused(&["evaluate", "--policy", &policy, "--episodes", "1"], &["hidden", "4096"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn over_long_arrays_and_unsafe_names_in_a_scenario_are_errors() {
+    let dir = scratch("scenario");
+    let write = |name: &str, body: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, body).unwrap();
+        path
+    };
+    let good = "name = \"fine\"\nrobot = \"paper\"\nsteps = 5\n[initial]\nbase = [-0.2, 0.0]\nq_deg = [20.0, -130.0, \
+                140.0]\n[task]\nkind = \"hold\"\n";
+    let out = dir.join("out");
+    let run = |path: &Path| {
+        xtask(&["simulate", "--scenario", path.to_str().unwrap(), "--out", out.to_str().unwrap()])
+    };
+    let (code, text) = run(&write("good.toml", good));
+    assert_eq!(code, 0, "{text}");
+    let long_base = write("base.toml", &good.replace("base = [-0.2, 0.0]", "base = [-0.2, 0.0, 30.0]"));
+    refused(&["simulate", "--scenario", long_base.to_str().unwrap()], &["exactly 2"]);
+    let escape = write("escape.toml", &good.replace("name = \"fine\"", "name = \"../../x\""));
+    refused(&["simulate", "--scenario", escape.to_str().unwrap(), "--out", out.to_str().unwrap()], &["name"]);
+    assert!(!dir.join("x_none.csv").exists() && !dir.parent().unwrap().join("x_none.csv").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn model_names_a_folder_not_any_file() {
+    refused(&["evaluate", "--policy", &format!("model:{}", models().join("curriculum/train.csv").display())], &[
+        "not a model",
+    ]);
+}
+
+#[test]
+fn resume_refuses_options_that_conflict_with_the_checkpoint() {
+    let dir = scratch("resume");
+    let run = dir.join("run");
+    let config = dir.join("tiny.toml");
+    std::fs::write(
+        &config,
+        "epochs = 1\nepisodes_per_epoch = 1\ntest_episodes = 1\nmax_steps = 10\nfree_eval_every = 0\n[sac]\nhidden = \
+         8\nbatch_size = 8\nbuffer_size = 100\n[explore]\nwarmup_steps = 10\n",
+    )
+    .unwrap();
+    let run_s = run.to_str().unwrap();
+    let (code, text) =
+        xtask(&["train", "--config", config.to_str().unwrap(), "--out", run_s, "--no-ceiling", "--seed", "3"]);
+    assert_eq!(code, 0, "{text}");
+    // A second new run into the same folder is refused and points at --resume.
+    refused(&["train", "--config", config.to_str().unwrap(), "--out", run_s], &["--resume"]);
+    refused(&["train", "--resume", run_s, "--seed", "4"], &["--seed 4", "conflict"]);
+    refused(&["train", "--resume", run_s, "--strategy", "random-init"], &["--strategy"]);
+    // Extending the run is not a conflict.
+    let (code, text) = xtask(&["train", "--resume", run_s, "--epochs", "2", "--no-ceiling", "--seed", "3"]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("save-"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
