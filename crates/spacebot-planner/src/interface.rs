@@ -108,8 +108,16 @@ impl StateWriter {
         if self.kind == StateKind::Paper {
             return Ok(());
         }
-        let null = observation.jacobian.null_vector()?;
+        // At a singular state the null vector is undefined: no motion along it, every rate 0.
+        let null = match observation.jacobian.null_vector() {
+            Err(spacebot_dyn::Error::Singular { .. }) => None,
+            other => Some(other?),
+        };
         for (i, c) in observation.clearances.components().iter().enumerate() {
+            let Some(null) = null.as_ref() else {
+                out[paper + i] = 0.0;
+                continue;
+            };
             if c.nearest.is_none() {
                 out[paper + i] = 0.0;
                 continue;
@@ -185,8 +193,9 @@ impl ActionKind {
     /// `phi_dot` (rad/s) for `action` (each entry clipped to `[-1, 1]`) at the state of `jacobian`.
     ///
     /// # Errors
-    /// [`crate::Error::Geom`] for a wrong action or `phi_dot` length; for [`ActionKind::NullSpeed`] the
-    /// null vector's errors (more than one redundant joint, a singular `J_f`).
+    /// [`crate::Error::Geom`] for a wrong action or `phi_dot` length; for [`ActionKind::NullSpeed`] on a
+    /// robot with more than one redundant joint, the null vector's error. At a singular `J_f` (rank
+    /// below 2) a null speed gives `phi_dot = 0`.
     pub fn phi_dot(
         self,
         jacobian: &GeneralizedJacobian,
@@ -205,7 +214,15 @@ impl ActionKind {
                 }
             }
             Self::NullSpeed => {
-                let v = jacobian.null_vector()?;
+                let v = match jacobian.null_vector() {
+                    // A singular state: the null vector is undefined, so no null-space motion (the
+                    // simulator's `Outcome::singular_steps` counts these periods).
+                    Err(spacebot_dyn::Error::Singular { .. }) => {
+                        phi_dot.fill(0.0);
+                        return Ok(());
+                    }
+                    other => other?,
+                };
                 if v.len() != n {
                     return Err(spacebot_geom::Error::DimensionMismatch { expected: v.len(), got: n }.into());
                 }

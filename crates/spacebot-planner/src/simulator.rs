@@ -51,6 +51,9 @@ pub struct Outcome {
     pub max_ee_error: Real,
     /// Control steps in which a joint was stopped at its limit by the task part.
     pub limit_steps: usize,
+    /// Control steps begun at a singular state (`J_f` of rank below 2), where the null vector is
+    /// undefined: a null-speed policy commands `phi_dot = 0` for those periods.
+    pub singular_steps: usize,
     /// Sum over steps of the policy's wall time to produce `phi_dot`, s.
     pub policy_time: Real,
     /// Median policy time per step, s.
@@ -431,6 +434,7 @@ impl Simulator {
             min_clearance: Real::INFINITY,
             max_ee_error: 0.0,
             limit_steps: 0,
+            singular_steps: 0,
             policy_time: 0.0,
             policy_time_median: 0.0,
         };
@@ -453,6 +457,7 @@ impl Simulator {
                 outcome.termination = end;
                 break;
             }
+            outcome.singular_steps += usize::from(self.jacobian.rank() < 2);
             let started = std::time::Instant::now();
             policy.act(&self.observation(), &mut action)?;
             self.policy_times.push(started.elapsed().as_secs_f64());
