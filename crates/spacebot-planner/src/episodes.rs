@@ -367,6 +367,14 @@ impl EpisodeSet {
     pub fn load(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        Self::from_json_str(&text)
+    }
+
+    /// Reads a set from the text of an `episodes.json`.
+    ///
+    /// # Errors
+    /// As [`EpisodeSet::load`].
+    pub fn from_json_str(text: &str) -> Result<Self> {
         let set: Self =
             serde_json::from_str(&text).map_err(|e| Error::Parse { message: format!("episodes file: {e}") })?;
         crate::check_count("episodes", set.episodes.len(), crate::MAX_EPISODES)?;

@@ -166,7 +166,14 @@ impl TensorFile {
     /// # Errors
     /// [`Error::Io`]; [`Error::Checkpoint`] for a truncated or foreign file.
     pub fn open(path: &Path) -> Result<Self> {
-        let bytes = read(path)?;
+        Self::from_bytes(path, read(path)?)
+    }
+
+    /// Checks the header of `bytes`, read from `path` (which errors name).
+    ///
+    /// # Errors
+    /// [`Error::Checkpoint`] for a truncated or foreign file.
+    pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self> {
         SafeTensors::deserialize(&bytes).map_err(|e| Error::Checkpoint {
             message: format!("{} is not a readable safetensors file ({e})", path.display()),
         })?;
