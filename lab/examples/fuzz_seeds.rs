@@ -44,11 +44,16 @@ fn main() {
     put("episodes_json", "free-2x2.json", &std::fs::read(tmp.join("episodes.json")).unwrap());
 
     let model = root.join("models/curriculum");
-    let (json, weights) = (std::fs::read(model.join("actor.json")).unwrap(), std::fs::read(model.join("actor.safetensors")).unwrap());
+    let (json, weights) =
+        (std::fs::read(model.join("actor.json")).unwrap(), std::fs::read(model.join("actor.safetensors")).unwrap());
     put("actor", "curriculum", &pack(&json, &weights));
     put("safetensors", "curriculum-actor.safetensors", &weights);
     for ensemble in ["median5-guided", "median9-success"] {
-        put("ensemble_json", ensemble, &std::fs::read(root.join("models/beyond").join(ensemble).join("ensemble.json")).unwrap());
+        put(
+            "ensemble_json",
+            ensemble,
+            &std::fs::read(root.join("models/beyond").join(ensemble).join("ensemble.json")).unwrap(),
+        );
     }
 
     let config = TrainConfig {

@@ -11,8 +11,11 @@ use spacebot_planner::{Scenario, Simulator, ZeroPolicy};
 use spacebot_rl::io::TensorFile;
 use spacebot_rl::{ENSEMBLE_FILE, ModelPolicy, Trainer};
 
+/// A harness: arbitrary bytes in, no panic out.
+pub type Harness = fn(&[u8]);
+
 /// The fuzz targets, by name (the `fuzz/fuzz_targets/<name>.rs` files and corpus folders).
-pub const TARGETS: [(&str, fn(&[u8])); 7] = [
+pub const TARGETS: [(&str, Harness); 7] = [
     ("robot_toml", robot_toml),
     ("scenario_toml", scenario_toml),
     ("episodes_json", episodes_json),

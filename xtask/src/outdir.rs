@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 /// The files and folders by which a folder holds a model, an ensemble or a training run.
-const MARKERS: [&str; 6] = ["CURRENT", "checkpoint.json", "actor.json", "ensemble.json", "manifest.json", "distil.toml"];
+const MARKERS: [&str; 6] =
+    ["CURRENT", "checkpoint.json", "actor.json", "ensemble.json", "manifest.json", "distil.toml"];
 
 /// What of a run or model a `--force` replaces.
 const RUN_FILES: [&str; 12] = [
@@ -33,7 +34,8 @@ pub fn occupant(dir: &Path) -> Option<&'static str> {
 /// # Errors
 /// Naming the folder when it cannot be created or written.
 pub fn writable(dir: &Path) -> Result<()> {
-    spacebot_dyn::files::create_dir_all(dir).with_context(|| format!("cannot create the output folder {}", dir.display()))?;
+    spacebot_dyn::files::create_dir_all(dir)
+        .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
     let probe = spacebot_dyn::files::temporary_of(&dir.join("write-test"));
     std::fs::write(&probe, b"").with_context(|| format!("the output folder {} is not writable", dir.display()))?;
     std::fs::remove_file(&probe).with_context(|| format!("removing {}", probe.display()))?;

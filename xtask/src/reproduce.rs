@@ -459,9 +459,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         args.models.clone()
     };
     let model_dir = args.model.clone().unwrap_or_else(|| models.join("curriculum"));
-    for need in
-        [run_file(&model_dir, ".", "actor.json"), run_file(&models, "curriculum", "train.csv"), run_file(&models, "random-init", "train.csv")]
-    {
+    for need in [
+        run_file(&model_dir, ".", "actor.json"),
+        run_file(&models, "curriculum", "train.csv"),
+        run_file(&models, "random-init", "train.csv"),
+    ] {
         if !need.exists() {
             bail!("{} is missing: train the agents (`cargo xtask train`) or pass --retrain", need.display());
         }

@@ -69,9 +69,10 @@ fn huge_and_impossible_counts_are_errors_that_name_their_maximum() {
          140.0]\n[task]\nkind = \"hold\"\n",
     )
     .unwrap();
-    refused(&["simulate", "--scenario", scenario.to_str().unwrap(), "--out", dir.to_str().unwrap()], &[
-        "steps", "maximum",
-    ]);
+    refused(
+        &["simulate", "--scenario", scenario.to_str().unwrap(), "--out", dir.to_str().unwrap()],
+        &["steps", "maximum"],
+    );
     // An actor.json with an absurd width.
     let model = model_copy(&dir, "wide");
     std::fs::remove_file(model.join("manifest.json")).unwrap();
@@ -94,9 +95,7 @@ fn over_long_arrays_and_unsafe_names_in_a_scenario_are_errors() {
     let good = "name = \"fine\"\nrobot = \"paper\"\nsteps = 5\n[initial]\nbase = [-0.2, 0.0]\nq_deg = [20.0, -130.0, \
                 140.0]\n[task]\nkind = \"hold\"\n";
     let out = dir.join("out");
-    let run = |path: &Path| {
-        xtask(&["simulate", "--scenario", path.to_str().unwrap(), "--out", out.to_str().unwrap()])
-    };
+    let run = |path: &Path| xtask(&["simulate", "--scenario", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let (code, text) = run(&write("good.toml", good));
     assert_eq!(code, 0, "{text}");
     let long_base = write("base.toml", &good.replace("base = [-0.2, 0.0]", "base = [-0.2, 0.0, 30.0]"));
@@ -109,9 +108,10 @@ fn over_long_arrays_and_unsafe_names_in_a_scenario_are_errors() {
 
 #[test]
 fn model_names_a_folder_not_any_file() {
-    refused(&["evaluate", "--policy", &format!("model:{}", models().join("curriculum/train.csv").display())], &[
-        "not a model",
-    ]);
+    refused(
+        &["evaluate", "--policy", &format!("model:{}", models().join("curriculum/train.csv").display())],
+        &["not a model"],
+    );
 }
 
 #[test]

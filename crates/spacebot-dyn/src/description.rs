@@ -211,7 +211,8 @@ impl RobotDescription {
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
         let text = self.to_toml_string()?;
-        crate::files::write_atomic(path, text.as_bytes()).map_err(|source| Error::Io { path: path.display().to_string(), source })
+        crate::files::write_atomic(path, text.as_bytes())
+            .map_err(|source| Error::Io { path: path.display().to_string(), source })
     }
 
     /// A built-in description by name (`paper` or `uniform-rod`) or, failing that, a TOML file path.

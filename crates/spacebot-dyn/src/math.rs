@@ -57,7 +57,7 @@ pub fn exact_array<'de, D: serde::Deserializer<'de>, const N: usize>(d: D) -> st
     use serde::Deserialize;
     let values = Vec::<f64>::deserialize(d)?;
     let len = values.len();
-    values.try_into().map_err(|_| {
-        serde::de::Error::invalid_length(len, &format!("an array of exactly {N} numbers").as_str())
-    })
+    values
+        .try_into()
+        .map_err(|_| serde::de::Error::invalid_length(len, &format!("an array of exactly {N} numbers").as_str()))
 }

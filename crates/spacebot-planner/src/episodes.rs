@@ -376,7 +376,7 @@ impl EpisodeSet {
     /// As [`EpisodeSet::load`].
     pub fn from_json_str(text: &str) -> Result<Self> {
         let set: Self =
-            serde_json::from_str(&text).map_err(|e| Error::Parse { message: format!("episodes file: {e}") })?;
+            serde_json::from_str(text).map_err(|e| Error::Parse { message: format!("episodes file: {e}") })?;
         crate::check_count("episodes", set.episodes.len(), crate::MAX_EPISODES)?;
         for (i, e) in set.episodes.iter().enumerate() {
             crate::check_count(&format!("episode {i}: obstacles"), e.obstacles.len(), crate::MAX_OBSTACLES)?;

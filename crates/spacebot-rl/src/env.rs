@@ -80,7 +80,9 @@ impl RewardConfig {
             return Err(Error::InvalidConfig { message: format!("reward.{name} = {value} must be finite") });
         }
         if self.a >= self.b {
-            return Err(Error::InvalidConfig { message: format!("reward.a = {} must be below reward.b = {}", self.a, self.b) });
+            return Err(Error::InvalidConfig {
+                message: format!("reward.a = {} must be below reward.b = {}", self.a, self.b),
+            });
         }
         Ok(())
     }

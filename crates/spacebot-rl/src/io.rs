@@ -60,11 +60,7 @@ pub fn current_save(dir: &Path) -> Result<Option<PathBuf>> {
     let save = dir.join(&name);
     if !valid || !save.is_dir() {
         return Err(Error::Checkpoint {
-            message: format!(
-                "{} names {name:?}, which is not a save folder of {}",
-                pointer.display(),
-                dir.display()
-            ),
+            message: format!("{} names {name:?}, which is not a save folder of {}", pointer.display(), dir.display()),
         });
     }
     Ok(Some(save))

@@ -250,7 +250,8 @@ impl ActorModel {
                 message: format!("{}: {what} = {value} must lie in 1..={max}", json.display()),
             })
         };
-        let widths = [("hidden", info.hidden, MAX_HIDDEN), ("obs_dim", info.obs_dim, MAX_IO), ("act_dim", info.act_dim, MAX_IO)];
+        let widths =
+            [("hidden", info.hidden, MAX_HIDDEN), ("obs_dim", info.obs_dim, MAX_IO), ("act_dim", info.act_dim, MAX_IO)];
         if let Some(e) = widths.into_iter().find_map(|(w, v, m)| too_wide(w, v, m)) {
             return Err(e);
         }

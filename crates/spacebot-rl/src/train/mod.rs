@@ -26,12 +26,12 @@ use crate::config::{CONFIG_VERSION, ExploreConfig, Strategy, TrainConfig};
 use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
 use crate::error::{Error, Result};
 use crate::io::{CURRENT_FILE, SAVE_PREFIX, write_atomic};
-use spacebot_dyn::files::{self, DirWriter};
 use crate::learner::{GuideTerm, Learner, SacState};
 use crate::manifest::{MANIFEST_FILE, Manifest, ManifestKind};
 use crate::mlp::Mlp;
 use crate::model::ActorModel;
 use crate::replay::{GuideBuffer, NStepWriter, ReplayBuffer};
+use spacebot_dyn::files::{self, DirWriter};
 
 mod checkpoint;
 pub use checkpoint::Checkpoint;
@@ -880,9 +880,9 @@ impl Trainer {
     /// [`Error::InvalidConfig`] for other widths.
     pub fn set_learner(&mut self, learner: Box<dyn Learner>) -> Result<()> {
         let state = learner.state()?;
-        state.check(self.env.observation_len(), self.env.action_len(), self.config.sac.hidden).map_err(|e| {
-            Error::InvalidConfig { message: format!("the learner does not fit this run: {e}") }
-        })?;
+        state
+            .check(self.env.observation_len(), self.env.action_len(), self.config.sac.hidden)
+            .map_err(|e| Error::InvalidConfig { message: format!("the learner does not fit this run: {e}") })?;
         self.learner = learner;
         Ok(())
     }
