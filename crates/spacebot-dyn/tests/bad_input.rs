@@ -46,6 +46,17 @@ fn wrong_vector_length_names_the_field() {
 }
 
 #[test]
+fn an_over_long_vector_is_an_error_not_truncated() {
+    // TOML's reader would fill [f64; 2] from the first two numbers and drop the third.
+    let short = paper_toml().replacen("centroid = [\n    0.0,\n    0.0,\n]", "centroid = [0.0, 0.0]", 1);
+    let short = if short == paper_toml() { paper_toml() } else { short };
+    assert!(short.contains("centroid = [0.0, 0.0]"), "the test must find the base centroid");
+    let text = short.replacen("centroid = [0.0, 0.0]", "centroid = [0.0, 0.0, 7.0]", 1);
+    let err = RobotDescription::from_toml_str(&text).unwrap_err();
+    assert!(matches!(&err, Error::Parse { message } if message.contains("exactly 2")), "{err}");
+}
+
+#[test]
 fn nan_and_negative_masses_name_the_field() {
     let mut d = ParameterSet::Paper.description();
     d.joints[1].link.mass = f64::NAN;

@@ -105,3 +105,32 @@ fn a_new_simulator_observes_its_start() {
     assert_eq!(sim.clearances().min_clearance(), truth.min_clearance());
     assert!((sim.observation().clearances.min_clearance() - (0.01 - Obstacle::PAPER_RADIUS)).abs() < 1e-9);
 }
+
+#[test]
+fn over_long_arrays_are_errors_not_truncated() {
+    // Each fixed-length array of a scenario with one number too many.
+    for (from, to) in [
+        ("base = [-0.2, 0.0]", "base = [-0.2, 0.0, 30.0]"),
+        ("end = [-0.12, -0.21]", "end = [-0.12, -0.21, 1.0]"),
+        ("position = [0.3, 0.3]", "position = [0.3, 0.3, 0.3]"),
+        ("start = [0.3, -0.3]", "start = [0.3, -0.3, 0.0]"),
+        ("end = [0.2, -0.3]", "end = [0.2, -0.3, 0.0]"),
+    ] {
+        let text = FILE.replacen(from, to, 1);
+        assert_ne!(text, FILE, "{from}");
+        let err = Scenario::from_toml_str(&text).unwrap_err();
+        assert!(matches!(&err, Error::Parse { message } if message.contains("exactly 2")), "{to}: {err}");
+    }
+}
+
+#[test]
+fn names_that_would_leave_the_output_folder_and_huge_counts_are_refused() {
+    for name in ["../../x", "/etc/x", ".hidden", "", "a b", "x/y"] {
+        let text = FILE.replacen("name = \"two-obstacles\"", &format!("name = {name:?}"), 1);
+        let err = Scenario::from_toml_str(&text).unwrap_err();
+        assert!(matches!(&err, Error::InvalidScenario { message } if message.contains("name")), "{name}: {err}");
+    }
+    let text = FILE.replacen("steps = 50", "steps = 100000000000", 1);
+    let err = Scenario::from_toml_str(&text).unwrap_err();
+    assert!(err.to_string().contains("maximum 10000000"), "{err}");
+}
