@@ -169,6 +169,17 @@ impl SacState {
         }
     }
 
+    /// The five networks by their checkpoint names: `actor`, `critic1`, `critic2`, `target1`, `target2`.
+    pub fn networks(&self) -> [(&'static str, &Mlp); 5] {
+        [
+            ("actor", &self.actor),
+            ("critic1", &self.critics[0]),
+            ("critic2", &self.critics[1]),
+            ("target1", &self.targets[0]),
+            ("target2", &self.targets[1]),
+        ]
+    }
+
     /// The first value that is not finite, named (`critic1 parameter 12`, `adam2.v[5]`, `ln alpha`):
     /// the optimiser moments first (where a divergence starts), then the networks.
     pub fn first_non_finite(&self) -> Option<String> {
@@ -180,14 +191,7 @@ impl SacState {
                 }
             }
         }
-        let nets = [
-            ("actor", &self.actor),
-            ("critic1", &self.critics[0]),
-            ("critic2", &self.critics[1]),
-            ("target1", &self.targets[0]),
-            ("target2", &self.targets[1]),
-        ];
-        for (name, net) in nets {
+        for (name, net) in self.networks() {
             if let Some(i) = first(net.params()) {
                 return Some(format!("{name} parameter {i} = {}", net.params()[i]));
             }

@@ -66,14 +66,7 @@ impl Checkpoint {
         let p = &trainer.progress;
         let token = format!("{}-{}-{}-{}", p.epochs_done, p.episode_in_epoch, p.env_steps, state.updates);
         let mut w = TensorWriter::new();
-        let nets = [
-            ("actor", &state.actor),
-            ("critic1", &state.critics[0]),
-            ("critic2", &state.critics[1]),
-            ("target1", &state.targets[0]),
-            ("target2", &state.targets[1]),
-        ];
-        for (name, net) in nets {
+        for (name, net) in state.networks() {
             w.add(name, &[net.params().len()], net.params());
         }
         if let Some(best) = &trainer.best_actor {
