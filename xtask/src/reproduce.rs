@@ -603,7 +603,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         )?;
         figures.push((format!("E2 one episode with {} obstacles", r.obstacles), name));
     }
-    std::fs::write(out.join("e2.csv"), &e2_csv)?;
+    spacebot_rl::io::write_atomic(&out.join("e2.csv"), e2_csv.as_bytes())?;
     let cats: Vec<String> = e2.iter().map(|(r, _)| format!("{} obstacles", r.obstacles)).collect();
     bars(
         &out.join("e2_success.png"),
@@ -652,7 +652,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         figures.push((format!("E3 success per {kind} mass"), format!("e3_{kind}_success.png")));
         figures.push((format!("E3 mean return per {kind} mass"), format!("e3_{kind}_return.png")));
     }
-    std::fs::write(out.join("e3.csv"), &e3_csv)?;
+    spacebot_rl::io::write_atomic(&out.join("e3.csv"), e3_csv.as_bytes())?;
     done(started);
 
     // E4: RL vs GPM vs GPM-FD.
@@ -698,7 +698,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             )?;
         }
     }
-    std::fs::write(out.join("e4.csv"), &e4_csv)?;
+    spacebot_rl::io::write_atomic(&out.join("e4.csv"), e4_csv.as_bytes())?;
     done(started);
 
     // E5: the dynamic scenario.

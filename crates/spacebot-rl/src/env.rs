@@ -236,6 +236,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
                 ),
             });
         }
+        config.reward.validate()?;
         let robot = FreeFloatingRobot::new(config.robot.clone())?;
         let n = robot.joints();
         let start = RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(n));
