@@ -84,13 +84,18 @@ pub fn episodes_json(data: &[u8]) {
     }
 }
 
+/// A scratch folder holding the two files `names` of `data` ([`unpack`]).
+fn two_files(data: &[u8], names: [&str; 2]) -> PathBuf {
+    let (first, second) = unpack(data);
+    let dir = scratch();
+    std::fs::write(dir.join(names[0]), first).expect("scratch write");
+    std::fs::write(dir.join(names[1]), second).expect("scratch write");
+    dir
+}
+
 /// A model folder: `actor.json` and `actor.safetensors` ([`unpack`]), loaded as a policy.
 pub fn actor(data: &[u8]) {
-    let (json, weights) = unpack(data);
-    let dir = scratch();
-    std::fs::write(dir.join("actor.json"), json).expect("scratch write");
-    std::fs::write(dir.join("actor.safetensors"), weights).expect("scratch write");
-    let _ = ModelPolicy::load(&dir);
+    let _ = ModelPolicy::load(&two_files(data, ["actor.json", "actor.safetensors"]));
 }
 
 /// An ensemble folder's `ensemble.json` (its members resolved against a folder of nothing).
@@ -102,11 +107,7 @@ pub fn ensemble_json(data: &[u8]) {
 
 /// A checkpoint: `checkpoint.json` and `checkpoint.safetensors` ([`unpack`]), resumed.
 pub fn checkpoint(data: &[u8]) {
-    let (json, tensors) = unpack(data);
-    let dir = scratch();
-    std::fs::write(dir.join("checkpoint.json"), json).expect("scratch write");
-    std::fs::write(dir.join("checkpoint.safetensors"), tensors).expect("scratch write");
-    let _ = Trainer::resume(&dir);
+    let _ = Trainer::resume(&two_files(data, ["checkpoint.json", "checkpoint.safetensors"]));
 }
 
 /// A safetensors file: the header checked, each tensor read as `f32` of its own shape, the metadata.

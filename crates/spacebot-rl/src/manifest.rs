@@ -79,14 +79,22 @@ impl Manifest {
     /// # Errors
     /// [`Error::Io`] for a file that cannot be read.
     pub fn of_files(dir: &Path, kind: ManifestKind, config_version: Option<u32>, names: &[&str]) -> Result<Self> {
-        let mut files = BTreeMap::new();
+        let mut contents = Vec::with_capacity(names.len());
         for name in names {
             let path = dir.join(name);
             if path.is_file() {
-                files.insert((*name).to_string(), content_hash(&read(&path)?));
+                contents.push((*name, read(&path)?));
             }
         }
-        Ok(Self { format: MANIFEST_FORMAT.into(), version: 1, kind, config_version, files, members: Vec::new() })
+        let contents: Vec<(&str, &[u8])> = contents.iter().map(|(n, b)| (*n, b.as_slice())).collect();
+        Ok(Self::of_contents(kind, config_version, &contents))
+    }
+
+    /// A manifest of `kind` over files given by name and content (a writer that holds the bytes it
+    /// writes need not read them back to hash them).
+    pub fn of_contents(kind: ManifestKind, config_version: Option<u32>, contents: &[(&str, &[u8])]) -> Self {
+        let files = contents.iter().map(|(name, bytes)| ((*name).to_string(), content_hash(bytes))).collect();
+        Self { format: MANIFEST_FORMAT.into(), version: 1, kind, config_version, files, members: Vec::new() }
     }
 
     /// Whether `dir` holds a manifest.

@@ -801,11 +801,11 @@ impl Trainer {
     /// ([`crate::io::resolve_saved`]): `model:dir`, `--resume dir`, `dir/best`.
     ///
     /// # Errors
-    /// [`Error::Diverged`] (nothing is written) when a parameter, an optimiser moment or `ln alpha` is
-    /// not finite; [`Error::Io`].
+    /// [`Error::Diverged`] (nothing is written) when a parameter, an optimiser moment, `ln alpha` or the
+    /// epoch's summed losses are not finite; [`Error::Io`].
     pub fn save(&self, dir: &Path, revision: &str) -> Result<()> {
         let state = self.learner.state()?;
-        if let Some(what) = state.first_non_finite() {
+        if let Some(what) = self.first_non_finite(&state) {
             return Err(Error::Diverged { what, epoch: self.progress.epochs_done });
         }
         let io = |path: &Path| {
@@ -826,22 +826,27 @@ impl Trainer {
         let target = dir.join(format!("{SAVE_PREFIX}{number:06}"));
         let unit = DirWriter::new(&target).map_err(io(&target))?;
         let [tensors, json] = Checkpoint::encode(self, &state)?;
+        let [weights, info] = model.encode()?;
+        let (csv, toml) = (self.csv(), self.config.to_toml()?);
         let (tensor_path, json_path) = Checkpoint::files(Path::new(""));
+        let contents: [(&str, &[u8]); 6] = [
+            (file_name(&tensor_path), &tensors),
+            (file_name(&json_path), &json),
+            (ActorModel::FILES[0], &weights),
+            (ActorModel::FILES[1], &info),
+            (ActorModel::FILES[2], toml.as_bytes()),
+            (ActorModel::FILES[3], csv.as_bytes()),
+        ];
         let put = |name: &str, bytes: &[u8]| unit.write(name, bytes).map_err(io(&unit.path().join(name)));
-        put(file_name(&tensor_path), &tensors)?;
-        put(file_name(&json_path), &json)?;
-        put("train.csv", self.csv().as_bytes())?;
-        put("config.toml", self.config.to_toml()?.as_bytes())?;
+        for (name, bytes) in contents {
+            put(name, bytes)?;
+        }
         let mut subfolders = Vec::new();
         if let Some(best) = self.best_model(revision)? {
             write_model(&unit, "best", &best, None)?;
             subfolders.push("best");
         }
-        let [weights, info] = model.encode()?;
-        put(ActorModel::FILES[0], &weights)?;
-        put(ActorModel::FILES[1], &info)?;
-        let names = [&ActorModel::FILES[..], &[file_name(&tensor_path), file_name(&json_path)]].concat();
-        let manifest = Manifest::of_files(unit.path(), ManifestKind::Checkpoint, Some(CONFIG_VERSION), &names)?;
+        let manifest = Manifest::of_contents(ManifestKind::Checkpoint, Some(CONFIG_VERSION), &contents);
         put(MANIFEST_FILE, &manifest.to_bytes()?)?;
         let written = unit.commit(&subfolders).map_err(io(&target))?;
         // Read back before the pointer moves: the previous save stays current until this one verifies.
@@ -862,15 +867,23 @@ impl Trainer {
     /// # Errors
     /// [`Error::Diverged`] naming the first value that is not finite.
     fn check_finite(&self, epoch: usize) -> Result<()> {
+        match self.first_non_finite(&self.learner.state()?) {
+            Some(what) => Err(Error::Diverged { what, epoch }),
+            None => Ok(()),
+        }
+    }
+
+    /// The first value of the epoch's summed losses or of the learner's `state` that is not finite,
+    /// named.
+    fn first_non_finite(&self, state: &SacState) -> Option<String> {
         let sums = &self.progress.epoch_sums;
-        let what = if !sums.critic_loss.is_finite() {
+        if !sums.critic_loss.is_finite() {
             Some(format!("critic loss summed over the epoch = {}", sums.critic_loss))
         } else if !sums.actor_loss.is_finite() {
             Some(format!("actor loss summed over the epoch = {}", sums.actor_loss))
         } else {
-            self.learner.state()?.first_non_finite()
-        };
-        what.map_or(Ok(()), |what| Err(Error::Diverged { what, epoch }))
+            state.first_non_finite()
+        }
     }
 
     /// Replaces the learner (a warm start from another run's state; a test's planted fault). Its
@@ -941,8 +954,9 @@ fn write_model(unit: &DirWriter, sub: &str, model: &ActorModel, config_version: 
         unit.write(&path.to_string_lossy(), bytes).map_err(|source| Error::Io { path: folder.join(name), source })
     };
     let [weights, info] = model.encode()?;
-    put(ActorModel::FILES[0], &weights)?;
-    put(ActorModel::FILES[1], &info)?;
-    let manifest = Manifest::of_files(&folder, ManifestKind::Model, config_version, &ActorModel::FILES)?;
-    put(MANIFEST_FILE, &manifest.to_bytes()?)
+    let contents: [(&str, &[u8]); 2] = [(ActorModel::FILES[0], &weights), (ActorModel::FILES[1], &info)];
+    for (name, bytes) in contents {
+        put(name, bytes)?;
+    }
+    put(MANIFEST_FILE, &Manifest::of_contents(ManifestKind::Model, config_version, &contents).to_bytes()?)
 }
