@@ -1,13 +1,11 @@
 //! The base coupling `J_bm`, the generalized Jacobian `J_f`, its pseudoinverse and the null-space projector.
 
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::svd::{self, ComputeSvdVectors};
-use faer::{Mat, Par};
 use nalgebra::Matrix3;
 
 use crate::error::{Error, Result, check_len};
 use crate::math::{JointVector, Matrix2xN, Matrix3xN, MatrixN, MatrixNx2, Real, Vec2, cross, perp};
 use crate::robot::{BodyId, Frames, FreeFloatingRobot, RobotState};
+use crate::svd::PlanarSvd;
 
 /// How the pseudoinverse of `J_f` treats small singular values.
 ///
@@ -51,11 +49,7 @@ pub struct GeneralizedJacobian {
     null_projector: MatrixN,
     sigma: [Real; 2],
     rank: usize,
-    svd_a: Mat<Real>,
-    svd_u: Mat<Real>,
-    svd_v: Mat<Real>,
-    svd_s: faer::Col<Real>,
-    svd_buffer: MemBuffer,
+    svd: PlanarSvd,
 }
 
 impl GeneralizedJacobian {
@@ -67,15 +61,6 @@ impl GeneralizedJacobian {
     /// Buffers for `robot` with a given pseudoinverse configuration.
     pub fn with_config(robot: &FreeFloatingRobot, config: PseudoinverseConfig) -> Self {
         let n = robot.joints();
-        let k = n.min(2);
-        let req = svd::svd_scratch::<Real>(
-            2,
-            n,
-            ComputeSvdVectors::Thin,
-            ComputeSvdVectors::Thin,
-            Par::Seq,
-            Default::default(),
-        );
         Self {
             config,
             frames: Frames::new(robot),
@@ -88,11 +73,7 @@ impl GeneralizedJacobian {
             null_projector: MatrixN::identity(n, n),
             sigma: [0.0; 2],
             rank: 0,
-            svd_a: Mat::zeros(2, n),
-            svd_u: Mat::zeros(2, k),
-            svd_v: Mat::zeros(n, k),
-            svd_s: faer::Col::zeros(k),
-            svd_buffer: MemBuffer::new(req),
+            svd: PlanarSvd::new(n),
         }
     }
 
@@ -169,31 +150,13 @@ impl GeneralizedJacobian {
     fn update_pseudoinverse(&mut self) -> Result<()> {
         let n = self.j_f.ncols();
         let k = n.min(2);
-        for r in 0..2 {
-            for c in 0..n {
-                self.svd_a[(r, c)] = self.j_f[(r, c)];
-            }
-        }
-        let stack = MemStack::new(&mut self.svd_buffer);
-        svd::svd(
-            self.svd_a.as_ref(),
-            self.svd_s.as_mut().as_diagonal_mut(),
-            Some(self.svd_u.as_mut()),
-            Some(self.svd_v.as_mut()),
-            Par::Seq,
-            stack,
-            Default::default(),
-        )
-        .map_err(|_| Error::SvdFailed)?;
-        self.sigma = [0.0; 2];
-        for i in 0..k {
-            self.sigma[i] = self.svd_s[i];
-        }
+        // The planar closed forms of `crate::svd`: the cross product for 2 x 3, QR and dlasv2 otherwise.
+        self.svd.compute(&self.j_f)?;
+        self.sigma = self.svd.sigma;
         let sigma_max = self.sigma[0];
         let cutoff = self.config.relative_cutoff * sigma_max;
         self.pinv.fill(0.0);
         self.task_pinv.fill(0.0);
-        self.null_projector.fill_with_identity();
         self.rank = 0;
         for i in 0..k {
             let s = self.sigma[i];
@@ -205,15 +168,31 @@ impl GeneralizedJacobian {
             let lambda2 = if s < eps { self.config.max_damping.powi(2) * (1.0 - (s / eps).powi(2)) } else { 0.0 };
             let exact = 1.0 / s;
             let damped = s / (s * s + lambda2);
+            let (u0, u1) = (self.svd.u[(0, i)], self.svd.u[(1, i)]);
             for r in 0..n {
-                let v = self.svd_v[(r, i)];
-                for c in 0..2 {
-                    let u = self.svd_u[(c, i)];
-                    self.pinv[(r, c)] += v * exact * u;
-                    self.task_pinv[(r, c)] += v * damped * u;
+                let v = self.svd.v[(r, i)];
+                self.pinv[(r, 0)] += v * exact * u0;
+                self.pinv[(r, 1)] += v * exact * u1;
+                self.task_pinv[(r, 0)] += v * damped * u0;
+                self.task_pinv[(r, 1)] += v * damped * u1;
+            }
+        }
+        if n == 3 && self.rank == 2 {
+            // One redundant degree of freedom: N_f = n n^T with n the unit cross product of the rows.
+            let nv = self.svd.null_vector;
+            for r in 0..3 {
+                for c in 0..3 {
+                    self.null_projector[(r, c)] = nv[r] * nv[c];
                 }
-                for c in 0..n {
-                    self.null_projector[(r, c)] -= v * self.svd_v[(c, i)];
+            }
+        } else {
+            self.null_projector.fill_with_identity();
+            for i in 0..self.rank {
+                for r in 0..n {
+                    let v = self.svd.v[(r, i)];
+                    for c in 0..n {
+                        self.null_projector[(r, c)] -= v * self.svd.v[(c, i)];
+                    }
                 }
             }
         }
@@ -300,14 +279,11 @@ impl GeneralizedJacobian {
         if self.rank < 2 {
             return Err(Error::Singular { sigma_min: self.sigma[1] });
         }
-        let r1 = nalgebra::Vector3::new(self.j_f[(0, 0)], self.j_f[(0, 1)], self.j_f[(0, 2)]);
-        let r2 = nalgebra::Vector3::new(self.j_f[(1, 0)], self.j_f[(1, 1)], self.j_f[(1, 2)]);
-        let c = r1.cross(&r2);
-        let norm = c.norm();
-        if norm <= 0.0 || norm.is_nan() {
+        let c = self.svd.null_vector;
+        if c == nalgebra::Vector3::zeros() {
             return Err(Error::Singular { sigma_min: self.sigma[1] });
         }
-        Ok(c / norm)
+        Ok(c)
     }
 
     /// The generalized (free-floating) Jacobian of a point fixed on `body` whose current world position is

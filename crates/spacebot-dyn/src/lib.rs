@@ -8,6 +8,7 @@ pub mod jacobian;
 pub mod math;
 pub mod propagate;
 pub mod robot;
+pub mod svd;
 
 pub use description::{EndEffector, Inertial, JointSpec, Mount, ParameterSet, RobotDescription};
 pub use dynamics::Dynamics;
@@ -16,3 +17,4 @@ pub use files::write_atomic;
 pub use jacobian::{GeneralizedJacobian, PseudoinverseConfig};
 pub use propagate::{Command, LimitEvent, PropagationConfig, Propagator, StepReport, SubStep};
 pub use robot::{BodyId, Frames, FreeFloatingRobot, MAX_JOINTS, RobotState};
+pub use svd::{PlanarSvd, ThinSvd};
