@@ -47,6 +47,14 @@ pub fn rotate(theta: Real, v: Vec2) -> Vec2 {
     Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
 }
 
+/// Rotates `v` by the angle whose `[cos, sin]` is `direction`: `rotate(theta, v)` with the sine and
+/// cosine already taken.
+#[inline]
+pub fn rotate_by(direction: Vec2, v: Vec2) -> Vec2 {
+    let (c, s) = (direction.x, direction.y);
+    Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
 /// Fixed-length arrays read from files with their length checked: TOML's reader fills a `[f64; N]`
 /// from the first `N` numbers of a longer array and drops the rest. Use as
 /// `#[serde(deserialize_with = "spacebot_dyn::math::exact_array")]`.

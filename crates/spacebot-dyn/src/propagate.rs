@@ -104,7 +104,10 @@ pub struct SubStep<'a> {
 pub struct Propagator {
     config: PropagationConfig,
     jacobian: GeneralizedJacobian,
-    frames: Frames,
+    /// What `jacobian` holds: the state and robot it was evaluated for, and how far.
+    evaluated: RobotState,
+    evaluated_robot: u64,
+    level: Level,
     stage: RobotState,
     start: RobotState,
     k: [(BasePose, JointVector); 4],
@@ -122,6 +125,16 @@ struct Hold {
     scale: Real,
 }
 
+/// How much of the generalized Jacobian is current for the recorded state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Level {
+    Stale,
+    /// Frames and `J_bm` (mode (a)).
+    Coupling,
+    /// Frames, `J_bm`, `J_f`, its SVD, the pseudoinverses and `N_f` (mode (b)).
+    Full,
+}
+
 impl Propagator {
     /// Buffers for `robot`.
     pub fn new(robot: &FreeFloatingRobot, config: PropagationConfig) -> Self {
@@ -131,7 +144,9 @@ impl Propagator {
         Self {
             config,
             jacobian: GeneralizedJacobian::new(robot),
-            frames: Frames::new(robot),
+            evaluated: state.clone(),
+            evaluated_robot: 0,
+            level: Level::Stale,
             stage: state.clone(),
             start: state,
             k: [zero(), zero(), zero(), zero()],
@@ -155,9 +170,47 @@ impl Propagator {
         &self.command_at_start
     }
 
-    /// The generalized-Jacobian workspace, as evaluated at the last stage computed.
+    /// The generalized-Jacobian workspace. After [`Propagator::step`] it holds the state the step ended
+    /// in (in full for mode (b); frames and `J_bm` only for mode (a)), after [`Propagator::evaluate`] the
+    /// state given.
     pub fn jacobian(&self) -> &GeneralizedJacobian {
         &self.jacobian
+    }
+
+    /// Evaluates the generalized Jacobian in full at `state` (see [`GeneralizedJacobian::update`]) and
+    /// keeps it: a following [`Propagator::step`] from the same state reuses it instead of evaluating
+    /// it again, and so does a second call here. The result depends only on the robot and the state.
+    ///
+    /// # Errors
+    /// As [`GeneralizedJacobian::update`].
+    pub fn evaluate(&mut self, robot: &FreeFloatingRobot, state: &RobotState) -> Result<&GeneralizedJacobian> {
+        robot.check_state(state)?;
+        self.stage.base = state.base;
+        self.stage.q.copy_from(&state.q);
+        self.evaluate_stage(robot, Level::Full)?;
+        Ok(&self.jacobian)
+    }
+
+    /// Brings the Jacobian to `level` at `self.stage`, unless it already is there for this robot.
+    fn evaluate_stage(&mut self, robot: &FreeFloatingRobot, level: Level) -> Result<()> {
+        let robot_id = robot.id();
+        let same = self.evaluated_robot == robot_id
+            && self.level >= level
+            && self.evaluated.base == self.stage.base
+            && self.evaluated.q == self.stage.q;
+        if same {
+            return Ok(());
+        }
+        self.level = Level::Stale;
+        match level {
+            Level::Full => self.jacobian.update_unchecked(robot, &self.stage)?,
+            _ => self.jacobian.update_coupling_unchecked(robot, &self.stage),
+        }
+        self.evaluated.base = self.stage.base;
+        self.evaluated.q.copy_from(&self.stage.q);
+        self.evaluated_robot = robot_id;
+        self.level = level;
+        Ok(())
     }
 
     /// Propagates `state` over one control period `dt` (s) under `command`, calling `observer` after every
@@ -208,8 +261,9 @@ impl Propagator {
             let t0 = index as Real * h;
             self.substep(robot, state, &command, t0, h, index == 0, &mut report)?;
             report.substeps = index + 1;
-            robot.update_frames_unchecked(&state.base, state.q.as_slice(), &mut self.frames);
-            let view = SubStep { index, time: t0 + h, state, frames: &self.frames };
+            // The next sub-step starts here, and the caller reads the end state: evaluate once, keep it.
+            self.evaluate_stage(robot, Self::level(&command))?;
+            let view = SubStep { index, time: t0 + h, state, frames: self.jacobian.frames() };
             if observer(&view).is_break() {
                 report.stopped = true;
                 break;
@@ -217,8 +271,8 @@ impl Propagator {
         }
         if let Command::NullSpace { x_des, xdot_des, .. } = command {
             let t = report.substeps as Real * h;
-            // `self.frames` already holds the forward kinematics of the last accepted sub-step.
-            report.end_effector_error = Some((self.frames.end_effector - (x_des + xdot_des * t)).norm());
+            // The Jacobian workspace holds the forward kinematics of the last accepted sub-step.
+            report.end_effector_error = Some((self.jacobian.frames().end_effector - (x_des + xdot_des * t)).norm());
         }
         Ok(report)
     }
@@ -314,16 +368,23 @@ impl Propagator {
         Ok(())
     }
 
+    /// How much of the Jacobian a command needs.
+    fn level(command: &Command<'_>) -> Level {
+        match command {
+            Command::JointVelocity(_) => Level::Coupling,
+            Command::NullSpace { .. } => Level::Full,
+        }
+    }
+
     /// Splits the command at `self.stage` into `self.task` and `self.null` (joint rates, rad/s).
     fn split(&mut self, robot: &FreeFloatingRobot, command: &Command<'_>, t: Real) -> Result<()> {
+        self.evaluate_stage(robot, Self::level(command))?;
         match command {
             Command::JointVelocity(qdot) => {
-                self.jacobian.update_coupling_unchecked(robot, &self.stage);
                 self.task.copy_from(qdot);
                 self.null.fill(0.0);
             }
             Command::NullSpace { x_des, xdot_des, phi_dot } => {
-                self.jacobian.update_unchecked(robot, &self.stage)?;
                 let target = x_des + xdot_des * t;
                 let error = target - self.jacobian.frames().end_effector;
                 let xdot = xdot_des + error * self.config.k_e;

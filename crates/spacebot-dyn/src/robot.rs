@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::description::RobotDescription;
 use crate::error::{Error, Result, check_finite, check_len};
-use crate::math::{BasePose, JointVector, Real, Vec2, cross, direction, perp, rotate};
+use crate::math::{BasePose, JointVector, Real, Vec2, cross, direction, perp, rotate_by};
 
 /// The largest number of joints a robot may have (joint sets are kept in 64-bit masks and stack arrays).
 pub const MAX_JOINTS: usize = 32;
@@ -89,6 +89,10 @@ pub struct Frames {
     pub joint_origin: Vec<Vec2>,
     /// Absolute angle of frame `i` (link `i`) at index `i - 1`, rad.
     pub link_angle: Vec<Real>,
+    /// The unit x axis of frame `i`, `[cos, sin]` of `link_angle[i - 1]`, at index `i - 1`.
+    pub link_direction: Vec<Vec2>,
+    /// The unit x axis of the base frame, `[cos, sin]` of the base angle.
+    pub base_direction: Vec2,
     /// The end-effector point (origin of frame e), m.
     pub end_effector: Vec2,
     /// Centroid of every body, in the robot's body order (base, links 1..n, payload if any), m.
@@ -105,6 +109,8 @@ impl Frames {
             frame0: Vec2::zeros(),
             joint_origin: vec![Vec2::zeros(); robot.joints()],
             link_angle: vec![0.0; robot.joints()],
+            link_direction: vec![Vec2::new(1.0, 0.0); robot.joints()],
+            base_direction: Vec2::new(1.0, 0.0),
             end_effector: Vec2::zeros(),
             centroid: vec![Vec2::zeros(); robot.bodies.len()],
             center_of_mass: Vec2::zeros(),
@@ -135,8 +141,8 @@ impl Frames {
     /// for link `i`.
     pub fn point_on(&self, body: BodyId, local: Vec2) -> Vec2 {
         match body {
-            BodyId::Base => self.base_position() + rotate(self.base.z, local),
-            BodyId::Link(i) => self.joint_origin[i - 1] + rotate(self.link_angle[i - 1], local),
+            BodyId::Base => self.base_position() + rotate_by(self.base_direction, local),
+            BodyId::Link(i) => self.joint_origin[i - 1] + rotate_by(self.link_direction[i - 1], local),
         }
     }
 }
@@ -157,9 +163,19 @@ pub struct FreeFloatingRobot {
     ee_a: Real,
     pub(crate) bodies: Vec<Body>,
     total_mass: Real,
+    /// Unique per model built by [`FreeFloatingRobot::new`] (a clone, identical, shares it): what the
+    /// propagator's kinematics cache is keyed on with the state.
+    id: u64,
 }
 
+static NEXT_ROBOT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
 impl FreeFloatingRobot {
+    /// The model's identity (see the field): equal for clones, distinct between models built apart.
+    pub(crate) fn id(&self) -> u64 {
+        self.id
+    }
+
     /// Validates `description` and builds the model.
     ///
     /// # Errors
@@ -205,6 +221,7 @@ impl FreeFloatingRobot {
             ee_a: description.end_effector.a,
             bodies,
             total_mass,
+            id: NEXT_ROBOT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             description,
         })
     }
@@ -294,23 +311,26 @@ impl FreeFloatingRobot {
         let rb = Vec2::new(base.x, base.y);
         let theta_b = base.z;
         frames.base = *base;
-        frames.frame0 = rb + self.mount_a * direction(theta_b);
+        // Each angle's sine and cosine are taken once and kept in the frames.
+        frames.base_direction = direction(theta_b);
+        frames.frame0 = rb + self.mount_a * frames.base_direction;
         let mut angle = theta_b + self.mount_theta;
         let mut origin = frames.frame0;
-        let mut previous_angle = angle;
+        let mut previous = direction(angle);
         for i in 0..self.joints() {
             // Modified D-H: translate a_{i-1} along the previous x axis, then rotate by theta_i.
-            origin += self.joint_a[i] * direction(previous_angle);
+            origin += self.joint_a[i] * previous;
             angle += q[i] + self.joint_offset[i];
+            previous = direction(angle);
             frames.joint_origin[i] = origin;
             frames.link_angle[i] = angle;
-            previous_angle = angle;
+            frames.link_direction[i] = previous;
         }
-        frames.end_effector = origin + self.ee_a * direction(angle);
+        frames.end_effector = origin + self.ee_a * previous;
         let mut weighted = Vec2::zeros();
         for (k, body) in self.bodies.iter().enumerate() {
             let c = if body.at_end_effector {
-                frames.end_effector + rotate(angle, body.centroid)
+                frames.end_effector + rotate_by(previous, body.centroid)
             } else {
                 frames.point_on(body.id, body.centroid)
             };

@@ -28,7 +28,7 @@
 use parry2d_f64::math::Vector as PVec;
 use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::{Cuboid, Segment};
-use spacebot_dyn::math::{Real, Vec2, rotate};
+use spacebot_dyn::math::{Real, Vec2, rotate_by};
 use spacebot_dyn::{Frames, FreeFloatingRobot};
 
 /// Errors of `spacebot-geom`.
@@ -301,17 +301,18 @@ impl RobotGeometry {
         // the signed distance from that shape to the centre, and the component's own radius.
         let (closest, core_distance, radius) = if i == 0 {
             let rb = frames.base_position();
-            let local = rotate(-frames.base.z, c - rb);
+            let dir = frames.base_direction;
+            let local = rotate_by(Vec2::new(dir.x, -dir.y), c - rb);
             let half = self.config.base_half_size;
             let cuboid = Cuboid::new(PVec::new(half, half));
             let solid = cuboid.project_local_point(to_parry(local), true);
             if solid.is_inside {
                 let boundary = cuboid.project_local_point(to_parry(local), false);
                 let b = from_parry(boundary.point);
-                (rb + rotate(frames.base.z, b), -(b - local).norm(), 0.0)
+                (rb + rotate_by(dir, b), -(b - local).norm(), 0.0)
             } else {
                 let b = from_parry(solid.point);
-                (rb + rotate(frames.base.z, b), (b - local).norm(), 0.0)
+                (rb + rotate_by(dir, b), (b - local).norm(), 0.0)
             }
         } else {
             let (a, b) = frames.link_segment(i);

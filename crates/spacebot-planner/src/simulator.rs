@@ -144,8 +144,9 @@ pub struct Simulator {
     robot: FreeFloatingRobot,
     geometry: RobotGeometry,
     task: EndEffectorTask,
+    /// Also holds the generalized Jacobian of the current state (evaluated by the last step or by
+    /// `observe`).
     propagator: Propagator,
-    jacobian: GeneralizedJacobian,
     clearances: Clearances,
     sub_clearances: Clearances,
     obstacles: Vec<Obstacle>,
@@ -169,9 +170,8 @@ impl Simulator {
         scenario.validate()?;
         let robot = FreeFloatingRobot::new(scenario.robot.clone())?;
         let geometry = RobotGeometry::new(scenario.geometry)?;
-        let mut jacobian = GeneralizedJacobian::new(&robot);
-        jacobian.update(&robot, &scenario.initial)?;
-        let start = jacobian.frames().end_effector;
+        let mut propagator = Propagator::new(&robot, scenario.propagation);
+        let start = propagator.evaluate(&robot, &scenario.initial)?.frames().end_effector;
         let task = match scenario.task {
             TaskSpec::Hold => EndEffectorTask::Hold,
             TaskSpec::Line { end, duration, blend } => EndEffectorTask::Line(LineTrajectory {
@@ -184,7 +184,7 @@ impl Simulator {
         let obstacles =
             scenario.obstacles.iter().map(|o| Obstacle { center: o.motion.position(0.0), radius: o.radius }).collect();
         let mut sim = Self {
-            propagator: Propagator::new(&robot, scenario.propagation),
+            propagator,
             clearances: Clearances::new(&robot),
             sub_clearances: Clearances::new(&robot),
             state: scenario.initial.clone(),
@@ -197,7 +197,6 @@ impl Simulator {
             obstacles,
             geometry,
             task,
-            jacobian,
             robot,
             scenario,
         };
@@ -242,7 +241,7 @@ impl Simulator {
     }
 
     fn record(&self, trace: &mut Trace, t: Real) {
-        let frames = self.jacobian.frames();
+        let frames = self.propagator.jacobian().frames();
         let (x_des, _) = self.desired(t);
         let d = &mut trace.data;
         d.extend([t, self.state.base.x, self.state.base.y, self.state.base.z]);
@@ -264,7 +263,7 @@ impl Simulator {
         self.time = 0.0;
         self.steps = 0;
         self.observe()?;
-        self.hold_point = self.jacobian.frames().end_effector;
+        self.hold_point = self.propagator.jacobian().frames().end_effector;
         Ok(())
     }
 
@@ -294,8 +293,9 @@ impl Simulator {
     /// Places the obstacles at the current time and computes the kinematics and distances of the state.
     fn observe(&mut self) -> Result<()> {
         Self::place_obstacles(&mut self.obstacles, &self.scenario, self.time);
-        self.jacobian.update(&self.robot, &self.state)?;
-        self.geometry.compute(self.jacobian.frames(), &self.obstacles, &mut self.clearances)?;
+        // A cache hit after a step: the propagator evaluated the state the step ended in.
+        let jacobian = self.propagator.evaluate(&self.robot, &self.state)?;
+        self.geometry.compute(jacobian.frames(), &self.obstacles, &mut self.clearances)?;
         Ok(())
     }
 
@@ -311,7 +311,7 @@ impl Simulator {
 
     /// The generalized Jacobian at the current state.
     pub fn jacobian(&self) -> &GeneralizedJacobian {
-        &self.jacobian
+        self.propagator.jacobian()
     }
 
     /// What the null-space module sees now.
@@ -323,7 +323,7 @@ impl Simulator {
             qdot: &self.qdot,
             clearances: &self.clearances,
             obstacles: &self.obstacles,
-            jacobian: &self.jacobian,
+            jacobian: self.propagator.jacobian(),
             phi_max: self.scenario.phi_max,
             safe_distance: self.scenario.geometry.safe_distance,
         }
@@ -445,7 +445,8 @@ impl Simulator {
             let x_des = self.desired_position();
             let min = self.clearances.min_clearance();
             outcome.min_clearance = outcome.min_clearance.min(min);
-            outcome.max_ee_error = outcome.max_ee_error.max((self.jacobian.frames().end_effector - x_des).norm());
+            outcome.max_ee_error =
+                outcome.max_ee_error.max((self.propagator.jacobian().frames().end_effector - x_des).norm());
             if min < safe && outcome.first_breach.is_none() {
                 outcome.first_breach = Some(t);
             }
@@ -457,7 +458,7 @@ impl Simulator {
                 outcome.termination = end;
                 break;
             }
-            outcome.singular_steps += usize::from(self.jacobian.rank() < 2);
+            outcome.singular_steps += usize::from(self.propagator.jacobian().rank() < 2);
             let started = std::time::Instant::now();
             policy.act(&self.observation(), &mut action)?;
             self.policy_times.push(started.elapsed().as_secs_f64());

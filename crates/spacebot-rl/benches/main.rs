@@ -1,10 +1,16 @@
-//! SAC update rate and policy inference (one actor, a median of seven), paper networks, batch 100, one thread:
+//! SAC update rate, policy inference (one actor, a median of seven), paper networks, batch 100, one thread, and
+//! one environment step:
 //! `cargo bench -p spacebot-rl --bench main`.
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use spacebot_rl::{ActorModel, Interface, ModelPolicy, ReplayBuffer, Sac, SacConfig, StateKind, observation_scale};
+use nalgebra::{Vector2, Vector3};
+use spacebot_dyn::RobotState;
+use spacebot_rl::{
+    ActorModel, EnvConfig, Environment, FixedEpisode, Interface, ModelPolicy, NullSpaceEnv, ReplayBuffer, Sac,
+    SacConfig, StateKind, observation_scale,
+};
 
 fn buffer() -> ReplayBuffer {
     let mut buffer = ReplayBuffer::new(14, 3, 10_000);
@@ -68,5 +74,29 @@ fn sac(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, sac);
+/// One RL environment step (mode (b), 4 RK4 sub-steps, a collision check per sub-step, all `p_i`, the
+/// reward and the observation) of the paper's robot, with one obstacle 0.01 m below the base (inside
+/// `d_s`, so no step ends the episode by success) and a null-space action whose sign flips every 10
+/// steps. An episode is truncated after 600 steps and reset, one step in 600.
+fn env_step(c: &mut Criterion) {
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let source = FixedEpisode { state, obstacles: vec![Vector2::new(-0.2, -0.065)] };
+    let mut env = NullSpaceEnv::new(EnvConfig::default(), source).expect("valid environment");
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(0, &mut obs).expect("valid episode");
+    let mut k = 0usize;
+    c.bench_function("env step (paper, mode (b), 4 sub-steps, 1 obstacle)", |b| {
+        b.iter(|| {
+            let sign = if (k / 10) % 2 == 0 { 1.0 } else { -1.0 };
+            k += 1;
+            let t = env.step(black_box(&[0.3 * sign, -0.2 * sign, 0.1 * sign]), &mut obs).expect("valid step");
+            if t.terminated || t.truncated {
+                env.reset(0, &mut obs).expect("valid episode");
+            }
+            black_box(obs[0])
+        })
+    });
+}
+
+criterion_group!(benches, sac, env_step);
 criterion_main!(benches);
