@@ -104,12 +104,18 @@ impl GeneralizedJacobian {
         robot.update_frames_unchecked(&state.base, state.q.as_slice(), &mut self.frames);
         self.update_momentum_map(robot);
         // Eq. (2): H_b x_b_dot + H_bm q_dot = 0, so J_bm = -H_b^{-1} H_bm, solved column by column.
-        // H_b is the locked-system inertia of the whole robot about the base, always positive definite.
-        let lu = self.h_b.lu();
+        // H_b = [M I, a; a^T, c] with a = [-S_y, S_x] (S the first moment of mass about the base
+        // origin): eliminate the translation, leaving the Schur complement s = c - |a|^2 / M, the
+        // locked system's inertia about its centre of mass (positive for any robot with mass).
+        let m = self.h_b[(0, 0)];
+        let (a0, a1, c) = (self.h_b[(0, 2)], self.h_b[(1, 2)], self.h_b[(2, 2)]);
+        let schur = c - (a0 * a0 + a1 * a1) / m;
         for j in 0..robot.joints() {
-            let rhs = -self.h_bm.column(j).into_owned();
-            let x = lu.solve(&rhs).unwrap_or_else(nalgebra::Vector3::zeros);
-            self.j_bm.set_column(j, &x);
+            let (b0, b1, b2) = (-self.h_bm[(0, j)], -self.h_bm[(1, j)], -self.h_bm[(2, j)]);
+            let w = (b2 - (a0 * b0 + a1 * b1) / m) / schur;
+            self.j_bm[(0, j)] = (b0 - a0 * w) / m;
+            self.j_bm[(1, j)] = (b1 - a1 * w) / m;
+            self.j_bm[(2, j)] = w;
         }
     }
 

@@ -78,7 +78,8 @@ impl PlanarSvd {
         let c_norm = c.norm();
         let (g11, g22, g12) = (r1.norm_squared(), r2.norm_squared(), r1.dot(&r2));
         let half = 0.5 * (g11 - g22);
-        let h = half.hypot(g12);
+        // The Gram entries are squares already, so plain square roots lose nothing to hypot.
+        let h = (half * half + g12 * g12).sqrt();
         let sigma1 = (0.5 * (g11 + g22) + h).sqrt();
         if sigma1 == 0.0 {
             self.sigma = [0.0; 2];
@@ -91,7 +92,7 @@ impl PlanarSvd {
         }
         // The eigenvector of the Gram matrix for sigma1^2, from the row whose sum has no cancellation.
         let (x, y) = if g11 >= g22 { (half + h, g12) } else { (g12, h - half) };
-        let norm = x.hypot(y);
+        let norm = (x * x + y * y).sqrt();
         let u1 = if norm > 0.0 { nalgebra::Vector2::new(x / norm, y / norm) } else { nalgebra::Vector2::new(1.0, 0.0) };
         let u2 = nalgebra::Vector2::new(-u1.y, u1.x);
         let mut v1 = r1 * u1.x + r2 * u1.y;

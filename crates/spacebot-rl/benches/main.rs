@@ -87,7 +87,7 @@ fn env_step(c: &mut Criterion) {
     let mut k = 0usize;
     c.bench_function("env step (paper, mode (b), 4 sub-steps, 1 obstacle)", |b| {
         b.iter(|| {
-            let sign = if (k / 10) % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if (k / 10) & 1 == 0 { 1.0 } else { -1.0 };
             k += 1;
             let t = env.step(black_box(&[0.3 * sign, -0.2 * sign, 0.1 * sign]), &mut obs).expect("valid step");
             if t.terminated || t.truncated {
