@@ -4,7 +4,7 @@
 
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{Vector2, Vector3};
 use spacebot_dyn::RobotState;
 use spacebot_rl::{
@@ -25,7 +25,31 @@ fn buffer() -> ReplayBuffer {
 fn sac(c: &mut Criterion) {
     let buffer = buffer();
     let mut learner = Sac::new(14, 3, SacConfig::default(), 0).expect("valid");
-    c.bench_function("sac update (hand-written), batch 100", |b| b.iter(|| learner.update(&buffer).expect("ok")));
+    // Throughput in floating-point operations: criterion's "elem/s" of these two read as FLOP/s, and
+    // their ratio is the share of one core's single-precision matrix peak an update reaches.
+    let mut group = c.benchmark_group("flops");
+    group.throughput(Throughput::Elements(learner.update_flops()));
+    group.bench_function("sac update (hand-written), batch 100", |b| b.iter(|| learner.update(&buffer).expect("ok")));
+    let n = 1024;
+    let x = faer::Mat::<f32>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f32 * 0.1);
+    let y = faer::Mat::<f32>::from_fn(n, n, |i, j| ((i * 5 + j) % 13) as f32 * 0.1);
+    let mut z = faer::Mat::<f32>::zeros(n, n);
+    group.throughput(Throughput::Elements(2 * (n as u64).pow(3)));
+    group.sample_size(10);
+    group.bench_function("sgemm 1024 x 1024 x 1024 (faer, one thread): the peak", |b| {
+        b.iter(|| {
+            faer::linalg::matmul::matmul(
+                z.as_mut(),
+                faer::Accum::Replace,
+                x.as_ref(),
+                y.as_ref(),
+                1.0f32,
+                faer::Par::Seq,
+            );
+            black_box(z[(0, 0)])
+        })
+    });
+    group.finish();
     #[cfg(feature = "candle")]
     {
         let mut reference = spacebot_rl::reference::CandleSac::new(14, 3, SacConfig::default(), 0).expect("valid");

@@ -237,6 +237,27 @@ impl Sac {
         Self::from_state(obs_dim, act_dim, config, state)
     }
 
+    /// Floating-point operations of one [`Sac::update`] in its matrix products (a multiply-add counts
+    /// two), which the element-wise passes add a few percent to: the benchmark's measure of how much
+    /// of the machine an update uses. With `F(i, o) = 2 B i o` for one dense layer over the batch `B`,
+    /// an actor `A` (`obs -> h -> h -> 2 act`) and a critic `Q` (`obs + act -> h -> h -> 1`):
+    /// the target (forward `A` and both target `Q`), the critic step (forward, weight gradients and the
+    /// hidden layers' input gradients of both `Q`), the actor step (forward `A`, forward both `Q`, their
+    /// input gradients through all three layers, then `A`'s weight gradients and hidden input gradients).
+    pub fn update_flops(&self) -> u64 {
+        let (b, h) = (self.config.batch_size as u64, self.config.hidden as u64);
+        let (o, a) = (self.obs_dim as u64, self.act_dim as u64);
+        let dense = |i: u64, out: u64| 2 * b * i * out;
+        let actor = dense(o, h) + dense(h, h) + dense(h, 2 * a);
+        let critic = dense(o + a, h) + dense(h, h) + dense(h, 1);
+        let critic_hidden_back = dense(h, h) + dense(h, 1);
+        let actor_hidden_back = dense(h, h) + dense(h, 2 * a);
+        let target = actor + 2 * critic;
+        let critic_step = 2 * (critic + critic + critic_hidden_back);
+        let actor_step = actor + 2 * critic + 2 * critic + actor + actor_hidden_back;
+        target + critic_step + actor_step
+    }
+
     /// A learner continuing from `state` (checkpoints).
     ///
     /// # Errors
