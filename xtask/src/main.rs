@@ -7,6 +7,7 @@ mod reproduce;
 mod train;
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
@@ -112,6 +113,10 @@ struct EvaluateArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// Threads (episodes run side by side, outcomes as on one; default: one per core). The step
+    /// times are those of whichever thread ran the episode: use 1 for single-threaded latencies.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 #[derive(clap::Args)]
@@ -220,7 +225,7 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
 }
 
 /// The policy named on the command line (it reports its own decision period).
-fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy>> {
+fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy + Send>> {
     use spacebot_bench::{Gpm, GpmConfig, GradientMethod};
     Ok(match name {
         "none" => Box::new(spacebot_planner::ZeroPolicy),
@@ -340,7 +345,13 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     use spacebot_bench::{Distribution, EpisodeSet};
     let description = spacebot_dyn::ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(description.clone())?;
-    let mut policy = policy_by_name(&args.policy, robot.joints())?;
+    let threads = match args.threads {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None => spacebot_bench::default_threads(),
+    };
+    // One copy of the policy per thread; each episode runs on one of them after a reset.
+    let policies = (0..threads).map(|_| policy_by_name(&args.policy, robot.joints())).collect::<Result<Vec<_>>>()?;
     if let Some(out) = &args.out {
         outdir::writable(out)?;
     }
@@ -352,16 +363,18 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
             spacebot_bench::generate(&robot, &geometry, distribution, args.episodes, args.obstacles, args.seed)?
         }
     };
-    let held = policy.decision_period();
+    let held = policies[0].decision_period();
     let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut successes = 0;
-    let result = spacebot_bench::evaluate(&description, &set, policy.as_mut(), 600, |i, outcome| {
-        successes += usize::from(outcome.success);
-        bar.set_message(format!("{} {:.1}%", args.policy, 100.0 * successes as f64 / (i + 1) as f64));
+    let (successes, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    let feasible = spacebot_bench::feasibility_threads(&description, &set, 600, threads)?;
+    let result = spacebot_bench::evaluate_parallel(&description, &set, &feasible, policies, 600, |_, outcome| {
+        let s = successes.fetch_add(usize::from(outcome.success), Ordering::Relaxed) + usize::from(outcome.success);
+        let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
+        bar.set_message(format!("{} {:.1}%", args.policy, 100.0 * s as f64 / done as f64));
         bar.inc(1);
     })?;
     bar.finish_and_clear();

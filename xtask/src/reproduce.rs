@@ -667,16 +667,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         }
         let extra = beyond
             .iter_mut()
-            .map(|b| {
-                spacebot_bench::evaluate_known(
-                    &experiments::paper_robot(),
-                    &c.set,
-                    &c.feasible,
-                    &mut b.policy,
-                    experiments::EPISODE_STEPS,
-                    |_, _| {},
-                )
-            })
+            .map(|b| experiments::evaluate_copies(&experiments::paper_robot(), &c.set, &c.feasible, &b.policy))
             .collect::<std::result::Result<Vec<_>, _>>()?;
         e4.push((d, c, extra));
     }

@@ -8,6 +8,7 @@ use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
 
 use crate::error::Result;
 use crate::oracle::{Oracle, OracleConfig};
+use crate::parallel::{default_threads, map_indexed};
 use spacebot_planner::episodes::EpisodeSet;
 
 /// The outcome of one episode.
@@ -65,15 +66,33 @@ impl Evaluation {
     }
 }
 
-/// The oracle's verdict on every episode of `set` (600 steps by default in `steps`).
+/// The oracle's verdict on every episode of `set` (600 steps by default in `steps`), on one thread per
+/// core ([`feasibility_threads`]).
 ///
 /// # Errors
 /// Errors of the oracle.
 pub fn feasibility(description: &RobotDescription, set: &EpisodeSet, steps: usize) -> Result<Vec<bool>> {
+    feasibility_threads(description, set, steps, default_threads())
+}
+
+/// As [`feasibility`] on `threads` threads (one oracle each; the verdicts do not depend on the count).
+///
+/// # Errors
+/// Errors of the oracle.
+pub fn feasibility_threads(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    steps: usize,
+    threads: usize,
+) -> Result<Vec<bool>> {
     let robot = FreeFloatingRobot::new(description.clone())?;
     let geometry = RobotGeometry::new(GeometryConfig::default())?;
-    let mut oracle = Oracle::new(&robot, geometry, OracleConfig { steps, ..OracleConfig::default() })?;
-    set.episodes.iter().map(|e| Ok(oracle.decide(&robot, &e.state(), &e.discs())?.is_feasible())).collect()
+    let config = OracleConfig { steps, ..OracleConfig::default() };
+    let mut oracles = (0..threads.max(1)).map(|_| Oracle::new(&robot, geometry, config)).collect::<Result<Vec<_>>>()?;
+    map_indexed(&mut oracles, set.episodes.len(), |oracle, i| {
+        let e = &set.episodes[i];
+        Ok(oracle.decide(&robot, &e.state(), &e.discs())?.is_feasible())
+    })
 }
 
 /// Evaluates `policy` on every episode of `set` (600 steps, stop on collision or when clear), calling
@@ -92,6 +111,50 @@ pub fn evaluate(
     evaluate_known(description, set, &feasible, policy, steps, progress)
 }
 
+/// One thread's runs: the simulator is made for the first episode and reset for the next.
+#[derive(Default)]
+struct Runner {
+    simulator: Option<Simulator>,
+}
+
+impl Runner {
+    fn run(
+        &mut self,
+        policy: &mut dyn NullSpacePolicy,
+        description: &RobotDescription,
+        set: &EpisodeSet,
+        feasible: &[bool],
+        steps: usize,
+        i: usize,
+    ) -> Result<EpisodeOutcome> {
+        let episode = &set.episodes[i];
+        let state = episode.state();
+        let centres: Vec<Vec2> = episode.discs().iter().map(|d| d.center).collect();
+        let sim = match &mut self.simulator {
+            Some(sim) => {
+                sim.reset_episode(state, &centres)?;
+                sim
+            }
+            None => self.simulator.insert(Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?),
+        };
+        let (summary, _) = sim.run(policy)?;
+        Ok(EpisodeOutcome {
+            success: summary.success(),
+            collision: summary.collided(),
+            steps: summary.steps,
+            feasible: feasible[i],
+            step_time_median: summary.policy_time_median,
+        })
+    }
+}
+
+fn check_verdicts(set: &EpisodeSet, feasible: &[bool]) -> Result<()> {
+    if feasible.len() != set.episodes.len() {
+        return Err(crate::Error::InvalidConfig { message: "one feasibility verdict per episode".into() });
+    }
+    Ok(())
+}
+
 /// As [`evaluate`], with the oracle's verdicts already known (one oracle pass for several policies).
 ///
 /// # Errors
@@ -105,41 +168,54 @@ pub fn evaluate_known(
     steps: usize,
     mut progress: impl FnMut(usize, &EpisodeOutcome),
 ) -> Result<Evaluation> {
-    if feasible.len() != set.episodes.len() {
-        return Err(crate::Error::InvalidConfig { message: "one feasibility verdict per episode".into() });
-    }
+    check_verdicts(set, feasible)?;
+    let name = policy.name().to_owned();
+    let mut runner = Runner::default();
     let mut outcomes = Vec::with_capacity(set.episodes.len());
-    let mut step_times = Vec::new();
-    // One simulator for every episode: each run starts from `reset_episode`.
-    let mut simulator: Option<Simulator> = None;
-    for (i, episode) in set.episodes.iter().enumerate() {
-        let state = episode.state();
-        let discs = episode.discs();
-        let feasible = feasible[i];
-        let centres: Vec<Vec2> = discs.iter().map(|d| d.center).collect();
-        let sim = match &mut simulator {
-            Some(sim) => {
-                sim.reset_episode(state, &centres)?;
-                sim
-            }
-            None => simulator.insert(Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?),
-        };
-        let (summary, _) = sim.run(policy)?;
-        step_times.push(summary.policy_time_median);
-        let outcome = EpisodeOutcome {
-            success: summary.success(),
-            collision: summary.collided(),
-            steps: summary.steps,
-            feasible,
-            step_time_median: summary.policy_time_median,
-        };
+    for i in 0..set.episodes.len() {
+        let outcome = runner.run(policy, description, set, feasible, steps, i)?;
         progress(i, &outcome);
         outcomes.push(outcome);
     }
+    Ok(summarize(name, outcomes))
+}
+
+/// As [`evaluate_known`] with one thread per policy in `policies` (copies of one policy: each episode
+/// runs on one of them after a reset, so the outcomes are those of a run on one thread). `progress` is
+/// called as episodes finish, in no fixed order. The step times are measured in whichever thread ran
+/// the episode; time on one thread (a single policy) for latencies free of a neighbour's load.
+///
+/// # Errors
+/// As [`evaluate_known`]; [`crate::Error::InvalidConfig`] for an empty `policies`.
+pub fn evaluate_parallel<P: NullSpacePolicy + Send>(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    feasible: &[bool],
+    policies: Vec<P>,
+    steps: usize,
+    progress: impl Fn(usize, &EpisodeOutcome) + Sync,
+) -> Result<Evaluation> {
+    check_verdicts(set, feasible)?;
+    let Some(first) = policies.first() else {
+        return Err(crate::Error::InvalidConfig { message: "evaluate_parallel needs at least one policy".into() });
+    };
+    let name = first.name().to_owned();
+    let mut workers: Vec<(P, Runner)> = policies.into_iter().map(|policy| (policy, Runner::default())).collect();
+    let outcomes = map_indexed(&mut workers, set.episodes.len(), |(policy, runner), i| {
+        let outcome = runner.run(policy, description, set, feasible, steps, i)?;
+        progress(i, &outcome);
+        Ok::<_, crate::Error>(outcome)
+    })?;
+    Ok(summarize(name, outcomes))
+}
+
+fn summarize(policy: String, mut outcomes: Vec<EpisodeOutcome>) -> Evaluation {
     let successes = outcomes.iter().filter(|o| o.success).count();
     let collisions = outcomes.iter().filter(|o| o.collision).count();
-    Ok(Evaluation {
-        policy: policy.name().to_owned(),
+    let mut step_times: Vec<Real> = outcomes.iter().map(|o| o.step_time_median).collect();
+    outcomes.shrink_to_fit();
+    Evaluation {
+        policy,
         episodes: outcomes.len(),
         successes,
         collisions,
@@ -148,5 +224,5 @@ pub fn evaluate_known(
         successes_beyond_oracle: outcomes.iter().filter(|o| o.success && !o.feasible).count(),
         step_us_median: median(&mut step_times) * 1e6,
         outcomes,
-    })
+    }
 }

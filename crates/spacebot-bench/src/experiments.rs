@@ -10,11 +10,51 @@ use spacebot_planner::{NullSpacePolicy, Outcome, Scenario, Simulator, Trace};
 use spacebot_rl::{EnvConfig, Environment, FixedEpisode, ModelPolicy, NullSpaceEnv};
 
 use crate::error::Result;
-use crate::evaluate::{Evaluation, evaluate_known, feasibility};
+use crate::evaluate::{Evaluation, evaluate_known, evaluate_parallel, feasibility};
 use crate::gpm::{Gpm, GpmConfig, GradientMethod};
+use crate::parallel::default_threads;
 
 /// Control steps per test episode (SPEC section 5).
 pub const EPISODE_STEPS: usize = 600;
+
+/// Episodes of the single-threaded pass that times each E4 method when the evaluation itself ran on
+/// several threads (whose step times a neighbour's load would colour).
+pub const TIMING_EPISODES: usize = 50;
+
+/// Evaluates copies of `policy`, one per core, on `set` (outcomes as on one thread).
+///
+/// # Errors
+/// Errors of the simulator or the policy.
+pub fn evaluate_copies<P: NullSpacePolicy + Clone + Send>(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    feasible: &[bool],
+    policy: &P,
+) -> Result<Evaluation> {
+    let copies = vec![policy.clone(); default_threads()];
+    evaluate_parallel(description, set, feasible, copies, EPISODE_STEPS, |_, _| {})
+}
+
+/// As [`evaluate_copies`]; when it ran on several threads, `step_us_median` is then replaced by the
+/// median step time of a pass over the first [`TIMING_EPISODES`] episodes on the calling thread alone.
+///
+/// # Errors
+/// Errors of the simulator or the policy.
+pub fn evaluate_timed<P: NullSpacePolicy + Clone + Send>(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    feasible: &[bool],
+    policy: &mut P,
+) -> Result<Evaluation> {
+    let mut eval = evaluate_copies(description, set, feasible, policy)?;
+    if default_threads() > 1 {
+        let count = TIMING_EPISODES.min(set.episodes.len());
+        let head = EpisodeSet { episodes: set.episodes[..count].to_vec(), ..set.clone() };
+        let timing = evaluate_known(description, &head, &feasible[..count], policy, EPISODE_STEPS, |_, _| {})?;
+        eval.step_us_median = timing.step_us_median;
+    }
+    Ok(eval)
+}
 
 /// The paper robot.
 pub fn paper_robot() -> RobotDescription {
@@ -120,7 +160,7 @@ pub fn e2(
     for &k in counts {
         let set = episodes(&description, Distribution::Free, episodes_per_count, k, seed + k as u64)?;
         let feasible = feasibility(&description, &set, EPISODE_STEPS)?;
-        let eval = evaluate_known(&description, &set, &feasible, policy, EPISODE_STEPS, |_, _| {})?;
+        let eval = evaluate_copies(&description, &set, &feasible, policy)?;
         out.push((
             ObstacleCountResult {
                 obstacles: k,
@@ -219,11 +259,11 @@ pub fn e4(policy: &mut ModelPolicy, distribution: Distribution, count: usize, se
     let set = episodes(&description, distribution, count, 1, seed)?;
     let feasible = feasibility(&description, &set, EPISODE_STEPS)?;
     let n = description.joints.len();
-    let rl = evaluate_known(&description, &set, &feasible, policy, EPISODE_STEPS, |_, _| {})?;
+    let rl = evaluate_timed(&description, &set, &feasible, policy)?;
     let mut gpm_policy = Gpm::with_method(GpmConfig::default(), n, GradientMethod::Analytic);
-    let gpm = evaluate_known(&description, &set, &feasible, &mut gpm_policy, EPISODE_STEPS, |_, _| {})?;
+    let gpm = evaluate_timed(&description, &set, &feasible, &mut gpm_policy)?;
     let mut fd_policy = Gpm::with_method(GpmConfig::default(), n, GradientMethod::FiniteDifference);
-    let gpm_fd = evaluate_known(&description, &set, &feasible, &mut fd_policy, EPISODE_STEPS, |_, _| {})?;
+    let gpm_fd = evaluate_timed(&description, &set, &feasible, &mut fd_policy)?;
     let both_succeeded = rl.outcomes.iter().zip(&gpm.outcomes).filter(|(a, b)| a.success && b.success).count();
     Ok(MethodComparison { set, feasible, rl, gpm, gpm_fd, both_succeeded })
 }

@@ -50,6 +50,7 @@ pub enum GradientMethod {
 }
 
 /// The GPM policy.
+#[derive(Debug, Clone)]
 pub struct Gpm {
     config: GpmConfig,
     method: GradientMethod,

@@ -58,3 +58,38 @@ fn mass_groups_use_one_episode_set_and_the_oracle_of_their_own_robot() {
     let ceiling = f.iter().filter(|x| **x).count() as f64 / 10.0;
     assert!((groups[0].ceiling - ceiling).abs() < 1e-12);
 }
+
+#[test]
+fn threads_change_no_outcome_and_no_verdict() {
+    // A held action makes the policy stateful within an episode: the copies must be reset between them.
+    let description = experiments::paper_robot();
+    let set = experiments::episodes(&description, Distribution::Free, 40, 1, 9).unwrap();
+    let one = spacebot_bench::feasibility_threads(&description, &set, experiments::EPISODE_STEPS, 1).unwrap();
+    for threads in [2, 3] {
+        let many = spacebot_bench::feasibility_threads(&description, &set, experiments::EPISODE_STEPS, threads);
+        assert_eq!(one, many.unwrap(), "{threads} oracle threads");
+    }
+    let interface =
+        Interface { joints: 3, state: StateKind::NullSpaceRates, action: ActionKind::Joint, action_repeat: 3 };
+    let mut agent = untrained_agent(interface);
+    let gpm = spacebot_bench::Gpm::new(spacebot_bench::GpmConfig::default(), 3);
+    let steps = experiments::EPISODE_STEPS;
+    let alone = evaluate_known(&description, &set, &one, &mut agent, steps, |_, _| {}).unwrap();
+    let alone_gpm = evaluate_known(&description, &set, &one, &mut gpm.clone(), steps, |_, _| {}).unwrap();
+    let key = |e: &spacebot_bench::Evaluation| -> Vec<(bool, bool, usize, bool)> {
+        e.outcomes.iter().map(|o| (o.success, o.collision, o.steps, o.feasible)).collect()
+    };
+    for threads in [2, 3] {
+        let copies = vec![agent.clone(); threads];
+        let eval = spacebot_bench::evaluate_parallel(&description, &set, &one, copies, steps, |_, _| {}).unwrap();
+        assert_eq!(key(&alone), key(&eval), "{threads} agent threads");
+        let copies = vec![gpm.clone(); threads];
+        let eval = spacebot_bench::evaluate_parallel(&description, &set, &one, copies, steps, |_, _| {}).unwrap();
+        assert_eq!(key(&alone_gpm), key(&eval), "{threads} GPM threads");
+    }
+    let mixed = key(&alone).iter().map(|k| k.0).filter(|s| *s).count();
+    assert!(mixed > 0 && mixed < set.episodes.len(), "a mix of outcomes ({mixed})");
+    assert!(
+        spacebot_bench::evaluate_parallel::<ModelPolicy>(&description, &set, &one, vec![], steps, |_, _| {}).is_err()
+    );
+}

@@ -76,6 +76,25 @@ pub trait NullSpacePolicy {
     }
 }
 
+/// A boxed policy is a policy (so that copies made by name can run on threads of their own).
+impl<P: NullSpacePolicy + ?Sized> NullSpacePolicy for Box<P> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+
+    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> Result<()> {
+        (**self).act(observation, phi_dot)
+    }
+
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+
+    fn decision_period(&self) -> usize {
+        (**self).decision_period()
+    }
+}
+
 /// No avoidance: `phi_dot = 0`, so the arm only tracks the end-effector task.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ZeroPolicy;
