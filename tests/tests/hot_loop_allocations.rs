@@ -57,8 +57,19 @@ fn a_control_step_with_distances_does_not_allocate() {
     jac.update(&robot, &state).unwrap();
     let x0 = jac.frames().end_effector;
     let mut collided = false;
+    // Five joints take the planar QR-and-dlasv2 path of the SVD, three the cross product; a 3 x 5 matrix
+    // faer's general SVD.
+    let five = FreeFloatingRobot::new(ParameterSet::Paper.chain(5)).unwrap();
+    let mut jac5 = GeneralizedJacobian::new(&five);
+    let state5 = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-30.0, -60.0, 45.0, 20.0, -10.0]);
+    let mut general = spacebot_dyn::ThinSvd::new(3, 5);
+    let a = nalgebra::DMatrix::from_fn(3, 5, |i, j| ((i * 5 + j) as f64).sin());
+    jac5.update(&five, &state5).unwrap();
+    general.compute(&a).unwrap();
     let before = allocations();
     for _ in 0..50 {
+        jac5.update(&five, &state5).unwrap();
+        general.compute(&a).unwrap();
         prop.step(
             &robot,
             &mut state,

@@ -45,5 +45,24 @@ fn gpm(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, gpm);
+/// One oracle query (both walks along the self-motion curve, up to 600 steps each), cycling through the
+/// first 20 E4 `free` episodes (seed 0) so that the figure is a mean over typical verdicts.
+fn oracle(c: &mut Criterion) {
+    use spacebot_bench::{Distribution, Oracle, OracleConfig, generate};
+    let robot = FreeFloatingRobot::new(ParameterSet::Paper.description()).expect("built-in set is valid");
+    let geometry = RobotGeometry::new(GeometryConfig::default()).expect("valid geometry");
+    let set = generate(&robot, &geometry, Distribution::Free, 20, 1, 0).expect("episodes");
+    let cases: Vec<_> = set.episodes.iter().map(|e| (e.state(), e.discs())).collect();
+    let mut oracle = Oracle::new(&robot, geometry, OracleConfig::default()).expect("valid oracle");
+    let mut k = 0;
+    c.bench_function("bench/oracle query (both walks), E4 free episodes 0-19", |bench| {
+        bench.iter(|| {
+            let (state, discs) = &cases[k % cases.len()];
+            k += 1;
+            black_box(oracle.decide(&robot, state, discs).expect("valid episode"))
+        })
+    });
+}
+
+criterion_group!(benches, gpm, oracle);
 criterion_main!(benches);
