@@ -29,7 +29,11 @@ use parry2d_f64::math::Vector as PVec;
 use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::{Cuboid, Segment};
 use spacebot_dyn::math::{Real, Vec2, rotate_by};
-use spacebot_dyn::{Frames, FreeFloatingRobot};
+use spacebot_dyn::{Frames, FreeFloatingRobot, MAX_JOINTS};
+
+/// Metres taken off the conservative bound of [`RobotGeometry::min_signed_distance`] before a pair is
+/// skipped, far above the bound's rounding and far below any distance that matters.
+const BOUND_SLACK: Real = 1e-9;
 
 /// Errors of `spacebot-geom`.
 #[derive(Debug, thiserror::Error)]
@@ -285,6 +289,66 @@ impl RobotGeometry {
             *slot = best;
         }
         Ok(())
+    }
+
+    /// The smallest signed distance between any component and any obstacle, m (`+inf` with no obstacle):
+    /// exactly the minimum of `signed_distance` that [`RobotGeometry::compute`] writes, bit for bit, but
+    /// the exact distance of a pair is skipped when a cheap conservative bound shows it cannot be the
+    /// minimum. The bound is the distance from the obstacle's centre to the component's bounding circle
+    /// (centre of the box or mid-point of the segment; radius the half-diagonal or the half-length plus
+    /// the link radius) less the obstacle's radius, which never exceeds the true signed distance. The
+    /// pair with the smallest bound is measured first, so that with obstacles far from all but one
+    /// component only that component's exact distance is taken. No allocation.
+    ///
+    /// # Errors
+    /// [`Error::InvalidObstacle`] for a bad obstacle (checked first).
+    pub fn min_signed_distance(&self, frames: &Frames, obstacles: &[Obstacle]) -> Result<Real> {
+        for (index, obstacle) in obstacles.iter().enumerate() {
+            obstacle.validate(index)?;
+        }
+        let count = frames.joint_origin.len() + 1;
+        if count > MAX_JOINTS + 1 {
+            // Frames built by hand for a longer chain than any robot has: every pair exactly.
+            return Ok((0..count)
+                .flat_map(|i| obstacles.iter().enumerate().map(move |(j, o)| (i, j, o)))
+                .map(|(i, j, o)| self.component_distance(frames, i, o, j).signed_distance)
+                .fold(Real::INFINITY, Real::min));
+        }
+        // Each component's bounding circle, computed once.
+        let mut circles = [(Vec2::zeros(), 0.0); MAX_JOINTS + 1];
+        for (i, circle) in circles.iter_mut().enumerate().take(count) {
+            *circle = if i == 0 {
+                (frames.base_position(), self.config.base_half_size * std::f64::consts::SQRT_2)
+            } else {
+                let (a, b) = frames.link_segment(i);
+                ((a + b) * 0.5, (b - a).norm() * 0.5 + self.config.link_radius)
+            };
+        }
+        let mut first: Option<(usize, usize, Real)> = None;
+        for (i, (centre, reach)) in circles.iter().enumerate().take(count) {
+            for (j, o) in obstacles.iter().enumerate() {
+                let lower = (o.center - centre).norm() - reach - o.radius;
+                if first.is_none_or(|(_, _, b)| lower < b) {
+                    first = Some((i, j, lower));
+                }
+            }
+        }
+        let Some((i0, j0, _)) = first else {
+            return Ok(Real::INFINITY);
+        };
+        let mut best = self.component_distance(frames, i0, &obstacles[j0], j0).signed_distance;
+        for (i, (centre, reach)) in circles.iter().enumerate().take(count) {
+            for (j, o) in obstacles.iter().enumerate() {
+                // Skip unless `|c - m| - reach - r_o - slack < best`, compared in squares (the slack
+                // covers the bound's own rounding where it is tight, an obstacle on a segment's line).
+                let limit = best + BOUND_SLACK + reach + o.radius;
+                if (i, j) == (i0, j0) || limit <= 0.0 || (o.center - centre).norm_squared() >= limit * limit {
+                    continue;
+                }
+                best = best.min(self.component_distance(frames, i, o, j).signed_distance);
+            }
+        }
+        Ok(best)
     }
 
     /// Whether any component collides with any obstacle (no allocation, no output buffer).

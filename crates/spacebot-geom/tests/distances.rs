@@ -66,6 +66,23 @@ proptest! {
             }
         }
     }
+
+    #[test]
+    fn the_bounded_minimum_is_the_exact_minimum_bit_for_bit(
+        q1 in -120.0..120.0f64, q2 in -160.0..160.0f64, q3 in -160.0..160.0f64,
+        theta in -3.1..3.1f64, link_radius in 0.0..0.01f64,
+        centres in proptest::collection::vec((-0.4..0.4f64, -0.4..0.4f64, 0.0..0.02f64), 0..12),
+    ) {
+        let (robot, frames) = setup([q1, q2, q3], [-0.2, 0.0, theta]);
+        let geometry = RobotGeometry::new(GeometryConfig { link_radius, ..GeometryConfig::default() }).unwrap();
+        let obstacles: Vec<Obstacle> =
+            centres.iter().map(|&(x, y, r)| Obstacle::new(Vector2::new(x, y), r).unwrap()).collect();
+        let mut out = Clearances::new(&robot);
+        geometry.compute(&frames, &obstacles, &mut out).unwrap();
+        let exact = out.components().iter().map(|c| c.signed_distance).fold(f64::INFINITY, f64::min);
+        let bounded = geometry.min_signed_distance(&frames, &obstacles).unwrap();
+        prop_assert_eq!(exact.to_bits(), bounded.to_bits(), "{} vs {}", exact, bounded);
+    }
 }
 
 #[test]

@@ -365,11 +365,16 @@ impl Simulator {
             scenario.dt,
             |sub| {
                 Self::place_obstacles(obstacles, scenario, t + sub.time);
-                if geometry.compute(sub.frames, obstacles, sub_clearances).is_err() {
+                // The exact minimum over every component and obstacle, with the exact distance skipped
+                // for pairs that a conservative bound shows cannot be it; all distances only on contact.
+                let Ok(nearest) = geometry.min_signed_distance(sub.frames, obstacles) else {
                     return ControlFlow::Break(());
-                }
-                min_clearance = min_clearance.min(sub_clearances.min_clearance());
-                if collision.is_none() && sub_clearances.collision() {
+                };
+                min_clearance = min_clearance.min(nearest.max(0.0));
+                if collision.is_none() && nearest <= 0.0 {
+                    if geometry.compute(sub.frames, obstacles, sub_clearances).is_err() {
+                        return ControlFlow::Break(());
+                    }
                     let component = sub_clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
                     collision = Some(CollisionEvent { time: t + sub.time, component });
                     if scenario.stop_on_collision {

@@ -101,25 +101,36 @@ fn sac(c: &mut Criterion) {
 /// One RL environment step (mode (b), 4 RK4 sub-steps, a collision check per sub-step, all `p_i`, the
 /// reward and the observation) of the paper's robot, with one obstacle 0.01 m below the base (inside
 /// `d_s`, so no step ends the episode by success) and a null-space action whose sign flips every 10
-/// steps. An episode is truncated after 600 steps and reset, one step in 600.
+/// steps; then with nine more obstacles farther out. An episode is truncated after 600 steps and reset,
+/// one step in 600.
 fn env_step(c: &mut Criterion) {
     let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
-    let source = FixedEpisode { state, obstacles: vec![Vector2::new(-0.2, -0.065)] };
-    let mut env = NullSpaceEnv::new(EnvConfig::default(), source).expect("valid environment");
-    let mut obs = vec![0.0; env.observation_len()];
-    env.reset(0, &mut obs).expect("valid episode");
-    let mut k = 0usize;
-    c.bench_function("env step (paper, mode (b), 4 sub-steps, 1 obstacle)", |b| {
-        b.iter(|| {
-            let sign = if (k / 10) & 1 == 0 { 1.0 } else { -1.0 };
-            k += 1;
-            let t = env.step(black_box(&[0.3 * sign, -0.2 * sign, 0.1 * sign]), &mut obs).expect("valid step");
-            if t.terminated || t.truncated {
-                env.reset(0, &mut obs).expect("valid episode");
-            }
-            black_box(obs[0])
-        })
+    // One obstacle, and ten: the same one and nine more on an arc 0.25-0.45 m from the base.
+    let near = Vector2::new(-0.2, -0.065);
+    let arc = (0..9).map(|k| {
+        let (r, a) = (0.25 + 0.025 * k as f64, -1.2 + 0.3 * k as f64);
+        Vector2::new(-0.2 + r * a.cos(), r * a.sin())
     });
+    for obstacles in [vec![near], std::iter::once(near).chain(arc).collect()] {
+        let count = obstacles.len();
+        let source = FixedEpisode { state: state.clone(), obstacles };
+        let mut env = NullSpaceEnv::new(EnvConfig::default(), source).expect("valid environment");
+        let mut obs = vec![0.0; env.observation_len()];
+        env.reset(0, &mut obs).expect("valid episode");
+        let mut k = 0usize;
+        let name = format!("env step (paper, mode (b), 4 sub-steps, {count} obstacle(s))");
+        c.bench_function(&name, |b| {
+            b.iter(|| {
+                let sign = if (k / 10) & 1 == 0 { 1.0 } else { -1.0 };
+                k += 1;
+                let t = env.step(black_box(&[0.3 * sign, -0.2 * sign, 0.1 * sign]), &mut obs).expect("valid step");
+                if t.terminated || t.truncated {
+                    env.reset(0, &mut obs).expect("valid episode");
+                }
+                black_box(obs[0])
+            })
+        });
+    }
 }
 
 criterion_group!(benches, sac, env_step);
