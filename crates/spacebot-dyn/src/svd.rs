@@ -95,11 +95,12 @@ impl PlanarSvd {
         let norm = (x * x + y * y).sqrt();
         let u1 = if norm > 0.0 { nalgebra::Vector2::new(x / norm, y / norm) } else { nalgebra::Vector2::new(1.0, 0.0) };
         let u2 = nalgebra::Vector2::new(-u1.y, u1.x);
-        let mut v1 = r1 * u1.x + r2 * u1.y;
-        v1 /= v1.norm();
+        // |A^T u1| = sigma1. (n x v1 is normalised below: near a singularity n is orthogonal to v1 only
+        // to rounding relative to sigma2.)
+        let v1 = (r1 * u1.x + r2 * u1.y) * (1.0 / sigma1);
         let sigma2 = c_norm / sigma1;
         let v2 = if c_norm > 0.0 {
-            self.null_vector = c / c_norm;
+            self.null_vector = c * (1.0 / c_norm);
             let mut v2 = self.null_vector.cross(&v1);
             v2 /= v2.norm();
             // `n x v1` spans the second right vector up to sign; its image must point along +u2.
