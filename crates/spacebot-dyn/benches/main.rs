@@ -1,4 +1,5 @@
-//! Benchmarks of spacebot-dyn: the generalized Jacobian with its projector, and one propagation step.
+//! Benchmarks of spacebot-dyn: the generalized Jacobian with its projector, one propagation step, and the
+//! thin SVD of a 2 x n matrix by faer and by the planar closed forms.
 
 use std::hint::black_box;
 use std::ops::ControlFlow;
@@ -97,4 +98,24 @@ fn faer_svd_alone(c: &mut Criterion) {
         })
     });
 }
-criterion_group!(svd_only, faer_svd_alone);
+/// The planar closed forms on the same 2 x 3 matrix, and the QR-and-dlasv2 path on a 2 x 5 one.
+fn planar_svd_alone(c: &mut Criterion) {
+    use spacebot_dyn::math::Matrix2xN;
+    let a = Matrix2xN::from_row_slice(&[0.008, 0.039, -0.046, 0.086, 0.016, 0.053]);
+    let mut svd = spacebot_dyn::PlanarSvd::new(3);
+    c.bench_function("dyn/planar SVD 2x3 alone (cross product)", |b| {
+        b.iter(|| {
+            svd.compute(black_box(&a)).expect("finite");
+            black_box(svd.sigma[1])
+        })
+    });
+    let a5 = Matrix2xN::from_row_slice(&[0.008, 0.039, -0.046, 0.02, -0.01, 0.086, 0.016, 0.053, -0.03, 0.04]);
+    let mut svd5 = spacebot_dyn::PlanarSvd::new(5);
+    c.bench_function("dyn/planar SVD 2x5 alone (QR + dlasv2)", |b| {
+        b.iter(|| {
+            svd5.compute(black_box(&a5)).expect("finite");
+            black_box(svd5.sigma[1])
+        })
+    });
+}
+criterion_group!(svd_only, faer_svd_alone, planar_svd_alone);
