@@ -75,8 +75,8 @@ pub enum Error {
         /// The smallest singular value of `J_f`.
         sigma_min: f64,
     },
-    /// faer's SVD did not converge.
-    #[error("the SVD of the generalized Jacobian did not converge")]
+    /// The SVD failed: a non-finite matrix, or faer's iteration did not converge.
+    #[error("the SVD failed (a non-finite matrix, or no convergence)")]
     SvdFailed,
     /// An unknown built-in parameter set name.
     #[error("unknown parameter set `{name}` (expected `paper` or `uniform-rod`)")]
