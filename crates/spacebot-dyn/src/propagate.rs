@@ -194,10 +194,11 @@ impl Propagator {
     /// Brings the Jacobian to `level` at `self.stage`, unless it already is there for this robot.
     fn evaluate_stage(&mut self, robot: &FreeFloatingRobot, level: Level) -> Result<()> {
         let robot_id = robot.id();
+        let bits = |a: &[Real], b: &[Real]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
         let same = self.evaluated_robot == robot_id
             && self.level >= level
-            && self.evaluated.base == self.stage.base
-            && self.evaluated.q == self.stage.q;
+            && bits(self.evaluated.base.as_slice(), self.stage.base.as_slice())
+            && bits(self.evaluated.q.as_slice(), self.stage.q.as_slice());
         if same {
             return Ok(());
         }

@@ -208,3 +208,35 @@ fn bad_commands_are_typed_errors_and_leave_the_state_unchanged() {
     ));
     assert_eq!(state, before);
 }
+
+#[test]
+fn a_kept_jacobian_is_reused_only_for_its_own_robot_and_state() {
+    // Two robots of the same shape with other masses, so their Jacobians differ at the same state.
+    let light = FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap();
+    let heavy = FreeFloatingRobot::new(ParameterSet::Paper.description().with_base_mass(10.0)).unwrap();
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let phi = JointVector::from_vec(vec![0.1, -0.1, 0.05]);
+    let x_des = light.frames(&state).unwrap().end_effector;
+    let command = Command::NullSpace { x_des, xdot_des: Vec2::zeros(), phi_dot: &phi };
+    let fresh = |robot: &FreeFloatingRobot| {
+        let mut s = state.clone();
+        Propagator::new(robot, PropagationConfig::default()).step(robot, &mut s, command, DT, go).unwrap();
+        s
+    };
+    let mut shared = Propagator::new(&light, PropagationConfig::default());
+    for (first, second) in [(&light, &heavy), (&heavy, &light), (&light, &light)] {
+        shared.evaluate(first, &state).unwrap();
+        let mut s = state.clone();
+        shared.step(second, &mut s, command, DT, go).unwrap();
+        let want = fresh(second);
+        assert_eq!(s.q, want.q, "a step after evaluating another robot (or the same) is a fresh step");
+        assert_eq!(s.base, want.base);
+    }
+    // After a step the kept Jacobian is that of the end state.
+    let mut s = state.clone();
+    shared.step(&heavy, &mut s, command, DT, go).unwrap();
+    let mut reference = GeneralizedJacobian::new(&heavy);
+    reference.update(&heavy, &s).unwrap();
+    assert_eq!(shared.jacobian().null_projector(), reference.null_projector());
+    assert_ne!(fresh(&light).q, fresh(&heavy).q, "the two robots move differently");
+}
