@@ -209,11 +209,10 @@ pub fn evaluate_parallel<P: NullSpacePolicy + Send>(
     Ok(summarize(name, outcomes))
 }
 
-fn summarize(policy: String, mut outcomes: Vec<EpisodeOutcome>) -> Evaluation {
+fn summarize(policy: String, outcomes: Vec<EpisodeOutcome>) -> Evaluation {
     let successes = outcomes.iter().filter(|o| o.success).count();
     let collisions = outcomes.iter().filter(|o| o.collision).count();
     let mut step_times: Vec<Real> = outcomes.iter().map(|o| o.step_time_median).collect();
-    outcomes.shrink_to_fit();
     Evaluation {
         policy,
         episodes: outcomes.len(),
