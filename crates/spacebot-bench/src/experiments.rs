@@ -52,7 +52,6 @@ pub fn evaluate_timed<P: NullSpacePolicy + Clone + Send>(
         let head = EpisodeSet {
             episodes: set.episodes[..count].to_vec(),
             units: set.units.clone(),
-            rejections: set.rejections.clone(),
             ..*set
         };
         let timing = evaluate_known(description, &head, &feasible[..count], policy, EPISODE_STEPS, |_, _| {})?;
