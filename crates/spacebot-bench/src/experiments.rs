@@ -49,11 +49,7 @@ pub fn evaluate_timed<P: NullSpacePolicy + Clone + Send>(
     let mut eval = evaluate_copies(description, set, feasible, policy)?;
     if default_threads() > 1 {
         let count = TIMING_EPISODES.min(set.episodes.len());
-        let head = EpisodeSet {
-            episodes: set.episodes[..count].to_vec(),
-            units: set.units.clone(),
-            ..*set
-        };
+        let head = EpisodeSet { episodes: set.episodes[..count].to_vec(), units: set.units.clone(), ..*set };
         let timing = evaluate_known(description, &head, &feasible[..count], policy, EPISODE_STEPS, |_, _| {})?;
         eval.step_us_median = timing.step_us_median;
     }
