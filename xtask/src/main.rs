@@ -1,5 +1,6 @@
 //! `cargo xtask`: the spacebot command line. Thin: every computation lives in the library crates.
 
+mod benchmark;
 mod charts;
 mod outdir;
 mod plot;
@@ -29,6 +30,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run a policy over seeded test episodes next to the feasibility oracle.
     Evaluate(EvaluateArgs),
+    /// Every policy on the same episodes of a family, with intervals and paired tests.
+    Benchmark(benchmark::BenchmarkArgs),
     /// Train the null-space agent (curriculum or random-init), with checkpoints.
     Train(train::TrainArgs),
     /// Run E1-E5 and write the report with figures, CSVs and episodes.
@@ -79,7 +82,8 @@ struct SimulateArgs {
     /// `paper-dynamic` or a scenario TOML file.
     #[arg(long, default_value = "paper-dynamic")]
     scenario: String,
-    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor or an ensemble of them).
+    /// `none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`, `sweep`, `oracle-planner`,
+    /// `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
     #[arg(long, default_value = "none")]
     policy: String,
     /// Output folder.
@@ -89,7 +93,8 @@ struct SimulateArgs {
 
 #[derive(clap::Args)]
 struct EvaluateArgs {
-    /// `none`, `gpm`, `gpm-fd` or `model:DIR` (a trained actor or an ensemble of them).
+    /// `none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`, `sweep`, `oracle-planner`,
+    /// `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
     #[arg(long, default_value = "gpm")]
     policy: String,
     /// `free` or `near-start`.
@@ -140,6 +145,7 @@ fn main() -> Result<()> {
         Command::Kinematics(args) => kinematics(&args),
         Command::Simulate(args) => simulate(&args),
         Command::Evaluate(args) => evaluate(&args),
+        Command::Benchmark(args) => benchmark::benchmark(&args),
         Command::Train(args) => train::train(&args),
         Command::Reproduce(args) => reproduce::reproduce(&args),
         Command::Ensemble(args) => ensemble(&args),
@@ -226,19 +232,7 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
 
 /// The policy named on the command line (it reports its own decision period).
 fn policy_by_name(name: &str, joints: usize) -> Result<Box<dyn spacebot_planner::NullSpacePolicy + Send>> {
-    use spacebot_bench::{Gpm, GpmConfig, GradientMethod};
-    Ok(match name {
-        "none" => Box::new(spacebot_planner::ZeroPolicy),
-        "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
-        "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
-        other => match other.strip_prefix("model:") {
-            Some(path) => Box::new(
-                spacebot_rl::ModelPolicy::load(std::path::Path::new(path))
-                    .with_context(|| format!("loading the model in {path}"))?,
-            ),
-            None => bail!("unknown policy `{other}` (none, gpm, gpm-fd, model:DIR)"),
-        },
-    })
+    Ok(spacebot_bench::policies::by_name(name, joints)?)
 }
 
 fn ensemble(args: &EnsembleArgs) -> Result<()> {

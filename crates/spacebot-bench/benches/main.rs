@@ -32,6 +32,7 @@ fn gpm(c: &mut Criterion) {
         jacobian: &jac,
         phi_max: 10f64.to_radians(),
         safe_distance: 0.02,
+        step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
     };
     let mut phi = JointVector::zeros(3);
     for method in [GradientMethod::Analytic, GradientMethod::FiniteDifference] {

@@ -117,6 +117,11 @@ impl Oracle {
         })
     }
 
+    /// The safe distance `d_s` the oracle clears, m.
+    pub fn safe_distance(&self) -> Real {
+        self.geometry.config().safe_distance
+    }
+
     /// Decides whether the episode (start `state`, static `obstacles`) can succeed.
     ///
     /// # Errors

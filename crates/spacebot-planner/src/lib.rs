@@ -66,7 +66,7 @@ pub fn check_count(what: &str, value: usize, max: usize) -> Result<()> {
 }
 pub use interface::{ActionKind, Interface, StateKind, StateWriter, observation_scale, scale_into};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
-pub use policy::{NullSpacePolicy, Observation, ZeroPolicy};
+pub use policy::{NullSpacePolicy, Observation, StepModel, ZeroPolicy};
 pub use scenario::{
     InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
 };

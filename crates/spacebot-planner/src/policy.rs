@@ -1,7 +1,7 @@
 //! The `NullSpacePolicy` seam: an observation in, a null-space velocity `phi_dot` out. No tensor types.
 
-use spacebot_dyn::math::{JointVector, Real};
-use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotState};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, PropagationConfig, RobotState};
 use spacebot_geom::{Clearances, Obstacle};
 
 use crate::error::Result;
@@ -30,6 +30,34 @@ pub struct Observation<'a> {
     pub phi_max: Real,
     /// The safe distance `d_s`, m.
     pub safe_distance: Real,
+    /// What the coming control period does with a `phi_dot`: a look-ahead through the model (the
+    /// safety shield, a planner) reproduces the simulator's period with it.
+    pub step: StepModel,
+}
+
+/// The coming control period as the simulator will run it: its length, the integrator and the task
+/// part of the command of Eq. (4), held over the period. With the obstacles where they are, a
+/// [`spacebot_dyn::Propagator`] of this configuration stepped from the observed state under
+/// `Command::NullSpace { x_des, xdot_des, phi_dot }` for `dt` is the simulator's period exactly (for
+/// static obstacles; moving ones move during the period).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepModel {
+    /// The control period, s.
+    pub dt: Real,
+    /// Sub-steps and the drift-correction gain of the propagation.
+    pub propagation: PropagationConfig,
+    /// The desired end-effector position at the start of the period, m.
+    pub x_des: Vec2,
+    /// The desired end-effector velocity over the period, m/s.
+    pub xdot_des: Vec2,
+}
+
+impl StepModel {
+    /// The paper's period (0.1 s) and integrator holding the end-effector at `x_des`: the model of an
+    /// episode of the test distributions.
+    pub fn hold(x_des: Vec2) -> Self {
+        Self { dt: 0.1, propagation: PropagationConfig::default(), x_des, xdot_des: Vec2::zeros() }
+    }
 }
 
 impl Observation<'_> {

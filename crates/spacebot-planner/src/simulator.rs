@@ -9,7 +9,7 @@ use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
 
 use crate::error::{Error, Result};
 use crate::lspb::{EndEffectorTask, LineTrajectory, LspbProfile};
-use crate::policy::{NullSpacePolicy, Observation};
+use crate::policy::{NullSpacePolicy, Observation, StepModel};
 use crate::scenario::{Scenario, TaskSpec};
 
 /// How an episode ended.
@@ -58,6 +58,8 @@ pub struct Outcome {
     pub policy_time: Real,
     /// Median policy time per step, s.
     pub policy_time_median: Real,
+    /// The policy's time for the first step, s (a planner's planning latency).
+    pub policy_time_first: Real,
 }
 
 impl Outcome {
@@ -316,6 +318,7 @@ impl Simulator {
 
     /// What the null-space module sees now.
     pub fn observation(&self) -> Observation<'_> {
+        let (x_des, xdot_des) = self.desired(self.time);
         Observation {
             time: self.time,
             robot: &self.robot,
@@ -326,6 +329,7 @@ impl Simulator {
             jacobian: self.propagator.jacobian(),
             phi_max: self.scenario.phi_max,
             safe_distance: self.scenario.geometry.safe_distance,
+            step: StepModel { dt: self.scenario.dt, propagation: self.scenario.propagation, x_des, xdot_des },
         }
     }
 
@@ -415,6 +419,12 @@ impl Simulator {
         }
     }
 
+    /// The policy's time for each step of the last [`Simulator::run`], s, sorted (its latency
+    /// distribution).
+    pub fn policy_times(&self) -> &[Real] {
+        &self.policy_times
+    }
+
     /// The null-space velocity actually applied in the last period (after clipping), rad/s.
     pub fn applied_phi(&self) -> &JointVector {
         &self.phi
@@ -442,6 +452,7 @@ impl Simulator {
             singular_steps: 0,
             policy_time: 0.0,
             policy_time_median: 0.0,
+            policy_time_first: 0.0,
         };
         let mut action = JointVector::zeros(self.robot.joints());
         loop {
@@ -485,6 +496,7 @@ impl Simulator {
             }
         }
         outcome.policy_time = self.policy_times.iter().sum();
+        outcome.policy_time_first = self.policy_times.first().copied().unwrap_or(0.0);
         outcome.policy_time_median = median(&mut self.policy_times);
         Ok((outcome, trace))
     }

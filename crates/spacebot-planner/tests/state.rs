@@ -25,6 +25,7 @@ fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], 
         jacobian: &jac,
         phi_max: 10f64.to_radians(),
         safe_distance: 0.02,
+        step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
     };
     let mut writer = StateWriter::new(kind, robot.joints());
     let mut out = vec![f64::NAN; writer.len()];

@@ -1,0 +1,606 @@
+//! The benchmark (`cargo xtask benchmark`): every policy on the same episodes of a family, next to the
+//! oracle, with intervals and paired tests.
+//!
+//! Two families of episode sets (SPEC section 8, docs/decisions.md "Two families of episodes"): set `k`
+//! of a family is SPEC's generator at seed `base + k`, 500 episodes each. The development family (base
+//! 0, seeds 0-99; E4 is its set 0) serves every choice of formulation, constant, rule or ensemble; the
+//! test family (base 1,000,000) gives final figures only, and each evaluation of it is logged in
+//! docs/journal with its purpose.
+//!
+//! Per policy: the success rate and the share of the oracle's ceiling, each with a Wilson 95%
+//! interval, the outcome counts, and the median and 99th-percentile decision latency from a pass on one
+//! thread. Between policies: the exact McNemar test on per-episode success, Holm-corrected over the
+//! comparisons made, with the paired difference and its Agresti-Min interval. Over training runs of one
+//! formulation: each run's share of the ceiling, their mean with a t-interval, and from 10 runs a
+//! bootstrap that resamples runs, then episodes. Episodes run on several threads; no figure but the
+//! latencies depends on the thread count.
+
+use serde::Serialize;
+use spacebot_dyn::math::Real;
+use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
+use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_planner::episodes::{Distribution, EpisodeSet, Rejections, generate};
+use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
+
+use crate::error::{Error, Result};
+use crate::evaluate::{Evaluation, evaluate_parallel, feasibility_threads};
+use crate::policies;
+use crate::stats::{self, Interval, Z95};
+
+/// A family of episode sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Family {
+    /// Base seed 0, seeds 0-99: for every choice.
+    Development,
+    /// Base seed 1,000,000: for final figures only.
+    Test,
+}
+
+impl Family {
+    /// The development family's base seed.
+    pub const DEVELOPMENT_BASE: u64 = 0;
+    /// The test family's base seed.
+    pub const TEST_BASE: u64 = 1_000_000;
+    /// The development family's sets: seeds 0-99.
+    pub const DEVELOPMENT_SETS: usize = 100;
+    /// Episodes in one set.
+    pub const SET_EPISODES: usize = 500;
+
+    /// `dev` or `test`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Development => "dev",
+            Self::Test => "test",
+        }
+    }
+
+    /// The family of a name (`dev`, `development`, `test`).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the known families.
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "dev" | "development" => Ok(Self::Development),
+            "test" => Ok(Self::Test),
+            other => Err(Error::InvalidConfig { message: format!("unknown family `{other}` (dev or test)") }),
+        }
+    }
+
+    /// The base seed.
+    pub fn base(self) -> u64 {
+        match self {
+            Self::Development => Self::DEVELOPMENT_BASE,
+            Self::Test => Self::TEST_BASE,
+        }
+    }
+
+    /// The seed of set `k`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a development set beyond seed 99 (it would overlap nothing, but the
+    /// rule keeps the development family finite and named).
+    pub fn seed(self, set: usize) -> Result<u64> {
+        if self == Self::Development && set >= Self::DEVELOPMENT_SETS {
+            return Err(Error::InvalidConfig {
+                message: format!(
+                    "the development family has sets 0-{} (seeds 0-99), not {set}",
+                    Self::DEVELOPMENT_SETS - 1
+                ),
+            });
+        }
+        Ok(self.base() + set as u64)
+    }
+}
+
+/// Settings of a benchmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchmarkConfig {
+    /// `free` or `near-start`.
+    pub distribution: Distribution,
+    /// The family.
+    pub family: Family,
+    /// Sets `0..sets` of the family.
+    pub sets: usize,
+    /// Episodes per set (500 in the family's definition; fewer only for quick checks).
+    pub episodes_per_set: usize,
+    /// Obstacles per episode.
+    pub obstacles: usize,
+    /// Control steps per episode.
+    pub steps: usize,
+    /// Threads for episodes and verdicts.
+    pub threads: usize,
+    /// Episodes of the single-threaded latency pass (the first of set 0).
+    pub latency_episodes: usize,
+    /// Compare every policy with this one only (otherwise every pair).
+    pub baseline: Option<String>,
+    /// Bootstrap replicates for 10 runs or more.
+    pub bootstrap_resamples: usize,
+    /// Seed of the bootstrap.
+    pub bootstrap_seed: u64,
+}
+
+impl Default for BenchmarkConfig {
+    fn default() -> Self {
+        Self {
+            distribution: Distribution::Free,
+            family: Family::Development,
+            sets: 4,
+            episodes_per_set: Family::SET_EPISODES,
+            obstacles: 1,
+            steps: crate::experiments::EPISODE_STEPS,
+            threads: crate::parallel::default_threads(),
+            latency_episodes: crate::experiments::TIMING_EPISODES,
+            baseline: None,
+            bootstrap_resamples: 10_000,
+            bootstrap_seed: 0,
+        }
+    }
+}
+
+/// Decision latency from a single-threaded pass.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Latency {
+    /// Decisions timed.
+    pub decisions: usize,
+    /// Mean time per control step, microseconds: the cost of a policy that decides only every few
+    /// steps (a held action is nearly free) spread over the steps.
+    pub mean_us: Real,
+    /// Median time to produce `phi_dot`, microseconds.
+    pub median_us: Real,
+    /// 99th percentile, microseconds.
+    pub p99_us: Real,
+    /// Median over episodes of the first decision's time, microseconds (a planner's planning time).
+    pub first_median_us: Real,
+}
+
+/// One policy's figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PolicyRow {
+    /// The policy's name as given.
+    pub policy: String,
+    /// Whether it learns from (or is) the oracle; `None` when unknown (a distilled model).
+    pub uses_oracle: Option<bool>,
+    /// Episodes.
+    pub episodes: usize,
+    /// Successes.
+    pub successes: usize,
+    /// Collisions.
+    pub collisions: usize,
+    /// Neither within the step budget.
+    pub timeouts: usize,
+    /// Successes in episodes the oracle calls infeasible.
+    pub successes_beyond_oracle: usize,
+    /// Feasible episodes it did not solve.
+    pub feasible_missed: usize,
+    /// Success rate over all episodes with its Wilson interval.
+    pub success_rate: Interval,
+    /// Successes over the oracle-feasible episodes, with the Wilson interval of the successes among
+    /// them.
+    pub share_of_ceiling: Interval,
+    /// Successes per set, in set order.
+    pub set_successes: Vec<usize>,
+    /// Latency on one thread.
+    pub latency: Latency,
+    /// Per-episode success, in episode order (sets concatenated).
+    #[serde(skip)]
+    pub success: Vec<bool>,
+}
+
+/// A paired comparison of two policies on the same episodes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// The first policy.
+    pub a: String,
+    /// The second policy.
+    pub b: String,
+    /// Episodes only `a` solved.
+    pub only_a: usize,
+    /// Episodes only `b` solved.
+    pub only_b: usize,
+    /// Success rate of `a` minus that of `b`, with the Agresti-Min interval.
+    pub difference: Interval,
+    /// The exact McNemar p-value.
+    pub p: Real,
+    /// The p-value after Holm's adjustment over every comparison of the benchmark.
+    pub p_holm: Real,
+}
+
+/// One training run of a group.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunFigure {
+    /// The model folder.
+    pub dir: String,
+    /// Successes.
+    pub successes: usize,
+    /// Collisions.
+    pub collisions: usize,
+    /// Share of the ceiling.
+    pub share_of_ceiling: Real,
+}
+
+/// Several training runs of one formulation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunGroup {
+    /// The group's label.
+    pub label: String,
+    /// Whether its runs learned from the oracle (`None` if unknown or mixed).
+    pub uses_oracle: Option<bool>,
+    /// Each run.
+    pub runs: Vec<RunFigure>,
+    /// The mean share of the ceiling over runs with its t-interval (two runs or more).
+    pub mean: Interval,
+    /// The two-level bootstrap interval (10 runs or more).
+    pub bootstrap: Option<Interval>,
+    /// Mean collisions per run.
+    pub collisions_mean: Real,
+}
+
+/// Everything a benchmark measured.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BenchmarkReport {
+    /// `free` or `near-start`.
+    pub distribution: Distribution,
+    /// The family.
+    pub family: Family,
+    /// The seed of each set.
+    pub seeds: Vec<u64>,
+    /// Episodes in all.
+    pub episodes: usize,
+    /// Obstacles per episode.
+    pub obstacles: usize,
+    /// Episodes the oracle calls feasible.
+    pub oracle_feasible: usize,
+    /// The ceiling with its Wilson interval.
+    pub ceiling: Interval,
+    /// What the generator rejected, summed over sets.
+    pub rejections: Rejections,
+    /// Threads the episodes ran on.
+    pub threads: usize,
+    /// One row per policy, in the order given.
+    pub policies: Vec<PolicyRow>,
+    /// The paired comparisons.
+    pub comparisons: Vec<Comparison>,
+    /// The groups of training runs.
+    pub runs: Vec<RunGroup>,
+}
+
+/// The episodes of sets `0..config.sets` of the family, concatenated, with the seed of each set.
+///
+/// # Errors
+/// [`Error::InvalidConfig`] for no sets or episodes; the generator's errors.
+pub fn family_episodes(description: &RobotDescription, config: &BenchmarkConfig) -> Result<(EpisodeSet, Vec<u64>)> {
+    if config.sets == 0 || config.episodes_per_set == 0 {
+        return Err(Error::InvalidConfig { message: "a benchmark needs at least one set of one episode".into() });
+    }
+    let robot = FreeFloatingRobot::new(description.clone())?;
+    let geometry = RobotGeometry::new(GeometryConfig::default())?;
+    let seeds = (0..config.sets).map(|k| config.family.seed(k)).collect::<Result<Vec<_>>>()?;
+    let mut all: Option<EpisodeSet> = None;
+    for &seed in &seeds {
+        let set = generate(&robot, &geometry, config.distribution, config.episodes_per_set, config.obstacles, seed)?;
+        match &mut all {
+            None => all = Some(set),
+            Some(all) => {
+                all.episodes.extend(set.episodes);
+                let (r, s) = (&mut all.rejections, set.rejections);
+                r.self_intersection += s.self_intersection;
+                r.no_link_within_safe_distance += s.no_link_within_safe_distance;
+                r.collision += s.collision;
+                r.near_end_effector += s.near_end_effector;
+            }
+        }
+    }
+    Ok((all.expect("at least one set"), seeds))
+}
+
+/// The decision latency of `policy` over the first `episodes` episodes of `set`, on this thread.
+///
+/// # Errors
+/// Errors of the simulator or the policy.
+pub fn latency(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    policy: &mut dyn NullSpacePolicy,
+    steps: usize,
+    episodes: usize,
+) -> Result<Latency> {
+    let mut times = Vec::new();
+    let mut firsts = Vec::new();
+    let mut simulator: Option<Simulator> = None;
+    for episode in set.episodes.iter().take(episodes) {
+        let centres: Vec<_> = episode.discs().iter().map(|d| d.center).collect();
+        let sim = match &mut simulator {
+            Some(sim) => {
+                sim.reset_episode(episode.state(), &centres)?;
+                sim
+            }
+            None => {
+                simulator.insert(Simulator::new(Scenario::hold(description.clone(), episode.state(), &centres, steps))?)
+            }
+        };
+        let (outcome, _) = sim.run(policy)?;
+        times.extend_from_slice(sim.policy_times());
+        if outcome.steps > 0 {
+            firsts.push(outcome.policy_time_first);
+        }
+    }
+    let decisions = times.len();
+    let mean_us = times.iter().sum::<Real>() / decisions.max(1) as Real * 1e6;
+    let median_us = median(&mut times) * 1e6;
+    Ok(Latency {
+        decisions,
+        mean_us,
+        median_us,
+        p99_us: stats::quantile(&mut times, 0.99) * 1e6,
+        first_median_us: median(&mut firsts) * 1e6,
+    })
+}
+
+fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency: Latency) -> PolicyRow {
+    let feasible = evaluation.oracle_feasible;
+    let within = evaluation.outcomes.iter().filter(|o| o.success && o.feasible).count();
+    let mut share = stats::wilson(within, feasible, Z95);
+    share.estimate = if feasible == 0 { 0.0 } else { evaluation.successes as Real / feasible as Real };
+    PolicyRow {
+        policy: name.to_owned(),
+        uses_oracle: policies::uses_oracle(name),
+        episodes: evaluation.episodes,
+        successes: evaluation.successes,
+        collisions: evaluation.collisions,
+        timeouts: evaluation.timeouts,
+        successes_beyond_oracle: evaluation.successes_beyond_oracle,
+        feasible_missed: feasible - within,
+        success_rate: stats::wilson(evaluation.successes, evaluation.episodes, Z95),
+        share_of_ceiling: share,
+        set_successes: (0..sets)
+            .map(|k| evaluation.outcomes[k * per_set..(k + 1) * per_set].iter().filter(|o| o.success).count())
+            .collect(),
+        latency,
+        success: evaluation.outcomes.iter().map(|o| o.success).collect(),
+    }
+}
+
+/// Evaluates the policy called `name` on `set` with one copy per thread.
+fn evaluate_named(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    feasible: &[bool],
+    name: &str,
+    config: &BenchmarkConfig,
+) -> Result<Evaluation> {
+    let joints = FreeFloatingRobot::new(description.clone())?.joints();
+    let copies = (0..config.threads.max(1)).map(|_| policies::by_name(name, joints)).collect::<Result<Vec<_>>>()?;
+    evaluate_parallel(description, set, feasible, copies, config.steps, |_, _| {})
+}
+
+/// Compares two rows on their shared episodes.
+fn compare(a: &PolicyRow, b: &PolicyRow) -> Comparison {
+    let only_a = a.success.iter().zip(&b.success).filter(|(x, y)| **x && !**y).count();
+    let only_b = a.success.iter().zip(&b.success).filter(|(x, y)| !**x && **y).count();
+    Comparison {
+        a: a.policy.clone(),
+        b: b.policy.clone(),
+        only_a,
+        only_b,
+        difference: stats::paired_difference(only_a, only_b, a.success.len()),
+        p: stats::mcnemar_exact(only_a, only_b),
+        p_holm: 1.0,
+    }
+}
+
+/// Runs the benchmark: `policies` (names as [`policies::by_name`] takes them) and the groups of training
+/// runs (`(label, model folders)`) on the family's sets; `progress` hears what starts.
+///
+/// # Errors
+/// [`Error::InvalidConfig`] for no policy and no run, a duplicate policy, a baseline not among the
+/// policies; errors of the generator, the oracle, the policies and the simulator.
+pub fn benchmark(
+    description: &RobotDescription,
+    config: &BenchmarkConfig,
+    policy_names: &[String],
+    run_groups: &[(String, Vec<String>)],
+    mut progress: impl FnMut(&str),
+) -> Result<BenchmarkReport> {
+    if policy_names.is_empty() && run_groups.is_empty() {
+        return Err(Error::InvalidConfig { message: "name at least one policy or one group of runs".into() });
+    }
+    for (i, name) in policy_names.iter().enumerate() {
+        if policy_names[..i].contains(name) {
+            return Err(Error::InvalidConfig { message: format!("policy `{name}` is named twice") });
+        }
+    }
+    if let Some(base) = &config.baseline
+        && !policy_names.contains(base)
+    {
+        return Err(Error::InvalidConfig { message: format!("the baseline `{base}` is not among the policies") });
+    }
+    if run_groups.iter().any(|(_, dirs)| dirs.is_empty()) {
+        return Err(Error::InvalidConfig { message: "a group of runs needs at least one model folder".into() });
+    }
+    // Every name is checked before any work.
+    let joints = FreeFloatingRobot::new(description.clone())?.joints();
+    for name in
+        policy_names.iter().cloned().chain(run_groups.iter().flat_map(|(_, d)| d.iter().map(|d| format!("model:{d}"))))
+    {
+        policies::by_name(&name, joints)?;
+    }
+    progress("episodes");
+    let (set, seeds) = family_episodes(description, config)?;
+    progress("oracle");
+    let feasible = feasibility_threads(description, &set, config.steps, config.threads.max(1))?;
+    let oracle_feasible = feasible.iter().filter(|f| **f).count();
+    let mut rows = Vec::with_capacity(policy_names.len());
+    for name in policy_names {
+        progress(name);
+        let evaluation = evaluate_named(description, &set, &feasible, name, config)?;
+        let mut timed = policies::by_name(name, joints)?;
+        let latency = latency(description, &set, &mut timed, config.steps, config.latency_episodes)?;
+        rows.push(row(name, &evaluation, config.sets, config.episodes_per_set, latency));
+    }
+    let mut comparisons = Vec::new();
+    match &config.baseline {
+        Some(base) => {
+            let b = rows.iter().find(|r| &r.policy == base).expect("checked above");
+            comparisons.extend(rows.iter().filter(|r| &r.policy != base).map(|a| compare(a, b)));
+        }
+        None => {
+            for i in 0..rows.len() {
+                for j in i + 1..rows.len() {
+                    comparisons.push(compare(&rows[i], &rows[j]));
+                }
+            }
+        }
+    }
+    let adjusted = stats::holm(&comparisons.iter().map(|c| c.p).collect::<Vec<_>>());
+    for (c, p) in comparisons.iter_mut().zip(adjusted) {
+        c.p_holm = p;
+    }
+    let mut runs = Vec::with_capacity(run_groups.len());
+    for (label, dirs) in run_groups {
+        let mut figures = Vec::with_capacity(dirs.len());
+        let mut successes = Vec::with_capacity(dirs.len());
+        let mut oracle = Vec::with_capacity(dirs.len());
+        for dir in dirs {
+            let name = format!("model:{dir}");
+            progress(&name);
+            let evaluation = evaluate_named(description, &set, &feasible, &name, config)?;
+            figures.push(RunFigure {
+                dir: dir.clone(),
+                successes: evaluation.successes,
+                collisions: evaluation.collisions,
+                share_of_ceiling: evaluation.fraction_of_ceiling(),
+            });
+            successes.push(evaluation.outcomes.iter().map(|o| o.success).collect::<Vec<_>>());
+            oracle.push(policies::uses_oracle(&name));
+        }
+        let shares: Vec<Real> = figures.iter().map(|f| f.share_of_ceiling).collect();
+        let mean = stats::t_interval(&shares).unwrap_or(Interval { estimate: shares[0], lo: shares[0], hi: shares[0] });
+        let bootstrap = (dirs.len() >= 10)
+            .then(|| {
+                stats::bootstrap_runs_episodes(&successes, &feasible, config.bootstrap_resamples, config.bootstrap_seed)
+            })
+            .flatten();
+        let uses_oracle = if oracle.iter().all(|o| *o == oracle[0]) { oracle[0] } else { None };
+        runs.push(RunGroup {
+            label: label.clone(),
+            uses_oracle,
+            collisions_mean: figures.iter().map(|f| f.collisions as Real).sum::<Real>() / figures.len() as Real,
+            runs: figures,
+            mean,
+            bootstrap,
+        });
+    }
+    Ok(BenchmarkReport {
+        distribution: config.distribution,
+        family: config.family,
+        seeds,
+        episodes: set.episodes.len(),
+        obstacles: config.obstacles,
+        oracle_feasible,
+        ceiling: stats::wilson(oracle_feasible, set.episodes.len(), Z95),
+        rejections: set.rejections,
+        threads: config.threads.max(1),
+        policies: rows,
+        comparisons,
+        runs,
+    })
+}
+
+fn pct(x: Real) -> String {
+    format!("{:.1}%", 100.0 * x)
+}
+
+fn pct_interval(i: &Interval) -> String {
+    format!("{} ({}-{})", pct(i.estimate), pct(i.lo), pct(i.hi))
+}
+
+fn oracle_label(uses: Option<bool>) -> &'static str {
+    match uses {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "?",
+    }
+}
+
+impl BenchmarkReport {
+    /// The report as markdown tables: policies, comparisons, groups of runs.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::new();
+        let seeds = match (self.seeds.first(), self.seeds.last()) {
+            (Some(a), Some(b)) if a != b => format!("seeds {a}-{b}"),
+            (Some(a), _) => format!("seed {a}"),
+            _ => String::new(),
+        };
+        s.push_str(&format!(
+            "{} episodes of `{}` ({} obstacle(s)), the {} family ({}, {} set(s)); the oracle calls {} feasible: ceiling {}.\n\n",
+            self.episodes,
+            self.distribution.name(),
+            self.obstacles,
+            if self.family == Family::Test { "test" } else { "development" },
+            seeds,
+            self.seeds.len(),
+            self.oracle_feasible,
+            pct_interval(&self.ceiling),
+        ));
+        s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | latency mean / median / p99 | first decision |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+        for r in &self.policies {
+            s.push_str(&format!(
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} / {:.1} us | {:.1} us |\n",
+                r.policy,
+                oracle_label(r.uses_oracle),
+                pct(r.success_rate.estimate),
+                pct_interval(&r.share_of_ceiling),
+                r.collisions,
+                r.timeouts,
+                r.feasible_missed,
+                r.successes_beyond_oracle,
+                r.latency.mean_us,
+                r.latency.median_us,
+                r.latency.p99_us,
+                r.latency.first_median_us,
+            ));
+        }
+        if !self.comparisons.is_empty() {
+            s.push_str("\nPaired comparisons on the same episodes (exact McNemar, Holm-adjusted over the table; difference of success rates with the Agresti-Min 95% interval):\n\n");
+            s.push_str("| a | b | only a | only b | a - b (95%) | p | p (Holm) |\n|---|---|---|---|---|---|---|\n");
+            for c in &self.comparisons {
+                s.push_str(&format!(
+                    "| `{}` | `{}` | {} | {} | {:+.2} ({:+.2} to {:+.2}) points | {:.3e} | {:.3e} |\n",
+                    c.a,
+                    c.b,
+                    c.only_a,
+                    c.only_b,
+                    100.0 * c.difference.estimate,
+                    100.0 * c.difference.lo,
+                    100.0 * c.difference.hi,
+                    c.p,
+                    c.p_holm,
+                ));
+            }
+        }
+        for g in &self.runs {
+            s.push_str(&format!(
+                "\nTraining runs `{}` (learns from the oracle: {}): {} run(s), mean share of the ceiling {}{}; mean collisions {:.1}.\n\n",
+                g.label,
+                oracle_label(g.uses_oracle),
+                g.runs.len(),
+                if g.runs.len() >= 2 { format!("{} (t 95%)", pct_interval(&g.mean)) } else { pct(g.mean.estimate) },
+                g.bootstrap.map(|b| format!(", bootstrap (runs, then episodes) {}-{}", pct(b.lo), pct(b.hi))).unwrap_or_default(),
+                g.collisions_mean,
+            ));
+            s.push_str("| run | successes | share of ceiling | collisions |\n|---|---|---|---|\n");
+            for r in &g.runs {
+                s.push_str(&format!(
+                    "| `{}` | {} | {} | {} |\n",
+                    r.dir,
+                    r.successes,
+                    pct(r.share_of_ceiling),
+                    r.collisions
+                ));
+            }
+        }
+        s
+    }
+}

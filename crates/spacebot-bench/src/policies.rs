@@ -1,0 +1,85 @@
+//! Every null-space policy by name, as `evaluate`, `simulate` and `benchmark` name them.
+
+use std::path::Path;
+
+use spacebot_planner::{NullSpacePolicy, ZeroPolicy};
+use spacebot_rl::ModelPolicy;
+
+use crate::baselines::{GpmSteepest, OraclePlanner, Potential, Sweep, SweepConfig};
+use crate::error::{Error, Result};
+use crate::gpm::{Gpm, GpmConfig, GradientMethod};
+use crate::oracle::OracleConfig;
+use crate::shield::{DEFAULT_FLOOR, Shield};
+
+/// The names [`by_name`] knows, for messages and help.
+pub const NAMES: &str =
+    "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, model:DIR, shield:NAME";
+
+/// Whether a policy of this name learns from the feasibility oracle or is the oracle: `oracle-planner`
+/// plans with it; a model trained with guidance (`guide_fraction > 0`) or an ensemble with such a
+/// member learned from it. `None` when the name is unknown or the model cannot be read.
+pub fn uses_oracle(name: &str) -> Option<bool> {
+    let name = name.strip_prefix("shield:").unwrap_or(name);
+    match name {
+        "oracle-planner" => Some(true),
+        "none" | "gpm" | "gpm-fd" | "gpm-steepest" | "gpm-steepest-min" | "sweep" => Some(false),
+        other => other.strip_prefix("model:").and_then(|dir| model_uses_oracle(Path::new(dir)).ok()),
+    }
+}
+
+/// Whether the model in `dir` was trained with the oracle's guidance (for an ensemble: any member).
+///
+/// # Errors
+/// A folder without a readable `config.toml` (or `ensemble.json`), such as a distilled model's.
+pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
+    let dir = spacebot_rl::io::resolve_saved(dir)?;
+    if spacebot_rl::EnsembleInfo::is_ensemble(&dir) {
+        let info = spacebot_rl::EnsembleInfo::load(&dir)?;
+        for member in &info.members {
+            if model_uses_oracle(&dir.join(member))? {
+                return Ok(true);
+            }
+        }
+        return Ok(false);
+    }
+    Ok(spacebot_rl::TrainConfig::load(&dir.join("config.toml"))?.guide.fraction > 0.0)
+}
+
+/// A fresh policy of this name for a robot with `joints` joints:
+///
+/// * `none`: no avoidance; `gpm`, `gpm-fd`: GPM with the analytic or the finite-difference gradient;
+/// * `gpm-steepest`, `gpm-steepest-min`: the box-constrained steepest ascent of GPM's barrier or of the
+///   smallest clearance ([`GpmSteepest`]);
+/// * `sweep`: [`Sweep`] with the constants chosen on the development family;
+/// * `oracle-planner`: [`OraclePlanner`] searching 600 steps each way;
+/// * `model:DIR`: a trained model or an ensemble ([`ModelPolicy::load`]);
+/// * `shield:NAME`: the policy `NAME` inside the safety [`Shield`] with a 2 mm floor.
+///
+/// # Errors
+/// [`Error::InvalidConfig`] naming the known policies for an unknown name; a model's loading errors.
+pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Send>> {
+    Ok(match name {
+        "none" => Box::new(ZeroPolicy),
+        "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
+        "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
+        "gpm-steepest" => Box::new(GpmSteepest::new(Potential::Barrier, joints)),
+        "gpm-steepest-min" => Box::new(GpmSteepest::new(Potential::MinClearance, joints)),
+        "sweep" => Box::new(Sweep::new(SweepConfig::default(), joints)),
+        "oracle-planner" => Box::new(OraclePlanner::new(OracleConfig::default())),
+        other => {
+            if let Some(inner) = other.strip_prefix("shield:") {
+                if inner.starts_with("shield:") {
+                    return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
+                }
+                Box::new(Shield::new(by_name(inner, joints)?, DEFAULT_FLOOR)?)
+            } else if let Some(dir) = other.strip_prefix("model:") {
+                Box::new(
+                    ModelPolicy::load(Path::new(dir))
+                        .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?,
+                )
+            } else {
+                return Err(Error::InvalidConfig { message: format!("unknown policy `{other}` (known: {NAMES})") });
+            }
+        }
+    })
+}

@@ -1,0 +1,142 @@
+//! `cargo xtask benchmark`: every policy on the same episodes of a family, with intervals and paired
+//! tests; writes `benchmark.json` and `benchmark.md`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use spacebot_bench::{BenchmarkConfig, Distribution, Family};
+
+use crate::outdir;
+use crate::train::git_revision;
+
+#[derive(clap::Args)]
+pub struct BenchmarkArgs {
+    /// Policies, comma separated (`none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`,
+    /// `sweep`, `oracle-planner`, `model:DIR`, `shield:NAME`).
+    #[arg(long, value_delimiter = ',')]
+    policies: Vec<String>,
+    /// `free` or `near-start`.
+    #[arg(long, default_value = "free")]
+    distribution: String,
+    /// `dev` (base seed 0: for every choice) or `test` (base seed 1,000,000: final figures only).
+    #[arg(long, default_value = "dev")]
+    family: String,
+    /// Sets `0..N` of the family (set k is the generator at seed base + k).
+    #[arg(long, default_value_t = 4)]
+    sets: usize,
+    /// Episodes per set (the family's sets have 500; fewer only for a quick look).
+    #[arg(long, default_value_t = 500)]
+    episodes: usize,
+    /// Obstacles per episode.
+    #[arg(long, default_value_t = 1)]
+    obstacles: usize,
+    /// Compare every policy with this one only (default: every pair).
+    #[arg(long)]
+    baseline: Option<String>,
+    /// A group of training runs of one formulation, `LABEL=DIR1,DIR2,...` (or just the folders);
+    /// repeat for several groups.
+    #[arg(long)]
+    runs: Vec<String>,
+    /// Why the test family is evaluated (required with `--family test`; recorded in the outputs).
+    #[arg(long)]
+    purpose: Option<String>,
+    /// Threads for the episodes (default: one per core; the figures do not depend on it).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Episodes of the single-threaded latency pass.
+    #[arg(long, default_value_t = 50)]
+    latency_episodes: usize,
+    /// Seed of the bootstrap over runs.
+    #[arg(long, default_value_t = 0)]
+    bootstrap_seed: u64,
+    /// Output folder for `benchmark.json` and `benchmark.md`.
+    #[arg(long, default_value = "out/benchmark")]
+    out: PathBuf,
+}
+
+/// Parses `LABEL=DIR1,DIR2` (or `DIR1,DIR2`, labelled by the first folder's name).
+fn run_group(text: &str) -> Result<(String, Vec<String>)> {
+    let (label, dirs) = match text.split_once('=') {
+        Some((label, dirs)) => (label.trim().to_string(), dirs),
+        None => (String::new(), text),
+    };
+    let dirs: Vec<String> = dirs.split(',').map(str::trim).filter(|d| !d.is_empty()).map(String::from).collect();
+    let Some(first) = dirs.first() else { bail!("--runs `{text}` names no model folder") };
+    let label = if label.is_empty() {
+        std::path::Path::new(first).file_name().map_or_else(|| first.clone(), |n| n.to_string_lossy().into_owned())
+    } else {
+        label
+    };
+    Ok((label, dirs))
+}
+
+pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
+    let family = Family::from_name(&args.family)?;
+    let purpose = args.purpose.as_deref().map(str::trim).filter(|p| !p.is_empty());
+    if family == Family::Test && purpose.is_none() {
+        bail!(
+            "the test family gives final figures only: say why it is evaluated with --purpose \"...\" (and log it in docs/journal)"
+        );
+    }
+    let threads = match args.threads {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None => spacebot_bench::default_threads(),
+    };
+    let groups = args.runs.iter().map(|r| run_group(r)).collect::<Result<Vec<_>>>()?;
+    let config = BenchmarkConfig {
+        distribution: Distribution::from_name(&args.distribution)?,
+        family,
+        sets: args.sets,
+        episodes_per_set: args.episodes,
+        obstacles: args.obstacles,
+        threads,
+        latency_episodes: args.latency_episodes,
+        baseline: args.baseline.clone(),
+        bootstrap_seed: args.bootstrap_seed,
+        ..BenchmarkConfig::default()
+    };
+    outdir::writable(&args.out)?;
+    let description = spacebot_dyn::ParameterSet::Paper.description();
+    let started = std::time::Instant::now();
+    let report = spacebot_bench::benchmark(&description, &config, &args.policies, &groups, |what| {
+        eprintln!("[{:>6.1} s] {what}", started.elapsed().as_secs_f64());
+    })?;
+    let revision = git_revision();
+    let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    let value = serde_json::json!({
+        "revision": revision,
+        "command": command,
+        "purpose": purpose,
+        "episodes_per_set": args.episodes,
+        "wall_s": started.elapsed().as_secs_f64(),
+        "report": report,
+    });
+    let json = args.out.join("benchmark.json");
+    spacebot_dyn::write_atomic(&json, serde_json::to_string_pretty(&value)?.as_bytes())
+        .with_context(|| format!("cannot write {}", json.display()))?;
+    let mut markdown = format!(
+        "# Benchmark\n\nRevision `{revision}`; `cargo xtask {command}`{}.\n\n",
+        purpose.map(|p| format!("; purpose: {p}")).unwrap_or_default()
+    );
+    markdown.push_str(&report.to_markdown());
+    let md = args.out.join("benchmark.md");
+    spacebot_dyn::write_atomic(&md, markdown.as_bytes()).with_context(|| format!("cannot write {}", md.display()))?;
+    println!("{}", report.to_markdown());
+    println!("wrote {} and {} in {:.1} s", json.display(), md.display(), started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_groups_parse_with_and_without_a_label() {
+        let (label, dirs) = run_group("paper=a/x, b/y").unwrap();
+        assert_eq!((label.as_str(), dirs), ("paper", vec!["a/x".to_string(), "b/y".to_string()]));
+        let (label, dirs) = run_group("models/curriculum,models/random-init").unwrap();
+        assert_eq!((label.as_str(), dirs.len()), ("curriculum", 2));
+        assert!(run_group("label=").is_err());
+    }
+}
