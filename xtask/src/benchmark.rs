@@ -37,6 +37,9 @@ pub struct BenchmarkArgs {
     /// repeat for several groups.
     #[arg(long)]
     runs: Vec<String>,
+    /// Evaluate every group of --runs also inside the safety shield.
+    #[arg(long)]
+    shield_runs: bool,
     /// Why the test family is evaluated (required with `--family test`; recorded in the outputs).
     #[arg(long)]
     purpose: Option<String>,
@@ -94,6 +97,7 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         latency_episodes: args.latency_episodes,
         baseline: args.baseline.clone(),
         bootstrap_seed: args.bootstrap_seed,
+        shield_runs: args.shield_runs,
         ..BenchmarkConfig::default()
     };
     outdir::writable(&args.out)?;

@@ -177,7 +177,7 @@ pub struct SweepConfig {
 impl Default for SweepConfig {
     /// The constants chosen on the development family (docs/decisions.md, "Baselines").
     fn default() -> Self {
-        Self { fall_fraction: 0.5, patience: 20, stall_fraction: 0.1 }
+        Self { fall_fraction: 0.5, patience: 80, stall_fraction: 0.1 }
     }
 }
 

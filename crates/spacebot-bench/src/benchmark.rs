@@ -118,6 +118,8 @@ pub struct BenchmarkConfig {
     pub bootstrap_resamples: usize,
     /// Seed of the bootstrap.
     pub bootstrap_seed: u64,
+    /// Evaluate every group of runs also inside the safety shield (as a group `shield:LABEL`).
+    pub shield_runs: bool,
 }
 
 impl Default for BenchmarkConfig {
@@ -134,6 +136,7 @@ impl Default for BenchmarkConfig {
             baseline: None,
             bootstrap_resamples: 10_000,
             bootstrap_seed: 0,
+            shield_runs: false,
         }
     }
 }
@@ -161,6 +164,9 @@ pub struct PolicyRow {
     pub policy: String,
     /// Whether it learns from (or is) the oracle; `None` when unknown (a distilled model).
     pub uses_oracle: Option<bool>,
+    /// Gradient updates that trained it (summed over an ensemble's members); `None` for a classical
+    /// method.
+    pub training_updates: Option<u64>,
     /// Episodes.
     pub episodes: usize,
     /// Successes.
@@ -217,6 +223,8 @@ pub struct RunFigure {
     pub collisions: usize,
     /// Share of the ceiling.
     pub share_of_ceiling: Real,
+    /// Gradient updates that trained it.
+    pub training_updates: Option<u64>,
 }
 
 /// Several training runs of one formulation.
@@ -234,6 +242,8 @@ pub struct RunGroup {
     pub bootstrap: Option<Interval>,
     /// Mean collisions per run.
     pub collisions_mean: Real,
+    /// Mean gradient updates per run.
+    pub training_updates_mean: Option<Real>,
 }
 
 /// Everything a benchmark measured.
@@ -345,6 +355,7 @@ fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency
     PolicyRow {
         policy: name.to_owned(),
         uses_oracle: policies::uses_oracle(name),
+        training_updates: policies::training_updates(name),
         episodes: evaluation.episodes,
         successes: evaluation.successes,
         collisions: evaluation.collisions,
@@ -457,12 +468,20 @@ pub fn benchmark(
         c.p_holm = p;
     }
     let mut runs = Vec::with_capacity(run_groups.len());
-    for (label, dirs) in run_groups {
+    let shielded: Vec<(String, Vec<String>, &str)> = run_groups
+        .iter()
+        .flat_map(|(label, dirs)| {
+            let plain = (label.clone(), dirs.clone(), "");
+            let shielded = config.shield_runs.then(|| (format!("shield:{label}"), dirs.clone(), "shield:"));
+            std::iter::once(plain).chain(shielded)
+        })
+        .collect();
+    for (label, dirs, prefix) in &shielded {
         let mut figures = Vec::with_capacity(dirs.len());
         let mut successes = Vec::with_capacity(dirs.len());
         let mut oracle = Vec::with_capacity(dirs.len());
         for dir in dirs {
-            let name = format!("model:{dir}");
+            let name = format!("{prefix}model:{dir}");
             progress(&name);
             let evaluation = evaluate_named(description, &set, &feasible, &name, config)?;
             figures.push(RunFigure {
@@ -470,12 +489,14 @@ pub fn benchmark(
                 successes: evaluation.successes,
                 collisions: evaluation.collisions,
                 share_of_ceiling: evaluation.fraction_of_ceiling(),
+                training_updates: policies::training_updates(&name),
             });
             successes.push(evaluation.outcomes.iter().map(|o| o.success).collect::<Vec<_>>());
             oracle.push(policies::uses_oracle(&name));
         }
         let shares: Vec<Real> = figures.iter().map(|f| f.share_of_ceiling).collect();
         let mean = stats::t_interval(&shares).unwrap_or(Interval { estimate: shares[0], lo: shares[0], hi: shares[0] });
+        let updates: Option<Vec<u64>> = figures.iter().map(|f| f.training_updates).collect();
         let bootstrap = (dirs.len() >= 10)
             .then(|| {
                 stats::bootstrap_runs_episodes(&successes, &feasible, config.bootstrap_resamples, config.bootstrap_seed)
@@ -486,6 +507,7 @@ pub fn benchmark(
             label: label.clone(),
             uses_oracle,
             collisions_mean: figures.iter().map(|f| f.collisions as Real).sum::<Real>() / figures.len() as Real,
+            training_updates_mean: updates.map(|u| u.iter().sum::<u64>() as Real / u.len() as Real),
             runs: figures,
             mean,
             bootstrap,
@@ -513,6 +535,10 @@ fn pct(x: Real) -> String {
 
 fn pct_interval(i: &Interval) -> String {
     format!("{} ({}-{})", pct(i.estimate), pct(i.lo), pct(i.hi))
+}
+
+fn updates(n: Option<u64>) -> String {
+    n.map_or_else(|| "-".to_string(), |n| n.to_string())
 }
 
 fn oracle_label(uses: Option<bool>) -> &'static str {
@@ -543,11 +569,11 @@ impl BenchmarkReport {
             self.oracle_feasible,
             pct_interval(&self.ceiling),
         ));
-        s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | latency mean / median / p99 | first decision |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | latency mean / median / p99 | first decision | training updates |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in &self.policies {
             s.push_str(&format!(
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} / {:.1} us | {:.1} us |\n",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} / {:.1} us | {:.1} us | {} |\n",
                 r.policy,
                 oracle_label(r.uses_oracle),
                 pct(r.success_rate.estimate),
@@ -560,6 +586,7 @@ impl BenchmarkReport {
                 r.latency.median_us,
                 r.latency.p99_us,
                 r.latency.first_median_us,
+                updates(r.training_updates),
             ));
         }
         if !self.comparisons.is_empty() {
@@ -582,22 +609,26 @@ impl BenchmarkReport {
         }
         for g in &self.runs {
             s.push_str(&format!(
-                "\nTraining runs `{}` (learns from the oracle: {}): {} run(s), mean share of the ceiling {}{}; mean collisions {:.1}.\n\n",
+                "\nTraining runs `{}` (learns from the oracle: {}): {} run(s), mean share of the ceiling {}{}; mean collisions {:.1}; {} training updates per run.\n\n",
                 g.label,
                 oracle_label(g.uses_oracle),
                 g.runs.len(),
                 if g.runs.len() >= 2 { format!("{} (t 95%)", pct_interval(&g.mean)) } else { pct(g.mean.estimate) },
                 g.bootstrap.map(|b| format!(", bootstrap (runs, then episodes) {}-{}", pct(b.lo), pct(b.hi))).unwrap_or_default(),
                 g.collisions_mean,
+                g.training_updates_mean.map_or_else(|| "-".to_string(), |u| format!("{u:.0}")),
             ));
-            s.push_str("| run | successes | share of ceiling | collisions |\n|---|---|---|---|\n");
+            s.push_str(
+                "| run | successes | share of ceiling | collisions | training updates |\n|---|---|---|---|---|\n",
+            );
             for r in &g.runs {
                 s.push_str(&format!(
-                    "| `{}` | {} | {} | {} |\n",
+                    "| `{}` | {} | {} | {} | {} |\n",
                     r.dir,
                     r.successes,
                     pct(r.share_of_ceiling),
-                    r.collisions
+                    r.collisions,
+                    updates(r.training_updates)
                 ));
             }
         }

@@ -27,6 +27,29 @@ pub fn uses_oracle(name: &str) -> Option<bool> {
     }
 }
 
+/// The gradient updates that trained the policy of this name (for an ensemble, summed over its
+/// members: an ensemble of five costs five runs); `None` for a classical method or a model whose
+/// provenance does not say (a distilled model counts its own updates only, not its teacher's).
+pub fn training_updates(name: &str) -> Option<u64> {
+    let name = name.strip_prefix("shield:").unwrap_or(name);
+    model_updates(Path::new(name.strip_prefix("model:")?)).ok().flatten()
+}
+
+fn model_updates(dir: &Path) -> Result<Option<u64>> {
+    let dir = spacebot_rl::io::resolve_saved(dir)?;
+    if spacebot_rl::EnsembleInfo::is_ensemble(&dir) {
+        let info = spacebot_rl::EnsembleInfo::load(&dir)?;
+        let mut total = 0;
+        for member in &info.members {
+            let Some(n) = model_updates(&dir.join(member))? else { return Ok(None) };
+            total += n;
+        }
+        return Ok(Some(total));
+    }
+    let model = spacebot_rl::ActorModel::load(&dir)?;
+    Ok(model.info().provenance.get("gradient_steps").and_then(|n| n.parse().ok()))
+}
+
 /// Whether the model in `dir` was trained with the oracle's guidance (for an ensemble: any member).
 ///
 /// # Errors
