@@ -99,5 +99,5 @@ fn the_bootstrap_is_reproducible_from_its_seed_and_brackets_the_estimate() {
         / 10.0;
     assert_abs_diff_eq!(a.estimate, direct, epsilon = 1e-12);
     assert!(bootstrap_runs_episodes(&[], &feasible, 10, 0).is_none());
-    assert!(bootstrap_runs_episodes(&runs, &vec![false; 200], 10, 0).is_none());
+    assert!(bootstrap_runs_episodes(&runs, &[false; 200], 10, 0).is_none());
 }
