@@ -181,3 +181,41 @@ fn the_success_reward_is_paid_in_the_step_that_ends_in_success() {
     // One way succeeds, the other collides (and is paid nothing extra).
     assert_eq!(outcomes.iter().filter(|s| **s).count(), 1);
 }
+
+#[test]
+fn the_minimum_time_reward_costs_every_period_until_the_episode_ends() {
+    // lambda_1 = lambda_2 = 0 and a step cost: each decision of k periods pays -k c, plus the terminal term.
+    let reward = RewardConfig {
+        lambda_1: 0.0,
+        lambda_2: 0.0,
+        step_cost: 1.0,
+        success_reward: 0.0,
+        collision_penalty: -400.0,
+        ..RewardConfig::default()
+    };
+    for k in [1, 5] {
+        let (source, _) = episode(0.01, 1.0);
+        let config = EnvConfig { reward, action_repeat: k, ..EnvConfig::default() };
+        let mut env = NullSpaceEnv::new(config, source).unwrap();
+        for sign in [1.0, -1.0] {
+            let mut obs = vec![0.0; 14];
+            env.reset(0, &mut obs).unwrap();
+            let mut periods_before = 0;
+            loop {
+                let n = env.simulator().jacobian().null_vector().unwrap();
+                let action = [sign * n[0].signum(), sign * n[1].signum(), sign * n[2].signum()];
+                let t = env.step(&action, &mut obs).unwrap();
+                let periods = t.info.steps - periods_before;
+                periods_before = t.info.steps;
+                let terminal = if t.info.collision { -400.0 } else { 0.0 };
+                assert!((t.reward - (terminal - periods as f64)).abs() < 1e-12, "k {k}: {}", t.reward);
+                if t.terminated || t.truncated {
+                    break;
+                }
+            }
+        }
+    }
+    let bad = RewardConfig { step_cost: -1.0, ..RewardConfig::default() };
+    assert!(bad.validate().is_err());
+    assert!(RewardConfig { step_cost: f64::NAN, ..RewardConfig::default() }.validate().is_err());
+}
