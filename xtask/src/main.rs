@@ -5,6 +5,7 @@ mod charts;
 mod outdir;
 mod plot;
 mod reproduce;
+mod summary;
 mod train;
 
 use std::path::PathBuf;

@@ -8,8 +8,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
+use spacebot_bench::benchmark::Latency;
 use spacebot_bench::experiments::{self, MassKind};
-use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OracleRelabel};
+use spacebot_bench::{Distribution, Gpm, GpmConfig, OracleCeiling, OracleRelabel, Shield, shield};
 use spacebot_planner::{Scenario, Simulator, ZeroPolicy};
 use spacebot_rl::{EnsembleInfo, ModelPolicy, SacConfig, Strategy, TrainConfig, Trainer};
 
@@ -226,36 +227,36 @@ fn beyond_agents(dir: &Path) -> Result<Vec<BeyondAgent>> {
         .filter(|p| p.join("actor.json").exists() || EnsembleInfo::is_ensemble(p))
         .collect();
     dirs.sort();
-    dirs.into_iter()
-        .map(|d| {
-            let name = d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let policy = ModelPolicy::load(&d).with_context(|| format!("loading {}", d.display()))?;
-            let options = match policy.ensemble_info() {
-                Some(ensemble) => {
-                    let members = ensemble
-                        .members
-                        .iter()
-                        .map(|m| {
-                            let name =
-                                m.file_name().map_or_else(|| m.display().to_string(), |n| n.to_string_lossy().into());
-                            Ok(format!("`{name}` ({})", training_options(&d.join(m), &policy)?))
-                        })
-                        .collect::<Result<Vec<_>>>()?;
-                    format!("the componentwise median of {} actors: {}", members.len(), members.join("; "))
-                }
-                None => training_options(&d, &policy)?,
-            };
-            let guided = match policy.ensemble_info() {
-                Some(ensemble) => {
-                    ensemble.members.iter().map(|m| guided_run(&d.join(m))).collect::<Result<Vec<_>>>()?.contains(&true)
-                }
-                None => guided_run(&d)?,
-            };
-            let csv = d.join("train.csv");
-            let curves = if csv.exists() { Some(curves(&csv)?) } else { None };
-            Ok(BeyondAgent { name, dir: d, policy, options, curves, guided })
-        })
-        .collect()
+    dirs.into_iter().map(load_agent).collect()
+}
+
+/// The agent in `d` (a model or an ensemble), named by its folder.
+fn load_agent(d: PathBuf) -> Result<BeyondAgent> {
+    let name = d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let policy = ModelPolicy::load(&d).with_context(|| format!("loading {}", d.display()))?;
+    let options = match policy.ensemble_info() {
+        Some(ensemble) => {
+            let members = ensemble
+                .members
+                .iter()
+                .map(|m| {
+                    let name = m.file_name().map_or_else(|| m.display().to_string(), |n| n.to_string_lossy().into());
+                    Ok(format!("`{name}` ({})", training_options(&d.join(m), &policy)?))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            format!("the componentwise median of {} actors: {}", members.len(), members.join("; "))
+        }
+        None => training_options(&d, &policy)?,
+    };
+    let guided = match policy.ensemble_info() {
+        Some(ensemble) => {
+            ensemble.members.iter().map(|m| guided_run(&d.join(m))).collect::<Result<Vec<_>>>()?.contains(&true)
+        }
+        None => guided_run(&d)?,
+    };
+    let csv = d.join("train.csv");
+    let curves = if csv.exists() { Some(curves(&csv)?) } else { None };
+    Ok(BeyondAgent { name, dir: d, policy, options, curves, guided })
 }
 
 /// What the model in `dir` was trained with, from its `config.toml`, or for a distilled model its
@@ -355,89 +356,155 @@ fn quality_goals(
     )
 }
 
-/// The report's summary: one row per method, the single actors of one formulation (the seeds of a
-/// family) as their mean with the range, ensembles apart, the oracle-guided ones marked.
-fn summary_table(
-    md: &mut String,
-    free: &experiments::MethodComparison,
-    near: &experiments::MethodComparison,
-    rl_e5: &spacebot_planner::Outcome,
-    gpm_e5: &spacebot_planner::Outcome,
-    beyond: &[BeyondAgent],
-    free_beyond: &[spacebot_bench::Evaluation],
-    near_beyond: &[spacebot_bench::Evaluation],
-    beyond_e5: &[experiments::DynamicRun],
-) -> Result<()> {
-    let mm = |o: &spacebot_planner::Outcome| {
-        format!("{:.2} mm{}", o.min_clearance * 1000.0, if o.collision.is_some() { ", collision" } else { "" })
-    };
-    writeln!(md, "## Summary\n")?;
-    writeln!(
-        md,
-        "E4 `free` and `near-start` (500 episodes each, seed {}, the development episodes) as shares of the oracle \
-         ceiling; the seeds of one formulation as their mean with the range over seeds.\n",
-        free.set.seed
-    )?;
-    writeln!(
-        md,
-        "| method | learns from the oracle | E4 `free` | `near-start` | `free` collisions | E5 min clearance |"
-    )?;
-    writeln!(md, "|---|---|---|---|---|---|")?;
-    let classical = [
-        ("paper formulation, curriculum (1 seed)", &free.rl, &near.rl, rl_e5),
-        ("GPM (log-barrier)", &free.gpm, &near.gpm, gpm_e5),
-    ];
-    for (label, f, n, e5) in classical {
-        let (f_share, n_share) = (pct(f.fraction_of_ceiling()), pct(n.fraction_of_ceiling()));
-        writeln!(md, "| {label} | no | {f_share} | {n_share} | {} | {} |", f.collisions, mm(e5))?;
-    }
-    let mut families: Vec<&str> = Vec::new();
-    for b in beyond.iter().filter(|b| b.policy.members() == 1) {
-        if !families.contains(&family(&b.name)) {
-            families.push(family(&b.name));
+/// The classical baselines of the summary beyond GPM, by the names `--policy` takes.
+const BASELINES: [&str; 7] = [
+    "gpm-steepest",
+    "gpm-steepest-min",
+    "sweep",
+    "oracle-planner",
+    "shield:gpm",
+    "shield:gpm-steepest",
+    "shield:sweep",
+];
+
+/// What E4 evaluated for one distribution beyond the paper's comparison and the agents beyond the paper.
+struct E4Extra {
+    /// The paper formulation's agents, one per seed and strategy (as `paper`).
+    seeds: Vec<spacebot_bench::Evaluation>,
+    /// [`BASELINES`], in order.
+    classical: Vec<spacebot_bench::Evaluation>,
+    /// Every agent beyond the paper inside the safety shield (as `beyond`).
+    shielded: Vec<spacebot_bench::Evaluation>,
+}
+
+/// The policy called `name` on `set`, one copy per core.
+fn evaluate_named(
+    description: &spacebot_dyn::RobotDescription,
+    set: &spacebot_bench::EpisodeSet,
+    feasible: &[bool],
+    name: &str,
+) -> Result<spacebot_bench::Evaluation> {
+    let copies = (0..spacebot_bench::default_threads())
+        .map(|_| spacebot_bench::policies::by_name(name, 3))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    Ok(spacebot_bench::evaluate_parallel(description, set, feasible, copies, experiments::EPISODE_STEPS, |_, _| {})?)
+}
+
+/// Everything the summary rows are made of.
+struct SummaryInputs<'a> {
+    free: &'a experiments::MethodComparison,
+    near: &'a experiments::MethodComparison,
+    gpm_e5: &'a experiments::DynamicRun,
+    gpm_latency: Latency,
+    paper: &'a [BeyondAgent],
+    paper_e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
+    paper_e5: &'a [experiments::DynamicRun],
+    paper_latency: &'a [Latency],
+    classical: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
+    classical_e5: &'a [experiments::DynamicRun],
+    classical_latency: &'a [Latency],
+    beyond: &'a [BeyondAgent],
+    beyond_e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
+    beyond_e5: &'a [experiments::DynamicRun],
+    beyond_latency: &'a [Latency],
+    shielded: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
+    shielded_e5: &'a [experiments::DynamicRun],
+    shielded_latency: &'a [Latency],
+}
+
+/// The gradient updates that trained an agent (summed over an ensemble's members).
+fn agent_updates(b: &BeyondAgent) -> Option<f64> {
+    spacebot_bench::policies::training_updates(&format!("model:{}", b.dir.display())).map(|u| u as f64)
+}
+
+/// The summary's rows: the paper formulation per strategy (its seeds together), GPM and the classical
+/// baselines, the agents beyond the paper (the seeds of a formulation together, single actors apart
+/// from ensembles), then each of those inside the shield.
+fn summary_methods<'a>(x: SummaryInputs<'a>) -> Vec<crate::summary::Method<'a>> {
+    use crate::summary::Method;
+    // Groups of agents by formulation (a name without its `-seedN`), in order of first appearance.
+    let groups = |agents: &[BeyondAgent]| -> Vec<(String, Vec<usize>)> {
+        let mut groups: Vec<(String, Vec<usize>)> = Vec::new();
+        for (i, b) in agents.iter().enumerate() {
+            let key = if b.policy.members() > 1 { b.name.clone() } else { family(&b.name).to_string() };
+            match groups.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push(i),
+                None => groups.push((key, vec![i])),
+            }
         }
-    }
-    let range = |v: &[f64]| {
-        let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(*x), h.max(*x)));
-        if v.len() == 1 { pct(v[0]) } else { format!("{} ({}-{})", pct(mean(v)), pct(lo), pct(hi)) }
+        groups
     };
-    for name in families {
-        let k: Vec<usize> =
-            (0..beyond.len()).filter(|&i| beyond[i].policy.members() == 1 && family(&beyond[i].name) == name).collect();
-        let f: Vec<f64> = k.iter().map(|&i| free_beyond[i].fraction_of_ceiling()).collect();
-        let n: Vec<f64> = k.iter().map(|&i| near_beyond[i].fraction_of_ceiling()).collect();
-        let collisions: Vec<f64> = k.iter().map(|&i| free_beyond[i].collisions as f64).collect();
-        let clearance: Vec<f64> = k.iter().map(|&i| beyond_e5[i].summary.min_clearance * 1000.0).collect();
-        let hits = k.iter().filter(|&&i| beyond_e5[i].summary.collision.is_some()).count();
-        writeln!(
-            md,
-            "| `{name}` ({} seed{}, single actors) | {} | {} | {} | {:.1} | {:.2} mm (min {:.2}){} |",
-            k.len(),
-            if k.len() == 1 { "" } else { "s" },
-            if beyond[k[0]].guided { "yes" } else { "no" },
-            range(&f),
-            range(&n),
-            mean(&collisions),
-            mean(&clearance),
-            clearance.iter().copied().fold(f64::INFINITY, f64::min),
-            if hits > 0 { format!(", {hits} collide") } else { String::new() }
-        )?;
+    let pick = |v: &'a [spacebot_bench::Evaluation], k: &[usize]| k.iter().map(|&i| &v[i]).collect::<Vec<_>>();
+    let pick_e5 = |v: &'a [experiments::DynamicRun], k: &[usize]| k.iter().map(|&i| &v[i]).collect::<Vec<_>>();
+    let seeds = |k: &[usize]| if k.len() == 1 { "1 seed".to_string() } else { format!("{} seeds", k.len()) };
+    let mut rows = Vec::new();
+    for (name, k) in groups(x.paper) {
+        rows.push(Method {
+            label: format!("paper formulation, {name} ({})", seeds(&k)),
+            oracle: "no",
+            free: pick(x.paper_e4.0, &k),
+            near: pick(x.paper_e4.1, &k),
+            e5: pick_e5(x.paper_e5, &k),
+            latency: x.paper_latency[k[0]],
+            updates: agent_updates(&x.paper[k[0]]),
+        });
     }
-    for (i, b) in beyond.iter().enumerate().filter(|(_, b)| b.policy.members() > 1) {
-        writeln!(
-            md,
-            "| `{}` (median of {} actors) | {} | {} | {} | {} | {} |",
-            b.name,
-            b.policy.members(),
-            if b.guided { "yes (members)" } else { "no" },
-            pct(free_beyond[i].fraction_of_ceiling()),
-            pct(near_beyond[i].fraction_of_ceiling()),
-            free_beyond[i].collisions,
-            mm(&beyond_e5[i].summary)
-        )?;
-    }
-    writeln!(md)?;
-    Ok(())
+    rows.push(Method {
+        label: "GPM (log-barrier)".into(),
+        oracle: "no",
+        free: vec![&x.free.gpm],
+        near: vec![&x.near.gpm],
+        e5: vec![x.gpm_e5],
+        latency: x.gpm_latency,
+        updates: None,
+    });
+    let agent_rows = |e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
+                      e5: &'a [experiments::DynamicRun],
+                      latency: &[Latency],
+                      prefix: &str|
+     -> Vec<Method<'a>> {
+        groups(x.beyond)
+            .into_iter()
+            .map(|(name, k)| {
+                let first = &x.beyond[k[0]];
+                let ensemble = first.policy.members() > 1;
+                let what = if ensemble {
+                    format!("median of {} actors", first.policy.members())
+                } else {
+                    format!("{}, single actors", seeds(&k))
+                };
+                Method {
+                    label: format!("`{prefix}{name}` ({what})"),
+                    oracle: match (first.guided, ensemble) {
+                        (true, true) => "yes (members)",
+                        (true, false) => "yes",
+                        (false, _) => "no",
+                    },
+                    free: pick(e4.0, &k),
+                    near: pick(e4.1, &k),
+                    e5: pick_e5(e5, &k),
+                    latency: latency[k[0]],
+                    updates: agent_updates(first),
+                }
+            })
+            .collect()
+    };
+    let classical_row = |i: usize| Method {
+        label: format!("`{}`", BASELINES[i]),
+        oracle: if BASELINES[i].ends_with("oracle-planner") { "is the oracle" } else { "no" },
+        free: vec![&x.classical.0[i]],
+        near: vec![&x.classical.1[i]],
+        e5: vec![&x.classical_e5[i]],
+        latency: x.classical_latency[i],
+        updates: None,
+    };
+    let (plain, shielded): (Vec<usize>, Vec<usize>) =
+        (0..BASELINES.len()).partition(|&i| !BASELINES[i].starts_with("shield:"));
+    rows.extend(plain.into_iter().map(classical_row));
+    rows.extend(agent_rows(x.beyond_e4, x.beyond_e5, x.beyond_latency, ""));
+    rows.extend(shielded.into_iter().map(classical_row));
+    rows.extend(agent_rows(x.shielded, x.shielded_e5, x.shielded_latency, "shield:"));
+    rows
 }
 
 fn pct(x: f64) -> String {
@@ -486,6 +553,12 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let provenance: Vec<String> = model.info().provenance.iter().map(|(k, v)| format!("{k} {v}")).collect();
     let mut agent = ModelPolicy::new(&model, format!("model:{}", model_dir.display()));
     let mut beyond = if args.retrain { Vec::new() } else { beyond_agents(&models.join("beyond"))? };
+    // The paper's formulation: both strategies' agents and, under MODELS/paper-seeds, more seeds of
+    // each (`curriculum-seedN`, `random-init-seedN`).
+    let mut paper = vec![load_agent(models.join("curriculum"))?, load_agent(models.join("random-init"))?];
+    if !args.retrain {
+        paper.extend(beyond_agents(&models.join("paper-seeds"))?);
+    }
     let mut figures: Vec<(String, String)> = Vec::new();
 
     // E1: training curves.
@@ -666,15 +739,31 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         } else {
             c.set.save(&out.join("episodes_near-start.json"))?;
         }
+        let description = experiments::paper_robot();
         let extra = beyond
             .iter_mut()
-            .map(|b| experiments::evaluate_copies(&experiments::paper_robot(), &c.set, &c.feasible, &b.policy))
+            .map(|b| experiments::evaluate_copies(&description, &c.set, &c.feasible, &b.policy))
             .collect::<std::result::Result<Vec<_>, _>>()?;
-        e4.push((d, c, extra));
+        let seeds = paper
+            .iter()
+            .map(|b| experiments::evaluate_copies(&description, &c.set, &c.feasible, &b.policy))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let classical = BASELINES
+            .iter()
+            .map(|name| evaluate_named(&description, &c.set, &c.feasible, name))
+            .collect::<Result<Vec<_>>>()?;
+        let shielded = beyond
+            .iter()
+            .map(|b| {
+                let shield = Shield::new(b.policy.clone(), shield::DEFAULT_FLOOR)?;
+                experiments::evaluate_copies(&description, &c.set, &c.feasible, &shield)
+            })
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        e4.push((d, c, extra, E4Extra { seeds, classical, shielded }));
     }
     let mut e4_csv =
         String::from("distribution,method,episodes,success_rate,oracle_ceiling,fraction_of_ceiling,step_us_median\n");
-    for (d, c, extra) in &e4 {
+    for (d, c, extra, _) in &e4 {
         let named = beyond.iter().zip(extra).map(|(b, ev)| (format!("beyond:{}", b.name), ev));
         let methods = [("rl".to_string(), &c.rl), ("gpm".into(), &c.gpm), ("gpm_fd".into(), &c.gpm_fd)];
         for (m, ev) in methods.into_iter().chain(named) {
@@ -700,6 +789,16 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let gpm = experiments::e5(&mut Gpm::new(GpmConfig::default(), 3))?;
     let beyond_e5 =
         beyond.iter_mut().map(|b| experiments::e5(&mut b.policy)).collect::<std::result::Result<Vec<_>, _>>()?;
+    let paper_e5 =
+        paper.iter_mut().map(|b| experiments::e5(&mut b.policy)).collect::<std::result::Result<Vec<_>, _>>()?;
+    let classical_e5 = BASELINES
+        .iter()
+        .map(|name| Ok(experiments::e5(spacebot_bench::policies::by_name(name, 3)?.as_mut())?))
+        .collect::<Result<Vec<_>>>()?;
+    let shielded_e5 = beyond
+        .iter()
+        .map(|b| Ok(experiments::e5(&mut Shield::new(b.policy.clone(), shield::DEFAULT_FLOOR)?)?))
+        .collect::<Result<Vec<_>>>()?;
     let scenario = Scenario::paper_dynamic();
     let robot = spacebot_dyn::FreeFloatingRobot::new(scenario.robot.clone())?;
     let safe = scenario.geometry.safe_distance;
@@ -720,6 +819,34 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let free = &e4[0].1;
     let near = &e4[1].1;
     let (free_beyond, near_beyond) = (&e4[0].2, &e4[1].2);
+    let (free_extra, near_extra) = (&e4[0].3, &e4[1].3);
+
+    // Decision latency of every method of the summary, on this thread.
+    let started = step("latency of each method (one thread)");
+    let description = experiments::paper_robot();
+    let timing = |policy: &mut dyn spacebot_planner::NullSpacePolicy| {
+        spacebot_bench::benchmark::latency(
+            &description,
+            &free.set,
+            policy,
+            experiments::EPISODE_STEPS,
+            experiments::TIMING_EPISODES,
+        )
+    };
+    let paper_latency =
+        paper.iter().map(|b| timing(&mut b.policy.clone())).collect::<std::result::Result<Vec<_>, _>>()?;
+    let gpm_latency = timing(&mut Gpm::new(GpmConfig::default(), 3))?;
+    let classical_latency = BASELINES
+        .iter()
+        .map(|name| Ok(timing(spacebot_bench::policies::by_name(name, 3)?.as_mut())?))
+        .collect::<Result<Vec<_>>>()?;
+    let beyond_latency =
+        beyond.iter().map(|b| timing(&mut b.policy.clone())).collect::<std::result::Result<Vec<_>, _>>()?;
+    let shielded_latency = beyond
+        .iter()
+        .map(|b| Ok(timing(&mut Shield::new(b.policy.clone(), shield::DEFAULT_FLOOR)?)?))
+        .collect::<Result<Vec<_>>>()?;
+    done(started);
 
     // Performance, measured in this run.
     let started = step("performance: SAC update rate, environment step");
@@ -782,7 +909,27 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         run_file(&models, "random-init", "train.csv").display(),
         if args.quick { ", **quick run: small counts, numbers are not meaningful**" } else { "" }
     )?;
-    summary_table(&mut md, free, near, &rl.summary, &gpm.summary, &beyond, free_beyond, near_beyond, &beyond_e5)?;
+    let methods = summary_methods(SummaryInputs {
+        free,
+        near,
+        gpm_e5: &gpm,
+        gpm_latency,
+        paper: &paper,
+        paper_e4: (&free_extra.seeds, &near_extra.seeds),
+        paper_e5: &paper_e5,
+        paper_latency: &paper_latency,
+        classical: (&free_extra.classical, &near_extra.classical),
+        classical_e5: &classical_e5,
+        classical_latency: &classical_latency,
+        beyond: &beyond,
+        beyond_e4: (free_beyond, near_beyond),
+        beyond_e5: &beyond_e5,
+        beyond_latency: &beyond_latency,
+        shielded: (&free_extra.shielded, &near_extra.shielded),
+        shielded_e5: &shielded_e5,
+        shielded_latency: &shielded_latency,
+    });
+    crate::summary::write(&mut md, args.seed, &methods)?;
     writeln!(md, "## The paper's numbers and ours\n")?;
     writeln!(md, "| experiment | quantity | paper | ours | why they differ |")?;
     writeln!(md, "|---|---|---|---|---|")?;
