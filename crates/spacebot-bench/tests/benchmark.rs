@@ -1,0 +1,71 @@
+//! The benchmark runner: its figures do not depend on the thread count, its families are disjoint and
+//! named, and bad requests are refused before any work.
+
+use spacebot_bench::benchmark::{BenchmarkConfig, Family, benchmark, family_episodes};
+use spacebot_bench::{Distribution, Error};
+use spacebot_dyn::ParameterSet;
+
+fn small(threads: usize) -> BenchmarkConfig {
+    BenchmarkConfig { sets: 2, episodes_per_set: 30, threads, latency_episodes: 3, ..BenchmarkConfig::default() }
+}
+
+#[test]
+fn the_figures_do_not_depend_on_the_thread_count() {
+    let description = ParameterSet::Paper.description();
+    let policies: Vec<String> = ["gpm", "sweep", "shield:gpm-steepest", "oracle-planner"].map(String::from).to_vec();
+    let one = benchmark(&description, &small(1), &policies, &[], |_| {}).unwrap();
+    let three = benchmark(&description, &small(3), &policies, &[], |_| {}).unwrap();
+    assert_eq!(one.episodes, 60);
+    assert_eq!(one.seeds, vec![0, 1]);
+    assert_eq!(one.oracle_feasible, three.oracle_feasible);
+    for (a, b) in one.policies.iter().zip(&three.policies) {
+        assert_eq!(a.success, b.success, "{}", a.policy);
+        assert_eq!((a.successes, a.collisions, a.timeouts), (b.successes, b.collisions, b.timeouts));
+        assert_eq!((a.success_rate, a.share_of_ceiling), (b.success_rate, b.share_of_ceiling));
+        assert_eq!(a.set_successes.iter().sum::<usize>(), a.successes);
+    }
+    assert_eq!(one.comparisons, three.comparisons);
+    // Every pair, Holm never below the raw p-value.
+    assert_eq!(one.comparisons.len(), 6);
+    assert!(one.comparisons.iter().all(|c| c.p_holm >= c.p));
+    // The oracle planner solves what the oracle calls feasible here.
+    let planner = &one.policies[3];
+    assert_eq!(planner.feasible_missed, 0);
+    assert_eq!(planner.uses_oracle, Some(true));
+    assert!(planner.latency.first_median_us > planner.latency.median_us);
+}
+
+#[test]
+fn the_families_are_disjoint_and_set_k_is_seed_base_plus_k() {
+    assert_eq!(Family::Development.seed(0).unwrap(), 0);
+    assert_eq!(Family::Development.seed(99).unwrap(), 99);
+    assert!(Family::Development.seed(100).is_err());
+    assert_eq!(Family::Test.seed(3).unwrap(), 1_000_003);
+    assert_eq!(Family::from_name("test").unwrap(), Family::Test);
+    assert_eq!(Family::from_name("dev").unwrap(), Family::Development);
+    assert!(Family::from_name("train").is_err());
+    // Set 0 of the development family is E4's episodes: the generator at seed 0.
+    let description = ParameterSet::Paper.description();
+    let config = BenchmarkConfig { sets: 1, episodes_per_set: 20, ..BenchmarkConfig::default() };
+    let (set, seeds) = family_episodes(&description, &config).unwrap();
+    let e4 = spacebot_bench::experiments::episodes(&description, Distribution::Free, 20, 1, 0).unwrap();
+    assert_eq!((set.episodes, seeds), (e4.episodes, vec![0]));
+}
+
+#[test]
+fn bad_requests_are_refused_before_any_work() {
+    let description = ParameterSet::Paper.description();
+    let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let refused = |policies: Vec<String>, config: BenchmarkConfig| {
+        matches!(benchmark(&description, &config, &policies, &[], |_| {}), Err(Error::InvalidConfig { .. }))
+    };
+    assert!(refused(names(&[]), small(1)));
+    assert!(refused(names(&["gpm", "gpm"]), small(1)));
+    assert!(refused(names(&["gpm", "no-such-policy"]), small(1)));
+    assert!(refused(names(&["shield:shield:gpm"]), small(1)));
+    assert!(refused(names(&["model:/no/such/folder"]), small(1)));
+    assert!(refused(names(&["gpm"]), BenchmarkConfig { baseline: Some("sweep".into()), ..small(1) }));
+    assert!(refused(names(&["gpm"]), BenchmarkConfig { sets: 0, ..small(1) }));
+    let runs = vec![("empty".to_string(), Vec::new())];
+    assert!(matches!(benchmark(&description, &small(1), &[], &runs, |_| {}), Err(Error::InvalidConfig { .. })));
+}
