@@ -131,16 +131,16 @@ fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
 #[test]
 fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
     use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
-    use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
+    use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, StateKind, observation_scale};
 
     let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a)));
     // Decisions every period and, held, every third.
     for ((state, action), action_repeat) in kinds.flat_map(|k| [(k, 1), (k, 3)]) {
         let interface = Interface { joints: 3, state, action, action_repeat };
         let width = interface.obs_dim();
-        let mut sac = Sac::new(width, interface.act_dim(), SacConfig::default(), 1).unwrap();
+        let mut sac = learner(interface, 1);
         let model = ActorModel::new(
-            sac.actor().clone(),
+            sac.actor().unwrap(),
             interface,
             observation_scale(3, 10f64.to_radians(), 0.1, state),
             10f64.to_radians(),
@@ -150,9 +150,9 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
         // A single actor and a median ensemble of three (the same interface, other weights).
         let others: Vec<_> = (2..4)
             .map(|seed| {
-                let net = Sac::new(width, interface.act_dim(), SacConfig::default(), seed).unwrap();
+                let net = learner(interface, seed);
                 ActorModel::new(
-                    net.actor().clone(),
+                    net.actor().unwrap(),
                     interface,
                     model.info().observation_scale.clone(),
                     model.info().phi_max,
@@ -179,7 +179,8 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
                 sac.act(&input, true, &mut act).unwrap();
             }
             let after = allocations();
-            assert!(phi.norm() > 0.0, "the policy produced a command");
+            // (An untrained discrete actor may choose to stand still throughout.)
+            assert!(phi.norm() > 0.0 || action.is_discrete(), "the policy produced a command");
             assert_eq!(
                 after - before,
                 0,
@@ -189,4 +190,17 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
             );
         }
     }
+}
+
+/// An untrained learner for `interface`: discrete SAC for the discrete action, the hand-written SAC
+/// otherwise.
+fn learner(interface: spacebot_rl::Interface, seed: u64) -> Box<dyn spacebot_rl::Learner> {
+    let (od, ad) = (interface.obs_dim(), interface.act_dim());
+    let (kind, config) = if interface.action.is_discrete() {
+        (spacebot_rl::LearnerKind::DiscreteSac, spacebot_rl::SacConfig { target_entropy: 0.4, ..Default::default() })
+    } else {
+        (spacebot_rl::LearnerKind::HandWritten, spacebot_rl::SacConfig::default())
+    };
+    let state = spacebot_rl::SacState::initial_for(kind, od, ad, &config, seed);
+    spacebot_rl::learner::build(kind, od, ad, config, state).unwrap()
 }

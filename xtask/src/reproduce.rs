@@ -321,7 +321,13 @@ fn options_beyond_the_paper(c: &TrainConfig) -> String {
         (e.warmup_steps != paper.explore.warmup_steps, format!("{} warm-up steps", e.warmup_steps)),
         (e.epsilon != paper.explore.epsilon, format!("exploration epsilon {}", e.epsilon)),
         (e.hold != paper.explore.hold, format!("exploration actions held up to {} decisions", e.hold)),
-        (c.learner != paper.learner, "the candle learner".to_string()),
+        (
+            c.learner != paper.learner,
+            match c.learner {
+                spacebot_rl::LearnerKind::DiscreteSac => "discrete SAC over the decisions -1, 0, +1".to_string(),
+                _ => "the candle learner".to_string(),
+            },
+        ),
     ];
     named.into_iter().filter(|(on, _)| *on).map(|(_, text)| format!(", {text}")).collect()
 }

@@ -17,7 +17,7 @@
 use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
 use spacebot_dyn::{BodyId, FreeFloatingRobot, GeneralizedJacobian};
 use spacebot_geom::{Clearances, GeometryConfig, RobotGeometry};
-use spacebot_planner::{NullSpacePolicy, Observation};
+use spacebot_planner::{ActionKind, NullSpacePolicy, Observation};
 
 use crate::gpm::{Gpm, GpmConfig};
 use crate::oracle::{Feasibility, Oracle, OracleConfig};
@@ -33,28 +33,9 @@ pub fn full_speed(
     phi_max: Real,
     phi_dot: &mut JointVector,
 ) -> spacebot_planner::Result<()> {
-    phi_dot.fill(0.0);
-    if direction == 0 {
-        return Ok(());
-    }
-    let n = match jacobian.null_vector() {
-        Ok(n) => n,
-        Err(spacebot_dyn::Error::Singular { .. }) => return Ok(()),
-        Err(e) => return Err(e.into()),
-    };
-    let s = Real::from(direction.signum());
-    for j in 0..phi_dot.len() {
-        // sign(0) is 0 here (Real::signum would give 1): a joint the curve does not move stays put.
-        let sign = if n[j] > 0.0 {
-            1.0
-        } else if n[j] < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
-        phi_dot[j] = s * phi_max * sign;
-    }
-    Ok(())
+    // The discrete null-speed action is exactly this corner (sign(0) = 0: a joint the curve does not
+    // move stays put; a singular state gives zero).
+    ActionKind::NullSpeedDiscrete.phi_dot(jacobian, &[Real::from(direction.signum())], phi_max, phi_dot)
 }
 
 /// `n . grad_q d_i` for the component `i` of smallest clearance: the rate (m/rad) at which the smallest

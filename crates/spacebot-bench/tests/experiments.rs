@@ -7,9 +7,15 @@ use spacebot_bench::{Distribution, evaluate_known, feasibility};
 use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
 
 fn untrained_agent(interface: Interface) -> ModelPolicy {
-    let sac = Sac::new(interface.obs_dim(), interface.act_dim(), SacConfig::default(), 3).unwrap();
+    // A discrete action's actor scores the three decisions (discrete SAC's); the others are Gaussian.
+    let actor = if interface.action.is_discrete() {
+        let config = SacConfig { target_entropy: 0.4, ..SacConfig::default() };
+        spacebot_rl::DiscreteSac::new(interface.obs_dim(), config, 3).unwrap().state().actor.clone()
+    } else {
+        Sac::new(interface.obs_dim(), interface.act_dim(), SacConfig::default(), 3).unwrap().actor().clone()
+    };
     let model = ActorModel::new(
-        sac.actor().clone(),
+        actor,
         interface,
         observation_scale(3, 10f64.to_radians(), 0.1, interface.state),
         10f64.to_radians(),

@@ -158,17 +158,26 @@ pub enum ActionKind {
     /// bounds, in the direction and at the fraction `s` the policy chooses; `N_f phi_dot = phi_dot`. A
     /// subset of the paper's actions: the ones that do not waste speed outside the null space.
     NullSpeed,
+    /// One of three decisions `s` in `{-1, 0, +1}` (the number given is rounded to the nearest):
+    /// `phi_dot = s phi_max sign(n)` componentwise, full speed along the null vector (the box corner
+    /// the feasibility oracle walks, `phi_max ||n||_1` along `n`), against it, or standing still.
+    /// A learner of it outputs one score per decision ([`ActionKind::head_len`]); one redundant joint only.
+    NullSpeedDiscrete,
 }
+
+/// The decisions of [`ActionKind::NullSpeedDiscrete`], in the order of a discrete learner's outputs.
+pub const DISCRETE_SPEEDS: [Real; 3] = [-1.0, 0.0, 1.0];
 
 impl ActionKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 2] = [Self::Joint, Self::NullSpeed];
+    pub const ALL: [Self; 3] = [Self::Joint, Self::NullSpeed, Self::NullSpeedDiscrete];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
         match self {
             Self::Joint => "joint",
             Self::NullSpeed => "null-speed",
+            Self::NullSpeedDiscrete => "null-speed-discrete",
         }
     }
 
@@ -178,7 +187,7 @@ impl ActionKind {
     /// [`crate::Error::InvalidScenario`] naming the known kinds.
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
-            message: format!("unknown action kind `{name}` (known: joint, null-speed)"),
+            message: format!("unknown action kind `{name}` (known: joint, null-speed, null-speed-discrete)"),
         })
     }
 
@@ -186,7 +195,38 @@ impl ActionKind {
     pub fn len(self, joints: usize) -> usize {
         match self {
             Self::Joint => joints,
-            Self::NullSpeed => 1,
+            Self::NullSpeed | Self::NullSpeedDiscrete => 1,
+        }
+    }
+
+    /// Whether the action is one of finitely many decisions ([`ActionKind::NullSpeedDiscrete`]).
+    pub fn is_discrete(self) -> bool {
+        self == Self::NullSpeedDiscrete
+    }
+
+    /// The width of a learned actor's output for this kind: a Gaussian's mean and log standard
+    /// deviation per action component (`2 len`), or one score per decision (3).
+    pub fn head_len(self, joints: usize) -> usize {
+        match self {
+            Self::NullSpeedDiscrete => DISCRETE_SPEEDS.len(),
+            other => 2 * other.len(joints),
+        }
+    }
+
+    /// The deterministic action of an actor's output `head` ([`ActionKind::head_len`] numbers) into
+    /// `out` ([`ActionKind::len`]): `tanh(mean)` per component, or the decision of the highest score
+    /// (the first of equal ones). Allocation-free.
+    pub fn deterministic(self, head: &[f32], out: &mut [f32]) {
+        match self {
+            Self::NullSpeedDiscrete => {
+                let best = head.iter().enumerate().fold(0, |best, (k, v)| if *v > head[best] { k } else { best });
+                out[0] = DISCRETE_SPEEDS[best] as f32;
+            }
+            _ => {
+                for (o, mean) in out.iter_mut().zip(head) {
+                    *o = mean.tanh();
+                }
+            }
         }
     }
 
@@ -213,7 +253,7 @@ impl ActionKind {
                     phi_dot[j] = phi_max * action[j].clamp(-1.0, 1.0);
                 }
             }
-            Self::NullSpeed => {
+            Self::NullSpeed | Self::NullSpeedDiscrete => {
                 let v = match jacobian.null_vector() {
                     // A singular state: the null vector is undefined, so no null-space motion (the
                     // simulator's `Outcome::singular_steps` counts these periods).
@@ -226,9 +266,23 @@ impl ActionKind {
                 if v.len() != n {
                     return Err(spacebot_geom::Error::DimensionMismatch { expected: v.len(), got: n }.into());
                 }
-                let scale = phi_max * action[0].clamp(-1.0, 1.0) / v.amax();
-                for j in 0..n {
-                    phi_dot[j] = scale * v[j];
+                if self == Self::NullSpeed {
+                    let scale = phi_max * action[0].clamp(-1.0, 1.0) / v.amax();
+                    for j in 0..n {
+                        phi_dot[j] = scale * v[j];
+                    }
+                } else {
+                    let s = action[0].clamp(-1.0, 1.0).round();
+                    for j in 0..n {
+                        let sign = if v[j] > 0.0 {
+                            1.0
+                        } else if v[j] < 0.0 {
+                            -1.0
+                        } else {
+                            0.0
+                        };
+                        phi_dot[j] = s * phi_max * sign;
+                    }
                 }
             }
         }

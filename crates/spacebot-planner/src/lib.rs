@@ -64,7 +64,7 @@ pub fn check_count(what: &str, value: usize, max: usize) -> Result<()> {
     }
     Ok(())
 }
-pub use interface::{ActionKind, Interface, StateKind, StateWriter, observation_scale, scale_into};
+pub use interface::{ActionKind, DISCRETE_SPEEDS, Interface, StateKind, StateWriter, observation_scale, scale_into};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
 pub use policy::{NullSpacePolicy, Observation, StepModel, ZeroPolicy};
 pub use scenario::{

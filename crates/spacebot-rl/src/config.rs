@@ -66,6 +66,9 @@ pub enum LearnerKind {
     HandWritten,
     /// The candle SAC (`crate::reference::CandleSac`; spacebot-rl's `candle` feature).
     Candle,
+    /// Soft actor-critic for discrete actions ([`crate::DiscreteSac`]; Christodoulou 2019), with the
+    /// action `null-speed-discrete`.
+    DiscreteSac,
 }
 
 /// The behaviour policy's settings: which action a training step takes.
@@ -383,6 +386,13 @@ impl TrainConfig {
         {
             return bad("guide.fraction and guide.min_speed must lie in [0, 1], guide.weight be finite and >= 0, and \
                  guide.capacity and guide.batch be >= 1 when guide.fraction is above 0");
+        }
+        let discrete_action = self.action == spacebot_planner::ActionKind::NullSpeedDiscrete;
+        if discrete_action != (self.learner == LearnerKind::DiscreteSac) {
+            return bad("learner = \"discrete-sac\" and action = \"null-speed-discrete\" go together");
+        }
+        if discrete_action && g.on() {
+            return bad("the oracle's guidance regresses a continuous action; it does not apply to discrete-sac");
         }
         if !(0.0..=1.0).contains(&self.explore.epsilon) || self.explore.hold == 0 {
             return bad("explore.epsilon must lie in [0, 1] and explore.hold be >= 1");

@@ -377,6 +377,14 @@ pub fn distil(
     let mut teacher = ModelPolicy::from_members(&members, format!("model:{}", teacher_dir.display()))?;
     let first = &members[0];
     let info = first.info().clone();
+    if info.action.is_discrete() {
+        return Err(Error::InvalidConfig {
+            message: format!(
+                "{}: the student regresses a continuous action; a discrete actor's decisions are not distilled",
+                teacher_dir.display()
+            ),
+        });
+    }
     let mut rng = TrainRng::seed_from_u64(config.seed);
     let net = match config.init {
         StudentInit::FirstMember => first.mlp().clone(),

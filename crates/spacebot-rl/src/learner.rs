@@ -115,6 +115,9 @@ pub fn build(
 ) -> Result<Box<dyn Learner>> {
     match kind {
         LearnerKind::HandWritten => Ok(Box::new(Sac::from_state(obs_dim, act_dim, config, state)?)),
+        LearnerKind::DiscreteSac => {
+            Ok(Box::new(crate::discrete::DiscreteSac::from_state(obs_dim, act_dim, config, state)?))
+        }
         #[cfg(feature = "candle")]
         LearnerKind::Candle => Ok(Box::new(crate::reference::CandleSac::from_state(obs_dim, act_dim, config, state)?)),
         #[cfg(not(feature = "candle"))]
@@ -149,10 +152,31 @@ impl SacState {
     /// `seed` (then two target networks, drawn and overwritten by the critics, as the candle learner
     /// draws them), zero optimiser moments, `alpha` at its initial value.
     pub fn initial(obs_dim: usize, act_dim: usize, config: &SacConfig, seed: u64) -> Self {
+        Self::initial_for(LearnerKind::HandWritten, obs_dim, act_dim, config, seed)
+    }
+
+    /// The widths of the actor and of each critic for a learner of `kind`: a Gaussian actor (`obs ->
+    /// 2 act`: mean, log std) and critics of a state and an action (`obs + act -> 1`), or for
+    /// [`LearnerKind::DiscreteSac`] a categorical actor (`obs -> 3` scores) and critics of a state
+    /// giving one value per decision (`obs -> 3`).
+    pub fn shapes(kind: LearnerKind, obs_dim: usize, act_dim: usize, hidden: usize) -> (MlpShape, MlpShape) {
+        match kind {
+            LearnerKind::DiscreteSac => {
+                let k = spacebot_planner::DISCRETE_SPEEDS.len();
+                (MlpShape { input: obs_dim, hidden, output: k }, MlpShape { input: obs_dim, hidden, output: k })
+            }
+            _ => (
+                MlpShape { input: obs_dim, hidden, output: 2 * act_dim },
+                MlpShape { input: obs_dim + act_dim, hidden, output: 1 },
+            ),
+        }
+    }
+
+    /// [`SacState::initial`] for a learner of `kind` ([`SacState::shapes`]).
+    pub fn initial_for(kind: LearnerKind, obs_dim: usize, act_dim: usize, config: &SacConfig, seed: u64) -> Self {
         let mut rng = TrainRng::seed_from_u64(seed);
-        let h = config.hidden;
-        let actor = Mlp::init(MlpShape { input: obs_dim, hidden: h, output: 2 * act_dim }, &mut rng);
-        let q_shape = MlpShape { input: obs_dim + act_dim, hidden: h, output: 1 };
+        let (actor_shape, q_shape) = Self::shapes(kind, obs_dim, act_dim, config.hidden);
+        let actor = Mlp::init(actor_shape, &mut rng);
         let q1 = Mlp::init(q_shape, &mut rng);
         let q2 = Mlp::init(q_shape, &mut rng);
         let _ = Mlp::init(q_shape, &mut rng);
@@ -204,8 +228,21 @@ impl SacState {
     /// # Errors
     /// [`Error::Checkpoint`] naming the widths otherwise.
     pub fn check(&self, obs_dim: usize, act_dim: usize, hidden: usize) -> Result<(MlpShape, MlpShape)> {
-        let actor_shape = MlpShape { input: obs_dim, hidden, output: 2 * act_dim };
-        let q_shape = MlpShape { input: obs_dim + act_dim, hidden, output: 1 };
+        self.check_for(LearnerKind::HandWritten, obs_dim, act_dim, hidden)
+    }
+
+    /// [`SacState::check`] for a learner of `kind` ([`SacState::shapes`]).
+    ///
+    /// # Errors
+    /// As [`SacState::check`].
+    pub fn check_for(
+        &self,
+        kind: LearnerKind,
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: usize,
+    ) -> Result<(MlpShape, MlpShape)> {
+        let (actor_shape, q_shape) = Self::shapes(kind, obs_dim, act_dim, hidden);
         let nets_fit =
             self.actor.shape() == actor_shape && self.critics.iter().chain(&self.targets).all(|q| q.shape() == q_shape);
         let lens = [actor_shape.len(), q_shape.len(), q_shape.len(), 1];

@@ -22,6 +22,8 @@
 #[cfg(feature = "training")]
 pub mod config;
 #[cfg(feature = "training")]
+pub mod discrete;
+#[cfg(feature = "training")]
 pub mod distil;
 pub mod env;
 pub mod error;
@@ -43,6 +45,8 @@ pub mod train;
 
 #[cfg(feature = "training")]
 pub use config::{CONFIG_VERSION, ExploreConfig, GuideConfig, LearnerKind, Strategy, TrainConfig};
+#[cfg(feature = "training")]
+pub use discrete::DiscreteSac;
 #[cfg(feature = "training")]
 pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
 pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};

@@ -71,6 +71,11 @@ fn is_one(n: &usize) -> bool {
 }
 
 impl ModelInfo {
+    /// The width of the actor's output ([`ActionKind::head_len`]).
+    pub fn head_len(&self) -> usize {
+        self.action.head_len(self.interface().joints)
+    }
+
     /// What the model reads and writes.
     pub fn interface(&self) -> Interface {
         Interface {
@@ -111,7 +116,7 @@ impl ActorModel {
             action: interface.action,
             joints: (interface.action != ActionKind::Joint).then_some(interface.joints),
             action_repeat: interface.action_repeat,
-            act_dim: shape.output / 2,
+            act_dim: interface.act_dim(),
             hidden: shape.hidden,
             observation_scale,
             phi_max,
@@ -131,8 +136,7 @@ impl ActorModel {
                 ),
             });
         }
-        if !shape.output.is_multiple_of(2)
-            || shape.output / 2 != info.act_dim
+        if shape.output != info.head_len()
             || shape.input != info.obs_dim
             || info.interface().obs_dim() != info.obs_dim
             || info.interface().act_dim() != info.act_dim
@@ -256,7 +260,7 @@ impl ActorModel {
             return Err(e);
         }
         let file = TensorFile::open(&weights)?;
-        let shape = MlpShape { input: info.obs_dim, hidden: info.hidden, output: 2 * info.act_dim };
+        let shape = MlpShape { input: info.obs_dim, hidden: info.hidden, output: info.head_len() };
         let mut params = Vec::with_capacity(shape.len());
         for (l, (i, o)) in shape.layers().into_iter().enumerate() {
             params.extend(file.get(&format!("l{l}.weight"), &[o, i])?);
@@ -268,15 +272,17 @@ impl ActorModel {
         Ok(Self { info, mlp })
     }
 
-    /// The deterministic action `tanh(mean)` in `[-1, 1]` for a raw (unscaled) state of Eq. (13), through
-    /// the training-time forward pass ([`Mlp::forward_one`]); allocates (tests and tools; the policy
-    /// does not).
+    /// The deterministic action (`tanh(mean)` in `[-1, 1]`, or a discrete actor's decision of highest
+    /// score) for a raw (unscaled) state, through the training-time forward pass ([`Mlp::forward_one`]);
+    /// allocates (tests and tools; the policy does not).
     pub fn action(&self, state: &[f32]) -> Vec<f32> {
         let x: Vec<f32> = state.iter().zip(&self.info.observation_scale).map(|(v, s)| v * s).collect();
         let mut scratch = vec![0.0; 2 * self.info.hidden];
-        let mut out = vec![0.0; 2 * self.info.act_dim];
+        let mut out = vec![0.0; self.info.head_len()];
         self.mlp.forward_one(&x, &mut scratch, &mut out);
-        out[..self.info.act_dim].iter().map(|m| m.tanh()).collect()
+        let mut action = vec![0.0; self.info.act_dim];
+        self.info.action.deterministic(&out, &mut action);
+        action
     }
 }
 
@@ -364,7 +370,9 @@ pub struct ModelPolicy {
     h1: Vec<f32>,
     h2: Vec<f32>,
     out: Vec<f32>,
-    /// Per action component, every member's `tanh(mean)` (component-major).
+    /// One member's deterministic action.
+    member: Vec<f32>,
+    /// Per action component, every member's deterministic action (component-major).
     votes: Vec<f32>,
     /// The combined action in `[-1, 1]`.
     decided: Vec<f32>,
@@ -426,7 +434,8 @@ impl ModelPolicy {
             x: vec![0.0; info.obs_dim],
             h1: vec![0.0; h],
             h2: vec![0.0; h],
-            out: vec![0.0; 2 * info.act_dim],
+            out: vec![0.0; info.head_len()],
+            member: vec![0.0; info.act_dim],
             votes: vec![0.0; members.len() * info.act_dim],
             decided: vec![0.0; info.act_dim],
             held: 0,
@@ -435,15 +444,16 @@ impl ModelPolicy {
     }
 
     /// The combined action for `self.state` into `decided`: scaled into `x`, each member forward into
-    /// `out`, its `tanh(mean)` into `votes`, the median per component. Allocation-free.
+    /// `out`, its deterministic action into `votes`, the median per component. Allocation-free.
     fn infer(&mut self) {
         scale_into(&self.state, &self.info.observation_scale, &mut self.x);
         let count = self.nets.len();
         for (m, net) in self.nets.iter().enumerate() {
             let h = net.shape.hidden;
             net.forward(&self.x, &mut self.h1[..h], &mut self.h2[..h], &mut self.out);
-            for (j, mean) in self.out[..self.decided.len()].iter().enumerate() {
-                self.votes[j * count + m] = mean.tanh();
+            self.info.action.deterministic(&self.out, &mut self.member);
+            for (j, a) in self.member.iter().enumerate() {
+                self.votes[j * count + m] = *a;
             }
         }
         for (d, votes) in self.decided.iter_mut().zip(self.votes.chunks_exact_mut(count)) {

@@ -200,12 +200,20 @@ pub struct BehaviourPolicy {
     config: ExploreConfig,
     /// Decisions the current exploration step still holds its action for.
     left: usize,
+    /// Uniform actions are uniform over the three decisions of `null-speed-discrete`.
+    discrete: bool,
 }
 
 impl BehaviourPolicy {
     /// The behaviour of `config`.
     pub fn new(config: ExploreConfig) -> Self {
-        Self { config, left: 0 }
+        Self { config, left: 0, discrete: false }
+    }
+
+    /// The same behaviour for a discrete action: a uniform action is one of the decisions, each with
+    /// probability 1/3 (a uniform number in `[-1, 1]` would round to standing still half the time).
+    pub fn discrete(self) -> Self {
+        Self { discrete: true, ..self }
     }
 
     /// Forgets a held exploration action (the start of an episode).
@@ -230,7 +238,12 @@ impl BehaviourPolicy {
         } else if !warm || (epsilon > 0.0 && learner.rng_mut().random_range(0.0..1.0) < epsilon) {
             let rng = learner.rng_mut();
             for a in action.iter_mut() {
-                *a = rng.random_range(-1.0f32..1.0);
+                *a = if self.discrete {
+                    let speeds = spacebot_planner::DISCRETE_SPEEDS;
+                    speeds[rng.random_range(0..speeds.len())] as f32
+                } else {
+                    rng.random_range(-1.0f32..1.0)
+                };
             }
             if hold > 1 && warm {
                 self.left = exploration_duration(rng.random_range(0.0..1.0), hold) - 1;
@@ -336,7 +349,7 @@ impl Trainer {
         let env = Self::environment(&config)?;
         let obs_dim = env.observation_len();
         let act_dim = env.action_len();
-        let state = SacState::initial(obs_dim, act_dim, &config.sac, config.seed);
+        let state = SacState::initial_for(config.learner, obs_dim, act_dim, &config.sac, config.seed);
         let learner = crate::learner::build(config.learner, obs_dim, act_dim, config.sac.clone(), state)?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
         let joints = env.simulator().robot().joints();
@@ -388,7 +401,11 @@ impl Trainer {
         if config.guided() {
             learner.set_guide_term(GuideTerm { weight: config.guide.weight, batch: config.guide.batch });
         }
-        let behaviour = BehaviourPolicy::new(config.explore.clone());
+        let behaviour = if config.action.is_discrete() {
+            BehaviourPolicy::new(config.explore.clone()).discrete()
+        } else {
+            BehaviourPolicy::new(config.explore.clone())
+        };
         Ok(Self {
             guide: None,
             guide_buffer,
