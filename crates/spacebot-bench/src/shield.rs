@@ -7,10 +7,13 @@
 //! clearance at or above the floor, or at least does not take it below where it is now (a clearance
 //! already below the floor may stay, but not fall); when none does, the candidate with the largest
 //! predicted clearance. For static obstacles the look-ahead is the simulator's period bit for bit, so
-//! a shielded run never takes a clearance that starts at or above the floor below it (to 1 nm). With
-//! the end-effector held, standing still never collides: the shield turns a collision into a timeout
-//! at worst. Moving obstacles move during the real period, so the guarantee holds only to their
-//! displacement in one period.
+//! a shielded run never takes a clearance that starts at or above the floor below it (to 1 nm) as long
+//! as one candidate keeps it there. With the end-effector held, standing still keeps every clearance
+//! except where the task part itself moves the arm: near a singular `J_f`, where correcting a small
+//! end-effector drift takes fast joint motion, every candidate may collide (measured: one episode in
+//! 2,000 for the paper formulation's joint-space actions, none for the null-speed agents or the
+//! classical methods). Moving obstacles move during the real period, so the guarantee holds only to
+//! their displacement in one period.
 
 use std::ops::ControlFlow;
 
@@ -86,8 +89,9 @@ impl<P: NullSpacePolicy> Shield<P> {
         (self.interventions, self.steps)
     }
 
-    /// The smallest clearance over the coming period's sub-steps under `phi_dot` (clipped as the
-    /// simulator clips), m; `-inf` if the look-ahead fails (it is then never preferred).
+    /// The smallest signed distance over the coming period's sub-steps under `phi_dot` (clipped as
+    /// the simulator clips), m: negative in contact, so that of candidates that all collide the
+    /// shallowest is chosen; `-inf` if the look-ahead fails (it is then never preferred).
     fn predict(lookahead: &mut Lookahead, observation: &Observation<'_>, phi_dot: &JointVector) -> Real {
         let StepModel { dt, x_des, xdot_des, .. } = observation.step;
         let Lookahead { propagator, geometry, probe } = lookahead;
@@ -98,7 +102,7 @@ impl<P: NullSpacePolicy> Shield<P> {
             propagator.step(observation.robot, probe, Command::NullSpace { x_des, xdot_des, phi_dot }, dt, |sub| {
                 match geometry.min_signed_distance(sub.frames, observation.obstacles) {
                     Ok(d) => {
-                        min = min.min(d.max(0.0));
+                        min = min.min(d);
                         ControlFlow::Continue(())
                     }
                     Err(_) => {
