@@ -396,6 +396,15 @@ fn evaluate_named(
     Ok(spacebot_bench::evaluate_parallel(description, set, feasible, copies, experiments::EPISODE_STEPS, |_, _| {})?)
 }
 
+/// One group of methods as the summary reads it: their E4 evaluations (`free`, `near-start`), their
+/// E5 runs and their latencies, one of each per method in the same order.
+#[derive(Clone, Copy)]
+struct Measured<'a> {
+    e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
+    e5: &'a [experiments::DynamicRun],
+    latency: &'a [Latency],
+}
+
 /// Everything the summary rows are made of.
 struct SummaryInputs<'a> {
     free: &'a experiments::MethodComparison,
@@ -403,19 +412,11 @@ struct SummaryInputs<'a> {
     gpm_e5: &'a experiments::DynamicRun,
     gpm_latency: Latency,
     paper: &'a [BeyondAgent],
-    paper_e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
-    paper_e5: &'a [experiments::DynamicRun],
-    paper_latency: &'a [Latency],
-    classical: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
-    classical_e5: &'a [experiments::DynamicRun],
-    classical_latency: &'a [Latency],
+    paper_measured: Measured<'a>,
+    classical: Measured<'a>,
     beyond: &'a [BeyondAgent],
-    beyond_e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
-    beyond_e5: &'a [experiments::DynamicRun],
-    beyond_latency: &'a [Latency],
-    shielded: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
-    shielded_e5: &'a [experiments::DynamicRun],
-    shielded_latency: &'a [Latency],
+    beyond_measured: Measured<'a>,
+    shielded: Measured<'a>,
 }
 
 /// The gradient updates that trained an agent (summed over an ensemble's members).
@@ -448,10 +449,10 @@ fn summary_methods<'a>(x: SummaryInputs<'a>) -> Vec<crate::summary::Method<'a>> 
         rows.push(Method {
             label: format!("paper formulation, {name} ({})", seeds(&k)),
             oracle: "no",
-            free: pick(x.paper_e4.0, &k),
-            near: pick(x.paper_e4.1, &k),
-            e5: pick_e5(x.paper_e5, &k),
-            latency: x.paper_latency[k[0]],
+            free: pick(x.paper_measured.e4.0, &k),
+            near: pick(x.paper_measured.e4.1, &k),
+            e5: pick_e5(x.paper_measured.e5, &k),
+            latency: x.paper_measured.latency[k[0]],
             updates: agent_updates(&x.paper[k[0]]),
         });
     }
@@ -464,11 +465,7 @@ fn summary_methods<'a>(x: SummaryInputs<'a>) -> Vec<crate::summary::Method<'a>> 
         latency: x.gpm_latency,
         updates: None,
     });
-    let agent_rows = |e4: (&'a [spacebot_bench::Evaluation], &'a [spacebot_bench::Evaluation]),
-                      e5: &'a [experiments::DynamicRun],
-                      latency: &[Latency],
-                      prefix: &str|
-     -> Vec<Method<'a>> {
+    let agent_rows = |m: Measured<'a>, prefix: &str| -> Vec<Method<'a>> {
         groups(x.beyond)
             .into_iter()
             .map(|(name, k)| {
@@ -486,10 +483,10 @@ fn summary_methods<'a>(x: SummaryInputs<'a>) -> Vec<crate::summary::Method<'a>> 
                         (true, false) => "yes",
                         (false, _) => "no",
                     },
-                    free: pick(e4.0, &k),
-                    near: pick(e4.1, &k),
-                    e5: pick_e5(e5, &k),
-                    latency: latency[k[0]],
+                    free: pick(m.e4.0, &k),
+                    near: pick(m.e4.1, &k),
+                    e5: pick_e5(m.e5, &k),
+                    latency: m.latency[k[0]],
                     updates: agent_updates(first),
                 }
             })
@@ -498,18 +495,18 @@ fn summary_methods<'a>(x: SummaryInputs<'a>) -> Vec<crate::summary::Method<'a>> 
     let classical_row = |i: usize| Method {
         label: format!("`{}`", BASELINES[i]),
         oracle: if BASELINES[i].ends_with("oracle-planner") { "is the oracle" } else { "no" },
-        free: vec![&x.classical.0[i]],
-        near: vec![&x.classical.1[i]],
-        e5: vec![&x.classical_e5[i]],
-        latency: x.classical_latency[i],
+        free: vec![&x.classical.e4.0[i]],
+        near: vec![&x.classical.e4.1[i]],
+        e5: vec![&x.classical.e5[i]],
+        latency: x.classical.latency[i],
         updates: None,
     };
     let (plain, shielded): (Vec<usize>, Vec<usize>) =
         (0..BASELINES.len()).partition(|&i| !BASELINES[i].starts_with("shield:"));
     rows.extend(plain.into_iter().map(classical_row));
-    rows.extend(agent_rows(x.beyond_e4, x.beyond_e5, x.beyond_latency, ""));
+    rows.extend(agent_rows(x.beyond_measured, ""));
     rows.extend(shielded.into_iter().map(classical_row));
-    rows.extend(agent_rows(x.shielded, x.shielded_e5, x.shielded_latency, "shield:"));
+    rows.extend(agent_rows(x.shielded, "shield:"));
     rows
 }
 
@@ -921,19 +918,19 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         gpm_e5: &gpm,
         gpm_latency,
         paper: &paper,
-        paper_e4: (&free_extra.seeds, &near_extra.seeds),
-        paper_e5: &paper_e5,
-        paper_latency: &paper_latency,
-        classical: (&free_extra.classical, &near_extra.classical),
-        classical_e5: &classical_e5,
-        classical_latency: &classical_latency,
+        paper_measured: Measured { e4: (&free_extra.seeds, &near_extra.seeds), e5: &paper_e5, latency: &paper_latency },
+        classical: Measured {
+            e4: (&free_extra.classical, &near_extra.classical),
+            e5: &classical_e5,
+            latency: &classical_latency,
+        },
         beyond: &beyond,
-        beyond_e4: (free_beyond, near_beyond),
-        beyond_e5: &beyond_e5,
-        beyond_latency: &beyond_latency,
-        shielded: (&free_extra.shielded, &near_extra.shielded),
-        shielded_e5: &shielded_e5,
-        shielded_latency: &shielded_latency,
+        beyond_measured: Measured { e4: (free_beyond, near_beyond), e5: &beyond_e5, latency: &beyond_latency },
+        shielded: Measured {
+            e4: (&free_extra.shielded, &near_extra.shielded),
+            e5: &shielded_e5,
+            latency: &shielded_latency,
+        },
     });
     crate::summary::write(&mut md, args.seed, &methods)?;
     writeln!(md, "## The paper's numbers and ours\n")?;

@@ -25,7 +25,7 @@ use crate::learner::{GuideTerm, Learner, SacState, UpdateStats};
 use crate::mlp::{Mlp, MlpWork};
 use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::{SacConfig, polyak};
+use crate::sac::{SacConfig, finish_update};
 use crate::{ActionKind, LearnerKind};
 use rand::RngExt;
 use spacebot_planner::DISCRETE_SPEEDS;
@@ -269,14 +269,7 @@ impl DiscreteSac {
         // Temperature: d J / d ln alpha = mean (H - H_bar).
         let h_bar = self.config.target_entropy as f32;
         let grad_log_alpha = self.entropy.iter().map(|h| h - h_bar).sum::<f32>() * inv_b;
-        let mut log_alpha = [self.state.log_alpha];
-        self.state.adam[3].step(lr, &mut log_alpha, &[grad_log_alpha]);
-        self.state.log_alpha = log_alpha[0];
-
-        for k in 0..2 {
-            polyak(self.state.targets[k].params_mut(), self.state.critics[k].params(), self.config.tau);
-        }
-        self.state.updates += 1;
+        finish_update(&mut self.state, self.config.tau, lr, grad_log_alpha);
         Ok(UpdateStats { critic_loss, actor_loss, alpha: self.alpha() })
     }
 }

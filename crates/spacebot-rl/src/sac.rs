@@ -169,6 +169,18 @@ fn critic_inputs(works: &mut [MlpWork; 2], obs: &[f32], act: &[f32], od: usize, 
     }
 }
 
+/// The end of every SAC update (continuous or discrete): one Adam step of `ln alpha` on its gradient,
+/// the Polyak update of both target critics towards the critics, the update count.
+pub(crate) fn finish_update(state: &mut SacState, tau: f64, lr: f64, grad_log_alpha: f32) {
+    let mut log_alpha = [state.log_alpha];
+    state.adam[3].step(lr, &mut log_alpha, &[grad_log_alpha]);
+    state.log_alpha = log_alpha[0];
+    for k in 0..2 {
+        polyak(state.targets[k].params_mut(), state.critics[k].params(), tau);
+    }
+    state.updates += 1;
+}
+
 /// `target <- tau source + (1 - tau) target`, element by element, in f32.
 #[inline(always)]
 pub fn polyak(target: &mut [f32], source: &[f32], tau: f64) {
@@ -539,14 +551,7 @@ impl Sac {
         // Temperature, Eq. (18): J(alpha) = E[-ln alpha (log pi + H_bar)], on ln alpha.
         let h_bar = self.config.target_entropy as f32;
         let grad_log_alpha = -self.log_prob.iter().map(|lp| lp + h_bar).sum::<f32>() * inv_b;
-        let mut log_alpha = [self.state.log_alpha];
-        self.state.adam[3].step(lr, &mut log_alpha, &[grad_log_alpha]);
-        self.state.log_alpha = log_alpha[0];
-
-        for k in 0..2 {
-            polyak(self.state.targets[k].params_mut(), self.state.critics[k].params(), self.config.tau);
-        }
-        self.state.updates += 1;
+        finish_update(&mut self.state, self.config.tau, lr, grad_log_alpha);
         Ok(UpdateStats { critic_loss, actor_loss, alpha: self.alpha() })
     }
 }
