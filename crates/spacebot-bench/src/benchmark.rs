@@ -20,7 +20,7 @@ use spacebot_dyn::math::Real;
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
 use spacebot_planner::episodes::{Distribution, EpisodeSet, Rejections, generate};
-use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
+use spacebot_planner::{NullSpacePolicy, median};
 
 use crate::error::{Error, Result};
 use crate::evaluate::{Evaluation, evaluate_parallel, feasibility_threads};
@@ -317,18 +317,9 @@ pub fn latency(
 ) -> Result<Latency> {
     let mut times = Vec::new();
     let mut firsts = Vec::new();
-    let mut simulator: Option<Simulator> = None;
+    let mut runner = crate::evaluate::Runner::default();
     for episode in set.episodes.iter().take(episodes) {
-        let centres: Vec<_> = episode.discs().iter().map(|d| d.center).collect();
-        let sim = match &mut simulator {
-            Some(sim) => {
-                sim.reset_episode(episode.state(), &centres)?;
-                sim
-            }
-            None => {
-                simulator.insert(Simulator::new(Scenario::hold(description.clone(), episode.state(), &centres, steps))?)
-            }
-        };
+        let sim = runner.simulator(description, episode, steps)?;
         let (outcome, _) = sim.run(policy)?;
         times.extend_from_slice(sim.policy_times());
         if outcome.steps > 0 {
@@ -569,6 +560,14 @@ impl BenchmarkReport {
             self.oracle_feasible,
             pct_interval(&self.ceiling),
         ));
+        if self.distribution.is_moving() {
+            s.push_str(
+                "The oracle walks static scenes and does not decide a moving episode: every one counts as feasible \
+                 (each was accepted only when its run without avoidance collides and no obstacle nears the \
+                 end-effector's line), so the share of the ceiling is the success rate. An episode succeeds when \
+                 nothing collides until the line ends.\n\n",
+            );
+        }
         s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | latency mean / median / p99 | first decision | training updates |\n");
         s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in &self.policies {

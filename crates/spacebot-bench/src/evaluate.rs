@@ -9,7 +9,7 @@ use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
 use crate::error::Result;
 use crate::oracle::{Oracle, OracleConfig};
 use crate::parallel::{default_threads, map_indexed};
-use spacebot_planner::episodes::EpisodeSet;
+use spacebot_planner::episodes::{Episode, EpisodeSet};
 
 /// The outcome of one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -24,6 +24,10 @@ pub struct EpisodeOutcome {
     pub feasible: bool,
     /// Median time of the policy to produce `phi_dot` in this episode, s.
     pub step_time_median: Real,
+    /// The smallest clearance of the episode, m.
+    pub min_clearance: Real,
+    /// Time with some clearance below the safe distance, s (control steps times the period).
+    pub time_below_safe: Real,
 }
 
 /// The summary of an evaluation.
@@ -67,7 +71,8 @@ impl Evaluation {
 }
 
 /// The oracle's verdict on every episode of `set` (600 steps by default in `steps`), on one thread per
-/// core ([`feasibility_threads`]).
+/// core ([`feasibility_threads`]). A moving episode is not decided (the oracle walks static scenes) and
+/// reads feasible.
 ///
 /// # Errors
 /// Errors of the oracle.
@@ -91,6 +96,11 @@ pub fn feasibility_threads(
     let mut oracles = (0..threads.max(1)).map(|_| Oracle::new(&robot, geometry, config)).collect::<Result<Vec<_>>>()?;
     map_indexed(&mut oracles, set.episodes.len(), |oracle, i| {
         let e = &set.episodes[i];
+        // The oracle walks a static scene; a moving episode is not decided here (it was accepted only
+        // when avoidance is possible in principle) and counts as feasible.
+        if e.is_moving() {
+            return Ok(true);
+        }
         Ok(oracle.decide(&robot, &e.state(), &e.discs())?.is_feasible())
     })
 }
@@ -111,13 +121,36 @@ pub fn evaluate(
     evaluate_known(description, set, &feasible, policy, steps, progress)
 }
 
-/// One thread's runs: the simulator is made for the first episode and reset for the next.
+/// One thread's runs: the simulator is made for the first static episode and reset for the next; a
+/// moving episode (its own line and obstacle motions) gets a simulator of its own.
 #[derive(Default)]
-struct Runner {
+pub(crate) struct Runner {
     simulator: Option<Simulator>,
+    moving: Option<Simulator>,
 }
 
 impl Runner {
+    /// The simulator of `episode`, at its start.
+    pub(crate) fn simulator(
+        &mut self,
+        description: &RobotDescription,
+        episode: &Episode,
+        steps: usize,
+    ) -> Result<&mut Simulator> {
+        if episode.is_moving() {
+            return Ok(self.moving.insert(Simulator::new(episode.scenario(description, steps))?));
+        }
+        let state = episode.state();
+        let centres: Vec<Vec2> = episode.discs().iter().map(|d| d.center).collect();
+        if self.simulator.is_none() {
+            let fresh = Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?;
+            return Ok(self.simulator.insert(fresh));
+        }
+        let sim = self.simulator.as_mut().expect("made above");
+        sim.reset_episode(state, &centres)?;
+        Ok(sim)
+    }
+
     fn run(
         &mut self,
         policy: &mut dyn NullSpacePolicy,
@@ -128,22 +161,19 @@ impl Runner {
         i: usize,
     ) -> Result<EpisodeOutcome> {
         let episode = &set.episodes[i];
-        let state = episode.state();
-        let centres: Vec<Vec2> = episode.discs().iter().map(|d| d.center).collect();
-        let sim = match &mut self.simulator {
-            Some(sim) => {
-                sim.reset_episode(state, &centres)?;
-                sim
-            }
-            None => self.simulator.insert(Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?),
-        };
+        let sim = self.simulator(description, episode, steps)?;
         let (summary, _) = sim.run(policy)?;
+        // A static episode succeeds when every clearance exceeds d_s; a moving one when nothing collides
+        // until its line ends.
+        let success = if episode.is_moving() { !summary.collided() } else { summary.success() };
         Ok(EpisodeOutcome {
-            success: summary.success(),
+            success,
             collision: summary.collided(),
             steps: summary.steps,
             feasible: feasible[i],
             step_time_median: summary.policy_time_median,
+            min_clearance: summary.min_clearance,
+            time_below_safe: summary.below_safe_steps as Real * sim.scenario().dt,
         })
     }
 }

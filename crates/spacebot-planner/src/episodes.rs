@@ -11,8 +11,10 @@ use spacebot_dyn::{Frames, FreeFloatingRobot, RobotState};
 use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
 
 use crate::error::{Error, Result};
+use crate::lspb::ObstacleMotion;
+use crate::scenario::TaskSpec;
 
-/// The two named distributions of test episodes.
+/// The named distributions of test episodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Distribution {
@@ -20,6 +22,8 @@ pub enum Distribution {
     Free,
     /// `q = q_m0 + uniform(-45, 45) deg` per joint, clipped to the limits.
     NearStart,
+    /// The end-effector on a line, obstacles crossing the arm at constant speed ([`crate::moving`]).
+    Moving,
 }
 
 impl Distribution {
@@ -28,10 +32,18 @@ impl Distribution {
         match self {
             Distribution::Free => "free",
             Distribution::NearStart => "near-start",
+            Distribution::Moving => "moving",
         }
     }
 
-    /// Parses `free` or `near-start`.
+    /// Whether the scene moves: the end-effector follows a line and the obstacles move, and an episode
+    /// succeeds when nothing collides until the line ends (static episodes: when every clearance
+    /// exceeds `d_s`).
+    pub fn is_moving(self) -> bool {
+        self == Distribution::Moving
+    }
+
+    /// Parses `free`, `near-start` or `moving`.
     ///
     /// # Errors
     /// [`Error::InvalidScenario`] for any other name.
@@ -39,20 +51,31 @@ impl Distribution {
         match name {
             "free" => Ok(Distribution::Free),
             "near-start" => Ok(Distribution::NearStart),
-            _ => Err(Error::InvalidScenario { message: format!("unknown distribution `{name}` (free, near-start)") }),
+            "moving" => Ok(Distribution::Moving),
+            _ => Err(Error::InvalidScenario {
+                message: format!("unknown distribution `{name}` (free, near-start, moving)"),
+            }),
         }
     }
 }
 
-/// One test episode: a start configuration and obstacle centres (all obstacles have radius 0.005 m).
+/// One test episode: a start configuration and obstacle centres (all obstacles have radius 0.005 m);
+/// for a moving episode also the end-effector's line and each obstacle's motion, in the scenario
+/// file's terms.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
     /// Base pose `[x, y, theta]`, m and rad.
     pub base: [Real; 3],
     /// Joint angles, rad.
     pub q: Vec<Real>,
-    /// Obstacle centres, m.
+    /// Obstacle centres (at the start, for moving ones), m.
     pub obstacles: Vec<[Real; 2]>,
+    /// The end-effector task (absent: hold it where it starts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<TaskSpec>,
+    /// Each obstacle's motion (absent: static at `obstacles`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub motions: Vec<ObstacleMotion>,
 }
 
 impl Episode {
@@ -61,7 +84,23 @@ impl Episode {
         RobotState::new(Vector3::new(self.base[0], self.base[1], self.base[2]), JointVector::from_column_slice(&self.q))
     }
 
-    /// The obstacles as discs of the paper's radius.
+    /// Whether the scene moves (a task or an obstacle motion).
+    pub fn is_moving(&self) -> bool {
+        self.task.is_some() || !self.motions.is_empty()
+    }
+
+    /// The scenario of the episode for `robot`, 600 control steps for a static episode (stopped on
+    /// collision or when clear), the line's for a moving one (stopped on collision).
+    pub fn scenario(&self, robot: &spacebot_dyn::RobotDescription, steps: usize) -> crate::Scenario {
+        if self.is_moving() {
+            crate::moving::scenario(robot, self)
+        } else {
+            let centres: Vec<Vec2> = self.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
+            crate::Scenario::hold(robot.clone(), self.state(), &centres, steps)
+        }
+    }
+
+    /// The obstacles as discs of the paper's radius (at the start, for moving ones).
     pub fn discs(&self) -> Vec<Obstacle> {
         self.obstacles
             .iter()
@@ -81,6 +120,19 @@ pub struct Rejections {
     pub collision: usize,
     /// Obstacle samples within `d_s` of the end-effector point (untestable by any null-space method).
     pub near_end_effector: usize,
+    /// Moving: end-effector lines whose run without avoidance stopped a joint, neared a singularity or
+    /// left the line.
+    #[serde(default)]
+    pub task_not_trackable: usize,
+    /// Moving: obstacle placements starting within `d_s` of the robot.
+    #[serde(default)]
+    pub near_robot_at_start: usize,
+    /// Moving: obstacle placements whose path comes within `d_s` of the end-effector's line.
+    #[serde(default)]
+    pub near_end_effector_path: usize,
+    /// Moving: episodes whose run without avoidance did not collide.
+    #[serde(default)]
+    pub no_collision_without_avoidance: usize,
 }
 
 /// A seeded set of episodes, the content of `episodes.json`.
@@ -114,7 +166,7 @@ fn point_segment(p: Vec2, a: Vec2, b: Vec2) -> Real {
 }
 
 /// Distance between segments `[a, b]` and `[c, d]` (0 when they cross).
-fn segment_segment(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Real {
+pub(crate) fn segment_distance(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Real {
     let orient = |p: Vec2, q: Vec2, r: Vec2| spacebot_dyn::math::cross(q - p, r - p);
     let (o1, o2, o3, o4) = (orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b));
     if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
@@ -138,7 +190,7 @@ pub fn self_intersects(frames: &Frames, base_half_size: Real) -> bool {
     if n >= 3 {
         let (a, b) = frames.link_segment(1);
         let (c, d) = frames.link_segment(3);
-        if segment_segment(a, b, c, d) < GAP {
+        if segment_distance(a, b, c, d) < GAP {
             return true;
         }
     }
@@ -270,6 +322,8 @@ pub fn curriculum_episode(
                 base: BASE,
                 q,
                 obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
+                task: None,
+                motions: Vec::new(),
             }));
         }
         q = curriculum_step(robot, geometry, &q, step_deg, &mut rng, frames)?;
@@ -297,6 +351,7 @@ pub fn generate(
     let mut frames = Frames::new(robot);
     let mut clearances = Clearances::new(robot);
     let n = robot.joints();
+    let description = robot.description().clone();
     const ATTEMPTS: usize = 100_000;
     const FIRST_ATTEMPTS: usize = 2_000;
     let mut attempts = 0;
@@ -317,6 +372,19 @@ pub fn generate(
                 ),
             });
         }
+        if distribution.is_moving() {
+            let drawn = crate::moving::draw(
+                robot,
+                &description,
+                geometry,
+                obstacles,
+                &mut rng,
+                &mut clearances,
+                &mut rejections,
+            )?;
+            episodes.extend(drawn);
+            continue;
+        }
         let q = JointVector::from_iterator(
             n,
             (0..n).map(|j| {
@@ -327,6 +395,7 @@ pub fn generate(
                         let centre = Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians();
                         (centre + rng.random_range(-45f64.to_radians()..45f64.to_radians())).clamp(lo, hi)
                     }
+                    Distribution::Moving => unreachable!("drawn above"),
                 }
             }),
         );
@@ -344,6 +413,8 @@ pub fn generate(
             base: BASE,
             q: state.q.iter().copied().collect(),
             obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
+            task: None,
+            motions: Vec::new(),
         });
     }
     Ok(EpisodeSet { distribution, seed, units: "m, rad".into(), episodes, rejections })
@@ -383,6 +454,32 @@ impl EpisodeSet {
             let finite = e.base.iter().chain(&e.q).chain(e.obstacles.iter().flatten()).all(|v| v.is_finite());
             if !finite {
                 return Err(Error::Parse { message: format!("episodes file: episode {i} has a non-finite number") });
+            }
+            let bad = |e: Error| Error::Parse { message: format!("episodes file: episode {i}: {e}") };
+            if !e.motions.is_empty() && e.motions.len() != e.obstacles.len() {
+                return Err(Error::Parse {
+                    message: format!(
+                        "episodes file: episode {i} has {} obstacles and {} motions (one per obstacle, or none)",
+                        e.obstacles.len(),
+                        e.motions.len()
+                    ),
+                });
+            }
+            for m in &e.motions {
+                m.validate().map_err(bad)?;
+            }
+            if let Some(TaskSpec::Line { end, duration, blend }) = e.task {
+                if !end.iter().all(|v| v.is_finite()) {
+                    return Err(Error::Parse {
+                        message: format!("episodes file: episode {i}: task end is not finite"),
+                    });
+                }
+                crate::lspb::LspbProfile::new(duration, blend).map_err(bad)?;
+                crate::check_count(
+                    &format!("episode {i}: task steps"),
+                    (duration / 0.1).ceil() as usize,
+                    crate::MAX_STEPS,
+                )?;
             }
         }
         Ok(set)

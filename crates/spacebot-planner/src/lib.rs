@@ -19,6 +19,7 @@ pub mod episodes;
 pub mod error;
 pub mod interface;
 pub mod lspb;
+pub mod moving;
 pub mod policy;
 pub mod scenario;
 pub mod simulator;

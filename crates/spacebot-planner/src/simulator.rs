@@ -47,6 +47,8 @@ pub struct Outcome {
     pub first_breach: Option<Real>,
     /// The smallest clearance seen at any control step or sub-step, m.
     pub min_clearance: Real,
+    /// Control steps (the start included) at which some clearance was below the safe distance.
+    pub below_safe_steps: usize,
     /// The largest end-effector distance from its desired position at a control step, m.
     pub max_ee_error: Real,
     /// Control steps in which a joint was stopped at its limit by the task part.
@@ -447,6 +449,7 @@ impl Simulator {
             collision: None,
             first_breach: None,
             min_clearance: Real::INFINITY,
+            below_safe_steps: 0,
             max_ee_error: 0.0,
             limit_steps: 0,
             singular_steps: 0,
@@ -463,8 +466,11 @@ impl Simulator {
             outcome.min_clearance = outcome.min_clearance.min(min);
             outcome.max_ee_error =
                 outcome.max_ee_error.max((self.propagator.jacobian().frames().end_effector - x_des).norm());
-            if min < safe && outcome.first_breach.is_none() {
-                outcome.first_breach = Some(t);
+            if min < safe {
+                outcome.below_safe_steps += 1;
+                if outcome.first_breach.is_none() {
+                    outcome.first_breach = Some(t);
+                }
             }
             if outcome.collision.is_none() && self.clearances.collision() {
                 let component = self.clearances.components().iter().position(|c| c.collides()).unwrap_or(0);

@@ -1,0 +1,228 @@
+//! The `moving` distribution of test episodes (issue 24; docs/decisions.md, "The moving distribution"):
+//! the end-effector moves along a straight line while discs cross the arm at constant speed.
+//!
+//! An episode is drawn in four steps:
+//!
+//! 1. the start configuration by the `free` rule (joint angles uniform within the limits, a
+//!    self-intersecting arm rejected), the base at [`BASE`];
+//! 2. the end-effector task: a straight line of direction uniform in `[0, 2 pi)` and length uniform in
+//!    [`LINE_LENGTH`] from the start point, on an LSPB profile of duration uniform in [`DURATION`] with a
+//!    blend of [`BLEND_FRACTION`] of it. The run without avoidance (`phi_dot = 0`, no obstacle) over the
+//!    `ceil(T / dt)` control steps must stop no joint at its limit, keep `J_f`'s smaller singular value at
+//!    or above [`MIN_SINGULAR_VALUE`] and the end-effector within [`MAX_TRACKING_ERROR`] of its line,
+//!    or the task is drawn again (up to [`TASK_TRIES`] times, then a new configuration);
+//! 3. each obstacle: a disc of the paper's radius at constant velocity, speed uniform in [`SPEED`] and
+//!    direction uniform, placed so that it passes through a point of a link (a link uniform in `1..n`, a
+//!    point uniform along it) of the run without avoidance at a control step uniform in
+//!    [`CROSSING`]`T`: so it comes within `d_s` of a link (it touches it) when nothing avoids it. It is
+//!    rejected when it starts within `d_s` of any component, or when its path comes within `d_s` of the
+//!    end-effector's line (no null motion can clear an obstacle there); up to [`OBSTACLE_TRIES`] tries
+//!    each, then a new task;
+//! 4. the episode is kept only if the run without avoidance, with every obstacle, collides (it does by
+//!    construction; the check is the definition).
+//!
+//! The episode lasts `ceil(T / dt)` control steps and succeeds when nothing collides by then.
+
+use nalgebra::Vector3;
+use rand::RngExt;
+use rand::rngs::StdRng;
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{FreeFloatingRobot, RobotState};
+use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+
+use crate::episodes::{BASE, Episode, Rejections, segment_distance, self_intersects};
+use crate::error::Result;
+use crate::lspb::ObstacleMotion;
+use crate::scenario::{ObstacleSpec, Scenario, TaskSpec};
+use crate::simulator::Simulator;
+
+/// The end-effector line's length, m.
+pub const LINE_LENGTH: (Real, Real) = (0.03, 0.10);
+/// Its duration `T`, s.
+pub const DURATION: (Real, Real) = (20.0, 60.0);
+/// The LSPB blend time as a fraction of `T`.
+pub const BLEND_FRACTION: Real = 0.2;
+/// An obstacle's speed, m/s.
+pub const SPEED: (Real, Real) = (0.001, 0.005);
+/// When an obstacle crosses the arm, as fractions of `T`.
+pub const CROSSING: (Real, Real) = (0.2, 0.9);
+/// The smallest singular value of `J_f` the run without avoidance may reach, m/rad.
+pub const MIN_SINGULAR_VALUE: Real = 0.02;
+/// The largest end-effector tracking error the run without avoidance may reach, m.
+pub const MAX_TRACKING_ERROR: Real = 0.001;
+/// Tasks drawn per configuration.
+pub const TASK_TRIES: usize = 10;
+/// Placements tried per obstacle.
+pub const OBSTACLE_TRIES: usize = 100;
+
+/// The control period of the episodes, s.
+const DT: Real = 0.1;
+
+/// The scenario of a moving episode: its start, line and obstacle motions, run until the line ends
+/// (success unless something collides first).
+pub fn scenario(description: &spacebot_dyn::RobotDescription, episode: &Episode) -> Scenario {
+    let mut s = Scenario::hold(description.clone(), episode.state(), &[], 1);
+    s.name = "moving-episode".into();
+    if let Some(task) = episode.task {
+        s.task = task;
+        if let TaskSpec::Line { duration, .. } = task {
+            s.steps = steps_of(duration);
+        }
+    }
+    s.obstacles = episode.motions.iter().map(|m| ObstacleSpec { radius: Obstacle::PAPER_RADIUS, motion: *m }).collect();
+    s.stop_when_clear = false;
+    s
+}
+
+/// Control steps of a line of duration `t`.
+fn steps_of(t: Real) -> usize {
+    (t / DT).ceil() as usize
+}
+
+/// Each control step's link segments (`[start, end]` per link) of a run.
+type LinkTrace = Vec<Vec<(Vec2, Vec2)>>;
+
+/// The run without avoidance: each control step's link segments, or `None` when it stops a joint at a
+/// limit, nears a singularity or leaves its line.
+fn free_run(sim: &mut Simulator, steps: usize) -> Result<Option<LinkTrace>> {
+    let n = sim.robot().joints();
+    let zero = JointVector::zeros(n);
+    let mut links = Vec::with_capacity(steps + 1);
+    for step in 0..=steps {
+        let jacobian = sim.jacobian();
+        let frames = jacobian.frames();
+        if jacobian.singular_values()[1] < MIN_SINGULAR_VALUE
+            || (frames.end_effector - sim.desired_position()).norm() > MAX_TRACKING_ERROR
+        {
+            return Ok(None);
+        }
+        links.push((1..=n).map(|i| frames.link_segment(i)).collect());
+        if step == steps {
+            break;
+        }
+        if sim.advance(&zero)?.limit {
+            return Ok(None);
+        }
+    }
+    Ok(Some(links))
+}
+
+/// One `moving` episode with `count` obstacles from `rng`, or `None` when the configuration drawn
+/// admits none (draw again). `clearances` is scratch for `robot`.
+///
+/// # Errors
+/// Numerical errors of the layers below.
+pub fn draw(
+    robot: &FreeFloatingRobot,
+    description: &spacebot_dyn::RobotDescription,
+    geometry: &RobotGeometry,
+    count: usize,
+    rng: &mut StdRng,
+    clearances: &mut Clearances,
+    rejections: &mut Rejections,
+) -> Result<Option<Episode>> {
+    let n = robot.joints();
+    let q = JointVector::from_iterator(n, (0..n).map(|j| rng.random_range(robot.q_min()[j]..robot.q_max()[j])));
+    let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), q);
+    let start_frames = robot.frames(&state)?;
+    if self_intersects(&start_frames, geometry.config().base_half_size) {
+        rejections.self_intersection += 1;
+        return Ok(None);
+    }
+    let x0 = start_frames.end_effector;
+    for _ in 0..TASK_TRIES {
+        let angle = rng.random_range(0.0..std::f64::consts::TAU);
+        let length = rng.random_range(LINE_LENGTH.0..LINE_LENGTH.1);
+        let duration = rng.random_range(DURATION.0..DURATION.1);
+        let end = x0 + Vec2::new(angle.cos(), angle.sin()) * length;
+        let task = TaskSpec::Line { end: [end.x, end.y], duration, blend: BLEND_FRACTION * duration };
+        let steps = steps_of(duration);
+        let bare = Episode {
+            base: BASE,
+            q: state.q.iter().copied().collect(),
+            obstacles: vec![],
+            task: Some(task),
+            motions: vec![],
+        };
+        let mut sim = Simulator::new(scenario(description, &bare))?;
+        let Some(links) = free_run(&mut sim, steps)? else {
+            rejections.task_not_trackable += 1;
+            continue;
+        };
+        let mut motions = Vec::with_capacity(count);
+        while motions.len() < count {
+            let Some(motion) =
+                place_moving(&links, (x0, end), duration, geometry, &start_frames, rng, clearances, rejections)?
+            else {
+                break;
+            };
+            motions.push(motion);
+        }
+        if motions.len() < count {
+            continue;
+        }
+        let episode = Episode {
+            base: BASE,
+            q: state.q.iter().copied().collect(),
+            obstacles: motions
+                .iter()
+                .map(|m| {
+                    let p = m.position(0.0);
+                    [p.x, p.y]
+                })
+                .collect(),
+            task: Some(task),
+            motions,
+        };
+        // The definition: the run without avoidance collides.
+        let mut check = Simulator::new(scenario(description, &episode))?;
+        let (outcome, _) = check.run(&mut crate::ZeroPolicy)?;
+        if !outcome.collided() {
+            rejections.no_collision_without_avoidance += 1;
+            continue;
+        }
+        return Ok(Some(episode));
+    }
+    Ok(None)
+}
+
+/// One obstacle crossing the run `links` (control-step link segments), or `None` after
+/// [`OBSTACLE_TRIES`] rejected placements.
+#[allow(clippy::too_many_arguments)]
+fn place_moving(
+    links: &LinkTrace,
+    (line_start, line_end): (Vec2, Vec2),
+    duration: Real,
+    geometry: &RobotGeometry,
+    start_frames: &spacebot_dyn::Frames,
+    rng: &mut StdRng,
+    clearances: &mut Clearances,
+    rejections: &mut Rejections,
+) -> Result<Option<ObstacleMotion>> {
+    let safe = geometry.config().safe_distance;
+    let last = links.len() - 1;
+    for _ in 0..OBSTACLE_TRIES {
+        let k = rng.random_range(((CROSSING.0 * last as Real) as usize)..=((CROSSING.1 * last as Real) as usize));
+        let link = rng.random_range(0..links[k].len());
+        let (a, b) = links[k][link];
+        let through = a + (b - a) * rng.random_range(0.0..1.0);
+        let speed = rng.random_range(SPEED.0..SPEED.1);
+        let heading = rng.random_range(0.0..std::f64::consts::TAU);
+        let velocity = Vec2::new(heading.cos(), heading.sin()) * speed;
+        let t = k as Real * DT;
+        let start = through - velocity * t;
+        let end = start + velocity * duration;
+        let disc = Obstacle { center: start, radius: Obstacle::PAPER_RADIUS };
+        geometry.compute(start_frames, std::slice::from_ref(&disc), clearances)?;
+        if clearances.min_clearance() <= safe {
+            rejections.near_robot_at_start += 1;
+            continue;
+        }
+        if segment_distance(start, end, line_start, line_end) - disc.radius <= safe {
+            rejections.near_end_effector_path += 1;
+            continue;
+        }
+        return Ok(Some(ObstacleMotion::Linear { start: [start.x, start.y], end: [end.x, end.y], duration }));
+    }
+    Ok(None)
+}
