@@ -33,6 +33,7 @@ fn gpm(c: &mut Criterion) {
         phi_max: 10f64.to_radians(),
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
+        scenario: &spacebot_planner::Scenario::paper_dynamic(),
     };
     let mut phi = JointVector::zeros(3);
     for method in [GradientMethod::Analytic, GradientMethod::FiniteDifference] {

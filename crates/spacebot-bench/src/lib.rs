@@ -17,6 +17,7 @@
 pub mod baselines;
 pub mod benchmark;
 pub mod ceiling;
+pub mod clairvoyant;
 pub mod error;
 pub mod evaluate;
 pub mod experiments;
@@ -30,6 +31,7 @@ pub mod stats;
 pub use baselines::{GpmSteepest, OraclePlanner, Potential, Reversal, Sweep, SweepConfig};
 pub use benchmark::{BenchmarkConfig, BenchmarkReport, Family, benchmark};
 pub use ceiling::{OracleCeiling, OracleRelabel};
+pub use clairvoyant::{Clairvoyant, ClairvoyantConfig, Plan};
 pub use error::{Error, Result};
 pub use evaluate::{
     EpisodeOutcome, Evaluation, evaluate, evaluate_known, evaluate_parallel, feasibility, feasibility_threads,

@@ -13,7 +13,7 @@ use crate::shield::{DEFAULT_FLOOR, Shield};
 
 /// The names [`by_name`] knows, for messages and help.
 pub const NAMES: &str =
-    "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, model:DIR, shield:NAME";
+    "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, clairvoyant, model:DIR, shield:NAME";
 
 /// Whether a policy of this name learns from the feasibility oracle or is the oracle: `oracle-planner`
 /// plans with it; a model trained with guidance (`guide_fraction > 0`) or an ensemble with such a
@@ -21,7 +21,7 @@ pub const NAMES: &str =
 pub fn uses_oracle(name: &str) -> Option<bool> {
     let name = name.strip_prefix("shield:").unwrap_or(name);
     match name {
-        "oracle-planner" => Some(true),
+        "oracle-planner" | "clairvoyant" => Some(true),
         "none" | "gpm" | "gpm-fd" | "gpm-steepest" | "gpm-steepest-min" | "sweep" => Some(false),
         other => other.strip_prefix("model:").and_then(|dir| model_uses_oracle(Path::new(dir)).ok()),
     }
@@ -75,6 +75,7 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 ///   smallest clearance ([`GpmSteepest`]);
 /// * `sweep`: [`Sweep`] with the constants chosen on the development family;
 /// * `oracle-planner`: [`OraclePlanner`] searching 600 steps each way;
+/// * `clairvoyant`: the beam search over the whole scenario ([`crate::clairvoyant`]), default settings;
 /// * `model:DIR`: a trained model or an ensemble ([`ModelPolicy::load`]);
 /// * `shield:NAME`: the policy `NAME` inside the safety [`Shield`] with a 2 mm floor.
 ///
@@ -89,6 +90,9 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
         "gpm-steepest-min" => Box::new(GpmSteepest::new(Potential::MinClearance, joints)),
         "sweep" => Box::new(Sweep::new(SweepConfig::default(), joints)),
         "oracle-planner" => Box::new(OraclePlanner::new(OracleConfig::default())),
+        "clairvoyant" => {
+            Box::new(crate::clairvoyant::Clairvoyant::new(crate::clairvoyant::ClairvoyantConfig::default()))
+        }
         other => {
             if let Some(inner) = other.strip_prefix("shield:") {
                 if inner.starts_with("shield:") {

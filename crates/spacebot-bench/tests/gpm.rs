@@ -25,6 +25,7 @@ fn gradients(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacl
         phi_max: 10f64.to_radians(),
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
+        scenario: &spacebot_planner::Scenario::paper_dynamic(),
     };
     let mut phi = JointVector::zeros(robot.joints());
     let mut analytic = Gpm::with_method(GpmConfig::default(), robot.joints(), GradientMethod::Analytic);

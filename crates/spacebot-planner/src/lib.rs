@@ -71,4 +71,4 @@ pub use policy::{NullSpacePolicy, Observation, StepModel, ZeroPolicy};
 pub use scenario::{
     InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
 };
-pub use simulator::{CollisionEvent, Outcome, Period, Simulator, Termination, Trace, median};
+pub use simulator::{CollisionEvent, Outcome, Period, Simulator, Snapshot, Termination, Trace, median};

@@ -33,6 +33,9 @@ pub struct Observation<'a> {
     /// What the coming control period does with a `phi_dot`: a look-ahead through the model (the
     /// safety shield, a planner) reproduces the simulator's period with it.
     pub step: StepModel,
+    /// The scenario being run, the future included (the task's line, every obstacle's motion): what a
+    /// clairvoyant planner plans from. A reactive method reads the present only (the fields above).
+    pub scenario: &'a crate::Scenario,
 }
 
 /// The coming control period as the simulator will run it: its length, the integrator and the task

@@ -271,6 +271,35 @@ impl Simulator {
         Ok(())
     }
 
+    /// Where the run is: the state, the last command, the time and the step count (the scenario fixes
+    /// everything else). [`Simulator::restore`] continues from it exactly as the run would have.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot { state: self.state.clone(), qdot: self.qdot.clone(), time: self.time, steps: self.steps }
+    }
+
+    /// Continues from `snapshot` (of this simulator's scenario): a look-ahead or a search restores the
+    /// runs it branches from. The kinematics and distances are those of the snapshot's state.
+    ///
+    /// # Errors
+    /// [`Error::Dyn`] for a snapshot of another robot or a state outside the joint limits.
+    pub fn restore(&mut self, snapshot: &Snapshot) -> Result<()> {
+        self.robot.check_state(&snapshot.state)?;
+        if snapshot.qdot.len() != self.qdot.len() {
+            return Err(spacebot_dyn::Error::DimensionMismatch {
+                what: "snapshot command",
+                expected: self.qdot.len(),
+                got: snapshot.qdot.len(),
+            }
+            .into());
+        }
+        self.state.base = snapshot.state.base;
+        self.state.q.copy_from(&snapshot.state.q);
+        self.qdot.copy_from(&snapshot.qdot);
+        self.time = snapshot.time;
+        self.steps = snapshot.steps;
+        self.observe()
+    }
+
     /// Starts a new episode of the same robot and timing from `initial`, with static obstacles at
     /// `obstacles` (m) of the paper's radius: the reset of the RL environment. The end-effector task
     /// becomes "hold".
@@ -332,6 +361,7 @@ impl Simulator {
             phi_max: self.scenario.phi_max,
             safe_distance: self.scenario.geometry.safe_distance,
             step: StepModel { dt: self.scenario.dt, propagation: self.scenario.propagation, x_des, xdot_des },
+            scenario: &self.scenario,
         }
     }
 
@@ -506,6 +536,19 @@ impl Simulator {
         outcome.policy_time_median = median(&mut self.policy_times);
         Ok((outcome, trace))
     }
+}
+
+/// A point of a run to continue from ([`Simulator::snapshot`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Base pose and joint angles.
+    pub state: RobotState,
+    /// The last joint-rate command.
+    pub qdot: JointVector,
+    /// Time since the start, s.
+    pub time: Real,
+    /// Control steps taken.
+    pub steps: usize,
 }
 
 /// What one control period did.

@@ -26,6 +26,7 @@ fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], 
         phi_max: 10f64.to_radians(),
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
+        scenario: &spacebot_planner::Scenario::paper_dynamic(),
     };
     let mut writer = StateWriter::new(kind, robot.joints());
     let mut out = vec![f64::NAN; writer.len()];
