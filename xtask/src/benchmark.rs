@@ -52,6 +52,19 @@ pub struct BenchmarkArgs {
     /// Seed of the bootstrap over runs.
     #[arg(long, default_value_t = 0)]
     bootstrap_seed: u64,
+    /// Noise on each measured obstacle coordinate, one standard deviation in mm (every policy, the
+    /// same draw for each).
+    #[arg(long, default_value_t = 0.0)]
+    noise_position_mm: f64,
+    /// Noise on each measured joint angle, one standard deviation in degrees.
+    #[arg(long, default_value_t = 0.0)]
+    noise_q_deg: f64,
+    /// Control periods between an observation and its command.
+    #[arg(long, default_value_t = 0)]
+    latency_periods: usize,
+    /// Seed of the measurement noise.
+    #[arg(long, default_value_t = 0)]
+    noise_seed: u64,
     /// Output folder for `benchmark.json` and `benchmark.md`.
     #[arg(long, default_value = "out/benchmark")]
     out: PathBuf,
@@ -98,6 +111,12 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         baseline: args.baseline.clone(),
         bootstrap_seed: args.bootstrap_seed,
         shield_runs: args.shield_runs,
+        perturb: Some(spacebot_bench::perturb::PerturbConfig {
+            position_sigma: args.noise_position_mm * 1e-3,
+            q_sigma: args.noise_q_deg.to_radians(),
+            latency: args.latency_periods,
+            seed: args.noise_seed,
+        }),
         ..BenchmarkConfig::default()
     };
     outdir::writable(&args.out)?;

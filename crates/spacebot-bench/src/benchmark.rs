@@ -24,6 +24,7 @@ use spacebot_planner::{NullSpacePolicy, median};
 
 use crate::error::{Error, Result};
 use crate::evaluate::{Evaluation, evaluate_parallel, feasibility_threads};
+use crate::perturb::{PerturbConfig, Perturbed};
 use crate::policies;
 use crate::stats::{self, Interval, Z95};
 
@@ -120,6 +121,8 @@ pub struct BenchmarkConfig {
     pub bootstrap_seed: u64,
     /// Evaluate every group of runs also inside the safety shield (as a group `shield:LABEL`).
     pub shield_runs: bool,
+    /// Noise on what every policy measures and a delay of its commands ([`crate::perturb`]).
+    pub perturb: Option<PerturbConfig>,
 }
 
 impl Default for BenchmarkConfig {
@@ -137,6 +140,7 @@ impl Default for BenchmarkConfig {
             bootstrap_resamples: 10_000,
             bootstrap_seed: 0,
             shield_runs: false,
+            perturb: None,
         }
     }
 }
@@ -267,6 +271,8 @@ pub struct BenchmarkReport {
     pub rejections: Rejections,
     /// Threads the episodes ran on.
     pub threads: usize,
+    /// The perturbation every policy ran behind, if any.
+    pub perturbation: Option<String>,
     /// One row per policy, in the order given.
     pub policies: Vec<PolicyRow>,
     /// The paired comparisons.
@@ -363,6 +369,15 @@ fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency
     }
 }
 
+/// The policy called `name`, behind the benchmark's perturbation if it has one.
+fn named(name: &str, joints: usize, config: &BenchmarkConfig) -> Result<Box<dyn NullSpacePolicy + Send>> {
+    let policy = policies::by_name(name, joints)?;
+    Ok(match config.perturb {
+        Some(p) if !p.is_identity() => Box::new(Perturbed::new(policy, p)?),
+        _ => policy,
+    })
+}
+
 /// Evaluates the policy called `name` on `set` with one copy per thread.
 fn evaluate_named(
     description: &RobotDescription,
@@ -372,7 +387,7 @@ fn evaluate_named(
     config: &BenchmarkConfig,
 ) -> Result<Evaluation> {
     let joints = FreeFloatingRobot::new(description.clone())?.joints();
-    let copies = (0..config.threads.max(1)).map(|_| policies::by_name(name, joints)).collect::<Result<Vec<_>>>()?;
+    let copies = (0..config.threads.max(1)).map(|_| named(name, joints, config)).collect::<Result<Vec<_>>>()?;
     evaluate_parallel(description, set, feasible, copies, config.steps, |_, _| {})
 }
 
@@ -417,6 +432,9 @@ pub fn benchmark(
     {
         return Err(Error::InvalidConfig { message: format!("the baseline `{base}` is not among the policies") });
     }
+    if let Some(p) = &config.perturb {
+        p.validate()?;
+    }
     if run_groups.iter().any(|(_, dirs)| dirs.is_empty()) {
         return Err(Error::InvalidConfig { message: "a group of runs needs at least one model folder".into() });
     }
@@ -436,7 +454,7 @@ pub fn benchmark(
     for name in policy_names {
         progress(name);
         let evaluation = evaluate_named(description, &set, &feasible, name, config)?;
-        let mut timed = policies::by_name(name, joints)?;
+        let mut timed = named(name, joints, config)?;
         let latency = latency(description, &set, &mut timed, config.steps, config.latency_episodes)?;
         rows.push(row(name, &evaluation, config.sets, config.episodes_per_set, latency));
     }
@@ -514,6 +532,7 @@ pub fn benchmark(
         ceiling: stats::wilson(oracle_feasible, set.episodes.len(), Z95),
         rejections: set.rejections,
         threads: config.threads.max(1),
+        perturbation: config.perturb.filter(|p| !p.is_identity()).map(|p| p.describe()),
         policies: rows,
         comparisons,
         runs,
@@ -560,6 +579,9 @@ impl BenchmarkReport {
             self.oracle_feasible,
             pct_interval(&self.ceiling),
         ));
+        if let Some(p) = &self.perturbation {
+            s.push_str(&format!("Every policy measured with noise and acted late: {p}.\n\n"));
+        }
         if self.distribution.is_moving() {
             s.push_str(
                 "The oracle walks static scenes and does not decide a moving episode: every one counts as feasible \

@@ -24,6 +24,7 @@ pub mod experiments;
 pub mod gpm;
 pub mod oracle;
 pub mod parallel;
+pub mod perturb;
 pub mod policies;
 pub mod shield;
 pub mod stats;
