@@ -28,11 +28,18 @@ pub enum StateKind {
     /// joints). The clearances are in Eq. (13) only as the norms of the `p_i`; with the margins and the
     /// rates side by side, how far a motion along the curve is from success is one division away.
     NullSpaceMargins,
+    /// [`StateKind::NullSpaceMargins`] followed by, for every component `i = 0..n`, the rate (m/s) at
+    /// which the obstacles' own motion changes its clearance, `u_i . v_j` (`u_i` the unit vector from
+    /// the component's closest point to its nearest obstacle `j`, `v_j` that obstacle's velocity; zero
+    /// with no obstacle or on contact), then the end-effector's progress along its line, the fraction
+    /// of the task's time elapsed (0 for a held end-effector): `4n + 2 + 3 (n + 1) + 1` numbers (27 for
+    /// 3 joints). For moving obstacles (issue 24): what is coming, and how much is left.
+    NullSpaceMotion,
 }
 
 impl StateKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 3] = [Self::Paper, Self::NullSpaceRates, Self::NullSpaceMargins];
+    pub const ALL: [Self; 4] = [Self::Paper, Self::NullSpaceRates, Self::NullSpaceMargins, Self::NullSpaceMotion];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
@@ -40,6 +47,7 @@ impl StateKind {
             Self::Paper => "paper",
             Self::NullSpaceRates => "null-space-rates",
             Self::NullSpaceMargins => "null-space-margins",
+            Self::NullSpaceMotion => "null-space-motion",
         }
     }
 
@@ -49,7 +57,9 @@ impl StateKind {
     /// [`crate::Error::InvalidScenario`] naming the known kinds.
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
-            message: format!("unknown state kind `{name}` (known: paper, null-space-rates, null-space-margins)"),
+            message: format!(
+                "unknown state kind `{name}` (known: paper, null-space-rates, null-space-margins, null-space-motion)"
+            ),
         })
     }
 
@@ -60,6 +70,7 @@ impl StateKind {
             Self::Paper => paper,
             Self::NullSpaceRates => paper + joints + 1,
             Self::NullSpaceMargins => paper + 2 * (joints + 1),
+            Self::NullSpaceMotion => paper + 3 * (joints + 1) + 1,
         }
     }
 }
@@ -127,7 +138,7 @@ impl StateWriter {
             self.gradient.gemv_tr(-1.0, &self.point_jacobian, &c.direction, 0.0);
             out[paper + i] = (0..n).map(|j| null[j] * self.gradient[j]).sum();
         }
-        if self.kind == StateKind::NullSpaceMargins {
+        if matches!(self.kind, StateKind::NullSpaceMargins | StateKind::NullSpaceMotion) {
             let d_s = observation.safe_distance;
             if !(d_s.is_finite() && d_s > 0.0) {
                 return Err(spacebot_geom::Error::InvalidConfig {
@@ -141,6 +152,21 @@ impl StateWriter {
             for (i, c) in observation.clearances.components().iter().enumerate() {
                 out[margins + i] = (c.p.norm() - d_s) / d_s;
             }
+        }
+        if self.kind == StateKind::NullSpaceMotion {
+            let (rates, progress) = (paper + 2 * (n + 1), paper + 3 * (n + 1));
+            let t = observation.time;
+            let specs = &observation.scenario.obstacles;
+            for (i, c) in observation.clearances.components().iter().enumerate() {
+                out[rates + i] = match c.nearest.and_then(|j| specs.get(j)) {
+                    Some(spec) if !c.collides() => c.direction.dot(&spec.motion.velocity(t)),
+                    _ => 0.0,
+                };
+            }
+            out[progress] = match observation.scenario.task {
+                crate::TaskSpec::Line { duration, .. } => (t / duration).clamp(0.0, 1.0),
+                crate::TaskSpec::Hold => 0.0,
+            };
         }
         Ok(())
     }
@@ -294,14 +320,23 @@ impl ActionKind {
 /// Eq. (13): joint angles over `pi`, joint rates over `phi_max`, the `p_i` over the sensing range, so
 /// that every input lies in about `[-1, 1]`; the null-space clearance rates of
 /// [`StateKind::NullSpaceRates`] (m/rad, at most the arm's reach) and the margins of
-/// [`StateKind::NullSpaceMargins`] (already in units of `d_s`) are taken as they are.
+/// [`StateKind::NullSpaceMargins`] (already in units of `d_s`) are taken as they are, the obstacles'
+/// clearance rates of [`StateKind::NullSpaceMotion`] in units of 10 mm/s ([`MOTION_RATE_SCALE`]).
 pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
     let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
     scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
     scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
     scale.resize(state.len(joints), 1.0);
+    if state == StateKind::NullSpaceMotion {
+        // The obstacles' clearance rates (m/s, a few mm/s) in units of 10 mm/s; the progress as it is.
+        let rates = StateKind::NullSpaceMargins.len(joints);
+        scale[rates..rates + joints + 1].fill(MOTION_RATE_SCALE);
+    }
     scale
 }
+
+/// The input scale of [`StateKind::NullSpaceMotion`]'s clearance rates, s/m: 10 mm/s reads 1.
+pub const MOTION_RATE_SCALE: f32 = 100.0;
 
 /// Multiplies a raw state by the fixed normalisation, into f32 (the network's input). Allocation-free.
 pub fn scale_into(raw: &[Real], scale: &[f32], out: &mut [f32]) {

@@ -196,6 +196,25 @@ impl ObstacleMotion {
         Ok(())
     }
 
+    /// Velocity at time `t`, m/s (0 before the start and after the end of the motion).
+    pub fn velocity(&self, t: Real) -> Vec2 {
+        let v = |p: &[Real; 2]| Vec2::new(p[0], p[1]);
+        match self {
+            ObstacleMotion::Static { .. } => Vec2::zeros(),
+            ObstacleMotion::Linear { start, end, duration } => {
+                if (0.0..*duration).contains(&t) {
+                    (v(end) - v(start)) / *duration
+                } else {
+                    Vec2::zeros()
+                }
+            }
+            ObstacleMotion::Lspb { start, end, duration, blend } => {
+                let rate = LspbProfile::new(*duration, *blend).map(|p| p.velocity(t)).unwrap_or(0.0);
+                (v(end) - v(start)) * rate
+            }
+        }
+    }
+
     /// Position at time `t`, m.
     pub fn position(&self, t: Real) -> Vec2 {
         let v = |p: &[Real; 2]| Vec2::new(p[0], p[1]);

@@ -34,7 +34,9 @@ pub struct Observation<'a> {
     /// safety shield, a planner) reproduces the simulator's period with it.
     pub step: StepModel,
     /// The scenario being run, the future included (the task's line, every obstacle's motion): what a
-    /// clairvoyant planner plans from. A reactive method reads the present only (the fields above).
+    /// clairvoyant planner plans from. A reactive method reads the present only (the fields above, and
+    /// the obstacles' present velocities, which [`crate::StateKind::NullSpaceMotion`] takes from here:
+    /// `scenario.obstacles[j]` is `obstacles[j]`).
     pub scenario: &'a crate::Scenario,
 }
 

@@ -2,7 +2,7 @@
 //! the clearances along the null vector (base following the momentum map), and the margins.
 
 use nalgebra::Vector3;
-use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, ParameterSet, RobotState};
 use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
 use spacebot_planner::{ActionKind, Observation, StateKind, StateWriter};
@@ -15,6 +15,8 @@ fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], 
     let mut clearances = Clearances::new(robot);
     geometry.compute(jac.frames(), obstacles, &mut clearances).unwrap();
     let qdot = JointVector::from_column_slice(&[0.01, -0.02, 0.03]);
+    let centres: Vec<_> = obstacles.iter().map(|o| o.center).collect();
+    let scenario = spacebot_planner::Scenario::hold(robot.description().clone(), state.clone(), &centres, 600);
     let observation = Observation {
         time: 0.0,
         robot,
@@ -26,7 +28,7 @@ fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], 
         phi_max: 10f64.to_radians(),
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
-        scenario: &spacebot_planner::Scenario::paper_dynamic(),
+        scenario: &scenario,
     };
     let mut writer = StateWriter::new(kind, robot.joints());
     let mut out = vec![f64::NAN; writer.len()];
@@ -150,4 +152,54 @@ fn a_null_speed_action_moves_along_the_null_vector_at_the_bound() {
     assert_eq!(StateKind::NullSpaceRates.len(3), 18);
     assert_eq!(StateKind::NullSpaceMargins.len(3), 22);
     assert_eq!(StateKind::from_name("null-space-margins").unwrap(), StateKind::NullSpaceMargins);
+}
+
+#[test]
+fn the_motion_state_reads_the_obstacles_clearance_rates_and_the_tasks_progress() {
+    use spacebot_planner::{Scenario, Simulator};
+    let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
+    let zero = JointVector::zeros(3);
+    let (mut motion, mut margins) =
+        (StateWriter::new(StateKind::NullSpaceMotion, 3), StateWriter::new(StateKind::NullSpaceMargins, 3));
+    assert_eq!(motion.len(), 27);
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let mut checked = 0;
+    for step in 0..300 {
+        if step % 25 == 0 && step > 0 {
+            let o = sim.observation();
+            let mut a = vec![f64::NAN; 27];
+            let mut b = vec![f64::NAN; 22];
+            motion.write(&o, &mut a).unwrap();
+            margins.write(&o, &mut b).unwrap();
+            assert_eq!(&a[..22], &b[..], "the margins state first");
+            let t = o.time;
+            assert!((a[26] - t / spacebot_planner::PAPER_DYNAMIC_DURATION).abs() < 1e-12, "progress");
+            // The rate of each clearance with the robot held and the obstacle moving on: a central
+            // difference over +-10 ms of the obstacle's motion.
+            let spec = o.scenario.obstacles[0];
+            let h = 0.01;
+            let at = |dt: f64| {
+                let disc = Obstacle::new(spec.motion.position(t + dt), spec.radius).unwrap();
+                let mut c = Clearances::new(o.robot);
+                geometry.compute(o.jacobian.frames(), &[disc], &mut c).unwrap();
+                c.components().iter().map(|c| c.clearance).collect::<Vec<_>>()
+            };
+            let (plus, minus) = (at(h), at(-h));
+            for i in 0..4 {
+                let fd = (plus[i] - minus[i]) / (2.0 * h);
+                assert!((a[22 + i] - fd).abs() < 1e-6, "component {i} at {t}: {} vs {fd}", a[22 + i]);
+            }
+            checked += 1;
+        }
+        sim.advance(&zero).unwrap();
+    }
+    assert_eq!(checked, 11);
+    // Held end-effector and static obstacles: no rate, no progress.
+    let (robot, state, obstacles) = (
+        FreeFloatingRobot::new(ParameterSet::Paper.description()).unwrap(),
+        RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]),
+        [Obstacle::new(Vec2::new(-0.05, -0.05), 0.005).unwrap()],
+    );
+    let s = write(&robot, &state, &obstacles, StateKind::NullSpaceMotion);
+    assert!(s[22..].iter().all(|v| *v == 0.0), "{:?}", &s[22..]);
 }
