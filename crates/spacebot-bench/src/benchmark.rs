@@ -28,6 +28,9 @@ use crate::perturb::{PerturbConfig, Perturbed};
 use crate::policies;
 use crate::stats::{self, Interval, Z95};
 
+/// How far below `d_s` E5's goal lets a clearance go, m.
+pub const CLEARANCE_MARGIN: Real = 0.002;
+
 /// A family of episode sets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -183,6 +186,10 @@ pub struct PolicyRow {
     pub successes_beyond_oracle: usize,
     /// Feasible episodes it did not solve.
     pub feasible_missed: usize,
+    /// Episodes whose smallest clearance stayed at or above `d_s - 2 mm` (E5's goal).
+    pub clearance_kept: usize,
+    /// Mean time per episode with some clearance below `d_s`, s.
+    pub time_below_safe_mean: Real,
     /// Success rate over all episodes with its Wilson interval.
     pub success_rate: Interval,
     /// Successes over the oracle-feasible episodes, with the Wilson interval of the successes among
@@ -359,6 +366,13 @@ fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency
         timeouts: evaluation.timeouts,
         successes_beyond_oracle: evaluation.successes_beyond_oracle,
         feasible_missed: feasible - within,
+        clearance_kept: evaluation
+            .outcomes
+            .iter()
+            .filter(|o| o.min_clearance >= GeometryConfig::default().safe_distance - CLEARANCE_MARGIN)
+            .count(),
+        time_below_safe_mean: evaluation.outcomes.iter().map(|o| o.time_below_safe).sum::<Real>()
+            / evaluation.outcomes.len().max(1) as Real,
         success_rate: stats::wilson(evaluation.successes, evaluation.episodes, Z95),
         share_of_ceiling: share,
         set_successes: (0..sets)
@@ -590,11 +604,11 @@ impl BenchmarkReport {
                  nothing collides until the line ends.\n\n",
             );
         }
-        s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | latency mean / median / p99 | first decision | training updates |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | min clearance >= d_s - 2 mm | mean time below d_s | latency mean / median / p99 | first decision | training updates |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in &self.policies {
             s.push_str(&format!(
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} / {:.1} us | {:.1} us | {} |\n",
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} s | {:.1} / {:.1} / {:.1} us | {:.1} us | {} |\n",
                 r.policy,
                 oracle_label(r.uses_oracle),
                 pct(r.success_rate.estimate),
@@ -603,6 +617,8 @@ impl BenchmarkReport {
                 r.timeouts,
                 r.feasible_missed,
                 r.successes_beyond_oracle,
+                pct(r.clearance_kept as Real / r.episodes.max(1) as Real),
+                r.time_below_safe_mean,
                 r.latency.mean_us,
                 r.latency.median_us,
                 r.latency.p99_us,

@@ -24,6 +24,8 @@ pub enum Distribution {
     NearStart,
     /// The end-effector on a line, obstacles crossing the arm at constant speed ([`crate::moving`]).
     Moving,
+    /// E5, the paper's dynamic scenario, and scenarios drawn near it ([`crate::moving::e5_member`]).
+    E5Family,
 }
 
 impl Distribution {
@@ -33,6 +35,7 @@ impl Distribution {
             Distribution::Free => "free",
             Distribution::NearStart => "near-start",
             Distribution::Moving => "moving",
+            Distribution::E5Family => "e5-family",
         }
     }
 
@@ -40,7 +43,7 @@ impl Distribution {
     /// succeeds when nothing collides until the line ends (static episodes: when every clearance
     /// exceeds `d_s`).
     pub fn is_moving(self) -> bool {
-        self == Distribution::Moving
+        matches!(self, Distribution::Moving | Distribution::E5Family)
     }
 
     /// Parses `free`, `near-start` or `moving`.
@@ -52,8 +55,9 @@ impl Distribution {
             "free" => Ok(Distribution::Free),
             "near-start" => Ok(Distribution::NearStart),
             "moving" => Ok(Distribution::Moving),
+            "e5-family" => Ok(Distribution::E5Family),
             _ => Err(Error::InvalidScenario {
-                message: format!("unknown distribution `{name}` (free, near-start, moving)"),
+                message: format!("unknown distribution `{name}` (free, near-start, moving, e5-family)"),
             }),
         }
     }
@@ -372,6 +376,11 @@ pub fn generate(
                 ),
             });
         }
+        if distribution == Distribution::E5Family {
+            let paper = episodes.is_empty() && seed == 0;
+            episodes.extend(crate::moving::e5_member(&description, paper, &mut rng, &mut rejections)?);
+            continue;
+        }
         if distribution.is_moving() {
             let drawn = crate::moving::draw(
                 robot,
@@ -395,7 +404,7 @@ pub fn generate(
                         let centre = Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians();
                         (centre + rng.random_range(-45f64.to_radians()..45f64.to_radians())).clamp(lo, hi)
                     }
-                    Distribution::Moving => unreachable!("drawn above"),
+                    Distribution::Moving | Distribution::E5Family => unreachable!("drawn above"),
                 }
             }),
         );

@@ -226,3 +226,49 @@ fn place_moving(
     }
     Ok(None)
 }
+
+/// The neighbourhood of E5 (issue 24): both durations (the end-effector's line and the obstacle's
+/// motion) within 10% of the calibrated 37.55 s, the obstacle's start and end points within 1 cm per
+/// coordinate.
+pub const E5_DURATION_SPREAD: Real = 0.1;
+/// The spread of E5's obstacle points per coordinate, m.
+pub const E5_POINT_SPREAD: Real = 0.01;
+
+/// One member of the E5 family: the paper's scenario itself when `paper` (the first episode of set 0),
+/// else one drawn near it, kept only if the run without avoidance still collides (`None` otherwise:
+/// draw again).
+///
+/// # Errors
+/// Numerical errors of the layers below.
+pub fn e5_member(
+    description: &spacebot_dyn::RobotDescription,
+    paper: bool,
+    rng: &mut StdRng,
+    rejections: &mut Rejections,
+) -> Result<Option<Episode>> {
+    let e5 = Scenario::paper_dynamic();
+    let (TaskSpec::Line { end, duration, blend }, ObstacleMotion::Linear { start: a, end: b, duration: d }) =
+        (e5.task, e5.obstacles[0].motion)
+    else {
+        unreachable!("E5 is a line and a linear obstacle")
+    };
+    let mut spread = |x: Real, s: Real| if paper { x } else { x + rng.random_range(-s..s) };
+    let task_scale = spread(1.0, E5_DURATION_SPREAD);
+    let obstacle_duration = d * spread(1.0, E5_DURATION_SPREAD);
+    let start = [spread(a[0], E5_POINT_SPREAD), spread(a[1], E5_POINT_SPREAD)];
+    let stop = [spread(b[0], E5_POINT_SPREAD), spread(b[1], E5_POINT_SPREAD)];
+    let episode = Episode {
+        base: [e5.initial.base.x, e5.initial.base.y, e5.initial.base.z],
+        q: e5.initial.q.iter().copied().collect(),
+        obstacles: vec![start],
+        task: Some(TaskSpec::Line { end, duration: duration * task_scale, blend: blend * task_scale }),
+        motions: vec![ObstacleMotion::Linear { start, end: stop, duration: obstacle_duration }],
+    };
+    let mut check = Simulator::new(scenario(description, &episode))?;
+    let (outcome, _) = check.run(&mut crate::ZeroPolicy)?;
+    if !outcome.collided() {
+        rejections.no_collision_without_avoidance += 1;
+        return Ok(None);
+    }
+    Ok(Some(episode))
+}

@@ -90,3 +90,33 @@ fn moving_episode_files_are_checked() {
     let set = EpisodeSet::from_json_str(old).unwrap();
     assert!(!set.episodes[0].is_moving());
 }
+
+#[test]
+fn the_e5_family_is_the_paper_scenario_and_its_neighbours_that_still_collide() {
+    use spacebot_planner::moving::{E5_DURATION_SPREAD, E5_POINT_SPREAD};
+    use spacebot_planner::{PAPER_DYNAMIC_DURATION, Scenario};
+    let description = ParameterSet::Paper.description();
+    let robot = FreeFloatingRobot::new(description.clone()).unwrap();
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let set = generate(&robot, &geometry, Distribution::E5Family, 20, 1, 0).unwrap();
+    let e5 = Scenario::paper_dynamic();
+    // The first member of set 0 is E5 itself.
+    let first = &set.episodes[0];
+    assert_eq!(Some(e5.task), first.task);
+    assert_eq!(vec![e5.obstacles[0].motion], first.motions);
+    let ObstacleMotion::Linear { start: a0, end: b0, .. } = e5.obstacles[0].motion else { unreachable!() };
+    for e in &set.episodes {
+        let Some(TaskSpec::Line { duration, .. }) = e.task else { unreachable!() };
+        assert!((duration / PAPER_DYNAMIC_DURATION - 1.0).abs() <= E5_DURATION_SPREAD);
+        let ObstacleMotion::Linear { start, end, duration: d } = e.motions[0] else { unreachable!() };
+        assert!((d / PAPER_DYNAMIC_DURATION - 1.0).abs() <= E5_DURATION_SPREAD);
+        for k in 0..2 {
+            assert!((start[k] - a0[k]).abs() <= E5_POINT_SPREAD && (end[k] - b0[k]).abs() <= E5_POINT_SPREAD);
+        }
+        let mut sim = Simulator::new(e.scenario(&description, 600)).unwrap();
+        assert!(sim.run(&mut ZeroPolicy).unwrap().0.collided(), "kept only if it collides without avoidance");
+    }
+    // Other sets draw other neighbours and hold no copy of E5.
+    let other = generate(&robot, &geometry, Distribution::E5Family, 5, 1, 1).unwrap();
+    assert!(other.episodes.iter().all(|e| e.motions[0] != e5.obstacles[0].motion));
+}
