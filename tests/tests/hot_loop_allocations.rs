@@ -204,3 +204,34 @@ fn learner(interface: spacebot_rl::Interface, seed: u64) -> Box<dyn spacebot_rl:
     let state = spacebot_rl::SacState::initial_for(kind, od, ad, &config, seed);
     spacebot_rl::learner::build(kind, od, ad, config, state).unwrap()
 }
+
+#[test]
+fn the_classical_baselines_the_shield_and_the_perturbation_do_not_allocate_per_step() {
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    // After its first step (which builds buffers, or plans), every step of these is allocation-free.
+    let names =
+        ["gpm-steepest", "gpm-steepest-min", "sweep", "oracle-planner", "shield:gpm", "shield:sweep", "clairvoyant"];
+    let perturbation =
+        spacebot_bench::perturb::PerturbConfig { position_sigma: 0.001, q_sigma: 0.002, latency: 2, seed: 3 };
+    for name in names {
+        for perturbed in [false, true] {
+            let inner = spacebot_bench::policies::by_name(name, 3).unwrap();
+            let mut policy: Box<dyn NullSpacePolicy> = if perturbed {
+                Box::new(spacebot_bench::perturb::Perturbed::new(inner, perturbation).unwrap())
+            } else {
+                inner
+            };
+            let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
+            let mut phi = JointVector::zeros(3);
+            policy.act(&sim.observation(), &mut phi).unwrap();
+            sim.advance(&phi).unwrap();
+            let before = allocations();
+            for _ in 0..30 {
+                policy.act(&sim.observation(), &mut phi).unwrap();
+                sim.advance(&phi).unwrap();
+            }
+            let after = allocations();
+            assert_eq!(after - before, 0, "{name} (perturbed: {perturbed}) allocated {} times", after - before);
+        }
+    }
+}
