@@ -108,7 +108,7 @@ fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
         sim.advance(&phi).unwrap();
     }
     let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
-    let source = FixedEpisode { state, obstacles: vec![Vector2::new(-0.12, -0.09)] };
+    let source = FixedEpisode::hold(state, vec![Vector2::new(-0.12, -0.09)]);
     // Each environment step holds its action for 3 periods (the inner loop of the action repeat).
     let mut env = NullSpaceEnv::new(EnvConfig { action_repeat: 3, ..EnvConfig::default() }, source).unwrap();
     let mut obs = [0.0; 14];

@@ -876,8 +876,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let env_step_us = {
         use spacebot_rl::Environment;
         let e = &free.set.episodes[0];
-        let source =
-            spacebot_rl::FixedEpisode { state: e.state(), obstacles: e.discs().iter().map(|d| d.center).collect() };
+        let source = spacebot_rl::FixedEpisode::hold(e.state(), e.discs().iter().map(|d| d.center).collect());
         let mut env = spacebot_rl::NullSpaceEnv::new(spacebot_rl::EnvConfig::default(), source)?;
         let mut obs = vec![0.0; env.observation_len()];
         env.reset(0, &mut obs)?;

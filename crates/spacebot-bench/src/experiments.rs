@@ -101,7 +101,7 @@ pub fn rollouts(description: &RobotDescription, set: &EpisodeSet, policy: &mut M
         action_repeat: policy.info().action_repeat,
         ..EnvConfig::default()
     };
-    let mut env = NullSpaceEnv::new(config, FixedEpisode { state, obstacles: Vec::new() })?;
+    let mut env = NullSpaceEnv::new(config, FixedEpisode::hold(state, Vec::new()))?;
     let n = env.action_len();
     let mut obs = vec![0.0; env.observation_len()];
     let mut action = vec![0.0f32; n];

@@ -113,7 +113,7 @@ fn env_step(c: &mut Criterion) {
     });
     for obstacles in [vec![near], std::iter::once(near).chain(arc).collect()] {
         let count = obstacles.len();
-        let source = FixedEpisode { state: state.clone(), obstacles };
+        let source = FixedEpisode::hold(state.clone(), obstacles);
         let mut env = NullSpaceEnv::new(EnvConfig::default(), source).expect("valid environment");
         let mut obs = vec![0.0; env.observation_len()];
         env.reset(0, &mut obs).expect("valid episode");

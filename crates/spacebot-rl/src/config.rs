@@ -149,6 +149,10 @@ pub struct TrainConfig {
     pub return_threshold: Real,
     /// Half-width of the curriculum's uniform step per joint, degrees.
     pub curriculum_step_deg: Real,
+    /// Beyond the paper (0 by default): the share of random-init training episodes drawn from the
+    /// `moving` distribution (the end-effector on a line, obstacles crossing the arm) instead of `free`,
+    /// chosen per episode from its seed. The test episodes and the fixed set stay `free`.
+    pub moving_fraction: Real,
     /// Evaluate on the fixed `free` set every this many epochs (0: never).
     pub free_eval_every: usize,
     /// Episodes of the fixed `free` set.
@@ -192,6 +196,7 @@ impl Default for TrainConfig {
             max_steps: 600,
             return_threshold: -50.0,
             curriculum_step_deg: 15.0,
+            moving_fraction: 0.0,
             free_eval_every: 10,
             free_eval_episodes: 100,
             free_eval_seed: 7,
@@ -396,6 +401,12 @@ impl TrainConfig {
         }
         if !(0.0..=1.0).contains(&self.explore.epsilon) || self.explore.hold == 0 {
             return bad("explore.epsilon must lie in [0, 1] and explore.hold be >= 1");
+        }
+        if !(0.0..=1.0).contains(&self.moving_fraction) {
+            return bad("moving_fraction must lie in [0, 1]");
+        }
+        if self.moving_fraction > 0.0 && self.strategy != Strategy::RandomInit {
+            return bad("moving_fraction applies to the random-init strategy only");
         }
         if !self.return_threshold.is_finite() || self.curriculum_step_deg.is_nan() || self.curriculum_step_deg < 0.0 {
             return bad("return_threshold must be finite and curriculum_step_deg >= 0");

@@ -22,7 +22,10 @@ use rand::rngs::StdRng;
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::{ActionKind, Interface, Scenario, Simulator, StateKind, StateWriter, Termination};
+use spacebot_planner::episodes::Episode;
+use spacebot_planner::{
+    ActionKind, Interface, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter, TaskSpec, Termination,
+};
 
 use crate::error::{Error, Result};
 
@@ -194,30 +197,53 @@ pub trait Environment {
 
 /// Where the episodes of a [`NullSpaceEnv`] come from: a start state and static obstacle centres.
 pub trait EpisodeSource {
-    /// Draws one episode.
+    /// Draws one episode: a static one (the end-effector held, obstacles at rest) or a moving one (its
+    /// line and obstacle motions; [`Episode::is_moving`]).
     ///
     /// # Errors
     /// If no episode can be drawn.
-    fn draw(
-        &mut self,
-        robot: &FreeFloatingRobot,
-        geometry: &RobotGeometry,
-        rng: &mut StdRng,
-    ) -> Result<(RobotState, Vec<Vec2>)>;
+    fn draw(&mut self, robot: &FreeFloatingRobot, geometry: &RobotGeometry, rng: &mut StdRng) -> Result<Episode>;
 }
 
-/// Always the same episode (tests, demonstrations).
+/// Always the same episode (tests, demonstrations; the trainer sets it before each reset).
 #[derive(Debug, Clone)]
 pub struct FixedEpisode {
     /// The start state.
     pub state: RobotState,
-    /// The obstacle centres, m.
+    /// The obstacle centres (at the start, for moving ones), m.
     pub obstacles: Vec<Vec2>,
+    /// The end-effector's line, for a moving episode (`None`: held).
+    pub task: Option<TaskSpec>,
+    /// Each obstacle's motion, for a moving episode (empty: at rest).
+    pub motions: Vec<ObstacleMotion>,
+}
+
+impl FixedEpisode {
+    /// A static episode: the end-effector held at `state`, obstacles at rest at `obstacles`.
+    pub fn hold(state: RobotState, obstacles: Vec<Vec2>) -> Self {
+        Self { state, obstacles, task: None, motions: Vec::new() }
+    }
+
+    /// The episode `episode` (static or moving).
+    pub fn of(episode: &Episode) -> Self {
+        Self {
+            state: episode.state(),
+            obstacles: episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect(),
+            task: episode.task,
+            motions: episode.motions.clone(),
+        }
+    }
 }
 
 impl EpisodeSource for FixedEpisode {
-    fn draw(&mut self, _: &FreeFloatingRobot, _: &RobotGeometry, _: &mut StdRng) -> Result<(RobotState, Vec<Vec2>)> {
-        Ok((self.state.clone(), self.obstacles.clone()))
+    fn draw(&mut self, _: &FreeFloatingRobot, _: &RobotGeometry, _: &mut StdRng) -> Result<Episode> {
+        Ok(Episode {
+            base: [self.state.base.x, self.state.base.y, self.state.base.z],
+            q: self.state.q.iter().copied().collect(),
+            obstacles: self.obstacles.iter().map(|o| [o.x, o.y]).collect(),
+            task: self.task,
+            motions: self.motions.clone(),
+        })
     }
 }
 
@@ -232,6 +258,8 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     phi: JointVector,
     null_motion: JointVector,
     done: bool,
+    /// Whether the simulator holds a moving episode's scenario.
+    moving: bool,
 }
 
 impl<S: EpisodeSource> NullSpaceEnv<S> {
@@ -265,6 +293,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
             phi: JointVector::zeros(n),
             null_motion: JointVector::zeros(n),
             done: true,
+            moving: false,
             config,
         })
     }
@@ -315,8 +344,20 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
 
     fn reset(&mut self, seed: u64, observation: &mut [Real]) -> Result<()> {
         let mut rng = StdRng::seed_from_u64(seed);
-        let (state, obstacles) = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
-        self.simulator.reset_episode(state, &obstacles)?;
+        let episode = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
+        if episode.is_moving() {
+            // Its own line and obstacle motions: a simulator of its own (a reset, not a step).
+            self.simulator = Simulator::new(episode.scenario(&self.config.robot, self.config.max_steps))?;
+            self.moving = true;
+        } else {
+            if self.moving {
+                let hold = Scenario::hold(self.config.robot.clone(), episode.state(), &[], self.config.max_steps);
+                self.simulator = Simulator::new(hold)?;
+                self.moving = false;
+            }
+            let centres: Vec<Vec2> = episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
+            self.simulator.reset_episode(episode.state(), &centres)?;
+        }
         self.done = false;
         self.write_observation(observation)
     }
@@ -348,6 +389,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
             let penalty = match end {
                 Some(Termination::Collision) => reward_config.collision_penalty,
                 Some(Termination::Clear) => reward_config.success_reward,
+                Some(Termination::Timeout) if self.moving => reward_config.success_reward,
                 _ => 0.0,
             };
             reward +=
@@ -358,9 +400,13 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
                 break;
             }
         }
-        let (success, collision) = (end == Some(Termination::Clear), end == Some(Termination::Collision));
+        // A static episode succeeds when clear and is truncated when out of steps; a moving one succeeds
+        // when its line ends without a collision (a termination: nothing follows the task).
+        let collision = end == Some(Termination::Collision);
+        let timeout = end == Some(Termination::Timeout);
+        let success = end == Some(Termination::Clear) || (self.moving && timeout);
         let terminated = success || collision;
-        let truncated = end == Some(Termination::Timeout);
+        let truncated = timeout && !self.moving;
         self.done = terminated || truncated;
         let info = StepInfo {
             success,

@@ -20,7 +20,7 @@ fn episode(gap: f64, side: f64) -> (FixedEpisode, f64) {
     let normal = spacebot_dyn::math::perp((b - a).normalize());
     let centre = (a + b) / 2.0 + normal * side * (gap + 0.005);
     let d2 = point_segment(centre, a, b) - 0.005;
-    (FixedEpisode { state, obstacles: vec![centre] }, d2)
+    (FixedEpisode::hold(state, vec![centre]), d2)
 }
 
 #[test]

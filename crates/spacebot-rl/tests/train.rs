@@ -46,7 +46,9 @@ fn e_epochs_straight_equal_half_then_resume_then_half_bit_for_bit() {
     // The oracle's guidance (a ring small enough to wrap, labelled states drawn by every update).
     let mut guided = tiny(Strategy::RandomInit);
     guided.guide = GuideConfig { fraction: 0.5, capacity: 7, batch: 4, ..GuideConfig::default() };
-    let configs = [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond, guided];
+    // Moving episodes among the training episodes (their own simulators at reset).
+    let moving = TrainConfig { moving_fraction: 0.5, ..tiny(Strategy::RandomInit) };
+    let configs = [tiny(Strategy::Curriculum), tiny(Strategy::RandomInit), beyond, guided, moving];
     for (k, config) in configs.into_iter().enumerate() {
         let strategy = config.strategy;
         let mut straight = guided_trainer(Trainer::new(config.clone()).unwrap());

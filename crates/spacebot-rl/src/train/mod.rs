@@ -16,7 +16,7 @@ use std::time::Instant;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::math::{JointVector, Real};
 use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
 use spacebot_geom::Clearances;
 use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG};
@@ -339,6 +339,9 @@ fn derive_seed(seed: u64, purpose: Purpose, epoch: usize, index: usize) -> u64 {
     z ^ (z >> 31)
 }
 
+/// Mixed into an episode's seed to decide whether a random-init episode is a moving one.
+const MOVING_SALT: u64 = 0x6d6f_7669_6e67_0001;
+
 impl Trainer {
     /// A fresh run with the paper's robot.
     ///
@@ -382,7 +385,7 @@ impl Trainer {
             action: config.action,
             action_repeat: config.action_repeat,
         };
-        NullSpaceEnv::new(env_config, FixedEpisode { state: start, obstacles: Vec::new() })
+        NullSpaceEnv::new(env_config, FixedEpisode::hold(start, Vec::new()))
     }
 
     fn assemble(
@@ -564,7 +567,12 @@ impl Trainer {
         let k = self.config.obstacles;
         match self.config.strategy {
             Strategy::RandomInit => {
-                let set = episodes::generate(robot, geometry, Distribution::Free, 1, k, seed)?;
+                // The share of moving episodes is drawn from the episode's own seed (no draw at 0).
+                let fraction = self.config.moving_fraction;
+                let moving =
+                    fraction > 0.0 && StdRng::seed_from_u64(seed ^ MOVING_SALT).random_range(0.0..1.0) < fraction;
+                let distribution = if moving { Distribution::Moving } else { Distribution::Free };
+                let set = episodes::generate(robot, geometry, distribution, 1, k, seed)?;
                 Ok(set.episodes[0].clone())
             }
             Strategy::Curriculum => {
@@ -584,9 +592,7 @@ impl Trainer {
     }
 
     fn start(&mut self, episode: &Episode) -> Result<()> {
-        let source = self.env.source_mut();
-        source.state = episode.state();
-        source.obstacles = episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
+        *self.env.source_mut() = FixedEpisode::of(episode);
         let mut obs = std::mem::take(&mut self.obs);
         let result = self.env.reset(0, &mut obs);
         self.obs = obs;
