@@ -107,8 +107,8 @@ fn segment(sim: &mut Simulator, decision: i8, interval: usize, phi: &mut JointVe
         match sim.termination(Some(&period)) {
             Some(Termination::Collision) => return Ok(Segment::Collision),
             Some(Termination::Clear) => return Ok(Segment::Alive(min, true)),
-            Some(Termination::Timeout) if sim.scenario().stop_when_clear => return Ok(Segment::Failed),
-            Some(Termination::Timeout) => return Ok(Segment::Alive(min, true)),
+            Some(Termination::Timeout) if sim.scenario().succeeds_at_end() => return Ok(Segment::Alive(min, true)),
+            Some(Termination::Timeout) => return Ok(Segment::Failed),
             Some(_) => return Ok(Segment::Failed),
             None => {}
         }

@@ -164,8 +164,8 @@ impl Runner {
         let sim = self.simulator(description, episode, steps)?;
         let (summary, _) = sim.run(policy)?;
         // A static episode succeeds when every clearance exceeds d_s; a moving one when nothing collides
-        // until its line ends.
-        let success = if episode.is_moving() { !summary.collided() } else { summary.success() };
+        // until its line ends (the scenario's one rule).
+        let success = sim.scenario().success(summary.termination, summary.collision.is_some() || summary.collided());
         Ok(EpisodeOutcome {
             success,
             collision: summary.collided(),

@@ -190,6 +190,27 @@ impl Scenario {
         }
     }
 
+    /// Whether a run of this scenario succeeds by reaching the end of its steps without a collision: a
+    /// scenario that does not stop when clear (a moving one, E5) is one to come through; a test episode
+    /// (`stop_when_clear`) succeeds only when every clearance exceeds `d_s`, and running out of steps is
+    /// its failure.
+    pub fn succeeds_at_end(&self) -> bool {
+        !self.stop_when_clear
+    }
+
+    /// Whether a run of this scenario that ended by `termination`, with a collision somewhere in it or
+    /// not (`collided`; a scenario that does not stop on collision runs on through one), succeeded
+    /// ([`Scenario::succeeds_at_end`]): the one rule of success that the RL environment, the
+    /// evaluation and the clairvoyant planner share.
+    pub fn success(&self, termination: crate::Termination, collided: bool) -> bool {
+        !collided
+            && match termination {
+                crate::Termination::Clear => true,
+                crate::Termination::Collision => false,
+                crate::Termination::Timeout => self.succeeds_at_end(),
+            }
+    }
+
     /// A built-in scenario (`paper-dynamic`) or a scenario TOML file.
     ///
     /// # Errors

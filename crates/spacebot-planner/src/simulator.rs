@@ -244,7 +244,15 @@ impl Simulator {
         }
     }
 
-    fn record(&self, trace: &mut Trace, t: Real) {
+    /// An empty trace with this scenario's columns, for [`Simulator::record`].
+    pub fn new_trace(&self) -> Trace {
+        Trace::new(self.robot.joints(), self.scenario.obstacles.len(), self.scenario.steps + 1)
+    }
+
+    /// Appends the current state as one row of `trace` (made by [`Simulator::new_trace`] of this
+    /// simulator's scenario): the row [`Simulator::run`] records after every control period.
+    pub fn record(&self, trace: &mut Trace) {
+        let t = self.time;
         let frames = self.propagator.jacobian().frames();
         let (x_des, _) = self.desired(t);
         let d = &mut trace.data;
@@ -472,7 +480,7 @@ impl Simulator {
         self.policy_times.clear();
         policy.reset();
         let safe = self.scenario.geometry.safe_distance;
-        let mut trace = Trace::new(self.robot.joints(), self.scenario.obstacles.len(), self.scenario.steps + 1);
+        let mut trace = self.new_trace();
         let mut outcome = Outcome {
             termination: Termination::Timeout,
             steps: 0,
@@ -490,7 +498,7 @@ impl Simulator {
         let mut action = JointVector::zeros(self.robot.joints());
         loop {
             let t = self.time;
-            self.record(&mut trace, t);
+            self.record(&mut trace);
             let x_des = self.desired_position();
             let min = self.clearances.min_clearance();
             outcome.min_clearance = outcome.min_clearance.min(min);
@@ -526,7 +534,7 @@ impl Simulator {
             }
             if period.stopped {
                 // Stopped inside the period by a collision: record the state where it happened.
-                self.record(&mut trace, self.time);
+                self.record(&mut trace);
                 outcome.termination = Termination::Collision;
                 break;
             }

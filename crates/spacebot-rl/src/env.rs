@@ -17,14 +17,14 @@
 //! The state, the action map and the action repeat are the planner's [`Interface`]; episodes end by the
 //! simulator's one rule ([`Simulator::termination`]).
 
-use rand::SeedableRng;
 use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::episodes::Episode;
+use spacebot_planner::episodes::{Distribution, Episode};
 use spacebot_planner::{
-    ActionKind, Interface, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter, TaskSpec, Termination,
+    ActionKind, Interface, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter, TaskSpec, Termination, Trace,
 };
 
 use crate::error::{Error, Result};
@@ -247,6 +247,27 @@ impl EpisodeSource for FixedEpisode {
     }
 }
 
+/// Episodes drawn from one of the planner's named distributions (SPEC section 8 and the moving ones):
+/// each reset draws a seed from its RNG and generates the one episode of that seed, as
+/// [`spacebot_planner::episodes::generate`] generates a set of one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DistributionSource {
+    /// The distribution.
+    pub distribution: Distribution,
+    /// Obstacles per episode (moving: 1 to 3; the E5 family has one).
+    pub obstacles: usize,
+}
+
+impl EpisodeSource for DistributionSource {
+    fn draw(&mut self, robot: &FreeFloatingRobot, geometry: &RobotGeometry, rng: &mut StdRng) -> Result<Episode> {
+        let seed = rng.random::<u64>();
+        let set = spacebot_planner::episodes::generate(robot, geometry, self.distribution, 1, self.obstacles, seed)?;
+        set.episodes.into_iter().next().ok_or_else(|| Error::InvalidConfig {
+            message: format!("the `{}` distribution gave no episode", self.distribution.name()),
+        })
+    }
+}
+
 /// The null-space obstacle-avoidance environment (SPEC section 5).
 pub struct NullSpaceEnv<S: EpisodeSource> {
     config: EnvConfig,
@@ -258,8 +279,14 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     phi: JointVector,
     null_motion: JointVector,
     done: bool,
-    /// Whether the simulator holds a moving episode's scenario.
-    moving: bool,
+    /// Whether the simulator holds a scenario of its own (a moving episode's or one given to
+    /// [`NullSpaceEnv::reset_scenario`]) rather than the held static one that resets reuse.
+    own_scenario: bool,
+    /// The run so far, one row per control period, while recording ([`NullSpaceEnv::set_recording`]).
+    trace: Option<Trace>,
+    recording: bool,
+    /// A component collided earlier in this episode (a scenario that does not stop on collision runs on).
+    collided: bool,
 }
 
 impl<S: EpisodeSource> NullSpaceEnv<S> {
@@ -293,7 +320,10 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
             phi: JointVector::zeros(n),
             null_motion: JointVector::zeros(n),
             done: true,
-            moving: false,
+            own_scenario: false,
+            trace: None,
+            recording: false,
+            collided: false,
             config,
         })
     }
@@ -328,6 +358,53 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         &self.config
     }
 
+    /// Records the run from the next reset on, one row per control period with the columns of
+    /// [`Simulator::run`]'s trace (`false`: stop recording and drop the trace).
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on;
+        if !on {
+            self.trace = None;
+        }
+    }
+
+    /// The episode so far (its start and every control period since), while recording.
+    pub fn trace(&self) -> Option<&Trace> {
+        self.trace.as_ref()
+    }
+
+    /// Starts an episode of `scenario` itself (its robot, initial state, task, obstacles, steps and stop
+    /// rules; a run to come through when it does not stop when clear, [`Scenario::succeeds_at_end`]).
+    /// Stepped with the actions a policy would choose, it is the run `Simulator::run` makes.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] when the scenario's robot has another joint count than this
+    /// environment's interface, and the simulator's errors.
+    pub fn reset_scenario(&mut self, scenario: Scenario, observation: &mut [Real]) -> Result<()> {
+        if scenario.robot.joints.len() != self.interface.joints {
+            return Err(Error::InvalidConfig {
+                message: format!(
+                    "scenario `{}` has a robot of {} joints; this environment's is of {}",
+                    scenario.name,
+                    scenario.robot.joints.len(),
+                    self.interface.joints
+                ),
+            });
+        }
+        self.simulator = Simulator::new(scenario)?;
+        self.own_scenario = true;
+        self.start(observation)
+    }
+
+    fn start(&mut self, observation: &mut [Real]) -> Result<()> {
+        self.done = false;
+        self.collided = false;
+        self.trace = self.recording.then(|| self.simulator.new_trace());
+        if let Some(trace) = &mut self.trace {
+            self.simulator.record(trace);
+        }
+        self.write_observation(observation)
+    }
+
     fn write_observation(&mut self, observation: &mut [Real]) -> Result<()> {
         self.writer.write(&self.simulator.observation(), observation).map_err(Error::from)
     }
@@ -348,18 +425,17 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         if episode.is_moving() {
             // Its own line and obstacle motions: a simulator of its own (a reset, not a step).
             self.simulator = Simulator::new(episode.scenario(&self.config.robot, self.config.max_steps))?;
-            self.moving = true;
+            self.own_scenario = true;
         } else {
-            if self.moving {
+            if self.own_scenario {
                 let hold = Scenario::hold(self.config.robot.clone(), episode.state(), &[], self.config.max_steps);
                 self.simulator = Simulator::new(hold)?;
-                self.moving = false;
+                self.own_scenario = false;
             }
             let centres: Vec<Vec2> = episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
             self.simulator.reset_episode(episode.state(), &centres)?;
         }
-        self.done = false;
-        self.write_observation(observation)
+        self.start(observation)
     }
 
     fn step(&mut self, action: &[Real], observation: &mut [Real]) -> Result<Transition> {
@@ -376,20 +452,26 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let phi_max = self.simulator.scenario().phi_max;
         let safe = self.simulator.scenario().geometry.safe_distance;
         let reward_config = self.config.reward;
+        let at_end = self.simulator.scenario().succeeds_at_end();
         let (mut reward, mut obstacle_reward, mut motion_reward) = (0.0, 0.0, 0.0);
         let mut end = None;
+        let mut hit = false;
         for _ in 0..self.interface.action_repeat {
             self.interface.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
             // Eq. (16) with N_f at the state the action is taken in.
             self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
             let motion = -self.null_motion.norm();
             let period = self.simulator.advance(&self.phi)?;
+            if let Some(trace) = &mut self.trace {
+                self.simulator.record(trace);
+            }
             end = self.simulator.termination(Some(&period));
+            hit |= period.collision.is_some() || self.simulator.clearances().collision();
+            self.collided |= hit;
             let obstacle = reward_config.obstacle_reward(self.simulator.clearances(), safe);
             let penalty = match end {
                 Some(Termination::Collision) => reward_config.collision_penalty,
-                Some(Termination::Clear) => reward_config.success_reward,
-                Some(Termination::Timeout) if self.moving => reward_config.success_reward,
+                Some(end) if self.simulator.scenario().success(end, self.collided) => reward_config.success_reward,
                 _ => 0.0,
             };
             reward +=
@@ -402,15 +484,15 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         }
         // A static episode succeeds when clear and is truncated when out of steps; a moving one succeeds
         // when its line ends without a collision (a termination: nothing follows the task).
-        let collision = end == Some(Termination::Collision);
         let timeout = end == Some(Termination::Timeout);
-        let success = end == Some(Termination::Clear) || (self.moving && timeout);
-        let terminated = success || collision;
-        let truncated = timeout && !self.moving;
+        let success = end.is_some_and(|end| self.simulator.scenario().success(end, self.collided));
+        // The end of a run to come through ends it, whatever happened on the way.
+        let terminated = matches!(end, Some(Termination::Collision | Termination::Clear)) || (timeout && at_end);
+        let truncated = timeout && !at_end;
         self.done = terminated || truncated;
         let info = StepInfo {
             success,
-            collision,
+            collision: hit,
             min_clearance: self.simulator.clearances().min_clearance(),
             steps: self.simulator.steps(),
             obstacle_reward,

@@ -59,6 +59,14 @@ pub enum Error {
         /// candle's message.
         message: String,
     },
+    /// One environment of a vector environment failed (the vector must be reset).
+    #[error("environment {index} of the vector: {source}")]
+    Vector {
+        /// The environment's index.
+        index: usize,
+        /// Its error.
+        source: Box<Error>,
+    },
     /// Kinematics errors.
     #[error(transparent)]
     Dyn(#[from] spacebot_dyn::Error),

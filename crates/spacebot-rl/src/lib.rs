@@ -42,6 +42,7 @@ pub mod rng;
 pub mod sac;
 #[cfg(feature = "training")]
 pub mod train;
+pub mod vector;
 
 #[cfg(feature = "training")]
 pub use config::{CONFIG_VERSION, ExploreConfig, GuideConfig, LearnerKind, Strategy, TrainConfig};
@@ -49,7 +50,10 @@ pub use config::{CONFIG_VERSION, ExploreConfig, GuideConfig, LearnerKind, Strate
 pub use discrete::DiscreteSac;
 #[cfg(feature = "training")]
 pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
-pub use env::{EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo, Transition};
+pub use env::{
+    DistributionSource, EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo,
+    Transition,
+};
 pub use error::{Error, Result};
 #[cfg(feature = "training")]
 pub use learner::{GuideTerm, Learner, SacState, UpdateStats};
@@ -65,3 +69,4 @@ pub use train::{
     BehaviourPolicy, BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, EpochSums, Progress, Relabel,
     Trainer, exploration_duration,
 };
+pub use vector::{VectorEnv, VectorOutputs};
