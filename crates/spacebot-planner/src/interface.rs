@@ -75,6 +75,38 @@ impl StateKind {
     }
 }
 
+impl StateKind {
+    /// The true bounds of every number of the state, `(low, high)`, for a robot whose joints are limited
+    /// to `[q_min, q_max]`, a sensing range and a safe distance (m): the joint angles within their
+    /// limits, each `p_i` component within the sensing range, each margin within `[-1, range / d_s - 1]`
+    /// and the progress within `[0, 1]`; the rates (of the joints, of the clearances along the null
+    /// vector and of the obstacles' motion) have no finite bound and read infinite.
+    pub fn bounds(self, q_min: &[Real], q_max: &[Real], sensing_range: Real, safe_distance: Real) -> (Vec<Real>, Vec<Real>) {
+        let n = q_min.len();
+        let mut low = q_min.to_vec();
+        let mut high = q_max.to_vec();
+        low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n));
+        high.extend(std::iter::repeat_n(Real::INFINITY, n));
+        low.extend(std::iter::repeat_n(-sensing_range, 2 * (n + 1)));
+        high.extend(std::iter::repeat_n(sensing_range, 2 * (n + 1)));
+        if self != Self::Paper {
+            low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));
+            high.extend(std::iter::repeat_n(Real::INFINITY, n + 1));
+        }
+        if matches!(self, Self::NullSpaceMargins | Self::NullSpaceMotion) {
+            low.extend(std::iter::repeat_n(-1.0, n + 1));
+            high.extend(std::iter::repeat_n(sensing_range / safe_distance - 1.0, n + 1));
+        }
+        if self == Self::NullSpaceMotion {
+            low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));
+            high.extend(std::iter::repeat_n(Real::INFINITY, n + 1));
+            low.push(0.0);
+            high.push(1.0);
+        }
+        (low, high)
+    }
+}
+
 /// Writes the state of a [`StateKind`], allocation-free after construction.
 #[derive(Debug, Clone)]
 pub struct StateWriter {

@@ -1,0 +1,91 @@
+"""spacebot: null-space obstacle avoidance for free-floating space robots.
+
+The kinematics as numpy (``Robot``), Gymnasium environments (``NullSpaceEnv``, registered as
+``spacebot/NullSpace-v0``, and ``NullSpaceVectorEnv``, stepped in Rust), the deployed models
+(``ModelPolicy``), the classical baselines (``Baseline``) and the evaluation (``evaluate``), all over
+spacebot's Rust core.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Callable, Union
+
+from spacebot._native import (
+    DISTRIBUTIONS,
+    Baseline,
+    ModelPolicy,
+    Robot,
+    SpacebotError,
+    policy_names,
+)
+from spacebot._native import evaluate as _evaluate
+
+from spacebot.env import NullSpaceEnv, NullSpaceVectorEnv
+
+__all__ = [
+    "DISTRIBUTIONS",
+    "Baseline",
+    "ModelPolicy",
+    "NullSpaceEnv",
+    "NullSpaceVectorEnv",
+    "Robot",
+    "SpacebotError",
+    "evaluate",
+    "policy_names",
+    "register_envs",
+]
+
+ENV_ID = "spacebot/NullSpace-v0"
+
+
+def register_envs() -> None:
+    """Registers ``spacebot/NullSpace-v0`` (and its vector entry point) with Gymnasium."""
+    import gymnasium
+
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(
+            id=ENV_ID,
+            entry_point="spacebot.env:NullSpaceEnv",
+            vector_entry_point="spacebot.env:NullSpaceVectorEnv",
+        )
+
+
+def evaluate(
+    policy: Union[str, Callable[[Any], Any], ModelPolicy],
+    distribution: str = "free",
+    episodes: int = 500,
+    seed: int = 0,
+    obstacles: int = 1,
+    steps: int = 600,
+    threads: int | None = None,
+    state: str = "paper",
+    action: str = "joint",
+    action_repeat: int = 1,
+) -> dict:
+    """Evaluates ``policy`` as ``cargo xtask evaluate`` does and returns its evaluation (the CLI's
+    ``evaluation_*.json`` as a dict: successes, collisions, timeouts, oracle_feasible, outcomes, ...).
+
+    ``policy`` is a policy name (``gpm``, ``gpm-steepest``, ``sweep``, ``model:DIR``, ``shield:NAME``,
+    see ``policy_names()``), a loaded ``ModelPolicy`` (evaluated in Rust on every thread), or any
+    callable ``policy(observation) -> action`` (evaluated on one thread): it sees the observation of
+    ``state`` and acts in ``action``, held ``action_repeat`` control periods.
+    """
+    if isinstance(policy, ModelPolicy):
+        policy = f"model:{policy.path}"
+    text = _evaluate(
+        policy,
+        distribution=distribution,
+        episodes=episodes,
+        seed=seed,
+        obstacles=obstacles,
+        steps=steps,
+        threads=threads,
+        state=state,
+        action=action,
+        action_repeat=action_repeat,
+    )
+    return json.loads(text)
+
+
+register_envs()

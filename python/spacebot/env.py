@@ -1,0 +1,191 @@
+"""Gymnasium environments over spacebot's Rust null-space environment.
+
+``NullSpaceEnv`` is one environment (``gymnasium.Env``); ``NullSpaceVectorEnv`` is a
+``gymnasium.vector.VectorEnv`` whose environments are stepped together in Rust on worker threads with
+the GIL released, with Gymnasium 1.x's next-step autoreset.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
+
+from spacebot import _native
+
+#: The decisions of the ``null-speed-discrete`` action, by index of its ``Discrete(3)`` space.
+DISCRETE_SPEEDS = np.array([-1.0, 0.0, 1.0])
+
+
+def _spaces(native) -> tuple[spaces.Space, spaces.Space]:
+    low, high = native.observation_bounds()
+    observation = spaces.Box(low=low, high=high, dtype=np.float64)
+    if native.action_kind == "null-speed-discrete":
+        action = spaces.Discrete(3)
+    else:
+        action = spaces.Box(low=-1.0, high=1.0, shape=(native.action_len,), dtype=np.float64)
+    return observation, action
+
+
+class NullSpaceEnv(gymnasium.Env):
+    """The null-space obstacle-avoidance environment of the paper (SPEC section 5).
+
+    By default the paper's formulation: the state of Eq. (13), a joint-space action in [-1, 1]^n
+    scaled by ``phi_max`` and projected into the null space of the generalized Jacobian, the reward of
+    Eq. (14)-(17), 600 control periods of 0.1 s, episodes of the ``free`` distribution with one
+    obstacle. Keyword arguments choose the other states (``null-space-rates``, ``null-space-margins``,
+    ``null-space-motion``), actions (``null-speed``, ``null-speed-discrete``), the action repeat, the
+    reward terms (a dict of ``RewardConfig`` fields), the distribution (``free``, ``near-start``,
+    ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file).
+
+    ``reset(options={"scenario": path_or_name})`` runs a scenario file (or ``paper-dynamic``) instead
+    of a drawn episode. With ``oracle=True`` the reset's info carries the feasibility oracle's verdict
+    on a static episode. ``terminated`` and ``truncated`` are the Rust environment's: success or
+    collision terminate; the step budget truncates a static episode, and ends (terminates) a moving one,
+    whose goal is to come through.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        state: str = "paper",
+        action: str = "joint",
+        action_repeat: int = 1,
+        max_steps: int = 600,
+        distribution: str = "free",
+        obstacles: int = 1,
+        reward: dict | None = None,
+        robot: str | None = None,
+        oracle: bool = False,
+        record: bool = False,
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None)")
+        self.render_mode = render_mode
+        self._native = _native.NativeEnv(
+            state=state,
+            action=action,
+            action_repeat=action_repeat,
+            max_steps=max_steps,
+            distribution=distribution,
+            obstacles=obstacles,
+            reward=reward,
+            robot=robot,
+        )
+        self.observation_space, self.action_space = _spaces(self._native)
+        self._discrete = isinstance(self.action_space, spaces.Discrete)
+        self._oracle = oracle
+        self._native.set_recording(record)
+
+    @property
+    def native(self):
+        """The Rust environment (``spacebot._native.NativeEnv``): its full state, trace and oracle."""
+        return self._native
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"scenario"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)} (known: scenario)")
+        if "scenario" in options:
+            observation = self._native.reset_scenario(str(options["scenario"]))
+        else:
+            observation = self._native.reset(int(self.np_random.integers(0, 2**63)))
+        state = self._native.state()
+        info = {
+            "success": False,
+            "collision": False,
+            "min_clearance": float(state["clearances"].min()),
+            "clearances": state["clearances"],
+            "steps": 0,
+        }
+        if self._oracle:
+            info["oracle_feasible"] = self._native.oracle_feasible()
+        return observation, info
+
+    def step(self, action):
+        if self._discrete:
+            index = int(action)
+            if not 0 <= index < 3:
+                raise ValueError(f"action {action!r} is not a decision of Discrete(3)")
+            action = DISCRETE_SPEEDS[index : index + 1]
+        observation, reward, terminated, truncated, success, collision, min_clearance, steps = self._native.step(
+            np.asarray(action, dtype=np.float64)
+        )
+        info = {"success": success, "collision": collision, "min_clearance": min_clearance, "steps": steps}
+        return observation, reward, terminated, truncated, info
+
+    def full_state(self) -> dict:
+        """The full state (base pose, joints, obstacles, clearances, ...), what the baselines read."""
+        return self._native.state()
+
+    def trace(self) -> dict[str, np.ndarray] | None:
+        """The episode so far, column by column (the columns of ``cargo xtask simulate``'s CSV), when
+        made with ``record=True``."""
+        record = self._native.trace()
+        if record is None:
+            return None
+        columns, rows = record
+        return {name: rows[:, k] for k, name in enumerate(columns)}
+
+
+class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` null-space environments stepped in Rust on ``threads`` threads (default: every
+    core), the GIL released, with Gymnasium 1.x's next-step autoreset: the step after an episode ends
+    ignores that environment's action and returns its next episode's first observation, reward 0 and
+    both flags false. ``reset(seed=s)`` reseeds environment i with ``s + i``. Keyword arguments are
+    ``NullSpaceEnv``'s (no scenario option: the vector draws its episodes)."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 16, threads: int | None = None, **kwargs):
+        render_mode = kwargs.pop("render_mode", None)
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None)")
+        self.render_mode = None
+        self._native = _native.NativeVectorEnv(num_envs, threads=threads, **kwargs)
+        self.num_envs = num_envs
+        self.single_observation_space, self.single_action_space = _spaces(self._native)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._discrete = isinstance(self.single_action_space, spaces.Discrete)
+
+    @property
+    def threads(self) -> int:
+        """The threads that step the environments."""
+        return self._native.threads
+
+    def _info(self, info: dict) -> dict:
+        out = {}
+        for key, value in info.items():
+            out[key] = value
+            out[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)} (the vector environment takes none)")
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"seed must be an int or None (environment i gets seed + i), not {seed!r}")
+        observations, _, _, _, info = self._native.reset(None if seed is None else int(seed))
+        return observations, self._info(info)
+
+    def step(self, actions):
+        if self._discrete:
+            index = np.asarray(actions)
+            if index.shape != (self.num_envs,) or not np.issubdtype(index.dtype, np.integer):
+                raise ValueError(f"actions must be {self.num_envs} integer decisions of Discrete(3)")
+            if ((index < 0) | (index > 2)).any():
+                raise ValueError("a decision of Discrete(3) must be 0, 1 or 2")
+            actions = DISCRETE_SPEEDS[index].reshape(self.num_envs, 1)
+        actions = np.ascontiguousarray(actions, dtype=np.float64)
+        if actions.ndim == 1 and self._native.action_len == 1:
+            actions = actions.reshape(self.num_envs, 1)
+        observations, rewards, terminated, truncated, info = self._native.step(actions)
+        return observations, rewards, terminated, truncated, self._info(info)

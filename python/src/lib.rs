@@ -1,0 +1,724 @@
+//! `spacebot._native`: the Rust side of the `spacebot` Python package. The kinematics as numpy arrays,
+//! the null-space environment and its vector environment (stepped with the GIL released), the deployed
+//! models, the classical baselines and the evaluation. The Gymnasium classes are Python
+//! (`python/spacebot/`), thin over these.
+
+use std::path::PathBuf;
+
+use nalgebra::Vector3;
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotDescription, RobotState};
+use spacebot_planner::episodes::Distribution;
+use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, StateKind, StateWriter};
+use spacebot_rl::{DistributionSource, EnvConfig, Environment, NullSpaceEnv, RewardConfig, VectorEnv};
+
+create_exception!(
+    _native,
+    SpacebotError,
+    PyValueError,
+    "An error of spacebot's Rust core (bad input, a malformed file, a numerical failure); the message is Rust's."
+);
+
+fn err(e: impl std::fmt::Display) -> PyErr {
+    SpacebotError::new_err(e.to_string())
+}
+
+fn matrix<'py>(py: Python<'py>, m: &nalgebra::DMatrix<Real>) -> PyResult<Bound<'py, PyArray2<Real>>> {
+    let rows: Vec<Vec<Real>> = (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect();
+    PyArray2::from_vec2(py, &rows).map_err(err)
+}
+
+fn finite(what: &str, values: &[Real], len: usize) -> PyResult<()> {
+    if values.len() != len {
+        return Err(err(format!("{what} has length {}, expected {len}", values.len())));
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(err(format!("{what}[{i}] = {} is not finite", values[i])));
+    }
+    Ok(())
+}
+
+/// A free-floating planar robot: its description and the kinematics of any state.
+#[pyclass(name = "Robot", module = "spacebot._native", frozen)]
+struct PyRobot {
+    robot: FreeFloatingRobot,
+}
+
+#[pymethods]
+impl PyRobot {
+    /// The paper's robot (Table 1).
+    #[staticmethod]
+    fn paper() -> PyResult<Self> {
+        Self::named("paper")
+    }
+
+    /// A built-in parameter set by name (`paper`, `uniform-rod`).
+    #[staticmethod]
+    fn named(name: &str) -> PyResult<Self> {
+        let description = RobotDescription::builtin_or_file(name).map_err(err)?;
+        Ok(Self { robot: FreeFloatingRobot::new(description).map_err(err)? })
+    }
+
+    /// A robot TOML file (validated; errors name the key).
+    #[staticmethod]
+    fn from_toml(path: PathBuf) -> PyResult<Self> {
+        let description = RobotDescription::load(&path).map_err(err)?;
+        Ok(Self { robot: FreeFloatingRobot::new(description).map_err(err)? })
+    }
+
+    /// The robot's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.robot.description().name.clone()
+    }
+
+    /// The number of joints.
+    #[getter]
+    fn joints(&self) -> usize {
+        self.robot.joints()
+    }
+
+    /// Joint limits `(q_min, q_max)`, rad.
+    fn joint_limits<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
+        (PyArray1::from_slice(py, self.robot.q_min().as_slice()), PyArray1::from_slice(py, self.robot.q_max().as_slice()))
+    }
+
+    /// The kinematics at base pose `base = [x, y, theta]` (m, rad) and joint angles `q` (rad), with zero
+    /// momentum: a dict of float64 arrays `J_bm` (3 x n), `J_f` (2 x n), `N_f` (n x n), `null_vector` (n,
+    /// for one redundant joint; None otherwise), `joint_positions` ((n + 1) x 2: every joint's origin,
+    /// then the end-effector), `end_effector` (2) and `singular_values` (2).
+    fn kinematics<'py>(&self, py: Python<'py>, base: Vec<Real>, q: Vec<Real>) -> PyResult<Bound<'py, PyDict>> {
+        let n = self.robot.joints();
+        finite("base", &base, 3)?;
+        finite("q", &q, n)?;
+        let state = RobotState::new(Vector3::new(base[0], base[1], base[2]), JointVector::from_vec(q));
+        let mut jacobian = GeneralizedJacobian::new(&self.robot);
+        jacobian.update(&self.robot, &state).map_err(err)?;
+        let out = PyDict::new(py);
+        let dm = |m: nalgebra::DMatrix<Real>| m;
+        out.set_item("J_bm", matrix(py, &dm(nalgebra::DMatrix::from_fn(3, n, |i, j| jacobian.j_bm()[(i, j)])))?)?;
+        out.set_item("J_f", matrix(py, &dm(nalgebra::DMatrix::from_fn(2, n, |i, j| jacobian.j_f()[(i, j)])))?)?;
+        out.set_item("N_f", matrix(py, &dm(nalgebra::DMatrix::from_fn(n, n, |i, j| jacobian.null_projector()[(i, j)])))?)?;
+        match jacobian.null_vector() {
+            Ok(v) => out.set_item("null_vector", PyArray1::from_slice(py, v.as_slice()))?,
+            Err(_) => out.set_item("null_vector", py.None())?,
+        }
+        let frames = jacobian.frames();
+        let mut points: Vec<Vec<Real>> = frames.joint_origin.iter().map(|p| vec![p.x, p.y]).collect();
+        points.push(vec![frames.end_effector.x, frames.end_effector.y]);
+        out.set_item("joint_positions", PyArray2::from_vec2(py, &points).map_err(err)?)?;
+        out.set_item("end_effector", PyArray1::from_slice(py, &[frames.end_effector.x, frames.end_effector.y]))?;
+        out.set_item("singular_values", PyArray1::from_slice(py, &jacobian.singular_values()))?;
+        Ok(out)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Robot({:?}, joints={})", self.robot.description().name, self.robot.joints())
+    }
+}
+
+/// The settings every environment constructor takes, parsed once.
+fn env_config(
+    state: &str,
+    action: &str,
+    action_repeat: usize,
+    max_steps: usize,
+    distribution: &str,
+    obstacles: usize,
+    reward: Option<&Bound<'_, PyDict>>,
+    robot: Option<&str>,
+) -> PyResult<(EnvConfig, DistributionSource)> {
+    let mut config = EnvConfig {
+        state: StateKind::from_name(state).map_err(err)?,
+        action: ActionKind::from_name(action).map_err(err)?,
+        action_repeat,
+        max_steps,
+        ..EnvConfig::default()
+    };
+    if let Some(robot) = robot {
+        config.robot = RobotDescription::builtin_or_file(robot).map_err(err)?;
+    }
+    if let Some(reward) = reward {
+        let mut map = serde_json::Map::new();
+        for (key, value) in reward.iter() {
+            let key: String = key.extract().map_err(|_| err("reward keys must be strings"))?;
+            let value: Real =
+                value.extract().map_err(|_| err(format!("reward `{key}` must be a number")))?;
+            let number = serde_json::Number::from_f64(value)
+                .ok_or_else(|| err(format!("reward `{key}` = {value} is not finite")))?;
+            map.insert(key, serde_json::Value::Number(number));
+        }
+        config.reward = serde_json::from_value::<RewardConfig>(serde_json::Value::Object(map))
+            .map_err(|e| err(format!("reward: {e}")))?;
+        config.reward.validate().map_err(err)?;
+    }
+    let source = DistributionSource { distribution: Distribution::from_name(distribution).map_err(err)?, obstacles };
+    // Built once here so that a bad setting fails at construction, not at the first reset.
+    spacebot_planner::check_count("obstacles", obstacles, spacebot_planner::MAX_OBSTACLES).map_err(err)?;
+    Ok((config, source))
+}
+
+/// The observation bounds of a configuration.
+fn bounds(env: &NullSpaceEnv<DistributionSource>) -> (Vec<Real>, Vec<Real>) {
+    let robot = env.simulator().robot();
+    env.config().state.bounds(
+        robot.q_min().as_slice(),
+        robot.q_max().as_slice(),
+        env.geometry().config().sensing_range,
+        env.simulator().scenario().geometry.safe_distance,
+    )
+}
+
+/// One null-space environment (the Rust `NullSpaceEnv`), stepped from Python.
+#[pyclass(name = "NativeEnv", module = "spacebot._native", unsendable)]
+struct PyEnv {
+    env: NullSpaceEnv<DistributionSource>,
+    observation: Vec<Real>,
+    action: Vec<Real>,
+}
+
+#[pymethods]
+impl PyEnv {
+    #[new]
+    #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None))]
+    fn new(
+        state: &str,
+        action: &str,
+        action_repeat: usize,
+        max_steps: usize,
+        distribution: &str,
+        obstacles: usize,
+        reward: Option<&Bound<'_, PyDict>>,
+        robot: Option<&str>,
+    ) -> PyResult<Self> {
+        let (config, source) =
+            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot)?;
+        let env = NullSpaceEnv::new(config, source).map_err(err)?;
+        Ok(Self { observation: vec![0.0; env.observation_len()], action: vec![0.0; env.action_len()], env })
+    }
+
+    /// The observation length.
+    #[getter]
+    fn observation_len(&self) -> usize {
+        self.env.observation_len()
+    }
+
+    /// The action length.
+    #[getter]
+    fn action_len(&self) -> usize {
+        self.env.action_len()
+    }
+
+    /// The state kind's name.
+    #[getter]
+    fn state_kind(&self) -> &'static str {
+        self.env.config().state.name()
+    }
+
+    /// The action kind's name.
+    #[getter]
+    fn action_kind(&self) -> &'static str {
+        self.env.config().action.name()
+    }
+
+    /// The true bounds of the observation, `(low, high)` (infinite where no finite bound exists).
+    fn observation_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
+        let (low, high) = bounds(&self.env);
+        (PyArray1::from_vec(py, low), PyArray1::from_vec(py, high))
+    }
+
+    /// Starts the episode drawn from `seed` and returns its first observation.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyArray1<Real>>> {
+        self.env.reset(seed, &mut self.observation).map_err(err)?;
+        Ok(PyArray1::from_slice(py, &self.observation))
+    }
+
+    /// Starts the scenario `scenario` (a built-in name such as `paper-dynamic`, or a scenario TOML file)
+    /// and returns its first observation.
+    fn reset_scenario<'py>(&mut self, py: Python<'py>, scenario: &str) -> PyResult<Bound<'py, PyArray1<Real>>> {
+        let scenario = Scenario::builtin_or_file(scenario).map_err(|e| err(format!("scenario `{scenario}`: {e}")))?;
+        self.env.reset_scenario(scenario, &mut self.observation).map_err(err)?;
+        Ok(PyArray1::from_slice(py, &self.observation))
+    }
+
+    /// One step: `(observation, reward, terminated, truncated, success, collision, min_clearance, steps)`.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<Real>>, Real, bool, bool, bool, bool, Real, usize)> {
+        if let Ok(array) = action.extract::<PyReadonlyArray1<'py, Real>>() {
+            let slice = array.as_slice().map_err(err)?;
+            if slice.len() != self.action.len() {
+                return Err(err(format!("action has length {}, expected {}", slice.len(), self.action.len())));
+            }
+            self.action.copy_from_slice(slice);
+        } else {
+            let values: Vec<Real> = action
+                .extract()
+                .map_err(|_| err(format!("action must be a sequence of {} numbers", self.action.len())))?;
+            if values.len() != self.action.len() {
+                return Err(err(format!("action has length {}, expected {}", values.len(), self.action.len())));
+            }
+            self.action.copy_from_slice(&values);
+        }
+        let t = self.env.step(&self.action, &mut self.observation).map_err(err)?;
+        Ok((
+            PyArray1::from_slice(py, &self.observation),
+            t.reward,
+            t.terminated,
+            t.truncated,
+            t.info.success,
+            t.info.collision,
+            t.info.min_clearance,
+            t.info.steps,
+        ))
+    }
+
+    /// Records the run from the next reset on (`False`: stops and drops the record).
+    fn set_recording(&mut self, on: bool) {
+        self.env.set_recording(on);
+    }
+
+    /// The episode so far while recording: `(columns, rows x columns array)`, the columns of
+    /// `cargo xtask simulate`'s CSV. None when not recording.
+    #[allow(clippy::type_complexity)]
+    fn trace<'py>(&self, py: Python<'py>) -> PyResult<Option<(Vec<String>, Bound<'py, PyArray2<Real>>)>> {
+        let Some(trace) = self.env.trace() else { return Ok(None) };
+        let rows: Vec<Vec<Real>> = (0..trace.rows()).map(|i| trace.row(i).to_vec()).collect();
+        let array = if rows.is_empty() {
+            PyArray2::zeros(py, [0, trace.columns().len()], false)
+        } else {
+            PyArray2::from_vec2(py, &rows).map_err(err)?
+        };
+        Ok(Some((trace.columns().to_vec(), array)))
+    }
+
+    /// The full state: time, base pose, joint angles and rates, end-effector and its target, obstacle
+    /// centres and radii, every component's clearance, `d_s`, `phi_max` and the step count.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let sim = self.env.simulator();
+        let o = sim.observation();
+        let out = PyDict::new(py);
+        out.set_item("time", o.time)?;
+        out.set_item("steps", sim.steps())?;
+        out.set_item("base", PyArray1::from_slice(py, o.state.base.as_slice()))?;
+        out.set_item("q", PyArray1::from_slice(py, o.state.q.as_slice()))?;
+        out.set_item("qdot", PyArray1::from_slice(py, o.qdot.as_slice()))?;
+        let ee = o.jacobian.frames().end_effector;
+        out.set_item("end_effector", PyArray1::from_slice(py, &[ee.x, ee.y]))?;
+        let target = sim.desired_position();
+        out.set_item("end_effector_target", PyArray1::from_slice(py, &[target.x, target.y]))?;
+        let centres: Vec<Vec<Real>> = o.obstacles.iter().map(|d| vec![d.center.x, d.center.y]).collect();
+        let centres = if centres.is_empty() {
+            PyArray2::zeros(py, [0, 2], false)
+        } else {
+            PyArray2::from_vec2(py, &centres).map_err(err)?
+        };
+        out.set_item("obstacles", centres)?;
+        out.set_item("obstacle_radii", PyArray1::from_vec(py, o.obstacles.iter().map(|d| d.radius).collect()))?;
+        let clearances: Vec<Real> = o.clearances.components().iter().map(|c| c.clearance).collect();
+        out.set_item("clearances", PyArray1::from_vec(py, clearances))?;
+        out.set_item("safe_distance", o.safe_distance)?;
+        out.set_item("phi_max", o.phi_max)?;
+        out.set_item("scenario", &sim.scenario().name)?;
+        Ok(out)
+    }
+
+    /// The feasibility oracle's verdict on the episode as it stands now (a static scene: whether a
+    /// walk along the null-space curve clears every obstacle), or None for a moving scene.
+    fn oracle_feasible(&self) -> PyResult<Option<bool>> {
+        let sim = self.env.simulator();
+        if sim.scenario().succeeds_at_end() {
+            return Ok(None);
+        }
+        let o = sim.observation();
+        let config = spacebot_bench::OracleConfig { steps: self.env.config().max_steps, ..Default::default() };
+        let mut oracle = spacebot_bench::Oracle::new(o.robot, *self.env.geometry(), config).map_err(err)?;
+        let verdict = oracle.decide(o.robot, o.state, o.obstacles).map_err(err)?;
+        Ok(Some(verdict.is_feasible()))
+    }
+}
+
+/// `num_envs` environments stepped in Rust on `threads` threads with next-step autoreset.
+#[pyclass(name = "NativeVectorEnv", module = "spacebot._native")]
+struct PyVectorEnv {
+    vector: VectorEnv,
+    low: Vec<Real>,
+    high: Vec<Real>,
+    action_kind: ActionKind,
+}
+
+type VectorStep<'py> = (
+    Bound<'py, PyArray2<Real>>,
+    Bound<'py, PyArray1<Real>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyDict>,
+);
+
+impl PyVectorEnv {
+    fn outputs<'py>(&self, py: Python<'py>) -> PyResult<VectorStep<'py>> {
+        let o = self.vector.outputs();
+        let n = self.vector.len();
+        let obs = PyArray1::from_slice(py, &o.observations).reshape([n, self.vector.observation_len()])?;
+        let info = PyDict::new(py);
+        info.set_item("success", PyArray1::from_slice(py, &o.success))?;
+        info.set_item("collision", PyArray1::from_slice(py, &o.collision))?;
+        info.set_item("min_clearance", PyArray1::from_slice(py, &o.min_clearance))?;
+        info.set_item("reset", PyArray1::from_slice(py, &o.reset))?;
+        Ok((
+            obs,
+            PyArray1::from_slice(py, &o.rewards),
+            PyArray1::from_slice(py, &o.terminated),
+            PyArray1::from_slice(py, &o.truncated),
+            info,
+        ))
+    }
+}
+
+#[pymethods]
+impl PyVectorEnv {
+    #[new]
+    #[pyo3(signature = (num_envs, threads=None, state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None))]
+    fn new(
+        num_envs: usize,
+        threads: Option<usize>,
+        state: &str,
+        action: &str,
+        action_repeat: usize,
+        max_steps: usize,
+        distribution: &str,
+        obstacles: usize,
+        reward: Option<&Bound<'_, PyDict>>,
+        robot: Option<&str>,
+    ) -> PyResult<Self> {
+        let (config, source) =
+            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot)?;
+        let probe = NullSpaceEnv::new(config.clone(), source).map_err(err)?;
+        let (low, high) = bounds(&probe);
+        let threads = threads.unwrap_or_else(spacebot_bench::default_threads);
+        let vector = VectorEnv::new(&config, source, num_envs, threads).map_err(err)?;
+        Ok(Self { vector, low, high, action_kind: config.action })
+    }
+
+    /// The number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.vector.len()
+    }
+
+    /// The threads that step them.
+    #[getter]
+    fn threads(&self) -> usize {
+        self.vector.threads()
+    }
+
+    /// One environment's observation length.
+    #[getter]
+    fn observation_len(&self) -> usize {
+        self.vector.observation_len()
+    }
+
+    /// One environment's action length.
+    #[getter]
+    fn action_len(&self) -> usize {
+        self.vector.action_len()
+    }
+
+    /// The action kind's name.
+    #[getter]
+    fn action_kind(&self) -> &'static str {
+        self.action_kind.name()
+    }
+
+    /// One environment's observation bounds, `(low, high)`.
+    fn observation_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
+        (PyArray1::from_slice(py, &self.low), PyArray1::from_slice(py, &self.high))
+    }
+
+    /// Resets every environment (environment i reseeded with `seed + i` when a seed is given):
+    /// `(observations, rewards, terminated, truncated, info)`.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<VectorStep<'py>> {
+        let vector = &mut self.vector;
+        py.detach(|| vector.reset(seed).map(|_| ())).map_err(err)?;
+        self.outputs(py)
+    }
+
+    /// Steps every environment with its row of `actions` (`num_envs x action_len` float64), the GIL
+    /// released: `(observations, rewards, terminated, truncated, info)`.
+    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, Real>) -> PyResult<VectorStep<'py>> {
+        let shape = actions.shape();
+        let (n, width) = (self.vector.len(), self.vector.action_len());
+        if shape != [n, width] {
+            return Err(err(format!("actions have shape {shape:?}, expected [{n}, {width}]")));
+        }
+        let slice = actions.as_slice().map_err(|_| err("actions must be a C-contiguous float64 array"))?;
+        let vector = &mut self.vector;
+        py.detach(|| vector.step(slice).map(|_| ())).map_err(err)?;
+        self.outputs(py)
+    }
+}
+
+/// A deployed model (a single actor or an ensemble's median), as the CLI's `model:DIR`.
+#[pyclass(name = "ModelPolicy", module = "spacebot._native", unsendable)]
+struct PyModelPolicy {
+    policy: spacebot_rl::ModelPolicy,
+    dir: PathBuf,
+    out: Vec<f32>,
+}
+
+#[pymethods]
+impl PyModelPolicy {
+    /// Loads the model or ensemble in `dir` (hashes checked; a training run's folder follows CURRENT).
+    #[staticmethod]
+    fn load(dir: PathBuf) -> PyResult<Self> {
+        let policy = spacebot_rl::ModelPolicy::load(&dir).map_err(|e| err(format!("{}: {e}", dir.display())))?;
+        let out = vec![0.0; policy.info().interface().action.len(policy.info().interface().joints)];
+        Ok(Self { policy, dir, out })
+    }
+
+    /// What the model reads and writes: `state`, `action`, `action_repeat` and `joints`, the keyword
+    /// arguments of an environment it drives.
+    #[getter]
+    fn interface<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let i = self.policy.info().interface();
+        let out = PyDict::new(py);
+        out.set_item("state", i.state.name())?;
+        out.set_item("action", i.action.name())?;
+        out.set_item("action_repeat", i.action_repeat)?;
+        out.set_item("joints", i.joints)?;
+        Ok(out)
+    }
+
+    /// The folder it was loaded from.
+    #[getter]
+    fn path(&self) -> PathBuf {
+        self.dir.clone()
+    }
+
+    /// The deterministic action (float64) for a raw observation of the model's state kind.
+    fn __call__<'py>(&mut self, py: Python<'py>, observation: Vec<Real>) -> PyResult<Bound<'py, PyArray1<Real>>> {
+        self.policy.action(&observation, &mut self.out).map_err(err)?;
+        Ok(PyArray1::from_vec(py, self.out.iter().map(|a| Real::from(*a)).collect()))
+    }
+}
+
+/// A Python callable `policy(observation) -> action` in the seam of the Rust policies: it sees the
+/// observation of `state` and its action means `action`, held for `repeat` periods.
+struct CallablePolicy {
+    callable: Py<PyAny>,
+    state: StateWriter,
+    action: ActionKind,
+    repeat: usize,
+    held: usize,
+    observation: Vec<Real>,
+    decided: Vec<Real>,
+}
+
+impl NullSpacePolicy for CallablePolicy {
+    fn name(&self) -> &str {
+        "python"
+    }
+
+    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        let fail = |message: String| spacebot_planner::Error::Policy { policy: "python".into(), message };
+        if self.held == 0 {
+            self.state.write(observation, &mut self.observation)?;
+            let discrete = self.action.is_discrete();
+            let decided: Vec<Real> = Python::attach(|py| -> PyResult<Vec<Real>> {
+                let obs = PyArray1::from_slice(py, &self.observation);
+                let out = self.callable.bind(py).call1((obs,))?;
+                // A discrete policy may answer with the decision's index, as Gymnasium's Discrete(3)
+                // space has it: 0, 1, 2 for -1, 0, +1.
+                if let (true, Ok(k)) = (discrete, out.extract::<i64>()) {
+                    return match usize::try_from(k).ok().and_then(|k| spacebot_planner::DISCRETE_SPEEDS.get(k)) {
+                        Some(speed) => Ok(vec![*speed]),
+                        None => Err(SpacebotError::new_err(format!("decision index {k} is not 0, 1 or 2"))),
+                    };
+                }
+                out.extract::<Vec<Real>>()
+            })
+            .map_err(|e| fail(e.to_string()))?;
+            if decided.len() != self.decided.len() {
+                return Err(fail(format!("the action has length {}, expected {}", decided.len(), self.decided.len())));
+            }
+            self.decided.copy_from_slice(&decided);
+        }
+        self.held = (self.held + 1) % self.repeat;
+        self.action.phi_dot(observation.jacobian, &self.decided, observation.phi_max, phi_dot)
+    }
+
+    fn reset(&mut self) {
+        self.held = 0;
+    }
+
+    fn decision_period(&self) -> usize {
+        self.repeat
+    }
+}
+
+/// Evaluates a policy as `cargo xtask evaluate` does: `policy` is a name (`gpm`, `sweep`,
+/// `model:DIR`, `shield:NAME`, ...) evaluated on `threads` threads, or a Python callable evaluated on
+/// one (it sees the observation of `state` and acts in `action`, held `action_repeat` periods).
+/// Returns the evaluation as JSON text (the CLI's `evaluation_*.json`).
+#[pyfunction]
+#[pyo3(signature = (policy, distribution="free", episodes=500, seed=0, obstacles=1, steps=600, threads=None, state="paper", action="joint", action_repeat=1))]
+fn evaluate(
+    py: Python<'_>,
+    policy: &Bound<'_, PyAny>,
+    distribution: &str,
+    episodes: usize,
+    seed: u64,
+    obstacles: usize,
+    steps: usize,
+    threads: Option<usize>,
+    state: &str,
+    action: &str,
+    action_repeat: usize,
+) -> PyResult<String> {
+    let description = spacebot_dyn::ParameterSet::Paper.description();
+    let robot = FreeFloatingRobot::new(description.clone()).map_err(err)?;
+    let geometry = spacebot_geom::RobotGeometry::new(spacebot_geom::GeometryConfig::default()).map_err(err)?;
+    let distribution = Distribution::from_name(distribution).map_err(err)?;
+    let threads = threads.unwrap_or_else(spacebot_bench::default_threads);
+    if threads == 0 || action_repeat == 0 {
+        return Err(err("threads and action_repeat must be at least 1"));
+    }
+    let set = py
+        .detach(|| spacebot_bench::generate(&robot, &geometry, distribution, episodes, obstacles, seed))
+        .map_err(err)?;
+    let feasible =
+        py.detach(|| spacebot_bench::feasibility_threads(&description, &set, steps, threads)).map_err(err)?;
+    let result = if let Ok(name) = policy.extract::<String>() {
+        let policies = (0..threads)
+            .map(|_| spacebot_bench::policies::by_name(&name, robot.joints()))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(err)?;
+        py.detach(|| spacebot_bench::evaluate_parallel(&description, &set, &feasible, policies, steps, |_, _| {}))
+            .map_err(err)?
+    } else if policy.is_callable() {
+        let state = StateKind::from_name(state).map_err(err)?;
+        let action = ActionKind::from_name(action).map_err(err)?;
+        let n = robot.joints();
+        let callable = CallablePolicy {
+            callable: policy.clone().unbind(),
+            state: StateWriter::new(state, n),
+            action,
+            repeat: action_repeat,
+            held: 0,
+            observation: vec![0.0; state.len(n)],
+            decided: vec![0.0; action.len(n)],
+        };
+        py.detach(|| spacebot_bench::evaluate_parallel(&description, &set, &feasible, vec![callable], steps, |_, _| {}))
+            .map_err(err)?
+    } else {
+        return Err(err("policy must be a policy name (for example `gpm` or `model:DIR`) or a callable"));
+    };
+    serde_json::to_string(&result).map_err(err)
+}
+
+/// The classical and learned policies by name, as `--policy` takes them.
+#[pyfunction]
+fn policy_names() -> Vec<&'static str> {
+    vec![
+        "none",
+        "gpm",
+        "gpm-fd",
+        "gpm-steepest",
+        "gpm-steepest-min",
+        "sweep",
+        "oracle-planner",
+        "clairvoyant",
+        "model:DIR",
+        "shield:NAME",
+    ]
+}
+
+/// A policy by name (the CLI's `--policy`) acting on a native environment's full state: it reads the
+/// base pose, the obstacles and the Jacobian, and returns the environment's action.
+#[pyclass(name = "Baseline", module = "spacebot._native", unsendable)]
+struct PyBaseline {
+    policy: Box<dyn NullSpacePolicy + Send>,
+    name: String,
+    phi: JointVector,
+}
+
+#[pymethods]
+impl PyBaseline {
+    #[new]
+    fn new(name: &str) -> PyResult<Self> {
+        let joints = spacebot_dyn::ParameterSet::Paper.description().joints.len();
+        let policy = spacebot_bench::policies::by_name(name, joints).map_err(err)?;
+        Ok(Self { policy, name: name.into(), phi: JointVector::zeros(joints) })
+    }
+
+    /// The policy's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    /// Forgets what the policy remembers of the last episode (call it after each reset).
+    fn reset(&mut self) {
+        self.policy.reset();
+    }
+
+    /// The joint-space `phi_dot` (rad/s) the policy chooses in `env`'s current state.
+    fn phi_dot<'py>(&mut self, py: Python<'py>, env: &PyEnv) -> PyResult<Bound<'py, PyArray1<Real>>> {
+        let o = env.env.simulator().observation();
+        if self.phi.len() != o.robot.joints() {
+            self.phi = JointVector::zeros(o.robot.joints());
+        }
+        self.policy.act(&o, &mut self.phi).map_err(err)?;
+        Ok(PyArray1::from_slice(py, self.phi.as_slice()))
+    }
+
+    /// The environment's action for the policy's choice in `env`'s current state: `phi_dot / phi_max`
+    /// (clipped to [-1, 1]) for the joint action; its speed along the null vector for `null-speed`; the
+    /// nearest decision for `null-speed-discrete`.
+    fn __call__<'py>(&mut self, py: Python<'py>, env: &PyEnv) -> PyResult<Bound<'py, PyArray1<Real>>> {
+        let o = env.env.simulator().observation();
+        if self.phi.len() != o.robot.joints() {
+            self.phi = JointVector::zeros(o.robot.joints());
+        }
+        self.policy.act(&o, &mut self.phi).map_err(err)?;
+        let phi_max = o.phi_max;
+        let action: Vec<Real> = match env.env.config().action {
+            ActionKind::Joint => self.phi.iter().map(|p| (p / phi_max).clamp(-1.0, 1.0)).collect(),
+            kind => {
+                let speed = match o.jacobian.null_vector() {
+                    Ok(v) if v.len() == self.phi.len() => {
+                        let along: Real = (0..v.len()).map(|j| v[j] * self.phi[j]).sum::<Real>() / v.norm_squared();
+                        (along * v.amax() / phi_max).clamp(-1.0, 1.0)
+                    }
+                    _ => 0.0,
+                };
+                if kind.is_discrete() { vec![speed.round()] } else { vec![speed] }
+            }
+        };
+        Ok(PyArray1::from_vec(py, action))
+    }
+}
+
+/// The Rust core of the `spacebot` package.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("SpacebotError", m.py().get_type::<SpacebotError>())?;
+    m.add_class::<PyRobot>()?;
+    m.add_class::<PyEnv>()?;
+    m.add_class::<PyVectorEnv>()?;
+    m.add_class::<PyModelPolicy>()?;
+    m.add_class::<PyBaseline>()?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(policy_names, m)?)?;
+    m.add("DISTRIBUTIONS", PyList::new(m.py(), ["free", "near-start", "moving", "e5-family"])?)?;
+    Ok(())
+}
