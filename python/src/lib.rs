@@ -85,7 +85,10 @@ impl PyRobot {
 
     /// Joint limits `(q_min, q_max)`, rad.
     fn joint_limits<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
-        (PyArray1::from_slice(py, self.robot.q_min().as_slice()), PyArray1::from_slice(py, self.robot.q_max().as_slice()))
+        (
+            PyArray1::from_slice(py, self.robot.q_min().as_slice()),
+            PyArray1::from_slice(py, self.robot.q_max().as_slice()),
+        )
     }
 
     /// The kinematics at base pose `base = [x, y, theta]` (m, rad) and joint angles `q` (rad), with zero
@@ -103,7 +106,10 @@ impl PyRobot {
         let dm = |m: nalgebra::DMatrix<Real>| m;
         out.set_item("J_bm", matrix(py, &dm(nalgebra::DMatrix::from_fn(3, n, |i, j| jacobian.j_bm()[(i, j)])))?)?;
         out.set_item("J_f", matrix(py, &dm(nalgebra::DMatrix::from_fn(2, n, |i, j| jacobian.j_f()[(i, j)])))?)?;
-        out.set_item("N_f", matrix(py, &dm(nalgebra::DMatrix::from_fn(n, n, |i, j| jacobian.null_projector()[(i, j)])))?)?;
+        out.set_item(
+            "N_f",
+            matrix(py, &dm(nalgebra::DMatrix::from_fn(n, n, |i, j| jacobian.null_projector()[(i, j)])))?,
+        )?;
         match jacobian.null_vector() {
             Ok(v) => out.set_item("null_vector", PyArray1::from_slice(py, v.as_slice()))?,
             Err(_) => out.set_item("null_vector", py.None())?,
@@ -147,8 +153,7 @@ fn env_config(
         let mut map = serde_json::Map::new();
         for (key, value) in reward.iter() {
             let key: String = key.extract().map_err(|_| err("reward keys must be strings"))?;
-            let value: Real =
-                value.extract().map_err(|_| err(format!("reward `{key}` must be a number")))?;
+            let value: Real = value.extract().map_err(|_| err(format!("reward `{key}` must be a number")))?;
             let number = serde_json::Number::from_f64(value)
                 .ok_or_else(|| err(format!("reward `{key}` = {value} is not finite")))?;
             map.insert(key, serde_json::Value::Number(number));

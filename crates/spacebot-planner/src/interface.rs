@@ -81,21 +81,31 @@ impl StateKind {
     /// limits, each `p_i` component within the sensing range, each margin within `[-1, range / d_s - 1]`
     /// and the progress within `[0, 1]`; the rates (of the joints, of the clearances along the null
     /// vector and of the obstacles' motion) have no finite bound and read infinite.
-    pub fn bounds(self, q_min: &[Real], q_max: &[Real], sensing_range: Real, safe_distance: Real) -> (Vec<Real>, Vec<Real>) {
+    pub fn bounds(
+        self,
+        q_min: &[Real],
+        q_max: &[Real],
+        sensing_range: Real,
+        safe_distance: Real,
+    ) -> (Vec<Real>, Vec<Real>) {
         let n = q_min.len();
         let mut low = q_min.to_vec();
         let mut high = q_max.to_vec();
         low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n));
         high.extend(std::iter::repeat_n(Real::INFINITY, n));
-        low.extend(std::iter::repeat_n(-sensing_range, 2 * (n + 1)));
-        high.extend(std::iter::repeat_n(sensing_range, 2 * (n + 1)));
+        // A saturated `p_i` is a unit direction times the range, so its components and norm may exceed
+        // the range by a few units in the last place: the bounds of the `p_i` and the margins are
+        // widened by 1e-12 relative.
+        let widen = |v: Real| v + v.abs() * 1e-12;
+        low.extend(std::iter::repeat_n(-widen(sensing_range), 2 * (n + 1)));
+        high.extend(std::iter::repeat_n(widen(sensing_range), 2 * (n + 1)));
         if self != Self::Paper {
             low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));
             high.extend(std::iter::repeat_n(Real::INFINITY, n + 1));
         }
         if matches!(self, Self::NullSpaceMargins | Self::NullSpaceMotion) {
             low.extend(std::iter::repeat_n(-1.0, n + 1));
-            high.extend(std::iter::repeat_n(sensing_range / safe_distance - 1.0, n + 1));
+            high.extend(std::iter::repeat_n(widen((sensing_range - safe_distance) / safe_distance), n + 1));
         }
         if self == Self::NullSpaceMotion {
             low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));

@@ -1,0 +1,131 @@
+"""The Gymnasium environment: Gymnasium's checker, the CLI's runs bit for bit, info and seeding."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import spacebot
+from conftest import read_csv, xtask
+
+KINDS = [
+    ("paper", "joint", 1),
+    ("null-space-margins", "null-speed", 5),
+    ("null-space-motion", "null-speed-discrete", 5),
+]
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity.*")
+@pytest.mark.parametrize("state,action,repeat", KINDS)
+def test_gymnasium_check_env_passes(state, action, repeat):
+    env = spacebot.NullSpaceEnv(state=state, action=action, action_repeat=repeat)
+    check_env(env, skip_render_check=True)
+
+
+def test_registered_and_made_by_id():
+    env = gymnasium.make("spacebot/NullSpace-v0", distribution="near-start")
+    observation, info = env.reset(seed=3)
+    assert env.observation_space.contains(observation)
+    assert set(info) >= {"success", "collision", "min_clearance", "clearances"}
+    vector = gymnasium.make_vec("spacebot/NullSpace-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    observations, _ = vector.reset(seed=0)
+    assert observations.shape == (3, 14)
+
+
+@pytest.mark.parametrize("state,action,repeat", KINDS)
+def test_observations_stay_within_the_true_bounds(state, action, repeat):
+    env = spacebot.NullSpaceEnv(state=state, action=action, action_repeat=repeat, distribution="moving")
+    env.action_space.seed(0)
+    for episode in range(3):
+        observation, _ = env.reset(seed=episode)
+        done = False
+        while not done:
+            assert env.observation_space.contains(observation), observation
+            observation, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            done = terminated or truncated
+
+
+def test_the_same_seed_gives_the_same_episode_and_another_seed_another():
+    env = spacebot.NullSpaceEnv()
+    a, _ = env.reset(seed=11)
+    b, _ = env.reset(seed=11)
+    c, _ = env.reset(seed=12)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def run_scenario(env: spacebot.NullSpaceEnv, scenario: str, policy) -> dict[str, np.ndarray]:
+    observation, _ = env.reset(options={"scenario": scenario})
+    done = False
+    while not done:
+        observation, _, terminated, truncated, _ = env.step(policy(observation))
+        done = terminated or truncated
+    return env.trace()
+
+
+def assert_same_run(trace: dict[str, np.ndarray], csv: dict[str, np.ndarray]):
+    assert list(trace) == list(csv)
+    for name in csv:
+        # Bit for bit: the same floats, not merely close ones.
+        np.testing.assert_array_equal(trace[name], csv[name], err_msg=name)
+
+
+@pytest.mark.parametrize("scenario", ["paper-dynamic", "two-obstacles"])
+def test_a_scenario_stepped_from_python_is_the_cli_simulate_csv_bit_for_bit(tmp_path, root, scenario):
+    path = "paper-dynamic" if scenario == "paper-dynamic" else str(root / "fuzz/corpus/scenario_toml/two-obstacles.toml")
+    xtask("simulate", "--scenario", path, "--policy", "none", "--out", str(tmp_path))
+    csv = read_csv(tmp_path / f"{scenario}_none.csv")
+    env = spacebot.NullSpaceEnv(record=True)
+    trace = run_scenario(env, path, lambda observation: np.zeros(3))
+    assert_same_run(trace, csv)
+
+
+@pytest.mark.parametrize("model", ["models/curriculum", "models/beyond/success-random-init"])
+def test_a_model_policy_from_python_acts_as_the_rust_policy(tmp_path, root, model):
+    xtask("simulate", "--scenario", "paper-dynamic", "--policy", f"model:{root / model}", "--out", str(tmp_path))
+    (csv_path,) = tmp_path.glob("paper-dynamic_model_*.csv")
+    policy = spacebot.ModelPolicy.load(str(root / model))
+    env = spacebot.NullSpaceEnv(**{k: v for k, v in policy.interface.items() if k != "joints"}, record=True)
+    assert_same_run(run_scenario(env, "paper-dynamic", policy), read_csv(csv_path))
+
+
+def test_info_and_the_oracle_verdict():
+    env = spacebot.NullSpaceEnv(oracle=True)
+    _, info = env.reset(seed=5)
+    assert info["oracle_feasible"] in (True, False)
+    state = env.full_state()
+    assert state["clearances"].min() == pytest.approx(info["min_clearance"])
+    assert state["obstacles"].shape == (1, 2)
+    moving = spacebot.NullSpaceEnv(distribution="moving", oracle=True)
+    _, info = moving.reset(seed=5)
+    assert info["oracle_feasible"] is None
+
+
+def test_a_moving_episode_ends_by_termination_when_it_comes_through():
+    # Standing still lets the obstacles hit the arm in every accepted moving episode.
+    env = spacebot.NullSpaceEnv(distribution="moving", obstacles=1)
+    env.reset(seed=0)
+    while True:
+        _, _, terminated, truncated, info = env.step(np.zeros(3))
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and info["collision"] and not info["success"]
+
+
+def test_the_baselines_act_on_the_full_state():
+    env = spacebot.NullSpaceEnv()
+    gpm = spacebot.Baseline("gpm-steepest")
+    successes = 0
+    for seed in range(5):
+        env.reset(seed=seed)
+        gpm.reset()
+        while True:
+            _, _, terminated, truncated, info = env.step(gpm(env.native))
+            if terminated or truncated:
+                break
+        successes += info["success"]
+    none = spacebot.Baseline("none")
+    np.testing.assert_array_equal(none.phi_dot(env.native), np.zeros(3))
+    assert successes >= 1
