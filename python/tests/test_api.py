@@ -115,3 +115,12 @@ def test_a_truncated_model_file_is_refused(tmp_path, root):
     weights.write_bytes(weights.read_bytes()[:100])
     with pytest.raises(spacebot.SpacebotError, match="actor"):
         spacebot.ModelPolicy.load(str(model))
+
+
+def test_the_readme_example_runs(root, monkeypatch):
+    text = (root / "README.md").read_text()
+    section = text[text.index("## Python") :]
+    start = section.index("```python\n") + len("```python\n")
+    code = section[start : section.index("```", start)]
+    monkeypatch.chdir(root)
+    exec(compile(code, "README.md", "exec"), {})
