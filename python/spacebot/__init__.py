@@ -20,6 +20,7 @@ from spacebot._native import (
     policy_names,
 )
 from spacebot._native import evaluate as _evaluate
+from spacebot._native import train as _train
 
 from spacebot.env import NullSpaceEnv, NullSpaceVectorEnv
 
@@ -34,6 +35,7 @@ __all__ = [
     "evaluate",
     "policy_names",
     "register_envs",
+    "train",
 ]
 
 ENV_ID = "spacebot/NullSpace-v0"
@@ -86,6 +88,28 @@ def evaluate(
         action_repeat=action_repeat,
     )
     return json.loads(text)
+
+
+def train(
+    config: dict | None,
+    out: str,
+    callback: Callable[[dict], Any] | None = None,
+    force: bool = False,
+    resume: bool = False,
+    ceiling: bool = True,
+) -> str:
+    """Trains one run as ``cargo xtask train --config FILE --out OUT`` does, in Rust with the GIL
+    released; returns ``"finished"``.
+
+    ``config`` is a dict of ``config.toml``'s keys (nested dicts for its tables: ``{"seed": 1, "sac":
+    {"hidden": 64}}``; missing keys take the paper's values), or None with ``resume=True`` to continue
+    the run saved in ``out``. ``callback(row)`` gets each epoch's row (the columns of ``train.csv``).
+    Ctrl-C, or an exception raised by the callback, stops the run at its next episode, saves the
+    resumable checkpoint into ``out`` and raises. ``out`` must not hold a model or run unless
+    ``force`` (then it is replaced). ``ceiling=False`` skips the oracle ceiling columns (faster).
+    """
+    text = None if config is None else json.dumps(config)
+    return _train(str(out), config=text, resume=resume, callback=callback, force=force, ceiling=ceiling)
 
 
 register_envs()

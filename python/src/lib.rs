@@ -713,6 +713,131 @@ impl PyBaseline {
     }
 }
 
+fn json_to_toml(value: serde_json::Value, key: &str) -> PyResult<toml::Value> {
+    Ok(match value {
+        serde_json::Value::Null => {
+            return Err(err(format!("config `{key}` is None: leave the key out for its default")));
+        }
+        serde_json::Value::Bool(b) => toml::Value::Boolean(b),
+        serde_json::Value::Number(n) => match n.as_i64() {
+            Some(i) => toml::Value::Integer(i),
+            None => toml::Value::Float(n.as_f64().ok_or_else(|| err(format!("config `{key}` = {n} is not a number")))?),
+        },
+        serde_json::Value::String(s) => toml::Value::String(s),
+        serde_json::Value::Array(items) => {
+            toml::Value::Array(items.into_iter().map(|v| json_to_toml(v, key)).collect::<PyResult<_>>()?)
+        }
+        serde_json::Value::Object(map) => toml::Value::Table(
+            map.into_iter()
+                .map(|(k, v)| {
+                    let value = json_to_toml(v, &k)?;
+                    Ok((k, value))
+                })
+                .collect::<PyResult<_>>()?,
+        ),
+    })
+}
+
+/// Trains one run as `cargo xtask train` does, on a thread of its own with the GIL released:
+/// `config` is the JSON text of a `config.toml` table (missing keys take the paper's values), or
+/// None with `resume` to continue the run saved in `out`. `callback(row)` gets each epoch's row (the
+/// columns of `train.csv`) on the calling thread. Ctrl-C (or an exception in the callback) stops the
+/// run at its next episode, saves the resumable checkpoint and raises. Refuses an `out` that holds a
+/// model or run unless `force`. Returns `finished` or, when `stop_after` epochs ran, `stopped`.
+#[pyfunction]
+#[pyo3(signature = (out, config=None, resume=false, callback=None, force=false, ceiling=true))]
+fn train(
+    py: Python<'_>,
+    out: PathBuf,
+    config: Option<String>,
+    resume: bool,
+    callback: Option<Py<PyAny>>,
+    force: bool,
+    ceiling: bool,
+) -> PyResult<String> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let start = match (config, resume) {
+        (Some(_), true) => return Err(err("give either a config or resume=True (a resumed run keeps its own config)")),
+        (None, false) => return Err(err("give a config (a dict of config.toml's keys) or resume=True")),
+        (Some(text), false) => {
+            let value: serde_json::Value = serde_json::from_str(&text).map_err(err)?;
+            let toml = json_to_toml(value, "config")?;
+            let text = toml::to_string(&toml).map_err(err)?;
+            let config = spacebot_rl::TrainConfig::from_toml(&text, "config").map_err(err)?;
+            spacebot_rl::outdir::claim(&out, force, "train").map_err(err)?;
+            Some(config)
+        }
+        (None, true) => {
+            spacebot_rl::outdir::writable(&out).map_err(err)?;
+            None
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let (tx, rx) = std::sync::mpsc::channel::<spacebot_rl::EpochRow>();
+    let worker = {
+        let (stop, out) = (Arc::clone(&stop), out.clone());
+        std::thread::Builder::new()
+            .name("spacebot-train".into())
+            .spawn(move || -> Result<spacebot_bench::Driven, String> {
+                let mut trainer = match start {
+                    Some(config) => spacebot_rl::Trainer::new(config),
+                    None => spacebot_rl::Trainer::resume(&out),
+                }
+                .map_err(|e| format!("{}: {e}", out.display()))?;
+                let revision = format!("spacebot-py {}", env!("CARGO_PKG_VERSION"));
+                spacebot_bench::drive(&mut trainer, &out, &revision, ceiling, &stop, |row, _, _| {
+                    // The receiver outlives the run unless Python is gone; then no one reads the rows.
+                    let _ = tx.send(row.clone());
+                })
+                .map_err(|e| e.to_string())
+            })
+            .map_err(|e| err(format!("cannot start the training thread: {e}")))?
+    };
+    let json = py.import("json")?;
+    let mut raised: Option<PyErr> = None;
+    let mut rx = Some(rx);
+    loop {
+        // The receiver goes into the GIL-free closure and comes back (a Receiver is Send, not Sync).
+        let receiver = rx.take().ok_or_else(|| err("the training channel is gone"))?;
+        let (received, receiver) = py.detach(move || {
+            let received = receiver.recv_timeout(std::time::Duration::from_millis(50));
+            (received, receiver)
+        });
+        rx = Some(receiver);
+        match received {
+            Ok(row) => {
+                if let (None, Some(callback)) = (&raised, &callback) {
+                    let text = serde_json::to_string(&row).map_err(err)?;
+                    let result = json.call_method1("loads", (text,)).and_then(|d| callback.bind(py).call1((d,)));
+                    if let Err(e) = result {
+                        stop.store(true, Ordering::Relaxed);
+                        raised = Some(e);
+                    }
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if raised.is_none() {
+            if let Err(e) = py.check_signals() {
+                stop.store(true, Ordering::Relaxed);
+                raised = Some(e);
+            }
+        }
+    }
+    let ended = py.detach(|| worker.join()).map_err(|_| err("the training thread panicked"))?;
+    let driven = ended.map_err(err)?;
+    if let Some(e) = raised {
+        // The checkpoint of where the run stood is saved: `train(out=..., resume=True)` continues it.
+        return Err(e);
+    }
+    Ok(match driven {
+        spacebot_bench::Driven::Finished => "finished".into(),
+        spacebot_bench::Driven::Interrupted => "interrupted".into(),
+    })
+}
+
 /// The Rust core of the `spacebot` package.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -724,6 +849,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBaseline>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(policy_names, m)?)?;
+    m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add("DISTRIBUTIONS", PyList::new(m.py(), ["free", "near-start", "moving", "e5-family"])?)?;
     Ok(())
 }

@@ -6,8 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use spacebot_bench::{OracleCeiling, OracleRelabel};
-use spacebot_rl::{EpochOutcome, Strategy, TrainConfig, Trainer};
+use spacebot_rl::{Strategy, TrainConfig, Trainer};
 
 /// Arguments of `cargo xtask train`.
 #[derive(clap::Args)]
@@ -161,17 +160,12 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             (Trainer::new(config)?, out)
         }
     };
-    // What a killed save left behind (temporaries, a save the pointer never reached).
-    Trainer::clean_leftovers(&out)?;
-    // The guide is not part of a checkpoint: attach it for new and resumed runs alike.
-    OracleRelabel::attach(&mut trainer);
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
     }
     let config = trainer.config().clone();
-    let mut oracle = OracleCeiling::new(config.max_steps);
     let bar = indicatif::ProgressBar::new(config.epochs as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] epoch {pos}/{len} {msg} (ETA {eta})")
@@ -187,55 +181,45 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         trainer.learner().name(),
         out.display()
     );
-    while !trainer.finished() {
-        let ceiling: Option<&mut dyn spacebot_rl::CeilingOracle> =
-            if args.no_ceiling { None } else { Some(&mut oracle) };
-        match trainer.run_epoch(ceiling, &stop)? {
-            EpochOutcome::Finished(row) => {
-                bar.set_position(row.epoch as u64);
-                bar.set_message(format!(
-                    "test success {:.0}% (ceiling {}) return {:.1} alpha {:.3} steps {}",
-                    row.test_success * 100.0,
-                    row.test_ceiling.map(|c| format!("{:.0}%", c * 100.0)).unwrap_or_else(|| "-".into()),
-                    row.test_return_mean,
-                    row.alpha,
-                    row.env_steps
-                ));
-                let snapshot = config.snapshot_due(row.epoch);
-                if row.epoch.is_multiple_of(config.checkpoint_every.max(1)) || snapshot || trainer.finished() {
-                    trainer.save(&out, &revision)?;
-                    if bar.is_hidden() {
-                        // No terminal (a log file): one line per checkpoint instead of the bar.
-                        let p = trainer.progress();
-                        let guided = if config.guided() {
-                            format!(" guide {} of {} corrected", p.guide_corrections, p.guide_queries)
-                        } else {
-                            String::new()
-                        };
-                        println!(
-                            "epoch {} test success {:.2} ceiling {} env steps {} wall {:.0} s{guided}",
-                            row.epoch,
-                            row.test_success,
-                            row.test_ceiling.map(|c| format!("{c:.2}")).unwrap_or_else(|| "-".into()),
-                            row.env_steps,
-                            row.wall_s
-                        );
-                    }
-                }
-            }
-            EpochOutcome::Interrupted => {
-                trainer.save(&out, &revision)?;
-                bar.abandon();
+    let driven =
+        spacebot_bench::drive(&mut trainer, &out, &revision, !args.no_ceiling, &stop, |row, trainer, saved| {
+            bar.set_position(row.epoch as u64);
+            bar.set_message(format!(
+                "test success {:.0}% (ceiling {}) return {:.1} alpha {:.3} steps {}",
+                row.test_success * 100.0,
+                row.test_ceiling.map(|c| format!("{:.0}%", c * 100.0)).unwrap_or_else(|| "-".into()),
+                row.test_return_mean,
+                row.alpha,
+                row.env_steps
+            ));
+            if saved && bar.is_hidden() {
+                // No terminal (a log file): one line per checkpoint instead of the bar.
+                let p = trainer.progress();
+                let guided = if config.guided() {
+                    format!(" guide {} of {} corrected", p.guide_corrections, p.guide_queries)
+                } else {
+                    String::new()
+                };
                 println!(
-                    "interrupted: checkpoint at epoch {} episode {} in {}; continue with `cargo xtask train --resume {}`",
-                    trainer.progress().epochs_done,
-                    trainer.progress().episode_in_epoch,
-                    out.display(),
-                    out.display()
+                    "epoch {} test success {:.2} ceiling {} env steps {} wall {:.0} s{guided}",
+                    row.epoch,
+                    row.test_success,
+                    row.test_ceiling.map(|c| format!("{c:.2}")).unwrap_or_else(|| "-".into()),
+                    row.env_steps,
+                    row.wall_s
                 );
-                return Ok(());
             }
-        }
+        })?;
+    if driven == spacebot_bench::Driven::Interrupted {
+        bar.abandon();
+        println!(
+            "interrupted: checkpoint at epoch {} episode {} in {}; continue with `cargo xtask train --resume {}`",
+            trainer.progress().epochs_done,
+            trainer.progress().episode_in_epoch,
+            out.display(),
+            out.display()
+        );
+        return Ok(());
     }
     bar.finish();
     let rows = trainer.rows();

@@ -28,6 +28,7 @@ pub mod perturb;
 pub mod policies;
 pub mod shield;
 pub mod stats;
+pub mod training;
 
 pub use baselines::{GpmSteepest, OraclePlanner, Potential, Reversal, Sweep, SweepConfig};
 pub use benchmark::{BenchmarkConfig, BenchmarkReport, Family, benchmark};
@@ -44,3 +45,4 @@ pub use shield::Shield;
 /// The test-episode distributions live in spacebot-planner, so that the learning strategies can use the
 /// obstacle rule too; they are re-exported here, where the experiments use them.
 pub use spacebot_planner::episodes::{self, Distribution, Episode, EpisodeSet, Rejections, generate, place_obstacles};
+pub use training::{Driven, drive};

@@ -33,6 +33,7 @@ pub mod learner;
 pub mod manifest;
 pub mod mlp;
 pub mod model;
+pub mod outdir;
 #[cfg(feature = "candle")]
 pub mod reference;
 #[cfg(feature = "training")]
