@@ -819,11 +819,11 @@ fn train(
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        if raised.is_none() {
-            if let Err(e) = py.check_signals() {
-                stop.store(true, Ordering::Relaxed);
-                raised = Some(e);
-            }
+        if raised.is_none()
+            && let Err(e) = py.check_signals()
+        {
+            stop.store(true, Ordering::Relaxed);
+            raised = Some(e);
         }
     }
     let ended = py.detach(|| worker.join()).map_err(|_| err("the training thread panicked"))?;
