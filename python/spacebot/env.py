@@ -48,7 +48,7 @@ class NullSpaceEnv(gymnasium.Env):
     whose goal is to come through.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
@@ -64,9 +64,10 @@ class NullSpaceEnv(gymnasium.Env):
         record: bool = False,
         render_mode: str | None = None,
     ):
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None)")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None, 'rgb_array')")
         self.render_mode = render_mode
+        self.render_size = (1200, 560)
         self._native = _native.NativeEnv(
             state=state,
             action=action,
@@ -80,7 +81,7 @@ class NullSpaceEnv(gymnasium.Env):
         self.observation_space, self.action_space = _spaces(self._native)
         self._discrete = isinstance(self.action_space, spaces.Discrete)
         self._oracle = oracle
-        self._native.set_recording(record)
+        self._native.set_recording(record or render_mode == "rgb_array")
 
     @property
     def native(self):
@@ -120,6 +121,16 @@ class NullSpaceEnv(gymnasium.Env):
         )
         info = {"success": success, "collision": collision, "min_clearance": min_clearance, "steps": steps}
         return observation, reward, terminated, truncated, info
+
+    def render(self):
+        """With ``render_mode="rgb_array"``: the figure of ``cargo xtask simulate`` of the episode so far
+        (the robot at intervals, the paths, every clearance against time), ``render_size`` pixels, as a
+        ``height x width x 3`` uint8 array. None without a render mode."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() without a render_mode: pass render_mode='rgb_array'")
+            return None
+        width, height = self.render_size
+        return self._native.render_rgb(width, height)
 
     def full_state(self) -> dict:
         """The full state (base pose, joints, obstacles, clearances, ...), what the baselines read."""

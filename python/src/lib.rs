@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use nalgebra::Vector3;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -303,6 +303,24 @@ impl PyEnv {
             PyArray2::from_vec2(py, &rows).map_err(err)?
         };
         Ok(Some((trace.columns().to_vec(), array)))
+    }
+
+    /// The figure of `cargo xtask simulate` of the episode so far (recording must be on), `height x
+    /// width x 3` uint8 RGB.
+    fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let trace = self.env.trace().ok_or_else(|| err("rendering needs the recorded run (record=True)"))?;
+        let sim = self.env.simulator();
+        let scenario = sim.scenario();
+        let buffer = spacebot_plot::run_figure_rgb(
+            trace,
+            sim.robot(),
+            scenario.obstacles.len(),
+            scenario.geometry.safe_distance,
+            width,
+            height,
+        )
+        .map_err(err)?;
+        PyArray1::from_vec(py, buffer).reshape([height as usize, width as usize, 3])
     }
 
     /// The full state: time, base pose, joint angles and rates, end-effector and its target, obstacle

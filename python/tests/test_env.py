@@ -129,3 +129,66 @@ def test_the_baselines_act_on_the_full_state():
     none = spacebot.Baseline("none")
     np.testing.assert_array_equal(none.phi_dot(env.native), np.zeros(3))
     assert successes >= 1
+
+
+def decode_png(path) -> np.ndarray:
+    """A minimal decoder of 8-bit RGB PNGs (the five row filters), enough for the CLI's figures."""
+    import struct
+    import zlib
+
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, idat, width, height = 8, b"", 0, 0
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind, body = data[pos + 4 : pos + 8], data[pos + 8 : pos + 8 + length]
+        if kind == b"IHDR":
+            width, height, depth, colour = struct.unpack(">IIBB", body[:10])
+            assert (depth, colour) == (8, 2), "8-bit RGB only"
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + length
+    raw = zlib.decompress(idat)
+    stride = width * 3
+    out = np.zeros((height, stride), dtype=np.int64)
+    prev = np.zeros(stride, dtype=np.int64)
+    for y in range(height):
+        f = raw[y * (stride + 1)]
+        row = np.frombuffer(raw, dtype=np.uint8, count=stride, offset=y * (stride + 1) + 1).astype(np.int64)
+        cur = np.zeros(stride, dtype=np.int64)
+        for x in range(stride):
+            a = cur[x - 3] if x >= 3 else 0
+            b = prev[x]
+            c = prev[x - 3] if x >= 3 else 0
+            if f == 0:
+                p = 0
+            elif f == 1:
+                p = a
+            elif f == 2:
+                p = b
+            elif f == 3:
+                p = (a + b) // 2
+            else:
+                pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
+                p = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            cur[x] = (row[x] + p) & 0xFF
+        out[y] = cur
+        prev = cur
+    return out.reshape(height, width, 3).astype(np.uint8)
+
+
+def test_render_draws_the_simulate_figure(tmp_path):
+    xtask("simulate", "--scenario", "paper-dynamic", "--policy", "none", "--out", str(tmp_path))
+    env = spacebot.NullSpaceEnv(render_mode="rgb_array")
+    run_scenario(env, "paper-dynamic", lambda observation: np.zeros(3))
+    image = env.render()
+    assert image.shape == (560, 1200, 3) and image.dtype == np.uint8
+    np.testing.assert_array_equal(image, decode_png(tmp_path / "paper-dynamic_none.png"))
+    with pytest.raises(ValueError, match="render_mode"):
+        spacebot.NullSpaceEnv(render_mode="human")
+    # Gymnasium's checker with its render check.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(spacebot.NullSpaceEnv(render_mode="rgb_array"))

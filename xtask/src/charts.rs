@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 
-use crate::plot::register_font;
+use spacebot_plot::register_font;
 
 const PALETTE: [RGBColor; 6] = [BLUE, RED, GREEN, BLACK, MAGENTA, CYAN];
 

@@ -3,7 +3,6 @@
 mod benchmark;
 mod charts;
 mod outdir;
-mod plot;
 mod reproduce;
 mod summary;
 mod train;
@@ -304,9 +303,9 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     let csv = args.out.join(format!("{stem}.csv"));
     trace.write_csv(&csv)?;
     let svg = args.out.join(format!("{stem}.svg"));
-    plot::run_figure(&trace, sim.robot(), obstacles, safe, &svg)?;
+    spacebot_plot::run_figure(&trace, sim.robot(), obstacles, safe, &svg)?;
     let png = args.out.join(format!("{stem}.png"));
-    plot::run_figure(&trace, sim.robot(), obstacles, safe, &png)?;
+    spacebot_plot::run_figure(&trace, sim.robot(), obstacles, safe, &png)?;
     println!(
         "scenario {} with policy {}: {:?} after {} steps",
         sim.scenario().name,

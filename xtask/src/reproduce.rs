@@ -671,7 +671,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         ))?;
         let (_, trace) = sim.run(&mut agent)?;
         let name = format!("e2_episode_{}obstacles.png", r.obstacles);
-        crate::plot::run_figure(
+        spacebot_plot::run_figure(
             &trace,
             sim.robot(),
             r.obstacles,
@@ -808,13 +808,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     for (tag, run) in [("none", &none), ("rl", &rl), ("gpm", &gpm)] {
         run.trace.write_csv(&out.join(format!("e5_trajectory_{tag}.csv")))?;
         let name = format!("e5_{tag}.png");
-        crate::plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
+        spacebot_plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
         figures.push((format!("E5 (Figs. 14-20) with policy {tag}"), name));
     }
     for (b, run) in beyond.iter().zip(&beyond_e5) {
         run.trace.write_csv(&out.join(format!("e5_trajectory_beyond_{}.csv", b.name)))?;
         let name = format!("e5_beyond_{}.png", b.name);
-        crate::plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
+        spacebot_plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&name))?;
         figures.push((format!("E5 with the agent beyond the paper `{}`", b.name), name));
     }
     done(started);

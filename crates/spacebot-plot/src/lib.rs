@@ -1,7 +1,24 @@
-//! Figures of a simulated run (PNG and SVG via plotters): the robot drawn at intervals, fading with time, with
-//! the obstacle and end-effector paths; and the clearance of every component against time with `d_s`.
+//! Figures of a simulated run (PNG, SVG or an RGB buffer via plotters): the robot drawn at intervals, fading
+//! with time, with the obstacle and end-effector paths; and the clearance of every component against time
+//! with `d_s`. `cargo xtask simulate` and `reproduce` write it; the Python environment renders it.
 
-use anyhow::{Result, anyhow};
+/// What can go wrong drawing a figure.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The trace lacks a column the figure draws.
+    #[error("trace has no column `{0}`")]
+    MissingColumn(String),
+    /// The drawing backend failed (a file that cannot be written, a buffer of the wrong size).
+    #[error("drawing the figure: {0}")]
+    Draw(String),
+}
+
+/// The result type of `spacebot-plot`.
+pub type Result<T> = std::result::Result<T, Error>;
+
+fn draw_error(e: impl std::fmt::Display) -> Error {
+    Error::Draw(e.to_string())
+}
 use nalgebra::Vector3;
 use plotters::prelude::*;
 use spacebot_dyn::math::JointVector;
@@ -9,7 +26,7 @@ use spacebot_dyn::{FreeFloatingRobot, RobotState};
 use spacebot_planner::Trace;
 
 fn column(trace: &Trace, name: &str) -> Result<Vec<f64>> {
-    trace.column(name).ok_or_else(|| anyhow!("trace has no column `{name}`"))
+    trace.column(name).ok_or_else(|| Error::MissingColumn(name.into()))
 }
 
 /// DejaVu Sans (its licence is `assets/DejaVuSans-LICENSE.txt`), embedded so that text in the figures
@@ -20,7 +37,7 @@ const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 pub fn register_font() -> Result<()> {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
-    if ok { Ok(()) } else { Err(anyhow!("the embedded font could not be loaded")) }
+    if ok { Ok(()) } else { Err(Error::Draw("the embedded font could not be loaded".into())) }
 }
 
 /// Writes the two-panel figure of `trace` to `path`: PNG for a `.png` path, SVG otherwise.
@@ -40,6 +57,31 @@ pub fn run_figure(
     }
 }
 
+/// The same figure as [`run_figure`], `width x height` pixels, as an RGB buffer (row-major, 3 bytes a
+/// pixel): what Gymnasium's `render_mode="rgb_array"` returns.
+///
+/// # Errors
+/// As [`run_figure`]; [`Error::Draw`] for a size below 200 x 100 pixels.
+pub fn run_figure_rgb(
+    trace: &Trace,
+    robot: &FreeFloatingRobot,
+    obstacles: usize,
+    safe_distance: f64,
+    width: u32,
+    height: u32,
+) -> Result<Vec<u8>> {
+    if width < 200 || height < 100 {
+        return Err(Error::Draw(format!("a figure of {width} x {height} pixels is too small (at least 200 x 100)")));
+    }
+    register_font()?;
+    let mut buffer = vec![0u8; width as usize * height as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
+        draw(root, trace, robot, obstacles, safe_distance)?;
+    }
+    Ok(buffer)
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     trace: &Trace,
@@ -51,8 +93,8 @@ where
     DB::ErrorType: 'static,
 {
     let joints = robot.joints();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let (left, right) = root.split_horizontally(600);
+    root.fill(&WHITE).map_err(draw_error)?;
+    let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
     let rows = trace.rows();
     let t = column(trace, "t")?;
     let xb = column(trace, "x_b")?;
@@ -103,37 +145,33 @@ where
         .x_label_area_size(30)
         .y_label_area_size(50)
         .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)
-        .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().disable_mesh().x_desc("x [m]").y_desc("y [m]").draw().map_err(|e| anyhow!("{e}"))?;
+        .map_err(draw_error)?;
+    chart.configure_mesh().disable_mesh().x_desc("x [m]").y_desc("y [m]").draw().map_err(draw_error)?;
     let frames = 12.min(rows.max(1));
     for f in 0..frames {
         let i = if frames > 1 { f * (rows - 1) / (frames - 1) } else { 0 };
         let shade = 0.15 + 0.85 * f as f64 / (frames.max(2) - 1) as f64;
         let colour = RGBColor((40.0 + 180.0 * (1.0 - shade)) as u8, (90.0 + 140.0 * (1.0 - shade)) as u8, 200);
-        chart.draw_series(LineSeries::new(chain(i), colour.stroke_width(2))).map_err(|e| anyhow!("{e}"))?;
+        chart.draw_series(LineSeries::new(chain(i), colour.stroke_width(2))).map_err(draw_error)?;
         // The base square (half-size 0.05 m), rotated with the base.
         let (c, sn) = (th[i].cos(), th[i].sin());
         let corner = |u: f64, v: f64| (xb[i] + 0.05 * (c * u - sn * v), yb[i] + 0.05 * (sn * u + c * v));
         let square =
             vec![corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0), corner(-1.0, -1.0)];
-        chart.draw_series(LineSeries::new(square, colour.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+        chart.draw_series(LineSeries::new(square, colour.stroke_width(1))).map_err(draw_error)?;
     }
-    chart
-        .draw_series(LineSeries::new((0..rows).map(|i| (xd[i], yd[i])), BLACK.stroke_width(1)))
-        .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .draw_series(LineSeries::new((0..rows).map(|i| (xe[i], ye[i])), RED.stroke_width(1)))
-        .map_err(|e| anyhow!("{e}"))?;
+    chart.draw_series(LineSeries::new((0..rows).map(|i| (xd[i], yd[i])), BLACK.stroke_width(1))).map_err(draw_error)?;
+    chart.draw_series(LineSeries::new((0..rows).map(|i| (xe[i], ye[i])), RED.stroke_width(1))).map_err(draw_error)?;
     for k in 1..=obstacles {
         let ox = column(trace, &format!("ox{k}"))?;
         let oy = column(trace, &format!("oy{k}"))?;
         chart
             .draw_series(LineSeries::new((0..rows).map(|i| (ox[i], oy[i])), MAGENTA.stroke_width(1)))
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(draw_error)?;
         let last = rows.saturating_sub(1);
         chart
             .draw_series(std::iter::once(Circle::new((ox[last], oy[last]), 4, MAGENTA.filled())))
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(draw_error)?;
     }
     // Clearance against time, clipped to 0.1 m for readability, with the safe distance.
     let names: Vec<String> = std::iter::once("clearance_base".to_string())
@@ -146,8 +184,8 @@ where
         .x_label_area_size(30)
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..t_end, 0.0..0.1)
-        .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc("t [s]").y_desc("clearance [m]").draw().map_err(|e| anyhow!("{e}"))?;
+        .map_err(draw_error)?;
+    chart.configure_mesh().x_desc("t [s]").y_desc("clearance [m]").draw().map_err(draw_error)?;
     let palette = [BLACK, BLUE, GREEN, RED, CYAN, MAGENTA];
     for (k, name) in names.iter().enumerate() {
         let c = column(trace, name)?;
@@ -155,20 +193,15 @@ where
         let label = name.trim_start_matches("clearance_").to_string();
         chart
             .draw_series(LineSeries::new((0..rows).map(|i| (t[i], c[i].min(0.1))), colour.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
+            .map_err(draw_error)?
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
     }
     chart
         .draw_series(DashedLineSeries::new([(0.0, safe_distance), (t_end, safe_distance)], 6, 4, BLACK.stroke_width(1)))
-        .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_series_labels()
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.8))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow!("{e}"))?;
+        .map_err(draw_error)?;
+    chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.8)).draw().map_err(draw_error)?;
+    root.present().map_err(draw_error)?;
     Ok(())
 }
 
