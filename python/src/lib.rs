@@ -286,6 +286,30 @@ impl PyEnv {
         ))
     }
 
+    /// Benchmark helper: steps the environment `steps` times in Rust with the fixed `action` (a new
+    /// episode, from seeds 0, 1, ..., whenever one ends; resets not timed) and returns the mean seconds
+    /// of one step, the Rust step that `step` wraps.
+    fn time_steps(&mut self, py: Python<'_>, steps: usize, action: Vec<Real>) -> PyResult<Real> {
+        finite("action", &action, self.action.len())?;
+        let (env, observation) = (&mut self.env, &mut self.observation);
+        py.detach(|| -> spacebot_rl::Result<Real> {
+            let mut seed = 0;
+            env.reset(seed, observation)?;
+            let mut stepping = std::time::Duration::ZERO;
+            for _ in 0..steps {
+                let started = std::time::Instant::now();
+                let t = env.step(&action, observation)?;
+                stepping += started.elapsed();
+                if t.terminated || t.truncated {
+                    seed += 1;
+                    env.reset(seed, observation)?;
+                }
+            }
+            Ok(stepping.as_secs_f64() / steps.max(1) as Real)
+        })
+        .map_err(err)
+    }
+
     /// Records the run from the next reset on (`False`: stops and drops the record).
     fn set_recording(&mut self, on: bool) {
         self.env.set_recording(on);
