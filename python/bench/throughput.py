@@ -50,6 +50,7 @@ def single(steps: int, repeats: int) -> dict:
         r = native.step(ACTION)
         return r[2] or r[3]
 
+
     def gym_step():
         _, _, terminated, truncated, _ = env.step(ACTION)
         return terminated or truncated

@@ -116,10 +116,16 @@ class NullSpaceEnv(gymnasium.Env):
             if not 0 <= index < 3:
                 raise ValueError(f"action {action!r} is not a decision of Discrete(3)")
             action = DISCRETE_SPEEDS[index : index + 1]
-        observation, reward, terminated, truncated, success, collision, min_clearance, steps = self._native.step(
-            np.asarray(action, dtype=np.float64)
+        observation, reward, terminated, truncated, success, collision, min_clearance, steps, clearances = (
+            self._native.step(np.asarray(action, dtype=np.float64))
         )
-        info = {"success": success, "collision": collision, "min_clearance": min_clearance, "steps": steps}
+        info = {
+            "success": success,
+            "collision": collision,
+            "min_clearance": min_clearance,
+            "clearances": clearances,
+            "steps": steps,
+        }
         return observation, reward, terminated, truncated, info
 
     def render(self):

@@ -251,13 +251,15 @@ impl PyEnv {
         Ok(PyArray1::from_slice(py, &self.observation))
     }
 
-    /// One step: `(observation, reward, terminated, truncated, success, collision, min_clearance, steps)`.
+    /// One step: `(observation, reward, terminated, truncated, success, collision, min_clearance, steps,
+    /// clearances)`, the last every component's clearance (base, then each link).
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         action: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<Real>>, Real, bool, bool, bool, bool, Real, usize)> {
+    ) -> PyResult<(Bound<'py, PyArray1<Real>>, Real, bool, bool, bool, bool, Real, usize, Bound<'py, PyArray1<Real>>)>
+    {
         if let Ok(array) = action.extract::<PyReadonlyArray1<'py, Real>>() {
             let slice = array.as_slice().map_err(err)?;
             if slice.len() != self.action.len() {
@@ -283,6 +285,7 @@ impl PyEnv {
             t.info.collision,
             t.info.min_clearance,
             t.info.steps,
+            PyArray1::from_iter(py, self.env.simulator().clearances().components().iter().map(|c| c.clearance)),
         ))
     }
 

@@ -29,6 +29,9 @@ def test_registered_and_made_by_id():
     observation, info = env.reset(seed=3)
     assert env.observation_space.contains(observation)
     assert set(info) >= {"success", "collision", "min_clearance", "clearances"}
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert set(info) >= {"success", "collision", "min_clearance", "clearances", "steps"}
+    assert info["clearances"].shape == (4,) and info["clearances"].min() == info["min_clearance"]
     vector = gymnasium.make_vec("spacebot/NullSpace-v0", num_envs=3, vectorization_mode="vector_entry_point")
     observations, _ = vector.reset(seed=0)
     assert observations.shape == (3, 14)
