@@ -188,7 +188,6 @@ pub fn draw(
 
 /// One obstacle crossing the run `links` (control-step link segments), or `None` after
 /// [`OBSTACLE_TRIES`] rejected placements.
-#[allow(clippy::too_many_arguments)]
 fn place_moving(
     links: &LinkTrace,
     (line_start, line_end): (Vec2, Vec2),

@@ -1,12 +1,12 @@
 //! The discrete SAC learner: its policy gradient against finite differences, a bandit it must solve,
 //! and training runs that resume bit for bit and deploy as a model.
 
-use std::sync::atomic::AtomicBool;
+mod common;
 
 use spacebot_rl::discrete::{policy_score_gradient, softmax};
 use spacebot_rl::{
-    ActionKind, DiscreteSac, EpochOutcome, ExploreConfig, LearnerKind, ModelPolicy, ReplayBuffer, SacConfig, StateKind,
-    Strategy, TrainConfig, Trainer,
+    ActionKind, DiscreteSac, LearnerKind, ModelPolicy, ReplayBuffer, SacConfig, StateKind, Strategy, TrainConfig,
+    Trainer,
 };
 
 /// `sum_k pi_k (alpha ln pi_k - m_k)` at `scores`, in f64.
@@ -103,31 +103,19 @@ fn a_one_state_bandit_is_learned_values_and_all() {
 }
 
 fn tiny() -> TrainConfig {
+    let base = common::tiny(Strategy::RandomInit);
     TrainConfig {
-        strategy: Strategy::RandomInit,
         seed: 3,
-        epochs: 4,
-        episodes_per_epoch: 3,
-        test_episodes: 2,
-        max_steps: 25,
-        free_eval_every: 2,
-        free_eval_episodes: 3,
         state: StateKind::NullSpaceMargins,
         action: ActionKind::NullSpeedDiscrete,
         action_repeat: 5,
         learner: LearnerKind::DiscreteSac,
-        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 400, target_entropy: 0.4, ..SacConfig::default() },
-        explore: ExploreConfig { warmup_steps: 40, ..ExploreConfig::default() },
-        ..TrainConfig::default()
+        sac: SacConfig { target_entropy: 0.4, ..base.sac },
+        ..base
     }
 }
 
-fn run(trainer: &mut Trainer, epochs: usize) {
-    let stop = AtomicBool::new(false);
-    for _ in 0..epochs {
-        assert!(matches!(trainer.run_epoch(None, &stop).unwrap(), EpochOutcome::Finished(_)));
-    }
-}
+use common::run;
 
 #[test]
 fn a_discrete_run_resumes_bit_for_bit_and_deploys_its_decisions() {

@@ -2,33 +2,14 @@
 
 use std::sync::atomic::AtomicBool;
 
+mod common;
+
 use spacebot_rl::{
     ActionKind, ActorModel, Checkpoint, EpochOutcome, Error, ExploreConfig, GuideConfig, Interface, ModelPolicy,
     SacConfig, StateKind, Strategy, TrainConfig, Trainer,
 };
 
-fn tiny(strategy: Strategy) -> TrainConfig {
-    TrainConfig {
-        strategy,
-        seed: 11,
-        epochs: 4,
-        episodes_per_epoch: 3,
-        test_episodes: 2,
-        max_steps: 25,
-        free_eval_every: 2,
-        free_eval_episodes: 3,
-        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 400, ..SacConfig::default() },
-        explore: ExploreConfig { warmup_steps: 40, ..ExploreConfig::default() },
-        ..TrainConfig::default()
-    }
-}
-
-fn run(trainer: &mut Trainer, epochs: usize) {
-    let stop = AtomicBool::new(false);
-    for _ in 0..epochs {
-        assert!(matches!(trainer.run_epoch(None, &stop).unwrap(), EpochOutcome::Finished(_)));
-    }
-}
+use common::{run, tiny};
 
 /// The rows without wall time (the only field that is not reproducible).
 fn rows_without_time(trainer: &Trainer) -> Vec<String> {

@@ -1,8 +1,11 @@
 //! Helpers shared by the learner's tests.
 
-use spacebot_rl::ReplayBuffer;
+use std::sync::atomic::AtomicBool;
+
+use spacebot_rl::{EpochOutcome, ExploreConfig, ReplayBuffer, SacConfig, Strategy, TrainConfig, Trainer};
 
 /// A buffer of smooth pseudo-transitions, some terminated.
+#[allow(dead_code)] // Not every test binary that shares this module fills a buffer.
 pub fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
     let mut buffer = ReplayBuffer::new(obs_dim, act_dim, n);
     for i in 0..n {
@@ -13,4 +16,31 @@ pub fn filled_buffer(obs_dim: usize, act_dim: usize, n: usize) -> ReplayBuffer {
         buffer.push(&obs, &act, -(x.sin().abs()) * 3.0, &next, i % 7 == 3).unwrap();
     }
     buffer
+}
+
+/// A training run small enough for a test: 4 epochs of 3 episodes of at most 25 steps, a 16-unit SAC.
+#[allow(dead_code)] // Not every test binary that shares this module trains.
+pub fn tiny(strategy: Strategy) -> TrainConfig {
+    TrainConfig {
+        strategy,
+        seed: 11,
+        epochs: 4,
+        episodes_per_epoch: 3,
+        test_episodes: 2,
+        max_steps: 25,
+        free_eval_every: 2,
+        free_eval_episodes: 3,
+        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 400, ..SacConfig::default() },
+        explore: ExploreConfig { warmup_steps: 40, ..ExploreConfig::default() },
+        ..TrainConfig::default()
+    }
+}
+
+/// Runs `epochs` epochs, each to its end.
+#[allow(dead_code)] // Not every test binary that shares this module trains.
+pub fn run(trainer: &mut Trainer, epochs: usize) {
+    let stop = AtomicBool::new(false);
+    for _ in 0..epochs {
+        assert!(matches!(trainer.run_epoch(None, &stop).unwrap(), EpochOutcome::Finished(_)));
+    }
 }
