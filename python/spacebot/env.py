@@ -172,6 +172,7 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._discrete = isinstance(self.single_action_space, spaces.Discrete)
+        self._masks = None
 
     @property
     def threads(self) -> int:
@@ -179,11 +180,14 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
         return self._native.threads
 
     def _info(self, info: dict) -> dict:
-        out = {}
-        for key, value in info.items():
-            out[key] = value
-            out[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
-        return out
+        # Every environment reports every key: Gymnasium's `_key` masks are all true, made once (and
+        # read-only, since they are shared from step to step).
+        if self._masks is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+            mask.flags.writeable = False
+            self._masks = {f"_{key}": mask for key in info}
+        info.update(self._masks)
+        return info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if options:

@@ -2,12 +2,16 @@
 //! next-step autoreset of Gymnasium 1.x: the step after an episode ends ignores that environment's
 //! action and returns the first observation of its next episode, reward 0 and both flags false.
 //!
-//! The environments are split into contiguous chunks, one per thread; the calling thread steps the
-//! first chunk and each worker one other, between two barriers. The workers live as long as the
-//! vector, so a step spawns nothing, and a step in which no episode starts allocates nothing (a reset
-//! draws and builds an episode, which does).
+//! The calling thread and the workers take the environments one by one from a shared counter until
+//! none is left (a reset, which draws an episode, costs many steps: fixed chunks would wait on it). The
+//! workers live as long as the vector, so a step spawns
+//! nothing, and a step in which no episode starts allocates nothing (a reset draws and builds an
+//! episode, which does). A step is a few tens of microseconds, the time a sleeping thread takes to
+//! wake on this kind of machine, so the workers spin for the next step a while (`SPIN`) before they
+//! sleep on a condition variable, and the caller spins for the workers to finish.
 
-use std::sync::{Arc, Barrier, Mutex, MutexGuard, RwLock};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, RwLock};
 use std::thread::JoinHandle;
 
 use rand::rngs::StdRng;
@@ -54,19 +58,16 @@ impl VectorOutputs {
     }
 }
 
-/// One environment with its own episode RNG.
+/// One environment with its own episode RNG and the outputs of its last step.
 struct Slot {
+    index: usize,
     env: NullSpaceEnv<DistributionSource>,
     rng: StdRng,
     needs_reset: bool,
-}
-
-/// The environments of one thread and their outputs.
-struct Chunk {
-    first: usize,
-    slots: Vec<Slot>,
-    out: VectorOutputs,
-    error: Option<(usize, Error)>,
+    observation: Vec<Real>,
+    transition: Option<crate::env::Transition>,
+    min_clearance: Real,
+    error: Option<Error>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,70 +78,75 @@ enum Job {
 }
 
 struct Shared {
-    chunks: Vec<Mutex<Chunk>>,
+    slots: Vec<Mutex<Slot>>,
     actions: RwLock<Vec<Real>>,
     job: Mutex<Job>,
-    start: Barrier,
-    done: Barrier,
+    /// The next environment a thread takes for the current job: each thread takes one after another
+    /// until none is left, so that a costly reset does not hold the others back.
+    next: AtomicUsize,
+    /// Raised once per job: a worker that sees it change runs the job.
+    generation: AtomicU64,
+    /// Workers done with the current job.
+    finished: AtomicUsize,
+    sleep: Mutex<()>,
+    wake: Condvar,
 }
 
+/// Spin-loop iterations a waiting thread tries before it sleeps (or yields): about a millisecond.
+const SPIN: usize = 50_000;
+
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    // A worker that panicked poisons its chunk; its data is still whole (every write is a plain store).
+    // A worker that panicked poisons its environment; its data is still whole (every write is a plain
+    // store).
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-impl Chunk {
-    fn run(&mut self, job: Job, actions: &[Real], observation_len: usize, action_len: usize) {
-        self.error = None;
-        let out = &mut self.out;
-        for (k, slot) in self.slots.iter_mut().enumerate() {
-            let i = self.first + k;
-            let obs = &mut out.observations[k * observation_len..(k + 1) * observation_len];
-            let stepped = match job {
-                Job::Reset(seed) => {
-                    if let Some(seed) = seed {
-                        slot.rng = StdRng::seed_from_u64(seed.wrapping_add(i as u64));
-                    }
-                    Self::start(slot, obs).map(|()| None)
+impl Slot {
+    fn run(&mut self, job: Job, actions: &[Real], action_len: usize) {
+        let i = self.index;
+        let result = match job {
+            Job::Reset(seed) => {
+                if let Some(seed) = seed {
+                    self.rng = StdRng::seed_from_u64(seed.wrapping_add(i as u64));
                 }
-                Job::Step if slot.needs_reset => Self::start(slot, obs).map(|()| None),
-                Job::Step => slot.env.step(&actions[i * action_len..(i + 1) * action_len], obs).map(Some),
-                Job::Stop => continue,
-            };
-            match stepped {
-                Ok(Some(t)) => {
-                    slot.needs_reset = t.terminated || t.truncated;
-                    out.rewards[k] = t.reward;
-                    out.terminated[k] = t.terminated;
-                    out.truncated[k] = t.truncated;
-                    out.success[k] = t.info.success;
-                    out.collision[k] = t.info.collision;
-                    out.min_clearance[k] = t.info.min_clearance;
-                    out.reset[k] = false;
-                }
-                Ok(None) => {
-                    out.rewards[k] = 0.0;
-                    out.terminated[k] = false;
-                    out.truncated[k] = false;
-                    out.success[k] = false;
-                    out.collision[k] = false;
-                    out.min_clearance[k] = slot.env.simulator().clearances().min_clearance();
-                    out.reset[k] = true;
-                }
-                Err(e) => {
-                    if self.error.is_none() {
-                        self.error = Some((i, e));
-                    }
-                }
+                self.start()
             }
-        }
+            Job::Step if self.needs_reset => self.start(),
+            Job::Step => match self.env.step(&actions[i * action_len..(i + 1) * action_len], &mut self.observation) {
+                Ok(t) => {
+                    self.needs_reset = t.terminated || t.truncated;
+                    self.transition = Some(t);
+                    self.min_clearance = t.info.min_clearance;
+                    Ok(())
+                }
+                Err(e) => Err(e),
+            },
+            Job::Stop => Ok(()),
+        };
+        self.error = result.err();
     }
 
-    fn start(slot: &mut Slot, obs: &mut [Real]) -> Result<()> {
-        let seed = slot.rng.random::<u64>();
-        slot.env.reset(seed, obs)?;
-        slot.needs_reset = false;
+    fn start(&mut self) -> Result<()> {
+        let seed = self.rng.random::<u64>();
+        self.env.reset(seed, &mut self.observation)?;
+        self.needs_reset = false;
+        self.transition = None;
+        self.min_clearance = self.env.simulator().clearances().min_clearance();
         Ok(())
+    }
+}
+
+/// Runs the current job on environments taken `grain` at a time until none is left.
+fn take_and_run(shared: &Shared, job: Job, action_len: usize, grain: usize) {
+    let actions = shared.actions.read().unwrap_or_else(std::sync::PoisonError::into_inner);
+    loop {
+        let first = shared.next.fetch_add(grain, Ordering::AcqRel);
+        if first >= shared.slots.len() {
+            return;
+        }
+        for slot in shared.slots.iter().skip(first).take(grain) {
+            lock(slot).run(job, &actions, action_len);
+        }
     }
 }
 
@@ -154,6 +160,7 @@ pub struct VectorEnv {
     len: usize,
     observation_len: usize,
     action_len: usize,
+    grain: usize,
     reset_once: bool,
 }
 
@@ -172,38 +179,42 @@ impl VectorEnv {
             });
         }
         let threads = threads.min(len);
-        let mut slots = (0..len)
+        let slots = (0..len)
             .map(|i| {
+                let env = NullSpaceEnv::new(config.clone(), source)?;
                 Ok(Slot {
-                    env: NullSpaceEnv::new(config.clone(), source)?,
+                    index: i,
+                    observation: vec![0.0; env.observation_len()],
+                    env,
                     rng: StdRng::seed_from_u64(i as u64),
                     needs_reset: true,
+                    transition: None,
+                    min_clearance: 0.0,
+                    error: None,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
         let observation_len = slots[0].env.observation_len();
         let action_len = slots[0].env.action_len();
-        let mut chunks = Vec::with_capacity(threads);
-        for t in (0..threads).rev() {
-            let first = t * len / threads;
-            let taken: Vec<Slot> = slots.drain(first..).collect();
-            let n = taken.len();
-            chunks.push(Chunk { first, slots: taken, out: VectorOutputs::new(n, observation_len), error: None });
-        }
-        chunks.reverse();
         let shared = Arc::new(Shared {
-            chunks: chunks.into_iter().map(Mutex::new).collect(),
+            slots: slots.into_iter().map(Mutex::new).collect(),
             actions: RwLock::new(vec![0.0; len * action_len]),
             job: Mutex::new(Job::Step),
-            start: Barrier::new(threads),
-            done: Barrier::new(threads),
+            next: AtomicUsize::new(0),
+            generation: AtomicU64::new(0),
+            finished: AtomicUsize::new(0),
+            sleep: Mutex::new(()),
+            wake: Condvar::new(),
         });
+        // Four takes per thread on average: few enough that taking costs little, enough that a reset
+        // in one take is made up by the others.
+        let grain = len.div_ceil(4 * threads);
         let workers = (1..threads)
             .map(|t| {
                 let shared = Arc::clone(&shared);
                 std::thread::Builder::new()
                     .name(format!("spacebot-vector-{t}"))
-                    .spawn(move || worker(&shared, t, observation_len, action_len))
+                    .spawn(move || worker(&shared, action_len, grain))
                     .map_err(|e| Error::InvalidConfig { message: format!("cannot start a worker thread: {e}") })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -214,6 +225,7 @@ impl VectorEnv {
             len,
             observation_len,
             action_len,
+            grain,
             reset_once: false,
         })
     }
@@ -284,33 +296,39 @@ impl VectorEnv {
 
     fn run(&mut self, job: Job) -> Result<()> {
         *lock(&self.shared.job) = job;
-        let threads = self.threads();
-        if threads > 1 {
-            self.shared.start.wait();
+        self.shared.next.store(0, Ordering::Release);
+        let workers = self.workers.len();
+        if workers > 0 {
+            self.shared.finished.store(0, Ordering::Release);
+            release(&self.shared);
         }
-        {
-            let actions = self.shared.actions.read().unwrap_or_else(std::sync::PoisonError::into_inner);
-            lock(&self.shared.chunks[0]).run(job, &actions, self.observation_len, self.action_len);
-        }
-        if threads > 1 {
-            self.shared.done.wait();
+        take_and_run(&self.shared, job, self.action_len, self.grain);
+        let mut spins = 0;
+        while self.shared.finished.load(Ordering::Acquire) < workers {
+            if spins < SPIN {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
         }
         let mut first_error = None;
-        for chunk in &self.shared.chunks {
-            let mut chunk = lock(chunk);
-            let (first, n) = (chunk.first, chunk.slots.len());
-            let o = &mut self.outputs;
-            let w = self.observation_len;
-            o.observations[first * w..(first + n) * w].copy_from_slice(&chunk.out.observations);
-            o.rewards[first..first + n].copy_from_slice(&chunk.out.rewards);
-            o.terminated[first..first + n].copy_from_slice(&chunk.out.terminated);
-            o.truncated[first..first + n].copy_from_slice(&chunk.out.truncated);
-            o.success[first..first + n].copy_from_slice(&chunk.out.success);
-            o.collision[first..first + n].copy_from_slice(&chunk.out.collision);
-            o.min_clearance[first..first + n].copy_from_slice(&chunk.out.min_clearance);
-            o.reset[first..first + n].copy_from_slice(&chunk.out.reset);
-            if first_error.is_none() {
-                first_error = chunk.error.take();
+        let (o, w) = (&mut self.outputs, self.observation_len);
+        for (i, slot) in self.shared.slots.iter().enumerate() {
+            let mut slot = lock(slot);
+            o.observations[i * w..(i + 1) * w].copy_from_slice(&slot.observation);
+            let t = slot.transition;
+            o.rewards[i] = t.map_or(0.0, |t| t.reward);
+            o.terminated[i] = t.is_some_and(|t| t.terminated);
+            o.truncated[i] = t.is_some_and(|t| t.truncated);
+            o.success[i] = t.is_some_and(|t| t.info.success);
+            o.collision[i] = t.is_some_and(|t| t.info.collision);
+            o.min_clearance[i] = slot.min_clearance;
+            o.reset[i] = t.is_none();
+            if first_error.is_none()
+                && let Some(e) = slot.error.take()
+            {
+                first_error = Some((i, e));
             }
         }
         match first_error {
@@ -323,18 +341,41 @@ impl VectorEnv {
     }
 }
 
-fn worker(shared: &Shared, t: usize, observation_len: usize, action_len: usize) {
+/// Starts the job set in `shared.job` on every worker.
+fn release(shared: &Shared) {
+    shared.generation.fetch_add(1, Ordering::AcqRel);
+    // Under the lock, so that a worker between its last look and its sleep cannot miss the change.
+    let _guard = lock(&shared.sleep);
+    shared.wake.notify_all();
+}
+
+fn worker(shared: &Shared, action_len: usize, grain: usize) {
+    let mut seen = 0;
     loop {
-        shared.start.wait();
+        let mut spins = 0;
+        loop {
+            let now = shared.generation.load(Ordering::Acquire);
+            if now != seen {
+                seen = now;
+                break;
+            }
+            if spins < SPIN {
+                spins += 1;
+                std::hint::spin_loop();
+                continue;
+            }
+            let guard = lock(&shared.sleep);
+            if shared.generation.load(Ordering::Acquire) == seen {
+                // A spurious wake-up only loops back to the look above.
+                drop(shared.wake.wait(guard).unwrap_or_else(std::sync::PoisonError::into_inner));
+            }
+        }
         let job = *lock(&shared.job);
         if job == Job::Stop {
             return;
         }
-        {
-            let actions = shared.actions.read().unwrap_or_else(std::sync::PoisonError::into_inner);
-            lock(&shared.chunks[t]).run(job, &actions, observation_len, action_len);
-        }
-        shared.done.wait();
+        take_and_run(shared, job, action_len, grain);
+        shared.finished.fetch_add(1, Ordering::AcqRel);
     }
 }
 
@@ -344,7 +385,7 @@ impl Drop for VectorEnv {
             return;
         }
         *lock(&self.shared.job) = Job::Stop;
-        self.shared.start.wait();
+        release(&self.shared);
         for w in self.workers.drain(..) {
             // A worker that panicked has nothing left to release.
             let _ = w.join();
