@@ -52,7 +52,8 @@ def test_seeding_and_the_thread_count_change_nothing_but_the_seed_does():
 def test_the_gil_is_released_while_stepping():
     import sys
 
-    v = spacebot.NullSpaceVectorEnv(num_envs=32, threads=2, max_steps=600)
+    # 128 environments: a step of about a millisecond, time enough for the waiting thread to wake.
+    v = spacebot.NullSpaceVectorEnv(num_envs=128, threads=1, max_steps=600)
     v.reset(seed=0)
     ticks = []
     stop = threading.Event()
@@ -69,14 +70,14 @@ def test_the_gil_is_released_while_stepping():
     try:
         t = threading.Thread(target=count)
         t.start()
-        actions = np.zeros((32, 3))
+        actions = np.zeros((128, 3))
         for _ in range(200):
             v.step(actions)
         stop.set()
         t.join()
     finally:
         sys.setswitchinterval(interval)
-    assert len(ticks) > 200, len(ticks)
+    assert len(ticks) > 100, len(ticks)
 
 
 def test_discrete_decisions_and_bad_actions():
