@@ -124,3 +124,18 @@ def test_the_readme_example_runs(root, monkeypatch):
     code = section[start : section.index("```", start)]
     monkeypatch.chdir(root)
     exec(compile(code, "README.md", "exec"), {})
+
+
+def test_every_committed_model_loads_and_acts(root):
+    dirs = sorted(p.parent for name in ("actor.json", "ensemble.json") for p in (root / "models").rglob(name))
+    assert len(dirs) >= 10
+    for model in dirs:
+        if (model / "actor.json").exists() and (model.parent / "ensemble.json").exists():
+            continue  # a member, loaded with its ensemble
+        policy = spacebot.ModelPolicy.load(str(model))
+        interface = policy.interface
+        env = spacebot.NullSpaceEnv(state=interface["state"], action=interface["action"], action_repeat=interface["action_repeat"])
+        observation, _ = env.reset(seed=0)
+        action = policy(observation)
+        assert action.shape == (1 if interface["action"] != "joint" else 3,), model
+        assert np.all(np.abs(action) <= 1.0), model
