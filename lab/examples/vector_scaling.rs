@@ -11,6 +11,17 @@ fn main() {
     let envs = args.first().copied().unwrap_or(16);
     let steps = args.get(1).copied().unwrap_or(5_000);
     let source = DistributionSource { distribution: Distribution::Free, obstacles: 1 };
+    // What one reset (drawing and starting an episode) costs, against one step.
+    {
+        use spacebot_rl::{Environment, NullSpaceEnv};
+        let mut env = NullSpaceEnv::new(EnvConfig::default(), source).expect("env");
+        let mut obs = vec![0.0; env.observation_len()];
+        let started = std::time::Instant::now();
+        for seed in 0..500 {
+            env.reset(seed, &mut obs).expect("reset");
+        }
+        println!("one reset: {:.1} us", started.elapsed().as_secs_f64() / 500.0 * 1e6);
+    }
     for threads in [1, 2, 1, 2] {
         let mut v = VectorEnv::new(&EnvConfig::default(), source, envs, threads).expect("vector");
         v.reset(Some(0)).expect("reset");

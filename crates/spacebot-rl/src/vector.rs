@@ -2,9 +2,9 @@
 //! next-step autoreset of Gymnasium 1.x: the step after an episode ends ignores that environment's
 //! action and returns the first observation of its next episode, reward 0 and both flags false.
 //!
-//! The calling thread and the workers take the environments one by one from a shared counter until
-//! none is left (a reset, which draws an episode, costs many steps: fixed chunks would wait on it). The
-//! workers live as long as the vector, so a step spawns
+//! Each thread (the calling one and the workers) has a home range of environments; it steps those one
+//! after another, then takes any left in the others' ranges, so that an environment stays in its
+//! home core's cache and a thread that falls behind is helped. The workers live as long as the vector, so a step spawns
 //! nothing, and a step in which no episode starts allocates nothing (a reset draws and builds an
 //! episode, which does). A step is a few tens of microseconds, the time a sleeping thread takes to
 //! wake on this kind of machine, so the workers spin for the next step a while (`SPIN`) before they
@@ -81,9 +81,10 @@ struct Shared {
     slots: Vec<Mutex<Slot>>,
     actions: RwLock<Vec<Real>>,
     job: Mutex<Job>,
-    /// The next environment a thread takes for the current job: each thread takes one after another
-    /// until none is left, so that a costly reset does not hold the others back.
-    next: AtomicUsize,
+    /// Per thread, its home range of environments `[first, end)` and the next one to take: a thread
+    /// takes its own one after another, then those left in the others' ranges.
+    ranges: Vec<(usize, usize)>,
+    cursors: Vec<AtomicUsize>,
     /// Raised once per job: a worker that sees it change runs the job.
     generation: AtomicU64,
     /// Workers done with the current job.
@@ -136,16 +137,20 @@ impl Slot {
     }
 }
 
-/// Runs the current job on environments taken `grain` at a time until none is left.
-fn take_and_run(shared: &Shared, job: Job, action_len: usize, grain: usize) {
+/// Runs the current job for thread `t`: the environments of its home range one after another, then
+/// any left in the other threads' ranges (an environment stays on its home thread, and its data in
+/// that core's cache, unless its thread falls behind).
+fn take_and_run(shared: &Shared, job: Job, action_len: usize, t: usize) {
     let actions = shared.actions.read().unwrap_or_else(std::sync::PoisonError::into_inner);
-    loop {
-        let first = shared.next.fetch_add(grain, Ordering::AcqRel);
-        if first >= shared.slots.len() {
-            return;
-        }
-        for slot in shared.slots.iter().skip(first).take(grain) {
-            lock(slot).run(job, &actions, action_len);
+    let threads = shared.ranges.len();
+    for c in (t..threads).chain(0..t) {
+        let (first, end) = shared.ranges[c];
+        loop {
+            let i = first + shared.cursors[c].fetch_add(1, Ordering::AcqRel);
+            if i >= end {
+                break;
+            }
+            lock(&shared.slots[i]).run(job, &actions, action_len);
         }
     }
 }
@@ -160,7 +165,6 @@ pub struct VectorEnv {
     len: usize,
     observation_len: usize,
     action_len: usize,
-    grain: usize,
     reset_once: bool,
 }
 
@@ -200,21 +204,19 @@ impl VectorEnv {
             slots: slots.into_iter().map(Mutex::new).collect(),
             actions: RwLock::new(vec![0.0; len * action_len]),
             job: Mutex::new(Job::Step),
-            next: AtomicUsize::new(0),
+            ranges: (0..threads).map(|t| (t * len / threads, (t + 1) * len / threads)).collect(),
+            cursors: (0..threads).map(|_| AtomicUsize::new(0)).collect(),
             generation: AtomicU64::new(0),
             finished: AtomicUsize::new(0),
             sleep: Mutex::new(()),
             wake: Condvar::new(),
         });
-        // Four takes per thread on average: few enough that taking costs little, enough that a reset
-        // in one take is made up by the others.
-        let grain = len.div_ceil(4 * threads);
         let workers = (1..threads)
             .map(|t| {
                 let shared = Arc::clone(&shared);
                 std::thread::Builder::new()
                     .name(format!("spacebot-vector-{t}"))
-                    .spawn(move || worker(&shared, action_len, grain))
+                    .spawn(move || worker(&shared, action_len, t))
                     .map_err(|e| Error::InvalidConfig { message: format!("cannot start a worker thread: {e}") })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -225,7 +227,6 @@ impl VectorEnv {
             len,
             observation_len,
             action_len,
-            grain,
             reset_once: false,
         })
     }
@@ -296,13 +297,15 @@ impl VectorEnv {
 
     fn run(&mut self, job: Job) -> Result<()> {
         *lock(&self.shared.job) = job;
-        self.shared.next.store(0, Ordering::Release);
+        for cursor in &self.shared.cursors {
+            cursor.store(0, Ordering::Release);
+        }
         let workers = self.workers.len();
         if workers > 0 {
             self.shared.finished.store(0, Ordering::Release);
             release(&self.shared);
         }
-        take_and_run(&self.shared, job, self.action_len, self.grain);
+        take_and_run(&self.shared, job, self.action_len, 0);
         let mut spins = 0;
         while self.shared.finished.load(Ordering::Acquire) < workers {
             if spins < SPIN {
@@ -349,7 +352,7 @@ fn release(shared: &Shared) {
     shared.wake.notify_all();
 }
 
-fn worker(shared: &Shared, action_len: usize, grain: usize) {
+fn worker(shared: &Shared, action_len: usize, t: usize) {
     let mut seen = 0;
     loop {
         let mut spins = 0;
@@ -374,7 +377,7 @@ fn worker(shared: &Shared, action_len: usize, grain: usize) {
         if job == Job::Stop {
             return;
         }
-        take_and_run(shared, job, action_len, grain);
+        take_and_run(shared, job, action_len, t);
         shared.finished.fetch_add(1, Ordering::AcqRel);
     }
 }
