@@ -27,9 +27,11 @@ pub struct BenchmarkArgs {
     /// Episodes per set (the family's sets have 500; fewer only for a quick look).
     #[arg(long, default_value_t = 500)]
     episodes: usize,
-    /// Obstacles per episode.
-    #[arg(long, default_value_t = 1)]
-    obstacles: usize,
+    /// Obstacles per episode; several counts, comma separated (`1,2,3`), benchmark each into
+    /// `OUT/obstacles-K/` and draw the success by obstacle count (`OUT/success-by-obstacles.png`,
+    /// with `OUT/summary.md`).
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    obstacles: Vec<usize>,
     /// Compare every policy with this one only (default: every pair).
     #[arg(long)]
     baseline: Option<String>,
@@ -94,6 +96,104 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
             "the test family gives final figures only: say why it is evaluated with --purpose \"...\" (and log it in docs/journal)"
         );
     }
+    if args.obstacles.is_empty() {
+        bail!("--obstacles names no count");
+    }
+    outdir::writable(&args.out)?;
+    if let [count] = args.obstacles[..] {
+        benchmark_count(args, family, purpose, count, &args.out)?;
+        return Ok(());
+    }
+    let mut reports = Vec::new();
+    for &count in &args.obstacles {
+        let out = args.out.join(format!("obstacles-{count}"));
+        outdir::writable(&out)?;
+        reports.push((count, benchmark_count(args, family, purpose, count, &out)?));
+    }
+    by_obstacle_count(&args.out, &reports)
+}
+
+/// One method's success (%, with its 95% interval) at each obstacle count: a policy's Wilson interval
+/// over episodes, a group of runs' t interval over its runs.
+type MethodRow = (String, Vec<spacebot_bench::stats::Interval>);
+
+fn method_rows(reports: &[(usize, spacebot_bench::BenchmarkReport)]) -> Vec<MethodRow> {
+    let mut rows: Vec<MethodRow> = Vec::new();
+    for (_, report) in reports {
+        let named = report
+            .policies
+            .iter()
+            .map(|p| (format!("`{}`", p.policy), p.success_rate))
+            .chain(report.runs.iter().map(|g| (format!("{} ({} runs)", g.label, g.runs.len()), g.mean)));
+        for (name, interval) in named {
+            match rows.iter_mut().find(|(n, _)| *n == name) {
+                Some((_, v)) => v.push(interval),
+                None => rows.push((name, vec![interval])),
+            }
+        }
+    }
+    rows
+}
+
+/// The summary of a benchmark at several obstacle counts: a markdown table and the bar figure.
+fn by_obstacle_count(out: &std::path::Path, reports: &[(usize, spacebot_bench::BenchmarkReport)]) -> Result<()> {
+    let rows = method_rows(reports);
+    let counts: Vec<usize> = reports.iter().map(|(c, _)| *c).collect();
+    let first = &reports[0].1;
+    let mut md = format!(
+        "# Success by obstacle count\n\n`{}`, the {} family, {} episodes per count; revision `{}`. A policy's \
+         success with its 95% Wilson interval; a group of runs' mean over runs with Student's t interval \
+         (for a moving distribution the share of the ceiling is the success rate).\n\n| method |",
+        first.distribution.name(),
+        if first.family == Family::Test { "test" } else { "development" },
+        first.episodes,
+        git_revision()
+    );
+    for c in &counts {
+        md.push_str(&format!(" {c} obstacle(s) |"));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(counts.len()));
+    md.push('\n');
+    for (name, values) in &rows {
+        md.push_str(&format!("| {name} |"));
+        for v in values {
+            md.push_str(&format!(" {:.1}% ({:.1}-{:.1}) |", 100.0 * v.estimate, 100.0 * v.lo, 100.0 * v.hi));
+        }
+        md.push('\n');
+    }
+    let path = out.join("summary.md");
+    spacebot_dyn::write_atomic(&path, md.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+    let categories: Vec<String> = counts.iter().map(|c| format!("{c} obstacle(s)")).collect();
+    let series: Vec<(String, Vec<f64>)> = rows
+        .iter()
+        .map(|(name, values)| (name.replace('`', ""), values.iter().map(|v| 100.0 * v.estimate).collect()))
+        .collect();
+    let png = out.join("success-by-obstacles.png");
+    crate::charts::bars(
+        &png,
+        &format!(
+            "success by obstacle count, {} ({} family)",
+            first.distribution.name(),
+            if first.family == Family::Test { "test" } else { "development" }
+        ),
+        "success [%]",
+        &categories,
+        &series,
+        (0.0, 100.0),
+    )?;
+    println!("{md}");
+    println!("wrote {} and {}", path.display(), png.display());
+    Ok(())
+}
+
+fn benchmark_count(
+    args: &BenchmarkArgs,
+    family: Family,
+    purpose: Option<&str>,
+    obstacles: usize,
+    out: &std::path::Path,
+) -> Result<spacebot_bench::BenchmarkReport> {
     let threads = match args.threads {
         Some(0) => bail!("--threads must be at least 1"),
         Some(n) => n,
@@ -105,7 +205,7 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         family,
         sets: args.sets,
         episodes_per_set: args.episodes,
-        obstacles: args.obstacles,
+        obstacles,
         threads,
         latency_episodes: args.latency_episodes,
         baseline: args.baseline.clone(),
@@ -119,7 +219,6 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         }),
         ..BenchmarkConfig::default()
     };
-    outdir::writable(&args.out)?;
     let description = spacebot_dyn::ParameterSet::Paper.description();
     let started = std::time::Instant::now();
     let report = spacebot_bench::benchmark(&description, &config, &args.policies, &groups, |what| {
@@ -135,7 +234,7 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         "wall_s": started.elapsed().as_secs_f64(),
         "report": report,
     });
-    let json = args.out.join("benchmark.json");
+    let json = out.join("benchmark.json");
     spacebot_dyn::write_atomic(&json, serde_json::to_string_pretty(&value)?.as_bytes())
         .with_context(|| format!("cannot write {}", json.display()))?;
     let mut markdown = format!(
@@ -143,11 +242,11 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         purpose.map(|p| format!("; purpose: {p}")).unwrap_or_default()
     );
     markdown.push_str(&report.to_markdown());
-    let md = args.out.join("benchmark.md");
+    let md = out.join("benchmark.md");
     spacebot_dyn::write_atomic(&md, markdown.as_bytes()).with_context(|| format!("cannot write {}", md.display()))?;
     println!("{}", report.to_markdown());
     println!("wrote {} and {} in {:.1} s", json.display(), md.display(), started.elapsed().as_secs_f64());
-    Ok(())
+    Ok(report)
 }
 
 #[cfg(test)]

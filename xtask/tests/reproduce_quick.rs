@@ -140,3 +140,26 @@ fn agents_beyond_the_paper_are_evaluated_on_the_same_episodes() {
     assert_valid_png(&out.join("e5_beyond_copy.png"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_benchmark_at_several_obstacle_counts_writes_each_count_a_summary_and_the_bars() {
+    let out = std::env::temp_dir().join(format!("spacebot-bench-counts-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["benchmark", "--policies", "none,gpm-steepest", "--distribution", "moving", "--obstacles", "1,2"])
+        .args(["--sets", "1", "--episodes", "6", "--latency-episodes", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    for count in [1, 2] {
+        let md = std::fs::read_to_string(out.join(format!("obstacles-{count}/benchmark.md"))).unwrap();
+        assert!(md.contains(&format!("({count} obstacle(s))")), "{md}");
+    }
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("| 1 obstacle(s) | 2 obstacle(s) |"), "{summary}");
+    // Standing still lets every accepted moving episode collide.
+    assert!(summary.contains("| `none` | 0.0% (0.0-"), "{summary}");
+    assert_valid_png(&out.join("success-by-obstacles.png"));
+    let _ = std::fs::remove_dir_all(&out);
+}
