@@ -67,6 +67,12 @@ pub struct BenchmarkArgs {
     /// Seed of the measurement noise.
     #[arg(long, default_value_t = 0)]
     noise_seed: u64,
+    /// Run the robustness set instead of one setting: clean, obstacle positions with sigma 1 mm, joint
+    /// angles with sigma 0.1 deg, one and two periods of latency, 1 mm and one period together; each
+    /// into `OUT/robustness-NAME/`, with `OUT/robustness.md` (each method's success under each, and its
+    /// loss against clean).
+    #[arg(long, conflicts_with_all = ["noise_position_mm", "noise_q_deg", "latency_periods"])]
+    robustness: bool,
     /// Output folder for `benchmark.json` and `benchmark.md`.
     #[arg(long, default_value = "out/benchmark")]
     out: PathBuf,
@@ -100,24 +106,93 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         bail!("--obstacles names no count");
     }
     outdir::writable(&args.out)?;
+    let given = spacebot_bench::perturb::PerturbConfig {
+        position_sigma: args.noise_position_mm * 1e-3,
+        q_sigma: args.noise_q_deg.to_radians(),
+        latency: args.latency_periods,
+        seed: args.noise_seed,
+    };
+    if args.robustness {
+        let [count] = args.obstacles[..] else { bail!("--robustness takes one --obstacles count") };
+        let mut reports = Vec::new();
+        for (name, position_mm, q_deg, latency) in ROBUSTNESS {
+            let out = args.out.join(format!("robustness-{name}"));
+            outdir::writable(&out)?;
+            let perturb = spacebot_bench::perturb::PerturbConfig {
+                position_sigma: position_mm * 1e-3,
+                q_sigma: q_deg.to_radians(),
+                latency,
+                seed: args.noise_seed,
+            };
+            reports.push((name, benchmark_count(args, family, purpose, count, perturb, &out)?));
+        }
+        return robustness_table(&args.out, &reports);
+    }
     if let [count] = args.obstacles[..] {
-        benchmark_count(args, family, purpose, count, &args.out)?;
+        benchmark_count(args, family, purpose, count, given, &args.out)?;
         return Ok(());
     }
     let mut reports = Vec::new();
     for &count in &args.obstacles {
         let out = args.out.join(format!("obstacles-{count}"));
         outdir::writable(&out)?;
-        reports.push((count, benchmark_count(args, family, purpose, count, &out)?));
+        reports.push((count, benchmark_count(args, family, purpose, count, given, &out)?));
     }
     by_obstacle_count(&args.out, &reports)
+}
+
+/// The robustness set: a name, obstacle-position noise (mm, one sigma), joint-angle noise (deg) and the
+/// latency (control periods) between an observation and its command.
+const ROBUSTNESS: [(&str, f64, f64, usize); 6] = [
+    ("clean", 0.0, 0.0, 0),
+    ("position-1mm", 1.0, 0.0, 0),
+    ("q-0.1deg", 0.0, 0.1, 0),
+    ("latency-1", 0.0, 0.0, 1),
+    ("latency-2", 0.0, 0.0, 2),
+    ("position-1mm-latency-1", 1.0, 0.0, 1),
+];
+
+/// Each method's success under each setting of the robustness set, and its loss against clean.
+fn robustness_table(out: &std::path::Path, reports: &[(&str, spacebot_bench::BenchmarkReport)]) -> Result<()> {
+    let rows = method_rows(reports);
+    let first = &reports[0].1;
+    let mut md = format!(
+        "# Robustness\n\n`{}` ({} obstacle(s)), the {} family, {} episodes; revision `{}`. Success with its 95% \
+         interval under each setting (the same noise draw for every method), then the points lost against \
+         clean.\n\n| method |",
+        first.distribution.name(),
+        first.obstacles,
+        if first.family == Family::Test { "test" } else { "development" },
+        first.episodes,
+        git_revision()
+    );
+    for (name, _) in reports {
+        md.push_str(&format!(" {name} |"));
+    }
+    md.push_str(" worst loss |\n|---|");
+    md.push_str(&"---|".repeat(reports.len() + 1));
+    md.push('\n');
+    for (name, values) in &rows {
+        md.push_str(&format!("| {name} |"));
+        for v in values {
+            md.push_str(&format!(" {:.1}% ({:.1}-{:.1}) |", 100.0 * v.estimate, 100.0 * v.lo, 100.0 * v.hi));
+        }
+        let clean = values[0].estimate;
+        let worst = values.iter().map(|v| clean - v.estimate).fold(0.0, f64::max);
+        md.push_str(&format!(" {:.1} points |\n", 100.0 * worst));
+    }
+    let path = out.join("robustness.md");
+    spacebot_dyn::write_atomic(&path, md.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+    println!("{md}");
+    println!("wrote {}", path.display());
+    Ok(())
 }
 
 /// One method's success (%, with its 95% interval) at each obstacle count: a policy's Wilson interval
 /// over episodes, a group of runs' t interval over its runs.
 type MethodRow = (String, Vec<spacebot_bench::stats::Interval>);
 
-fn method_rows(reports: &[(usize, spacebot_bench::BenchmarkReport)]) -> Vec<MethodRow> {
+fn method_rows<K>(reports: &[(K, spacebot_bench::BenchmarkReport)]) -> Vec<MethodRow> {
     let mut rows: Vec<MethodRow> = Vec::new();
     for (_, report) in reports {
         let named = report
@@ -192,6 +267,7 @@ fn benchmark_count(
     family: Family,
     purpose: Option<&str>,
     obstacles: usize,
+    perturb: spacebot_bench::perturb::PerturbConfig,
     out: &std::path::Path,
 ) -> Result<spacebot_bench::BenchmarkReport> {
     let threads = match args.threads {
@@ -211,12 +287,7 @@ fn benchmark_count(
         baseline: args.baseline.clone(),
         bootstrap_seed: args.bootstrap_seed,
         shield_runs: args.shield_runs,
-        perturb: Some(spacebot_bench::perturb::PerturbConfig {
-            position_sigma: args.noise_position_mm * 1e-3,
-            q_sigma: args.noise_q_deg.to_radians(),
-            latency: args.latency_periods,
-            seed: args.noise_seed,
-        }),
+        perturb: Some(perturb),
         ..BenchmarkConfig::default()
     };
     let description = spacebot_dyn::ParameterSet::Paper.description();

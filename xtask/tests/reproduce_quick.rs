@@ -163,3 +163,27 @@ fn a_benchmark_at_several_obstacle_counts_writes_each_count_a_summary_and_the_ba
     assert_valid_png(&out.join("success-by-obstacles.png"));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn the_robustness_set_runs_every_setting_and_tabulates_the_losses() {
+    let out = std::env::temp_dir().join(format!("spacebot-bench-robust-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["benchmark", "--policies", "none,gpm-steepest", "--distribution", "moving", "--robustness"])
+        .args(["--sets", "1", "--episodes", "6", "--latency-episodes", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let table = std::fs::read_to_string(out.join("robustness.md")).unwrap();
+    assert!(
+        table.contains(
+            "| clean | position-1mm | q-0.1deg | latency-1 | latency-2 | position-1mm-latency-1 | worst loss |"
+        ),
+        "{table}"
+    );
+    assert!(table.contains("| `none` | 0.0% (0.0-"), "{table}");
+    let md = std::fs::read_to_string(out.join("robustness-position-1mm-latency-1/benchmark.md")).unwrap();
+    assert!(md.contains("noise") || md.contains("late"), "{md}");
+    let _ = std::fs::remove_dir_all(&out);
+}
