@@ -519,6 +519,8 @@ pub fn benchmark(
         }
         let shares: Vec<Real> = figures.iter().map(|f| f.share_of_ceiling).collect();
         let mean = stats::t_interval(&shares).unwrap_or(Interval { estimate: shares[0], lo: shares[0], hi: shares[0] });
+        // With few runs the t interval may reach past 0 or 1; a share cannot.
+        let mean = Interval { lo: mean.lo.max(0.0), hi: mean.hi.min(1.0), ..mean };
         let updates: Option<Vec<u64>> = figures.iter().map(|f| f.training_updates).collect();
         let bootstrap = (dirs.len() >= 10)
             .then(|| {
