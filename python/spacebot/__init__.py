@@ -66,7 +66,8 @@ def evaluate(
     action_repeat: int = 1,
 ) -> dict:
     """Evaluates ``policy`` as ``cargo xtask evaluate`` does and returns its evaluation (the CLI's
-    ``evaluation_*.json`` as a dict: successes, collisions, timeouts, oracle_feasible, outcomes, ...).
+    ``evaluation_*.json`` as a dict: successes, collisions, timeouts, oracle_feasible, outcomes, ...,
+    with ``success_rate``, ``oracle_ceiling`` and ``fraction_of_ceiling`` as ``--json`` prints them).
 
     ``policy`` is a policy name (``gpm``, ``gpm-steepest``, ``sweep``, ``model:DIR``, ``shield:NAME``,
     see ``policy_names()``), a loaded ``ModelPolicy`` (evaluated in Rust on every thread), or any

@@ -672,7 +672,14 @@ fn evaluate(
     } else {
         return Err(err("policy must be a policy name (for example `gpm` or `model:DIR`) or a callable"));
     };
-    serde_json::to_string(&result).map_err(err)
+    let mut value = serde_json::to_value(&result).map_err(err)?;
+    if let Some(map) = value.as_object_mut() {
+        // What `cargo xtask evaluate --json` prints beside the counts.
+        map.insert("success_rate".into(), serde_json::json!(result.success_rate()));
+        map.insert("oracle_ceiling".into(), serde_json::json!(result.ceiling()));
+        map.insert("fraction_of_ceiling".into(), serde_json::json!(result.fraction_of_ceiling()));
+    }
+    serde_json::to_string(&value).map_err(err)
 }
 
 /// The classical and learned policies by name, as `--policy` takes them.

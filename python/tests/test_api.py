@@ -43,6 +43,9 @@ def test_evaluate_from_python_equals_the_cli(tmp_path, policy):
     for key in ["episodes", "successes", "collisions", "timeouts", "oracle_feasible", "successes_beyond_oracle"]:
         assert ours[key] == cli[key], key
     assert [o["success"] for o in ours["outcomes"]] == [o["success"] for o in cli["outcomes"]]
+    printed = json.loads(xtask("evaluate", "--policy", policy, "--episodes", "40", "--seed", "3", "--json"))
+    for key in ["success_rate", "oracle_ceiling", "fraction_of_ceiling", "successes", "collisions", "timeouts"]:
+        assert ours[key] == printed[key], key
 
 
 def test_a_python_callable_evaluates_as_the_same_policy_in_rust(root):
