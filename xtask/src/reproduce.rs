@@ -302,7 +302,6 @@ fn options_beyond_the_paper(c: &TrainConfig) -> String {
     let named = [
         (r.success_reward != paper.reward.success_reward, format!("success reward {}", r.success_reward)),
         (r.links_only, "links only (the literal Eq. (15))".to_string()),
-        (r.step_cost != paper.reward.step_cost, format!("a cost of {} per period until clear", r.step_cost)),
         (
             c.guided(),
             format!(

@@ -49,11 +49,6 @@ pub struct RewardConfig {
     /// Sum `r_o` over links 1..n only (the literal Eq. (15)) instead of every component, base included
     /// (the text: "the base or the links").
     pub links_only: bool,
-    /// A cost paid in every control period until the episode ends (0 in the paper). With `lambda_1 =
-    /// lambda_2 = 0` it makes the minimum-time reward: every period not yet clear costs `step_cost`,
-    /// success ends the costs, and a collision penalty beyond `k step_cost / (1 - gamma)` (`k` periods
-    /// per decision) makes any collision dearer than lingering for ever.
-    pub step_cost: Real,
 }
 
 impl Default for RewardConfig {
@@ -66,7 +61,6 @@ impl Default for RewardConfig {
             a: -1.0,
             b: 0.0,
             links_only: false,
-            step_cost: 0.0,
         }
     }
 }
@@ -82,17 +76,11 @@ impl RewardConfig {
             ("lambda_2", self.lambda_2),
             ("collision_penalty", self.collision_penalty),
             ("success_reward", self.success_reward),
-            ("step_cost", self.step_cost),
             ("a", self.a),
             ("b", self.b),
         ];
         if let Some((name, value)) = constants.into_iter().find(|(_, v)| !v.is_finite()) {
             return Err(Error::InvalidConfig { message: format!("reward.{name} = {value} must be finite") });
-        }
-        if self.step_cost < 0.0 {
-            return Err(Error::InvalidConfig {
-                message: format!("reward.step_cost = {} must be >= 0 (a cost, paid every period)", self.step_cost),
-            });
         }
         if self.a >= self.b {
             return Err(Error::InvalidConfig {
@@ -474,8 +462,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
                 Some(end) if self.simulator.scenario().success(end, self.collided) => reward_config.success_reward,
                 _ => 0.0,
             };
-            reward +=
-                reward_config.lambda_1 * obstacle + reward_config.lambda_2 * motion + penalty - reward_config.step_cost;
+            reward += reward_config.lambda_1 * obstacle + reward_config.lambda_2 * motion + penalty;
             obstacle_reward += obstacle;
             motion_reward += motion;
             if end.is_some() {
