@@ -157,9 +157,9 @@ fn robustness_table(out: &std::path::Path, reports: &[(&str, spacebot_bench::Ben
     let rows = method_rows(reports);
     let first = &reports[0].1;
     let mut md = format!(
-        "# Robustness\n\n`{}` ({} obstacle(s)), the {} family, {} episodes; revision `{}`. Success with its 95% \
-         interval under each setting (the same noise draw for every method), then the points lost against \
-         clean.\n\n| method |",
+        "# Robustness\n\n`{}` ({} obstacle(s)), the {} family, {} episodes; revision `{}`. The share of the \
+         ceiling (in a moving scene the success rate) with its 95% interval under each setting (the same noise \
+         draw for every method), then the points lost against clean.\n\n| method |",
         first.distribution.name(),
         first.obstacles,
         if first.family == Family::Test { "test" } else { "development" },
@@ -188,17 +188,21 @@ fn robustness_table(out: &std::path::Path, reports: &[(&str, spacebot_bench::Ben
     Ok(())
 }
 
-/// One method's success (%, with its 95% interval) at each obstacle count: a policy's Wilson interval
-/// over episodes, a group of runs' t interval over its runs.
+/// One method's share of the ceiling (with its 95% interval) in each report: a policy's Wilson interval
+/// over the feasible episodes, a group of runs' t interval over its runs. In a moving scene every
+/// episode counts as feasible, so the share is the success rate.
 type MethodRow = (String, Vec<spacebot_bench::stats::Interval>);
 
 fn method_rows<K>(reports: &[(K, spacebot_bench::BenchmarkReport)]) -> Vec<MethodRow> {
     let mut rows: Vec<MethodRow> = Vec::new();
+    if !reports[0].1.distribution.is_moving() {
+        rows.push(("ceiling (the oracle's feasible share)".into(), reports.iter().map(|(_, r)| r.ceiling).collect()));
+    }
     for (_, report) in reports {
         let named = report
             .policies
             .iter()
-            .map(|p| (format!("`{}`", p.policy), p.success_rate))
+            .map(|p| (format!("`{}`", p.policy), p.share_of_ceiling))
             .chain(report.runs.iter().map(|g| (format!("{} ({} runs)", g.label, g.runs.len()), g.mean)));
         for (name, interval) in named {
             match rows.iter_mut().find(|(n, _)| *n == name) {
@@ -216,9 +220,11 @@ fn by_obstacle_count(out: &std::path::Path, reports: &[(usize, spacebot_bench::B
     let counts: Vec<usize> = reports.iter().map(|(c, _)| *c).collect();
     let first = &reports[0].1;
     let mut md = format!(
-        "# Success by obstacle count\n\n`{}`, the {} family, {} episodes per count; revision `{}`. A policy's \
-         success with its 95% Wilson interval; a group of runs' mean over runs with Student's t interval \
-         (for a moving distribution the share of the ceiling is the success rate).\n\n| method |",
+        "# Success by obstacle count\n\n`{}`, the {} family, {} episodes per count; revision `{}`. The share \
+         of the ceiling: a policy's with its 95% Wilson interval, a group of runs' mean over runs with \
+         Student's t interval. In a static scene the first row is the ceiling itself, the share of episodes \
+         the oracle calls feasible; in a moving scene the oracle decides nothing, every episode counts as \
+         feasible and the share is the success rate.\n\n| method |",
         first.distribution.name(),
         if first.family == Family::Test { "test" } else { "development" },
         first.episodes,
@@ -252,7 +258,7 @@ fn by_obstacle_count(out: &std::path::Path, reports: &[(usize, spacebot_bench::B
             first.distribution.name(),
             if first.family == Family::Test { "test" } else { "development" }
         ),
-        "success [%]",
+        if first.distribution.is_moving() { "success [%]" } else { "share of the ceiling [%] (ceiling: success)" },
         &categories,
         &series,
         (0.0, 100.0),

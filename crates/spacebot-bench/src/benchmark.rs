@@ -584,41 +584,54 @@ impl BenchmarkReport {
             (Some(a), _) => format!("seed {a}"),
             _ => String::new(),
         };
+        let moving = self.distribution.is_moving();
+        let verdict = if moving {
+            "the oracle decides no moving episode".to_string()
+        } else {
+            format!("the oracle calls {} feasible: ceiling {}", self.oracle_feasible, pct_interval(&self.ceiling))
+        };
         s.push_str(&format!(
-            "{} episodes of `{}` ({} obstacle(s)), the {} family ({}, {} set(s)); the oracle calls {} feasible: ceiling {}.\n\n",
+            "{} episodes of `{}` ({} obstacle(s)), the {} family ({}, {} set(s)); {verdict}.\n\n",
             self.episodes,
             self.distribution.name(),
             self.obstacles,
             if self.family == Family::Test { "test" } else { "development" },
             seeds,
             self.seeds.len(),
-            self.oracle_feasible,
-            pct_interval(&self.ceiling),
         ));
         if let Some(p) = &self.perturbation {
             s.push_str(&format!("Every policy measured with noise and acted late: {p}.\n\n"));
         }
-        if self.distribution.is_moving() {
+        if moving {
             s.push_str(
-                "The oracle walks static scenes and does not decide a moving episode: every one counts as feasible \
-                 (each was accepted only when its run without avoidance collides and no obstacle nears the \
-                 end-effector's line), so the share of the ceiling is the success rate. An episode succeeds when \
-                 nothing collides until the line ends.\n\n",
+                "The oracle walks static scenes only, so there is no ceiling here: each episode was accepted only \
+                 when its run without avoidance collides and no obstacle nears the end-effector's line, and \
+                 `clairvoyant` is the yardstick. An episode succeeds when nothing collides until the line ends.\n\n",
             );
+            s.push_str("| policy | learns from the oracle | success (95% Wilson) | collisions | timeouts | min clearance >= d_s - 2 mm | mean time below d_s | latency mean / median / p99 | first decision | training updates |\n");
+            s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+        } else {
+            s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | min clearance >= d_s - 2 mm | mean time below d_s | latency mean / median / p99 | first decision | training updates |\n");
+            s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         }
-        s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | min clearance >= d_s - 2 mm | mean time below d_s | latency mean / median / p99 | first decision | training updates |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in &self.policies {
+            let outcome = if moving {
+                format!("{} | {} | {}", pct_interval(&r.success_rate), r.collisions, r.timeouts)
+            } else {
+                format!(
+                    "{} | {} | {} | {} | {} | {}",
+                    pct(r.success_rate.estimate),
+                    pct_interval(&r.share_of_ceiling),
+                    r.collisions,
+                    r.timeouts,
+                    r.feasible_missed,
+                    r.successes_beyond_oracle
+                )
+            };
             s.push_str(&format!(
-                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} s | {:.1} / {:.1} / {:.1} us | {:.1} us | {} |\n",
+                "| `{}` | {} | {outcome} | {} | {:.1} s | {:.1} / {:.1} / {:.1} us | {:.1} us | {} |\n",
                 r.policy,
                 oracle_label(r.uses_oracle),
-                pct(r.success_rate.estimate),
-                pct_interval(&r.share_of_ceiling),
-                r.collisions,
-                r.timeouts,
-                r.feasible_missed,
-                r.successes_beyond_oracle,
                 pct(r.clearance_kept as Real / r.episodes.max(1) as Real),
                 r.time_below_safe_mean,
                 r.latency.mean_us,
@@ -648,18 +661,21 @@ impl BenchmarkReport {
         }
         for g in &self.runs {
             s.push_str(&format!(
-                "\nTraining runs `{}` (learns from the oracle: {}): {} run(s), mean share of the ceiling {}{}; mean collisions {:.1}; {} training updates per run.\n\n",
+                "\nTraining runs `{}` (learns from the oracle: {}): {} run(s), mean {} {}{}; mean collisions {:.1}; {} training updates per run.\n\n",
                 g.label,
                 oracle_label(g.uses_oracle),
                 g.runs.len(),
+                if moving { "success" } else { "share of the ceiling" },
                 if g.runs.len() >= 2 { format!("{} (t 95%)", pct_interval(&g.mean)) } else { pct(g.mean.estimate) },
                 g.bootstrap.map(|b| format!(", bootstrap (runs, then episodes) {}-{}", pct(b.lo), pct(b.hi))).unwrap_or_default(),
                 g.collisions_mean,
                 g.training_updates_mean.map_or_else(|| "-".to_string(), |u| format!("{u:.0}")),
             ));
-            s.push_str(
-                "| run | successes | share of ceiling | collisions | training updates |\n|---|---|---|---|---|\n",
-            );
+            s.push_str(if moving {
+                "| run | successes | success | collisions | training updates |\n|---|---|---|---|---|\n"
+            } else {
+                "| run | successes | share of ceiling | collisions | training updates |\n|---|---|---|---|---|\n"
+            });
             for r in &g.runs {
                 s.push_str(&format!(
                     "| `{}` | {} | {} | {} | {} |\n",

@@ -1,5 +1,5 @@
 //! The benchmark runner: its figures do not depend on the thread count, its families are disjoint and
-//! named, and bad requests are refused before any work.
+//! named, bad requests are refused before any work, and a moving report claims no ceiling.
 
 use spacebot_bench::benchmark::{BenchmarkConfig, Family, benchmark, family_episodes};
 use spacebot_bench::{Distribution, Error};
@@ -68,4 +68,19 @@ fn bad_requests_are_refused_before_any_work() {
     assert!(refused(names(&["gpm"]), BenchmarkConfig { sets: 0, ..small(1) }));
     let runs = vec![("empty".to_string(), Vec::new())];
     assert!(matches!(benchmark(&description, &small(1), &[], &runs, |_| {}), Err(Error::InvalidConfig { .. })));
+}
+
+#[test]
+fn a_moving_report_claims_no_ceiling_and_a_static_one_does() {
+    let description = ParameterSet::Paper.description();
+    let policies = vec!["gpm".to_string()];
+    let config = BenchmarkConfig { sets: 1, episodes_per_set: 4, latency_episodes: 1, ..BenchmarkConfig::default() };
+    let fixed = benchmark(&description, &config, &policies, &[], |_| {}).unwrap().to_markdown();
+    assert!(
+        fixed.contains("the oracle calls") && fixed.contains("share of ceiling") && fixed.contains("feasible missed")
+    );
+    let moving = BenchmarkConfig { distribution: Distribution::Moving, ..config };
+    let moving = benchmark(&description, &moving, &policies, &[], |_| {}).unwrap().to_markdown();
+    assert!(moving.contains("the oracle decides no moving episode"), "{moving}");
+    assert!(!moving.contains("ceiling (") && !moving.contains("feasible missed") && !moving.contains("beyond oracle"));
 }
