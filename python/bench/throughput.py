@@ -43,7 +43,7 @@ def per_step(env_step, reset, steps: int) -> float:
 def single(steps: int, repeats: int) -> dict:
     env = spacebot.NullSpaceEnv()
     native = env.native
-    rust = best(repeats, lambda: native.time_steps(steps, list(ACTION)))
+    rust = best(repeats, lambda: native._bench_time_steps(steps, list(ACTION)))
     seed = iter(range(10**9))
 
     def native_step():

@@ -260,18 +260,19 @@ impl PyEnv {
         action: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<Real>>, Real, bool, bool, bool, bool, Real, usize, Bound<'py, PyArray1<Real>>)>
     {
+        let expected = self.action.len();
+        let wrong = |got: usize| err(format!("action has length {got}, expected {expected}"));
         if let Ok(array) = action.extract::<PyReadonlyArray1<'py, Real>>() {
             let slice = array.as_slice().map_err(err)?;
-            if slice.len() != self.action.len() {
-                return Err(err(format!("action has length {}, expected {}", slice.len(), self.action.len())));
+            if slice.len() != expected {
+                return Err(wrong(slice.len()));
             }
             self.action.copy_from_slice(slice);
         } else {
-            let values: Vec<Real> = action
-                .extract()
-                .map_err(|_| err(format!("action must be a sequence of {} numbers", self.action.len())))?;
-            if values.len() != self.action.len() {
-                return Err(err(format!("action has length {}, expected {}", values.len(), self.action.len())));
+            let values: Vec<Real> =
+                action.extract().map_err(|_| err(format!("action must be a sequence of {expected} numbers")))?;
+            if values.len() != expected {
+                return Err(wrong(values.len()));
             }
             self.action.copy_from_slice(&values);
         }
@@ -292,7 +293,7 @@ impl PyEnv {
     /// Benchmark helper: steps the environment `steps` times in Rust with the fixed `action` (a new
     /// episode, from seeds 0, 1, ..., whenever one ends; resets not timed) and returns the mean seconds
     /// of one step, the Rust step that `step` wraps.
-    fn time_steps(&mut self, py: Python<'_>, steps: usize, action: Vec<Real>) -> PyResult<Real> {
+    fn _bench_time_steps(&mut self, py: Python<'_>, steps: usize, action: Vec<Real>) -> PyResult<Real> {
         finite("action", &action, self.action.len())?;
         let (env, observation) = (&mut self.env, &mut self.observation);
         py.detach(|| -> spacebot_rl::Result<Real> {
@@ -708,6 +709,17 @@ struct PyBaseline {
     phi: JointVector,
 }
 
+impl PyBaseline {
+    /// The policy's `phi_dot` in `env`'s current state, into `self.phi`.
+    fn act(&mut self, env: &PyEnv) -> PyResult<()> {
+        let o = env.env.simulator().observation();
+        if self.phi.len() != o.robot.joints() {
+            self.phi = JointVector::zeros(o.robot.joints());
+        }
+        self.policy.act(&o, &mut self.phi).map_err(err)
+    }
+}
+
 #[pymethods]
 impl PyBaseline {
     #[new]
@@ -730,11 +742,7 @@ impl PyBaseline {
 
     /// The joint-space `phi_dot` (rad/s) the policy chooses in `env`'s current state.
     fn phi_dot<'py>(&mut self, py: Python<'py>, env: &PyEnv) -> PyResult<Bound<'py, PyArray1<Real>>> {
-        let o = env.env.simulator().observation();
-        if self.phi.len() != o.robot.joints() {
-            self.phi = JointVector::zeros(o.robot.joints());
-        }
-        self.policy.act(&o, &mut self.phi).map_err(err)?;
+        self.act(env)?;
         Ok(PyArray1::from_slice(py, self.phi.as_slice()))
     }
 
@@ -742,11 +750,8 @@ impl PyBaseline {
     /// (clipped to [-1, 1]) for the joint action; its speed along the null vector for `null-speed`; the
     /// nearest decision for `null-speed-discrete`.
     fn __call__<'py>(&mut self, py: Python<'py>, env: &PyEnv) -> PyResult<Bound<'py, PyArray1<Real>>> {
+        self.act(env)?;
         let o = env.env.simulator().observation();
-        if self.phi.len() != o.robot.joints() {
-            self.phi = JointVector::zeros(o.robot.joints());
-        }
-        self.policy.act(&o, &mut self.phi).map_err(err)?;
         let phi_max = o.phi_max;
         let action: Vec<Real> = match env.env.config().action {
             ActionKind::Joint => self.phi.iter().map(|p| (p / phi_max).clamp(-1.0, 1.0)).collect(),

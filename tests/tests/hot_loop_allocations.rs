@@ -1,8 +1,6 @@
 //! One control step (propagation in both modes plus all distances), one closed-loop step of the planner
 //! with GPM, and one RL environment step do not allocate.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::ops::ControlFlow;
 
 use nalgebra::{Vector2, Vector3};
@@ -11,36 +9,15 @@ use spacebot_dyn::{
     Command, FreeFloatingRobot, GeneralizedJacobian, ParameterSet, PropagationConfig, Propagator, RobotState,
 };
 use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
-
-/// Counts the allocations of each thread (tests run in parallel threads; each counts only its own).
-struct Counting;
-
-thread_local! {
-    static THREAD_ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-/// This thread's allocations so far.
-fn allocations() -> usize {
-    THREAD_ALLOCATIONS.with(Cell::get)
-}
-
-// SAFETY: defers to the system allocator; only a counter is added.
-#[allow(unsafe_code)] // A counting global allocator is the only way to observe allocations.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        // `try_with`: the thread-local may already be gone while a thread shuts down.
-        let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use spacebot_tests::alloc::{Counting, thread_allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
+
+/// This thread's allocations so far.
+fn allocations() -> usize {
+    thread_allocations()
+}
 
 #[test]
 fn a_control_step_with_distances_does_not_allocate() {

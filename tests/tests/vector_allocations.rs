@@ -1,29 +1,9 @@
 //! One step of the vector environment, on two threads, allocates nothing while no episode starts. Its
 //! own test binary: the counter counts every thread's allocations, so no other test may run beside it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use spacebot_planner::episodes::Distribution;
 use spacebot_rl::{ActionKind, DistributionSource, EnvConfig, StateKind, VectorEnv};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: defers to the system allocator; only a counter is added.
-#[allow(unsafe_code)] // A counting global allocator is the only way to observe allocations.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use spacebot_tests::alloc::{Counting, all_allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -40,12 +20,12 @@ fn a_vector_step_on_two_threads_does_not_allocate() {
         // of a 600-step budget, so no step resets.
         let actions = vec![0.0; 8 * vector.action_len()];
         vector.step(&actions).unwrap();
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = all_allocations();
         for _ in 0..50 {
             let out = vector.step(&actions).unwrap();
             assert!(out.reset.iter().all(|r| !r));
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = all_allocations();
         assert_eq!(after - before, 0, "{state:?}: {} allocations in 50 vector steps", after - before);
     }
 }
