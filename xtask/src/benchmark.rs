@@ -12,10 +12,10 @@ use crate::train::git_revision;
 #[derive(clap::Args)]
 pub struct BenchmarkArgs {
     /// Policies, comma separated (`none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`,
-    /// `sweep`, `oracle-planner`, `model:DIR`, `shield:NAME`).
+    /// `sweep`, `oracle-planner`, `clairvoyant`, `model:DIR`, `shield:NAME`).
     #[arg(long, value_delimiter = ',')]
     policies: Vec<String>,
-    /// `free` or `near-start`.
+    /// `free`, `near-start`, `moving` or `e5-family`.
     #[arg(long, default_value = "free")]
     distribution: String,
     /// `dev` (base seed 0: for every choice) or `test` (base seed 1,000,000: final figures only).

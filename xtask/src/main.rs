@@ -83,7 +83,7 @@ struct SimulateArgs {
     #[arg(long, default_value = "paper-dynamic")]
     scenario: String,
     /// `none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`, `sweep`, `oracle-planner`,
-    /// `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
+    /// `clairvoyant`, `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
     #[arg(long, default_value = "none")]
     policy: String,
     /// Output folder.
@@ -94,10 +94,10 @@ struct SimulateArgs {
 #[derive(clap::Args)]
 struct EvaluateArgs {
     /// `none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`, `sweep`, `oracle-planner`,
-    /// `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
+    /// `clairvoyant`, `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
     #[arg(long, default_value = "gpm")]
     policy: String,
-    /// `free` or `near-start`.
+    /// `free`, `near-start`, `moving` or `e5-family`.
     #[arg(long, default_value = "free")]
     distribution: String,
     /// Number of episodes.

@@ -47,6 +47,9 @@ pub struct ReproduceArgs {
 /// Episode counts of a run.
 struct Counts {
     e2: usize,
+    /// `moving` episodes per obstacle count (issue 24's comparison, small here; the test family's
+    /// table is committed under docs/results/).
+    moving: usize,
     e3: usize,
     e4: usize,
     base_masses: Vec<f64>,
@@ -540,10 +543,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     }
     let model_label = if args.retrain { "trained in this run".to_string() } else { model_dir.display().to_string() };
     let counts = if args.quick {
-        Counts { e2: 4, e3: 4, e4: 12, base_masses: vec![100.0, 1000.0], payload_masses: vec![50.0, 500.0] }
+        Counts { e2: 4, moving: 3, e3: 4, e4: 12, base_masses: vec![100.0, 1000.0], payload_masses: vec![50.0, 500.0] }
     } else {
         Counts {
             e2: 100,
+            moving: 40,
             e3: 100,
             e4: 500,
             base_masses: (1..=10).map(|k| 100.0 * k as f64).collect(),
@@ -818,6 +822,30 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     }
     done(started);
 
+    // Issue 24: moving obstacles, every method side by side on a few development episodes.
+    let started = step("moving obstacles 1, 2, 3: classical, clairvoyant, RL");
+    let description = experiments::paper_robot();
+    let mut moving_policies: Vec<String> =
+        ["none", "gpm", "gpm-steepest", "sweep", "clairvoyant"].map(String::from).to_vec();
+    moving_policies.push(format!("model:{}", model_dir.display()));
+    // One agent per formulation beyond the paper (its first seed).
+    moving_policies
+        .extend(beyond.iter().filter(|b| !b.name.contains("-seed")).map(|b| format!("model:{}", b.dir.display())));
+    let moving = (1..=3)
+        .map(|obstacles| {
+            let config = spacebot_bench::BenchmarkConfig {
+                distribution: Distribution::Moving,
+                sets: 1,
+                episodes_per_set: counts.moving,
+                obstacles,
+                latency_episodes: 1,
+                ..spacebot_bench::BenchmarkConfig::default()
+            };
+            spacebot_bench::benchmark(&description, &config, &moving_policies, &[], |_| {})
+        })
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    done(started);
+
     let free = &e4[0].1;
     let near = &e4[1].1;
     let (free_beyond, near_beyond) = (&e4[0].2, &e4[1].2);
@@ -825,7 +853,6 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
 
     // Decision latency of every method of the summary, on this thread.
     let started = step("latency of each method (one thread)");
-    let description = experiments::paper_robot();
     let timing = |policy: &mut dyn spacebot_planner::NullSpacePolicy| {
         spacebot_bench::benchmark::latency(
             &description,
@@ -1113,6 +1140,30 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             )?;
         }
     }
+    writeln!(
+        md,
+        "\n## Moving obstacles (issue 24; development family, {} `moving` episodes per count)\n",
+        counts.moving
+    )?;
+    writeln!(
+        md,
+        "The end-effector on a line, 1-3 obstacles crossing the arm at constant speed (docs/decisions.md, \
+         \"The moving distribution\"); success when nothing collides until the line ends, with its 95% Wilson \
+         interval. The oracle decides no moving episode; `clairvoyant` (it knows the obstacles' future) is the \
+         yardstick. Few episodes here: the test family's table, 1,000 episodes per count with seeds and \
+         intervals, is docs/results/moving.md.\n"
+    )?;
+    writeln!(md, "| method | 1 obstacle | 2 obstacles | 3 obstacles |\n|---|---|---|---|")?;
+    for (k, name) in moving_policies.iter().enumerate() {
+        let cells: Vec<String> = moving
+            .iter()
+            .map(|r| {
+                let i = &r.policies[k].success_rate;
+                format!("{} ({}-{})", pct(i.estimate), pct(i.lo), pct(i.hi))
+            })
+            .collect();
+        writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
+    }
     writeln!(md, "\n## Training (E1)\n")?;
     writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
@@ -1193,6 +1244,11 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "e3": {"base_mass": mass_json(&base), "payload_mass": mass_json(&payload)},
         "e4": {"free": e4_json(free), "near-start": e4_json(near)},
         "e5": {"no_avoidance": e5_json(&none), "rl": e5_json(&rl), "gpm": e5_json(&gpm)},
+        "moving": moving.iter().map(|r| json!({
+            "obstacles": r.obstacles,
+            "episodes": r.episodes,
+            "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
+        })).collect::<Vec<_>>(),
         "beyond": beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5).map(|(((b, f), n), run)| json!({
             "name": b.name,
             "dir": b.dir.display().to_string(),
