@@ -64,6 +64,8 @@ impl ClairvoyantConfig {
 /// What the search found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
+    /// Control steps each decision is held for (the `interval` of the settings that made it).
+    pub interval: usize,
     /// One decision per `interval` control steps, from the start.
     pub decisions: Vec<i8>,
     /// Whether the plan runs to the scenario's end without a collision.
@@ -185,6 +187,7 @@ pub fn plan(scenario: &Scenario, config: &ClairvoyantConfig) -> Result<Plan> {
     }
     match finished {
         Some(f) => Ok(Plan {
+            interval: config.interval,
             decisions: f.decisions,
             success: true,
             min_clearance: f.min_clearance,
@@ -193,17 +196,50 @@ pub fn plan(scenario: &Scenario, config: &ClairvoyantConfig) -> Result<Plan> {
         }),
         None => {
             let (steps, decisions) = longest.unwrap_or((0, Vec::new()));
-            Ok(Plan { decisions, success: false, min_clearance: 0.0, steps, expanded })
+            Ok(Plan { interval: config.interval, decisions, success: false, min_clearance: 0.0, steps, expanded })
         }
     }
 }
 
+/// The settings the `clairvoyant` policy tries in turn: the default, then a beam four times as wide.
+/// On 30 development episodes the wider beam solved 19 where the default solved 17 (docs/decisions.md,
+/// "The clairvoyant planner"); any success is achievable, so keeping the first is still a run the
+/// simulator gives.
+pub fn yardstick_settings() -> Vec<ClairvoyantConfig> {
+    let default = ClairvoyantConfig::default();
+    vec![default, ClairvoyantConfig { beam: 4 * default.beam, ..default }]
+}
+
+/// Plans `scenario` with each of `settings` in turn until one succeeds: that plan, or with none the
+/// first settings' failed plan (its `expanded` counts every search).
+///
+/// # Errors
+/// [`Error::InvalidConfig`] for no settings; [`plan`]'s errors.
+pub fn plan_any(scenario: &Scenario, settings: &[ClairvoyantConfig]) -> Result<Plan> {
+    let Some((first, rest)) = settings.split_first() else {
+        return Err(Error::InvalidConfig { message: "the clairvoyant planner needs at least one setting".into() });
+    };
+    let mut best = plan(scenario, first)?;
+    for config in rest {
+        if best.success {
+            break;
+        }
+        let next = plan(scenario, config)?;
+        let expanded = best.expanded + next.expanded;
+        if next.success {
+            best = next;
+        }
+        best.expanded = expanded;
+    }
+    Ok(best)
+}
+
 /// The clairvoyant planner as a policy (`clairvoyant`): at the first step it plans the observed
-/// scenario from its start, then replays the plan's decisions. Its first step carries the whole
-/// planning time.
+/// scenario from its start (with each of its settings in turn until one succeeds, [`plan_any`]), then
+/// replays the plan's decisions. Its first step carries the whole planning time.
 #[derive(Debug, Clone)]
 pub struct Clairvoyant {
-    config: ClairvoyantConfig,
+    settings: Vec<ClairvoyantConfig>,
     plan: Option<Plan>,
     step: usize,
 }
@@ -211,7 +247,12 @@ pub struct Clairvoyant {
 impl Clairvoyant {
     /// A planner with `config`.
     pub fn new(config: ClairvoyantConfig) -> Self {
-        Self { config, plan: None, step: 0 }
+        Self::with_settings(vec![config])
+    }
+
+    /// A planner that tries each of `settings` in turn ([`plan_any`]; none: planning fails).
+    pub fn with_settings(settings: Vec<ClairvoyantConfig>) -> Self {
+        Self { settings, plan: None, step: 0 }
     }
 
     /// The plan of the current episode, once made.
@@ -227,7 +268,7 @@ impl NullSpacePolicy for Clairvoyant {
 
     fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         if self.plan.is_none() {
-            let made = plan(observation.scenario, &self.config).map_err(|e| spacebot_planner::Error::Policy {
+            let made = plan_any(observation.scenario, &self.settings).map_err(|e| spacebot_planner::Error::Policy {
                 policy: "clairvoyant".into(),
                 message: e.to_string(),
             })?;
@@ -235,7 +276,7 @@ impl NullSpacePolicy for Clairvoyant {
             self.step = 0;
         }
         let plan = self.plan.as_ref().expect("made above");
-        let decision = plan.decisions.get(self.step / self.config.interval).copied().unwrap_or(0);
+        let decision = plan.decisions.get(self.step / plan.interval).copied().unwrap_or(0);
         self.step += 1;
         ActionKind::NullSpeedDiscrete.phi_dot(
             observation.jacobian,

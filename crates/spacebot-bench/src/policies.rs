@@ -75,7 +75,8 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 ///   smallest clearance ([`GpmSteepest`]);
 /// * `sweep`: [`Sweep`] with the constants chosen on the development family;
 /// * `oracle-planner`: [`OraclePlanner`] searching 600 steps each way;
-/// * `clairvoyant`: the beam search over the whole scenario ([`crate::clairvoyant`]), default settings;
+/// * `clairvoyant`: the beam search over the whole scenario ([`crate::clairvoyant`]), the default
+///   settings and, where they fail, a beam four times as wide ([`crate::clairvoyant::yardstick_settings`]);
 /// * `model:DIR`: a trained model or an ensemble ([`ModelPolicy::load`]);
 /// * `shield:NAME`: the policy `NAME` inside the safety [`Shield`] with a 2 mm floor.
 ///
@@ -91,7 +92,7 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
         "sweep" => Box::new(Sweep::new(SweepConfig::default(), joints)),
         "oracle-planner" => Box::new(OraclePlanner::new(OracleConfig::default())),
         "clairvoyant" => {
-            Box::new(crate::clairvoyant::Clairvoyant::new(crate::clairvoyant::ClairvoyantConfig::default()))
+            Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
         }
         other => {
             if let Some(inner) = other.strip_prefix("shield:") {

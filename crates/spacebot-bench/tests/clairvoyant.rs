@@ -1,7 +1,8 @@
 //! The clairvoyant planner: its plans replay to what it reported, it finds the known escape of static
-//! episodes the oracle solves, and it beats standing still on moving episodes.
+//! episodes the oracle solves, it beats standing still on moving episodes, and its fallback settings
+//! keep the first success, replayed at that plan's own decision interval.
 
-use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, plan};
+use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, plan, plan_any};
 use spacebot_bench::{Distribution, Feasibility, Oracle, OracleConfig, generate};
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
@@ -82,4 +83,42 @@ fn bad_settings_are_refused() {
         assert!(plan(&scenario, &config).is_err());
     }
     assert_eq!(Clairvoyant::new(ClairvoyantConfig::default()).name(), "clairvoyant");
+}
+
+#[test]
+fn the_fallback_keeps_the_first_success_and_replays_it_at_its_own_interval() {
+    let (robot, geometry) = paper();
+    let description = ParameterSet::Paper.description();
+    let set = generate(&robot, &geometry, Distribution::Moving, 12, 1, 53).unwrap();
+    // A greedy search first (one node, a decision every period), then a beam with another interval.
+    let narrow = ClairvoyantConfig { beam: 1, interval: 1, ..ClairvoyantConfig::default() };
+    let wide = ClairvoyantConfig { beam: 16, interval: 4, ..ClairvoyantConfig::default() };
+    let mut rescued = 0;
+    for e in &set.episodes {
+        let scenario = e.scenario(&description, 600);
+        let (first, second) = (plan(&scenario, &narrow).unwrap(), plan(&scenario, &wide).unwrap());
+        let any = plan_any(&scenario, &[narrow, wide]).unwrap();
+        if first.success {
+            assert_eq!(any, first, "a success of the first settings is kept as it is");
+        } else {
+            assert_eq!(any.success, second.success);
+            assert_eq!(any.expanded, first.expanded + second.expanded, "every search counted");
+            if second.success {
+                assert_eq!((any.interval, &any.decisions), (4, &second.decisions));
+                rescued += 1;
+            } else {
+                assert_eq!(any.decisions, first.decisions, "with no success, the first failed plan");
+            }
+        }
+        // The policy replays the kept plan at its interval to what the search reported.
+        let mut policy = Clairvoyant::with_settings(vec![narrow, wide]);
+        let (outcome, _) = Simulator::new(scenario).unwrap().run(&mut policy).unwrap();
+        assert_eq!(!outcome.collided(), any.success);
+        if any.success {
+            assert_eq!(outcome.min_clearance, any.min_clearance, "bit for bit");
+        }
+    }
+    assert!(rescued > 0, "the wider search solves some episode the one-node beam misses");
+    let scenario = spacebot_planner::Scenario::paper_dynamic();
+    assert!(plan_any(&scenario, &[]).is_err(), "no settings: an error, not a panic");
 }
