@@ -7,7 +7,22 @@ use plotters::prelude::*;
 
 use spacebot_plot::register_font;
 
-const PALETTE: [RGBColor; 6] = [BLUE, RED, GREEN, BLACK, MAGENTA, CYAN];
+/// Twelve distinguishable colours: plotters' six primaries, then six darker or mixed ones, so a figure
+/// with up to twelve series repeats none.
+const PALETTE: [RGBColor; 12] = [
+    BLUE,
+    RED,
+    GREEN,
+    BLACK,
+    MAGENTA,
+    CYAN,
+    RGBColor(255, 140, 0),
+    RGBColor(128, 0, 128),
+    RGBColor(0, 100, 0),
+    RGBColor(139, 69, 19),
+    RGBColor(128, 128, 128),
+    RGBColor(0, 0, 128),
+];
 
 /// One curve, optionally with a band `(x, low, high)`.
 pub struct Series {
