@@ -67,7 +67,8 @@ def evaluate(
 ) -> dict:
     """Evaluates ``policy`` as ``cargo xtask evaluate`` does and returns its evaluation (the CLI's
     ``evaluation_*.json`` as a dict: successes, collisions, timeouts, oracle_feasible, outcomes, ...,
-    with ``success_rate``, ``oracle_ceiling`` and ``fraction_of_ceiling`` as ``--json`` prints them).
+    with ``success_rate``, ``oracle_ceiling`` and ``fraction_of_ceiling`` as ``--json`` prints them;
+    the last two are None for a moving distribution, which the oracle does not decide).
 
     ``policy`` is a policy name (``gpm``, ``gpm-steepest``, ``sweep``, ``model:DIR``, ``shield:NAME``,
     see ``policy_names()``), a loaded ``ModelPolicy`` (evaluated in Rust on every thread), or any

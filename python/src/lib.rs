@@ -677,8 +677,10 @@ fn evaluate(
     if let Some(map) = value.as_object_mut() {
         // What `cargo xtask evaluate --json` prints beside the counts.
         map.insert("success_rate".into(), serde_json::json!(result.success_rate()));
-        map.insert("oracle_ceiling".into(), serde_json::json!(result.ceiling()));
-        map.insert("fraction_of_ceiling".into(), serde_json::json!(result.fraction_of_ceiling()));
+        // The oracle decides no moving episode: no ceiling there (None).
+        let decided = !set.distribution.is_moving();
+        map.insert("oracle_ceiling".into(), serde_json::json!(decided.then(|| result.ceiling())));
+        map.insert("fraction_of_ceiling".into(), serde_json::json!(decided.then(|| result.fraction_of_ceiling())));
     }
     serde_json::to_string(&value).map_err(err)
 }

@@ -48,6 +48,16 @@ def test_evaluate_from_python_equals_the_cli(tmp_path, policy):
         assert ours[key] == printed[key], key
 
 
+def test_a_moving_evaluation_claims_no_ceiling_as_the_cli_prints_it():
+    ours = spacebot.evaluate("gpm-steepest", distribution="moving", episodes=6, seed=2)
+    printed = json.loads(
+        xtask("evaluate", "--policy", "gpm-steepest", "--distribution", "moving", "--episodes", "6", "--seed", "2", "--json")
+    )
+    assert ours["oracle_ceiling"] is None and ours["fraction_of_ceiling"] is None
+    assert printed["oracle_ceiling"] is None and printed["fraction_of_ceiling"] is None
+    assert ours["successes"] == printed["successes"] and ours["success_rate"] == printed["success_rate"]
+
+
 def test_a_python_callable_evaluates_as_the_same_policy_in_rust(root):
     model = root / "models/beyond/success-random-init"
     policy = spacebot.ModelPolicy.load(str(model))

@@ -381,11 +381,15 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
             .with_context(|| format!("cannot write {}", path.display()))?;
         println!("wrote {}", path.display());
     }
+    // The oracle decides no moving episode: no ceiling to report there (null in JSON).
+    let moving = set.distribution.is_moving();
+    let (ceiling, of_ceiling) =
+        if moving { (None, None) } else { (Some(result.ceiling()), Some(result.fraction_of_ceiling())) };
     if args.json {
         let value = serde_json::json!({
             "policy": result.policy, "distribution": set.distribution.name(), "seed": set.seed,
-            "episodes": result.episodes, "success_rate": result.success_rate(), "oracle_ceiling": result.ceiling(),
-            "fraction_of_ceiling": result.fraction_of_ceiling(), "successes": result.successes,
+            "episodes": result.episodes, "success_rate": result.success_rate(), "oracle_ceiling": ceiling,
+            "fraction_of_ceiling": of_ceiling, "successes": result.successes,
             "collisions": result.collisions, "timeouts": result.timeouts,
             "successes_beyond_oracle": result.successes_beyond_oracle, "step_us_median": result.step_us_median,
             "rejections": set.rejections,
@@ -401,21 +405,28 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         set.seed
     );
     println!("success rate      {:.1}%", 100.0 * result.success_rate());
-    println!("oracle ceiling    {:.1}%", 100.0 * result.ceiling());
-    println!("of the ceiling    {:.1}%", 100.0 * result.fraction_of_ceiling());
+    match (ceiling, of_ceiling) {
+        (Some(ceiling), Some(of_ceiling)) => {
+            println!("oracle ceiling    {:.1}%", 100.0 * ceiling);
+            println!("of the ceiling    {:.1}%", 100.0 * of_ceiling);
+        }
+        _ => println!("oracle ceiling    none: the oracle decides no moving episode (`clairvoyant` is the yardstick)"),
+    }
     println!(
         "outcomes          {} success, {} collision, {} timeout",
         result.successes, result.collisions, result.timeouts
     );
-    let feasible: Vec<_> = result.outcomes.iter().filter(|o| o.feasible).collect();
-    println!(
-        "  of which feasible {} success, {} collision, {} timeout (of {})",
-        feasible.iter().filter(|o| o.success).count(),
-        feasible.iter().filter(|o| o.collision).count(),
-        feasible.iter().filter(|o| !o.success && !o.collision).count(),
-        feasible.len()
-    );
-    println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
+    if !moving {
+        let feasible: Vec<_> = result.outcomes.iter().filter(|o| o.feasible).collect();
+        println!(
+            "  of which feasible {} success, {} collision, {} timeout (of {})",
+            feasible.iter().filter(|o| o.success).count(),
+            feasible.iter().filter(|o| o.collision).count(),
+            feasible.iter().filter(|o| !o.success && !o.collision).count(),
+            feasible.len()
+        );
+        println!("beyond the oracle {} successes in episodes it calls infeasible", result.successes_beyond_oracle);
+    }
     // A model that holds each decision for several control periods runs its networks once per hold;
     // the median over control periods then times the held periods, so say so.
     if held > 1 {
