@@ -678,9 +678,9 @@ fn evaluate(
         // What `cargo xtask evaluate --json` prints beside the counts.
         map.insert("success_rate".into(), serde_json::json!(result.success_rate()));
         // The oracle decides no moving episode: no ceiling there (None).
-        let decided = !set.distribution.is_moving();
-        map.insert("oracle_ceiling".into(), serde_json::json!(decided.then(|| result.ceiling())));
-        map.insert("fraction_of_ceiling".into(), serde_json::json!(decided.then(|| result.fraction_of_ceiling())));
+        let claimed = result.claimed_ceiling(set.distribution);
+        map.insert("oracle_ceiling".into(), serde_json::json!(claimed.map(|c| c.0)));
+        map.insert("fraction_of_ceiling".into(), serde_json::json!(claimed.map(|c| c.1)));
     }
     serde_json::to_string(&value).map_err(err)
 }

@@ -383,8 +383,8 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     }
     // The oracle decides no moving episode: no ceiling to report there (null in JSON).
     let moving = set.distribution.is_moving();
-    let (ceiling, of_ceiling) =
-        if moving { (None, None) } else { (Some(result.ceiling()), Some(result.fraction_of_ceiling())) };
+    let claimed = result.claimed_ceiling(set.distribution);
+    let (ceiling, of_ceiling) = (claimed.map(|c| c.0), claimed.map(|c| c.1));
     if args.json {
         let value = serde_json::json!({
             "policy": result.policy, "distribution": set.distribution.name(), "seed": set.seed,
@@ -405,12 +405,14 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         set.seed
     );
     println!("success rate      {:.1}%", 100.0 * result.success_rate());
-    match (ceiling, of_ceiling) {
-        (Some(ceiling), Some(of_ceiling)) => {
+    match claimed {
+        Some((ceiling, of_ceiling)) => {
             println!("oracle ceiling    {:.1}%", 100.0 * ceiling);
             println!("of the ceiling    {:.1}%", 100.0 * of_ceiling);
         }
-        _ => println!("oracle ceiling    none: the oracle decides no moving episode (`clairvoyant` is the yardstick)"),
+        None => {
+            println!("oracle ceiling    none: the oracle decides no moving episode (`clairvoyant` is the yardstick)")
+        }
     }
     println!(
         "outcomes          {} success, {} collision, {} timeout",

@@ -608,12 +608,24 @@ impl BenchmarkReport {
                  when its run without avoidance collides and no obstacle nears the end-effector's line, and \
                  `clairvoyant` is the yardstick. An episode succeeds when nothing collides until the line ends.\n\n",
             );
-            s.push_str("| policy | learns from the oracle | success (95% Wilson) | collisions | timeouts | min clearance >= d_s - 2 mm | mean time below d_s | latency mean / median / p99 | first decision | training updates |\n");
-            s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
-        } else {
-            s.push_str("| policy | learns from the oracle | success | share of ceiling (95% Wilson) | collisions | timeouts | feasible missed | beyond oracle | min clearance >= d_s - 2 mm | mean time below d_s | latency mean / median / p99 | first decision | training updates |\n");
-            s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         }
+        let outcome: &[&str] = if moving {
+            &["success (95% Wilson)", "collisions", "timeouts"]
+        } else {
+            &["success", "share of ceiling (95% Wilson)", "collisions", "timeouts", "feasible missed", "beyond oracle"]
+        };
+        let columns: Vec<&str> = ["policy", "learns from the oracle"]
+            .into_iter()
+            .chain(outcome.iter().copied())
+            .chain([
+                "min clearance >= d_s - 2 mm",
+                "mean time below d_s",
+                "latency mean / median / p99",
+                "first decision",
+                "training updates",
+            ])
+            .collect();
+        s.push_str(&format!("| {} |\n|{}\n", columns.join(" | "), "---|".repeat(columns.len())));
         for r in &self.policies {
             let outcome = if moving {
                 format!("{} | {} | {}", pct_interval(&r.success_rate), r.collisions, r.timeouts)
@@ -671,11 +683,10 @@ impl BenchmarkReport {
                 g.collisions_mean,
                 g.training_updates_mean.map_or_else(|| "-".to_string(), |u| format!("{u:.0}")),
             ));
-            s.push_str(if moving {
-                "| run | successes | success | collisions | training updates |\n|---|---|---|---|---|\n"
-            } else {
-                "| run | successes | share of ceiling | collisions | training updates |\n|---|---|---|---|---|\n"
-            });
+            s.push_str(&format!(
+                "| run | successes | {} | collisions | training updates |\n|---|---|---|---|---|\n",
+                if moving { "success" } else { "share of ceiling" }
+            ));
             for r in &g.runs {
                 s.push_str(&format!(
                     "| `{}` | {} | {} | {} | {} |\n",

@@ -9,7 +9,7 @@ use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
 use crate::error::Result;
 use crate::oracle::{Oracle, OracleConfig};
 use crate::parallel::{default_threads, map_indexed};
-use spacebot_planner::episodes::{Episode, EpisodeSet};
+use spacebot_planner::episodes::{Distribution, Episode, EpisodeSet};
 
 /// The outcome of one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -67,6 +67,13 @@ impl Evaluation {
     /// Success as a fraction of the ceiling.
     pub fn fraction_of_ceiling(&self) -> Real {
         if self.oracle_feasible == 0 { 0.0 } else { self.successes as Real / self.oracle_feasible as Real }
+    }
+
+    /// The ceiling and the share of it as a report claims them for episodes of `distribution`: none
+    /// for a moving one, whose episodes the oracle does not decide (they count feasible only so that
+    /// the share reads as the success rate).
+    pub fn claimed_ceiling(&self, distribution: Distribution) -> Option<(Real, Real)> {
+        (!distribution.is_moving()).then(|| (self.ceiling(), self.fraction_of_ceiling()))
     }
 }
 

@@ -2,7 +2,7 @@
 //! named, bad requests are refused before any work, and a moving report claims no ceiling.
 
 use spacebot_bench::benchmark::{BenchmarkConfig, Family, benchmark, family_episodes};
-use spacebot_bench::{Distribution, Error};
+use spacebot_bench::{Distribution, Error, Evaluation};
 use spacebot_dyn::ParameterSet;
 
 fn small(threads: usize) -> BenchmarkConfig {
@@ -83,4 +83,34 @@ fn a_moving_report_claims_no_ceiling_and_a_static_one_does() {
     let moving = benchmark(&description, &moving, &policies, &[], |_| {}).unwrap().to_markdown();
     assert!(moving.contains("the oracle decides no moving episode"), "{moving}");
     assert!(!moving.contains("ceiling (") && !moving.contains("feasible missed") && !moving.contains("beyond oracle"));
+    // The policy table's header, rule and rows have as many cells in both kinds of scene.
+    for report in [&fixed, &moving] {
+        let table: Vec<usize> = report
+            .lines()
+            .skip_while(|l| !l.starts_with("| policy |"))
+            .take_while(|l| l.starts_with('|'))
+            .map(|l| l.matches('|').count())
+            .collect();
+        assert_eq!(table.len(), 3, "{report}");
+        assert!(table.iter().all(|&n| n == table[0]), "{report}");
+    }
+}
+
+#[test]
+fn an_evaluation_claims_a_ceiling_only_where_the_oracle_decides() {
+    let evaluation = Evaluation {
+        policy: "gpm".into(),
+        episodes: 10,
+        successes: 6,
+        collisions: 1,
+        timeouts: 3,
+        oracle_feasible: 8,
+        successes_beyond_oracle: 0,
+        step_us_median: 1.0,
+        outcomes: Vec::new(),
+    };
+    assert_eq!(evaluation.claimed_ceiling(Distribution::Free), Some((0.8, 0.75)));
+    assert_eq!(evaluation.claimed_ceiling(Distribution::NearStart), Some((0.8, 0.75)));
+    assert_eq!(evaluation.claimed_ceiling(Distribution::Moving), None);
+    assert_eq!(evaluation.claimed_ceiling(Distribution::E5Family), None);
 }
