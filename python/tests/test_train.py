@@ -61,7 +61,9 @@ def test_the_same_config_from_python_and_the_cli_trains_the_same_run(tmp_path):
 
 
 def test_ctrl_c_leaves_a_checkpoint_that_resumes(tmp_path):
-    config = dict(TINY, epochs=40)
+    # Far more epochs than run before the signal lands, however loaded the machine (with 40, a busy CI
+    # machine once finished the run first): the interrupted run must stop well short of its end.
+    epochs = 2000
     out = str(tmp_path / "run")
     rows = []
 
@@ -72,11 +74,18 @@ def test_ctrl_c_leaves_a_checkpoint_that_resumes(tmp_path):
             threading.Timer(0.01, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
 
     with pytest.raises(KeyboardInterrupt):
-        spacebot.train(config, out, callback=interrupt_after_two)
-    assert 2 <= len(rows) < 40
+        spacebot.train(dict(TINY, epochs=epochs), out, callback=interrupt_after_two)
+    assert 2 <= len(rows) < epochs
+    # The resumed run goes on from the checkpoint, not from the start (stopped after one more epoch).
     more = []
-    assert spacebot.train(None, out, resume=True, callback=more.append) == "finished"
-    assert more[0]["epoch"] >= len(rows) and more[-1]["epoch"] == 40
+
+    def stop_after_one(row):
+        more.append(row)
+        raise RuntimeError("one epoch is enough")
+
+    with pytest.raises(RuntimeError, match="one epoch is enough"):
+        spacebot.train(None, out, resume=True, callback=stop_after_one)
+    assert len(rows) < more[0]["epoch"] < epochs
 
 
 def test_an_exception_in_the_callback_stops_the_run_with_a_checkpoint(tmp_path):
