@@ -4,8 +4,7 @@ resumes, the CLI's refusal to overwrite, and a two-trial Ray Tune sweep that the
 from __future__ import annotations
 
 import os
-import signal
-import threading
+import subprocess
 
 import pytest
 
@@ -61,8 +60,8 @@ def test_the_same_config_from_python_and_the_cli_trains_the_same_run(tmp_path):
 
 
 def test_ctrl_c_leaves_a_checkpoint_that_resumes(tmp_path):
-    # Far more epochs than run before the signal lands, however loaded the machine (with 40, a busy CI
-    # machine once finished the run first): the interrupted run must stop well short of its end.
+    # Far more epochs than run before the signal lands: the interrupted run must stop well short of
+    # its end.
     epochs = 2000
     out = str(tmp_path / "run")
     rows = []
@@ -70,8 +69,10 @@ def test_ctrl_c_leaves_a_checkpoint_that_resumes(tmp_path):
     def interrupt_after_two(row):
         rows.append(row)
         if len(rows) == 2:
-            # As a user's Ctrl-C: SIGINT to this process while the run goes on.
-            threading.Timer(0.01, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+            # As a user's Ctrl-C: SIGINT to this process from outside it while the run goes on. (A
+            # Python thread that sent it had to win the GIL first, and on a loaded machine it lost
+            # to the stream of epoch rows until the run had ended.)
+            subprocess.Popen(["kill", "-INT", str(os.getpid())])
 
     with pytest.raises(KeyboardInterrupt):
         spacebot.train(dict(TINY, epochs=epochs), out, callback=interrupt_after_two)
