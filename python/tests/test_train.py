@@ -4,6 +4,7 @@ resumes, the CLI's refusal to overwrite, and a two-trial Ray Tune sweep that the
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 
 import pytest
@@ -69,13 +70,17 @@ def test_ctrl_c_leaves_a_checkpoint_that_resumes(tmp_path):
     def interrupt_after_two(row):
         rows.append(row)
         if len(rows) == 2:
-            # As a user's Ctrl-C: SIGINT to this process from outside it while the run goes on. (A
-            # Python thread that sent it had to win the GIL first, and on a loaded machine it lost
-            # to the stream of epoch rows until the run had ended.)
+            # As a user's Ctrl-C: SIGINT to this process from outside while the run goes on.
             subprocess.Popen(["kill", "-INT", str(os.getpid())])
 
-    with pytest.raises(KeyboardInterrupt):
-        spacebot.train(dict(TINY, epochs=epochs), out, callback=interrupt_after_two)
+    # A shell starts a background job with SIGINT ignored, and Python then installs no handler of
+    # its own (`nohup bash .ci/run &` failed here): Ctrl-C's handler, as in a terminal.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            spacebot.train(dict(TINY, epochs=epochs), out, callback=interrupt_after_two)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert 2 <= len(rows) < epochs
     # The resumed run goes on from the checkpoint, not from the start (stopped after one more epoch).
     more = []
