@@ -98,10 +98,19 @@ pub fn lines(
             .label(s.name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
     }
-    legend_and_present(&mut chart, &root, SeriesLabelPosition::LowerRight)
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.85))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
 }
 
-/// Writes a grouped bar chart to `path` (PNG): one group of bars per category, one bar per series.
+/// Writes a grouped bar chart to `path` (PNG): one group of bars per category, one bar per series,
+/// with the legend in a column right of the plot, so that it hides no bar however tall.
 pub fn bars(
     path: &Path,
     title: &str,
@@ -110,11 +119,15 @@ pub fn bars(
     series: &[(String, Vec<f64>)],
     y_range: (f64, f64),
 ) -> Result<()> {
+    const PLOT_WIDTH: u32 = 900;
     register_font()?;
-    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+    let longest = series.iter().map(|(name, _)| name.chars().count()).max().unwrap_or(0);
+    let legend_width = 40 + 7 * u32::try_from(longest).unwrap_or(u32::MAX / 16).min(120);
+    let root = BitMapBackend::new(path, (PLOT_WIDTH + legend_width, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (plot, side) = root.split_horizontally(PLOT_WIDTH);
     let n = categories.len().max(1);
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(&plot)
         .margin(20)
         .caption(title, ("sans-serif", 18))
         .x_label_area_size(40)
@@ -145,28 +158,11 @@ pub fn bars(
             let (lo, hi) = if *v >= 0.0 { (0.0f64.max(y_range.0), *v) } else { (*v, 0.0f64.min(y_range.1)) };
             Rectangle::new([(x, lo), (x + width * 0.9, hi)], colour.mix(0.8).filled())
         });
-        chart
-            .draw_series(rects)
-            .map_err(|e| anyhow!("{e}"))?
-            .label(name.clone())
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], colour.filled()));
+        chart.draw_series(rects).map_err(|e| anyhow!("{e}"))?;
+        let y = 70 + 24 * i32::try_from(k).unwrap_or(i32::MAX / 48);
+        side.draw(&Rectangle::new([(6, y - 6), (22, y + 6)], colour.mix(0.8).filled())).map_err(|e| anyhow!("{e}"))?;
+        side.draw(&Text::new(name.clone(), (30, y - 7), ("sans-serif", 14))).map_err(|e| anyhow!("{e}"))?;
     }
-    legend_and_present(&mut chart, &root, SeriesLabelPosition::UpperRight)
-}
-
-/// Draws the series legend at `position` and writes the figure.
-fn legend_and_present<'a, CT: plotters::coord::CoordTranslate>(
-    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
-    root: &DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>,
-    position: SeriesLabelPosition,
-) -> Result<()> {
-    chart
-        .configure_series_labels()
-        .position(position)
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.85))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
 }
