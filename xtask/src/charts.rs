@@ -122,7 +122,7 @@ pub fn bars(
     const PLOT_WIDTH: u32 = 900;
     register_font()?;
     let longest = series.iter().map(|(name, _)| name.chars().count()).max().unwrap_or(0);
-    let legend_width = 40 + 7 * u32::try_from(longest).unwrap_or(u32::MAX / 16).min(120);
+    let legend_width = 40 + 7 * longest.min(120) as u32;
     let root = BitMapBackend::new(path, (PLOT_WIDTH + legend_width, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let (plot, side) = root.split_horizontally(PLOT_WIDTH);
@@ -159,7 +159,7 @@ pub fn bars(
             Rectangle::new([(x, lo), (x + width * 0.9, hi)], colour.mix(0.8).filled())
         });
         chart.draw_series(rects).map_err(|e| anyhow!("{e}"))?;
-        let y = 70 + 24 * i32::try_from(k).unwrap_or(i32::MAX / 48);
+        let y = 70 + 24 * k as i32;
         side.draw(&Rectangle::new([(6, y - 6), (22, y + 6)], colour.mix(0.8).filled())).map_err(|e| anyhow!("{e}"))?;
         side.draw(&Text::new(name.clone(), (30, y - 7), ("sans-serif", 14))).map_err(|e| anyhow!("{e}"))?;
     }
