@@ -161,7 +161,7 @@ fn angular_column(c: usize, moving: usize) -> Real {
 /// Solves `a x = b` for a symmetric positive-definite `a` by an in-place Cholesky factorisation into
 /// `factor`, overwriting `b` with `x`. `M` of a physical robot is positive definite (every body has
 /// positive mass and inertia), so the factorisation exists.
-fn cholesky_solve_in_place(a: &MatrixN, factor: &mut MatrixN, b: &mut JointVector) {
+pub(crate) fn cholesky_solve_in_place(a: &MatrixN, factor: &mut MatrixN, b: &mut JointVector) {
     let n = a.nrows();
     for j in 0..n {
         let mut d = a[(j, j)];

@@ -63,11 +63,13 @@ pub enum Error {
     },
     /// The null vector is only defined for exactly one redundant degree of freedom.
     #[error(
-        "the null vector needs exactly one redundant degree of freedom, this robot has {joints} joints and a 2-D task"
+        "the null vector needs exactly one redundant degree of freedom, this robot has {joints} joints and a {task}-D task"
     )]
     NotOneRedundantDof {
         /// The joint count.
         joints: usize,
+        /// The task's dimension: 2 for a planar robot, 6 for a spatial one.
+        task: usize,
     },
     /// The generalized Jacobian is rank-deficient, so the requested quantity is undefined.
     #[error("the generalized Jacobian is singular (smallest singular value {sigma_min:e} m/rad)")]
@@ -83,6 +85,16 @@ pub enum Error {
     UnknownParameterSet {
         /// The name given.
         name: String,
+    },
+    /// A URDF robot file, or its TOML sidecar, that cannot be read or describes no supported robot.
+    #[error("{element}: `{field}`: {reason}")]
+    Urdf {
+        /// The element, for example ``joint `joint3` `` or ``link `link2` ``, or the file for a parse error.
+        element: String,
+        /// The attribute or child element, for example `limit` or `inertial.inertia`.
+        field: String,
+        /// What is wrong, with the values.
+        reason: String,
     },
     /// A file could not be read or written.
     #[error("{path}: {source}")]

@@ -280,7 +280,7 @@ impl GeneralizedJacobian {
     /// rank below 2 (the null space is then two-dimensional).
     pub fn null_vector(&self) -> Result<nalgebra::Vector3<Real>> {
         if self.j_f.ncols() != 3 {
-            return Err(Error::NotOneRedundantDof { joints: self.j_f.ncols() });
+            return Err(Error::NotOneRedundantDof { joints: self.j_f.ncols(), task: 2 });
         }
         if self.rank < 2 {
             return Err(Error::Singular { sigma_min: self.sigma[1] });

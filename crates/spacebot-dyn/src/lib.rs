@@ -8,6 +8,7 @@ pub mod jacobian;
 pub mod math;
 pub mod propagate;
 pub mod robot;
+pub mod spatial;
 pub mod svd;
 
 pub use description::{EndEffector, Inertial, JointSpec, Mount, ParameterSet, RobotDescription};

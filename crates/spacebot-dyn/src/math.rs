@@ -2,7 +2,7 @@
 //!
 //! All quantities are SI: metres, radians, kilograms, seconds.
 
-use nalgebra::{Dyn, OMatrix, U2, U3};
+use nalgebra::{Dyn, OMatrix, U2, U3, U6};
 
 /// The scalar type of the physics: every physical quantity is an `f64`.
 pub type Real = f64;
@@ -20,6 +20,24 @@ pub type Matrix2xN = OMatrix<f64, U2, Dyn>;
 pub type Matrix3xN = OMatrix<f64, U3, Dyn>;
 /// An n x 2 matrix, the shape of the pseudoinverse of a planar position Jacobian.
 pub type MatrixNx2 = OMatrix<f64, Dyn, U2>;
+/// A spatial vector or point in the world frame (SPEC section 12), metres unless stated otherwise.
+pub type Vec3 = nalgebra::Vector3<f64>;
+/// A 3 x 3 matrix: a rotation or an inertia tensor.
+pub type Mat3 = nalgebra::Matrix3<f64>;
+/// A rigid transform in space: a spatial body pose, translation in m.
+pub type Iso3 = nalgebra::Isometry3<f64>;
+/// A unit quaternion: a spatial orientation.
+pub type Quat = nalgebra::UnitQuaternion<f64>;
+/// A 6 x n matrix, the shape of a spatial Jacobian (three linear rows, then three angular ones).
+pub type Matrix6xN = OMatrix<f64, U6, Dyn>;
+/// An n x 6 matrix, the shape of the pseudoinverse of a spatial Jacobian.
+pub type MatrixNx6 = OMatrix<f64, Dyn, U6>;
+
+/// The skew-symmetric matrix of `v`: `skew(v) w = v x w`.
+#[inline]
+pub fn skew(v: &Vec3) -> Mat3 {
+    Mat3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
 
 /// Rotates `v` by +90 degrees: `perp([x, y]) = [-y, x]`, so that `d/dt (R(theta) v) = theta_dot perp(R(theta) v)`.
 #[inline]

@@ -120,9 +120,67 @@ pub struct Propagator {
     command_at_start: JointVector,
 }
 
-struct Hold {
-    mask: u64,
-    scale: Real,
+/// The joint-limit state of one sub-step: the joints stopped and the factor on the null part.
+pub(crate) struct Hold {
+    pub(crate) mask: u64,
+    pub(crate) scale: Real,
+}
+
+/// One integration attempt's joints against their limits (SPEC section 3), shared by the planar and
+/// the spatial propagators.
+pub(crate) struct LimitCheck<'a> {
+    /// The joint angles the attempt ended at, and those it started from, rad.
+    pub(crate) q_end: &'a [Real],
+    pub(crate) q_start: &'a [Real],
+    /// The task and null parts of the command at the sub-step's start, rad/s.
+    pub(crate) task: &'a [Real],
+    pub(crate) null: &'a [Real],
+    pub(crate) q_min: &'a [Real],
+    pub(crate) q_max: &'a [Real],
+}
+
+impl LimitCheck<'_> {
+    /// Applies the rule to `hold` after attempt `attempt` of a sub-step of `h` seconds: a joint the task
+    /// part alone carries across is stopped and reported, otherwise the null part is scaled down.
+    /// Returns whether any joint crossed (and the sub-step must be integrated again).
+    pub(crate) fn apply(&self, h: Real, attempt: usize, hold: &mut Hold, report: &mut StepReport) -> bool {
+        let n = self.q_end.len();
+        let mut crossing = false;
+        for j in 0..n {
+            let q = self.q_end[j];
+            let (lo, hi) = (self.q_min[j], self.q_max[j]);
+            if (lo..=hi).contains(&q) || hold.mask & (1 << j) != 0 {
+                continue;
+            }
+            crossing = true;
+            let limit = if q > hi { hi } else { lo };
+            let q0 = self.q_start[j];
+            let task_end = q0 + h * self.task[j];
+            let task_alone_crosses = !(lo..=hi).contains(&task_end);
+            let null_rate = self.null[j] * hold.scale;
+            let last_try = attempt + 1 > 2 * n;
+            if task_alone_crosses || null_rate == 0.0 || last_try {
+                hold.mask |= 1 << j;
+                report.limited_joints |= 1 << j;
+                if report.limit.is_none() {
+                    report.limit = Some(LimitEvent { joint: j + 1, value: q0, min: lo, max: hi });
+                }
+            } else {
+                // First-order estimate of the null fraction that just reaches the limit, with margin.
+                let room = (limit - task_end) / (h * self.null[j]);
+                hold.scale = (room.clamp(0.0, 1.0) * 0.9).min(hold.scale * 0.9);
+            }
+        }
+        crossing
+    }
+}
+
+/// `qdot = mask (task + scale null)`: a command after the joint-limit rule.
+pub(crate) fn apply_hold(task: &[Real], null: &[Real], hold: &Hold, qdot: &mut [Real]) {
+    for j in 0..task.len() {
+        let on = if hold.mask & (1 << j) != 0 { 0.0 } else { 1.0 };
+        qdot[j] = on * (task[j] + hold.scale * null[j]);
+    }
 }
 
 /// How much of the generalized Jacobian is current for the recorded state.
@@ -304,33 +362,15 @@ impl Propagator {
         // one stops every joint that still crosses, which cannot cross.
         for attempt in 0..(2 * n + 2) {
             self.rk4(robot, command, t0, h, &hold)?;
-            let mut crossing = false;
-            for j in 0..n {
-                let q = self.stage.q[j];
-                let (lo, hi) = (robot.q_min[j], robot.q_max[j]);
-                if (lo..=hi).contains(&q) || hold.mask & (1 << j) != 0 {
-                    continue;
-                }
-                crossing = true;
-                let limit = if q > hi { hi } else { lo };
-                let q0 = self.start.q[j];
-                let task_end = q0 + h * self.start_task[j];
-                let task_alone_crosses = !(lo..=hi).contains(&task_end);
-                let null_rate = self.start_null[j] * hold.scale;
-                let last_try = attempt + 1 > 2 * n;
-                if task_alone_crosses || null_rate == 0.0 || last_try {
-                    hold.mask |= 1 << j;
-                    report.limited_joints |= 1 << j;
-                    if report.limit.is_none() {
-                        report.limit = Some(LimitEvent { joint: j + 1, value: q0, min: lo, max: hi });
-                    }
-                } else {
-                    // First-order estimate of the null fraction that just reaches the limit, with margin.
-                    let room = (limit - task_end) / (h * self.start_null[j]);
-                    hold.scale = (room.clamp(0.0, 1.0) * 0.9).min(hold.scale * 0.9);
-                }
-            }
-            if !crossing {
+            let joints = LimitCheck {
+                q_end: self.stage.q.as_slice(),
+                q_start: self.start.q.as_slice(),
+                task: self.start_task.as_slice(),
+                null: self.start_null.as_slice(),
+                q_min: robot.q_min.as_slice(),
+                q_max: robot.q_max.as_slice(),
+            };
+            if !joints.apply(h, attempt, &mut hold, report) {
                 break;
             }
         }
@@ -397,10 +437,7 @@ impl Propagator {
 
     /// `qdot = mask (task + scale null)`: the command after the joint-limit rule.
     fn apply_hold(task: &JointVector, null: &JointVector, hold: &Hold, qdot: &mut JointVector) {
-        for j in 0..task.len() {
-            let on = if hold.mask & (1 << j) != 0 { 0.0 } else { 1.0 };
-            qdot[j] = on * (task[j] + hold.scale * null[j]);
-        }
+        apply_hold(task.as_slice(), null.as_slice(), hold, qdot.as_mut_slice());
     }
 
     /// The state derivative at `self.stage` into `self.k[slot]`.

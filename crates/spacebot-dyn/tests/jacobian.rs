@@ -178,5 +178,5 @@ fn null_vector_spans_the_null_space_with_positive_orientation() {
     let five = FreeFloatingRobot::new(ParameterSet::Paper.chain(5)).unwrap();
     let mut jac5 = GeneralizedJacobian::new(&five);
     jac5.update(&five, &RobotState::new(Vector3::zeros(), JointVector::from_element(5, 0.3))).unwrap();
-    assert!(matches!(jac5.null_vector(), Err(spacebot_dyn::Error::NotOneRedundantDof { joints: 5 })));
+    assert!(matches!(jac5.null_vector(), Err(spacebot_dyn::Error::NotOneRedundantDof { joints: 5, .. })));
 }
