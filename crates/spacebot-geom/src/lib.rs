@@ -25,6 +25,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod spatial;
+
 use parry2d_f64::math::Vector as PVec;
 use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::{Cuboid, Segment};
