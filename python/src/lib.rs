@@ -12,6 +12,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::spatial::{SpatialDynamics, SpatialJacobian, SpatialRobot, SpatialState};
 use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotDescription, RobotState};
 use spacebot_planner::episodes::Distribution;
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, StateKind, StateWriter};
@@ -43,10 +44,25 @@ fn finite(what: &str, values: &[Real], len: usize) -> PyResult<()> {
     Ok(())
 }
 
-/// A free-floating planar robot: its description and the kinematics of any state.
+/// A free-floating robot, planar (a TOML description or a built-in set) or spatial (a URDF file): its
+/// description and the kinematics of any state.
 #[pyclass(name = "Robot", module = "spacebot._native", frozen)]
 struct PyRobot {
-    robot: FreeFloatingRobot,
+    robot: Kind,
+}
+
+enum Kind {
+    Planar(FreeFloatingRobot),
+    Spatial(Box<SpatialRobot>),
+}
+
+fn array2<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    at: impl Fn(usize, usize) -> Real,
+) -> PyResult<Bound<'py, PyArray2<Real>>> {
+    matrix(py, &nalgebra::DMatrix::from_fn(rows, cols, at))
 }
 
 #[pymethods]
@@ -61,71 +77,176 @@ impl PyRobot {
     #[staticmethod]
     fn named(name: &str) -> PyResult<Self> {
         let description = RobotDescription::builtin_or_file(name).map_err(err)?;
-        Ok(Self { robot: FreeFloatingRobot::new(description).map_err(err)? })
+        Ok(Self { robot: Kind::Planar(FreeFloatingRobot::new(description).map_err(err)?) })
     }
 
     /// A robot TOML file (validated; errors name the key).
     #[staticmethod]
     fn from_toml(path: PathBuf) -> PyResult<Self> {
         let description = RobotDescription::load(&path).map_err(err)?;
-        Ok(Self { robot: FreeFloatingRobot::new(description).map_err(err)? })
+        Ok(Self { robot: Kind::Planar(FreeFloatingRobot::new(description).map_err(err)?) })
+    }
+
+    /// A spatial robot from a URDF file, with its settings from the TOML file beside it (same stem);
+    /// `ee_link` names the end-effector link (default: the chain's last). Errors name the element and
+    /// the field.
+    #[staticmethod]
+    #[pyo3(signature = (path, ee_link=None))]
+    fn from_urdf(path: PathBuf, ee_link: Option<&str>) -> PyResult<Self> {
+        Ok(Self { robot: Kind::Spatial(Box::new(SpatialRobot::from_urdf(&path, ee_link).map_err(err)?)) })
     }
 
     /// The robot's name.
     #[getter]
     fn name(&self) -> String {
-        self.robot.description().name.clone()
+        match &self.robot {
+            Kind::Planar(r) => r.description().name.clone(),
+            Kind::Spatial(r) => r.description().name.clone(),
+        }
+    }
+
+    /// `planar` or `spatial`.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        match &self.robot {
+            Kind::Planar(_) => "planar",
+            Kind::Spatial(_) => "spatial",
+        }
     }
 
     /// The number of joints.
     #[getter]
     fn joints(&self) -> usize {
-        self.robot.joints()
-    }
-
-    /// Joint limits `(q_min, q_max)`, rad.
-    fn joint_limits<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
-        (
-            PyArray1::from_slice(py, self.robot.q_min().as_slice()),
-            PyArray1::from_slice(py, self.robot.q_max().as_slice()),
-        )
-    }
-
-    /// The kinematics at base pose `base = [x, y, theta]` (m, rad) and joint angles `q` (rad), with zero
-    /// momentum: a dict of float64 arrays `J_bm` (3 x n), `J_f` (2 x n), `N_f` (n x n), `null_vector` (n,
-    /// for one redundant joint; None otherwise), `joint_positions` ((n + 1) x 2: every joint's origin,
-    /// then the end-effector), `end_effector` (2) and `singular_values` (2).
-    fn kinematics<'py>(&self, py: Python<'py>, base: Vec<Real>, q: Vec<Real>) -> PyResult<Bound<'py, PyDict>> {
-        let n = self.robot.joints();
-        finite("base", &base, 3)?;
-        finite("q", &q, n)?;
-        let state = RobotState::new(Vector3::new(base[0], base[1], base[2]), JointVector::from_vec(q));
-        let mut jacobian = GeneralizedJacobian::new(&self.robot);
-        jacobian.update(&self.robot, &state).map_err(err)?;
-        let out = PyDict::new(py);
-        let dm = |m: nalgebra::DMatrix<Real>| m;
-        out.set_item("J_bm", matrix(py, &dm(nalgebra::DMatrix::from_fn(3, n, |i, j| jacobian.j_bm()[(i, j)])))?)?;
-        out.set_item("J_f", matrix(py, &dm(nalgebra::DMatrix::from_fn(2, n, |i, j| jacobian.j_f()[(i, j)])))?)?;
-        out.set_item(
-            "N_f",
-            matrix(py, &dm(nalgebra::DMatrix::from_fn(n, n, |i, j| jacobian.null_projector()[(i, j)])))?,
-        )?;
-        match jacobian.null_vector() {
-            Ok(v) => out.set_item("null_vector", PyArray1::from_slice(py, v.as_slice()))?,
-            Err(_) => out.set_item("null_vector", py.None())?,
+        match &self.robot {
+            Kind::Planar(r) => r.joints(),
+            Kind::Spatial(r) => r.joints(),
         }
-        let frames = jacobian.frames();
-        let mut points: Vec<Vec<Real>> = frames.joint_origin.iter().map(|p| vec![p.x, p.y]).collect();
-        points.push(vec![frames.end_effector.x, frames.end_effector.y]);
-        out.set_item("joint_positions", PyArray2::from_vec2(py, &points).map_err(err)?)?;
-        out.set_item("end_effector", PyArray1::from_slice(py, &[frames.end_effector.x, frames.end_effector.y]))?;
-        out.set_item("singular_values", PyArray1::from_slice(py, &jacobian.singular_values()))?;
-        Ok(out)
+    }
+
+    /// Joint limits `(q_min, q_max)`, rad (infinite for a continuous joint).
+    fn joint_limits<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
+        let (lo, hi) = match &self.robot {
+            Kind::Planar(r) => (r.q_min(), r.q_max()),
+            Kind::Spatial(r) => (r.q_min(), r.q_max()),
+        };
+        (PyArray1::from_slice(py, lo.as_slice()), PyArray1::from_slice(py, hi.as_slice()))
+    }
+
+    /// The kinematics at a base pose and joint angles `q` (rad), with zero momentum, as a dict of float64
+    /// arrays.
+    ///
+    /// Planar: `base = [x, y, theta]` (m, rad); `J_bm` (3 x n), `J_f` (2 x n), `N_f` (n x n),
+    /// `null_vector` (n, for one redundant joint; None otherwise), `joint_positions` ((n + 1) x 2: every
+    /// joint's origin, then the end-effector), `end_effector` (2) and `singular_values` (2).
+    ///
+    /// Spatial: `base = [x, y, z, roll, pitch, yaw]` (m, rad; URDF's R = Rz(yaw) Ry(pitch) Rx(roll)) or
+    /// `[x, y, z, qw, qx, qy, qz]` (a unit quaternion); velocities in world axes. `J_bm` (6 x n: the base
+    /// origin's velocity, then its angular velocity), `J_f` (6 x n, the end-effector's `J*`), `N_f`,
+    /// `null_vector` (for seven joints away from singularities; None otherwise), `joint_positions`
+    /// ((n + 1) x 3), `end_effector` (3), `end_effector_rotation` (3 x 3), `singular_values` (6, of
+    /// `diag(I, L I) J*` with `L` the reach), the momentum map `H_b` (6 x 6) and `H_bm` (6 x n) about the
+    /// base origin, the generalized inertia matrix `mass_matrix` ((6 + n) square, velocities
+    /// `[v_b, omega_b, q_dot]`) and `center_of_mass` (3).
+    fn kinematics<'py>(&self, py: Python<'py>, base: Vec<Real>, q: Vec<Real>) -> PyResult<Bound<'py, PyDict>> {
+        match &self.robot {
+            Kind::Planar(robot) => planar_kinematics(py, robot, base, q),
+            Kind::Spatial(robot) => spatial_kinematics(py, robot, base, q),
+        }
     }
 
     fn __repr__(&self) -> String {
-        format!("Robot({:?}, joints={})", self.robot.description().name, self.robot.joints())
+        format!("Robot({:?}, joints={}, kind={:?})", self.name(), self.joints(), self.kind())
     }
+}
+
+fn planar_kinematics<'py>(
+    py: Python<'py>,
+    robot: &FreeFloatingRobot,
+    base: Vec<Real>,
+    q: Vec<Real>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = robot.joints();
+    finite("base", &base, 3)?;
+    finite("q", &q, n)?;
+    let state = RobotState::new(Vector3::new(base[0], base[1], base[2]), JointVector::from_vec(q));
+    let mut jacobian = GeneralizedJacobian::new(robot);
+    jacobian.update(robot, &state).map_err(err)?;
+    let out = PyDict::new(py);
+    out.set_item("J_bm", array2(py, 3, n, |i, j| jacobian.j_bm()[(i, j)])?)?;
+    out.set_item("J_f", array2(py, 2, n, |i, j| jacobian.j_f()[(i, j)])?)?;
+    out.set_item("N_f", array2(py, n, n, |i, j| jacobian.null_projector()[(i, j)])?)?;
+    match jacobian.null_vector() {
+        Ok(v) => out.set_item("null_vector", PyArray1::from_slice(py, v.as_slice()))?,
+        Err(_) => out.set_item("null_vector", py.None())?,
+    }
+    let frames = jacobian.frames();
+    let mut points: Vec<Vec<Real>> = frames.joint_origin.iter().map(|p| vec![p.x, p.y]).collect();
+    points.push(vec![frames.end_effector.x, frames.end_effector.y]);
+    out.set_item("joint_positions", PyArray2::from_vec2(py, &points).map_err(err)?)?;
+    out.set_item("end_effector", PyArray1::from_slice(py, &[frames.end_effector.x, frames.end_effector.y]))?;
+    out.set_item("singular_values", PyArray1::from_slice(py, &jacobian.singular_values()))?;
+    Ok(out)
+}
+
+fn spatial_kinematics<'py>(
+    py: Python<'py>,
+    robot: &SpatialRobot,
+    base: Vec<Real>,
+    q: Vec<Real>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use spacebot_dyn::math::{Iso3, Quat, Vec3};
+    let n = robot.joints();
+    let rotation = match base.len() {
+        6 => {
+            finite("base", &base, 6)?;
+            Quat::from_euler_angles(base[3], base[4], base[5])
+        }
+        7 => {
+            finite("base", &base, 7)?;
+            let raw = nalgebra::Quaternion::new(base[3], base[4], base[5], base[6]);
+            if (raw.norm() - 1.0).abs() > 1e-9 {
+                return Err(err(format!("base quaternion [qw, qx, qy, qz] has norm {}, expected 1", raw.norm())));
+            }
+            Quat::new_normalize(raw)
+        }
+        len => {
+            return Err(err(format!(
+                "base has length {len}, expected 6 ([x, y, z, roll, pitch, yaw]) or 7 ([x, y, z, qw, qx, qy, qz])"
+            )));
+        }
+    };
+    finite("q", &q, n)?;
+    let state = SpatialState::new(
+        Iso3::from_parts(Vec3::new(base[0], base[1], base[2]).into(), rotation),
+        JointVector::from_vec(q),
+    );
+    let mut jacobian = SpatialJacobian::new(robot);
+    jacobian.update(robot, &state).map_err(err)?;
+    let out = PyDict::new(py);
+    out.set_item("J_bm", array2(py, 6, n, |i, j| jacobian.j_bm()[(i, j)])?)?;
+    out.set_item("J_f", array2(py, 6, n, |i, j| jacobian.j_f()[(i, j)])?)?;
+    out.set_item("N_f", array2(py, n, n, |i, j| jacobian.null_projector()[(i, j)])?)?;
+    out.set_item("H_b", array2(py, 6, 6, |i, j| jacobian.h_b()[(i, j)])?)?;
+    out.set_item("H_bm", array2(py, 6, n, |i, j| jacobian.h_bm()[(i, j)])?)?;
+    match jacobian.null_vector() {
+        Ok(v) => out.set_item("null_vector", PyArray1::from_slice(py, v.as_slice()))?,
+        Err(_) => out.set_item("null_vector", py.None())?,
+    }
+    let frames = jacobian.frames();
+    let mut points: Vec<Vec<Real>> = frames.joint_origin.iter().map(|p| p.as_slice().to_vec()).collect();
+    let ee = frames.end_effector_position();
+    points.push(ee.as_slice().to_vec());
+    out.set_item("joint_positions", PyArray2::from_vec2(py, &points).map_err(err)?)?;
+    out.set_item("end_effector", PyArray1::from_slice(py, ee.as_slice()))?;
+    let r = frames.end_effector.rotation.to_rotation_matrix();
+    out.set_item("end_effector_rotation", array2(py, 3, 3, |i, j| r[(i, j)])?)?;
+    out.set_item("center_of_mass", PyArray1::from_slice(py, frames.center_of_mass.as_slice()))?;
+    let sigma = jacobian.singular_values().map_err(err)?.to_vec();
+    out.set_item("singular_values", PyArray1::from_slice(py, &sigma))?;
+    let mut dynamics = SpatialDynamics::new(robot);
+    let m = dynamics.mass_matrix(robot, &state).map_err(err)?;
+    out.set_item("mass_matrix", matrix(py, m)?)?;
+    Ok(out)
 }
 
 /// The settings every environment constructor takes, parsed once.

@@ -129,13 +129,26 @@ struct KinematicsArgs {
     /// A built-in parameter set (`paper`, `uniform-rod`) or a robot description TOML file.
     #[arg(long, default_value = "paper")]
     params: String,
-    /// Base pose `x,y,theta_deg` (m, m, degrees).
-    #[arg(long, default_value = "-0.2,0,0", allow_hyphen_values = true)]
-    base: String,
-    /// Joint angles in degrees, comma separated.
-    #[arg(long = "q-deg", default_value = "20,-130,140", allow_hyphen_values = true)]
-    q_deg: String,
-    /// Print JSON (SPEC section 10) instead of text.
+    /// A spatial robot's URDF file (its settings from the TOML file beside it); replaces `--params`.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// With `--robot`: the end-effector link (default: the chain's last link).
+    #[arg(long = "ee-link")]
+    ee_link: Option<String>,
+    /// Base pose: `x,y,theta_deg` (m, m, degrees) in the plane (default -0.2,0,0); with `--robot`,
+    /// `x,y,z,roll_deg,pitch_deg,yaw_deg` with URDF's R = Rz(yaw) Ry(pitch) Rx(roll) (default all 0).
+    #[arg(long, allow_hyphen_values = true)]
+    base: Option<String>,
+    /// Joint angles in degrees, comma separated (default 20,-130,140 in the plane; all 0 with `--robot`).
+    #[arg(long = "q-deg", allow_hyphen_values = true)]
+    q_deg: Option<String>,
+    /// With `--robot`: a sphere obstacle `x,y,z` (m, the settings' radius) to draw; repeatable.
+    #[arg(long, allow_hyphen_values = true)]
+    obstacle: Vec<String>,
+    /// With `--robot`: write three orthographic views of the configuration here (PNG or SVG).
+    #[arg(long)]
+    figure: Option<PathBuf>,
+    /// Print JSON (SPEC sections 10 and 12) instead of text, on stdout alone.
     #[arg(long)]
     json: bool,
 }
@@ -166,14 +179,20 @@ fn parse_list(text: &str, what: &str) -> Result<Vec<f64>> {
 }
 
 fn kinematics(args: &KinematicsArgs) -> Result<()> {
+    if let Some(path) = &args.robot {
+        return spatial_kinematics(args, path);
+    }
+    if args.figure.is_some() || !args.obstacle.is_empty() || args.ee_link.is_some() {
+        bail!("--figure, --obstacle and --ee-link need a spatial robot (--robot FILE.urdf)");
+    }
     let description =
         RobotDescription::builtin_or_file(&args.params).with_context(|| format!("loading `{}`", args.params))?;
     let robot = FreeFloatingRobot::new(description)?;
-    let base = parse_list(&args.base, "--base")?;
+    let base = parse_list(args.base.as_deref().unwrap_or("-0.2,0,0"), "--base")?;
     if base.len() != 3 {
         bail!("--base takes 3 numbers x,y,theta_deg, got {}", base.len());
     }
-    let q_deg = parse_list(&args.q_deg, "--q-deg")?;
+    let q_deg = parse_list(args.q_deg.as_deref().unwrap_or("20,-130,140"), "--q-deg")?;
     if q_deg.len() != robot.joints() {
         bail!("--q-deg takes {} angles for this robot, got {}", robot.joints(), q_deg.len());
     }
@@ -221,6 +240,111 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
     print("N_f", &n_f);
     let [s1, s2] = jac.singular_values();
     println!("singular values of J_f: {s1:.6}, {s2:.6} m/rad");
+    match null_vector {
+        Some(v) => println!("null vector: [{}]", v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")),
+        None => {
+            println!("null vector: undefined ({})", jac.null_vector().err().map(|e| e.to_string()).unwrap_or_default())
+        }
+    }
+    Ok(())
+}
+
+/// `kinematics --robot FILE.urdf`: SPEC section 12's fields, and the figure of the configuration.
+fn spatial_kinematics(args: &KinematicsArgs, path: &std::path::Path) -> Result<()> {
+    use spacebot_dyn::spatial::{SpatialJacobian, SpatialRobot, SpatialState};
+    let robot = SpatialRobot::from_urdf(path, args.ee_link.as_deref())
+        .with_context(|| format!("loading `{}`", path.display()))?;
+    let n = robot.joints();
+    let base = parse_list(args.base.as_deref().unwrap_or("0,0,0,0,0,0"), "--base")?;
+    if base.len() != 6 {
+        bail!("--base takes 6 numbers x,y,z,roll_deg,pitch_deg,yaw_deg for a spatial robot, got {}", base.len());
+    }
+    let zeros = vec!["0"; n].join(",");
+    let q_deg = parse_list(args.q_deg.as_deref().unwrap_or(&zeros), "--q-deg")?;
+    if q_deg.len() != n {
+        bail!("--q-deg takes {n} angles for this robot, got {}", q_deg.len());
+    }
+    let state = SpatialState::from_degrees([base[0], base[1], base[2]], [base[3], base[4], base[5]], &q_deg);
+    for j in 0..n {
+        let (q, lo, hi) = (state.q[j], robot.q_min()[j], robot.q_max()[j]);
+        if !(lo..=hi).contains(&q) {
+            bail!(
+                "--q-deg: joint {} (`{}`) at {} deg is outside its limits [{}, {}] deg",
+                j + 1,
+                robot.description().joints[j].name,
+                q_deg[j],
+                lo.to_degrees(),
+                hi.to_degrees()
+            );
+        }
+    }
+    let mut jac = SpatialJacobian::new(&robot);
+    jac.update(&robot, &state)?;
+    let frames = jac.frames();
+    let matrix = |m: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| -> Vec<Vec<f64>> {
+        (0..r).map(|i| (0..c).map(|j| m(i, j)).collect()).collect()
+    };
+    let joints: Vec<[f64; 3]> = frames.joint_origin.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let ee = frames.end_effector_position();
+    let rotation = frames.end_effector.rotation.to_rotation_matrix();
+    let rotation = matrix(&|i, j| rotation[(i, j)], 3, 3);
+    let j_bm = matrix(&|i, j| jac.j_bm()[(i, j)], 6, n);
+    let j_f = matrix(&|i, j| jac.j_f()[(i, j)], 6, n);
+    let n_f = matrix(&|i, j| jac.null_projector()[(i, j)], n, n);
+    let null_vector = jac.null_vector().ok().map(|v| v.iter().copied().collect::<Vec<f64>>());
+    if let Some(figure) = &args.figure {
+        let radius = robot.description().settings.obstacle_radius;
+        let mut obstacles = Vec::new();
+        for text in &args.obstacle {
+            let c = parse_list(text, "--obstacle")?;
+            if c.len() != 3 {
+                bail!("--obstacle takes 3 numbers x,y,z (m), got {}", c.len());
+            }
+            obstacles.push((spacebot_dyn::math::Vec3::new(c[0], c[1], c[2]), radius));
+        }
+        spacebot_plot::spatial_views(&robot, frames, &obstacles, figure)?;
+        if !args.json {
+            println!("wrote {}", figure.display());
+        }
+    } else if !args.obstacle.is_empty() {
+        bail!("--obstacle is drawn in the figure: give --figure FILE");
+    }
+    if args.json {
+        let value = serde_json::json!({
+            "joints": joints,
+            "end_effector": [ee.x, ee.y, ee.z],
+            "end_effector_rotation": rotation,
+            "J_bm": j_bm,
+            "J_f": j_f,
+            "N_f": n_f,
+            "null_vector": null_vector,
+        });
+        println!("{}", serde_json::to_string_pretty(&value)?);
+        return Ok(());
+    }
+    let d = robot.description();
+    println!("robot: {} ({n} joints, end-effector `{}`, reach {:.3} m)", d.name, d.end_effector_link, robot.reach());
+    for (i, p) in joints.iter().enumerate() {
+        println!("joint {} (`{}`): [{:.6}, {:.6}, {:.6}] m", i + 1, d.joints[i].name, p[0], p[1], p[2]);
+    }
+    println!("end-effector: [{:.6}, {:.6}, {:.6}] m", ee.x, ee.y, ee.z);
+    let print = |name: &str, m: &[Vec<f64>]| {
+        println!("{name}:");
+        for row in m {
+            println!("  [{}]", row.iter().map(|v| format!("{v:>10.6}")).collect::<Vec<_>>().join(", "));
+        }
+    };
+    print("end-effector rotation", &rotation);
+    print("J_bm (rows v_b, omega_b; world axes)", &j_bm);
+    print("J_f = J* (rows v_e [m/rad], omega_e [rad/rad])", &j_f);
+    print("N_f", &n_f);
+    let factorisation = jac.factorisation();
+    let sigma = jac.singular_values()?.to_vec();
+    println!(
+        "singular values of diag(I, L I) J* (L = {:.3} m): {} m/rad ({factorisation:?} path)",
+        robot.reach(),
+        sigma.iter().map(|s| format!("{s:.6}")).collect::<Vec<_>>().join(", ")
+    );
     match null_vector {
         Some(v) => println!("null vector: [{}]", v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")),
         None => {

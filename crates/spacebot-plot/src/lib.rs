@@ -2,6 +2,10 @@
 //! with time, with the obstacle and end-effector paths; and the clearance of every component against time
 //! with `d_s`. `cargo xtask simulate` and `reproduce` write it; the Python environment renders it.
 
+pub mod spatial;
+
+pub use spatial::spatial_views;
+
 /// What can go wrong drawing a figure.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {

@@ -1,0 +1,105 @@
+"""Spatial robots from URDF: Pinocchio (`pin`) as an external truth for the free-flyer mass matrix and the
+centroidal momentum matrix on both committed robots, the CLI's JSON, and bad arguments."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import spacebot
+from conftest import ROOT, xtask
+
+ROBOTS = ["spacebot7.urdf", "station7.urdf"]
+
+
+def skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def random_pose(rng):
+    """A base pose [x, y, z, qw, qx, qy, qz] and the same as Pinocchio's [x, y, z, qx, qy, qz, qw]."""
+    position = rng.uniform(-1.0, 1.0, 3)
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    return np.concatenate([position, quat]), np.concatenate([position, quat[1:], quat[:1]])
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_mass_matrix_and_centroidal_momentum_match_pinocchio(name):
+    path = str(ROOT / "robots" / name)
+    robot = spacebot.Robot.from_urdf(path)
+    assert robot.kind == "spatial" and robot.joints == 7
+    model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
+    data = model.createData()
+    assert model.nv == 6 + robot.joints
+    rng = np.random.default_rng(0)
+    lo, hi = robot.joint_limits()
+    for _ in range(20):
+        ours, theirs = random_pose(rng)
+        q = rng.uniform(lo, hi)
+        k = robot.kinematics(list(ours), list(q))
+        q_pin = np.concatenate([theirs, q])
+        # Pinocchio's free-flyer velocity is [R^T v_b, R^T omega_b, q_dot] (base axes); ours is in world
+        # axes: nu = T nu_pin with T = diag(R, R, I), so M_pin = T^T M T.
+        rotation = pin.Quaternion(theirs[6], *theirs[3:6]).toRotationMatrix()
+        t = np.eye(model.nv)
+        t[:3, :3] = rotation
+        t[3:6, 3:6] = rotation
+        m_pin = pin.crba(model, data, q_pin)
+        m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+        np.testing.assert_allclose(t.T @ k["mass_matrix"] @ t, m_pin, rtol=0, atol=1e-9 * np.abs(m_pin).max())
+        # The centroidal momentum matrix: [P; L_G] = A_g nu_pin. Ours from the momentum map about the base
+        # origin, shifted to the centre of mass.
+        a_g = pin.computeCentroidalMap(model, data, q_pin)
+        h = np.hstack([k["H_b"], k["H_bm"]])
+        shift = np.eye(6)
+        shift[3:, :3] = -skew(k["center_of_mass"] - ours[:3])
+        np.testing.assert_allclose(shift @ h @ t, a_g, rtol=0, atol=1e-9 * np.abs(a_g).max())
+        np.testing.assert_allclose(k["center_of_mass"], pin.centerOfMass(model, data, q_pin), atol=1e-12)
+        # The end-effector frame against Pinocchio's forward kinematics.
+        pin.framesForwardKinematics(model, data, q_pin)
+        ee = data.oMf[model.getFrameId("ee" if name == "spacebot7.urdf" else "tool")]
+        np.testing.assert_allclose(k["end_effector"], ee.translation, atol=1e-12)
+        np.testing.assert_allclose(k["end_effector_rotation"], ee.rotation, atol=1e-12)
+
+
+def test_zero_momentum_null_motion_and_shapes():
+    robot = spacebot.Robot.from_urdf(str(ROOT / "robots" / "spacebot7.urdf"))
+    k = robot.kinematics([0.1, 0.0, 0.0, 0.1, 0.2, 0.3], list(np.radians([10, 40, -20, 60, 15, 30, 5])))
+    for key, shape in [("J_bm", (6, 7)), ("J_f", (6, 7)), ("N_f", (7, 7)), ("null_vector", (7,)), ("joint_positions", (8, 3)), ("mass_matrix", (13, 13))]:
+        assert k[key].shape == shape and k[key].dtype == np.float64, key
+    np.testing.assert_allclose(k["J_f"] @ k["null_vector"], np.zeros(6), atol=1e-12)
+    # The base twist J_bm q_dot carries no momentum.
+    qdot = np.arange(1.0, 8.0) / 10
+    nu = np.concatenate([k["J_bm"] @ qdot, qdot])
+    np.testing.assert_allclose(k["mass_matrix"][:6] @ nu, np.zeros(6), atol=1e-10)
+
+
+def test_kinematics_match_the_cli():
+    path = str(ROOT / "robots" / "spacebot7.urdf")
+    out = json.loads(xtask("kinematics", "--robot", path, "--base=0.1,0,0,10,20,30", "--q-deg=10,40,-20,60,15,30,5", "--json"))
+    k = spacebot.Robot.from_urdf(path).kinematics(
+        [0.1, 0.0, 0.0, *np.radians([10.0, 20.0, 30.0])], list(np.radians([10, 40, -20, 60, 15, 30, 5]))
+    )
+    for key in ["J_bm", "J_f", "N_f", "null_vector", "end_effector", "end_effector_rotation"]:
+        np.testing.assert_allclose(np.array(out[key]), k[key], atol=1e-12, err_msg=key)
+    np.testing.assert_allclose(np.array(out["joints"]), k["joint_positions"][:-1], atol=1e-12)
+
+
+def test_bad_arguments_name_the_problem(tmp_path):
+    robot = spacebot.Robot.from_urdf(str(ROOT / "robots" / "spacebot7.urdf"))
+    with pytest.raises(spacebot.SpacebotError, match="base has length 3"):
+        robot.kinematics([0.0, 0.0, 0.0], [0.0] * 7)
+    with pytest.raises(spacebot.SpacebotError, match="q\\[2\\] = NaN"):
+        robot.kinematics([0.0] * 6, [0.0, 0.0, float("nan"), 0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(spacebot.SpacebotError, match="norm"):
+        robot.kinematics([0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0], [0.0] * 7)
+    bad = tmp_path / "bad.urdf"
+    bad.write_text('<robot name="b"><link name="base"/><link name="a"/><joint name="p" type="prismatic"><parent link="base"/><child link="a"/><limit lower="0" upper="1" velocity="1"/></joint></robot>')
+    with pytest.raises(spacebot.SpacebotError, match="joint `p`"):
+        spacebot.Robot.from_urdf(str(bad))
+    with pytest.raises(spacebot.SpacebotError, match="ee-link"):
+        spacebot.Robot.from_urdf(str(ROOT / "robots" / "spacebot7.urdf"), ee_link="hand")
