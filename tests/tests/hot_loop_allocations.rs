@@ -212,3 +212,52 @@ fn the_classical_baselines_the_shield_and_the_perturbation_do_not_allocate_per_s
         }
     }
 }
+
+#[test]
+fn a_spatial_control_step_with_distances_does_not_allocate() {
+    use spacebot_dyn::math::Vec3;
+    use spacebot_dyn::spatial::{
+        SpatialCommand, SpatialDynamics, SpatialJacobian, SpatialPropagator, SpatialRobot, SpatialState,
+    };
+    use spacebot_geom::spatial::{SpatialClearances, SpatialGeometry, SphereObstacle};
+
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/spacebot7.urdf");
+    let robot = SpatialRobot::from_urdf(&path, None).unwrap();
+    let geometry = SpatialGeometry::new(&robot).unwrap();
+    let obstacles = [SphereObstacle::new(Vec3::new(0.9, 0.2, 0.9), 0.005).unwrap()];
+    let mut prop = SpatialPropagator::new(&robot, PropagationConfig::default());
+    let mut jac = SpatialJacobian::new(&robot);
+    let mut dynamics = SpatialDynamics::new(&robot);
+    let mut clearances = SpatialClearances::new(&robot);
+    let mut state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[20.0, 50.0, -30.0, 70.0, 20.0, -40.0, 10.0]);
+    let singular = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[0.0; 7]);
+    jac.update(&robot, &state).unwrap();
+    let pose_des = jac.frames().end_effector;
+    let phi = JointVector::from_vec(vec![0.05, -0.02, 0.03, 0.01, -0.04, 0.02, 0.01]);
+    let qdot = phi.clone();
+    let nu = JointVector::from_element(13, 0.01);
+    let mut acc = JointVector::zeros(13);
+    let mut collided = false;
+    let before = allocations();
+    for _ in 0..20 {
+        let command =
+            SpatialCommand::NullSpace { pose_des, v_des: Vec3::zeros(), omega_des: Vec3::zeros(), phi_dot: &phi };
+        prop.step(&robot, &mut state, command, 0.1, |sub| {
+            collided |= geometry.min_signed_distance(&robot, sub.frames, &obstacles).unwrap() <= 0.0;
+            ControlFlow::Continue(())
+        })
+        .unwrap();
+        prop.step(&robot, &mut state, SpatialCommand::JointVelocity(&qdot), 0.1, |_| ControlFlow::Continue(()))
+            .unwrap();
+        jac.update(&robot, &state).unwrap();
+        geometry.compute(&robot, jac.frames(), &obstacles, &mut clearances).unwrap();
+        // The SVD path (a singular arm) and the singular values on demand.
+        jac.update(&robot, &singular).unwrap();
+        jac.singular_values().unwrap();
+        dynamics.forward_dynamics(&robot, &state, &nu, &phi, &mut acc).unwrap();
+    }
+    let after = allocations();
+    assert_eq!(after - before, 0, "the spatial hot loop allocated {} times", after - before);
+    assert!(clearances.min_clearance().is_finite());
+    let _ = collided;
+}

@@ -18,7 +18,11 @@ use spatial_common as common;
 /// Momentum of the motion through `state` under the held command, from differences of every body's
 /// pose along a fine propagation: four sub-steps of `eps` give the poses at 0, eps, .., 4 eps, and the
 /// fourth-order central difference at 2 eps.
-fn momentum_along(robot: &SpatialRobot, state: &SpatialState, command: SpatialCommand<'_>) -> (Vec3, Vec3, SpatialState) {
+fn momentum_along(
+    robot: &SpatialRobot,
+    state: &SpatialState,
+    command: SpatialCommand<'_>,
+) -> (Vec3, Vec3, SpatialState) {
     let eps = 1e-3;
     let mut probe = SpatialPropagator::new(robot, PropagationConfig { substeps: 4, ..Default::default() });
     let mut poses = vec![robot.frames(state).unwrap()];
@@ -50,7 +54,11 @@ fn momentum_and_centre_of_mass_stay_put_over_600_steps_by_differences_of_the_pos
     for robot in common::robots() {
         let dt = robot.description().settings.control_period;
         let rate = robot.description().settings.max_joint_rate_deg.to_radians();
-        let mut state = SpatialState::from_degrees([0.2, -0.1, 0.3], [10.0, -20.0, 30.0], &[20.0, 50.0, -30.0, 70.0, 20.0, -40.0, 10.0]);
+        let mut state = SpatialState::from_degrees(
+            [0.2, -0.1, 0.3],
+            [10.0, -20.0, 30.0],
+            &[20.0, 50.0, -30.0, 70.0, 20.0, -40.0, 10.0],
+        );
         let mut propagator = SpatialPropagator::new(&robot, PropagationConfig::default());
         let mut jac = SpatialJacobian::new(&robot);
         jac.update(&robot, &state).unwrap();
@@ -98,7 +106,12 @@ fn pure_null_motion_at_full_speed_keeps_the_end_effector_pose() {
             // Full speed along the self-motion curve: phi_dot = rate sign(n).
             let Ok(n) = jac.null_vector() else { break };
             let phi_dot = n.map(|x| rate * x.signum());
-            let command = SpatialCommand::NullSpace { pose_des, v_des: Vec3::zeros(), omega_des: Vec3::zeros(), phi_dot: &phi_dot };
+            let command = SpatialCommand::NullSpace {
+                pose_des,
+                v_des: Vec3::zeros(),
+                omega_des: Vec3::zeros(),
+                phi_dot: &phi_dot,
+            };
             let q0 = state.q.clone();
             let report = propagator.step(&robot, &mut state, command, dt, |_| ControlFlow::Continue(())).unwrap();
             travelled += (&state.q - q0).norm();
@@ -127,7 +140,8 @@ fn no_joint_crosses_its_limit_under_null_motion_pushed_against_it() {
         jac.update(robot, &state).unwrap();
         let Ok(n) = jac.null_vector() else { break };
         let phi_dot = n * 2.0;
-        let command = SpatialCommand::NullSpace { pose_des, v_des: Vec3::zeros(), omega_des: Vec3::zeros(), phi_dot: &phi_dot };
+        let command =
+            SpatialCommand::NullSpace { pose_des, v_des: Vec3::zeros(), omega_des: Vec3::zeros(), phi_dot: &phi_dot };
         let report = propagator.step(robot, &mut state, command, 0.1, |_| ControlFlow::Continue(())).unwrap();
         assert!(robot.within_limits(&state.q), "{:?}", state.q.as_slice());
         limited |= report.step.null_scale < 1.0 || report.step.limit.is_some();
@@ -142,18 +156,22 @@ fn no_joint_crosses_its_limit_under_null_motion_pushed_against_it() {
 fn mode_a_conserves_momentum_and_rejects_bad_input() {
     let robot = &common::robots()[1];
     let mut propagator = SpatialPropagator::new(robot, PropagationConfig::default());
-    let state0 = SpatialState::from_degrees([1.0, 2.0, 3.0], [5.0, 10.0, 15.0], &[10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0]);
+    let state0 =
+        SpatialState::from_degrees([1.0, 2.0, 3.0], [5.0, 10.0, 15.0], &[10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0]);
     let qdot = JointVector::from_row_slice(&[0.02, -0.01, 0.03, 0.01, -0.02, 0.01, 0.02]);
     let (p, l, _) = momentum_along(robot, &state0, SpatialCommand::JointVelocity(&qdot));
     assert!(p.norm() < 1e-9 && l.norm() < 1e-9, "{p} {l}");
     let mut state = state0.clone();
     let bad = JointVector::from_element(7, f64::NAN);
-    let err = propagator.step(robot, &mut state, SpatialCommand::JointVelocity(&bad), 0.1, |_| ControlFlow::Continue(()));
+    let err =
+        propagator.step(robot, &mut state, SpatialCommand::JointVelocity(&bad), 0.1, |_| ControlFlow::Continue(()));
     assert!(matches!(err, Err(spacebot_dyn::Error::NonFinite { .. })));
     let short = JointVector::zeros(3);
-    let err = propagator.step(robot, &mut state, SpatialCommand::JointVelocity(&short), 0.1, |_| ControlFlow::Continue(()));
+    let err =
+        propagator.step(robot, &mut state, SpatialCommand::JointVelocity(&short), 0.1, |_| ControlFlow::Continue(()));
     assert!(matches!(err, Err(spacebot_dyn::Error::DimensionMismatch { .. })));
-    let err = propagator.step(robot, &mut state, SpatialCommand::JointVelocity(&qdot), -0.1, |_| ControlFlow::Continue(()));
+    let err =
+        propagator.step(robot, &mut state, SpatialCommand::JointVelocity(&qdot), -0.1, |_| ControlFlow::Continue(()));
     assert!(matches!(err, Err(spacebot_dyn::Error::InvalidParameter { .. })));
     assert_eq!(state, state0);
     // A quaternion that is not of unit norm is refused.
@@ -188,7 +206,14 @@ fn the_inertia_matrix_holds_the_momentum_map_and_the_kinetic_energy() {
 }
 
 /// One RK4 step of the free-floating dynamics: state and generalized velocity together.
-fn dynamics_step(robot: &SpatialRobot, dynamics: &mut SpatialDynamics, state: &mut SpatialState, nu: &mut JointVector, tau: &JointVector, h: f64) {
+fn dynamics_step(
+    robot: &SpatialRobot,
+    dynamics: &mut SpatialDynamics,
+    state: &mut SpatialState,
+    nu: &mut JointVector,
+    tau: &JointVector,
+    h: f64,
+) {
     let n = robot.joints();
     let derivative = |dynamics: &mut SpatialDynamics, s: &SpatialState, nu: &JointVector| {
         let mut acc = JointVector::zeros(n + 6);
@@ -198,8 +223,10 @@ fn dynamics_step(robot: &SpatialRobot, dynamics: &mut SpatialDynamics, state: &m
     let advance = |s: &SpatialState, nu: &JointVector, h: f64| {
         let v = Vec3::new(nu[0], nu[1], nu[2]);
         let w = Vec3::new(nu[3], nu[4], nu[5]);
-        let quat = s.base.rotation.quaternion().coords + (Quaternion::from_imag(w) * s.base.rotation.quaternion()).coords * (0.5 * h);
-        let base = Iso3::from_parts((s.base.translation.vector + v * h).into(), Quat::new_normalize(Quaternion::from(quat)));
+        let quat = s.base.rotation.quaternion().coords
+            + (Quaternion::from_imag(w) * s.base.rotation.quaternion()).coords * (0.5 * h);
+        let base =
+            Iso3::from_parts((s.base.translation.vector + v * h).into(), Quat::new_normalize(Quaternion::from(quat)));
         let q = &s.q + JointVector::from_iterator(n, nu.iter().skip(6).copied()) * h;
         SpatialState::new(base, q)
     };

@@ -234,7 +234,7 @@ impl SpatialJacobian {
             self.factorise_svd(reach)?;
             self.factorisation = Factorisation::Svd;
         }
-        if n == 7 && self.rank == 6 {
+        if n == 7 && self.rank == 6 && self.factorisation == Factorisation::Svd {
             self.orient_null_vector();
         }
         Ok(())
@@ -243,41 +243,38 @@ impl SpatialJacobian {
     /// The QR path; false (nothing final written) when its bounds do not prove it exact.
     fn factorise_qr(&mut self, reach: Real) -> bool {
         let n = self.j_f.ncols();
-        // house = A^T, A = diag(I, L I) J*.
-        for c in 0..6 {
-            let scale = if c < 3 { 1.0 } else { reach };
-            for r in 0..n {
-                self.house[(r, c)] = self.j_f[(c, r)] * scale;
+        // house = A^T (n x 6, column-major), A = diag(I, L I) J*; column c of A^T is row c of A.
+        let scale = |c: usize| if c < 3 { 1.0 } else { reach };
+        {
+            let house = self.house.as_mut_slice();
+            for c in 0..6 {
+                for r in 0..n {
+                    house[c * n + r] = self.j_f[(c, r)] * scale(c);
+                }
             }
         }
         self.r.fill(0.0);
+        let house = self.house.as_mut_slice();
         for k in 0..6 {
-            let mut norm2 = 0.0;
-            for r in k..n {
-                norm2 += self.house[(r, k)] * self.house[(r, k)];
-            }
+            let (done, rest) = house.split_at_mut((k + 1) * n);
+            let v = &mut done[k * n + k..(k + 1) * n];
+            let norm2: Real = v.iter().map(|x| x * x).sum();
             let norm = norm2.sqrt();
             if norm == 0.0 {
                 return false;
             }
-            let x0 = self.house[(k, k)];
+            let x0 = v[0];
             let alpha = if x0 >= 0.0 { -norm } else { norm };
             // v = x - alpha e_1, normalised; H = I - 2 v v^T maps x to alpha e_1.
-            self.house[(k, k)] = x0 - alpha;
-            let v_norm = (norm2 - x0 * x0 + (x0 - alpha) * (x0 - alpha)).sqrt();
-            for r in k..n {
-                self.house[(r, k)] /= v_norm;
-            }
+            v[0] = x0 - alpha;
+            let v_norm = (norm2 - x0 * x0 + v[0] * v[0]).sqrt();
+            v.iter_mut().for_each(|x| *x /= v_norm);
             self.r[(k, k)] = alpha;
-            for c in (k + 1)..6 {
-                let mut dot = 0.0;
-                for r in k..n {
-                    dot += self.house[(r, k)] * self.house[(r, c)];
-                }
-                for r in k..n {
-                    self.house[(r, c)] -= 2.0 * dot * self.house[(r, k)];
-                }
-                self.r[(k, c)] = self.house[(k, c)];
+            for (j, column) in rest.chunks_exact_mut(n).enumerate() {
+                let column = &mut column[k..];
+                let dot: Real = v.iter().zip(column.iter()).map(|(a, b)| a * b).sum();
+                column.iter_mut().zip(v.iter()).for_each(|(x, a)| *x -= 2.0 * dot * a);
+                self.r[(k, k + 1 + j)] = column[0];
             }
         }
         // R^-1 by back substitution, then the Frobenius bounds on the singular values of A.
@@ -297,46 +294,67 @@ impl SpatialJacobian {
         {
             return false;
         }
-        // Q = H_0 H_1 ... H_5, applied to the identity from the last reflector.
-        self.q.fill_with_identity();
-        for k in (0..6).rev() {
-            for c in 0..n {
-                let mut dot = 0.0;
-                for r in k..n {
-                    dot += self.house[(r, k)] * self.q[(r, c)];
+        // A^T = Q_1 R, so Q_1 = A^T R^-1, and A^+ = Q_1 R^-T = A^T R^-1 R^-T (accurate to kappa eps, and
+        // kappa is bounded by the test above); then J*^+ = A^+ diag(I, L I).
+        let mut w = Matrix6::<Real>::zeros();
+        for a in 0..6 {
+            for b in a..6 {
+                let mut sum = 0.0;
+                for k in b..6 {
+                    sum += self.r_inv[(a, k)] * self.r_inv[(b, k)];
                 }
-                for r in k..n {
-                    self.q[(r, c)] -= 2.0 * dot * self.house[(r, k)];
-                }
+                w[(a, b)] = sum;
+                w[(b, a)] = sum;
             }
         }
-        // A^+ = Q_1 R^-T, then J*^+ = A^+ diag(I, L I).
         for r in 0..n {
+            let row = Vector6::new(
+                self.j_f[(0, r)],
+                self.j_f[(1, r)],
+                self.j_f[(2, r)],
+                self.j_f[(3, r)] * reach,
+                self.j_f[(4, r)] * reach,
+                self.j_f[(5, r)] * reach,
+            );
+            let out = w * row;
             for c in 0..6 {
-                let mut s = 0.0;
-                for k in c..6 {
-                    s += self.q[(r, k)] * self.r_inv[(c, k)];
-                }
-                let scale = if c < 3 { 1.0 } else { reach };
-                self.pinv[(r, c)] = s * scale;
+                self.pinv[(r, c)] = out[c] * scale(c);
             }
         }
         self.task_pinv.copy_from(&self.pinv);
+        // Q_2 = H_0 .. H_5 [0; I]: the null space's orthonormal basis, applied reflector by reflector.
+        let house = self.house.as_slice();
+        let q = self.q.as_mut_slice();
+        for (j, column) in q.chunks_exact_mut(n).enumerate().take(n - 6) {
+            column.fill(0.0);
+            column[6 + j] = 1.0;
+            for k in (0..6).rev() {
+                let v = &house[k * n + k..(k + 1) * n];
+                let tail = &mut column[k..];
+                let dot: Real = v.iter().zip(tail.iter()).map(|(a, b)| a * b).sum();
+                tail.iter_mut().zip(v.iter()).for_each(|(x, a)| *x -= 2.0 * dot * a);
+            }
+        }
         // N = Q_2 Q_2^T.
         for a in 0..n {
-            for b in 0..n {
-                let mut s = 0.0;
-                for k in 6..n {
-                    s += self.q[(a, k)] * self.q[(b, k)];
+            for b in a..n {
+                let mut sum = 0.0;
+                for j in 0..(n - 6) {
+                    sum += q[j * n + a] * q[j * n + b];
                 }
-                self.null_projector[(a, b)] = s;
+                self.null_projector[(a, b)] = sum;
+                self.null_projector[(b, a)] = sum;
             }
         }
         self.rank = 6;
         if n == 7 {
+            // det([J*; q^T]) has the sign of det(Q) prod(R_kk) with det(Q) = +1 (six reflections), so
+            // the null vector is q_7 signed by the diagonal of R (derivation in docs/decisions.md).
+            let sign: Real = (0..6).map(|k| self.r[(k, k)].signum()).product();
             for r in 0..7 {
-                self.null_vector[r] = self.q[(r, 6)];
+                self.null_vector[r] = sign * q[r];
             }
+            self.null_defined = true;
         }
         true
     }

@@ -103,7 +103,12 @@ pub struct SpatialRobot {
     shapes: Vec<Vec<Shape>>,
     total_mass: Real,
     reach: Real,
+    /// Unique per model built by [`SpatialRobot::new`] (clones share it): what the propagator's cache of
+    /// evaluated states is keyed on with the state.
+    id: u64,
 }
+
+static NEXT_SPATIAL_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 fn invalid(element: &str, field: &str, reason: String) -> Error {
     Error::Urdf { element: element.to_owned(), field: field.to_owned(), reason }
@@ -215,7 +220,8 @@ impl SpatialRobot {
         } else {
             1.0
         };
-        Ok(Self { description, origins, axes, q_min, q_max, inertials, shapes, total_mass, reach })
+        let id = NEXT_SPATIAL_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Ok(Self { description, origins, axes, q_min, q_max, inertials, shapes, total_mass, reach, id })
     }
 
     /// Loads a URDF file with its settings file beside it and builds the model (see [`urdf::load_urdf`]).
@@ -224,6 +230,10 @@ impl SpatialRobot {
     /// As [`urdf::load_urdf`] and [`SpatialRobot::new`].
     pub fn from_urdf(path: &std::path::Path, ee_link: Option<&str>) -> Result<Self> {
         Self::new(urdf::load_urdf(path, ee_link)?)
+    }
+
+    pub(crate) fn id(&self) -> u64 {
+        self.id
     }
 
     /// The description the model was built from.

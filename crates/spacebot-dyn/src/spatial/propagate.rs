@@ -77,7 +77,7 @@ struct Rate {
 /// Propagates a spatial robot; owns every buffer, so a step does not allocate.
 pub struct SpatialPropagator {
     config: PropagationConfig,
-    jacobian: SpatialJacobian,
+    jacobian: Evaluated,
     stage: SpatialState,
     start: SpatialState,
     k: [Rate; 4],
@@ -90,6 +90,39 @@ pub struct SpatialPropagator {
     command_at_start: JointVector,
 }
 
+/// The Jacobian workspace with the state it was last evaluated at, and whether in full (mode (b)) or
+/// only the coupling (mode (a)): a sub-step starts where the last one ended, evaluated already.
+struct Evaluated {
+    jacobian: SpatialJacobian,
+    state: SpatialState,
+    robot: u64,
+    full: Option<bool>,
+}
+
+impl Evaluated {
+    fn at(&mut self, robot: &SpatialRobot, state: &SpatialState, full: bool) -> Result<()> {
+        let bits = |a: &[Real], b: &[Real]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        let same = self.full.is_some_and(|f| f || !full)
+            && self.robot == robot.id()
+            && bits(self.state.q.as_slice(), state.q.as_slice())
+            && bits(self.state.base.translation.vector.as_slice(), state.base.translation.vector.as_slice())
+            && bits(self.state.base.rotation.coords.as_slice(), state.base.rotation.coords.as_slice());
+        if same {
+            return Ok(());
+        }
+        self.full = None;
+        if full {
+            self.jacobian.update_unchecked(robot, state)?;
+        } else {
+            self.jacobian.update_coupling_unchecked(robot, state);
+        }
+        copy_state(&mut self.state, state);
+        self.robot = robot.id();
+        self.full = Some(full);
+        Ok(())
+    }
+}
+
 impl SpatialPropagator {
     /// Buffers for `robot`.
     pub fn new(robot: &SpatialRobot, config: PropagationConfig) -> Self {
@@ -98,7 +131,7 @@ impl SpatialPropagator {
         let state = SpatialState::new(Iso3::identity(), JointVector::zeros(n));
         Self {
             config,
-            jacobian: SpatialJacobian::new(robot),
+            jacobian: Evaluated { jacobian: SpatialJacobian::new(robot), state: state.clone(), robot: 0, full: None },
             stage: state.clone(),
             start: state,
             k: [rate(), rate(), rate(), rate()],
@@ -124,7 +157,7 @@ impl SpatialPropagator {
 
     /// The Jacobian workspace, holding the state the last step ended in.
     pub fn jacobian(&self) -> &SpatialJacobian {
-        &self.jacobian
+        &self.jacobian.jacobian
     }
 
     /// Propagates `state` over one period `dt` (s) under `command`, calling `observer` after every
@@ -178,7 +211,7 @@ impl SpatialPropagator {
             self.substep(robot, state, &command, t0, h, index == 0, &mut report)?;
             report.substeps = index + 1;
             self.evaluate(robot, state, &command)?;
-            let view = SpatialSubStep { index, time: t0 + h, state, frames: self.jacobian.frames() };
+            let view = SpatialSubStep { index, time: t0 + h, state, frames: self.jacobian.jacobian.frames() };
             if observer(&view).is_break() {
                 report.stopped = true;
                 break;
@@ -187,7 +220,7 @@ impl SpatialPropagator {
         let mut orientation_error = None;
         if let SpatialCommand::NullSpace { pose_des, v_des, omega_des, .. } = command {
             let t = report.substeps as Real * h;
-            let (dp, dr) = pose_error(&pose_des, &v_des, &omega_des, t, &self.jacobian.frames().end_effector);
+            let (dp, dr) = pose_error(&pose_des, &v_des, &omega_des, t, &self.jacobian.jacobian.frames().end_effector);
             report.end_effector_error = Some(dp.norm());
             orientation_error = Some(dr.norm());
         }
@@ -195,13 +228,7 @@ impl SpatialPropagator {
     }
 
     fn evaluate(&mut self, robot: &SpatialRobot, state: &SpatialState, command: &SpatialCommand<'_>) -> Result<()> {
-        match command {
-            SpatialCommand::JointVelocity(_) => {
-                self.jacobian.update_coupling_unchecked(robot, state);
-                Ok(())
-            }
-            SpatialCommand::NullSpace { .. } => self.jacobian.update_unchecked(robot, state),
-        }
+        self.jacobian.at(robot, state, matches!(command, SpatialCommand::NullSpace { .. }))
     }
 
     fn substep(
@@ -220,7 +247,7 @@ impl SpatialPropagator {
         self.split(robot, command, t0)?;
         self.start_task.copy_from(&self.task);
         self.start_null.copy_from(&self.null);
-        self.start_j_bm.copy_from(self.jacobian.j_bm());
+        self.start_j_bm.copy_from(self.jacobian.jacobian.j_bm());
         let mut hold = Hold { mask: 0, scale: 1.0 };
         for attempt in 0..(2 * n + 2) {
             self.rk4(robot, command, t0, h, &hold)?;
@@ -273,7 +300,7 @@ impl SpatialPropagator {
             self.split(robot, command, t0 + w)?;
             apply_hold(self.task.as_slice(), self.null.as_slice(), hold, self.qdot.as_mut_slice());
             let quat = *self.stage.base.rotation.quaternion();
-            Self::rate(self.jacobian.j_bm(), &self.qdot, &quat, &mut self.k[s]);
+            Self::rate(self.jacobian.jacobian.j_bm(), &self.qdot, &quat, &mut self.k[s]);
         }
         let w = h / 6.0;
         let [k1, k2, k3, k4] = &self.k;
@@ -301,15 +328,14 @@ impl SpatialPropagator {
 
     /// Evaluates the Jacobian at `self.stage` and splits the command into `self.task` and `self.null`.
     fn split(&mut self, robot: &SpatialRobot, command: &SpatialCommand<'_>, t: Real) -> Result<()> {
+        self.jacobian.at(robot, &self.stage, matches!(command, SpatialCommand::NullSpace { .. }))?;
         match command {
             SpatialCommand::JointVelocity(qdot) => {
-                self.jacobian.update_coupling_unchecked(robot, &self.stage);
                 self.task.copy_from(qdot);
                 self.null.fill(0.0);
             }
             SpatialCommand::NullSpace { pose_des, v_des, omega_des, phi_dot } => {
-                self.jacobian.update_unchecked(robot, &self.stage)?;
-                let (dp, dr) = pose_error(pose_des, v_des, omega_des, t, &self.jacobian.frames().end_effector);
+                let (dp, dr) = pose_error(pose_des, v_des, omega_des, t, &self.jacobian.jacobian.frames().end_effector);
                 let k = self.config.k_e;
                 let xdot = Vector6::new(
                     v_des.x + k * dp.x,
@@ -319,7 +345,7 @@ impl SpatialPropagator {
                     omega_des.y + k * dr.y,
                     omega_des.z + k * dr.z,
                 );
-                self.jacobian.split_command(&xdot, phi_dot, &mut self.task, &mut self.null);
+                self.jacobian.jacobian.split_command(&xdot, phi_dot, &mut self.task, &mut self.null);
             }
         }
         Ok(())
