@@ -17,8 +17,9 @@ use spacebot_rl::{ENSEMBLE_FILE, ModelPolicy, Trainer};
 pub type Harness = fn(&[u8]);
 
 /// The fuzz targets, by name (the `fuzz/fuzz_targets/<name>.rs` files and corpus folders).
-pub const TARGETS: [(&str, Harness); 7] = [
+pub const TARGETS: [(&str, Harness); 8] = [
     ("robot_toml", robot_toml),
+    ("urdf", urdf),
     ("scenario_toml", scenario_toml),
     ("episodes_json", episodes_json),
     ("actor", actor),
@@ -62,6 +63,18 @@ pub fn robot_toml(data: &[u8]) {
     {
         let _ = FreeFloatingRobot::new(description);
     }
+}
+
+/// A spatial robot's URDF text (default settings), then its kinematics at the middle of its limits.
+pub fn urdf(data: &[u8]) {
+    use spacebot_dyn::spatial::{SpatialJacobian, SpatialRobot, SpatialState, urdf};
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(description) = urdf::from_urdf_str(text, None, Default::default()) else { return };
+    let Ok(robot) = SpatialRobot::new(description) else { return };
+    let q = robot.q_min().zip_map(robot.q_max(), |lo, hi| if lo.is_finite() && hi.is_finite() { 0.5 * (lo + hi) } else { 0.0 });
+    let state = SpatialState::new(spacebot_dyn::math::Iso3::identity(), q);
+    let mut jacobian = SpatialJacobian::new(&robot);
+    let _ = jacobian.update(&robot, &state);
 }
 
 /// A scenario file: parsed and validated; a short valid one is also run without avoidance.
