@@ -71,7 +71,9 @@ pub fn urdf(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else { return };
     let Ok(description) = urdf::from_urdf_str(text, None, Default::default()) else { return };
     let Ok(robot) = SpatialRobot::new(description) else { return };
-    let q = robot.q_min().zip_map(robot.q_max(), |lo, hi| if lo.is_finite() && hi.is_finite() { 0.5 * (lo + hi) } else { 0.0 });
+    let q = robot
+        .q_min()
+        .zip_map(robot.q_max(), |lo, hi| if lo.is_finite() && hi.is_finite() { 0.5 * (lo + hi) } else { 0.0 });
     let state = SpatialState::new(spacebot_dyn::math::Iso3::identity(), q);
     let mut jacobian = SpatialJacobian::new(&robot);
     let _ = jacobian.update(&robot, &state);

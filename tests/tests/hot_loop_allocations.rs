@@ -261,3 +261,29 @@ fn a_spatial_control_step_with_distances_does_not_allocate() {
     assert!(clearances.min_clearance().is_finite());
     let _ = collided;
 }
+
+#[test]
+fn a_qp_solve_does_not_allocate_feasible_or_not() {
+    use spacebot_qp::{Kind, Problem, Solver, Status};
+    let mut feasible = Problem::new(3, 8);
+    feasible.gradient[0] = -2.0;
+    feasible.push(&[1.0, 1.0, 0.0], 2.0, Kind::Inequality).unwrap();
+    feasible.push(&[0.0, 1.0, 1.0], 1.0, Kind::Inequality).unwrap();
+    feasible.push(&[1.0, 0.0, 0.0], 3.0, Kind::Inequality).unwrap();
+    feasible.push(&[1.0, 1.0, 1.0], 5.0, Kind::Equality).unwrap();
+    let mut infeasible = Problem::new(3, 8);
+    infeasible.push(&[1.0, 0.0, 0.0], 1.0, Kind::Inequality).unwrap();
+    infeasible.push(&[-1.0, 0.0, 0.0], 0.0, Kind::Inequality).unwrap();
+    let mut solver = Solver::new(3, 8);
+    assert_eq!(solver.solve(&feasible).unwrap(), Status::Optimal);
+    let before = allocations();
+    for _ in 0..100 {
+        assert_eq!(solver.solve(&feasible).unwrap(), Status::Optimal);
+        assert_eq!(solver.solve(&infeasible).unwrap(), Status::Infeasible);
+        feasible.clear_rows();
+        feasible.push(&[1.0, 1.0, 0.0], 2.0, Kind::Inequality).unwrap();
+        feasible.push(&[0.0, 1.0, 1.0], 1.0, Kind::Inequality).unwrap();
+    }
+    let after = allocations();
+    assert_eq!(after - before, 0, "the QP solves allocated {} times", after - before);
+}
