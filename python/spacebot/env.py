@@ -20,13 +20,22 @@ from spacebot import _native
 DISCRETE_SPEEDS = np.array([-1.0, 0.0, 1.0])
 
 
-def _spaces(native) -> tuple[spaces.Space, spaces.Space]:
+def _dtype(dtype) -> np.dtype:
+    """float32 (Gymnasium's and SB3's default) or float64, the two precisions the spaces take."""
+    value = np.dtype(dtype)
+    if value not in (np.dtype(np.float32), np.dtype(np.float64)):
+        raise ValueError(f"dtype must be float32 or float64, not {dtype!r}")
+    return value
+
+
+def _spaces(native, dtype: np.dtype) -> tuple[spaces.Space, spaces.Space]:
     low, high = native.observation_bounds()
-    observation = spaces.Box(low=low, high=high, dtype=np.float64)
+    # Rounding to float32 is monotonic, so an observation within the float64 bounds stays within these.
+    observation = spaces.Box(low=low.astype(dtype), high=high.astype(dtype), dtype=dtype)
     if native.action_kind == "null-speed-discrete":
         action = spaces.Discrete(3)
     else:
-        action = spaces.Box(low=-1.0, high=1.0, shape=(native.action_len,), dtype=np.float64)
+        action = spaces.Box(low=-1.0, high=1.0, shape=(native.action_len,), dtype=dtype)
     return observation, action
 
 
@@ -40,6 +49,10 @@ class NullSpaceEnv(gymnasium.Env):
     ``null-space-motion``), actions (``null-speed``, ``null-speed-discrete``), the action repeat, the
     reward terms (a dict of ``RewardConfig`` fields), the distribution (``free``, ``near-start``,
     ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file).
+
+    Observations and the action space are float32 by default, as Gymnasium and Stable-Baselines3
+    expect; ``dtype=np.float64`` gives the Rust core's float64 unrounded. Actions of either precision are
+    accepted.
 
     ``reset(options={"scenario": path_or_name})`` runs a scenario file (or ``paper-dynamic``) instead
     of a drawn episode. With ``oracle=True`` the reset's info carries the feasibility oracle's verdict
@@ -63,7 +76,9 @@ class NullSpaceEnv(gymnasium.Env):
         oracle: bool = False,
         record: bool = False,
         render_mode: str | None = None,
+        dtype=np.float32,
     ):
+        self._dtype = _dtype(dtype)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None, 'rgb_array')")
         self.render_mode = render_mode
@@ -78,7 +93,7 @@ class NullSpaceEnv(gymnasium.Env):
             reward=reward,
             robot=robot,
         )
-        self.observation_space, self.action_space = _spaces(self._native)
+        self.observation_space, self.action_space = _spaces(self._native, self._dtype)
         self._discrete = isinstance(self.action_space, spaces.Discrete)
         self._oracle = oracle
         self._native.set_recording(record or render_mode == "rgb_array")
@@ -108,7 +123,7 @@ class NullSpaceEnv(gymnasium.Env):
         }
         if self._oracle:
             info["oracle_feasible"] = self._native.oracle_feasible()
-        return observation, info
+        return observation.astype(self._dtype, copy=False), info
 
     def step(self, action):
         if self._discrete:
@@ -126,7 +141,7 @@ class NullSpaceEnv(gymnasium.Env):
             "clearances": clearances,
             "steps": steps,
         }
-        return observation, reward, terminated, truncated, info
+        return observation.astype(self._dtype, copy=False), reward, terminated, truncated, info
 
     def render(self):
         """With ``render_mode="rgb_array"``: the figure of ``cargo xtask simulate`` of the episode so far
@@ -157,7 +172,7 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
     core), the GIL released, with Gymnasium 1.x's next-step autoreset: the step after an episode ends
     ignores that environment's action and returns its next episode's first observation, reward 0 and
     both flags false. ``reset(seed=s)`` reseeds environment i with ``s + i``. Keyword arguments are
-    ``NullSpaceEnv``'s (no scenario option: the vector draws its episodes)."""
+    ``NullSpaceEnv``'s (no scenario option: the vector draws its episodes), ``dtype`` included."""
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
@@ -166,9 +181,10 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None)")
         self.render_mode = None
+        self._dtype = _dtype(kwargs.pop("dtype", np.float32))
         self._native = _native.NativeVectorEnv(num_envs, threads=threads, **kwargs)
         self.num_envs = num_envs
-        self.single_observation_space, self.single_action_space = _spaces(self._native)
+        self.single_observation_space, self.single_action_space = _spaces(self._native, self._dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._discrete = isinstance(self.single_action_space, spaces.Discrete)
@@ -195,7 +211,7 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed must be an int or None (environment i gets seed + i), not {seed!r}")
         observations, _, _, _, info = self._native.reset(None if seed is None else int(seed))
-        return observations, self._info(info)
+        return observations.astype(self._dtype, copy=False), self._info(info)
 
     def step(self, actions):
         if self._discrete:
@@ -209,4 +225,4 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
         if actions.ndim == 1 and self._native.action_len == 1:
             actions = actions.reshape(self.num_envs, 1)
         observations, rewards, terminated, truncated, info = self._native.step(actions)
-        return observations, rewards, terminated, truncated, self._info(info)
+        return observations.astype(self._dtype, copy=False), rewards, terminated, truncated, self._info(info)

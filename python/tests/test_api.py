@@ -152,3 +152,19 @@ def test_every_committed_model_loads_and_acts(root):
         action = policy(observation)
         assert action.shape == (1 if interface["action"] != "joint" else 3,), model
         assert np.all(np.abs(action) <= 1.0), model
+
+
+def test_hostile_counts_and_non_finite_observations_are_refused(root):
+    # A vector of ten million environments would grow past 15 GB: refused at once, naming the maximum.
+    with pytest.raises(spacebot.SpacebotError, match="at most 65536"):
+        spacebot.NullSpaceVectorEnv(num_envs=10**7)
+    # Without an obstacle no episode can be drawn: refused before any draw.
+    with pytest.raises(spacebot.SpacebotError, match="at least one obstacle"):
+        spacebot.evaluate("gpm", distribution="moving", obstacles=0, episodes=5)
+    # A deployed model given a NaN must fail, not act.
+    policy = spacebot.ModelPolicy.load(str(root / "models" / "curriculum"))
+    observation = np.zeros(14)
+    policy(observation)
+    observation[3] = np.nan
+    with pytest.raises(spacebot.SpacebotError, match=r"state\[3\] is not finite"):
+        policy(observation)

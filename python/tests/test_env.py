@@ -90,8 +90,30 @@ def test_a_model_policy_from_python_acts_as_the_rust_policy(tmp_path, root, mode
     xtask("simulate", "--scenario", "paper-dynamic", "--policy", f"model:{root / model}", "--out", str(tmp_path))
     (csv_path,) = tmp_path.glob("paper-dynamic_model_*.csv")
     policy = spacebot.ModelPolicy.load(str(root / model))
-    env = spacebot.NullSpaceEnv(**{k: v for k, v in policy.interface.items() if k != "joints"}, record=True)
+    # float64 observations: the Rust policy reads the unrounded state, and so must this one, bit for bit.
+    interface = {k: v for k, v in policy.interface.items() if k != "joints"}
+    env = spacebot.NullSpaceEnv(**interface, record=True, dtype=np.float64)
     assert_same_run(run_scenario(env, "paper-dynamic", policy), read_csv(csv_path))
+
+
+def test_spaces_are_float32_by_default_and_float64_on_request():
+    env = spacebot.NullSpaceEnv()
+    assert env.observation_space.dtype == np.float32 and env.action_space.dtype == np.float32
+    observation, _ = env.reset(seed=1)
+    assert observation.dtype == np.float32 and env.observation_space.contains(observation)
+    observation, *_ = env.step(env.action_space.sample())
+    assert observation.dtype == np.float32
+    wide = spacebot.NullSpaceEnv(dtype=np.float64)
+    assert wide.observation_space.dtype == np.float64 and wide.action_space.dtype == np.float64
+    observation64, _ = wide.reset(seed=1)
+    first, _ = spacebot.NullSpaceEnv().reset(seed=1)
+    np.testing.assert_array_equal(observation64.astype(np.float32), first)
+    vector = spacebot.NullSpaceVectorEnv(num_envs=2, threads=1)
+    observations, _ = vector.reset(seed=0)
+    assert observations.dtype == np.float32 and vector.single_observation_space.dtype == np.float32
+    assert spacebot.NullSpaceVectorEnv(num_envs=2, threads=1, dtype="float64").reset(seed=0)[0].dtype == np.float64
+    with pytest.raises(ValueError, match="float32 or float64"):
+        spacebot.NullSpaceEnv(dtype=np.int32)
 
 
 def test_info_and_the_oracle_verdict():

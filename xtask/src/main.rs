@@ -503,7 +503,12 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         let path = out.join(format!("evaluation_{}.json", policy_tag(&args.policy)));
         spacebot_dyn::write_atomic(&path, text.as_bytes())
             .with_context(|| format!("cannot write {}", path.display()))?;
-        println!("wrote {}", path.display());
+        // With --json, stdout carries the JSON alone.
+        if args.json {
+            eprintln!("wrote {}", path.display());
+        } else {
+            println!("wrote {}", path.display());
+        }
     }
     // The oracle decides no moving episode: no ceiling to report there (null in JSON).
     let moving = set.distribution.is_moving();

@@ -139,3 +139,44 @@ fn resume_refuses_options_that_conflict_with_the_checkpoint() {
     assert!(text.contains("save-"), "{text}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_episode_rule_that_cannot_hold_is_refused_before_any_work() {
+    // Without an obstacle no episode can be accepted; refused at once, not after a minute of draws.
+    let started = std::time::Instant::now();
+    refused(
+        &["evaluate", "--distribution", "moving", "--obstacles", "0", "--episodes", "5"],
+        &["moving", "at least one obstacle"],
+    );
+    refused(
+        &["evaluate", "--distribution", "free", "--obstacles", "0", "--episodes", "5"],
+        &["free", "at least one obstacle"],
+    );
+    // Not a speed assertion: a sanity bound far above a refusal and far below the draws it replaced.
+    assert!(started.elapsed().as_secs() < 30);
+}
+
+#[test]
+fn json_output_is_the_json_alone_on_stdout() {
+    let dir = scratch("json");
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args([
+            "evaluate",
+            "--policy",
+            "gpm",
+            "--episodes",
+            "3",
+            "--threads",
+            "1",
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let value: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is one JSON document");
+    assert_eq!(value["episodes"], 3);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("wrote"), "the file written is still reported, on stderr");
+    let _ = std::fs::remove_dir_all(&dir);
+}

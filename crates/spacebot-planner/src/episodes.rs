@@ -349,6 +349,22 @@ pub fn generate(
 ) -> Result<EpisodeSet> {
     crate::check_count("episodes", count, crate::MAX_EPISODES)?;
     crate::check_count("obstacles", obstacles, crate::MAX_OBSTACLES)?;
+    // Checked before any work: without an obstacle no episode can be accepted (a static one needs an
+    // obstacle within d_s of a link, a moving one a collision without avoidance). The E5 family draws
+    // its own obstacle.
+    if obstacles == 0 && distribution != Distribution::E5Family {
+        return Err(Error::InvalidScenario {
+            message: format!(
+                "`{}` episodes need at least one obstacle (got 0): {}",
+                distribution.name(),
+                if distribution.is_moving() {
+                    "every episode must collide without avoidance"
+                } else {
+                    "every episode has an obstacle within d_s of a link"
+                }
+            ),
+        });
+    }
     let mut rng = StdRng::seed_from_u64(seed);
     let mut rejections = Rejections::default();
     let mut episodes = Vec::with_capacity(count.min(1024));

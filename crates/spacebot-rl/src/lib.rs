@@ -70,4 +70,4 @@ pub use train::{
     BehaviourPolicy, BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, EpochSums, Progress, Relabel,
     Trainer, exploration_duration,
 };
-pub use vector::{VectorEnv, VectorOutputs};
+pub use vector::{MAX_ENVS, VectorEnv, VectorOutputs};

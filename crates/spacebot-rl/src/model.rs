@@ -496,10 +496,14 @@ impl ModelPolicy {
     /// The deterministic action in `[-1, 1]` for a raw state of Eq. (13). Allocation-free.
     ///
     /// # Errors
-    /// [`Error::DimensionMismatch`] for wrong lengths.
+    /// [`Error::DimensionMismatch`] for wrong lengths, [`Error::NonFinite`] for a NaN or an infinity
+    /// in the state (a network would map it to a finite, meaningless action).
     pub fn action(&mut self, state: &[Real], action: &mut [f32]) -> Result<()> {
         if state.len() != self.info.obs_dim {
             return Err(Error::DimensionMismatch { what: "state", expected: self.info.obs_dim, got: state.len() });
+        }
+        if let Some(index) = state.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { what: "state", index });
         }
         if action.len() != self.info.act_dim {
             return Err(Error::DimensionMismatch { what: "action", expected: self.info.act_dim, got: action.len() });
@@ -537,6 +541,9 @@ impl NullSpacePolicy for ModelPolicy {
         }
         if self.held == 0 {
             self.writer.write(observation, &mut self.state)?;
+            if let Some(index) = self.state.iter().position(|v| !v.is_finite()) {
+                return Err(policy_error(format!("state[{index}] = {} is not finite", self.state[index])));
+            }
             self.infer();
             for (a, d) in self.action.iter_mut().zip(&self.decided) {
                 *a = Real::from(*d);

@@ -155,6 +155,10 @@ fn take_and_run(shared: &Shared, job: Job, action_len: usize, t: usize) {
     }
 }
 
+/// Most environments in one [`VectorEnv`]: each keeps its own simulator and buffers, so that a count far
+/// beyond any machine's cores is refused at once instead of growing towards the memory limit.
+pub const MAX_ENVS: usize = 65_536;
+
 /// `len` null-space environments of one configuration and episode distribution, stepped on `threads`
 /// threads with Gymnasium's next-step autoreset. Environment `i` of a reset with seed `s` draws its
 /// episodes from the RNG of seed `s + i`, so the outcomes do not depend on the thread count.
@@ -175,6 +179,14 @@ impl VectorEnv {
     /// # Errors
     /// [`Error::InvalidConfig`] for `len` or `threads` of 0, and the environment's errors.
     pub fn new(config: &EnvConfig, source: DistributionSource, len: usize, threads: usize) -> Result<Self> {
+        if len > MAX_ENVS {
+            return Err(Error::InvalidConfig {
+                message: format!(
+                    "a vector environment holds at most {MAX_ENVS} environments (got {len}); each keeps its own \
+                     simulator, about 2 kB"
+                ),
+            });
+        }
         if len == 0 || threads == 0 {
             return Err(Error::InvalidConfig {
                 message: format!(

@@ -209,3 +209,22 @@ fn bad_ensembles_are_typed_errors_that_name_the_problem() {
     assert!(matches!(&e, Error::Checkpoint { message } if message.contains("good")), "{e}");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn a_deployed_actor_refuses_a_non_finite_observation() {
+    // A network maps a NaN to a finite, meaningless action; a flight computer must get an error.
+    for members in [1, 3] {
+        let models: Vec<ActorModel> = (0..members).map(|k| model(joint(), 10 + k as u64)).collect();
+        let mut policy = ModelPolicy::from_members(&models, "nan").unwrap();
+        let mut action = vec![0.0f32; 3];
+        let mut state = vec![0.1; joint().obs_dim()];
+        policy.action(&state, &mut action).unwrap();
+        for (k, bad) in [(4, f64::NAN), (9, f64::INFINITY)] {
+            state[k] = bad;
+            assert!(
+                matches!(policy.action(&state, &mut action), Err(Error::NonFinite { what: "state", index }) if index == k)
+            );
+            state[k] = 0.1;
+        }
+    }
+}

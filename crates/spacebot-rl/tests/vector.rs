@@ -101,6 +101,13 @@ fn the_step_after_an_early_end_ignores_the_action_and_returns_the_reset_observat
 fn bad_input_is_refused_before_anything_moves() {
     assert!(matches!(VectorEnv::new(&config(5), FREE, 0, 1), Err(Error::InvalidConfig { .. })));
     assert!(matches!(VectorEnv::new(&config(5), FREE, 2, 0), Err(Error::InvalidConfig { .. })));
+    // A count far beyond any use is refused at once, naming the maximum, before anything is allocated.
+    match VectorEnv::new(&config(5), FREE, 10_000_000, 1) {
+        Err(Error::InvalidConfig { message }) => {
+            assert!(message.contains(&spacebot_rl::MAX_ENVS.to_string()), "{message}")
+        }
+        other => panic!("{:?}", other.map(|_| ())),
+    }
     let mut vector = VectorEnv::new(&config(5), FREE, 3, 2).unwrap();
     assert!(matches!(vector.step(&[0.0; 3]), Err(Error::EpisodeOver)));
     let start = vector.reset(Some(1)).unwrap().clone();
