@@ -52,7 +52,7 @@ struct PyRobot {
 }
 
 enum Kind {
-    Planar(FreeFloatingRobot),
+    Planar(Box<FreeFloatingRobot>),
     Spatial(Box<SpatialRobot>),
 }
 
@@ -77,14 +77,14 @@ impl PyRobot {
     #[staticmethod]
     fn named(name: &str) -> PyResult<Self> {
         let description = RobotDescription::builtin_or_file(name).map_err(err)?;
-        Ok(Self { robot: Kind::Planar(FreeFloatingRobot::new(description).map_err(err)?) })
+        Ok(Self { robot: Kind::Planar(Box::new(FreeFloatingRobot::new(description).map_err(err)?)) })
     }
 
     /// A robot TOML file (validated; errors name the key).
     #[staticmethod]
     fn from_toml(path: PathBuf) -> PyResult<Self> {
         let description = RobotDescription::load(&path).map_err(err)?;
-        Ok(Self { robot: Kind::Planar(FreeFloatingRobot::new(description).map_err(err)?) })
+        Ok(Self { robot: Kind::Planar(Box::new(FreeFloatingRobot::new(description).map_err(err)?)) })
     }
 
     /// A spatial robot from a URDF file, with its settings from the TOML file beside it (same stem);

@@ -406,10 +406,9 @@ fn distil(args: &DistilArgs) -> Result<()> {
     println!("{}", spacebot_rl::RoundRow::CSV_HEADER);
     let done = spacebot_rl::distil(&args.teacher, &config, provenance, |row| println!("{}", row.csv_line()))
         .with_context(|| format!("distilling {}", args.teacher.display()))?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    spacebot_rl::io::write_atomic(&args.out.join("distil.toml"), config.to_toml()?.as_bytes())?;
-    spacebot_rl::io::write_atomic(&args.out.join("distil.csv"), done.csv().as_bytes())?;
-    done.model.save(&args.out)?;
+    // The model with its record, written as one unit.
+    let (toml, csv) = (config.to_toml()?, done.csv());
+    done.model.save_with(&args.out, &[("distil.toml", toml.as_bytes()), ("distil.csv", csv.as_bytes())], None)?;
     println!("wrote {}; deploy it as --policy model:{}", args.out.display(), args.out.display());
     Ok(())
 }

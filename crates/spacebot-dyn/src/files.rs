@@ -242,6 +242,49 @@ impl DirWriter {
     }
 }
 
+/// Writes the directory `dir` whole with `files` (relative names and their bytes): into a
+/// [`DirWriter`] first, then in place of any older `dir`, which must hold nothing but files of that
+/// list (an earlier version of the same unit, or nothing): it is renamed aside, the new one renamed into
+/// place, the old one removed. A reader sees the old folder or the new one, never a mix; a kill between
+/// the two renames leaves both complete, under temporary names that [`remove_temporaries`] of the parent
+/// clears. A `dir` holding anything else is refused and left as it was.
+///
+/// # Errors
+/// The I/O error; [`std::io::ErrorKind::AlreadyExists`] naming the first entry of `dir` that is not
+/// one of `files`.
+pub fn write_dir(dir: &Path, files: &[(&str, &[u8])]) -> std::io::Result<()> {
+    let mut aside = None;
+    if dir.exists() {
+        for entry in std::fs::read_dir(dir)? {
+            let name = entry?.file_name().to_string_lossy().into_owned();
+            if !files.iter().any(|(f, _)| *f == name) && !is_temporary(&name) {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::AlreadyExists,
+                    format!(
+                        "{} holds `{name}`, which is not part of what is written there; nothing was written",
+                        dir.display()
+                    ),
+                ));
+            }
+        }
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        aside = Some(temporary_of(&dir.with_file_name(format!("{name}-old"))));
+    }
+    let unit = DirWriter::new(dir)?;
+    for (name, bytes) in files {
+        unit.write(name, bytes)?;
+    }
+    if let Some(aside) = &aside {
+        remove(aside)?;
+        rename(dir, aside)?;
+    }
+    unit.commit(&[])?;
+    if let Some(aside) = &aside {
+        remove(aside)?;
+    }
+    Ok(())
+}
+
 impl Drop for DirWriter {
     fn drop(&mut self) {
         if !self.committed {

@@ -368,7 +368,7 @@ impl Solver {
             for k in 0..c {
                 diag -= self.l[(c, k)] * self.l[(c, k)];
             }
-            if !(diag > 0.0) {
+            if diag.is_nan() || diag <= 0.0 {
                 return Err(Error::NotPositiveDefinite { pivot: c, value: diag });
             }
             let diag = diag.sqrt();

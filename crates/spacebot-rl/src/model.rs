@@ -20,7 +20,7 @@ use spacebot_planner::{ActionKind, Interface, NullSpacePolicy, Observation, Stat
 
 use crate::error::{Error, Result};
 use crate::io::{TensorFile, TensorWriter, write_atomic};
-use crate::manifest::{Manifest, ManifestKind, ManifestMember, relative_path};
+use crate::manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, relative_path};
 use crate::mlp::{MAX_HIDDEN, MAX_IO, Mlp, MlpShape};
 
 /// The `format` field of every `actor.json`.
@@ -180,26 +180,40 @@ impl ActorModel {
     /// `train.csv` where present).
     pub const FILES: [&'static str; 4] = ["actor.safetensors", "actor.json", "config.toml", "train.csv"];
 
-    /// Writes `dir/actor.safetensors` and `dir/actor.json`, each atomically, then the directory's
-    /// manifest (hashes of [`ActorModel::FILES`] present).
+    /// Writes the model directory `dir` as one unit: `actor.safetensors`, `actor.json` and the manifest
+    /// (see [`ActorModel::save_with`]).
     ///
     /// # Errors
-    /// [`Error::Io`].
+    /// As [`ActorModel::save_with`].
     pub fn save(&self, dir: &Path) -> Result<()> {
-        self.save_versioned(dir, None)
+        self.save_with(dir, &[], None)
     }
 
-    /// [`ActorModel::save`], the manifest naming the configuration version of the run's `config.toml`.
+    /// Writes the model directory `dir` as one unit ([`spacebot_dyn::files::write_dir`], like a
+    /// training save): the actor's two files, `extras` (for example the run's `config.toml` and
+    /// `train.csv`, or a distillation's record) and a manifest of the [`ActorModel::FILES`] among them
+    /// (`config_version`: the version of that `config.toml`). A reader sees the old folder or the new
+    /// one, never a mix. A `config.toml` or `train.csv` already in `dir` is kept (and listed). An
+    /// existing `dir` may hold only these files (an older save of it, or nothing).
     ///
     /// # Errors
-    /// [`Error::Io`].
-    pub fn save_versioned(&self, dir: &Path, config_version: Option<u32>) -> Result<()> {
-        Manifest::remove(dir)?;
-        let (weights, json) = Self::files(dir);
-        let [weight_bytes, json_bytes] = self.encode()?;
-        write_atomic(&weights, &weight_bytes)?;
-        write_atomic(&json, &json_bytes)?;
-        Manifest::of_files(dir, ManifestKind::Model, config_version, &Self::FILES)?.save(dir)
+    /// [`Error::Io`], naming the folder; a `dir` holding other files is refused untouched.
+    pub fn save_with(&self, dir: &Path, extras: &[(&str, &[u8])], config_version: Option<u32>) -> Result<()> {
+        let [weights, info] = self.encode()?;
+        // A run's `config.toml` and `train.csv` already beside an older save stay with the model.
+        let kept: Vec<(&str, Vec<u8>)> = Self::FILES[2..]
+            .iter()
+            .filter(|name| !extras.iter().any(|(e, _)| e == *name))
+            .filter_map(|name| std::fs::read(dir.join(name)).ok().map(|bytes| (*name, bytes)))
+            .collect();
+        let mut contents: Vec<(&str, &[u8])> = vec![(Self::FILES[0], &weights), (Self::FILES[1], &info)];
+        contents.extend(extras.iter().copied().filter(|(name, _)| *name != Self::FILES[0] && *name != Self::FILES[1]));
+        contents.extend(kept.iter().map(|(name, bytes)| (*name, bytes.as_slice())));
+        let listed: Vec<(&str, &[u8])> =
+            contents.iter().copied().filter(|(name, _)| Self::FILES.contains(name)).collect();
+        let manifest = Manifest::of_contents(ManifestKind::Model, config_version, &listed).to_bytes()?;
+        contents.push((MANIFEST_FILE, &manifest));
+        spacebot_dyn::files::write_dir(dir, &contents).map_err(|source| Error::Io { path: dir.to_path_buf(), source })
     }
 
     /// The bytes of `actor.safetensors` and `actor.json`.
@@ -666,19 +680,55 @@ impl EnsembleInfo {
 
     /// Builds the ensemble directory `dir` from the model directories `sources` without copying them:
     /// `ensemble.json` names each source by its path relative to `dir`, and the ensemble's manifest
-    /// records the hash of each source's manifest (a source without one gets one first). Checks that the
-    /// result loads.
+    /// records the hash of each source's manifest (a source without one gets one first). A source that
+    /// is a training run's folder is pinned instead: its current save's model is copied into
+    /// `dir/members/K-NAME` (the run replaces that save as it trains on), and the provenance says so.
+    /// Checks that the result loads.
     ///
     /// # Errors
     /// [`Error::Io`]; as [`ActorModel::load`] for a source that is not a model; as
     /// [`ModelPolicy::from_members`] for sources that do not agree.
-    pub fn assemble(dir: &Path, sources: &[&Path], provenance: BTreeMap<String, String>) -> Result<Self> {
-        // A training run's folder: its current save.
+    pub fn assemble(dir: &Path, sources: &[&Path], mut provenance: BTreeMap<String, String>) -> Result<Self> {
+        // A training run's folder: its current save, which the run replaces at its next save. Such a
+        // member is pinned: its model is copied into `dir/members/` (as one unit, with the run's
+        // `config.toml` and `train.csv`), so that the ensemble keeps loading as the run trains on.
         let resolved = sources.iter().map(|s| crate::io::resolve_saved(s)).collect::<Result<Vec<_>>>()?;
-        let sources: Vec<&Path> = resolved.iter().map(PathBuf::as_path).collect();
-        let models = sources.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
+        let models = resolved.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
         ModelPolicy::check_members(&models)?;
         std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
+        let mut pinned_paths = Vec::with_capacity(sources.len());
+        for (k, ((original, save), model)) in sources.iter().zip(&resolved).zip(&models).enumerate() {
+            if *original == save.as_path() {
+                pinned_paths.push(save.clone());
+                continue;
+            }
+            let name: String = original
+                .file_name()
+                .map(|n| {
+                    n.to_string_lossy()
+                        .chars()
+                        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+                        .collect()
+                })
+                .unwrap_or_default();
+            let pinned = dir.join("members").join(format!("{k}-{name}"));
+            let read = |file: &'static str| std::fs::read(save.join(file)).ok().map(|bytes| (file, bytes));
+            let extras: Vec<(&str, Vec<u8>)> =
+                [ActorModel::FILES[2], ActorModel::FILES[3]].into_iter().filter_map(read).collect();
+            let extras: Vec<(&str, &[u8])> = extras.iter().map(|(f, b)| (*f, b.as_slice())).collect();
+            let version = Manifest::load(save)?.and_then(|m| m.config_version);
+            model.save_with(&pinned, &extras, version)?;
+            provenance.insert(
+                format!("pinned member {k}"),
+                format!(
+                    "{} copied from {} (the current save of a training run)",
+                    relative_path(dir, &pinned)?.display(),
+                    save.display()
+                ),
+            );
+            pinned_paths.push(pinned);
+        }
+        let sources: Vec<&Path> = pinned_paths.iter().map(PathBuf::as_path).collect();
         let mut members = Vec::with_capacity(sources.len());
         let mut listed = Vec::with_capacity(sources.len());
         for source in sources {

@@ -135,3 +135,91 @@ fn a_checkpoint_with_a_nan_moment_is_refused_naming_it() {
     assert!(e.to_string().contains("adam0.m[0]") && e.to_string().contains("not finite"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_standalone_model_save_killed_anywhere_leaves_the_old_model_or_the_new_one() {
+    use spacebot_rl::mlp::{Mlp, MlpShape};
+    use spacebot_rl::rng::TrainRng;
+    use spacebot_rl::{Interface, observation_scale};
+    let interface = Interface::paper(3);
+    let make = |seed: u64| {
+        let shape = MlpShape { input: interface.obs_dim(), hidden: 8, output: 2 * interface.act_dim() };
+        let mlp = Mlp::init(shape, &mut TrainRng::seed_from_u64(seed));
+        let scale = observation_scale(3, 0.17, 0.1, interface.state);
+        ActorModel::new(mlp, interface, scale, 0.17, Default::default()).unwrap()
+    };
+    let (old, new) = (make(1), make(2));
+    let extras: [(&str, &[u8]); 1] = [("distil.csv", b"round\n1\n")];
+    let counted = scratch("model-count");
+    old.save_with(&counted, &extras, None).unwrap();
+    fault::count();
+    new.save_with(&counted, &extras, None).unwrap();
+    let ops = fault::disarm();
+    assert!(ops >= 6, "a folder, four files, syncs and renames: {ops}");
+    let _ = std::fs::remove_dir_all(&counted);
+    for kill_at in 0..=ops {
+        let dir = scratch(&format!("model-kill{kill_at}"));
+        old.save_with(&dir, &extras, None).unwrap();
+        fault::arm(kill_at);
+        let result = new.save_with(&dir, &extras, None);
+        let fired = fault::fired();
+        fault::disarm();
+        assert_eq!(result.is_err(), fired, "kill at {kill_at}: {result:?}");
+        match ActorModel::load(&dir) {
+            // The old folder or the new one, whole (the manifest checks every file).
+            Ok(model) => {
+                let params = model.mlp().params();
+                assert!(params == old.mlp().params() || params == new.mlp().params(), "kill at {kill_at}: a mix");
+                if !fired {
+                    assert_eq!(params, new.mlp().params());
+                }
+                assert_eq!(std::fs::read(dir.join("distil.csv")).unwrap(), extras[0].1);
+            }
+            // Between the two renames: the old folder is aside, complete, under its temporary name.
+            Err(_) => {
+                let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+                let aside = spacebot_dyn::files::temporary_of(&dir.with_file_name(format!("{name}-old")));
+                let kept = ActorModel::load(&aside).unwrap_or_else(|e| panic!("kill at {kill_at}: nothing loads: {e}"));
+                assert_eq!(kept.mlp().params(), old.mlp().params());
+                let _ = std::fs::remove_dir_all(&aside);
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(spacebot_dyn::files::temporary_of(&dir));
+    }
+    // A folder holding anything else is refused and left as it was.
+    let dir = scratch("model-foreign");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("notes.txt"), b"mine").unwrap();
+    let err = new.save(&dir).unwrap_err().to_string();
+    assert!(err.contains("notes.txt"), "{err}");
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_ensemble_of_a_live_training_run_keeps_loading_as_the_run_trains_on() {
+    use spacebot_rl::{EnsembleInfo, ModelPolicy};
+    let mut trainer = Trainer::new(tiny()).unwrap();
+    epoch(&mut trainer).unwrap();
+    let run = scratch("live-run");
+    trainer.save(&run, "test").unwrap();
+    let ensemble = scratch("live-ensemble");
+    let info = EnsembleInfo::assemble(&ensemble, &[&run], Default::default()).unwrap();
+    // The member is a copy inside the ensemble, not the run's save folder.
+    assert!(info.members[0].starts_with("members"), "{:?}", info.members);
+    assert!(info.provenance.keys().any(|k| k.starts_with("pinned member 0")));
+    let before = ModelPolicy::load(&ensemble).unwrap();
+    let state = vec![0.2; 14];
+    let (mut a, mut b) = (vec![0.0f32; 3], vec![0.0f32; 3]);
+    let mut first = before;
+    first.action(&state, &mut a).unwrap();
+    // The run trains on and saves: its old save folder is gone; the ensemble still loads, unchanged.
+    epoch(&mut trainer).unwrap();
+    trainer.save(&run, "test").unwrap();
+    let mut after = ModelPolicy::load(&ensemble).unwrap();
+    after.action(&state, &mut b).unwrap();
+    assert_eq!(a, b);
+    let _ = std::fs::remove_dir_all(&run);
+    let _ = std::fs::remove_dir_all(&ensemble);
+}

@@ -136,7 +136,7 @@ impl SpatialRobot {
             let element = format!("link `{}`", body.name);
             let i = &body.inertial;
             let finite = i.mass.is_finite() && i.centroid.iter().chain(i.inertia.iter()).all(|v| v.is_finite());
-            if !finite || !(i.mass > 0.0) {
+            if !finite || i.mass <= 0.0 {
                 return Err(invalid(
                     &element,
                     "inertial.mass",
@@ -144,7 +144,8 @@ impl SpatialRobot {
                 ));
             }
             let sym = (i.inertia - i.inertia.transpose()).norm() <= 1e-12 * i.inertia.norm();
-            if !sym || !(i.inertia.symmetric_eigenvalues().min() > 0.0) {
+            let smallest = i.inertia.symmetric_eigenvalues().min();
+            if !sym || smallest.is_nan() || smallest <= 0.0 {
                 return Err(invalid(&element, "inertial.inertia", "must be symmetric positive definite".into()));
             }
         }

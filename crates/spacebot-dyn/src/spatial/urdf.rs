@@ -144,7 +144,7 @@ pub fn from_urdf_str(text: &str, ee_link: Option<&str>, settings: SpatialSetting
 
     // Walk the chain from the root, merging fixed joints into the current moving body.
     let mut bodies: Vec<SpatialBody> = Vec::new();
-    let mut joints: Vec<(String, Iso3, Vec3, Option<(Real, Real)>)> = Vec::new();
+    let mut joints: Vec<ChainJoint> = Vec::new();
     let mut located: Vec<(String, usize, Iso3)> = Vec::new();
     let mut current = SpatialBody {
         name: root.to_owned(),
@@ -254,6 +254,9 @@ pub fn from_urdf_str(text: &str, ee_link: Option<&str>, settings: SpatialSetting
     })
 }
 
+/// A moving joint found on the walk: its name, origin in the parent body, axis and limits.
+type ChainJoint = (String, Iso3, Vec3, Option<(Real, Real)>);
+
 fn check_body_mass(body: &SpatialBody) -> Result<()> {
     if body.inertial.mass > 0.0 {
         return Ok(());
@@ -291,7 +294,7 @@ fn link_inertial(link: &urdf_rs::Link, element: &str) -> Result<SpatialInertial>
     let local = Mat3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
     let eigen = local.symmetric_eigenvalues();
     let (min, max, sum) = (eigen.min(), eigen.max(), eigen.sum());
-    if !(min > 0.0) {
+    if min.is_nan() || min <= 0.0 {
         return Err(urdf_error(
             element,
             "inertial.inertia",
