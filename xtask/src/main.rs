@@ -229,24 +229,29 @@ fn kinematics(args: &KinematicsArgs) -> Result<()> {
         println!("joint {}: [{:.6}, {:.6}] m", i + 1, p[0], p[1]);
     }
     println!("end-effector: [{:.6}, {:.6}] m", ee.x, ee.y);
-    let print = |name: &str, m: &[Vec<f64>]| {
-        println!("{name}:");
-        for row in m {
-            println!("  [{}]", row.iter().map(|v| format!("{v:>12.6}")).collect::<Vec<_>>().join(", "));
-        }
-    };
-    print("J_bm (rows x_b, y_b, theta_b)", &j_bm);
-    print("J_f [m/rad]", &j_f);
-    print("N_f", &n_f);
+    print_matrix("J_bm (rows x_b, y_b, theta_b)", &j_bm, 12);
+    print_matrix("J_f [m/rad]", &j_f, 12);
+    print_matrix("N_f", &n_f, 12);
     let [s1, s2] = jac.singular_values();
     println!("singular values of J_f: {s1:.6}, {s2:.6} m/rad");
-    match null_vector {
-        Some(v) => println!("null vector: [{}]", v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")),
-        None => {
-            println!("null vector: undefined ({})", jac.null_vector().err().map(|e| e.to_string()).unwrap_or_default())
-        }
-    }
+    print_null_vector(null_vector.as_deref(), jac.null_vector().err());
     Ok(())
+}
+
+/// A matrix of `kinematics`'s text output, a row a line, each number `width` wide.
+fn print_matrix(name: &str, rows: &[Vec<f64>], width: usize) {
+    println!("{name}:");
+    for row in rows {
+        println!("  [{}]", row.iter().map(|v| format!("{v:>width$.6}")).collect::<Vec<_>>().join(", "));
+    }
+}
+
+/// The null vector of `kinematics`'s text output, or why there is none.
+fn print_null_vector(vector: Option<&[f64]>, why: Option<spacebot_dyn::Error>) {
+    match vector {
+        Some(v) => println!("null vector: [{}]", v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")),
+        None => println!("null vector: undefined ({})", why.map(|e| e.to_string()).unwrap_or_default()),
+    }
 }
 
 /// `kinematics --robot FILE.urdf`: SPEC section 12's fields, and the figure of the configuration.
@@ -328,16 +333,10 @@ fn spatial_kinematics(args: &KinematicsArgs, path: &std::path::Path) -> Result<(
         println!("joint {} (`{}`): [{:.6}, {:.6}, {:.6}] m", i + 1, d.joints[i].name, p[0], p[1], p[2]);
     }
     println!("end-effector: [{:.6}, {:.6}, {:.6}] m", ee.x, ee.y, ee.z);
-    let print = |name: &str, m: &[Vec<f64>]| {
-        println!("{name}:");
-        for row in m {
-            println!("  [{}]", row.iter().map(|v| format!("{v:>10.6}")).collect::<Vec<_>>().join(", "));
-        }
-    };
-    print("end-effector rotation", &rotation);
-    print("J_bm (rows v_b, omega_b; world axes)", &j_bm);
-    print("J_f = J* (rows v_e [m/rad], omega_e [rad/rad])", &j_f);
-    print("N_f", &n_f);
+    print_matrix("end-effector rotation", &rotation, 10);
+    print_matrix("J_bm (rows v_b, omega_b; world axes)", &j_bm, 10);
+    print_matrix("J_f = J* (rows v_e [m/rad], omega_e [rad/rad])", &j_f, 10);
+    print_matrix("N_f", &n_f, 10);
     let factorisation = jac.factorisation();
     let sigma = jac.singular_values()?.to_vec();
     println!(
@@ -345,12 +344,7 @@ fn spatial_kinematics(args: &KinematicsArgs, path: &std::path::Path) -> Result<(
         robot.reach(),
         sigma.iter().map(|s| format!("{s:.6}")).collect::<Vec<_>>().join(", ")
     );
-    match null_vector {
-        Some(v) => println!("null vector: [{}]", v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")),
-        None => {
-            println!("null vector: undefined ({})", jac.null_vector().err().map(|e| e.to_string()).unwrap_or_default())
-        }
-    }
+    print_null_vector(null_vector.as_deref(), jac.null_vector().err());
     Ok(())
 }
 

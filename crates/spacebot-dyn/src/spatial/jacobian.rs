@@ -359,17 +359,23 @@ impl SpatialJacobian {
         true
     }
 
-    fn factorise_svd(&mut self, reach: Real) -> Result<()> {
-        let n = self.j_f.ncols();
+    /// faer's SVD of the scaled `A = diag(I, L I) J*` into `self.svd` and `self.sigma`.
+    fn svd_of_scaled(&mut self, reach: Real) -> Result<()> {
         for r in 0..6 {
             let scale = if r < 3 { 1.0 } else { reach };
-            for c in 0..n {
+            for c in 0..self.j_f.ncols() {
                 self.svd_in[(r, c)] = self.j_f[(r, c)] * scale;
             }
         }
         self.svd.compute(&self.svd_in)?;
         self.sigma.copy_from_slice(self.svd.singular_values());
         self.sigma_current = true;
+        Ok(())
+    }
+
+    fn factorise_svd(&mut self, reach: Real) -> Result<()> {
+        let n = self.j_f.ncols();
+        self.svd_of_scaled(reach)?;
         let k = self.sigma.len();
         let sigma_max = self.sigma.first().copied().unwrap_or(0.0);
         let cutoff = self.config.relative_cutoff * sigma_max;
@@ -521,18 +527,8 @@ impl SpatialJacobian {
     /// # Errors
     /// [`Error::SvdFailed`].
     pub fn singular_values(&mut self) -> Result<&[Real]> {
-        let reach = self.reach;
         if !self.sigma_current {
-            let n = self.j_f.ncols();
-            for r in 0..6 {
-                let scale = if r < 3 { 1.0 } else { reach };
-                for c in 0..n {
-                    self.svd_in[(r, c)] = self.j_f[(r, c)] * scale;
-                }
-            }
-            self.svd.compute(&self.svd_in)?;
-            self.sigma.copy_from_slice(self.svd.singular_values());
-            self.sigma_current = true;
+            self.svd_of_scaled(self.reach)?;
         }
         Ok(&self.sigma)
     }
