@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import pathlib
 import subprocess
 
@@ -13,10 +14,13 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def xtask(*args: str) -> str:
-    """Runs `cargo xtask ARGS` in the repository (the workspace's target directory, already built by
-    `cargo test --workspace` in CI) and returns its standard output."""
+    """Runs `cargo xtask ARGS` in the repository and returns its standard output. `.ci/run` names the
+    binary that `cargo test --workspace` has just built from the same sources in `SPACEBOT_XTASK`:
+    `cargo run -p xtask` alone resolves features for xtask only and would build it a second time."""
+    binary = os.environ.get("SPACEBOT_XTASK")
+    command = [binary] if binary else ["cargo", "run", "--quiet", "-p", "xtask", "--"]
     done = subprocess.run(
-        ["cargo", "run", "--quiet", "-p", "xtask", "--", *args],
+        [*command, *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
