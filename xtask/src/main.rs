@@ -89,6 +89,10 @@ struct SimulateArgs {
     /// Output folder.
     #[arg(long, default_value = "out/simulate")]
     out: PathBuf,
+    /// The tube's radius `delta` in mm (SPEC section 11): how far the end-effector may leave its path;
+    /// 0, the default, is the null-space regime. At most 50.
+    #[arg(long = "tube-mm", default_value_t = 0.0, allow_hyphen_values = true)]
+    tube_mm: f64,
 }
 
 #[derive(clap::Args)]
@@ -122,6 +126,10 @@ struct EvaluateArgs {
     /// times are those of whichever thread ran the episode: use 1 for single-threaded latencies.
     #[arg(long)]
     threads: Option<usize>,
+    /// The tube's radius `delta` in mm (SPEC section 11): how far the end-effector may leave its path;
+    /// 0, the default, is the null-space regime. At most 50.
+    #[arg(long = "tube-mm", default_value_t = 0.0, allow_hyphen_values = true)]
+    tube_mm: f64,
 }
 
 #[derive(clap::Args)]
@@ -408,8 +416,10 @@ fn distil(args: &DistilArgs) -> Result<()> {
 }
 
 fn simulate(args: &SimulateArgs) -> Result<()> {
+    let delta = spacebot_planner::relaxed::delta_from_mm(args.tube_mm)?;
     let scenario = spacebot_planner::Scenario::builtin_or_file(&args.scenario)
         .with_context(|| format!("scenario `{}`", args.scenario))?;
+    let scenario = if delta > 0.0 { scenario.with_delta(delta)? } else { scenario };
     let safe = scenario.geometry.safe_distance;
     let obstacles = scenario.obstacles.len();
     let mut sim = spacebot_planner::Simulator::new(scenario)?;
@@ -443,6 +453,30 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
         summary.min_clearance, summary.max_ee_error, summary.limit_steps
     );
     println!("median policy time per step {:.2} us", summary.policy_time_median * 1e6);
+    if delta > 0.0 {
+        println!(
+            "tube {:.1} mm: largest deviation {:.3} mm, RMS {:.3} mm, {:.1} s off the path, {}; {}",
+            delta * 1e3,
+            summary.max_deviation * 1e3,
+            summary.rms_deviation * 1e3,
+            summary.time_off_path,
+            match summary.success_time {
+                Some(t) => format!("relaxed success at {t:.2} s"),
+                None => "no relaxed success".into(),
+            },
+            match summary.tube_exit {
+                Some(t) => format!("left the tube at {t:.2} s"),
+                None => "inside the tube throughout".into(),
+            }
+        );
+        let f = summary.filter;
+        if f.periods > 0 {
+            println!(
+                "filter: {} periods, {} changed, {} slackened, {} failed",
+                f.periods, f.interventions, f.slackened, f.failed
+            );
+        }
+    }
     println!("wrote {}, {} and {}", csv.display(), png.display(), svg.display());
     Ok(())
 }
@@ -454,6 +488,7 @@ fn policy_tag(name: &str) -> String {
 
 fn evaluate(args: &EvaluateArgs) -> Result<()> {
     use spacebot_bench::{Distribution, EpisodeSet};
+    let delta = spacebot_planner::relaxed::delta_from_mm(args.tube_mm)?;
     let description = spacebot_dyn::ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(description.clone())?;
     let threads = match args.threads {
@@ -482,12 +517,13 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
     );
     let (successes, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
     let feasible = spacebot_bench::feasibility_threads(&description, &set, 600, threads)?;
-    let result = spacebot_bench::evaluate_parallel(&description, &set, &feasible, policies, 600, |_, outcome| {
-        let s = successes.fetch_add(usize::from(outcome.success), Ordering::Relaxed) + usize::from(outcome.success);
-        let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
-        bar.set_message(format!("{} {:.1}%", args.policy, 100.0 * s as f64 / done as f64));
-        bar.inc(1);
-    })?;
+    let result =
+        spacebot_bench::evaluate_parallel_in(&description, &set, &feasible, policies, 600, delta, |_, outcome| {
+            let s = successes.fetch_add(usize::from(outcome.success), Ordering::Relaxed) + usize::from(outcome.success);
+            let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
+            bar.set_message(format!("{} {:.1}%", args.policy, 100.0 * s as f64 / done as f64));
+            bar.inc(1);
+        })?;
     bar.finish_and_clear();
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -514,7 +550,9 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
             "fraction_of_ceiling": of_ceiling, "successes": result.successes,
             "collisions": result.collisions, "timeouts": result.timeouts,
             "successes_beyond_oracle": result.successes_beyond_oracle, "step_us_median": result.step_us_median,
-            "rejections": set.rejections,
+            "step_us_p99": result.step_us_p99, "delta_m": delta, "cleared": result.cleared,
+            "tube_exits": result.tube_exits, "filter_periods": result.filter_periods,
+            "slackened_periods": result.slackened_periods, "rejections": set.rejections,
         });
         println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(());
@@ -541,7 +579,7 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         result.successes, result.collisions, result.timeouts
     );
     if !moving {
-        let feasible: Vec<_> = result.outcomes.iter().filter(|o| o.feasible).collect();
+        let feasible: Vec<_> = result.outcomes.iter().filter(|o| o.feasible == Some(true)).collect();
         println!(
             "  of which feasible {} success, {} collision, {} timeout (of {})",
             feasible.iter().filter(|o| o.success).count(),
@@ -560,6 +598,26 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         );
     } else {
         println!("median step time  {:.2} us to produce phi_dot", result.step_us_median);
+    }
+    if delta > 0.0 {
+        let solved: Vec<_> = result.outcomes.iter().filter(|o| o.success).collect();
+        let mean = |f: &dyn Fn(&spacebot_bench::EpisodeOutcome) -> f64| {
+            if solved.is_empty() { 0.0 } else { solved.iter().map(|o| f(o)).sum::<f64>() / solved.len() as f64 }
+        };
+        println!(
+            "tube {:.1} mm      {} cleared, {} left the tube; over the successes: max deviation {:.3} mm, RMS {:.3} mm (means)",
+            delta * 1e3,
+            result.cleared,
+            result.tube_exits,
+            mean(&|o| o.max_deviation) * 1e3,
+            mean(&|o| o.rms_deviation) * 1e3
+        );
+        if result.filter_periods > 0 {
+            println!(
+                "filter            {} periods, {} slackened; step time 99th percentile {:.2} us",
+                result.filter_periods, result.slackened_periods, result.step_us_p99
+            );
+        }
     }
     let r = set.rejections;
     println!(

@@ -35,7 +35,7 @@ fn share(evaluations: &[&Evaluation]) -> String {
     match evaluations {
         [] => "-".into(),
         [one] => {
-            let within = one.outcomes.iter().filter(|o| o.success && o.feasible).count();
+            let within = one.outcomes.iter().filter(|o| o.success && o.feasible == Some(true)).count();
             let mut w = stats::wilson(within, one.oracle_feasible, Z95);
             w.estimate = one.fraction_of_ceiling();
             interval(w)

@@ -34,6 +34,8 @@ fn gpm(c: &mut Criterion) {
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
         scenario: &spacebot_planner::Scenario::paper_dynamic(),
+        tube: 0.0,
+        shift: spacebot_dyn::math::Vec2::zeros(),
     };
     let mut phi = JointVector::zeros(3);
     for method in [GradientMethod::Analytic, GradientMethod::FiniteDifference] {

@@ -353,7 +353,7 @@ pub fn latency(
 
 fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency: Latency) -> PolicyRow {
     let feasible = evaluation.oracle_feasible;
-    let within = evaluation.outcomes.iter().filter(|o| o.success && o.feasible).count();
+    let within = evaluation.outcomes.iter().filter(|o| o.success && o.feasible == Some(true)).count();
     let mut share = stats::wilson(within, feasible, Z95);
     share.estimate = if feasible == 0 { 0.0 } else { evaluation.successes as Real / feasible as Real };
     PolicyRow {

@@ -14,20 +14,41 @@ use spacebot_planner::episodes::{Distribution, Episode, EpisodeSet};
 /// The outcome of one episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EpisodeOutcome {
-    /// Every clearance exceeded `d_s` within the step budget.
+    /// The episode's success: every clearance exceeded `d_s` within the step budget (a static
+    /// episode), nothing collided until its line ended (a moving one); in the relaxed regime
+    /// (`delta > 0`), relaxed success ([`spacebot_planner::relaxed`]).
     pub success: bool,
     /// A component collided.
     pub collision: bool,
     /// Control steps taken.
     pub steps: usize,
-    /// Whether the oracle calls the episode feasible.
-    pub feasible: bool,
+    /// Whether the oracle calls the episode feasible; `None` for a moving episode, which the oracle
+    /// does not decide.
+    pub feasible: Option<bool>,
     /// Median time of the policy to produce `phi_dot` in this episode, s.
     pub step_time_median: Real,
+    /// The 99th percentile of that time, s.
+    pub step_time_p99: Real,
     /// The smallest clearance of the episode, m.
     pub min_clearance: Real,
     /// Time with some clearance below the safe distance, s (control steps times the period).
     pub time_below_safe: Real,
+    /// Relaxed regime: "cleared" ([`spacebot_planner::Outcome::cleared`]).
+    pub cleared: bool,
+    /// Relaxed regime: the end-effector left the tube.
+    pub tube_exit: bool,
+    /// The largest deviation from the reference at any sub-step, m.
+    pub max_deviation: Real,
+    /// The RMS deviation over the control steps, m.
+    pub rms_deviation: Real,
+    /// Time off the path (deviation above 1 mm), s.
+    pub time_off_path: Real,
+    /// From the first time off the path to relaxed success, s.
+    pub time_to_return: Option<Real>,
+    /// The largest change of the base's attitude, rad.
+    pub attitude_change: Real,
+    /// What a safety filter did (zero for other methods).
+    pub filter: spacebot_planner::FilterCounts,
 }
 
 /// The summary of an evaluation.
@@ -49,6 +70,19 @@ pub struct Evaluation {
     pub successes_beyond_oracle: usize,
     /// Median over all steps of the time to produce `phi_dot`, microseconds.
     pub step_us_median: Real,
+    /// The 99th percentile over the episodes of each episode's 99th percentile of that time,
+    /// microseconds.
+    pub step_us_p99: Real,
+    /// The tube's radius `delta` the episodes ran with, m (0: the null-space regime).
+    pub delta: Real,
+    /// Relaxed regime: episodes "cleared" (every clearance above `d_s` inside the tube, returned or not).
+    pub cleared: usize,
+    /// Relaxed regime: episodes whose end-effector left the tube.
+    pub tube_exits: usize,
+    /// A safety filter's periods, over all episodes: filtered, and solved only with slacks.
+    pub filter_periods: usize,
+    /// See `filter_periods`.
+    pub slackened_periods: usize,
     /// Per-episode outcomes.
     pub outcomes: Vec<EpisodeOutcome>,
 }
@@ -129,11 +163,13 @@ pub fn evaluate(
 }
 
 /// One thread's runs: the simulator is made for the first static episode and reset for the next; a
-/// moving episode (its own line and obstacle motions) gets a simulator of its own.
+/// moving episode (its own line and obstacle motions) gets a simulator of its own. Every episode runs
+/// with the tube `delta` (m).
 #[derive(Default)]
 pub(crate) struct Runner {
     simulator: Option<Simulator>,
     moving: Option<Simulator>,
+    pub(crate) delta: Real,
 }
 
 impl Runner {
@@ -145,12 +181,14 @@ impl Runner {
         steps: usize,
     ) -> Result<&mut Simulator> {
         if episode.is_moving() {
-            return Ok(self.moving.insert(Simulator::new(episode.scenario(description, steps))?));
+            let scenario = episode.scenario(description, steps).with_delta(self.delta)?;
+            return Ok(self.moving.insert(Simulator::new(scenario)?));
         }
         let state = episode.state();
         let centres: Vec<Vec2> = episode.discs().iter().map(|d| d.center).collect();
         if self.simulator.is_none() {
-            let fresh = Simulator::new(Scenario::hold(description.clone(), state, &centres, steps))?;
+            let scenario = Scenario::hold(description.clone(), state, &centres, steps).with_delta(self.delta)?;
+            let fresh = Simulator::new(scenario)?;
             return Ok(self.simulator.insert(fresh));
         }
         let sim = self.simulator.as_mut().expect("made above");
@@ -175,12 +213,21 @@ impl Runner {
         let success = sim.scenario().success(summary.termination, summary.collision.is_some() || summary.collided());
         Ok(EpisodeOutcome {
             success,
-            collision: summary.collided(),
+            collision: summary.collided() || summary.collision.is_some(),
             steps: summary.steps,
-            feasible: feasible[i],
+            feasible: (!episode.is_moving()).then_some(feasible[i]),
             step_time_median: summary.policy_time_median,
+            step_time_p99: summary.policy_time_p99,
             min_clearance: summary.min_clearance,
             time_below_safe: summary.below_safe_steps as Real * sim.scenario().dt,
+            cleared: summary.cleared.is_some(),
+            tube_exit: summary.tube_exit.is_some(),
+            max_deviation: summary.max_deviation,
+            rms_deviation: summary.rms_deviation,
+            time_off_path: summary.time_off_path,
+            time_to_return: summary.time_to_return,
+            attitude_change: summary.attitude_change,
+            filter: summary.filter,
         })
     }
 }
@@ -232,33 +279,63 @@ pub fn evaluate_parallel<P: NullSpacePolicy + Send>(
     steps: usize,
     progress: impl Fn(usize, &EpisodeOutcome) + Sync,
 ) -> Result<Evaluation> {
+    evaluate_parallel_in(description, set, feasible, policies, steps, 0.0, progress)
+}
+
+/// As [`evaluate_parallel`] with every episode run in the tube `delta` (m; 0 is
+/// [`evaluate_parallel`]), and success the relaxed one ([`spacebot_planner::relaxed`]).
+///
+/// # Errors
+/// As [`evaluate_parallel`]; [`crate::Error::Planner`] for a bad `delta`.
+pub fn evaluate_parallel_in<P: NullSpacePolicy + Send>(
+    description: &RobotDescription,
+    set: &EpisodeSet,
+    feasible: &[bool],
+    policies: Vec<P>,
+    steps: usize,
+    delta: Real,
+    progress: impl Fn(usize, &EpisodeOutcome) + Sync,
+) -> Result<Evaluation> {
     check_verdicts(set, feasible)?;
+    spacebot_planner::relaxed::check_delta(delta)?;
     let Some(first) = policies.first() else {
         return Err(crate::Error::InvalidConfig { message: "evaluate_parallel needs at least one policy".into() });
     };
     let name = first.name().to_owned();
-    let mut workers: Vec<(P, Runner)> = policies.into_iter().map(|policy| (policy, Runner::default())).collect();
+    let mut workers: Vec<(P, Runner)> =
+        policies.into_iter().map(|policy| (policy, Runner { delta, ..Runner::default() })).collect();
     let outcomes = map_indexed(&mut workers, set.episodes.len(), |(policy, runner), i| {
         let outcome = runner.run(policy, description, set, feasible, steps, i)?;
         progress(i, &outcome);
         Ok::<_, crate::Error>(outcome)
     })?;
-    Ok(summarize(name, outcomes))
+    let mut evaluation = summarize(name, outcomes);
+    evaluation.delta = delta;
+    Ok(evaluation)
 }
 
 fn summarize(policy: String, outcomes: Vec<EpisodeOutcome>) -> Evaluation {
     let successes = outcomes.iter().filter(|o| o.success).count();
     let collisions = outcomes.iter().filter(|o| o.collision).count();
     let mut step_times: Vec<Real> = outcomes.iter().map(|o| o.step_time_median).collect();
+    let mut tails: Vec<Real> = outcomes.iter().map(|o| o.step_time_p99).collect();
+    tails.sort_by(|a, b| a.total_cmp(b));
     Evaluation {
         policy,
         episodes: outcomes.len(),
         successes,
         collisions,
-        timeouts: outcomes.len() - successes - collisions,
-        oracle_feasible: outcomes.iter().filter(|o| o.feasible).count(),
-        successes_beyond_oracle: outcomes.iter().filter(|o| o.success && !o.feasible).count(),
+        // A failure that is neither: out of steps, or (relaxed) out of the tube.
+        timeouts: outcomes.iter().filter(|o| !o.success && !o.collision).count(),
+        oracle_feasible: outcomes.iter().filter(|o| o.feasible == Some(true)).count(),
+        successes_beyond_oracle: outcomes.iter().filter(|o| o.success && o.feasible == Some(false)).count(),
         step_us_median: median(&mut step_times) * 1e6,
+        step_us_p99: spacebot_planner::percentile_sorted(&tails, 0.99) * 1e6,
+        delta: 0.0,
+        cleared: outcomes.iter().filter(|o| o.cleared).count(),
+        tube_exits: outcomes.iter().filter(|o| o.tube_exit).count(),
+        filter_periods: outcomes.iter().map(|o| o.filter.periods).sum(),
+        slackened_periods: outcomes.iter().map(|o| o.filter.slackened).sum(),
         outcomes,
     }
 }

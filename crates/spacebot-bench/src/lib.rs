@@ -16,6 +16,7 @@
 
 pub mod baselines;
 pub mod benchmark;
+pub mod cbf;
 pub mod ceiling;
 pub mod clairvoyant;
 pub mod error;
@@ -36,7 +37,8 @@ pub use ceiling::{OracleCeiling, OracleRelabel};
 pub use clairvoyant::{Clairvoyant, ClairvoyantConfig, Plan};
 pub use error::{Error, Result};
 pub use evaluate::{
-    EpisodeOutcome, Evaluation, evaluate, evaluate_known, evaluate_parallel, feasibility, feasibility_threads,
+    EpisodeOutcome, Evaluation, evaluate, evaluate_known, evaluate_parallel, evaluate_parallel_in, feasibility,
+    feasibility_threads,
 };
 pub use gpm::{Gpm, GpmConfig, GradientMethod};
 pub use oracle::{Feasibility, Oracle, OracleConfig, ToClear, WayEnd};

@@ -6,23 +6,24 @@ use spacebot_planner::{NullSpacePolicy, ZeroPolicy};
 use spacebot_rl::ModelPolicy;
 
 use crate::baselines::{GpmSteepest, OraclePlanner, Potential, Sweep, SweepConfig};
+use crate::cbf::{CbfConfig, Filter, Method};
 use crate::error::{Error, Result};
 use crate::gpm::{Gpm, GpmConfig, GradientMethod};
 use crate::oracle::OracleConfig;
 use crate::shield::{DEFAULT_FLOOR, Shield};
 
 /// The names [`by_name`] knows, for messages and help.
-pub const NAMES: &str =
-    "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, clairvoyant, model:DIR, shield:NAME";
+pub const NAMES: &str = "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, clairvoyant, model:DIR, \
+                         shield:NAME, cbf, cbf:NAME, priority";
 
 /// Whether a policy of this name learns from the feasibility oracle or is the oracle: `oracle-planner`
 /// plans with it; a model trained with guidance (`guide_fraction > 0`) or an ensemble with such a
 /// member learned from it. `None` when the name is unknown or the model cannot be read.
 pub fn uses_oracle(name: &str) -> Option<bool> {
-    let name = name.strip_prefix("shield:").unwrap_or(name);
+    let name = strip_wrappers(name);
     match name {
         "oracle-planner" | "clairvoyant" => Some(true),
-        "none" | "gpm" | "gpm-fd" | "gpm-steepest" | "gpm-steepest-min" | "sweep" => Some(false),
+        "none" | "gpm" | "gpm-fd" | "gpm-steepest" | "gpm-steepest-min" | "sweep" | "cbf" | "priority" => Some(false),
         other => other.strip_prefix("model:").and_then(|dir| model_uses_oracle(Path::new(dir)).ok()),
     }
 }
@@ -31,8 +32,14 @@ pub fn uses_oracle(name: &str) -> Option<bool> {
 /// members: an ensemble of five costs five runs); `None` for a classical method or a model whose
 /// provenance does not say (a distilled model counts its own updates only, not its teacher's).
 pub fn training_updates(name: &str) -> Option<u64> {
-    let name = name.strip_prefix("shield:").unwrap_or(name);
+    let name = strip_wrappers(name);
     model_updates(Path::new(name.strip_prefix("model:")?)).ok().flatten()
+}
+
+/// The policy inside a `shield:` or a `cbf:` (which learns nothing itself).
+fn strip_wrappers(name: &str) -> &str {
+    let name = name.strip_prefix("shield:").unwrap_or(name);
+    name.strip_prefix("cbf:").unwrap_or(name)
 }
 
 fn model_updates(dir: &Path) -> Result<Option<u64>> {
@@ -78,7 +85,9 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 /// * `clairvoyant`: the beam search over the whole scenario ([`crate::clairvoyant`]), the default
 ///   settings and, where they fail, a beam four times as wide ([`crate::clairvoyant::yardstick_settings`]);
 /// * `model:DIR`: a trained model or an ensemble ([`ModelPolicy::load`]);
-/// * `shield:NAME`: the policy `NAME` inside the safety [`Shield`] with a 2 mm floor.
+/// * `shield:NAME`: the policy `NAME` inside the safety [`Shield`] with a 2 mm floor;
+/// * `cbf`, `cbf:NAME`: the CBF safety filter of the relaxed regime ([`crate::cbf`]) with the nominal
+///   `phi_dot = 0` or the policy `NAME`; `priority`: the three-level task priority.
 ///
 /// # Errors
 /// [`Error::InvalidConfig`] naming the known policies for an unknown name; a model's loading errors.
@@ -94,8 +103,17 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
         "clairvoyant" => {
             Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
         }
+        "cbf" => Box::new(Filter::<Box<dyn NullSpacePolicy + Send>>::new(None, Method::Cbf, CbfConfig::default())?),
+        "priority" => {
+            Box::new(Filter::<Box<dyn NullSpacePolicy + Send>>::new(None, Method::Priority, CbfConfig::default())?)
+        }
         other => {
-            if let Some(inner) = other.strip_prefix("shield:") {
+            if let Some(inner) = other.strip_prefix("cbf:") {
+                if inner.starts_with("cbf") || inner.starts_with("priority") {
+                    return Err(Error::InvalidConfig { message: format!("`{other}`: a filter does not nest") });
+                }
+                Box::new(Filter::new(Some(by_name(inner, joints)?), Method::Cbf, CbfConfig::default())?)
+            } else if let Some(inner) = other.strip_prefix("shield:") {
                 if inner.starts_with("shield:") {
                     return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
                 }

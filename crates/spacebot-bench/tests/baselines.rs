@@ -204,7 +204,7 @@ fn oracle_planner_solves_what_the_oracle_calls_feasible() {
     let set = generate(&robot, &geometry, Distribution::Free, 500, 1, 14).unwrap();
     let mut planner = OraclePlanner::new(OracleConfig::default());
     let result = evaluate(&ParameterSet::Paper.description(), &set, &mut planner, 600, |_, _| {}).unwrap();
-    let missed = result.outcomes.iter().filter(|o| o.feasible && !o.success).count();
+    let missed = result.outcomes.iter().filter(|o| o.feasible == Some(true) && !o.success).count();
     assert!(
         missed as Real <= 0.005 * result.oracle_feasible as Real,
         "missed {missed} of {} feasible",

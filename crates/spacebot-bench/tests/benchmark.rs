@@ -107,6 +107,12 @@ fn an_evaluation_claims_a_ceiling_only_where_the_oracle_decides() {
         oracle_feasible: 8,
         successes_beyond_oracle: 0,
         step_us_median: 1.0,
+        step_us_p99: 2.0,
+        delta: 0.0,
+        cleared: 0,
+        tube_exits: 0,
+        filter_periods: 0,
+        slackened_periods: 0,
         outcomes: Vec::new(),
     };
     assert_eq!(evaluation.claimed_ceiling(Distribution::Free), Some((0.8, 0.75)));

@@ -82,7 +82,7 @@ fn threads_change_no_outcome_and_no_verdict() {
     let steps = experiments::EPISODE_STEPS;
     let alone = evaluate_known(&description, &set, &one, &mut agent, steps, |_, _| {}).unwrap();
     let alone_gpm = evaluate_known(&description, &set, &one, &mut gpm.clone(), steps, |_, _| {}).unwrap();
-    let key = |e: &spacebot_bench::Evaluation| -> Vec<(bool, bool, usize, bool)> {
+    let key = |e: &spacebot_bench::Evaluation| -> Vec<(bool, bool, usize, Option<bool>)> {
         e.outcomes.iter().map(|o| (o.success, o.collision, o.steps, o.feasible)).collect()
     };
     for threads in [2, 3] {

@@ -26,6 +26,8 @@ fn gradients(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacl
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
         scenario: &spacebot_planner::Scenario::paper_dynamic(),
+        tube: 0.0,
+        shift: spacebot_dyn::math::Vec2::zeros(),
     };
     let mut phi = JointVector::zeros(robot.joints());
     let mut analytic = Gpm::with_method(GpmConfig::default(), robot.joints(), GradientMethod::Analytic);

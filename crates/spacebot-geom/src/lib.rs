@@ -360,6 +360,14 @@ impl RobotGeometry {
             .any(|i| obstacles.iter().enumerate().any(|(j, o)| self.component_distance(frames, i, o, j).collides()))
     }
 
+    /// The distance of component `i` (0 = base, `i` = link `i`) to one obstacle, whose index `index` is
+    /// written into [`ComponentDistance::nearest`]: what [`RobotGeometry::compute`] minimises over the
+    /// obstacles, for a method that needs every pair (a safety filter's barriers). The obstacle is not
+    /// validated here; `i` must be at most the robot's joint count.
+    pub fn pair_distance(&self, frames: &Frames, i: usize, obstacle: &Obstacle, index: usize) -> ComponentDistance {
+        self.component_distance(frames, i, obstacle, index)
+    }
+
     /// The distance of component `i` (0 = base, `i` = link `i`) to one obstacle.
     fn component_distance(&self, frames: &Frames, i: usize, obstacle: &Obstacle, index: usize) -> ComponentDistance {
         let c = obstacle.center;

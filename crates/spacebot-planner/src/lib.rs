@@ -21,6 +21,7 @@ pub mod interface;
 pub mod lspb;
 pub mod moving;
 pub mod policy;
+pub mod relaxed;
 pub mod scenario;
 pub mod simulator;
 
@@ -68,7 +69,10 @@ pub fn check_count(what: &str, value: usize, max: usize) -> Result<()> {
 pub use interface::{ActionKind, DISCRETE_SPEEDS, Interface, StateKind, StateWriter, observation_scale, scale_into};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
 pub use policy::{NullSpacePolicy, Observation, StepModel, ZeroPolicy};
+pub use relaxed::FilterCounts;
 pub use scenario::{
     InitialSpec, ObstacleSpec, PAPER_DYNAMIC_BLEND_FRACTION, PAPER_DYNAMIC_DURATION, Scenario, ScenarioFile, TaskSpec,
 };
-pub use simulator::{CollisionEvent, Outcome, Period, Simulator, Snapshot, Termination, Trace, median};
+pub use simulator::{
+    CollisionEvent, Outcome, Period, RelaxedTrack, Simulator, Snapshot, Termination, Trace, median, percentile_sorted,
+};

@@ -38,6 +38,12 @@ pub struct Observation<'a> {
     /// the obstacles' present velocities, which [`crate::StateKind::NullSpaceMotion`] takes from here:
     /// `scenario.obstacles[j]` is `obstacles[j]`).
     pub scenario: &'a crate::Scenario,
+    /// The tube's radius `delta`, m (0: the null-space regime, where a relaxed command's `v_dev` is
+    /// ignored).
+    pub tube: Real,
+    /// The shift `s` of the reference the closed loop tracks now, m ([`crate::relaxed`]); zero at
+    /// `delta = 0`.
+    pub shift: Vec2,
 }
 
 /// The coming control period as the simulator will run it: its length, the integrator and the task
@@ -51,17 +57,26 @@ pub struct StepModel {
     pub dt: Real,
     /// Sub-steps and the drift-correction gain of the propagation.
     pub propagation: PropagationConfig,
-    /// The desired end-effector position at the start of the period, m.
+    /// The position the closed loop tracks at the start of the period, m: the reference plus the
+    /// relaxed regime's shift (the reference itself at `delta = 0`).
     pub x_des: Vec2,
     /// The desired end-effector velocity over the period, m/s.
     pub xdot_des: Vec2,
+    /// The reference (the path's point) at the start of the period, m: deviations are measured from it.
+    pub reference: Vec2,
 }
 
 impl StepModel {
     /// The paper's period (0.1 s) and integrator holding the end-effector at `x_des`: the model of an
     /// episode of the test distributions.
     pub fn hold(x_des: Vec2) -> Self {
-        Self { dt: 0.1, propagation: PropagationConfig::default(), x_des, xdot_des: Vec2::zeros() }
+        Self { dt: 0.1, propagation: PropagationConfig::default(), x_des, xdot_des: Vec2::zeros(), reference: x_des }
+    }
+
+    /// The mode-(b) command of the relaxed command (`phi_dot`, `v_dev`) over this period: the shifted
+    /// reference moves at `xdot_des + v_dev`. With `v_dev = 0` it is the simulator's null-space period.
+    pub fn command<'a>(&self, phi_dot: &'a JointVector, v_dev: Vec2) -> spacebot_dyn::Command<'a> {
+        spacebot_dyn::Command::NullSpace { x_des: self.x_des, xdot_des: self.xdot_des + v_dev, phi_dot }
     }
 }
 
@@ -99,6 +114,28 @@ pub trait NullSpacePolicy {
     /// Whatever the method can fail with, as [`crate::Error::Policy`].
     fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> Result<()>;
 
+    /// The relaxed command (SPEC section 11): `phi_dot` as [`NullSpacePolicy::act`] and the rate
+    /// `v_dev` (m/s) of the shift of the reference, which the simulator bounds by
+    /// [`crate::relaxed::V_DEV_MAX`] and ignores at `delta = 0`. By default a null-space method's:
+    /// `act`, and `v_dev = 0`.
+    ///
+    /// # Errors
+    /// As [`NullSpacePolicy::act`].
+    fn act_relaxed(
+        &mut self,
+        observation: &Observation<'_>,
+        phi_dot: &mut JointVector,
+        v_dev: &mut Vec2,
+    ) -> Result<()> {
+        *v_dev = Vec2::zeros();
+        self.act(observation, phi_dot)
+    }
+
+    /// What a safety filter did since the last reset (zero for a method that filters nothing).
+    fn filter_counts(&self) -> crate::FilterCounts {
+        crate::FilterCounts::default()
+    }
+
     /// Called at the start of every scenario run.
     fn reset(&mut self) {}
 
@@ -117,6 +154,19 @@ impl<P: NullSpacePolicy + ?Sized> NullSpacePolicy for Box<P> {
 
     fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> Result<()> {
         (**self).act(observation, phi_dot)
+    }
+
+    fn act_relaxed(
+        &mut self,
+        observation: &Observation<'_>,
+        phi_dot: &mut JointVector,
+        v_dev: &mut Vec2,
+    ) -> Result<()> {
+        (**self).act_relaxed(observation, phi_dot, v_dev)
+    }
+
+    fn filter_counts(&self) -> crate::FilterCounts {
+        (**self).filter_counts()
     }
 
     fn reset(&mut self) {

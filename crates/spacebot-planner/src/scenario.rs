@@ -82,6 +82,10 @@ pub struct ScenarioFile {
     /// Bound of each component of `phi_dot`, degrees per second.
     #[serde(default = "default_phi_max_deg")]
     pub phi_max_deg: Real,
+    /// The tube's radius `delta` around the end-effector's reference, m (SPEC section 11; 0, the
+    /// default, is the null-space regime).
+    #[serde(default)]
+    pub delta: Real,
 }
 
 fn default_dt() -> Real {
@@ -121,6 +125,9 @@ pub struct Scenario {
     pub geometry: GeometryConfig,
     /// Integrator settings and `K_e`.
     pub propagation: PropagationConfig,
+    /// The tube's radius `delta`, m: how far the end-effector may leave its reference (SPEC section 11,
+    /// [`crate::relaxed`]). 0 is the null-space regime of the paper, bit for bit.
+    pub delta: Real,
 }
 
 /// E5's calibrated duration `T` of both the end-effector line and the obstacle motion, s
@@ -154,6 +161,7 @@ impl Scenario {
             phi_max: 10f64.to_radians(),
             geometry: GeometryConfig::default(),
             propagation: PropagationConfig::default(),
+            delta: 0.0,
         })
     }
 
@@ -187,6 +195,7 @@ impl Scenario {
             phi_max: 10f64.to_radians(),
             geometry: GeometryConfig::default(),
             propagation: PropagationConfig::default(),
+            delta: 0.0,
         }
     }
 
@@ -194,8 +203,35 @@ impl Scenario {
     /// scenario that does not stop when clear (a moving one, E5) is one to come through; a test episode
     /// (`stop_when_clear`) succeeds only when every clearance exceeds `d_s`, and running out of steps is
     /// its failure.
+    /// In the relaxed regime (`delta > 0`) a task that moves must also return to the path's end
+    /// (SPEC section 11), so running out of steps is a failure there too.
     pub fn succeeds_at_end(&self) -> bool {
-        !self.stop_when_clear
+        !self.stop_when_clear && (self.delta == 0.0 || self.task == TaskSpec::Hold)
+    }
+
+    /// Whether relaxed success ends a run ([`crate::relaxed`]): in the relaxed regime, for a test
+    /// episode (`stop_when_clear`) and for a task that moves (which must return to its path's end).
+    pub fn ends_on_success(&self) -> bool {
+        self.delta > 0.0 && (self.stop_when_clear || self.task != TaskSpec::Hold)
+    }
+
+    /// This scenario with the tube `delta` (m, [`crate::relaxed::check_delta`]). A task that moves gets
+    /// the settling time: its steps grow to cover [`crate::relaxed::SETTLING_TIME`] after the profile
+    /// ends, the same for every method. `delta = 0` changes nothing else.
+    ///
+    /// # Errors
+    /// [`Error::InvalidScenario`] naming a negative, non-finite or too large `delta`.
+    pub fn with_delta(mut self, delta: Real) -> Result<Self> {
+        crate::relaxed::check_delta(delta)?;
+        self.delta = delta;
+        if delta == 0.0 {
+            return Ok(self);
+        }
+        if let TaskSpec::Line { duration, .. } = self.task {
+            let needed = ((duration + crate::relaxed::SETTLING_TIME) / self.dt - 1e-9).ceil() as usize;
+            self.steps = self.steps.max(needed);
+        }
+        Ok(self)
     }
 
     /// Whether a run of this scenario that ended by `termination`, with a collision somewhere in it or
@@ -206,7 +242,7 @@ impl Scenario {
         !collided
             && match termination {
                 crate::Termination::Clear => true,
-                crate::Termination::Collision => false,
+                crate::Termination::Collision | crate::Termination::TubeExit => false,
                 crate::Termination::Timeout => self.succeeds_at_end(),
             }
     }
@@ -259,7 +295,9 @@ impl Scenario {
             phi_max: file.phi_max_deg.to_radians(),
             geometry: GeometryConfig::default(),
             propagation: PropagationConfig::default(),
+            delta: 0.0,
         };
+        let scenario = scenario.with_delta(file.delta)?;
         scenario.validate()?;
         Ok(scenario)
     }
@@ -272,6 +310,7 @@ impl Scenario {
         crate::check_name(&self.name)?;
         crate::check_count("steps", self.steps, crate::MAX_STEPS)?;
         crate::check_count("obstacles", self.obstacles.len(), crate::MAX_OBSTACLES)?;
+        crate::relaxed::check_delta(self.delta)?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(Error::InvalidScenario { message: format!("dt = {} must be finite and > 0", self.dt) });
         }

@@ -22,6 +22,8 @@ pub enum Termination {
     Collision,
     /// The scenario's step budget was spent.
     Timeout,
+    /// The end-effector left the tube (the relaxed regime, `delta > 0`).
+    TubeExit,
 }
 
 /// A collision: when and which component (0 = base, `i` = link `i`).
@@ -62,6 +64,29 @@ pub struct Outcome {
     pub policy_time_median: Real,
     /// The policy's time for the first step, s (a planner's planning latency).
     pub policy_time_first: Real,
+    /// The 99th percentile of the policy's time per step, s (nearest rank).
+    pub policy_time_p99: Real,
+    /// The largest deviation `|x_e - x_des|` from the reference at any sub-step, m.
+    pub max_deviation: Real,
+    /// The root mean square of the deviation over the control steps, m.
+    pub rms_deviation: Real,
+    /// Time off the path: control steps with the deviation above [`crate::relaxed::RETURN_TOLERANCE`]
+    /// times the period, s.
+    pub time_off_path: Real,
+    /// Relaxed regime: the time of relaxed success ([`crate::relaxed`]), s.
+    pub success_time: Option<Real>,
+    /// Relaxed regime: from the first time off the path to relaxed success, s (none if it never left
+    /// the path or never came back).
+    pub time_to_return: Option<Real>,
+    /// Relaxed regime: the first time every clearance exceeded `d_s` with the tube held and no
+    /// collision (a hold task), or the profile's end reached so (a task that moves), s.
+    pub cleared: Option<Real>,
+    /// Relaxed regime: the first sub-step outside the tube, s.
+    pub tube_exit: Option<Real>,
+    /// The largest change of the base's attitude from its start, rad.
+    pub attitude_change: Real,
+    /// What the policy's safety filter did, if it has one.
+    pub filter: crate::FilterCounts,
 }
 
 impl Outcome {
@@ -142,6 +167,57 @@ impl Trace {
     }
 }
 
+/// The relaxed regime's record of a run so far ([`crate::relaxed`]): updated at every sub-step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RelaxedTrack {
+    /// Whether something collided.
+    pub collided: bool,
+    /// The first time outside the tube, s.
+    pub tube_exit: Option<Real>,
+    /// The time of relaxed success, s.
+    pub success_at: Option<Real>,
+    /// The first time "cleared" ([`Outcome::cleared`]), s.
+    pub cleared_at: Option<Real>,
+    /// The largest deviation from the reference, m.
+    pub max_deviation: Real,
+}
+
+impl RelaxedTrack {
+    /// Takes in the state at time `t`: its deviation `deviation` from the reference (m), whether
+    /// something collides, and whether every clearance exceeds `d_s`. Nothing after success counts.
+    fn update(&mut self, scenario: &Scenario, t: Real, deviation: Real, collides: bool, all_clear: bool) {
+        use crate::relaxed::{RETURN_TOLERANCE, TUBE_TOLERANCE};
+        if self.success_at.is_some() {
+            return;
+        }
+        self.max_deviation = self.max_deviation.max(deviation);
+        self.collided |= collides;
+        let delta = scenario.delta;
+        if delta == 0.0 {
+            return;
+        }
+        if self.tube_exit.is_none() && deviation > delta + TUBE_TOLERANCE {
+            self.tube_exit = Some(t);
+        }
+        if self.collided || self.tube_exit.is_some() {
+            return;
+        }
+        let (cleared, done) = match scenario.task {
+            TaskSpec::Hold => (all_clear, all_clear && deviation <= RETURN_TOLERANCE),
+            TaskSpec::Line { duration, .. } => {
+                let ended = t >= duration - 1e-9;
+                (ended, ended && deviation <= RETURN_TOLERANCE)
+            }
+        };
+        if cleared && self.cleared_at.is_none() {
+            self.cleared_at = Some(t);
+        }
+        if done && scenario.ends_on_success() {
+            self.success_at = Some(t);
+        }
+    }
+}
+
 /// Runs a scenario in closed loop with a null-space policy.
 pub struct Simulator {
     scenario: Scenario,
@@ -162,6 +238,11 @@ pub struct Simulator {
     time: Real,
     /// Control periods since the last reset.
     steps: usize,
+    /// The relaxed regime's shift `s` of the tracked reference, m (zero at `delta = 0`).
+    shift: Vec2,
+    /// The rate of the shift applied in the last period, m/s.
+    v_dev: Vec2,
+    track: RelaxedTrack,
 }
 
 impl Simulator {
@@ -198,6 +279,9 @@ impl Simulator {
             policy_times: Vec::with_capacity(scenario.steps.min(4096)),
             time: 0.0,
             steps: 0,
+            shift: Vec2::zeros(),
+            v_dev: Vec2::zeros(),
+            track: RelaxedTrack::default(),
             obstacles,
             geometry,
             task,
@@ -274,15 +358,24 @@ impl Simulator {
         self.qdot.fill(0.0);
         self.time = 0.0;
         self.steps = 0;
-        self.observe()?;
-        self.hold_point = self.propagator.jacobian().frames().end_effector;
-        Ok(())
+        self.shift = Vec2::zeros();
+        self.v_dev = Vec2::zeros();
+        self.track = RelaxedTrack::default();
+        self.hold_point = self.scenario_start()?;
+        self.observe()
     }
 
     /// Where the run is: the state, the last command, the time and the step count (the scenario fixes
     /// everything else). [`Simulator::restore`] continues from it exactly as the run would have.
     pub fn snapshot(&self) -> Snapshot {
-        Snapshot { state: self.state.clone(), qdot: self.qdot.clone(), time: self.time, steps: self.steps }
+        Snapshot {
+            state: self.state.clone(),
+            qdot: self.qdot.clone(),
+            time: self.time,
+            steps: self.steps,
+            shift: self.shift,
+            track: self.track,
+        }
     }
 
     /// Continues from `snapshot` (of this simulator's scenario): a look-ahead or a search restores the
@@ -305,6 +398,8 @@ impl Simulator {
         self.qdot.copy_from(&snapshot.qdot);
         self.time = snapshot.time;
         self.steps = snapshot.steps;
+        self.shift = snapshot.shift;
+        self.track = snapshot.track;
         self.observe()
     }
 
@@ -331,13 +426,37 @@ impl Simulator {
         self.reset()
     }
 
-    /// Places the obstacles at the current time and computes the kinematics and distances of the state.
+    /// Places the obstacles at the current time and computes the kinematics and distances of the state,
+    /// and takes the state into the relaxed regime's record.
     fn observe(&mut self) -> Result<()> {
         Self::place_obstacles(&mut self.obstacles, &self.scenario, self.time);
         // A cache hit after a step: the propagator evaluated the state the step ended in.
         let jacobian = self.propagator.evaluate(&self.robot, &self.state)?;
         self.geometry.compute(jacobian.frames(), &self.obstacles, &mut self.clearances)?;
+        let deviation = (jacobian.frames().end_effector - self.desired(self.time).0).norm();
+        let all_clear = self.clearances.all_clear(self.scenario.geometry.safe_distance);
+        self.track.update(&self.scenario, self.time, deviation, self.clearances.collision(), all_clear);
         Ok(())
+    }
+
+    /// The end-effector's position at the scenario's initial state (the hold task's point).
+    fn scenario_start(&mut self) -> Result<Vec2> {
+        Ok(self.propagator.evaluate(&self.robot, &self.scenario.initial)?.frames().end_effector)
+    }
+
+    /// The relaxed regime's shift `s` of the tracked reference now, m.
+    pub fn shift(&self) -> Vec2 {
+        self.shift
+    }
+
+    /// The relaxed regime's record of the run so far.
+    pub fn relaxed_track(&self) -> &RelaxedTrack {
+        &self.track
+    }
+
+    /// The deviation `|x_e - x_des|` of the end-effector from its reference now, m.
+    pub fn deviation(&self) -> Real {
+        (self.propagator.jacobian().frames().end_effector - self.desired(self.time).0).norm()
     }
 
     /// Time since the start of the scenario, s.
@@ -357,7 +476,8 @@ impl Simulator {
 
     /// What the null-space module sees now.
     pub fn observation(&self) -> Observation<'_> {
-        let (x_des, xdot_des) = self.desired(self.time);
+        let (reference, xdot_des) = self.desired(self.time);
+        let x_des = self.tracked(reference);
         Observation {
             time: self.time,
             robot: &self.robot,
@@ -368,9 +488,23 @@ impl Simulator {
             jacobian: self.propagator.jacobian(),
             phi_max: self.scenario.phi_max,
             safe_distance: self.scenario.geometry.safe_distance,
-            step: StepModel { dt: self.scenario.dt, propagation: self.scenario.propagation, x_des, xdot_des },
+            step: StepModel {
+                dt: self.scenario.dt,
+                propagation: self.scenario.propagation,
+                x_des,
+                xdot_des,
+                reference,
+            },
             scenario: &self.scenario,
+            tube: self.scenario.delta,
+            shift: self.shift,
         }
+    }
+
+    /// The point the closed loop tracks for the reference point `reference`: shifted by `s` in the
+    /// relaxed regime, the reference itself (untouched, bit for bit) at `delta = 0`.
+    fn tracked(&self, reference: Vec2) -> Vec2 {
+        if self.scenario.delta > 0.0 { reference + self.shift } else { reference }
     }
 
     /// The desired end-effector position now, m.
@@ -386,28 +520,51 @@ impl Simulator {
     /// # Errors
     /// [`Error::Policy`] for a `phi_dot` that is not a finite joint vector; numerical errors below.
     pub fn advance(&mut self, phi_dot: &JointVector) -> Result<Period> {
+        self.advance_relaxed(phi_dot, Vec2::zeros())
+    }
+
+    /// As [`Simulator::advance`] with the relaxed command (`phi_dot`, `v_dev`) of SPEC section 11: for
+    /// `delta > 0` the closed loop tracks the shifted reference `x_des + s`, `s` moving at `v_dev` (m/s,
+    /// scaled down to [`crate::relaxed::V_DEV_MAX`]) over the period; at `delta = 0` `v_dev` is
+    /// ignored. The deviation from `x_des`, the tube and relaxed success are checked at every sub-step.
+    ///
+    /// # Errors
+    /// As [`Simulator::advance`]; [`Error::Policy`] for a non-finite `v_dev`.
+    pub fn advance_relaxed(&mut self, phi_dot: &JointVector, v_dev: Vec2) -> Result<Period> {
         if phi_dot.len() != self.robot.joints() || phi_dot.iter().any(|v| !v.is_finite()) {
             return Err(Error::Policy {
                 policy: "caller".into(),
                 message: "phi_dot is not a finite joint vector".into(),
             });
         }
+        if !(v_dev.x.is_finite() && v_dev.y.is_finite()) {
+            return Err(Error::Policy { policy: "caller".into(), message: format!("v_dev = {v_dev:?} is not finite") });
+        }
         let bound = self.scenario.phi_max;
         for (p, v) in self.phi.iter_mut().zip(phi_dot.iter()) {
             *p = v.clamp(-bound, bound);
         }
+        let relaxed = self.scenario.delta > 0.0;
+        self.v_dev = if relaxed { crate::relaxed::clamp_rate(v_dev) } else { Vec2::zeros() };
         let t = self.time;
-        let (x_des, xdot_des) = self.desired(t);
+        let (reference, xdot_des) = self.desired(t);
+        let x_des = self.tracked(reference);
+        let xdot_tracked = if relaxed { xdot_des + self.v_dev } else { xdot_des };
         let (geometry, obstacles, sub_clearances) = (&self.geometry, &mut self.obstacles, &mut self.sub_clearances);
         let scenario = &self.scenario;
+        let track = &mut self.track;
         let mut collision: Option<CollisionEvent> = None;
         let mut min_clearance = Real::INFINITY;
         let report = self.propagator.step(
             &self.robot,
             &mut self.state,
-            Command::NullSpace { x_des, xdot_des, phi_dot: &self.phi },
+            Command::NullSpace { x_des, xdot_des: xdot_tracked, phi_dot: &self.phi },
             scenario.dt,
             |sub| {
+                // Nothing after relaxed success counts: the episode ended there.
+                if track.success_at.is_some() {
+                    return ControlFlow::Continue(());
+                }
                 Self::place_obstacles(obstacles, scenario, t + sub.time);
                 // The exact minimum over every component and obstacle, with the exact distance skipped
                 // for pairs that a conservative bound shows cannot be it; all distances only on contact.
@@ -422,14 +579,21 @@ impl Simulator {
                     let component = sub_clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
                     collision = Some(CollisionEvent { time: t + sub.time, component });
                     if scenario.stop_on_collision {
+                        track.collided = true;
                         return ControlFlow::Break(());
                     }
                 }
+                let deviation = (sub.frames.end_effector - (reference + xdot_des * sub.time)).norm();
+                let all_clear = nearest > scenario.geometry.safe_distance;
+                track.update(scenario, t + sub.time, deviation, nearest <= 0.0, all_clear);
                 ControlFlow::Continue(())
             },
         )?;
         self.qdot.copy_from(self.propagator.command_at_start());
         self.time = if report.stopped { collision.map(|c| c.time).unwrap_or(t + scenario.dt) } else { t + scenario.dt };
+        if relaxed {
+            self.shift += self.v_dev * (self.time - t);
+        }
         self.steps += 1;
         self.observe()?;
         Ok(Period { collision, stopped: report.stopped, limit: report.limit.is_some(), min_clearance })
@@ -448,6 +612,20 @@ impl Simulator {
     /// episodes all end their episodes by it.
     pub fn termination(&self, period: Option<&Period>) -> Option<Termination> {
         let collided = period.is_some_and(|p| p.collision.is_some()) || self.clearances.collision();
+        if self.scenario.delta > 0.0 {
+            // Relaxed success is decided at the sub-step where it happens (nothing after it counts).
+            return if self.track.success_at.is_some() {
+                Some(Termination::Clear)
+            } else if collided && self.scenario.stop_on_collision {
+                Some(Termination::Collision)
+            } else if self.track.tube_exit.is_some() {
+                Some(Termination::TubeExit)
+            } else if self.steps >= self.scenario.steps {
+                Some(Termination::Timeout)
+            } else {
+                None
+            };
+        }
         if collided && self.scenario.stop_on_collision {
             Some(Termination::Collision)
         } else if self.scenario.stop_when_clear && self.clearances.all_clear(self.scenario.geometry.safe_distance) {
@@ -494,16 +672,35 @@ impl Simulator {
             policy_time: 0.0,
             policy_time_median: 0.0,
             policy_time_first: 0.0,
+            policy_time_p99: 0.0,
+            max_deviation: 0.0,
+            rms_deviation: 0.0,
+            time_off_path: 0.0,
+            success_time: None,
+            time_to_return: None,
+            cleared: None,
+            tube_exit: None,
+            attitude_change: 0.0,
+            filter: crate::FilterCounts::default(),
         };
         let mut action = JointVector::zeros(self.robot.joints());
+        let mut v_dev = Vec2::zeros();
+        let (theta_0, mut squares, mut rows, mut first_off) = (self.state.base.z, 0.0, 0usize, None);
         loop {
             let t = self.time;
             self.record(&mut trace);
             let x_des = self.desired_position();
             let min = self.clearances.min_clearance();
             outcome.min_clearance = outcome.min_clearance.min(min);
-            outcome.max_ee_error =
-                outcome.max_ee_error.max((self.propagator.jacobian().frames().end_effector - x_des).norm());
+            let deviation = (self.propagator.jacobian().frames().end_effector - x_des).norm();
+            outcome.max_ee_error = outcome.max_ee_error.max(deviation);
+            outcome.attitude_change = outcome.attitude_change.max((self.state.base.z - theta_0).abs());
+            squares += deviation * deviation;
+            rows += 1;
+            if deviation > crate::relaxed::RETURN_TOLERANCE {
+                outcome.time_off_path += self.scenario.dt;
+                first_off.get_or_insert(t);
+            }
             if min < safe {
                 outcome.below_safe_steps += 1;
                 if outcome.first_breach.is_none() {
@@ -520,9 +717,9 @@ impl Simulator {
             }
             outcome.singular_steps += usize::from(self.propagator.jacobian().rank() < 2);
             let started = std::time::Instant::now();
-            policy.act(&self.observation(), &mut action)?;
+            policy.act_relaxed(&self.observation(), &mut action, &mut v_dev)?;
             self.policy_times.push(started.elapsed().as_secs_f64());
-            let period = self.advance(&action).map_err(|e| match e {
+            let period = self.advance_relaxed(&action, v_dev).map_err(|e| match e {
                 Error::Policy { message, .. } => Error::Policy { policy: policy.name().into(), message },
                 other => other,
             })?;
@@ -542,8 +739,25 @@ impl Simulator {
         outcome.policy_time = self.policy_times.iter().sum();
         outcome.policy_time_first = self.policy_times.first().copied().unwrap_or(0.0);
         outcome.policy_time_median = median(&mut self.policy_times);
+        outcome.policy_time_p99 = percentile_sorted(&self.policy_times, 0.99);
+        outcome.max_deviation = self.track.max_deviation;
+        outcome.rms_deviation = (squares / rows.max(1) as Real).sqrt();
+        outcome.success_time = self.track.success_at;
+        outcome.time_to_return = self.track.success_at.zip(first_off).map(|(back, off)| back - off);
+        outcome.cleared = self.track.cleared_at;
+        outcome.tube_exit = self.track.tube_exit;
+        outcome.filter = policy.filter_counts();
         Ok((outcome, trace))
     }
+}
+
+/// The nearest-rank percentile `p` (in `[0, 1]`) of sorted `values`; 0 for none.
+pub fn percentile_sorted(values: &[Real], p: Real) -> Real {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let rank = (p * values.len() as Real).ceil() as usize;
+    values[rank.clamp(1, values.len()) - 1]
 }
 
 /// A point of a run to continue from ([`Simulator::snapshot`]).
@@ -557,6 +771,10 @@ pub struct Snapshot {
     pub time: Real,
     /// Control steps taken.
     pub steps: usize,
+    /// The relaxed regime's shift of the tracked reference, m.
+    pub shift: Vec2,
+    /// The relaxed regime's record so far.
+    pub track: RelaxedTrack,
 }
 
 /// What one control period did.

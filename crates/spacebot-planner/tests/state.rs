@@ -29,6 +29,8 @@ fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], 
         safe_distance: 0.02,
         step: spacebot_planner::StepModel::hold(jac.frames().end_effector),
         scenario: &scenario,
+        tube: 0.0,
+        shift: spacebot_dyn::math::Vec2::zeros(),
     };
     let mut writer = StateWriter::new(kind, robot.joints());
     let mut out = vec![f64::NAN; writer.len()];

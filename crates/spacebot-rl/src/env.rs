@@ -474,7 +474,8 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let timeout = end == Some(Termination::Timeout);
         let success = end.is_some_and(|end| self.simulator.scenario().success(end, self.collided));
         // The end of a run to come through ends it, whatever happened on the way.
-        let terminated = matches!(end, Some(Termination::Collision | Termination::Clear)) || (timeout && at_end);
+        let terminated = matches!(end, Some(Termination::Collision | Termination::Clear | Termination::TubeExit))
+            || (timeout && at_end);
         let truncated = timeout && !at_end;
         self.done = terminated || truncated;
         let info = StepInfo {
