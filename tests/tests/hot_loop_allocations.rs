@@ -287,3 +287,37 @@ fn a_qp_solve_does_not_allocate_feasible_or_not() {
     let after = allocations();
     assert_eq!(after - before, 0, "the QP solves allocated {} times", after - before);
 }
+
+#[test]
+fn a_safety_filter_period_does_not_allocate_in_the_tube_or_out_of_it() {
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    // Test episodes start with a link within d_s of an obstacle: the filters' QPs are solved at once.
+    let description = spacebot_dyn::ParameterSet::Paper.description();
+    let robot = spacebot_dyn::FreeFloatingRobot::new(description.clone()).unwrap();
+    let geometry = spacebot_geom::RobotGeometry::new(spacebot_geom::GeometryConfig::default()).unwrap();
+    let set = spacebot_bench::generate(&robot, &geometry, spacebot_bench::Distribution::Free, 4, 2, 11).unwrap();
+    for name in ["cbf", "cbf:gpm-steepest", "priority"] {
+        for delta in [0.0, 0.01] {
+            let mut policy = spacebot_bench::policies::by_name(name, 3).unwrap();
+            let mut solved = 0;
+            for episode in &set.episodes {
+                let centres: Vec<_> = episode.discs().iter().map(|d| d.center).collect();
+                let scenario =
+                    Scenario::hold(description.clone(), episode.state(), &centres, 600).with_delta(delta).unwrap();
+                let mut sim = Simulator::new(scenario).unwrap();
+                let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+                policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
+                sim.advance_relaxed(&phi, v).unwrap();
+                let before = allocations();
+                for _ in 0..30 {
+                    policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
+                    sim.advance_relaxed(&phi, v).unwrap();
+                }
+                let after = allocations();
+                assert_eq!(after - before, 0, "{name} at delta {delta} allocated {} times", after - before);
+                solved += policy.filter_counts().interventions;
+            }
+            assert!(solved > 0, "{name} at delta {delta}: no QP was solved, so the test proves nothing");
+        }
+    }
+}

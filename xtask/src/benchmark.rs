@@ -73,6 +73,12 @@ pub struct BenchmarkArgs {
     /// loss against clean).
     #[arg(long, conflicts_with_all = ["noise_position_mm", "noise_q_deg", "latency_periods"])]
     robustness: bool,
+    /// The tube's radius `delta` in mm (SPEC section 11; 0: the null-space regime); several, comma
+    /// separated (`0,2,5,10,20`), benchmark each into `OUT/tube-Dmm/` and draw relaxed success and the
+    /// mean largest deviation against `delta` (`OUT/success-by-tube.png`, `OUT/deviation-by-tube.png`,
+    /// with `OUT/summary.md`). At most 50.
+    #[arg(long = "tube-mm", value_delimiter = ',', default_value = "0")]
+    tube_mm: Vec<f64>,
     /// Output folder for `benchmark.json` and `benchmark.md`.
     #[arg(long, default_value = "out/benchmark")]
     out: PathBuf,
@@ -105,6 +111,14 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
     if args.obstacles.is_empty() {
         bail!("--obstacles names no count");
     }
+    let tubes = args
+        .tube_mm
+        .iter()
+        .map(|&mm| spacebot_planner::relaxed::delta_from_mm(mm))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    if tubes.is_empty() {
+        bail!("--tube-mm names no tube");
+    }
     outdir::writable(&args.out)?;
     let given = spacebot_bench::perturb::PerturbConfig {
         position_sigma: args.noise_position_mm * 1e-3,
@@ -112,6 +126,20 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
         latency: args.latency_periods,
         seed: args.noise_seed,
     };
+    if tubes.len() > 1 {
+        let [count] = args.obstacles[..] else { bail!("several --tube-mm take one --obstacles count") };
+        if args.robustness {
+            bail!("--robustness takes one --tube-mm");
+        }
+        let mut reports = Vec::new();
+        for (&mm, &delta) in args.tube_mm.iter().zip(&tubes) {
+            let out = args.out.join(format!("tube-{mm}mm"));
+            outdir::writable(&out)?;
+            reports.push((mm, benchmark_count(args, family, purpose, count, given, &out, delta)?));
+        }
+        return by_tube(&args.out, &reports);
+    }
+    let delta = tubes[0];
     if args.robustness {
         let [count] = args.obstacles[..] else { bail!("--robustness takes one --obstacles count") };
         let mut reports = Vec::new();
@@ -124,19 +152,19 @@ pub fn benchmark(args: &BenchmarkArgs) -> Result<()> {
                 latency,
                 seed: args.noise_seed,
             };
-            reports.push((name, benchmark_count(args, family, purpose, count, perturb, &out)?));
+            reports.push((name, benchmark_count(args, family, purpose, count, perturb, &out, delta)?));
         }
         return robustness_table(&args.out, &reports);
     }
     if let [count] = args.obstacles[..] {
-        benchmark_count(args, family, purpose, count, given, &args.out)?;
+        benchmark_count(args, family, purpose, count, given, &args.out, delta)?;
         return Ok(());
     }
     let mut reports = Vec::new();
     for &count in &args.obstacles {
         let out = args.out.join(format!("obstacles-{count}"));
         outdir::writable(&out)?;
-        reports.push((count, benchmark_count(args, family, purpose, count, given, &out)?));
+        reports.push((count, benchmark_count(args, family, purpose, count, given, &out, delta)?));
     }
     by_obstacle_count(&args.out, &reports)
 }
@@ -214,6 +242,98 @@ fn method_rows<K>(reports: &[(K, spacebot_bench::BenchmarkReport)]) -> Vec<Metho
     rows
 }
 
+/// The summary of a benchmark at several tubes: relaxed success with its Wilson interval and the
+/// mean largest deviation over the episodes that every method solves, per `delta`; a table and two
+/// figures.
+fn by_tube(out: &std::path::Path, reports: &[(f64, spacebot_bench::BenchmarkReport)]) -> Result<()> {
+    let first = &reports[0].1;
+    let names: Vec<String> = first.policies.iter().map(|p| p.policy.clone()).collect();
+    let mut md = format!(
+        "# Relaxed success by tube\n\n`{}` ({} obstacle(s)), the {} family, {} episodes per tube; revision `{}`. \
+         Relaxed success with its 95% Wilson interval (at 0 mm, the null-space regime's success), then the mean \
+         largest deviation from the path over the episodes that every method below solves at that tube (their \
+         count in the header), in mm.\n\n| method |",
+        first.distribution.name(),
+        first.obstacles,
+        if first.family == Family::Test { "test" } else { "development" },
+        first.episodes,
+        git_revision()
+    );
+    // The episodes every method solves, per tube.
+    let shared: Vec<Vec<bool>> = reports
+        .iter()
+        .map(|(_, r)| (0..r.episodes).map(|i| r.policies.iter().all(|p| p.success[i])).collect())
+        .collect();
+    for (mm, _) in reports {
+        md.push_str(&format!(" {mm} mm |"));
+    }
+    for ((mm, _), both) in reports.iter().zip(&shared) {
+        md.push_str(&format!(" deviation at {mm} mm ({} shared) |", both.iter().filter(|b| **b).count()));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(2 * reports.len()));
+    md.push('\n');
+    let mut success_series = Vec::new();
+    let mut deviation_series = Vec::new();
+    for name in &names {
+        md.push_str(&format!("| `{name}` |"));
+        let mut points = Vec::new();
+        let mut band = Vec::new();
+        for (mm, report) in reports {
+            let row = report.policies.iter().find(|p| &p.policy == name).expect("the same policies");
+            let v = row.success_rate;
+            md.push_str(&format!(" {:.1}% ({:.1}-{:.1}) |", 100.0 * v.estimate, 100.0 * v.lo, 100.0 * v.hi));
+            points.push((*mm, 100.0 * v.estimate));
+            band.push((*mm, 100.0 * v.lo, 100.0 * v.hi));
+        }
+        let mut deviations = Vec::new();
+        for ((mm, report), both) in reports.iter().zip(&shared) {
+            let row = report.policies.iter().find(|p| &p.policy == name).expect("the same policies");
+            let values: Vec<f64> = match &row.relaxed {
+                Some(x) => x.max_deviation.iter().zip(both).filter(|(_, b)| **b).map(|(d, _)| *d).collect(),
+                // The null-space regime: the path is tracked, the deviation is the servo's.
+                None => Vec::new(),
+            };
+            let mean = if values.is_empty() { 0.0 } else { values.iter().sum::<f64>() / values.len() as f64 };
+            md.push_str(&format!(" {:.2} |", mean * 1e3));
+            deviations.push((*mm, mean * 1e3));
+        }
+        md.push('\n');
+        success_series.push(crate::charts::Series { name: name.clone(), points, band: Some(band), markers: false });
+        deviation_series.push(crate::charts::Series {
+            name: name.clone(),
+            points: deviations,
+            band: None,
+            markers: false,
+        });
+    }
+    let path = out.join("summary.md");
+    spacebot_dyn::write_atomic(&path, md.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+    let family = if first.family == Family::Test { "test" } else { "development" };
+    let title = format!("{} ({} obstacle(s), {family} family)", first.distribution.name(), first.obstacles);
+    let success = out.join("success-by-tube.png");
+    crate::charts::lines(
+        &success,
+        &format!("relaxed success by tube, {title}"),
+        "tube delta [mm]",
+        "relaxed success [%]",
+        &success_series,
+        Some((0.0, 100.0)),
+    )?;
+    let deviation = out.join("deviation-by-tube.png");
+    crate::charts::lines(
+        &deviation,
+        &format!("mean largest deviation over shared successes, {title}"),
+        "tube delta [mm]",
+        "deviation [mm]",
+        &deviation_series,
+        None,
+    )?;
+    println!("{md}");
+    println!("wrote {}, {} and {}", path.display(), success.display(), deviation.display());
+    Ok(())
+}
+
 /// The summary of a benchmark at several obstacle counts: a markdown table and the bar figure.
 fn by_obstacle_count(out: &std::path::Path, reports: &[(usize, spacebot_bench::BenchmarkReport)]) -> Result<()> {
     let rows = method_rows(reports);
@@ -275,6 +395,7 @@ fn benchmark_count(
     obstacles: usize,
     perturb: spacebot_bench::perturb::PerturbConfig,
     out: &std::path::Path,
+    delta: f64,
 ) -> Result<spacebot_bench::BenchmarkReport> {
     let threads = match args.threads {
         Some(0) => bail!("--threads must be at least 1"),
@@ -294,6 +415,7 @@ fn benchmark_count(
         bootstrap_seed: args.bootstrap_seed,
         shield_runs: args.shield_runs,
         perturb: Some(perturb),
+        delta,
         ..BenchmarkConfig::default()
     };
     let description = spacebot_dyn::ParameterSet::Paper.description();

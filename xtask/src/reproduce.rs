@@ -860,6 +860,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             policy,
             experiments::EPISODE_STEPS,
             experiments::TIMING_EPISODES,
+            0.0,
         )
     };
     let paper_latency =

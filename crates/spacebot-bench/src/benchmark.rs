@@ -23,7 +23,7 @@ use spacebot_planner::episodes::{Distribution, EpisodeSet, Rejections, generate}
 use spacebot_planner::{NullSpacePolicy, median};
 
 use crate::error::{Error, Result};
-use crate::evaluate::{Evaluation, evaluate_parallel, feasibility_threads};
+use crate::evaluate::{Evaluation, evaluate_parallel_in, feasibility_threads};
 use crate::perturb::{PerturbConfig, Perturbed};
 use crate::policies;
 use crate::stats::{self, Interval, Z95};
@@ -126,6 +126,8 @@ pub struct BenchmarkConfig {
     pub shield_runs: bool,
     /// Noise on what every policy measures and a delay of its commands ([`crate::perturb`]).
     pub perturb: Option<PerturbConfig>,
+    /// The tube's radius `delta`, m (SPEC section 11; 0: the null-space regime).
+    pub delta: Real,
 }
 
 impl Default for BenchmarkConfig {
@@ -144,6 +146,7 @@ impl Default for BenchmarkConfig {
             bootstrap_seed: 0,
             shield_runs: false,
             perturb: None,
+            delta: 0.0,
         }
     }
 }
@@ -162,6 +165,61 @@ pub struct Latency {
     pub p99_us: Real,
     /// Median over episodes of the first decision's time, microseconds (a planner's planning time).
     pub first_median_us: Real,
+}
+
+/// One policy's figures in the relaxed regime (SPEC section 11): over all episodes unless said.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RelaxedRow {
+    /// Episodes "cleared" (every clearance above `d_s` inside the tube, returned or not).
+    pub cleared: usize,
+    /// Episodes whose end-effector left the tube.
+    pub tube_exits: usize,
+    /// Over the successes: the mean of the largest deviation, of the RMS deviation and of the time off
+    /// the path (m, m, s), and the mean time to return (s, over those that left the path).
+    pub max_deviation_mean: Real,
+    /// See `max_deviation_mean`.
+    pub rms_deviation_mean: Real,
+    /// See `max_deviation_mean`.
+    pub time_off_path_mean: Real,
+    /// See `max_deviation_mean`.
+    pub time_to_return_mean: Option<Real>,
+    /// The smallest clearance over all episodes, m.
+    pub min_clearance: Real,
+    /// A safety filter's periods over all episodes, and those solved only with slacks.
+    pub filter_periods: usize,
+    /// See `filter_periods`.
+    pub slackened_periods: usize,
+    /// The episodes with a slackened period.
+    pub slackened_episodes: usize,
+    /// The largest change of the base's attitude, rad.
+    pub attitude_change_max: Real,
+    /// Each episode's largest deviation, m, in episode order (for comparisons over shared successes).
+    pub max_deviation: Vec<Real>,
+}
+
+impl RelaxedRow {
+    fn of(evaluation: &Evaluation) -> Self {
+        let solved: Vec<_> = evaluation.outcomes.iter().filter(|o| o.success).collect();
+        let mean = |f: &dyn Fn(&crate::evaluate::EpisodeOutcome) -> Real| {
+            if solved.is_empty() { 0.0 } else { solved.iter().map(|o| f(o)).sum::<Real>() / solved.len() as Real }
+        };
+        let returns: Vec<Real> = solved.iter().filter_map(|o| o.time_to_return).collect();
+        let o = &evaluation.outcomes;
+        Self {
+            cleared: evaluation.cleared,
+            tube_exits: evaluation.tube_exits,
+            max_deviation_mean: mean(&|o| o.max_deviation),
+            rms_deviation_mean: mean(&|o| o.rms_deviation),
+            time_off_path_mean: mean(&|o| o.time_off_path),
+            time_to_return_mean: (!returns.is_empty()).then(|| returns.iter().sum::<Real>() / returns.len() as Real),
+            min_clearance: o.iter().map(|o| o.min_clearance).fold(Real::INFINITY, Real::min),
+            filter_periods: evaluation.filter_periods,
+            slackened_periods: evaluation.slackened_periods,
+            slackened_episodes: o.iter().filter(|o| o.filter.slackened > 0).count(),
+            attitude_change_max: o.iter().map(|o| o.attitude_change).fold(0.0, Real::max),
+            max_deviation: o.iter().map(|o| o.max_deviation).collect(),
+        }
+    }
 }
 
 /// One policy's figures.
@@ -197,6 +255,8 @@ pub struct PolicyRow {
     pub share_of_ceiling: Interval,
     /// Successes per set, in set order.
     pub set_successes: Vec<usize>,
+    /// The relaxed regime's figures (with `delta > 0`).
+    pub relaxed: Option<RelaxedRow>,
     /// Latency on one thread.
     pub latency: Latency,
     /// Per-episode success, in episode order (sets concatenated).
@@ -280,6 +340,8 @@ pub struct BenchmarkReport {
     pub threads: usize,
     /// The perturbation every policy ran behind, if any.
     pub perturbation: Option<String>,
+    /// The tube's radius `delta`, m (0: the null-space regime).
+    pub delta: Real,
     /// One row per policy, in the order given.
     pub policies: Vec<PolicyRow>,
     /// The paired comparisons.
@@ -327,10 +389,11 @@ pub fn latency(
     policy: &mut dyn NullSpacePolicy,
     steps: usize,
     episodes: usize,
+    delta: Real,
 ) -> Result<Latency> {
     let mut times = Vec::new();
     let mut firsts = Vec::new();
-    let mut runner = crate::evaluate::Runner::default();
+    let mut runner = crate::evaluate::Runner::in_tube(delta);
     for episode in set.episodes.iter().take(episodes) {
         let sim = runner.simulator(description, episode, steps)?;
         let (outcome, _) = sim.run(policy)?;
@@ -378,6 +441,7 @@ fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency
         set_successes: (0..sets)
             .map(|k| evaluation.outcomes[k * per_set..(k + 1) * per_set].iter().filter(|o| o.success).count())
             .collect(),
+        relaxed: (evaluation.delta > 0.0).then(|| RelaxedRow::of(evaluation)),
         latency,
         success: evaluation.outcomes.iter().map(|o| o.success).collect(),
     }
@@ -402,7 +466,7 @@ fn evaluate_named(
 ) -> Result<Evaluation> {
     let joints = FreeFloatingRobot::new(description.clone())?.joints();
     let copies = (0..config.threads.max(1)).map(|_| named(name, joints, config)).collect::<Result<Vec<_>>>()?;
-    evaluate_parallel(description, set, feasible, copies, config.steps, |_, _| {})
+    evaluate_parallel_in(description, set, feasible, copies, config.steps, config.delta, |_, _| {})
 }
 
 /// Compares two rows on their shared episodes.
@@ -449,6 +513,7 @@ pub fn benchmark(
     if let Some(p) = &config.perturb {
         p.validate()?;
     }
+    spacebot_planner::relaxed::check_delta(config.delta)?;
     if run_groups.iter().any(|(_, dirs)| dirs.is_empty()) {
         return Err(Error::InvalidConfig { message: "a group of runs needs at least one model folder".into() });
     }
@@ -469,7 +534,7 @@ pub fn benchmark(
         progress(name);
         let evaluation = evaluate_named(description, &set, &feasible, name, config)?;
         let mut timed = named(name, joints, config)?;
-        let latency = latency(description, &set, &mut timed, config.steps, config.latency_episodes)?;
+        let latency = latency(description, &set, &mut timed, config.steps, config.latency_episodes, config.delta)?;
         rows.push(row(name, &evaluation, config.sets, config.episodes_per_set, latency));
     }
     let mut comparisons = Vec::new();
@@ -549,6 +614,7 @@ pub fn benchmark(
         rejections: set.rejections,
         threads: config.threads.max(1),
         perturbation: config.perturb.filter(|p| !p.is_identity()).map(|p| p.describe()),
+        delta: config.delta,
         policies: rows,
         comparisons,
         runs,
@@ -602,6 +668,17 @@ impl BenchmarkReport {
         if let Some(p) = &self.perturbation {
             s.push_str(&format!("Every policy measured with noise and acted late: {p}.\n\n"));
         }
+        let relaxed = self.delta > 0.0;
+        if relaxed {
+            s.push_str(&format!(
+                "The relaxed regime (SPEC section 11): a tube of {:.1} mm around the end-effector's path. Success is \
+                 relaxed success: nothing collides, the deviation stays within the tube at every sub-step, and the \
+                 end-effector is back within 1 mm of its reference once every clearance exceeds d_s (a held \
+                 end-effector) or within 5 s of the line's end (a moving one). It is not a share of the null-space \
+                 oracle's ceiling.\n\n",
+                self.delta * 1e3
+            ));
+        }
         if moving {
             s.push_str(
                 "The oracle walks static scenes only, so there is no ceiling here: each episode was accepted only \
@@ -609,7 +686,7 @@ impl BenchmarkReport {
                  `clairvoyant` is the yardstick. An episode succeeds when nothing collides until the line ends.\n\n",
             );
         }
-        let outcome: &[&str] = if moving {
+        let outcome: &[&str] = if moving || relaxed {
             &["success (95% Wilson)", "collisions", "timeouts"]
         } else {
             &["success", "share of ceiling (95% Wilson)", "collisions", "timeouts", "feasible missed", "beyond oracle"]
@@ -627,7 +704,7 @@ impl BenchmarkReport {
             .collect();
         s.push_str(&format!("| {} |\n|{}\n", columns.join(" | "), "---|".repeat(columns.len())));
         for r in &self.policies {
-            let outcome = if moving {
+            let outcome = if moving || relaxed {
                 format!("{} | {} | {}", pct_interval(&r.success_rate), r.collisions, r.timeouts)
             } else {
                 format!(
@@ -652,6 +729,37 @@ impl BenchmarkReport {
                 r.latency.first_median_us,
                 updates(r.training_updates),
             ));
+        }
+        if relaxed {
+            s.push_str(&format!(
+                "\nIn the tube ({:.1} mm): deviations over each method's own successes; the filters' slackened periods \
+                 are those whose hard barriers could be met only with slacks.\n\n",
+                self.delta * 1e3
+            ));
+            s.push_str(
+                "| policy | success (95% Wilson) | cleared | collisions | tube exits | max deviation | RMS deviation | time \
+                 off path | time to return | min clearance | slackened periods (episodes) | base attitude change |\n\
+                 |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            );
+            for r in &self.policies {
+                let Some(x) = &r.relaxed else { continue };
+                s.push_str(&format!(
+                    "| `{}` | {} | {} | {} | {} | {:.2} mm | {:.2} mm | {:.2} s | {} | {:.2} mm | {} ({}) | {:.3} deg |\n",
+                    r.policy,
+                    pct_interval(&r.success_rate),
+                    pct(x.cleared as Real / r.episodes.max(1) as Real),
+                    r.collisions,
+                    x.tube_exits,
+                    x.max_deviation_mean * 1e3,
+                    x.rms_deviation_mean * 1e3,
+                    x.time_off_path_mean,
+                    x.time_to_return_mean.map_or_else(|| "-".into(), |t| format!("{t:.2} s")),
+                    x.min_clearance * 1e3,
+                    x.slackened_periods,
+                    x.slackened_episodes,
+                    x.attitude_change_max.to_degrees(),
+                ));
+            }
         }
         if !self.comparisons.is_empty() {
             s.push_str("\nPaired comparisons on the same episodes (exact McNemar, Holm-adjusted over the table; difference of success rates with the Agresti-Min 95% interval):\n\n");

@@ -13,7 +13,9 @@
 //!   `v_obs` the obstacle's velocity differenced from its last two observed positions. A clearance that
 //!   starts below `d_min` (h < 0) must grow by `gamma |h|` in the period;
 //! * **the recovery barrier**, the drive that makes the filter clear a static obstacle: the same row
-//!   toward `d_r = d_s + recovery_margin`, soft, with one slack shared by its rows;
+//!   toward `d_r = d_s + recovery_margin`, soft, with one slack shared by its rows; for the hold task
+//!   only (a task that moves has only to come through untouched, and the drive would push the
+//!   end-effector out of its tube whenever an obstacle passes);
 //! * **the tube**: the shift at the period's end `s + dt v_dev` in a regular polygon inscribed in the
 //!   disc of radius `delta` less the present tracking error `|x_e - x_des - s|` and a margin (the
 //!   closed loop tracks the shifted reference, whose shift moves on a straight segment in the
@@ -28,9 +30,12 @@
 //! slack on every hard barrier, weighted far above the tube's; such periods are counted
 //! ([`FilterCounts::slackened`]).
 //!
-//! `priority` solves the same rows as three levels, each a QP that keeps what the levels above
-//! reached: the obstacle set (the hard and the recovery barriers' slack), then the tube set (its
-//! slack), then the end-effector equality (the nominal, in `W`'s metric).
+//! `priority` solves the same rows as a hierarchy of set-based tasks, each level a QP that keeps what
+//! the levels above reached: the obstacle sets (the hard barriers, as constraints), then the tube set
+//! (its slack minimised), then the recovery set toward `d_r` (its slack minimised), then the
+//! end-effector equality (the nominal, in `W`'s metric). The recovery sits below the tube: with it
+//! above, every static episode drove the end-effector out of its tube (71 of 100 development
+//! episodes at 10 mm, docs/decisions.md).
 
 use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
 use spacebot_dyn::{BodyId, MAX_JOINTS};
@@ -150,14 +155,17 @@ struct Pair {
     obstacle_rate: Real,
 }
 
-/// What a period's rows need, computed once.
+/// What a period's rows need, computed once. The variables are `x = [phi_dot (n), v_dev (2), sigma_t,
+/// sigma_r, sigma_h (one per hard barrier, slackened problems only)]`; the joint rates they give at the
+/// period's start are `q_dot = A (u + v_dev) + N phi_dot`, `A` the task pseudoinverse the simulator
+/// uses (damped near a singularity), so that the rows see exactly the command the simulator runs.
 struct Period {
     n: usize,
     dt: Real,
     delta: Real,
     phi_max: Real,
-    /// `J_f` and `N_f` at the period's start.
-    j: [[Real; MAX_JOINTS]; 2],
+    /// `A` (n x 2) and `N_f` (n x n) at the period's start.
+    pinv: [[Real; 2]; MAX_JOINTS],
     null: [[Real; MAX_JOINTS]; MAX_JOINTS],
     /// The task term `u` and the shift `s`, m/s and m.
     u: Vec2,
@@ -166,6 +174,23 @@ struct Period {
     tube_face: Real,
     /// The safe distance `d_s`, m.
     safe: Real,
+    /// Whether the recovery barrier drives the clearances up (the hold task).
+    recover: bool,
+}
+
+impl Period {
+    /// A pair's row `g^T q_dot` (`g = -J_c^T p_hat`) in the variables: the coefficients of `phi_dot`
+    /// (`N g`) and of `v_dev` (`A^T g`), and the constant `g^T A u`.
+    fn barrier(&self, g: &[Real; MAX_JOINTS], row: &mut [Real]) -> Real {
+        let n = self.n;
+        for a in 0..n {
+            row[a] = (0..n).map(|b| self.null[b][a] * g[b]).sum();
+        }
+        for axis in 0..2 {
+            row[n + axis] = (0..n).map(|b| self.pinv[b][axis] * g[b]).sum();
+        }
+        (0..n).map(|b| g[b] * (self.pinv[b][0] * self.u.x + self.pinv[b][1] * self.u.y)).sum::<Real>()
+    }
 }
 
 /// The solver buffers, made at the first period (they need the robot).
@@ -174,20 +199,19 @@ struct Work {
     pairs: Vec<Pair>,
     candidates: Vec<(usize, ComponentDistance)>,
     point_jacobian: Matrix2xN,
-    /// The QP in `q_dot` and the two soft slacks (tube, recovery).
+    /// The QP in (`phi_dot`, `v_dev`) and the two soft slacks (tube, recovery).
     problem: Problem,
     solver: Solver,
     /// The slackened QPs, one per number of hard barriers `k` (index `k - 1`): `k` slacks more.
     slackened: Vec<(Problem, Solver)>,
-    q_nom: Vec<Real>,
     x: Vec<Real>,
     previous: Vec<Vec2>,
     previous_time: Option<Real>,
 }
 
-/// Rows per problem: tube and rate polygons, two equalities, the box, the slacks' signs, and two rows
-/// per pair plus its slack's sign.
-const ROWS: usize = 2 * SIDES + 2 + 2 * MAX_JOINTS + 2 + 3 * MAX_PAIRS + 2;
+/// Rows per problem: tube and rate polygons, two equalities, the box, the slacks' signs and caps, and
+/// two rows per pair plus its slack's sign.
+const ROWS: usize = 2 * SIDES + 2 + 2 * MAX_JOINTS + 4 + 3 * MAX_PAIRS;
 
 /// A safety filter around a nominal null-space policy (none: `phi_dot = 0`).
 pub struct Filter<P> {
@@ -240,7 +264,7 @@ impl<P: NullSpacePolicy> Filter<P> {
             None => true,
         };
         if fresh {
-            let base = n + 2;
+            let base = n + 4;
             self.work = Some(Box::new(Work {
                 geometry: RobotGeometry::new(observation.scenario.geometry)?,
                 pairs: Vec::with_capacity(MAX_PAIRS),
@@ -251,7 +275,6 @@ impl<P: NullSpacePolicy> Filter<P> {
                 slackened: (1..=MAX_PAIRS)
                     .map(|k| (Problem::new(base + k, ROWS), Solver::new(base + k, ROWS)))
                     .collect(),
-                q_nom: vec![0.0; n],
                 x: vec![0.0; base + MAX_PAIRS],
                 previous: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
                 previous_time: None,
@@ -320,45 +343,57 @@ fn normal(k: usize) -> Vec2 {
 enum Objective {
     /// The nominal in `W`'s metric, with the soft slacks' weights.
     Nominal,
-    /// Priority level 1: the recovery slack, the nominal only as a tie-breaker.
+    /// Priority level 2: the recovery slack, the nominal only as a tie-breaker.
     Obstacles,
-    /// Priority level 2: the tube's slack.
+    /// Priority level 1: the tube's slack.
     Tube,
 }
 
+/// The weight of the regularisation that makes the QP strictly convex in `phi_dot`'s part outside
+/// the null space (which moves nothing) and in `v_dev` near a singularity.
+const REGULARISATION: Real = 1e-6;
+
 /// Fills `problem` with the period's objective and rows; `hard_slacks` adds a slack to each hard
 /// barrier; `caps` bounds the tube's and the recovery's slacks from above (priority's fixed levels).
+#[allow(clippy::too_many_arguments)]
 fn build(
     problem: &mut Problem,
     period: &Period,
     pairs: &[Pair],
-    q_nom: &[Real],
+    nominal: (&JointVector, Vec2),
     config: &CbfConfig,
     objective: Objective,
     hard_slacks: bool,
     caps: (Option<Real>, Option<Real>),
 ) -> crate::Result<()> {
     let n = period.n;
-    let (tube, rec) = (n, n + 1);
+    let (v0, tube, rec, hard0) = (n, n + 2, n + 3, n + 4);
     let vars = problem.variables();
-    let mut row = [0.0; MAX_JOINTS + 2 + MAX_PAIRS];
-    let row = &mut row[..vars];
     problem.hessian.fill(0.0);
     problem.gradient.fill(0.0);
-    // W = w_t (I - N) + N = w_t I - (w_t - 1) N.
-    let w_t = config.w_t;
+    // 1/2 |q - q_nom|_W^2 with W = w_t (I - N) + N and q - q_nom = A dv + N dphi (A^T N = 0):
+    // w_t |A dv|^2 + |N dphi|^2, plus the regularisation.
     let scale = match objective {
         Objective::Nominal => 1.0,
         Objective::Obstacles | Objective::Tube => 1e-6,
     };
     for a in 0..n {
         for b in 0..n {
-            let w = if a == b { w_t } else { 0.0 } - (w_t - 1.0) * period.null[a][b];
-            problem.hessian[(a, b)] = scale * w;
+            let reg = if a == b { REGULARISATION } else { 0.0 };
+            problem.hessian[(a, b)] = scale * (period.null[a][b] + reg);
         }
     }
-    for a in 0..n {
-        problem.gradient[a] = -(0..n).map(|b| problem.hessian[(a, b)] * q_nom[b]).sum::<Real>();
+    for a in 0..2 {
+        for b in 0..2 {
+            let ata: Real = (0..n).map(|k| period.pinv[k][a] * period.pinv[k][b]).sum();
+            let reg = if a == b { REGULARISATION } else { 0.0 };
+            problem.hessian[(v0 + a, v0 + b)] = scale * (config.w_t * ata + reg);
+        }
+    }
+    let (phi_nom, v_nom) = nominal;
+    for a in 0..n + 2 {
+        let x_nom = |b: usize| if b < n { phi_nom[b] } else { v_nom[b - n] };
+        problem.gradient[a] = -(0..n + 2).map(|b| problem.hessian[(a, b)] * x_nom(b)).sum::<Real>();
     }
     let (tube_w, rec_w) = match objective {
         Objective::Nominal => (config.tube_weight, config.recovery_weight),
@@ -369,45 +404,43 @@ fn build(
     problem.gradient[tube] = tube_w.0;
     problem.hessian[(rec, rec)] = rec_w.1;
     problem.gradient[rec] = rec_w.0;
-    for k in 0..vars - n - 2 {
-        problem.hessian[(n + 2 + k, n + 2 + k)] = config.hard_weight.1;
-        problem.gradient[n + 2 + k] = config.hard_weight.0;
+    for k in hard0..vars {
+        problem.hessian[(k, k)] = config.hard_weight.1;
+        problem.gradient[k] = config.hard_weight.0;
     }
     problem.clear_rows();
+    let mut buffer = [0.0; MAX_JOINTS + 4 + MAX_PAIRS];
+    let row = &mut buffer[..vars];
     let push = |problem: &mut Problem, row: &mut [Real], bound: Real, kind: Kind| -> crate::Result<()> {
         problem.push(row, bound, kind).map_err(qp_error)?;
         row.fill(0.0);
         Ok(())
     };
-    row.fill(0.0);
-    let (dt, u, s) = (period.dt, period.u, period.shift);
+    let (dt, s) = (period.dt, period.shift);
     if period.delta == 0.0 {
+        // The null-space regime: no deviation.
         for axis in 0..2 {
-            row[..n].copy_from_slice(&period.j[axis][..n]);
-            push(problem, row, u[axis], Kind::Equality)?;
+            row[v0 + axis] = 1.0;
+            push(problem, row, 0.0, Kind::Equality)?;
         }
     } else {
-        let rate_face = V_DEV_MAX * (std::f64::consts::PI / SIDES as Real).cos();
+        let face = (std::f64::consts::PI / SIDES as Real).cos();
         for k in 0..SIDES {
             let m = normal(k);
-            // n^T J q = n^T (v_dev + u): the rate `-n^T J q >= -n^T u - V cos`.
-            for j in 0..n {
-                row[j] = -(m.x * period.j[0][j] + m.y * period.j[1][j]);
-            }
-            push(problem, row, -m.dot(&u) - rate_face, Kind::Inequality)?;
-            // The tube: n^T (s + dt (J q - u)) <= face + 1e-3 sigma_t.
-            for j in 0..n {
-                row[j] = -dt * (m.x * period.j[0][j] + m.y * period.j[1][j]);
-            }
+            // The rate: m^T v <= V cos(pi / S).
+            row[v0] = -m.x;
+            row[v0 + 1] = -m.y;
+            push(problem, row, -V_DEV_MAX * face, Kind::Inequality)?;
+            // The tube: m^T (s + dt v) <= face + 1e-3 sigma_t.
+            row[v0] = -dt * m.x;
+            row[v0 + 1] = -dt * m.y;
             row[tube] = 1e-3;
-            push(problem, row, m.dot(&(s - u * dt)) - period.tube_face, Kind::Inequality)?;
+            push(problem, row, m.dot(&s) - period.tube_face, Kind::Inequality)?;
         }
     }
     for a in 0..n {
         for sign in [1.0, -1.0] {
-            for b in 0..n {
-                row[b] = sign * period.null[a][b];
-            }
+            row[a] = sign;
             push(problem, row, -period.phi_max, Kind::Inequality)?;
         }
     }
@@ -419,23 +452,28 @@ fn build(
             push(problem, row, -cap, Kind::Inequality)?;
         }
     }
-    let d_r_margin = config.recovery_margin;
     for (p, pair) in pairs.iter().enumerate() {
-        // Hard: -p^T J q >= -gamma (d - d_min) / dt - p^T v_obs.
-        row[..n].copy_from_slice(&pair.row[..n]);
+        // Hard: g^T q >= -gamma (d - d_min) / dt - p^T v_obs, with g^T q = coefficients . x + g^T A u.
+        let constant = period.barrier(&pair.row, row);
         if hard_slacks {
-            row[n + 2 + p] = 1e-3 / dt;
+            row[hard0 + p] = 1e-3 / dt;
         }
-        push(problem, row, -config.gamma * (pair.distance - config.d_min) / dt - pair.obstacle_rate, Kind::Inequality)?;
+        let bound = -config.gamma * (pair.distance - config.d_min) / dt - pair.obstacle_rate - constant;
+        push(problem, row, bound, Kind::Inequality)?;
         if hard_slacks {
-            row[n + 2 + p] = 1.0;
+            row[hard0 + p] = 1.0;
             push(problem, row, 0.0, Kind::Inequality)?;
         }
-        // Recovery toward d_r = d_s + margin, soft.
-        row[..n].copy_from_slice(&pair.row[..n]);
+        // Recovery toward d_r = d_s + margin, soft: the hold task's drive (a task that moves only has
+        // to come through without touching anything).
+        if !period.recover {
+            continue;
+        }
+        let constant = period.barrier(&pair.row, row);
         row[rec] = 1e-3 / dt;
-        let d_r = period.safe + d_r_margin;
-        push(problem, row, -config.recovery_gamma * (pair.distance - d_r) / dt - pair.obstacle_rate, Kind::Inequality)?;
+        let d_r = period.safe + config.recovery_margin;
+        let bound = -config.recovery_gamma * (pair.distance - d_r) / dt - pair.obstacle_rate - constant;
+        push(problem, row, bound, Kind::Inequality)?;
     }
     Ok(())
 }
@@ -465,11 +503,11 @@ impl<P: NullSpacePolicy> Filter<P> {
             None => self.nominal_phi.fill(0.0),
         }
         let relaxed = observation.tube > 0.0;
-        if relaxed {
-            v_nom = spacebot_planner::relaxed::clamp_rate(v_nom - observation.shift * self.config.return_gain);
+        v_nom = if relaxed {
+            spacebot_planner::relaxed::clamp_rate(v_nom - observation.shift * self.config.return_gain)
         } else {
-            v_nom = Vec2::zeros();
-        }
+            Vec2::zeros()
+        };
         self.nominal_v = v_nom;
         let config = self.config;
         let method = self.method;
@@ -480,48 +518,42 @@ impl<P: NullSpacePolicy> Filter<P> {
         let step = observation.step;
         let u = step.xdot_des + (step.x_des - frames.end_effector) * step.propagation.k_e;
         let mut null = [[0.0; MAX_JOINTS]; MAX_JOINTS];
-        for (a, row) in null.iter_mut().enumerate().take(n) {
-            for (b, v) in row.iter_mut().enumerate().take(n) {
-                *v = jac.null_projector()[(a, b)];
+        let mut pinv = [[0.0; 2]; MAX_JOINTS];
+        for a in 0..n {
+            for b in 0..n {
+                null[a][b] = jac.null_projector()[(a, b)];
             }
-        }
-        let mut j = [[0.0; MAX_JOINTS]; 2];
-        for (axis, row) in j.iter_mut().enumerate() {
-            for (b, v) in row.iter_mut().enumerate().take(n) {
-                *v = jac.j_f()[(axis, b)];
-            }
+            pinv[a] = [jac.task_pinv()[(a, 0)], jac.task_pinv()[(a, 1)]];
         }
         let tracking = (frames.end_effector - step.x_des).norm();
-        let tube_face =
-            (observation.tube - tracking - config.tube_margin).max(0.0) * (std::f64::consts::PI / SIDES as Real).cos();
+        let face = (std::f64::consts::PI / SIDES as Real).cos();
+        let tube_face = (observation.tube - tracking - config.tube_margin).max(0.0) * face;
         let period = Period {
             n,
             dt: step.dt,
             delta: observation.tube,
             phi_max: observation.phi_max,
-            j,
+            pinv,
             null,
             u,
             shift: observation.shift,
             tube_face,
             safe: observation.safe_distance,
+            recover: observation.scenario.task == spacebot_planner::TaskSpec::Hold,
         };
-        // q_nom = J^+ (u + v_nom) + N phi_nom: what the simulator would run from the nominal.
-        let pinv = jac.task_pinv();
-        let task = u + v_nom;
-        for a in 0..n {
-            work.q_nom[a] = pinv[(a, 0)] * task.x
-                + pinv[(a, 1)] * task.y
-                + (0..n).map(|b| null[a][b] * self.nominal_phi[b]).sum::<Real>();
-        }
         self.counts.periods += 1;
         let pairs = &work.pairs[..];
-        build(&mut work.problem, &period, pairs, &work.q_nom, &config, Objective::Nominal, false, (None, None))?;
+        let nominal = (&self.nominal_phi, v_nom);
+        build(&mut work.problem, &period, pairs, nominal, &config, Objective::Nominal, false, (None, None))?;
         // The nominal passes through unchanged when it meets every row (its slacks at zero).
-        work.x[..n].copy_from_slice(&work.q_nom);
-        work.x[n] = 0.0;
-        work.x[n + 1] = 0.0;
-        if satisfies(&work.problem, &work.x[..n + 2]) {
+        for a in 0..n {
+            work.x[a] = self.nominal_phi[a];
+        }
+        work.x[n] = v_nom.x;
+        work.x[n + 1] = v_nom.y;
+        work.x[n + 2] = 0.0;
+        work.x[n + 3] = 0.0;
+        if satisfies(&work.problem, &work.x[..n + 4]) {
             phi_dot.copy_from(&self.nominal_phi);
             *v_dev = v_nom;
             return Ok(());
@@ -532,10 +564,9 @@ impl<P: NullSpacePolicy> Filter<P> {
             Method::Priority => {
                 let mut ok = false;
                 let mut caps = (None, None);
-                for (level, objective) in
-                    [Objective::Obstacles, Objective::Tube, Objective::Nominal].into_iter().enumerate()
-                {
-                    build(&mut work.problem, &period, pairs, &work.q_nom, &config, objective, false, caps)?;
+                let levels = [Objective::Tube, Objective::Obstacles, Objective::Nominal];
+                for (level, objective) in levels.into_iter().enumerate() {
+                    build(&mut work.problem, &period, pairs, nominal, &config, objective, false, caps)?;
                     ok = solve(&mut work.solver, &work.problem)?;
                     if !ok {
                         break;
@@ -543,50 +574,41 @@ impl<P: NullSpacePolicy> Filter<P> {
                     let x = work.solver.x();
                     // Keep what this level reached (with a hair of room for rounding).
                     match level {
-                        0 => caps.1 = Some(x[n + 1] * (1.0 + 1e-9) + 1e-9),
-                        1 => caps.0 = Some(x[n] * (1.0 + 1e-9) + 1e-9),
+                        0 => caps.0 = Some(x[n + 2] * (1.0 + 1e-9) + 1e-9),
+                        1 => caps.1 = Some(x[n + 3] * (1.0 + 1e-9) + 1e-9),
                         _ => {}
                     }
                 }
                 ok
             }
         };
-        let x_from = if solved {
-            work.x[..n].copy_from_slice(&work.solver.x().as_slice()[..n]);
+        let found = if solved {
+            work.x[..n + 2].copy_from_slice(&work.solver.x().as_slice()[..n + 2]);
             true
         } else if !pairs.is_empty() {
             // The hard barriers conflict: every one gets a slack, weighted far above the tube's.
             self.counts.slackened += 1;
             let (problem, solver) = &mut work.slackened[pairs.len() - 1];
-            build(problem, &period, pairs, &work.q_nom, &config, Objective::Nominal, true, (None, None))?;
+            build(problem, &period, pairs, nominal, &config, Objective::Nominal, true, (None, None))?;
             let ok = solve(solver, problem)?;
             if ok {
-                work.x[..n].copy_from_slice(&solver.x().as_slice()[..n]);
+                work.x[..n + 2].copy_from_slice(&solver.x().as_slice()[..n + 2]);
             }
             ok
         } else {
             false
         };
-        if !x_from {
+        if !found {
             // Nothing solved (never seen): stand still in the null space, no deviation.
             self.counts.failed += 1;
             phi_dot.fill(0.0);
             *v_dev = Vec2::zeros();
             return Ok(());
         }
-        let q = &work.x[..n];
         for a in 0..n {
-            phi_dot[a] = (0..n).map(|b| null[a][b] * q[b]).sum::<Real>();
+            phi_dot[a] = work.x[a].clamp(-period.phi_max, period.phi_max);
         }
-        *v_dev = if relaxed {
-            let jq = Vec2::new(
-                (0..n).map(|b| period.j[0][b] * q[b]).sum::<Real>(),
-                (0..n).map(|b| period.j[1][b] * q[b]).sum::<Real>(),
-            );
-            jq - u
-        } else {
-            Vec2::zeros()
-        };
+        *v_dev = if relaxed { Vec2::new(work.x[n], work.x[n + 1]) } else { Vec2::zeros() };
         Ok(())
     }
 }

@@ -169,10 +169,15 @@ pub fn evaluate(
 pub(crate) struct Runner {
     simulator: Option<Simulator>,
     moving: Option<Simulator>,
-    pub(crate) delta: Real,
+    delta: Real,
 }
 
 impl Runner {
+    /// A runner of episodes in the tube `delta` (m).
+    pub(crate) fn in_tube(delta: Real) -> Self {
+        Self { delta, ..Self::default() }
+    }
+
     /// The simulator of `episode`, at its start.
     pub(crate) fn simulator(
         &mut self,
@@ -302,8 +307,7 @@ pub fn evaluate_parallel_in<P: NullSpacePolicy + Send>(
         return Err(crate::Error::InvalidConfig { message: "evaluate_parallel needs at least one policy".into() });
     };
     let name = first.name().to_owned();
-    let mut workers: Vec<(P, Runner)> =
-        policies.into_iter().map(|policy| (policy, Runner { delta, ..Runner::default() })).collect();
+    let mut workers: Vec<(P, Runner)> = policies.into_iter().map(|policy| (policy, Runner::in_tube(delta))).collect();
     let outcomes = map_indexed(&mut workers, set.episodes.len(), |(policy, runner), i| {
         let outcome = runner.run(policy, description, set, feasible, steps, i)?;
         progress(i, &outcome);
