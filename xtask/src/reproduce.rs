@@ -846,6 +846,34 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         .collect::<std::result::Result<Vec<_>, _>>()?;
     done(started);
 
+    // Issue 35: the relaxed regime, the safety filters on a few development episodes at 0 and 10 mm,
+    // and E5 under `cbf`.
+    let started = step("relaxed regime: cbf, cbf:gpm-steepest, priority at 0 and 10 mm; E5 under cbf");
+    let relaxed_policies: Vec<String> =
+        ["cbf", "cbf:gpm-steepest", "priority", "gpm-steepest"].map(String::from).to_vec();
+    let mut relaxed = Vec::new();
+    for (distribution, obstacles) in [(Distribution::Free, 1), (Distribution::NearStart, 1), (Distribution::Moving, 1)]
+    {
+        for tube_mm in [0.0, 10.0] {
+            let config = spacebot_bench::BenchmarkConfig {
+                distribution,
+                sets: 1,
+                episodes_per_set: counts.moving,
+                obstacles,
+                latency_episodes: 1,
+                delta: tube_mm * 1e-3,
+                ..spacebot_bench::BenchmarkConfig::default()
+            };
+            let report = spacebot_bench::benchmark(&description, &config, &relaxed_policies, &[], |_| {})?;
+            relaxed.push((distribution, tube_mm, report));
+        }
+    }
+    let cbf_e5 = experiments::e5_in(spacebot_bench::policies::by_name("cbf", 3)?.as_mut(), 0.01)?;
+    cbf_e5.trace.write_csv(&out.join("e5_trajectory_cbf_10mm.csv"))?;
+    spacebot_plot::run_figure(&cbf_e5.trace, &robot, scenario.obstacles.len(), safe, &out.join("e5_cbf_10mm.png"))?;
+    figures.push(("E5 under the CBF filter `cbf` in a 10 mm tube".into(), "e5_cbf_10mm.png".into()));
+    done(started);
+
     let free = &e4[0].1;
     let near = &e4[1].1;
     let (free_beyond, near_beyond) = (&e4[0].2, &e4[1].2);
@@ -1165,6 +1193,41 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             .collect();
         writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
     }
+    writeln!(
+        md,
+        "\n## The relaxed regime (issue 35; development family, {} episodes per distribution)\n",
+        counts.moving
+    )?;
+    writeln!(
+        md,
+        "The end-effector may leave its path within a tube of radius delta (SPEC section 11). Relaxed success: \
+         nothing collides, the deviation stays within the tube, and the end-effector comes back within 1 mm \
+         (a held one once every clearance exceeds d_s; a moving one within 5 s of the line's end), with its 95% \
+         Wilson interval; collisions in brackets. At 0 mm it is the null-space regime's success. The test \
+         family's tables, 2,000 static and 1,000 moving episodes per tube at 0, 2, 5, 10 and 20 mm: \
+         docs/results/relaxed.md.\n"
+    )?;
+    let header: Vec<String> = relaxed.iter().map(|(d, mm, _)| format!("{} {mm} mm", d.name())).collect();
+    writeln!(md, "| method | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
+    for (k, name) in relaxed_policies.iter().enumerate() {
+        let cells: Vec<String> = relaxed
+            .iter()
+            .map(|(_, _, r)| {
+                let p = &r.policies[k];
+                let i = &p.success_rate;
+                format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
+            })
+            .collect();
+        writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
+    }
+    writeln!(
+        md,
+        "\nE5 under `cbf` in a 10 mm tube: {}, smallest clearance {:.2} mm (the filter's floor d_min = 2 mm), \
+         largest deviation from the line {:.3} mm.\n",
+        if cbf_e5.summary.collision.is_some() { "collides" } else { "no collision" },
+        cbf_e5.summary.min_clearance * 1e3,
+        cbf_e5.summary.max_deviation * 1e3
+    )?;
     writeln!(md, "\n## Training (E1)\n")?;
     writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
@@ -1250,6 +1313,14 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             "episodes": r.episodes,
             "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
         })).collect::<Vec<_>>(),
+        "relaxed": relaxed.iter().map(|(d, mm, r)| json!({
+            "distribution": d.name(),
+            "tube_mm": mm,
+            "episodes": r.episodes,
+            "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
+            "collisions": r.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
+        })).collect::<Vec<_>>(),
+        "e5_cbf_10mm": {"collision": cbf_e5.summary.collision.is_some(), "min_clearance_m": cbf_e5.summary.min_clearance, "max_deviation_m": cbf_e5.summary.max_deviation},
         "beyond": beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5).map(|(((b, f), n), run)| json!({
             "name": b.name,
             "dir": b.dir.display().to_string(),

@@ -82,6 +82,16 @@ fn quick_reproduce_writes_the_report_schema_and_valid_figures() {
         assert!(e5[p]["min_clearance_m"].is_number() && e5[p]["max_ee_error_m"].is_number());
     }
 
+    // The relaxed regime: three distributions at 0 and 10 mm, and E5 under the CBF filter.
+    let relaxed = report["relaxed"].as_array().unwrap();
+    assert_eq!(relaxed.len(), 6);
+    for r in relaxed {
+        assert!(r["success_rate"]["cbf"]["estimate"].is_number(), "{r}");
+        assert!(r["collisions"]["priority"].is_u64());
+    }
+    assert_eq!(report["e5_cbf_10mm"]["collision"], false);
+    assert!(report["e5_cbf_10mm"]["max_deviation_m"].as_f64().unwrap() <= 0.01);
+
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let mut figures = 0;
     for entry in std::fs::read_dir(&out).unwrap() {

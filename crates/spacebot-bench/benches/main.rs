@@ -68,5 +68,54 @@ fn oracle(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, gpm, oracle);
+/// One control period of the CBF filter (its decision, a QP with the barriers active, then the
+/// simulator's period in the 10 mm tube) beside one plain RL environment step, in the same run, on the
+/// same start: the paper's robot at `q_m0` with an obstacle 0.01 m below the base, inside `d_s`. The
+/// filter's run is restarted every 50 periods, before the arm clears.
+fn cbf_period(c: &mut Criterion) {
+    use spacebot_planner::{Scenario, Simulator};
+    use spacebot_rl::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let near = Vector2::new(-0.2, -0.065);
+    let mut env = NullSpaceEnv::new(EnvConfig::default(), FixedEpisode::hold(state.clone(), vec![near]))
+        .expect("valid environment");
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(0, &mut obs).expect("valid episode");
+    let mut k = 0usize;
+    c.bench_function("bench/env step (paper, mode (b), 4 sub-steps, 1 obstacle)", |b| {
+        b.iter(|| {
+            let sign = if (k / 10) & 1 == 0 { 1.0 } else { -1.0 };
+            k += 1;
+            let t = env.step(black_box(&[0.3 * sign, -0.2 * sign, 0.1 * sign]), &mut obs).expect("valid step");
+            if t.terminated || t.truncated {
+                env.reset(0, &mut obs).expect("valid episode");
+            }
+            black_box(obs[0])
+        })
+    });
+    for name in ["cbf", "priority"] {
+        let scenario = Scenario::hold(ParameterSet::Paper.description(), state.clone(), &[near], 600)
+            .with_delta(0.01)
+            .expect("valid tube");
+        let mut sim = Simulator::new(scenario).expect("valid scenario");
+        let mut policy = spacebot_bench::policies::by_name(name, 3).expect("known policy");
+        let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+        let mut k = 0usize;
+        c.bench_function(&format!("bench/{name} control period (decision + period, 10 mm tube, 1 obstacle)"), |b| {
+            b.iter(|| {
+                if k.is_multiple_of(50) {
+                    sim.reset().expect("valid start");
+                    policy.reset();
+                }
+                k += 1;
+                policy.act_relaxed(&sim.observation(), &mut phi, &mut v).expect("filter succeeds");
+                black_box(sim.advance_relaxed(&phi, v).expect("valid period"))
+            })
+        });
+        let counts = policy.filter_counts();
+        assert!(counts.interventions > 0, "{name}: the barriers never bound, so this timed no QP");
+    }
+}
+
+criterion_group!(benches, gpm, oracle, cbf_period);
 criterion_main!(benches);

@@ -38,7 +38,7 @@
 //! episodes at 10 mm, docs/decisions.md).
 
 use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
-use spacebot_dyn::{BodyId, MAX_JOINTS};
+use spacebot_dyn::{BodyId, MAX_JOINTS, Propagator, RobotState};
 use spacebot_geom::{ComponentDistance, Obstacle, RobotGeometry};
 use spacebot_planner::relaxed::V_DEV_MAX;
 use spacebot_planner::{FilterCounts, NullSpacePolicy, Observation};
@@ -176,6 +176,8 @@ struct Period {
     safe: Real,
     /// Whether the recovery barrier drives the clearances up (the hold task).
     recover: bool,
+    /// How much the hard barriers are tightened, m (the look-ahead's correction).
+    margin: Real,
 }
 
 impl Period {
@@ -207,6 +209,13 @@ struct Work {
     x: Vec<Real>,
     previous: Vec<Vec2>,
     previous_time: Option<Real>,
+    /// Each obstacle's differenced velocity, m/s.
+    velocities: Vec<Vec2>,
+    probe_phi: JointVector,
+    /// The look-ahead: the simulator's integrator, a probe state and the obstacles moved along.
+    propagator: Propagator,
+    probe: RobotState,
+    moved: Vec<Obstacle>,
 }
 
 /// Rows per problem: tube and rate polygons, two equalities, the box, the slacks' signs and caps, and
@@ -260,7 +269,11 @@ impl<P: NullSpacePolicy> Filter<P> {
     fn work(&mut self, observation: &Observation<'_>) -> crate::Result<&mut Work> {
         let n = observation.robot.joints();
         let fresh = match &self.work {
-            Some(w) => w.point_jacobian.ncols() != n || w.geometry.config() != &observation.scenario.geometry,
+            Some(w) => {
+                w.point_jacobian.ncols() != n
+                    || w.geometry.config() != &observation.scenario.geometry
+                    || w.propagator.config() != &observation.step.propagation
+            }
             None => true,
         };
         if fresh {
@@ -278,6 +291,11 @@ impl<P: NullSpacePolicy> Filter<P> {
                 x: vec![0.0; base + MAX_PAIRS],
                 previous: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
                 previous_time: None,
+                velocities: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
+                probe_phi: JointVector::zeros(n),
+                propagator: Propagator::new(observation.robot, observation.step.propagation),
+                probe: observation.state.clone(),
+                moved: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
             }));
             self.nominal_phi = JointVector::zeros(n);
         }
@@ -296,6 +314,13 @@ impl Work {
         // The obstacles' velocities from their last two observed positions (zero at the first period).
         let dt_seen = self.previous_time.map(|p| t - p).filter(|d| *d > 0.0);
         let same = self.previous.len() == obstacles.len();
+        self.velocities.clear();
+        for (k, o) in obstacles.iter().enumerate() {
+            self.velocities.push(match (dt_seen, same) {
+                (Some(d), true) => (o.center - self.previous[k]) / d,
+                _ => Vec2::zeros(),
+            });
+        }
         self.candidates.clear();
         for i in 0..=observation.robot.joints() {
             for (k, o) in obstacles.iter().enumerate() {
@@ -319,10 +344,7 @@ impl Work {
             for (j, r) in row.iter_mut().enumerate().take(self.point_jacobian.ncols()) {
                 *r = -(c.direction.x * self.point_jacobian[(0, j)] + c.direction.y * self.point_jacobian[(1, j)]);
             }
-            let velocity = match (dt_seen, same) {
-                (Some(d), true) => (obstacles[k].center - self.previous[k]) / d,
-                _ => Vec2::zeros(),
-            };
+            let velocity = self.velocities[k];
             self.pairs.push(Pair { distance: c.signed_distance, row, obstacle_rate: c.direction.dot(&velocity) });
         }
         self.previous.clear();
@@ -458,7 +480,8 @@ fn build(
         if hard_slacks {
             row[hard0 + p] = 1e-3 / dt;
         }
-        let bound = -config.gamma * (pair.distance - config.d_min) / dt - pair.obstacle_rate - constant;
+        let bound =
+            -config.gamma * (pair.distance - config.d_min) / dt - pair.obstacle_rate - constant + period.margin / dt;
         push(problem, row, bound, Kind::Inequality)?;
         if hard_slacks {
             row[hard0 + p] = 1.0;
@@ -528,7 +551,7 @@ impl<P: NullSpacePolicy> Filter<P> {
         let tracking = (frames.end_effector - step.x_des).norm();
         let face = (std::f64::consts::PI / SIDES as Real).cos();
         let tube_face = (observation.tube - tracking - config.tube_margin).max(0.0) * face;
-        let period = Period {
+        let mut period = Period {
             n,
             dt: step.dt,
             delta: observation.tube,
@@ -540,6 +563,7 @@ impl<P: NullSpacePolicy> Filter<P> {
             tube_face,
             safe: observation.safe_distance,
             recover: observation.scenario.task == spacebot_planner::TaskSpec::Hold,
+            margin: 0.0,
         };
         self.counts.periods += 1;
         let pairs = &work.pairs[..];
@@ -559,57 +583,164 @@ impl<P: NullSpacePolicy> Filter<P> {
             return Ok(());
         }
         self.counts.interventions += 1;
-        let solved = match method {
-            Method::Cbf => solve(&mut work.solver, &work.problem)?,
-            Method::Priority => {
-                let mut ok = false;
-                let mut caps = (None, None);
-                let levels = [Objective::Tube, Objective::Obstacles, Objective::Nominal];
-                for (level, objective) in levels.into_iter().enumerate() {
-                    build(&mut work.problem, &period, pairs, nominal, &config, objective, false, caps)?;
-                    ok = solve(&mut work.solver, &work.problem)?;
-                    if !ok {
-                        break;
-                    }
-                    let x = work.solver.x();
-                    // Keep what this level reached (with a hair of room for rounding).
-                    match level {
-                        0 => caps.0 = Some(x[n + 2] * (1.0 + 1e-9) + 1e-9),
-                        1 => caps.1 = Some(x[n + 3] * (1.0 + 1e-9) + 1e-9),
-                        _ => {}
-                    }
-                }
-                ok
+        let Self { work, nominal_phi, counts, .. } = self;
+        let work = work.as_mut().expect("made by work()");
+        // The floor no clearance may fall through in this period: the barriers' envelope
+        // `(1 - gamma) (d - d_min) + d_min` of the nearest pair (a clearance below d_min may not fall).
+        let floor = work
+            .pairs
+            .iter()
+            .map(|p| (1.0 - config.gamma) * (p.distance - config.d_min) + config.d_min)
+            .fold(Real::INFINITY, Real::min)
+            .min(work.pairs.iter().map(|p| p.distance).fold(Real::INFINITY, Real::min));
+        let mut best: Option<(Real, [Real; MAX_JOINTS + 2])> = None;
+        for attempt in 0..=LOOKAHEAD_RETRIES {
+            let Some(mut candidate) = solve_period(work, counts, &period, nominal_phi, v_nom, method, &config)? else {
+                break;
+            };
+            if !relaxed {
+                candidate[n] = 0.0;
+                candidate[n + 1] = 0.0;
             }
-        };
-        let found = if solved {
-            work.x[..n + 2].copy_from_slice(&work.solver.x().as_slice()[..n + 2]);
-            true
-        } else if !pairs.is_empty() {
-            // The hard barriers conflict: every one gets a slack, weighted far above the tube's.
-            self.counts.slackened += 1;
-            let (problem, solver) = &mut work.slackened[pairs.len() - 1];
-            build(problem, &period, pairs, nominal, &config, Objective::Nominal, true, (None, None))?;
-            let ok = solve(solver, problem)?;
-            if ok {
-                work.x[..n + 2].copy_from_slice(&solver.x().as_slice()[..n + 2]);
+            if work.pairs.is_empty() {
+                best = Some((Real::INFINITY, candidate));
+                break;
             }
-            ok
-        } else {
-            false
-        };
-        if !found {
+            let predicted = work.lookahead(observation, &candidate[..n + 2], period.phi_max);
+            if best.is_none_or(|(b, _)| predicted > b) {
+                best = Some((predicted, candidate));
+            }
+            if predicted >= floor - 1e-9 {
+                break;
+            }
+            if attempt < LOOKAHEAD_RETRIES {
+                // The linearization let the clearance fall by this much more than the barrier allows.
+                counts.corrected += 1;
+                period.margin += floor - predicted + 1e-5;
+            }
+        }
+        let Some((predicted, x)) = best else {
             // Nothing solved (never seen): stand still in the null space, no deviation.
-            self.counts.failed += 1;
+            counts.failed += 1;
             phi_dot.fill(0.0);
             *v_dev = Vec2::zeros();
             return Ok(());
+        };
+        // If every solution still falls through the floor, standing still may be safer.
+        let mut x = x;
+        if predicted < floor - 1e-9 {
+            let still = [0.0; MAX_JOINTS + 2];
+            if work.lookahead(observation, &still[..n + 2], period.phi_max) > predicted {
+                x = still;
+            }
         }
         for a in 0..n {
-            phi_dot[a] = work.x[a].clamp(-period.phi_max, period.phi_max);
+            phi_dot[a] = x[a].clamp(-period.phi_max, period.phi_max);
         }
-        *v_dev = if relaxed { Vec2::new(work.x[n], work.x[n + 1]) } else { Vec2::zeros() };
+        *v_dev = if relaxed { Vec2::new(x[n], x[n + 1]) } else { Vec2::zeros() };
         Ok(())
+    }
+}
+
+/// Solves the period's problem by the filter's method, falling back to the slackened problem
+/// (counted in `counts`); the solution's `phi_dot` and `v_dev`, or `None` when nothing solved.
+fn solve_period(
+    work: &mut Work,
+    counts: &mut FilterCounts,
+    period: &Period,
+    phi_nom: &JointVector,
+    v_nom: Vec2,
+    method: Method,
+    config: &CbfConfig,
+) -> crate::Result<Option<[Real; MAX_JOINTS + 2]>> {
+    let n = period.n;
+    let pairs = &work.pairs[..];
+    let nominal = (phi_nom, v_nom);
+    let mut out = [0.0; MAX_JOINTS + 2];
+    let solved = match method {
+        Method::Cbf => {
+            build(&mut work.problem, period, pairs, nominal, config, Objective::Nominal, false, (None, None))?;
+            solve(&mut work.solver, &work.problem)?
+        }
+        Method::Priority => {
+            let mut ok = false;
+            let mut caps = (None, None);
+            let levels = [Objective::Tube, Objective::Obstacles, Objective::Nominal];
+            for (level, objective) in levels.into_iter().enumerate() {
+                build(&mut work.problem, period, pairs, nominal, config, objective, false, caps)?;
+                ok = solve(&mut work.solver, &work.problem)?;
+                if !ok {
+                    break;
+                }
+                let x = work.solver.x();
+                // Keep what this level reached (with a hair of room for rounding).
+                match level {
+                    0 => caps.0 = Some(x[n + 2] * (1.0 + 1e-9) + 1e-9),
+                    1 => caps.1 = Some(x[n + 3] * (1.0 + 1e-9) + 1e-9),
+                    _ => {}
+                }
+            }
+            ok
+        }
+    };
+    if solved {
+        out[..n + 2].copy_from_slice(&work.solver.x().as_slice()[..n + 2]);
+        return Ok(Some(out));
+    }
+    if pairs.is_empty() {
+        return Ok(None);
+    }
+    // The hard barriers conflict: every one gets a slack, weighted far above the tube's.
+    counts.slackened += 1;
+    let (problem, solver) = &mut work.slackened[pairs.len() - 1];
+    build(problem, period, pairs, nominal, config, Objective::Nominal, true, (None, None))?;
+    if !solve(solver, problem)? {
+        return Ok(None);
+    }
+    out[..n + 2].copy_from_slice(&solver.x().as_slice()[..n + 2]);
+    Ok(Some(out))
+}
+
+/// Times the look-ahead may send a period back with tighter barriers.
+const LOOKAHEAD_RETRIES: usize = 3;
+
+impl Work {
+    /// The smallest signed distance over the coming period's sub-steps under the command `x`
+    /// (`phi_dot`, then `v_dev`), simulated through the model with the obstacles moving at their
+    /// differenced velocities, m; `-inf` if the look-ahead fails.
+    fn lookahead(&mut self, observation: &Observation<'_>, x: &[Real], phi_max: Real) -> Real {
+        let n = observation.robot.joints();
+        let mut phi = [0.0; MAX_JOINTS];
+        for a in 0..n {
+            phi[a] = x[a].clamp(-phi_max, phi_max);
+        }
+        let phi_dot = &mut self.probe_phi;
+        phi_dot.as_mut_slice().copy_from_slice(&phi[..n]);
+        let v = Vec2::new(x[n], x[n + 1]);
+        let step = observation.step;
+        self.probe.base = observation.state.base;
+        self.probe.q.copy_from(&observation.state.q);
+        let (geometry, moved, velocities) = (&self.geometry, &mut self.moved, &self.velocities);
+        moved.clear();
+        moved.extend_from_slice(observation.obstacles);
+        let mut min = Real::INFINITY;
+        let report =
+            self.propagator.step(observation.robot, &mut self.probe, step.command(phi_dot, v), step.dt, |sub| {
+                for ((o, seen), v) in moved.iter_mut().zip(observation.obstacles).zip(velocities) {
+                    o.center = seen.center + v * sub.time;
+                }
+                match geometry.min_signed_distance(sub.frames, moved) {
+                    Ok(d) => {
+                        min = min.min(d);
+                        std::ops::ControlFlow::Continue(())
+                    }
+                    Err(_) => {
+                        min = Real::NEG_INFINITY;
+                        std::ops::ControlFlow::Break(())
+                    }
+                }
+            });
+        if report.is_err() { Real::NEG_INFINITY } else { min }
     }
 }
 

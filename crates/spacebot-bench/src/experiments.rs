@@ -286,7 +286,16 @@ pub struct DynamicRun {
 /// # Errors
 /// Errors of the simulator or the policy.
 pub fn e5(policy: &mut dyn NullSpacePolicy) -> Result<DynamicRun> {
-    let mut sim = Simulator::new(Scenario::paper_dynamic())?;
+    e5_in(policy, 0.0)
+}
+
+/// E5 in the tube `delta` (m, the relaxed regime of SPEC section 11; 0 is [`e5`]): the run gets the
+/// 5 s settling time after the line ends.
+///
+/// # Errors
+/// A bad `delta`; errors of the simulator or the policy.
+pub fn e5_in(policy: &mut dyn NullSpacePolicy, delta: Real) -> Result<DynamicRun> {
+    let mut sim = Simulator::new(Scenario::paper_dynamic().with_delta(delta)?)?;
     let (summary, trace) = sim.run(policy)?;
     let times = trace.column("t").unwrap_or_default();
     let link2 = trace.column("clearance_link2").unwrap_or_default();

@@ -90,4 +90,8 @@ pub struct FilterCounts {
     pub slackened: usize,
     /// Periods where even the slackened problem failed.
     pub failed: usize,
+    /// Periods whose first solution the filter's look-ahead through the model rejected (the
+    /// linearization let a clearance fall through its floor) and solved again with tighter barriers.
+    #[serde(default)]
+    pub corrected: usize,
 }
