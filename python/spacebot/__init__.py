@@ -64,6 +64,7 @@ def evaluate(
     state: str = "paper",
     action: str = "joint",
     action_repeat: int = 1,
+    tube_mm: float = 0.0,
 ) -> dict:
     """Evaluates ``policy`` as ``cargo xtask evaluate`` does and returns its evaluation (the CLI's
     ``evaluation_*.json`` as a dict: successes, collisions, timeouts, oracle_feasible, outcomes, ...,
@@ -73,7 +74,9 @@ def evaluate(
     ``policy`` is a policy name (``gpm``, ``gpm-steepest``, ``sweep``, ``model:DIR``, ``shield:NAME``,
     see ``policy_names()``), a loaded ``ModelPolicy`` (evaluated in Rust on every thread), or any
     callable ``policy(observation) -> action`` (evaluated on one thread): it sees the observation of
-    ``state`` and acts in ``action``, held ``action_repeat`` control periods.
+    ``state`` and acts in ``action``, held ``action_repeat`` control periods. ``tube_mm`` runs the
+    episodes in the relaxed regime (SPEC section 11; the safety filters ``cbf``, ``cbf:NAME`` and
+    ``priority`` act in it), with relaxed success.
     """
     if isinstance(policy, ModelPolicy):
         policy = f"model:{policy.path}"
@@ -88,6 +91,7 @@ def evaluate(
         state=state,
         action=action,
         action_repeat=action_repeat,
+        tube_mm=tube_mm,
     )
     return json.loads(text)
 

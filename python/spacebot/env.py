@@ -49,6 +49,10 @@ class NullSpaceEnv(gymnasium.Env):
     ``null-space-motion``), actions (``null-speed``, ``null-speed-discrete``), the action repeat, the
     reward terms (a dict of ``RewardConfig`` fields), the distribution (``free``, ``near-start``,
     ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file).
+    ``tube_mm`` (at most 50) runs the episodes in the relaxed regime (SPEC section 11): the end-effector
+    may leave its path by that much, success is relaxed success (back within 1 mm once clear) and
+    leaving the tube ends the episode; the actions are still null-space ones (no formulation acts in
+    the tube yet, so the action space has no ``v_dev``).
 
     Observations and the action space are float32 by default, as Gymnasium and Stable-Baselines3
     expect; ``dtype=np.float64`` gives the Rust core's float64 unrounded. Actions of either precision are
@@ -73,6 +77,7 @@ class NullSpaceEnv(gymnasium.Env):
         obstacles: int = 1,
         reward: dict | None = None,
         robot: str | None = None,
+        tube_mm: float = 0.0,
         oracle: bool = False,
         record: bool = False,
         render_mode: str | None = None,
@@ -92,6 +97,7 @@ class NullSpaceEnv(gymnasium.Env):
             obstacles=obstacles,
             reward=reward,
             robot=robot,
+            tube_mm=tube_mm,
         )
         self.observation_space, self.action_space = _spaces(self._native, self._dtype)
         self._discrete = isinstance(self.action_space, spaces.Discrete)

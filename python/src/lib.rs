@@ -259,12 +259,16 @@ fn env_config(
     obstacles: usize,
     reward: Option<&Bound<'_, PyDict>>,
     robot: Option<&str>,
+    tube_mm: Real,
 ) -> PyResult<(EnvConfig, DistributionSource)> {
     let mut config = EnvConfig {
         state: StateKind::from_name(state).map_err(err)?,
         action: ActionKind::from_name(action).map_err(err)?,
         action_repeat,
         max_steps,
+        delta: spacebot_planner::relaxed::delta_from_mm(tube_mm).map_err(|_| {
+            err(format!("tube_mm = {tube_mm} must be finite, >= 0 and at most 50 (the tube's radius in mm)"))
+        })?,
         ..EnvConfig::default()
     };
     if let Some(robot) = robot {
@@ -311,7 +315,7 @@ struct PyEnv {
 #[pymethods]
 impl PyEnv {
     #[new]
-    #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None))]
+    #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0))]
     fn new(
         state: &str,
         action: &str,
@@ -321,9 +325,10 @@ impl PyEnv {
         obstacles: usize,
         reward: Option<&Bound<'_, PyDict>>,
         robot: Option<&str>,
+        tube_mm: Real,
     ) -> PyResult<Self> {
         let (config, source) =
-            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot)?;
+            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot, tube_mm)?;
         let env = NullSpaceEnv::new(config, source).map_err(err)?;
         Ok(Self { observation: vec![0.0; env.observation_len()], action: vec![0.0; env.action_len()], env })
     }
@@ -558,7 +563,7 @@ impl PyVectorEnv {
 #[pymethods]
 impl PyVectorEnv {
     #[new]
-    #[pyo3(signature = (num_envs, threads=None, state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None))]
+    #[pyo3(signature = (num_envs, threads=None, state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0))]
     fn new(
         num_envs: usize,
         threads: Option<usize>,
@@ -570,9 +575,10 @@ impl PyVectorEnv {
         obstacles: usize,
         reward: Option<&Bound<'_, PyDict>>,
         robot: Option<&str>,
+        tube_mm: Real,
     ) -> PyResult<Self> {
         let (config, source) =
-            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot)?;
+            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot, tube_mm)?;
         let probe = NullSpaceEnv::new(config.clone(), source).map_err(err)?;
         let (low, high) = bounds(&probe);
         let threads = threads.unwrap_or_else(spacebot_bench::default_threads);
@@ -742,7 +748,7 @@ impl NullSpacePolicy for CallablePolicy {
 /// one (it sees the observation of `state` and acts in `action`, held `action_repeat` periods).
 /// Returns the evaluation as JSON text (the CLI's `evaluation_*.json`).
 #[pyfunction]
-#[pyo3(signature = (policy, distribution="free", episodes=500, seed=0, obstacles=1, steps=600, threads=None, state="paper", action="joint", action_repeat=1))]
+#[pyo3(signature = (policy, distribution="free", episodes=500, seed=0, obstacles=1, steps=600, threads=None, state="paper", action="joint", action_repeat=1, tube_mm=0.0))]
 fn evaluate(
     py: Python<'_>,
     policy: &Bound<'_, PyAny>,
@@ -755,7 +761,11 @@ fn evaluate(
     state: &str,
     action: &str,
     action_repeat: usize,
+    tube_mm: Real,
 ) -> PyResult<String> {
+    let delta = spacebot_planner::relaxed::delta_from_mm(tube_mm).map_err(|_| {
+        err(format!("tube_mm = {tube_mm} must be finite, >= 0 and at most 50 (the tube's radius in mm)"))
+    })?;
     let description = spacebot_dyn::ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(description.clone()).map_err(err)?;
     let geometry = spacebot_geom::RobotGeometry::new(spacebot_geom::GeometryConfig::default()).map_err(err)?;
@@ -774,8 +784,10 @@ fn evaluate(
             .map(|_| spacebot_bench::policies::by_name(&name, robot.joints()))
             .collect::<Result<Vec<_>, _>>()
             .map_err(err)?;
-        py.detach(|| spacebot_bench::evaluate_parallel(&description, &set, &feasible, policies, steps, |_, _| {}))
-            .map_err(err)?
+        py.detach(|| {
+            spacebot_bench::evaluate_parallel_in(&description, &set, &feasible, policies, steps, delta, |_, _| {})
+        })
+        .map_err(err)?
     } else if policy.is_callable() {
         let state = StateKind::from_name(state).map_err(err)?;
         let action = ActionKind::from_name(action).map_err(err)?;
@@ -789,8 +801,10 @@ fn evaluate(
             observation: vec![0.0; state.len(n)],
             decided: vec![0.0; action.len(n)],
         };
-        py.detach(|| spacebot_bench::evaluate_parallel(&description, &set, &feasible, vec![callable], steps, |_, _| {}))
-            .map_err(err)?
+        py.detach(|| {
+            spacebot_bench::evaluate_parallel_in(&description, &set, &feasible, vec![callable], steps, delta, |_, _| {})
+        })
+        .map_err(err)?
     } else {
         return Err(err("policy must be a policy name (for example `gpm` or `model:DIR`) or a callable"));
     };
@@ -820,6 +834,9 @@ fn policy_names() -> Vec<&'static str> {
         "clairvoyant",
         "model:DIR",
         "shield:NAME",
+        "cbf",
+        "cbf:NAME",
+        "priority",
     ]
 }
 

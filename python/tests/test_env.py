@@ -217,3 +217,30 @@ def test_render_draws_the_simulate_figure(tmp_path):
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")
         check_env(spacebot.NullSpaceEnv(render_mode="rgb_array"))
+
+
+def test_the_tube_is_taken_checked_and_ends_episodes_by_the_relaxed_rule():
+    # The relaxed regime (SPEC section 11): the checker passes, a bad tube names its value.
+    env = spacebot.NullSpaceEnv(tube_mm=10)
+    check_env(env, skip_render_check=True)
+    for bad in (-1.0, float("nan"), 51.0):
+        with pytest.raises(ValueError, match="tube_mm"):
+            spacebot.NullSpaceEnv(tube_mm=bad)
+    vector = spacebot.NullSpaceVectorEnv(num_envs=2, tube_mm=5)
+    observations, _ = vector.reset(seed=0)
+    assert observations.shape == (2, 14)
+    # The same null-space actions in and out of the tube give the same episode (no deviation is
+    # commanded), up to where the tube's rule could end it differently.
+    plain, tube = spacebot.NullSpaceEnv(), spacebot.NullSpaceEnv(tube_mm=10)
+    a, _ = plain.reset(seed=4)
+    b, _ = tube.reset(seed=4)
+    np.testing.assert_array_equal(a, b)
+    for _ in range(5):
+        a, _, done_a, _, _ = plain.step(np.full(3, 0.5, dtype=np.float32))
+        b, _, done_b, _, _ = tube.step(np.full(3, 0.5, dtype=np.float32))
+        np.testing.assert_array_equal(a, b)
+        if done_a or done_b:
+            break
+    # evaluate() takes the tube too, and says so.
+    result = spacebot.evaluate("cbf", episodes=5, threads=1, tube_mm=10)
+    assert result["delta"] == 0.01 and result["collisions"] == 0

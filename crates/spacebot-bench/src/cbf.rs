@@ -1,12 +1,12 @@
 //! Safety filters of the relaxed regime (issue 35): the discrete-time control-barrier-function filter
 //! `cbf` (`cbf:P` around a nominal null-space policy `P`) and task priority, `priority`.
 //!
-//! Both choose the joint rates `q_dot` of the coming period, and through them the relaxed command of
-//! [`spacebot_planner::relaxed`]: with `u = x_dot_des + K_e (x_des + s - x_e)` the task term of Eq. (4)
-//! at the period's start, `v_dev = J_f q_dot - u` and `phi_dot = N_f q_dot`, so that the simulator's
-//! mode (b) starts the period at `q_dot` exactly (where `J_f`'s pseudoinverse is not damped).
+//! Both choose the relaxed command of [`spacebot_planner::relaxed`] itself, `phi_dot` and `v_dev`:
+//! with `u = x_dot_des + K_e (x_des + s - x_e)` the task term of Eq. (4) at the period's start and `A`
+//! the task pseudoinverse the simulator uses, the period starts at `q_dot = A (u + v_dev) + N_f phi_dot`
+//! exactly, so the box on `phi_dot`, the rate bound and every row see the command the simulator runs.
 //!
-//! The rows, all linear in `q_dot` (docs/decisions.md, "The relaxed regime", has the derivation):
+//! The rows, all linear in the command (docs/decisions.md, "The relaxed regime"):
 //! * **hard barriers**, one per component and obstacle within the sensing range, on `h = d - d_min`:
 //!   `h_next >= (1 - gamma) h`, linearized as `d + dt (-p_hat^T J_c q_dot + p_hat^T v_obs) >= (1 - gamma)
 //!   (d - d_min) + d_min`, with `J_c` the generalized Jacobian of the component's closest point and
@@ -20,21 +20,24 @@
 //!   disc of radius `delta` less the present tracking error `|x_e - x_des - s|` and a margin (the
 //!   closed loop tracks the shifted reference, whose shift moves on a straight segment in the
 //!   period, so the polygon's corners bound every sub-step); soft, its slack weighted above tracking;
-//! * `|v_dev| <= V_DEV_MAX` (an inscribed polygon), `|phi_dot_j| <= phi_max`; at `delta = 0`,
-//!   `J_f q_dot = u` instead of both tube rows (no deviation).
+//! * `|v_dev| <= V_DEV_MAX` (an inscribed polygon) and `|phi_dot_j| <= phi_max`; at `delta = 0`,
+//!   `v_dev = 0` instead of both (no deviation: a null-space CBF).
 //!
-//! `cbf` minimises `1/2 (q_dot - q_nom)^T W (q_dot - q_nom)` with `W = w_t (I - N_f) + N_f`: leaving the
-//! path costs `w_t` times what moving in the null space does. The nominal is the policy's `phi_dot`
-//! with the return drive `v_dev = -k_return s`. When the nominal satisfies every row it is returned
-//! unchanged. A period whose hard barriers cannot all be met is solved again with an L1 and quadratic
-//! slack on every hard barrier, weighted far above the tube's; such periods are counted
-//! ([`FilterCounts::slackened`]).
+//! `cbf` minimises `1/2 |q_dot - q_nom|_W^2` with `W = w_t (I - N_f) + N_f`: leaving the path costs
+//! `w_t` times what moving in the null space does. The nominal is the policy's `phi_dot` with the
+//! return drive `v_dev = -k_return s`. When the nominal satisfies every row it is returned unchanged.
+//! A period whose hard barriers cannot all be met is solved again with an L1 and quadratic slack on
+//! every hard barrier, weighted far above the tube's; such periods are counted
+//! ([`FilterCounts::slackened`]). Every solution is then checked by a one-period look-ahead through the
+//! model (the simulator's integrator, the obstacles moved at their differenced velocities): when a
+//! clearance would fall below the barriers' floor, the hard rows are tightened by the shortfall and the
+//! period solved again ([`FilterCounts::corrected`]), at most [`LOOKAHEAD_RETRIES`] times.
 //!
 //! `priority` solves the same rows as a hierarchy of set-based tasks, each level a QP that keeps what
 //! the levels above reached: the obstacle sets (the hard barriers, as constraints), then the tube set
 //! (its slack minimised), then the recovery set toward `d_r` (its slack minimised), then the
 //! end-effector equality (the nominal, in `W`'s metric). The recovery sits below the tube: with it
-//! above, every static episode drove the end-effector out of its tube (71 of 100 development
+//! above, most static episodes drove the end-effector out of its tube (71 of 100 development
 //! episodes at 10 mm, docs/decisions.md).
 
 use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
@@ -178,6 +181,10 @@ struct Period {
     recover: bool,
     /// How much the hard barriers are tightened, m (the look-ahead's correction).
     margin: Real,
+    /// The joint angles and their limits, rad.
+    q: [Real; MAX_JOINTS],
+    q_min: [Real; MAX_JOINTS],
+    q_max: [Real; MAX_JOINTS],
 }
 
 impl Period {
@@ -218,9 +225,9 @@ struct Work {
     moved: Vec<Obstacle>,
 }
 
-/// Rows per problem: tube and rate polygons, two equalities, the box, the slacks' signs and caps, and
-/// two rows per pair plus its slack's sign.
-const ROWS: usize = 2 * SIDES + 2 + 2 * MAX_JOINTS + 4 + 3 * MAX_PAIRS;
+/// Rows per problem: tube and rate polygons, two equalities, the box, the joint limits, the slacks'
+/// signs and caps, and two rows per pair plus its slack's sign.
+const ROWS: usize = 2 * SIDES + 2 + 4 * MAX_JOINTS + 4 + 3 * MAX_PAIRS;
 
 /// A safety filter around a nominal null-space policy (none: `phi_dot = 0`).
 pub struct Filter<P> {
@@ -466,6 +473,22 @@ fn build(
             push(problem, row, -period.phi_max, Kind::Inequality)?;
         }
     }
+    // The joint limits, on the tube's slack (a joint stopped at its limit takes the end-effector off
+    // its path): `dt q_dot_j <= gamma (q_max - margin - q_j)` and its mirror, `q_dot_j = row . x + c`.
+    for j in 0..n {
+        let mut g = [0.0; MAX_JOINTS];
+        for sign in [-1.0, 1.0] {
+            g[j] = sign * dt;
+            let constant = period.barrier(&g, row);
+            row[tube] = 1e-3;
+            let room = if sign < 0.0 {
+                period.q_max[j] - LIMIT_MARGIN - period.q[j]
+            } else {
+                period.q[j] - period.q_min[j] - LIMIT_MARGIN
+            };
+            push(problem, row, -LIMIT_GAMMA * room - constant, Kind::Inequality)?;
+        }
+    }
     for (slot, cap) in [(tube, caps.0), (rec, caps.1)] {
         row[slot] = 1.0;
         push(problem, row, 0.0, Kind::Inequality)?;
@@ -564,6 +587,9 @@ impl<P: NullSpacePolicy> Filter<P> {
             safe: observation.safe_distance,
             recover: observation.scenario.task == spacebot_planner::TaskSpec::Hold,
             margin: 0.0,
+            q: fixed(observation.state.q.as_slice()),
+            q_min: fixed(observation.robot.q_min().as_slice()),
+            q_max: fixed(observation.robot.q_max().as_slice()),
         };
         self.counts.periods += 1;
         let pairs = &work.pairs[..];
@@ -701,8 +727,21 @@ fn solve_period(
     Ok(Some(out))
 }
 
+/// The first `n` entries of `values` in a fixed array.
+fn fixed(values: &[Real]) -> [Real; MAX_JOINTS] {
+    let mut out = [0.0; MAX_JOINTS];
+    out[..values.len()].copy_from_slice(values);
+    out
+}
+
+/// How far from its limits the joint-limit barriers keep each joint, rad (1 degree).
+const LIMIT_MARGIN: Real = 0.017453292519943295;
+
+/// The joint-limit barriers' `gamma`.
+const LIMIT_GAMMA: Real = 0.3;
+
 /// Times the look-ahead may send a period back with tighter barriers.
-const LOOKAHEAD_RETRIES: usize = 3;
+pub const LOOKAHEAD_RETRIES: usize = 3;
 
 impl Work {
     /// The smallest signed distance over the coming period's sub-steps under the command `x`

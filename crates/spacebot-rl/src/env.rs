@@ -120,6 +120,10 @@ pub struct EnvConfig {
     /// Control periods one action is held for (1: the paper's, a decision every period). With the
     /// null-speed action the held value is the speed `s`, so the motion stays in the null space.
     pub action_repeat: usize,
+    /// The tube's radius `delta`, m (SPEC section 11; 0, the default, is the null-space regime): the
+    /// episodes run in the relaxed regime and end by its success rule
+    /// ([`spacebot_planner::relaxed`]). The actions are still `phi_dot` only (`v_dev = 0`).
+    pub delta: Real,
 }
 
 impl Default for EnvConfig {
@@ -131,6 +135,7 @@ impl Default for EnvConfig {
             state: StateKind::Paper,
             action: ActionKind::Joint,
             action_repeat: 1,
+            delta: 0.0,
         }
     }
 }
@@ -292,10 +297,11 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
             });
         }
         config.reward.validate()?;
+        spacebot_planner::relaxed::check_delta(config.delta)?;
         let robot = FreeFloatingRobot::new(config.robot.clone())?;
         let n = robot.joints();
         let start = RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(n));
-        let scenario = Scenario::hold(config.robot.clone(), start, &[], config.max_steps);
+        let scenario = Scenario::hold(config.robot.clone(), start, &[], config.max_steps).with_delta(config.delta)?;
         let geometry = RobotGeometry::new(scenario.geometry)?;
         let interface =
             Interface { joints: n, state: config.state, action: config.action, action_repeat: config.action_repeat };
@@ -412,11 +418,13 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let episode = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
         if episode.is_moving() {
             // Its own line and obstacle motions: a simulator of its own (a reset, not a step).
-            self.simulator = Simulator::new(episode.scenario(&self.config.robot, self.config.max_steps))?;
+            let scenario = episode.scenario(&self.config.robot, self.config.max_steps).with_delta(self.config.delta)?;
+            self.simulator = Simulator::new(scenario)?;
             self.own_scenario = true;
         } else {
             if self.own_scenario {
-                let hold = Scenario::hold(self.config.robot.clone(), episode.state(), &[], self.config.max_steps);
+                let hold = Scenario::hold(self.config.robot.clone(), episode.state(), &[], self.config.max_steps)
+                    .with_delta(self.config.delta)?;
                 self.simulator = Simulator::new(hold)?;
                 self.own_scenario = false;
             }

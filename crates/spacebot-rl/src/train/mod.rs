@@ -384,6 +384,7 @@ impl Trainer {
             state: config.state,
             action: config.action,
             action_repeat: config.action_repeat,
+            delta: 0.0,
         };
         NullSpaceEnv::new(env_config, FixedEpisode::hold(start, Vec::new()))
     }
