@@ -2,10 +2,9 @@
 //! joint was stopped at its limit or a period began at a singular `J_f` before it.
 //! Run: `cargo run -p spacebot-lab --example tube_exits -- [POLICY] [TUBE_MM] [DISTRIBUTION] [EPISODES]`.
 use spacebot_bench::*;
-use spacebot_dyn::math::Vec2;
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
 use spacebot_geom::{GeometryConfig, RobotGeometry};
-use spacebot_planner::{Scenario, Simulator};
+use spacebot_planner::Simulator;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -19,13 +18,7 @@ fn main() -> Result<()> {
     let set = generate(&robot, &geometry, distribution, episodes, 1, 0)?;
     let (mut exits, mut limited, mut singular) = (0, 0, 0);
     for e in &set.episodes {
-        let scenario = if e.is_moving() {
-            e.scenario(&d, 600)
-        } else {
-            let centres: Vec<Vec2> = e.discs().iter().map(|o| o.center).collect();
-            Scenario::hold(d.clone(), e.state(), &centres, 600)
-        }
-        .with_delta(tube_mm * 1e-3)?;
+        let scenario = e.scenario(&d, 600).with_delta(tube_mm * 1e-3)?;
         let mut sim = Simulator::new(scenario)?;
         let mut policy = policies::by_name(&name, 3)?;
         let (outcome, _) = sim.run(policy.as_mut())?;

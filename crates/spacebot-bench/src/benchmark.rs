@@ -194,6 +194,7 @@ pub struct RelaxedRow {
     /// The largest change of the base's attitude, rad.
     pub attitude_change_max: Real,
     /// Each episode's largest deviation, m, in episode order (for comparisons over shared successes).
+    #[serde(skip)]
     pub max_deviation: Vec<Real>,
 }
 
