@@ -77,7 +77,7 @@ pub struct BenchmarkArgs {
     /// separated (`0,2,5,10,20`), benchmark each into `OUT/tube-Dmm/` and draw relaxed success and the
     /// mean largest deviation against `delta` (`OUT/success-by-tube.png`, `OUT/deviation-by-tube.png`,
     /// with `OUT/summary.md`). At most 50.
-    #[arg(long = "tube-mm", value_delimiter = ',', default_value = "0")]
+    #[arg(long = "tube-mm", value_delimiter = ',', default_value = "0", allow_hyphen_values = true)]
     tube_mm: Vec<f64>,
     /// Output folder for `benchmark.json` and `benchmark.md`.
     #[arg(long, default_value = "out/benchmark")]

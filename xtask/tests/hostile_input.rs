@@ -180,3 +180,21 @@ fn json_output_is_the_json_alone_on_stdout() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("wrote"), "the file written is still reported, on stderr");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_bad_tube_is_refused_naming_its_value_before_any_work() {
+    for (command, extra) in
+        [("evaluate", &["--episodes", "5"][..]), ("simulate", &[][..]), ("benchmark", &["--policies", "cbf"][..])]
+    {
+        for bad in ["-1", "NaN", "inf", "50.5"] {
+            let mut args = vec![command, "--tube-mm", bad, "--out"];
+            let out = scratch(&format!("tube-{command}"));
+            let out = out.to_string_lossy().into_owned();
+            args.push(&out);
+            args.extend_from_slice(extra);
+            refused(&args, &["--tube-mm", bad]);
+        }
+    }
+    // A filter that does not exist is refused naming the known ones.
+    refused(&["evaluate", "--policy", "cbf:cbf", "--episodes", "5"], &["a filter does not nest"]);
+}
