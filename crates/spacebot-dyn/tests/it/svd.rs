@@ -1,7 +1,7 @@
 //! The planar closed-form SVDs against faer's SVD, on random, near-singular and robot Jacobians, and
 //! `dlasv2` against its defining identity.
 
-mod common;
+use crate::common;
 
 use nalgebra::{DMatrix, Matrix2};
 use proptest::prelude::*;

@@ -1,7 +1,7 @@
 //! URDF reading: what the committed robots hold, fixed-joint merging by the parallel-axis theorem, and
 //! every malformed case as an error that names the element and the field.
 
-mod spatial_common;
+use crate::spatial_common;
 
 use spacebot_dyn::Error;
 use spacebot_dyn::math::{Mat3, Vec3};

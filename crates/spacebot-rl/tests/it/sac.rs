@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use spacebot_rl::sac::{polyak, tanh_gaussian_log_density};
 use spacebot_rl::{GuideBuffer, GuideTerm, Learner, ReplayBuffer, Sac, SacConfig, exploration_duration};
 
-mod common;
+use crate::common;
 use common::filled_buffer;
 
 #[test]

@@ -1,7 +1,7 @@
 //! The discrete SAC learner: its policy gradient against finite differences, a bandit it must solve,
 //! and training runs that resume bit for bit and deploy as a model.
 
-mod common;
+use crate::common;
 
 use spacebot_rl::discrete::{policy_score_gradient, softmax};
 use spacebot_rl::{

@@ -1,6 +1,6 @@
 //! The generalized Jacobian against finite differences, and the projector identities.
 
-mod common;
+use crate::common;
 
 use std::ops::ControlFlow;
 

@@ -1,6 +1,6 @@
 //! Momentum-conserving propagation in both modes of SPEC section 3, and the joint-limit rule.
 
-mod common;
+use crate::common;
 
 use std::ops::ControlFlow;
 

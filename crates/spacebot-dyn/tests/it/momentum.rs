@@ -1,6 +1,6 @@
 //! The momentum map against finite differences of the kinematics, and the inertia matrix against both.
 
-mod common;
+use crate::common;
 
 use spacebot_dyn::math::{BasePose, JointVector, Vec2, cross};
 use spacebot_dyn::{Dynamics, FreeFloatingRobot, GeneralizedJacobian, RobotState};

@@ -3,7 +3,7 @@
 //! under pure null motion; the joint-limit rule; the inertia matrix against the momentum map and the
 //! kinetic energy; energy and momentum under forward dynamics.
 
-mod spatial_common;
+use crate::spatial_common;
 
 use std::ops::ControlFlow;
 

@@ -2,7 +2,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-mod common;
+use crate::common;
 
 use spacebot_rl::{
     ActionKind, ActorModel, Checkpoint, EpochOutcome, Error, ExploreConfig, GuideConfig, Interface, ModelPolicy,

@@ -3,7 +3,7 @@
 //! differences, the planar code on the paper robot written as a URDF, the projector identities, and
 //! the QR path against faer's SVD.
 
-mod spatial_common;
+use crate::spatial_common;
 
 use nalgebra::{DMatrix, Matrix6};
 use spacebot_dyn::math::{Iso3, JointVector, Matrix6xN, Quat, Vec3};

@@ -1,6 +1,6 @@
 //! Forward dynamics: conservation laws and the power balance.
 
-mod common;
+use crate::common;
 
 use spacebot_dyn::math::{BasePose, JointVector};
 use spacebot_dyn::{Dynamics, FreeFloatingRobot, GeneralizedJacobian, RobotState};
