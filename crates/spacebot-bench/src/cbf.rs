@@ -237,7 +237,6 @@ pub struct Filter<P> {
     name: String,
     work: Option<Box<Work>>,
     nominal_phi: JointVector,
-    nominal_v: Vec2,
     counts: FilterCounts,
 }
 
@@ -263,7 +262,6 @@ impl<P: NullSpacePolicy> Filter<P> {
             name,
             work: None,
             nominal_phi: JointVector::zeros(0),
-            nominal_v: Vec2::zeros(),
             counts: FilterCounts::default(),
         })
     }
@@ -554,7 +552,6 @@ impl<P: NullSpacePolicy> Filter<P> {
         } else {
             Vec2::zeros()
         };
-        self.nominal_v = v_nom;
         let config = self.config;
         let method = self.method;
         let work = self.work.as_mut().expect("made by work()");
@@ -832,9 +829,5 @@ impl<P: NullSpacePolicy> NullSpacePolicy for Filter<P> {
             w.previous_time = None;
         }
         self.counts = FilterCounts::default();
-    }
-
-    fn decision_period(&self) -> usize {
-        1
     }
 }
