@@ -28,6 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 beam,
                 q_bin: f64::to_radians(q_deg),
                 attitude_bin: f64::to_radians(q_deg / 2.0),
+                ..ClairvoyantConfig::default()
             };
             let started = Instant::now();
             let (mut solved, mut expanded) = (0, 0);

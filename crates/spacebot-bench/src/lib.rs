@@ -23,6 +23,7 @@ pub mod error;
 pub mod evaluate;
 pub mod experiments;
 pub mod gpm;
+pub mod mpc;
 pub mod oracle;
 pub mod parallel;
 pub mod perturb;
@@ -41,6 +42,7 @@ pub use evaluate::{
     feasibility_threads,
 };
 pub use gpm::{Gpm, GpmConfig, GradientMethod};
+pub use mpc::{Mpc, MpcConfig};
 pub use oracle::{Feasibility, Oracle, OracleConfig, ToClear, WayEnd};
 pub use parallel::default_threads;
 pub use shield::Shield;

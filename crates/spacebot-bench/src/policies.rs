@@ -13,8 +13,8 @@ use crate::oracle::OracleConfig;
 use crate::shield::{DEFAULT_FLOOR, Shield};
 
 /// The names [`by_name`] knows, for messages and help.
-pub const NAMES: &str = "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, clairvoyant, model:DIR, \
-                         shield:NAME, cbf, cbf:NAME, priority";
+pub const NAMES: &str = "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, sweep, oracle-planner, clairvoyant, \
+                         relaxed-clairvoyant, mpc, model:DIR, shield:NAME, cbf, cbf:NAME, priority";
 
 /// Whether a policy of this name learns from the feasibility oracle or is the oracle: `oracle-planner`
 /// plans with it; a model trained with guidance (`guide_fraction > 0`) or an ensemble with such a
@@ -22,8 +22,10 @@ pub const NAMES: &str = "none, gpm, gpm-fd, gpm-steepest, gpm-steepest-min, swee
 pub fn uses_oracle(name: &str) -> Option<bool> {
     let name = strip_wrappers(name);
     match name {
-        "oracle-planner" | "clairvoyant" => Some(true),
-        "none" | "gpm" | "gpm-fd" | "gpm-steepest" | "gpm-steepest-min" | "sweep" | "cbf" | "priority" => Some(false),
+        "oracle-planner" | "clairvoyant" | "relaxed-clairvoyant" => Some(true),
+        "none" | "gpm" | "gpm-fd" | "gpm-steepest" | "gpm-steepest-min" | "sweep" | "cbf" | "priority" | "mpc" => {
+            Some(false)
+        }
         other => other.strip_prefix("model:").and_then(|dir| model_uses_oracle(Path::new(dir)).ok()),
     }
 }
@@ -84,6 +86,9 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 /// * `oracle-planner`: [`OraclePlanner`] searching 600 steps each way;
 /// * `clairvoyant`: the beam search over the whole scenario ([`crate::clairvoyant`]), the default
 ///   settings and, where they fail, a beam four times as wide ([`crate::clairvoyant::yardstick_settings`]);
+/// * `relaxed-clairvoyant`: the same search over relaxed commands, the shift's rate included
+///   ([`crate::clairvoyant::relaxed_yardstick_settings`]); `mpc`: the search replanned every period
+///   over a short horizon with the obstacles extrapolated at their measured velocity ([`crate::mpc`]);
 /// * `model:DIR`: a trained model or an ensemble ([`ModelPolicy::load`]);
 /// * `shield:NAME`: the policy `NAME` inside the safety [`Shield`] with a 2 mm floor;
 /// * `cbf`, `cbf:NAME`: the CBF safety filter of the relaxed regime ([`crate::cbf`]) with the nominal
@@ -103,6 +108,8 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
         "clairvoyant" => {
             Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
         }
+        "relaxed-clairvoyant" => Box::new(crate::clairvoyant::Clairvoyant::relaxed()),
+        "mpc" => Box::new(crate::mpc::Mpc::new(crate::mpc::MpcConfig::default())?),
         "cbf" => Box::new(Filter::<Box<dyn NullSpacePolicy + Send>>::new(None, Method::Cbf, CbfConfig::default())?),
         "priority" => {
             Box::new(Filter::<Box<dyn NullSpacePolicy + Send>>::new(None, Method::Priority, CbfConfig::default())?)

@@ -11,4 +11,5 @@ mod gpm;
 mod moving_env;
 mod oracle;
 mod perturb;
+mod relaxed_planners;
 mod stats;

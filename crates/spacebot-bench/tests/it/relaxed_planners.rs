@@ -1,0 +1,136 @@
+//! The relaxed planners (issue 37): `relaxed-clairvoyant`'s plans replay to what its search reported,
+//! its shift-rate grid is the documented one, with no directions the shift stays zero, and `mpc`
+//! decides from the present only: two scenes that agree until some time get the same commands until
+//! then.
+
+use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, MAX_DIRECTIONS, plan, shift_rate};
+use spacebot_bench::mpc::{Mpc, MpcConfig};
+use spacebot_bench::{Distribution, generate, policies};
+use spacebot_dyn::math::Vec2;
+use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
+use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_planner::relaxed::V_DEV_MAX;
+use spacebot_planner::{NullSpacePolicy, ObstacleMotion, Scenario, Simulator};
+
+const TUBE: f64 = 0.01;
+
+fn moving(count: usize, seed: u64) -> Vec<Scenario> {
+    let description = ParameterSet::Paper.description();
+    let robot = FreeFloatingRobot::new(description.clone()).unwrap();
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let set = generate(&robot, &geometry, Distribution::Moving, count, 1, seed).unwrap();
+    set.episodes.iter().map(|e| e.scenario(&description, 600).with_delta(TUBE).unwrap()).collect()
+}
+
+#[test]
+fn the_shift_rate_grid_is_the_return_drive_and_evenly_spaced_directions_at_the_bound() {
+    let dt = 0.1;
+    // The return drive: back to the path in one period when it can, at the bound's rate when it cannot.
+    let near = Vec2::new(0.001, -0.0005);
+    assert!((shift_rate(0, 4, near, dt) - (-near / dt)).norm() < 1e-15);
+    let far = Vec2::new(0.006, 0.008);
+    let back = shift_rate(0, 4, far, dt);
+    assert!((back.norm() - V_DEV_MAX).abs() < 1e-15 && (back.normalize() + far.normalize()).norm() < 1e-12);
+    for directions in [1usize, 4, 8] {
+        for j in 1..=directions {
+            let v = shift_rate(j as u8, directions, far, dt);
+            let angle = std::f64::consts::TAU * (j - 1) as f64 / directions as f64;
+            assert!((v - Vec2::new(angle.cos(), angle.sin()) * V_DEV_MAX).norm() < 1e-15, "{j} of {directions}");
+        }
+    }
+    // With no directions every index is the return drive.
+    assert_eq!(shift_rate(3, 0, far, dt), back);
+}
+
+#[test]
+fn a_relaxed_plan_replays_to_what_the_search_reported() {
+    let config = ClairvoyantConfig { beam: 6, directions: 4, ..ClairvoyantConfig::default() };
+    let mut moved = false;
+    for scenario in moving(4, 61) {
+        let planned = plan(&scenario, &config).unwrap();
+        assert_eq!((planned.decisions.len(), planned.directions), (planned.rates.len(), 4));
+        let mut policy = Clairvoyant::new(config);
+        let mut sim = Simulator::new(scenario.clone()).unwrap();
+        let (outcome, _) = sim.run(&mut policy).unwrap();
+        assert_eq!(policy.plan(), Some(&planned), "the policy plans what plan() plans");
+        assert_eq!(outcome.steps, planned.steps);
+        assert_eq!(scenario.success(outcome.termination, outcome.collision.is_some()), planned.success);
+        if planned.success {
+            assert_eq!(outcome.min_clearance, planned.min_clearance, "bit for bit");
+            assert!(outcome.max_deviation <= TUBE + 1e-6 && outcome.success_time.is_some());
+        }
+        moved |= planned.rates.iter().any(|r| *r != 0);
+    }
+    assert!(moved, "some plan leaves the path");
+}
+
+#[test]
+fn with_no_directions_the_shift_stays_zero() {
+    let config = ClairvoyantConfig { beam: 6, ..ClairvoyantConfig::default() };
+    for scenario in moving(3, 62) {
+        let planned = plan(&scenario, &config).unwrap();
+        assert!(planned.rates.iter().all(|r| *r == 0));
+        let mut sim = Simulator::new(scenario).unwrap();
+        sim.run(&mut Clairvoyant::new(config)).unwrap();
+        assert_eq!(sim.shift(), Vec2::zeros());
+    }
+}
+
+#[test]
+fn mpc_decides_from_the_present_only() {
+    // The same scene twice, but in the second the obstacle stops 30% into the episode: until
+    // then the two agree, so a causal planner commands the same; after it they may part.
+    let config =
+        MpcConfig { search: ClairvoyantConfig { beam: 3, directions: 4, ..ClairvoyantConfig::default() }, levels: 2 };
+    let scenario = moving(1, 63).remove(0);
+    let mut stopping = scenario.clone();
+    let stop = 0.3 * scenario.steps as f64 * scenario.dt;
+    for spec in &mut stopping.obstacles {
+        let ObstacleMotion::Linear { start, end, duration } = spec.motion else { panic!("a moving disc") };
+        let s = stop / duration;
+        let at = [start[0] + (end[0] - start[0]) * s, start[1] + (end[1] - start[1]) * s];
+        spec.motion = ObstacleMotion::Linear { start, end: at, duration: stop };
+    }
+    let trace = |s: &Scenario| Simulator::new(s.clone()).unwrap().run(&mut Mpc::new(config).unwrap()).unwrap().1;
+    let (a, b) = (trace(&scenario), trace(&stopping));
+    let t = a.column("t").unwrap();
+    // The stopping disc's positions are the same motion written another way, equal to an ulp, and so
+    // are the clearances to it; the robot's state must be the same bit for bit.
+    let disc: Vec<bool> =
+        a.columns().iter().map(|c| c.starts_with("ox") || c.starts_with("oy") || c.starts_with("clearance")).collect();
+    let mut compared = 0;
+    for i in 0..a.rows().min(b.rows()) {
+        if t[i] > stop + 1e-9 {
+            break;
+        }
+        for (k, (x, y)) in a.row(i).iter().zip(b.row(i)).enumerate() {
+            if disc[k] {
+                assert!((x - y).abs() <= 1e-12, "row {i}, {}: {x} vs {y}", a.columns()[k]);
+            } else {
+                assert_eq!(x, y, "row {i} (t = {}), {}", t[i], a.columns()[k]);
+            }
+        }
+        compared += 1;
+    }
+    assert!(compared > 10, "{compared} rows before the scenes part");
+    // The test can tell: the clairvoyant search, which reads the whole scene, moves otherwise before
+    // the stop in the two.
+    let seer = |s: &Scenario| Simulator::new(s.clone()).unwrap().run(&mut Clairvoyant::new(config.search)).unwrap().1;
+    let (a, b) = (seer(&scenario), seer(&stopping));
+    let q1 = (a.column("q1").unwrap(), b.column("q1").unwrap());
+    let before = (0..a.rows().min(b.rows())).filter(|i| t.get(*i).is_some_and(|t| *t <= stop));
+    assert!(before.clone().count() > 10 && before.into_iter().any(|i| q1.0[i] != q1.1[i]));
+}
+
+#[test]
+fn bad_settings_are_refused_and_the_planners_have_names() {
+    let scenario = Scenario::paper_dynamic();
+    let config = ClairvoyantConfig { directions: MAX_DIRECTIONS + 1, ..ClairvoyantConfig::default() };
+    assert!(plan(&scenario, &config).is_err());
+    assert!(Mpc::new(MpcConfig { levels: 0, ..MpcConfig::default() }).is_err());
+    assert!(Mpc::new(MpcConfig { search: config, ..MpcConfig::default() }).is_err());
+    assert_eq!(policies::by_name("mpc", 3).unwrap().name(), "mpc");
+    assert_eq!(policies::by_name("relaxed-clairvoyant", 3).unwrap().name(), "relaxed-clairvoyant");
+    assert_eq!(policies::uses_oracle("relaxed-clairvoyant"), Some(true));
+    assert_eq!(policies::uses_oracle("mpc"), Some(false));
+}
