@@ -43,7 +43,7 @@ fn main() -> Result<()> {
                         Some(name) => Some(policies::by_name(name, 3)?),
                         None => None,
                     };
-                    Filter::<Box<dyn NullSpacePolicy + Send>>::new(inner, Method::Cbf, *config)
+                    Ok(Filter::<Box<dyn NullSpacePolicy + Send>>::new(inner, Method::Cbf, *config)?)
                 })
                 .collect::<Result<Vec<_>>>()?;
             let e = evaluate_parallel_in(&d, &set, &feasible, copies, 600, tube_mm * 1e-3, |_, _| {})?;

@@ -6,11 +6,12 @@
 //! (one thread).
 //!
 //! Run: `cargo run -p spacebot-lab --example relaxed_planners -- [EPISODES] [TUBE_MM] [DISTRIBUTION]
-//! [OBSTACLES] [WHICH]` (defaults 40, 10, moving, 1, both; WHICH is `clairvoyant`, `mpc` or `both`;
-//! development set 0).
+//! [OBSTACLES] [SETTINGS]` (defaults 40, 10, moving, 1, `c:0:64,c:4:64,chain,m:4:8:4`; development
+//! set 0). SETTINGS is comma-separated: `c:DIRECTIONS:BEAM` a clairvoyant search, `chain`
+//! `relaxed-clairvoyant`'s settings in turn, `m:DIRECTIONS:BEAM:LEVELS` an `mpc`.
 use std::time::Instant;
 
-use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, relaxed_yardstick_settings};
+use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig};
 use spacebot_bench::mpc::{Mpc, MpcConfig};
 use spacebot_bench::*;
 use spacebot_dyn::{FreeFloatingRobot, ParameterSet};
@@ -49,7 +50,7 @@ fn main() -> Result<()> {
     let tube_mm: f64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(10.0);
     let distribution = Distribution::from_name(args.get(3).map_or("moving", String::as_str))?;
     let obstacles: usize = args.get(4).and_then(|a| a.parse().ok()).unwrap_or(1);
-    let which = args.get(5).cloned().unwrap_or_else(|| "both".into());
+    let settings = args.get(5).cloned().unwrap_or_else(|| "c:0:64,c:4:64,chain,m:4:8:4".into());
     let d = ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(d.clone())?;
     let geometry = RobotGeometry::new(GeometryConfig::default())?;
@@ -60,26 +61,29 @@ fn main() -> Result<()> {
         distribution.name()
     );
     let base = ClairvoyantConfig::default();
-    if which != "mpc" {
-        for (directions, beam) in [(0, 64), (4, 16), (4, 64), (8, 64), (4, 256)] {
-            let config = ClairvoyantConfig { directions, beam, ..base };
-            let label = format!("clairvoyant directions {directions} beam {beam}");
-            run(&label, &set, &|| Ok(Box::new(Clairvoyant::new(config))), delta)?;
-        }
-        let settings = relaxed_yardstick_settings();
-        run(
-            "relaxed-clairvoyant (the chain)",
-            &set,
-            &|| Ok(Box::new(Clairvoyant::with_settings(settings.clone()))),
-            delta,
-        )?;
-    }
-    if which != "clairvoyant" {
-        for (beam, levels, directions) in [(4, 4, 4), (8, 4, 4), (16, 4, 4), (8, 2, 4), (8, 6, 4), (8, 4, 0), (8, 4, 8)]
-        {
-            let config = MpcConfig { search: ClairvoyantConfig { beam, directions, ..base }, levels };
-            let label = format!("mpc beam {beam} levels {levels} directions {directions}");
-            run(&label, &set, &|| Ok(Box::new(Mpc::new(config)?)), delta)?;
+    for spec in settings.split(',') {
+        let parts: Vec<&str> = spec.split(':').collect();
+        let number = |i: usize| -> Result<usize> {
+            parts
+                .get(i)
+                .and_then(|p| p.parse().ok())
+                .ok_or_else(|| Error::InvalidConfig { message: format!("bad setting `{spec}`") })
+        };
+        match parts[0] {
+            "chain" => run("relaxed-clairvoyant (the chain)", &set, &|| Ok(Box::new(Clairvoyant::relaxed())), delta)?,
+            "c" => {
+                let config = ClairvoyantConfig { directions: number(1)?, beam: number(2)?, ..base };
+                let label = format!("clairvoyant directions {} beam {}", config.directions, config.beam);
+                run(&label, &set, &|| Ok(Box::new(Clairvoyant::new(config))), delta)?;
+            }
+            "m" => {
+                let search = ClairvoyantConfig { directions: number(1)?, beam: number(2)?, ..base };
+                let config = MpcConfig { search, levels: number(3)? };
+                let label =
+                    format!("mpc directions {} beam {} levels {}", search.directions, search.beam, config.levels);
+                run(&label, &set, &|| Ok(Box::new(Mpc::new(config)?)), delta)?;
+            }
+            _ => return Err(Error::InvalidConfig { message: format!("bad setting `{spec}`") }),
         }
     }
     Ok(())

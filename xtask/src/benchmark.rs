@@ -12,7 +12,8 @@ use crate::train::git_revision;
 #[derive(clap::Args)]
 pub struct BenchmarkArgs {
     /// Policies, comma separated (`none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`,
-    /// `sweep`, `oracle-planner`, `clairvoyant`, `model:DIR`, `shield:NAME`).
+    /// `sweep`, `oracle-planner`, `clairvoyant`, `relaxed-clairvoyant`, `mpc`, `model:DIR`,
+    /// `shield:NAME`, `cbf`, `cbf:NAME`, `priority`).
     #[arg(long, value_delimiter = ',')]
     policies: Vec<String>,
     /// `free`, `near-start`, `moving` or `e5-family`.

@@ -83,7 +83,8 @@ struct SimulateArgs {
     #[arg(long, default_value = "paper-dynamic")]
     scenario: String,
     /// `none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`, `sweep`, `oracle-planner`,
-    /// `clairvoyant`, `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
+    /// `clairvoyant`, `relaxed-clairvoyant`, `mpc`, `model:DIR` (a trained actor or an ensemble of
+    /// them), any of them as `shield:NAME`, or the safety filters `cbf`, `cbf:NAME` and `priority`.
     #[arg(long, default_value = "none")]
     policy: String,
     /// Output folder.
@@ -98,7 +99,8 @@ struct SimulateArgs {
 #[derive(clap::Args)]
 struct EvaluateArgs {
     /// `none`, `gpm`, `gpm-fd`, `gpm-steepest`, `gpm-steepest-min`, `sweep`, `oracle-planner`,
-    /// `clairvoyant`, `model:DIR` (a trained actor or an ensemble of them), or any of them as `shield:NAME`.
+    /// `clairvoyant`, `relaxed-clairvoyant`, `mpc`, `model:DIR` (a trained actor or an ensemble of
+    /// them), any of them as `shield:NAME`, or the safety filters `cbf`, `cbf:NAME` and `priority`.
     #[arg(long, default_value = "gpm")]
     policy: String,
     /// `free`, `near-start`, `moving` or `e5-family`.

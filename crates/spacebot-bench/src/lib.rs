@@ -15,8 +15,10 @@
 //!   Wilson intervals, paired McNemar tests and intervals over training runs ([`stats`]).
 
 pub mod baselines;
+/// The relaxed regime's safety filters, which live in the planner so that the RL environment can run
+/// a learned command inside them (issue 37).
+pub use spacebot_planner::cbf;
 pub mod benchmark;
-pub mod cbf;
 pub mod ceiling;
 pub mod clairvoyant;
 pub mod error;

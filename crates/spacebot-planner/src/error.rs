@@ -26,6 +26,12 @@ pub enum Error {
         /// The parser's message, naming the key.
         message: String,
     },
+    /// A setting out of its range (a safety filter's, a search's).
+    #[error("invalid configuration: {message}")]
+    InvalidConfig {
+        /// What is wrong, naming the setting.
+        message: String,
+    },
     /// A policy failed to produce an action.
     #[error("policy `{policy}` failed: {message}")]
     Policy {

@@ -15,6 +15,7 @@
 //! # Ok::<(), spacebot_planner::Error>(())
 //! ```
 
+pub mod cbf;
 pub mod episodes;
 pub mod error;
 pub mod interface;

@@ -1,7 +1,7 @@
 //! Safety filters of the relaxed regime (issue 35): the discrete-time control-barrier-function filter
 //! `cbf` (`cbf:P` around a nominal null-space policy `P`) and task priority, `priority`.
 //!
-//! Both choose the relaxed command of [`spacebot_planner::relaxed`] itself, `phi_dot` and `v_dev`:
+//! Both choose the relaxed command of [`crate::relaxed`] itself, `phi_dot` and `v_dev`:
 //! with `u = x_dot_des + K_e (x_des + s - x_e)` the task term of Eq. (4) at the period's start and `A`
 //! the task pseudoinverse the simulator uses, the period starts at `q_dot = A (u + v_dev) + N_f phi_dot`
 //! exactly, so the box on `phi_dot`, the rate bound and every row see the command the simulator runs.
@@ -40,11 +40,11 @@
 //! above, most static episodes drove the end-effector out of its tube (71 of 100 development
 //! episodes at 10 mm, docs/decisions.md).
 
+use crate::relaxed::V_DEV_MAX;
+use crate::{FilterCounts, NullSpacePolicy, Observation};
 use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
 use spacebot_dyn::{BodyId, MAX_JOINTS, Propagator, RobotState};
 use spacebot_geom::{ComponentDistance, Obstacle, RobotGeometry};
-use spacebot_planner::relaxed::V_DEV_MAX;
-use spacebot_planner::{FilterCounts, NullSpacePolicy, Observation};
 use spacebot_qp::{Kind, Problem, Solver, Status};
 
 /// The most component-obstacle pairs a period's barriers take (the nearest ones).
@@ -286,7 +286,7 @@ impl<P: NullSpacePolicy> Filter<P> {
             self.work = Some(Box::new(Work {
                 geometry: RobotGeometry::new(observation.scenario.geometry)?,
                 pairs: Vec::with_capacity(MAX_PAIRS),
-                candidates: Vec::with_capacity((MAX_JOINTS + 1) * spacebot_planner::MAX_OBSTACLES),
+                candidates: Vec::with_capacity((MAX_JOINTS + 1) * crate::MAX_OBSTACLES),
                 point_jacobian: Matrix2xN::zeros(n),
                 problem: Problem::new(base, ROWS),
                 solver: Solver::new(base, ROWS),
@@ -294,13 +294,13 @@ impl<P: NullSpacePolicy> Filter<P> {
                     .map(|k| (Problem::new(base + k, ROWS), Solver::new(base + k, ROWS)))
                     .collect(),
                 x: vec![0.0; base + MAX_PAIRS],
-                previous: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
+                previous: Vec::with_capacity(crate::MAX_OBSTACLES),
                 previous_time: None,
-                velocities: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
+                velocities: Vec::with_capacity(crate::MAX_OBSTACLES),
                 probe_phi: JointVector::zeros(n),
                 propagator: Propagator::new(observation.robot, observation.step.propagation),
                 probe: observation.state.clone(),
-                moved: Vec::with_capacity(spacebot_planner::MAX_OBSTACLES),
+                moved: Vec::with_capacity(crate::MAX_OBSTACLES),
             }));
             self.nominal_phi = JointVector::zeros(n);
         }
@@ -526,8 +526,8 @@ fn qp_error(e: spacebot_qp::Error) -> crate::Error {
     crate::Error::InvalidConfig { message: format!("the safety filter's QP: {e}") }
 }
 
-fn policy_error(name: &str, e: crate::Error) -> spacebot_planner::Error {
-    spacebot_planner::Error::Policy { policy: name.to_owned(), message: e.to_string() }
+fn policy_error(name: &str, e: crate::Error) -> crate::Error {
+    crate::Error::Policy { policy: name.to_owned(), message: e.to_string() }
 }
 
 impl<P: NullSpacePolicy> Filter<P> {
@@ -543,12 +543,12 @@ impl<P: NullSpacePolicy> Filter<P> {
         // The nominal: the policy's command (or standing still) and the return drive.
         let mut v_nom = Vec2::zeros();
         match self.nominal.as_mut() {
-            Some(p) => p.act_relaxed(observation, &mut self.nominal_phi, &mut v_nom).map_err(crate::Error::from)?,
+            Some(p) => p.act_relaxed(observation, &mut self.nominal_phi, &mut v_nom)?,
             None => self.nominal_phi.fill(0.0),
         }
         let relaxed = observation.tube > 0.0;
         v_nom = if relaxed {
-            spacebot_planner::relaxed::clamp_rate(v_nom - observation.shift * self.config.return_gain)
+            crate::relaxed::clamp_rate(v_nom - observation.shift * self.config.return_gain)
         } else {
             Vec2::zeros()
         };
@@ -582,7 +582,7 @@ impl<P: NullSpacePolicy> Filter<P> {
             shift: observation.shift,
             tube_face,
             safe: observation.safe_distance,
-            recover: observation.scenario.task == spacebot_planner::TaskSpec::Hold,
+            recover: observation.scenario.task == crate::TaskSpec::Hold,
             margin: 0.0,
             q: fixed(observation.state.q.as_slice()),
             q_min: fixed(observation.robot.q_min().as_slice()),
@@ -802,7 +802,7 @@ impl<P: NullSpacePolicy> NullSpacePolicy for Filter<P> {
         &self.name
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> crate::Result<()> {
         let mut v_dev = Vec2::zeros();
         self.act_relaxed(observation, phi_dot, &mut v_dev)
     }
@@ -812,7 +812,7 @@ impl<P: NullSpacePolicy> NullSpacePolicy for Filter<P> {
         observation: &Observation<'_>,
         phi_dot: &mut JointVector,
         v_dev: &mut Vec2,
-    ) -> spacebot_planner::Result<()> {
+    ) -> crate::Result<()> {
         self.filter(observation, phi_dot, v_dev).map_err(|e| policy_error(&self.name, e))
     }
 
