@@ -11,7 +11,8 @@
 //! on `q` and the attitude is a heuristic, not an equivalence. The `beam` nodes of largest current
 //! clearance (saturated at twice `d_s`, ties broken by the smallest clearance so far) go on. The plan
 //! of the surviving node of largest smallest clearance is returned; with none, the node that survived
-//! longest (its plan collides).
+//! longest (its plan fails; in the relaxed regime a failure without a collision, such as leaving the
+//! tube, is kept before any that collides: a plan that cannot succeed at least stays safe).
 //!
 //! In the relaxed regime (issue 37, `relaxed-clairvoyant`) a decision is a relaxed command: the null
 //! decision with one of `1 + directions` shift rates `v_dev` ([`shift_rate`]): the return drive (the
@@ -180,7 +181,8 @@ pub fn plan(scenario: &Scenario, config: &ClairvoyantConfig) -> Result<Plan> {
 
 /// Plans at most `levels` decisions ahead from `start` (a snapshot of `sim`'s scenario): the plan of
 /// the node that reached success soonest found, else of the best node after `levels` decisions (its
-/// `success` says it survived them), else of the one that survived longest. `mpc` replans by it.
+/// `success` says it survived them), else of the one that failed latest, in the relaxed regime
+/// preferring a failure without a collision (leaving the tube) to any collision. `mpc` replans by it.
 ///
 /// # Errors
 /// The configuration's and the simulator's errors.
@@ -209,7 +211,9 @@ fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, lev
         min_clearance: clearance,
     }];
     let mut finished: Option<Node> = None;
-    let mut longest: Option<(usize, Vec<i8>, Vec<u8>)> = None;
+    // The failed plan kept when nothing succeeds: the one that ran longest; in the relaxed regime one
+    // that ends without a collision (out of the tube, or out of steps) before any that collides.
+    let mut longest: Option<(bool, usize, Vec<i8>, Vec<u8>)> = None;
     let mut expanded = 0;
     let mut level = 0;
     while !beam.is_empty() && levels.is_none_or(|l| level < l) {
@@ -226,9 +230,14 @@ fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, lev
                     chosen.push(rate);
                     let (min, ended) = match segment(sim, decision, rate, config, &mut phi)? {
                         Segment::Alive(min, ended) => (min, ended),
-                        Segment::Collision | Segment::Failed => {
-                            if longest.as_ref().is_none_or(|(s, _, _)| sim.steps() > *s) {
-                                longest = Some((sim.steps(), decisions, chosen));
+                        failed => {
+                            let safe_end =
+                                relaxed && matches!(failed, Segment::Failed) && !sim.relaxed_track().collided;
+                            let better = longest
+                                .as_ref()
+                                .is_none_or(|(kept_safe, steps, _, _)| (safe_end, sim.steps()) > (*kept_safe, *steps));
+                            if better {
+                                longest = Some((safe_end, sim.steps(), decisions, chosen));
                             }
                             continue;
                         }
@@ -295,7 +304,7 @@ fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, lev
     {
         return Ok(done(best, true));
     }
-    let (steps, decisions, rates) = longest.unwrap_or((start.steps, Vec::new(), Vec::new()));
+    let (_, steps, decisions, rates) = longest.unwrap_or((false, start.steps, Vec::new(), Vec::new()));
     Ok(Plan {
         interval: config.interval,
         decisions,

@@ -44,7 +44,7 @@ pub use evaluate::{
     feasibility_threads,
 };
 pub use gpm::{Gpm, GpmConfig, GradientMethod};
-pub use mpc::{Mpc, MpcConfig};
+pub use mpc::{Mpc, MpcConfig, MpcStage};
 pub use oracle::{Feasibility, Oracle, OracleConfig, ToClear, WayEnd};
 pub use parallel::default_threads;
 pub use shield::Shield;

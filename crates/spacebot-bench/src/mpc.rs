@@ -1,7 +1,9 @@
 //! `mpc` (issue 37): the clairvoyant beam search made causal. Every control period it replans a few
 //! decisions ahead ([`crate::clairvoyant::plan_horizon`]) from the observed state, in a model of the
 //! scene where each obstacle goes on at its measured velocity, and applies the first relaxed command
-//! of the best plan. It reads the present only: the robot's state, the end-effector's task (which the
+//! of the best plan. Its searches are tried in turn ([`MpcConfig`]): by default the null-space search,
+//! then, when that finds no way through its horizon, one with shift directions, which can leave the
+//! tube before a collision it cannot avoid. It reads the present only: the robot's state, the end-effector's task (which the
 //! flight computer is given), the shift, and the obstacles' positions now; their velocities are the
 //! difference of the last two observed positions over the time between them (at the first period,
 //! with one observation, at rest). It never reads the scenario's obstacle motions.
@@ -18,34 +20,60 @@ use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, RelaxedTrack, S
 use crate::clairvoyant::{ClairvoyantConfig, plan_horizon, shift_rate};
 use crate::error::{Error, Result};
 
-/// Settings of `mpc`.
+/// One search of `mpc`'s period.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MpcConfig {
-    /// The search of every period: its decision interval, beam, bins and shift directions.
+pub struct MpcStage {
+    /// Its decision interval, beam, bins and shift directions.
     pub search: ClairvoyantConfig,
     /// Decisions searched ahead: the horizon is `levels * search.interval` control periods.
     pub levels: usize,
 }
 
+/// Settings of `mpc`: its searches, tried in turn every period until one finds a plan that survives
+/// its horizon; when none does, the last one's plan (which, in the relaxed regime, leaves the tube
+/// rather than collide where it can: [`crate::clairvoyant::plan_horizon`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcConfig {
+    /// The searches, at least one.
+    pub stages: Vec<MpcStage>,
+}
+
 impl Default for MpcConfig {
-    /// Decisions of 0.5 s over a 2 s horizon, a beam of 8, four shift directions (chosen on the
-    /// development family for success within a flight computer's 100 ms a period: docs/decisions.md,
-    /// "The relaxed planners").
+    /// The null-space search (no shift directions) 4 s ahead with a beam of 8, then, when it finds no
+    /// way through, four shift directions 2 s ahead: the way out of the tube before a collision
+    /// (chosen on the development family: docs/decisions.md, "The relaxed planners").
     fn default() -> Self {
-        Self { search: ClairvoyantConfig { beam: 8, directions: 4, ..ClairvoyantConfig::default() }, levels: 4 }
+        let search = ClairvoyantConfig { beam: 8, ..ClairvoyantConfig::default() };
+        Self {
+            stages: vec![
+                MpcStage { search, levels: 8 },
+                MpcStage { search: ClairvoyantConfig { directions: 4, ..search }, levels: 4 },
+            ],
+        }
     }
 }
 
 impl MpcConfig {
+    /// One search.
+    pub fn single(search: ClairvoyantConfig, levels: usize) -> Self {
+        Self { stages: vec![MpcStage { search, levels }] }
+    }
+
     /// Checks the settings.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for no levels; the search's own checks.
+    /// [`Error::InvalidConfig`] for no stage or a stage of no levels; the searches' own checks.
     pub fn validate(&self) -> Result<()> {
-        if self.levels == 0 {
-            return Err(Error::InvalidConfig { message: "mpc levels must be >= 1".into() });
+        if self.stages.is_empty() {
+            return Err(Error::InvalidConfig { message: "mpc needs at least one search".into() });
         }
-        self.search.validate()
+        for stage in &self.stages {
+            if stage.levels == 0 {
+                return Err(Error::InvalidConfig { message: "mpc levels must be >= 1".into() });
+            }
+            stage.search.validate()?;
+        }
+        Ok(())
     }
 }
 
@@ -109,7 +137,16 @@ impl Mpc {
             shift: observation.shift,
             track: RelaxedTrack::default(),
         };
-        let plan = plan_horizon(&mut sim, &start, &self.config.search, self.config.levels)?;
+        let mut plan = None;
+        for stage in &self.config.stages {
+            let found = plan_horizon(&mut sim, &start, &stage.search, stage.levels)?;
+            let survives = found.success;
+            plan = Some(found);
+            if survives {
+                break;
+            }
+        }
+        let plan = plan.expect("validated: at least one stage");
         Ok((plan.decisions.first().copied().unwrap_or(0), plan.rates.first().copied().unwrap_or(0), plan.directions))
     }
 }

@@ -65,6 +65,31 @@ fn a_relaxed_plan_replays_to_what_the_search_reported() {
 }
 
 #[test]
+fn a_plan_that_cannot_succeed_leaves_the_tube_rather_than_collide() {
+    // With shift directions the search can take the end-effector out of its tube before a collision it
+    // cannot avoid; without them it cannot, and its failed plans collide.
+    let (with, without) = (
+        ClairvoyantConfig { beam: 4, directions: 4, ..ClairvoyantConfig::default() },
+        ClairvoyantConfig { beam: 4, ..ClairvoyantConfig::default() },
+    );
+    let (mut failed, mut collided_without) = (0, 0);
+    for scenario in moving(8, 64) {
+        let run = |config: ClairvoyantConfig| {
+            let mut sim = Simulator::new(scenario.clone()).unwrap();
+            sim.run(&mut Clairvoyant::new(config)).unwrap().0
+        };
+        let outcome = run(with);
+        if scenario.success(outcome.termination, outcome.collision.is_some()) {
+            continue;
+        }
+        failed += 1;
+        assert!(outcome.collision.is_none() && outcome.tube_exit.is_some(), "{:?}", outcome.termination);
+        collided_without += usize::from(run(without).collision.is_some());
+    }
+    assert!(failed > 0 && collided_without > 0, "{failed} failed, {collided_without} collided without directions");
+}
+
+#[test]
 fn with_no_directions_the_shift_stays_zero() {
     let config = ClairvoyantConfig { beam: 6, ..ClairvoyantConfig::default() };
     for scenario in moving(3, 62) {
@@ -80,8 +105,7 @@ fn with_no_directions_the_shift_stays_zero() {
 fn mpc_decides_from_the_present_only() {
     // The same scene twice, but in the second the obstacle stops 30% into the episode: until
     // then the two agree, so a causal planner commands the same; after it they may part.
-    let config =
-        MpcConfig { search: ClairvoyantConfig { beam: 3, directions: 4, ..ClairvoyantConfig::default() }, levels: 2 };
+    let config = MpcConfig::single(ClairvoyantConfig { beam: 3, directions: 4, ..ClairvoyantConfig::default() }, 2);
     let scenario = moving(1, 63).remove(0);
     let mut stopping = scenario.clone();
     let stop = 0.3 * scenario.steps as f64 * scenario.dt;
@@ -91,7 +115,8 @@ fn mpc_decides_from_the_present_only() {
         let at = [start[0] + (end[0] - start[0]) * s, start[1] + (end[1] - start[1]) * s];
         spec.motion = ObstacleMotion::Linear { start, end: at, duration: stop };
     }
-    let trace = |s: &Scenario| Simulator::new(s.clone()).unwrap().run(&mut Mpc::new(config).unwrap()).unwrap().1;
+    let trace =
+        |s: &Scenario| Simulator::new(s.clone()).unwrap().run(&mut Mpc::new(config.clone()).unwrap()).unwrap().1;
     let (a, b) = (trace(&scenario), trace(&stopping));
     let t = a.column("t").unwrap();
     // The stopping disc's positions are the same motion written another way, equal to an ulp, and so
@@ -115,7 +140,8 @@ fn mpc_decides_from_the_present_only() {
     assert!(compared > 10, "{compared} rows before the scenes part");
     // The test can tell: the clairvoyant search, which reads the whole scene, moves otherwise before
     // the stop in the two.
-    let seer = |s: &Scenario| Simulator::new(s.clone()).unwrap().run(&mut Clairvoyant::new(config.search)).unwrap().1;
+    let search = config.stages[0].search;
+    let seer = |s: &Scenario| Simulator::new(s.clone()).unwrap().run(&mut Clairvoyant::new(search)).unwrap().1;
     let (a, b) = (seer(&scenario), seer(&stopping));
     let q1 = (a.column("q1").unwrap(), b.column("q1").unwrap());
     let before = (0..a.rows().min(b.rows())).filter(|i| t.get(*i).is_some_and(|t| *t <= stop));
@@ -127,8 +153,9 @@ fn bad_settings_are_refused_and_the_planners_have_names() {
     let scenario = Scenario::paper_dynamic();
     let config = ClairvoyantConfig { directions: MAX_DIRECTIONS + 1, ..ClairvoyantConfig::default() };
     assert!(plan(&scenario, &config).is_err());
-    assert!(Mpc::new(MpcConfig { levels: 0, ..MpcConfig::default() }).is_err());
-    assert!(Mpc::new(MpcConfig { search: config, ..MpcConfig::default() }).is_err());
+    assert!(Mpc::new(MpcConfig::single(ClairvoyantConfig::default(), 0)).is_err());
+    assert!(Mpc::new(MpcConfig::single(config, 4)).is_err());
+    assert!(Mpc::new(MpcConfig { stages: Vec::new() }).is_err());
     assert_eq!(policies::by_name("mpc", 3).unwrap().name(), "mpc");
     assert_eq!(policies::by_name("relaxed-clairvoyant", 3).unwrap().name(), "relaxed-clairvoyant");
     assert_eq!(policies::uses_oracle("relaxed-clairvoyant"), Some(true));
