@@ -110,6 +110,9 @@ pub struct Plan {
     pub directions: usize,
     /// Whether the plan runs to the scenario's end without a collision.
     pub success: bool,
+    /// Whether its run ends without a collision (a success, or a failure by leaving the tube or
+    /// running out of steps).
+    pub safe: bool,
     /// The smallest clearance of the plan's run, m.
     pub min_clearance: Real,
     /// Control steps the plan's run took.
@@ -292,6 +295,7 @@ fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, lev
         rates: f.rates,
         directions: config.directions,
         success,
+        safe: true,
         min_clearance: f.min_clearance,
         steps: f.snapshot.steps,
         expanded,
@@ -304,13 +308,14 @@ fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, lev
     {
         return Ok(done(best, true));
     }
-    let (_, steps, decisions, rates) = longest.unwrap_or((false, start.steps, Vec::new(), Vec::new()));
+    let (safe, steps, decisions, rates) = longest.unwrap_or((false, start.steps, Vec::new(), Vec::new()));
     Ok(Plan {
         interval: config.interval,
         decisions,
         rates,
         directions: config.directions,
         success: false,
+        safe,
         min_clearance: 0.0,
         steps,
         expanded,
@@ -327,7 +332,8 @@ pub fn yardstick_settings() -> Vec<ClairvoyantConfig> {
 }
 
 /// Plans `scenario` with each of `settings` in turn until one succeeds: that plan, or with none the
-/// first settings' failed plan (its `expanded` counts every search).
+/// first settings' failed plan, in the relaxed regime the first that fails without a collision if
+/// any does (its `expanded` counts every search).
 ///
 /// # Errors
 /// [`Error::InvalidConfig`] for no settings; [`plan`]'s errors.
@@ -342,7 +348,8 @@ pub fn plan_any(scenario: &Scenario, settings: &[ClairvoyantConfig]) -> Result<P
         }
         let next = plan(scenario, config)?;
         let expanded = best.expanded + next.expanded;
-        if next.success {
+        // In the relaxed regime, with no success, a failure that touches nothing before one that does.
+        if next.success || (scenario.delta > 0.0 && next.safe && !best.safe) {
             best = next;
         }
         best.expanded = expanded;
@@ -350,17 +357,14 @@ pub fn plan_any(scenario: &Scenario, settings: &[ClairvoyantConfig]) -> Result<P
     Ok(best)
 }
 
-/// The settings the `relaxed-clairvoyant` policy tries in turn: the null-space search judged by the
-/// relaxed rule (cheap, and any success is achievable), then four shift directions, then eight with
-/// a beam four times as wide (docs/decisions.md, "The relaxed planners": how success grew with them on
-/// development episodes).
+/// The settings the `relaxed-clairvoyant` policy tries in turn: `clairvoyant`'s two null-space
+/// searches judged by the relaxed rule (any success is achievable), then four shift directions, whose
+/// failed plan leaves the tube rather than collide where it can (docs/decisions.md, "The relaxed
+/// planners": the directions solved nothing more on development episodes).
 pub fn relaxed_yardstick_settings() -> Vec<ClairvoyantConfig> {
-    let default = ClairvoyantConfig::default();
-    vec![
-        default,
-        ClairvoyantConfig { directions: 4, ..default },
-        ClairvoyantConfig { directions: 8, beam: 4 * default.beam, ..default },
-    ]
+    let mut settings = yardstick_settings();
+    settings.push(ClairvoyantConfig { directions: 4, ..ClairvoyantConfig::default() });
+    settings
 }
 
 /// The clairvoyant planner as a policy (`clairvoyant`, `relaxed-clairvoyant`): at the first step it

@@ -3,7 +3,7 @@
 //! decides from the present only: two scenes that agree until some time get the same commands until
 //! then.
 
-use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, MAX_DIRECTIONS, plan, shift_rate};
+use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, MAX_DIRECTIONS, plan, plan_any, shift_rate};
 use spacebot_bench::mpc::{Mpc, MpcConfig};
 use spacebot_bench::{Distribution, generate, policies};
 use spacebot_dyn::math::Vec2;
@@ -85,6 +85,9 @@ fn a_plan_that_cannot_succeed_leaves_the_tube_rather_than_collide() {
         failed += 1;
         assert!(outcome.collision.is_none() && outcome.tube_exit.is_some(), "{:?}", outcome.termination);
         collided_without += usize::from(run(without).collision.is_some());
+        // Tried in turn, the settings keep a failure that touches nothing over the first one.
+        let any = plan_any(&scenario, &[without, with]).unwrap();
+        assert!(!any.success && any.safe && any.rates.len() == any.decisions.len());
     }
     assert!(failed > 0 && collided_without > 0, "{failed} failed, {collided_without} collided without directions");
 }
