@@ -322,6 +322,24 @@ fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, lev
     })
 }
 
+/// Writes the relaxed command of a search's decision at `observation`: full speed along the null
+/// vector by `decision` (`-1`, `0`, `+1`), and the shift rate of index `rate` among `1 + directions`
+/// ([`shift_rate`]).
+///
+/// # Errors
+/// As [`ActionKind::phi_dot`].
+pub fn relaxed_command(
+    observation: &Observation<'_>,
+    decision: i8,
+    rate: u8,
+    directions: usize,
+    phi_dot: &mut JointVector,
+    v_dev: &mut Vec2,
+) -> spacebot_planner::Result<()> {
+    *v_dev = shift_rate(rate, directions, observation.shift, observation.step.dt);
+    ActionKind::NullSpeedDiscrete.phi_dot(observation.jacobian, &[Real::from(decision)], observation.phi_max, phi_dot)
+}
+
 /// The settings the `clairvoyant` policy tries in turn: the default, then a beam four times as wide.
 /// On 30 development episodes the wider beam solved 19 where the default solved 17 (docs/decisions.md,
 /// "The clairvoyant planner"); any success is achievable, so keeping the first is still a run the
@@ -428,13 +446,7 @@ impl NullSpacePolicy for Clairvoyant {
         let decision = plan.decisions.get(index).copied().unwrap_or(0);
         let rate = plan.rates.get(index).copied().unwrap_or(0);
         self.step += 1;
-        *v_dev = shift_rate(rate, plan.directions, observation.shift, observation.step.dt);
-        ActionKind::NullSpeedDiscrete.phi_dot(
-            observation.jacobian,
-            &[Real::from(decision)],
-            observation.phi_max,
-            phi_dot,
-        )
+        relaxed_command(observation, decision, rate, plan.directions, phi_dot, v_dev)
     }
 
     fn reset(&mut self) {

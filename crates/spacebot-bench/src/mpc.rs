@@ -15,9 +15,9 @@
 
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_planner::lspb::ObstacleMotion;
-use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, RelaxedTrack, Scenario, Simulator, Snapshot};
+use spacebot_planner::{NullSpacePolicy, Observation, RelaxedTrack, Scenario, Simulator, Snapshot};
 
-use crate::clairvoyant::{ClairvoyantConfig, plan_horizon, shift_rate};
+use crate::clairvoyant::{ClairvoyantConfig, plan_horizon, relaxed_command};
 use crate::error::{Error, Result};
 
 /// One search of `mpc`'s period.
@@ -170,13 +170,7 @@ impl NullSpacePolicy for Mpc {
         let (decision, rate, directions) = self
             .plan(observation)
             .map_err(|e| spacebot_planner::Error::Policy { policy: "mpc".into(), message: e.to_string() })?;
-        *v_dev = shift_rate(rate, directions, observation.shift, observation.step.dt);
-        ActionKind::NullSpeedDiscrete.phi_dot(
-            observation.jacobian,
-            &[Real::from(decision)],
-            observation.phi_max,
-            phi_dot,
-        )
+        relaxed_command(observation, decision, rate, directions, phi_dot, v_dev)
     }
 
     fn reset(&mut self) {
