@@ -117,5 +117,35 @@ fn cbf_period(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, gpm, oracle, cbf_period);
+/// One control period of `mpc` (its replanning, then the simulator's period) in E5 with a 10 mm tube,
+/// from 15 s in, as the obstacle nears; restarted there every 20 periods.
+fn mpc_period(c: &mut Criterion) {
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    let scenario = Scenario::paper_dynamic().with_delta(0.01).expect("valid tube");
+    let mut sim = Simulator::new(scenario).expect("valid scenario");
+    let mut policy = spacebot_bench::policies::by_name("mpc", 3).expect("known policy");
+    let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+    for _ in 0..150 {
+        policy.act_relaxed(&sim.observation(), &mut phi, &mut v).expect("mpc plans");
+        sim.advance_relaxed(&phi, v).expect("valid period");
+    }
+    let start = sim.snapshot();
+    let mut k = 0usize;
+    let mut group = c.benchmark_group("bench");
+    group.sample_size(20);
+    group.bench_function("mpc control period (replanning + period, E5 at 15 s, 10 mm tube)", |b| {
+        b.iter(|| {
+            if k.is_multiple_of(20) {
+                sim.restore(&start).expect("valid snapshot");
+                policy.reset();
+            }
+            k += 1;
+            policy.act_relaxed(&sim.observation(), &mut phi, &mut v).expect("mpc plans");
+            black_box(sim.advance_relaxed(&phi, v).expect("valid period"))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, gpm, oracle, cbf_period, mpc_period);
 criterion_main!(benches);
