@@ -321,3 +321,33 @@ fn a_safety_filter_period_does_not_allocate_in_the_tube_or_out_of_it() {
         }
     }
 }
+
+#[test]
+fn an_mpc_period_does_not_allocate_after_the_first() {
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    // E5 in a 10 mm tube: a moving obstacle, so the model's motions change every period; and a static
+    // episode. The first period builds the model and the search's buffers; none after it allocates.
+    let description = spacebot_dyn::ParameterSet::Paper.description();
+    let robot = spacebot_dyn::FreeFloatingRobot::new(description.clone()).unwrap();
+    let geometry = spacebot_geom::RobotGeometry::new(spacebot_geom::GeometryConfig::default()).unwrap();
+    let set = spacebot_bench::generate(&robot, &geometry, spacebot_bench::Distribution::Free, 1, 1, 11).unwrap();
+    let centres: Vec<_> = set.episodes[0].discs().iter().map(|d| d.center).collect();
+    let scenarios = [
+        Scenario::paper_dynamic().with_delta(0.01).unwrap(),
+        Scenario::hold(description.clone(), set.episodes[0].state(), &centres, 600).with_delta(0.01).unwrap(),
+    ];
+    for scenario in scenarios {
+        let mut sim = Simulator::new(scenario).unwrap();
+        let mut policy = spacebot_bench::policies::by_name("mpc", 3).unwrap();
+        let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+        policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
+        sim.advance_relaxed(&phi, v).unwrap();
+        let before = allocations();
+        for _ in 0..20 {
+            policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
+            sim.advance_relaxed(&phi, v).unwrap();
+        }
+        let after = allocations();
+        assert_eq!(after - before, 0, "mpc allocated {} times in 20 periods", after - before);
+    }
+}

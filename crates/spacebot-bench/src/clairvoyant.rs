@@ -28,8 +28,6 @@
 //! so its reported outcome is what replaying it gives (tested). Its success is achievable, but not a
 //! bound: a policy deciding every period may solve what a coarser plan misses.
 
-use std::collections::BTreeMap;
-
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_planner::relaxed::V_DEV_MAX;
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, Snapshot, Termination};
@@ -121,6 +119,9 @@ pub struct Plan {
     pub expanded: usize,
 }
 
+/// The entries of a merge key: the joint angles' bins and the attitude's.
+const KEY_LEN: usize = spacebot_dyn::MAX_JOINTS + 1;
+
 /// A node of the beam.
 struct Node {
     snapshot: Snapshot,
@@ -128,6 +129,125 @@ struct Node {
     rates: Vec<u8>,
     clearance: Real,
     min_clearance: Real,
+    /// The merge bins (unused entries zero).
+    key: [i64; KEY_LEN],
+}
+
+impl Node {
+    /// A node at `start` with room for `depth` decisions.
+    fn new(start: &Snapshot, depth: usize) -> Self {
+        Self {
+            snapshot: start.clone(),
+            decisions: Vec::with_capacity(depth),
+            rates: Vec::with_capacity(depth),
+            clearance: 0.0,
+            min_clearance: 0.0,
+            key: [0; KEY_LEN],
+        }
+    }
+
+    /// Becomes a copy of `src`, without allocating when its buffers are large enough.
+    fn copy_from(&mut self, src: &Node) {
+        let (to, from) = (&mut self.snapshot, &src.snapshot);
+        to.state.base = from.state.base;
+        to.state.q.copy_from(&from.state.q);
+        to.qdot.copy_from(&from.qdot);
+        (to.time, to.steps, to.shift, to.track) = (from.time, from.steps, from.shift, from.track);
+        self.decisions.clear();
+        self.decisions.extend_from_slice(&src.decisions);
+        self.rates.clear();
+        self.rates.extend_from_slice(&src.rates);
+        (self.clearance, self.min_clearance, self.key) = (src.clearance, src.min_clearance, src.key);
+    }
+}
+
+/// The buffers of the search, kept between searches: once they have grown to a search's size (or
+/// were reserved for it, [`SearchWork::reserve`]), searching again allocates nothing. `mpc` keeps
+/// one.
+#[derive(Default)]
+pub struct SearchWork {
+    /// The beam, its first `live` nodes in play.
+    beam: Vec<Node>,
+    live: usize,
+    /// The children of a level, the first `born` in play.
+    children: Vec<Node>,
+    born: usize,
+    /// Children's indices: sorted by bin, then the survivors of each bin.
+    order: Vec<usize>,
+    kept: Vec<usize>,
+    /// The best node that reached success, and the failed plan kept when none does (`failed_safe`:
+    /// it ends without a collision).
+    finished: Option<Node>,
+    has_finished: bool,
+    failed: Option<Node>,
+    has_failed: bool,
+    failed_safe: bool,
+    phi: JointVector,
+    expanded: usize,
+}
+
+impl SearchWork {
+    /// Buffers for searches from states like `start` with `config` and at most `levels` decisions:
+    /// every node the search can hold, so that it allocates nothing.
+    pub fn reserve(&mut self, start: &Snapshot, config: &ClairvoyantConfig, levels: usize) {
+        let children = config.beam * 3 * (1 + config.directions);
+        let grow = |nodes: &mut Vec<Node>, count: usize| {
+            for node in nodes.iter_mut() {
+                at_least(&mut node.decisions, levels);
+                at_least(&mut node.rates, levels);
+            }
+            while nodes.len() < count {
+                nodes.push(Node::new(start, levels));
+            }
+        };
+        grow(&mut self.beam, config.beam.max(1));
+        grow(&mut self.children, children);
+        at_least(&mut self.order, children);
+        at_least(&mut self.kept, children);
+        for slot in [&mut self.finished, &mut self.failed] {
+            match slot {
+                Some(node) => {
+                    at_least(&mut node.decisions, levels);
+                    at_least(&mut node.rates, levels);
+                }
+                None => *slot = Some(Node::new(start, levels)),
+            }
+        }
+        if self.phi.len() != start.qdot.len() {
+            self.phi = JointVector::zeros(start.qdot.len());
+        }
+    }
+
+    /// The node a finished search chose: the success, else the best surviving node of a search with a
+    /// horizon, else the failed plan kept (none: no plan at all); and whether it succeeded.
+    fn chosen(&self, horizon: bool) -> (Option<&Node>, bool) {
+        if self.has_finished {
+            (self.finished.as_ref(), true)
+        } else if horizon && self.live > 0 {
+            (self.beam.first(), true)
+        } else if self.has_failed {
+            (self.failed.as_ref(), false)
+        } else {
+            (None, false)
+        }
+    }
+}
+
+/// Grows `v`'s capacity to at least `capacity` (nothing when it has that already).
+fn at_least<T>(v: &mut Vec<T>, capacity: usize) {
+    if v.capacity() < capacity {
+        v.reserve(capacity - v.len());
+    }
+}
+
+/// The nodes' order in the beam: larger current clearance saturated at `cap`, then nearer the path,
+/// then larger smallest clearance so far.
+fn rank(a: &Node, b: &Node, cap: Real) -> std::cmp::Ordering {
+    b.clearance
+        .min(cap)
+        .total_cmp(&a.clearance.min(cap))
+        .then(a.snapshot.shift.norm().total_cmp(&b.snapshot.shift.norm()))
+        .then(b.min_clearance.total_cmp(&a.min_clearance))
 }
 
 /// How a segment of a plan ends.
@@ -179,147 +299,212 @@ pub fn plan(scenario: &Scenario, config: &ClairvoyantConfig) -> Result<Plan> {
     config.validate()?;
     let mut sim = Simulator::new(scenario.clone())?;
     let start = sim.snapshot();
-    search(&mut sim, &start, config, None)
+    let mut work = SearchWork::default();
+    search(&mut work, &mut sim, &start, config, None)?;
+    Ok(plan_of(&work, config, start.steps, false))
 }
 
 /// Plans at most `levels` decisions ahead from `start` (a snapshot of `sim`'s scenario): the plan of
 /// the node that reached success soonest found, else of the best node after `levels` decisions (its
 /// `success` says it survived them), else of the one that failed latest, in the relaxed regime
-/// preferring a failure without a collision (leaving the tube) to any collision. `mpc` replans by it.
+/// preferring a failure without a collision (leaving the tube) to any collision.
 ///
 /// # Errors
 /// The configuration's and the simulator's errors.
 pub fn plan_horizon(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, levels: usize) -> Result<Plan> {
-    config.validate()?;
-    search(sim, start, config, Some(levels.max(1)))
+    let mut work = SearchWork::default();
+    first_command(&mut work, sim, start, config, levels)?;
+    Ok(plan_of(&work, config, start.steps, true))
 }
 
-/// The beam search from `start`, to the scenario's end (`levels` none) or `levels` decisions ahead.
-fn search(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, levels: Option<usize>) -> Result<Plan> {
+/// [`plan_horizon`] into `work`, returning only the plan's first decision, its rate index and whether
+/// the plan survives: `mpc`'s replanning, which allocates nothing once `work` is reserved
+/// ([`SearchWork::reserve`]).
+///
+/// # Errors
+/// The configuration's and the simulator's errors.
+pub fn first_command(
+    work: &mut SearchWork,
+    sim: &mut Simulator,
+    start: &Snapshot,
+    config: &ClairvoyantConfig,
+    levels: usize,
+) -> Result<(i8, u8, bool)> {
+    config.validate()?;
+    search(work, sim, start, config, Some(levels.max(1)))?;
+    let (node, success) = work.chosen(true);
+    let first =
+        node.map_or((0, 0), |n| (n.decisions.first().copied().unwrap_or(0), n.rates.first().copied().unwrap_or(0)));
+    Ok((first.0, first.1, success))
+}
+
+/// The plan a search in `work` chose.
+fn plan_of(work: &SearchWork, config: &ClairvoyantConfig, start_steps: usize, horizon: bool) -> Plan {
+    let (node, success) = work.chosen(horizon);
+    let base = Plan {
+        interval: config.interval,
+        decisions: Vec::new(),
+        rates: Vec::new(),
+        directions: config.directions,
+        success,
+        safe: success || (work.has_failed && work.failed_safe),
+        min_clearance: 0.0,
+        steps: start_steps,
+        expanded: work.expanded,
+    };
+    match node {
+        Some(n) => Plan {
+            decisions: n.decisions.clone(),
+            rates: n.rates.clone(),
+            min_clearance: if success { n.min_clearance } else { 0.0 },
+            steps: n.snapshot.steps,
+            ..base
+        },
+        None => base,
+    }
+}
+
+/// The beam search from `start`, to the scenario's end (`levels` none) or `levels` decisions ahead,
+/// in `work`'s buffers.
+fn search(
+    work: &mut SearchWork,
+    sim: &mut Simulator,
+    start: &Snapshot,
+    config: &ClairvoyantConfig,
+    levels: Option<usize>,
+) -> Result<()> {
     sim.restore(start)?;
+    work.reserve(start, config, levels.unwrap_or(0));
     let scenario = sim.scenario();
     let safe = scenario.geometry.safe_distance;
     let relaxed = scenario.delta > 0.0;
     let cap = 2.0 * safe;
     // At delta = 0 the shift rate is ignored: one rate index.
     let rates = if relaxed { 1 + config.directions } else { 1 };
-    let n = sim.robot().joints();
-    let mut phi = JointVector::zeros(n);
+    let joints = sim.robot().joints();
+    let SearchWork {
+        beam,
+        live,
+        children,
+        born,
+        order,
+        kept,
+        finished,
+        has_finished,
+        failed,
+        has_failed,
+        failed_safe,
+        phi,
+        expanded,
+    } = work;
+    let (finished, failed) = (finished.as_mut().expect("reserved"), failed.as_mut().expect("reserved"));
     let clearance = sim.clearances().min_clearance();
-    let mut beam = vec![Node {
-        snapshot: start.clone(),
-        decisions: Vec::new(),
-        rates: Vec::new(),
-        clearance,
-        min_clearance: clearance,
-    }];
-    let mut finished: Option<Node> = None;
-    // The failed plan kept when nothing succeeds: the one that ran longest; in the relaxed regime one
-    // that ends without a collision (out of the tube, or out of steps) before any that collides.
-    let mut longest: Option<(bool, usize, Vec<i8>, Vec<u8>)> = None;
-    let mut expanded = 0;
+    {
+        let root = &mut beam[0];
+        sim.snapshot_into(&mut root.snapshot);
+        root.decisions.clear();
+        root.rates.clear();
+        (root.clearance, root.min_clearance) = (clearance, clearance);
+    }
+    (*live, *has_finished, *has_failed, *failed_safe, *expanded) = (1, false, false, false, 0);
     let mut level = 0;
-    while !beam.is_empty() && levels.is_none_or(|l| level < l) {
+    while *live > 0 && levels.is_none_or(|l| level < l) {
         level += 1;
-        let mut next: BTreeMap<Vec<i64>, Node> = BTreeMap::new();
-        for node in &beam {
+        *born = 0;
+        for p in 0..*live {
+            let parent = &beam[p];
             for decision in [-1i8, 0, 1] {
                 for rate in 0..rates as u8 {
-                    sim.restore(&node.snapshot)?;
-                    expanded += 1;
-                    let mut decisions = node.decisions.clone();
-                    decisions.push(decision);
-                    let mut chosen = node.rates.clone();
-                    chosen.push(rate);
-                    let (min, ended) = match segment(sim, decision, rate, config, &mut phi)? {
+                    sim.restore(&parent.snapshot)?;
+                    *expanded += 1;
+                    let (min, ended) = match segment(sim, decision, rate, config, phi)? {
                         Segment::Alive(min, ended) => (min, ended),
-                        failed => {
+                        outcome => {
                             let safe_end =
-                                relaxed && matches!(failed, Segment::Failed) && !sim.relaxed_track().collided;
-                            let better = longest
-                                .as_ref()
-                                .is_none_or(|(kept_safe, steps, _, _)| (safe_end, sim.steps()) > (*kept_safe, *steps));
-                            if better {
-                                longest = Some((safe_end, sim.steps(), decisions, chosen));
+                                relaxed && matches!(outcome, Segment::Failed) && !sim.relaxed_track().collided;
+                            if !*has_failed || (safe_end, sim.steps()) > (*failed_safe, failed.snapshot.steps) {
+                                failed.decisions.clear();
+                                failed.decisions.extend_from_slice(&parent.decisions);
+                                failed.decisions.push(decision);
+                                failed.rates.clear();
+                                failed.rates.extend_from_slice(&parent.rates);
+                                failed.rates.push(rate);
+                                failed.snapshot.steps = sim.steps();
+                                (*has_failed, *failed_safe) = (true, safe_end);
                             }
                             continue;
                         }
                     };
-                    let child = Node {
-                        snapshot: sim.snapshot(),
-                        clearance: sim.clearances().min_clearance(),
-                        min_clearance: node.min_clearance.min(min),
-                        decisions,
-                        rates: chosen,
-                    };
+                    if *born == children.len() {
+                        children.push(Node::new(start, level));
+                    }
+                    let child = &mut children[*born];
+                    sim.snapshot_into(&mut child.snapshot);
+                    child.decisions.clear();
+                    child.decisions.extend_from_slice(&parent.decisions);
+                    child.decisions.push(decision);
+                    child.rates.clear();
+                    child.rates.extend_from_slice(&parent.rates);
+                    child.rates.push(rate);
+                    child.clearance = sim.clearances().min_clearance();
+                    child.min_clearance = parent.min_clearance.min(min);
                     if ended {
-                        if finished.as_ref().is_none_or(|f| child.min_clearance > f.min_clearance) {
-                            finished = Some(child);
+                        if !*has_finished || child.min_clearance > finished.min_clearance {
+                            finished.copy_from(child);
+                            *has_finished = true;
                         }
                         continue;
                     }
                     let state = &child.snapshot.state;
-                    let mut key: Vec<i64> = state.q.iter().map(|q| (q / config.q_bin).floor() as i64).collect();
-                    key.push((state.base.z / config.attitude_bin).floor() as i64);
-                    let keep = match next.get(&key) {
-                        // Both clear by the cap in the relaxed regime: the one nearer its path.
-                        Some(kept) if relaxed && kept.clearance.min(cap) == child.clearance.min(cap) => {
-                            kept.snapshot.shift.norm() <= child.snapshot.shift.norm()
-                        }
-                        Some(kept) => kept.clearance >= child.clearance,
-                        None => false,
-                    };
-                    if !keep {
-                        next.insert(key, child);
+                    child.key = [0; KEY_LEN];
+                    for (k, q) in child.key.iter_mut().zip(state.q.iter()) {
+                        *k = (q / config.q_bin).floor() as i64;
                     }
+                    child.key[joints] = (state.base.z / config.attitude_bin).floor() as i64;
+                    *born += 1;
                 }
             }
         }
-        let mut nodes: Vec<Node> = next.into_values().collect();
-        nodes.sort_by(|a, b| {
-            b.clearance
-                .min(cap)
-                .total_cmp(&a.clearance.min(cap))
-                .then(a.snapshot.shift.norm().total_cmp(&b.snapshot.shift.norm()))
-                .then(b.min_clearance.total_cmp(&a.min_clearance))
+        // Merge the children of equal bins (in the order they were made, as a map of bins would),
+        // then rank the survivors; their bins are distinct, so ordering ties by bin is the stable order.
+        order.clear();
+        order.extend(0..*born);
+        order.sort_unstable_by(|&a, &b| children[a].key.cmp(&children[b].key).then(a.cmp(&b)));
+        kept.clear();
+        for &i in order.iter() {
+            let child = &children[i];
+            match kept.last_mut() {
+                Some(last) if children[*last].key == child.key => {
+                    let held = &children[*last];
+                    // Both clear by the cap in the relaxed regime: the one nearer its path.
+                    let keep = if relaxed && held.clearance.min(cap) == child.clearance.min(cap) {
+                        held.snapshot.shift.norm() <= child.snapshot.shift.norm()
+                    } else {
+                        held.clearance >= child.clearance
+                    };
+                    if !keep {
+                        *last = i;
+                    }
+                }
+                _ => kept.push(i),
+            }
+        }
+        kept.sort_unstable_by(|&a, &b| {
+            rank(&children[a], &children[b], cap).then_with(|| children[a].key.cmp(&children[b].key))
         });
-        nodes.truncate(config.beam);
-        beam = nodes;
-        if finished.is_some() && (beam.is_empty() || levels.is_some()) {
+        kept.truncate(config.beam);
+        for (slot, &i) in kept.iter().enumerate() {
+            if slot == beam.len() {
+                beam.push(Node::new(start, level));
+            }
+            std::mem::swap(&mut beam[slot], &mut children[i]);
+        }
+        *live = kept.len();
+        if *has_finished && (*live == 0 || levels.is_some()) {
             break;
         }
     }
-    let done = |f: Node, success: bool| Plan {
-        interval: config.interval,
-        decisions: f.decisions,
-        rates: f.rates,
-        directions: config.directions,
-        success,
-        safe: true,
-        min_clearance: f.min_clearance,
-        steps: f.snapshot.steps,
-        expanded,
-    };
-    if let Some(f) = finished {
-        return Ok(done(f, true));
-    }
-    if levels.is_some()
-        && let Some(best) = beam.into_iter().next()
-    {
-        return Ok(done(best, true));
-    }
-    let (safe, steps, decisions, rates) = longest.unwrap_or((false, start.steps, Vec::new(), Vec::new()));
-    Ok(Plan {
-        interval: config.interval,
-        decisions,
-        rates,
-        directions: config.directions,
-        success: false,
-        safe,
-        min_clearance: 0.0,
-        steps,
-        expanded,
-    })
+    Ok(())
 }
 
 /// Writes the relaxed command of a search's decision at `observation`: full speed along the null

@@ -15,9 +15,9 @@
 
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_planner::lspb::ObstacleMotion;
-use spacebot_planner::{NullSpacePolicy, Observation, RelaxedTrack, Scenario, Simulator, Snapshot};
+use spacebot_planner::{NullSpacePolicy, Observation, RelaxedTrack, Simulator, Snapshot};
 
-use crate::clairvoyant::{ClairvoyantConfig, plan_horizon, relaxed_command};
+use crate::clairvoyant::{ClairvoyantConfig, SearchWork, first_command, relaxed_command};
 use crate::error::{Error, Result};
 
 /// One search of `mpc`'s period.
@@ -78,11 +78,25 @@ impl MpcConfig {
 }
 
 /// The `mpc` policy.
-#[derive(Debug, Clone)]
 pub struct Mpc {
     config: MpcConfig,
-    /// The obstacles' positions and the time at the last period, to difference.
-    last: Option<(Real, Vec<Vec2>)>,
+    /// The model of the scene, made at an episode's first period; the obstacles' motions are set anew
+    /// every period.
+    model: Option<Simulator>,
+    /// The search's buffers, reserved for the largest stage.
+    work: SearchWork,
+    /// The observed start of every search.
+    start: Option<Snapshot>,
+    /// The obstacles' positions now and at the last period, and that period's time.
+    now: Vec<Vec2>,
+    before: Vec<Vec2>,
+    last_time: Option<Real>,
+}
+
+impl std::fmt::Debug for Mpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mpc").field("config", &self.config).finish_non_exhaustive()
+    }
 }
 
 impl Mpc {
@@ -92,7 +106,15 @@ impl Mpc {
     /// [`MpcConfig::validate`]'s.
     pub fn new(config: MpcConfig) -> Result<Self> {
         config.validate()?;
-        Ok(Self { config, last: None })
+        Ok(Self {
+            config,
+            model: None,
+            work: SearchWork::default(),
+            start: None,
+            now: Vec::new(),
+            before: Vec::new(),
+            last_time: None,
+        })
     }
 
     /// The settings.
@@ -100,54 +122,61 @@ impl Mpc {
         &self.config
     }
 
-    /// The model of the scene at `observation`: its scenario with every obstacle moving on from where it
-    /// is now at `velocities[j]` (m/s) until after the scenario's end.
-    fn extrapolate(observation: &Observation<'_>, velocities: &[Vec2]) -> Scenario {
-        let mut model = observation.scenario.clone();
+    /// Moves every obstacle of the model on from where it is now at the velocity of its last two
+    /// observed positions (at rest with one observation), until after the scenario's end.
+    fn extrapolate(&mut self, observation: &Observation<'_>) -> Result<()> {
+        let model = self.model.as_mut().expect("made before");
         let (t, end) = (observation.time, observation.scenario.steps as Real * observation.scenario.dt + 1.0);
-        for ((spec, now), v) in model.obstacles.iter_mut().zip(observation.obstacles).zip(velocities) {
-            let start = now.center - v * t;
+        self.now.clear();
+        self.now.extend(observation.obstacles.iter().map(|o| o.center));
+        let elapsed = self.last_time.map(|last| t - last).filter(|dt| *dt > 0.0 && self.before.len() == self.now.len());
+        for (j, now) in self.now.iter().enumerate() {
+            let v = elapsed.map_or(Vec2::zeros(), |dt| (now - self.before[j]) / dt);
+            let start = now - v * t;
             let stop = start + v * end;
-            spec.motion = if v.norm() == 0.0 {
-                ObstacleMotion::Static { position: [now.center.x, now.center.y] }
+            let motion = if v.norm() == 0.0 {
+                ObstacleMotion::Static { position: [now.x, now.y] }
             } else {
                 ObstacleMotion::Linear { start: [start.x, start.y], end: [stop.x, stop.y], duration: end }
             };
+            model.set_obstacle_motion(j, motion)?;
         }
-        model
+        self.before.clear();
+        self.before.extend_from_slice(&self.now);
+        self.last_time = Some(t);
+        Ok(())
     }
 
     fn plan(&mut self, observation: &Observation<'_>) -> Result<(i8, u8, usize)> {
-        let now: Vec<Vec2> = observation.obstacles.iter().map(|o| o.center).collect();
-        let velocities: Vec<Vec2> = match &self.last {
-            Some((t, before)) if observation.time > *t && before.len() == now.len() => {
-                now.iter().zip(before).map(|(p, b)| (p - b) / (observation.time - t)).collect()
+        if self.model.is_none() {
+            // An episode's first period: the model and every buffer (this period allocates).
+            let model = Simulator::new(observation.scenario.clone())?;
+            let start = model.snapshot();
+            for stage in &self.config.stages {
+                self.work.reserve(&start, &stage.search, stage.levels);
             }
-            _ => vec![Vec2::zeros(); now.len()],
-        };
-        let model = Self::extrapolate(observation, &velocities);
-        self.last = Some((observation.time, now));
-        let dt = model.dt;
-        let mut sim = Simulator::new(model)?;
-        let start = Snapshot {
-            state: observation.state.clone(),
-            qdot: observation.qdot.clone(),
-            time: observation.time,
-            steps: (observation.time / dt).round() as usize,
-            shift: observation.shift,
-            track: RelaxedTrack::default(),
-        };
-        let mut plan = None;
+            self.now.reserve(observation.obstacles.len());
+            self.before.reserve(observation.obstacles.len());
+            (self.model, self.start) = (Some(model), Some(start));
+        }
+        self.extrapolate(observation)?;
+        let (model, start) = (self.model.as_mut().expect("made above"), self.start.as_mut().expect("made above"));
+        start.state.base = observation.state.base;
+        start.state.q.copy_from(&observation.state.q);
+        start.qdot.copy_from(observation.qdot);
+        start.time = observation.time;
+        start.steps = (observation.time / observation.scenario.dt).round() as usize;
+        start.shift = observation.shift;
+        start.track = RelaxedTrack::default();
+        let mut chosen = (0, 0, 0);
         for stage in &self.config.stages {
-            let found = plan_horizon(&mut sim, &start, &stage.search, stage.levels)?;
-            let survives = found.success;
-            plan = Some(found);
+            let (decision, rate, survives) = first_command(&mut self.work, model, start, &stage.search, stage.levels)?;
+            chosen = (decision, rate, stage.search.directions);
             if survives {
                 break;
             }
         }
-        let plan = plan.expect("validated: at least one stage");
-        Ok((plan.decisions.first().copied().unwrap_or(0), plan.rates.first().copied().unwrap_or(0), plan.directions))
+        Ok(chosen)
     }
 }
 
@@ -174,6 +203,6 @@ impl NullSpacePolicy for Mpc {
     }
 
     fn reset(&mut self) {
-        self.last = None;
+        (self.model, self.start, self.last_time) = (None, None, None);
     }
 }

@@ -378,6 +378,38 @@ impl Simulator {
         }
     }
 
+    /// [`Simulator::snapshot`] written into `out`, without allocating when `out` was taken from a
+    /// simulator of the same robot (a search's node buffers).
+    pub fn snapshot_into(&self, out: &mut Snapshot) {
+        out.state.base = self.state.base;
+        if out.state.q.len() == self.state.q.len() && out.qdot.len() == self.qdot.len() {
+            out.state.q.copy_from(&self.state.q);
+            out.qdot.copy_from(&self.qdot);
+        } else {
+            out.state.q = self.state.q.clone();
+            out.qdot = self.qdot.clone();
+        }
+        out.time = self.time;
+        out.steps = self.steps;
+        out.shift = self.shift;
+        out.track = self.track;
+    }
+
+    /// Replaces how obstacle `j` moves: a planner's model of the scene (`mpc` moves each obstacle on at
+    /// its measured velocity). It takes effect at the next observation ([`Simulator::restore`], a
+    /// period).
+    ///
+    /// # Errors
+    /// [`Error::InvalidScenario`] for an obstacle that does not exist.
+    pub fn set_obstacle_motion(&mut self, j: usize, motion: crate::lspb::ObstacleMotion) -> Result<()> {
+        let count = self.scenario.obstacles.len();
+        let spec = self.scenario.obstacles.get_mut(j).ok_or_else(|| Error::InvalidScenario {
+            message: format!("obstacle {j} does not exist (the scenario has {count})"),
+        })?;
+        spec.motion = motion;
+        Ok(())
+    }
+
     /// Continues from `snapshot` (of this simulator's scenario): a look-ahead or a search restores the
     /// runs it branches from. The kinematics and distances are those of the snapshot's state.
     ///
