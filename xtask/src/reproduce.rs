@@ -846,11 +846,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         .collect::<std::result::Result<Vec<_>, _>>()?;
     done(started);
 
-    // Issue 35: the relaxed regime, the safety filters on a few development episodes at 0 and 10 mm,
-    // and E5 under `cbf`.
-    let started = step("relaxed regime: cbf, cbf:gpm-steepest, priority at 0 and 10 mm; E5 under cbf");
-    let relaxed_policies: Vec<String> =
+    // Issues 35 and 37: the relaxed regime, the safety filters and the relaxed planners on a few
+    // development episodes at 0 and 10 mm, and E5 under `cbf`.
+    let started = step("relaxed regime: filters and planners at 0 and 10 mm; E5 under cbf");
+    const RELAXED_PLANNERS: [&str; 2] = ["mpc", "relaxed-clairvoyant"];
+    let mut relaxed_policies: Vec<String> =
         ["cbf", "cbf:gpm-steepest", "priority", "gpm-steepest"].map(String::from).to_vec();
+    relaxed_policies.extend(RELAXED_PLANNERS.map(String::from));
     let mut relaxed = Vec::new();
     for (distribution, obstacles) in [(Distribution::Free, 1), (Distribution::NearStart, 1), (Distribution::Moving, 1)]
     {
@@ -864,7 +866,13 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                 delta: tube_mm * 1e-3,
                 ..spacebot_bench::BenchmarkConfig::default()
             };
-            let report = spacebot_bench::benchmark(&description, &config, &relaxed_policies, &[], |_| {})?;
+            // The planners run in the tube only (at 0 mm they are the null-space search, in E4's tables).
+            let run: Vec<String> = if tube_mm > 0.0 {
+                relaxed_policies.clone()
+            } else {
+                relaxed_policies.iter().filter(|p| !RELAXED_PLANNERS.contains(&p.as_str())).cloned().collect()
+            };
+            let report = spacebot_bench::benchmark(&description, &config, &run, &[], |_| {})?;
             relaxed.push((distribution, tube_mm, report));
         }
     }
@@ -1195,7 +1203,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     }
     writeln!(
         md,
-        "\n## The relaxed regime (issue 35; development family, {} episodes per distribution)\n",
+        "\n## The relaxed regime (issues 35 and 37; development family, {} episodes per distribution)\n",
         counts.moving
     )?;
     writeln!(
@@ -1203,19 +1211,23 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         "The end-effector may leave its path within a tube of radius delta (SPEC section 11). Relaxed success: \
          nothing collides, the deviation stays within the tube, and the end-effector comes back within 1 mm \
          (a held one once every clearance exceeds d_s; a moving one within 5 s of the line's end), with its 95% \
-         Wilson interval; collisions in brackets. At 0 mm it is the null-space regime's success. The test \
+         Wilson interval; collisions in brackets. At 0 mm it is the null-space regime's success. `mpc` replans \
+         every period from the present; `relaxed-clairvoyant` knows the future (docs/decisions.md, \"The relaxed \
+         planners\"). The filters' test \
          family's tables, 2,000 static and 1,000 moving episodes per tube at 0, 2, 5, 10 and 20 mm: \
          docs/results/relaxed.md.\n"
     )?;
     let header: Vec<String> = relaxed.iter().map(|(d, mm, _)| format!("{} {mm} mm", d.name())).collect();
     writeln!(md, "| method | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
-    for (k, name) in relaxed_policies.iter().enumerate() {
+    for name in &relaxed_policies {
         let cells: Vec<String> = relaxed
             .iter()
-            .map(|(_, _, r)| {
-                let p = &r.policies[k];
-                let i = &p.success_rate;
-                format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
+            .map(|(_, _, r)| match r.policies.iter().find(|p| &p.policy == name) {
+                Some(p) => {
+                    let i = &p.success_rate;
+                    format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
+                }
+                None => "-".into(),
             })
             .collect();
         writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;

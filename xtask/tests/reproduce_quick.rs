@@ -82,12 +82,18 @@ fn quick_reproduce_writes_the_report_schema_and_valid_figures() {
         assert!(e5[p]["min_clearance_m"].is_number() && e5[p]["max_ee_error_m"].is_number());
     }
 
-    // The relaxed regime: three distributions at 0 and 10 mm, and E5 under the CBF filter.
+    // The relaxed regime: three distributions at 0 and 10 mm, the filters and the planners, and E5
+    // under the CBF filter.
     let relaxed = report["relaxed"].as_array().unwrap();
     assert_eq!(relaxed.len(), 6);
     for r in relaxed {
         assert!(r["success_rate"]["cbf"]["estimate"].is_number(), "{r}");
         assert!(r["collisions"]["priority"].is_u64());
+        // In the tube the planners leave it rather than collide (issue 37).
+        if r["tube_mm"] == 10.0 {
+            assert_eq!(r["collisions"]["mpc"], 0, "{r}");
+            assert_eq!(r["collisions"]["relaxed-clairvoyant"], 0, "{r}");
+        }
     }
     assert_eq!(report["e5_cbf_10mm"]["collision"], false);
     assert!(report["e5_cbf_10mm"]["max_deviation_m"].as_f64().unwrap() <= 0.01);
