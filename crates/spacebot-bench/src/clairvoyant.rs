@@ -29,7 +29,6 @@
 //! bound: a policy deciding every period may solve what a coarser plan misses.
 
 use spacebot_dyn::math::{JointVector, Real, Vec2};
-use spacebot_planner::relaxed::V_DEV_MAX;
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, Snapshot, Termination};
 
 use crate::error::{Error, Result};
@@ -83,17 +82,8 @@ impl ClairvoyantConfig {
 /// The most shift directions a search takes (a decision's rate index is a byte).
 pub const MAX_DIRECTIONS: usize = 64;
 
-/// The shift rate `v_dev` of rate index `choice` (m/s) at the shift `shift` (m) for a control period
-/// of `dt` s: 0 is the return drive, `-shift / dt` scaled down to [`V_DEV_MAX`] (at the bound's rate,
-/// never past the path); `j` in `1..=directions` is the bound's rate at the angle `2 pi (j - 1) /
-/// directions` from +x.
-pub fn shift_rate(choice: u8, directions: usize, shift: Vec2, dt: Real) -> Vec2 {
-    if choice == 0 || directions == 0 {
-        return spacebot_planner::relaxed::clamp_rate(-shift / dt);
-    }
-    let angle = std::f64::consts::TAU * Real::from(choice - 1) / directions as Real;
-    Vec2::new(angle.cos(), angle.sin()) * V_DEV_MAX
-}
+/// The shift-rate grid of the searches (in the planner, where a learned relaxed action can use it).
+pub use spacebot_planner::relaxed::shift_rate;
 
 /// What the search found.
 #[derive(Debug, Clone, PartialEq)]
@@ -144,6 +134,16 @@ impl Node {
             min_clearance: 0.0,
             key: [0; KEY_LEN],
         }
+    }
+
+    /// Takes `parent`'s plan followed by (`decision`, `rate`), in its own buffers.
+    fn extend(&mut self, parent: &Node, decision: i8, rate: u8) {
+        self.decisions.clear();
+        self.decisions.extend_from_slice(&parent.decisions);
+        self.decisions.push(decision);
+        self.rates.clear();
+        self.rates.extend_from_slice(&parent.rates);
+        self.rates.push(rate);
     }
 
     /// Becomes a copy of `src`, without allocating when its buffers are large enough.
@@ -423,12 +423,7 @@ fn search(
                             let safe_end =
                                 relaxed && matches!(outcome, Segment::Failed) && !sim.relaxed_track().collided;
                             if !*has_failed || (safe_end, sim.steps()) > (*failed_safe, failed.snapshot.steps) {
-                                failed.decisions.clear();
-                                failed.decisions.extend_from_slice(&parent.decisions);
-                                failed.decisions.push(decision);
-                                failed.rates.clear();
-                                failed.rates.extend_from_slice(&parent.rates);
-                                failed.rates.push(rate);
+                                failed.extend(parent, decision, rate);
                                 failed.snapshot.steps = sim.steps();
                                 (*has_failed, *failed_safe) = (true, safe_end);
                             }
@@ -440,12 +435,7 @@ fn search(
                     }
                     let child = &mut children[*born];
                     sim.snapshot_into(&mut child.snapshot);
-                    child.decisions.clear();
-                    child.decisions.extend_from_slice(&parent.decisions);
-                    child.decisions.push(decision);
-                    child.rates.clear();
-                    child.rates.extend_from_slice(&parent.rates);
-                    child.rates.push(rate);
+                    child.extend(parent, decision, rate);
                     child.clearance = sim.clearances().min_clearance();
                     child.min_clearance = parent.min_clearance.min(min);
                     if ended {

@@ -76,6 +76,18 @@ pub fn clamp_rate(v: Vec2) -> Vec2 {
     if norm > V_DEV_MAX { v * (V_DEV_MAX / norm) } else { v }
 }
 
+/// The shift rate `v_dev` of rate index `choice` (m/s) at the shift `shift` (m) for a control period
+/// of `dt` s: 0 is the return drive, `-shift / dt` scaled down to [`V_DEV_MAX`] (at the bound's rate,
+/// never past the path); `j` in `1..=directions` is the bound's rate at the angle `2 pi (j - 1) /
+/// directions` from +x. The grid of the relaxed planners' searches.
+pub fn shift_rate(choice: u8, directions: usize, shift: Vec2, dt: Real) -> Vec2 {
+    if choice == 0 || directions == 0 {
+        return clamp_rate(-shift / dt);
+    }
+    let angle = std::f64::consts::TAU * Real::from(choice - 1) / directions as Real;
+    Vec2::new(angle.cos(), angle.sin()) * V_DEV_MAX
+}
+
 /// What a safety filter did over a run ([`crate::NullSpacePolicy::filter_counts`]): control periods,
 /// those where it changed the nominal command, those it solved only with slacks on its hard barriers,
 /// and those where even that failed (it then commanded the safest fallback).
