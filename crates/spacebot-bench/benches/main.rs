@@ -112,8 +112,9 @@ fn cbf_period(c: &mut Criterion) {
                 black_box(sim.advance_relaxed(&phi, v).expect("valid period"))
             })
         });
+        // A run that filters this bench out never steps it (`k` stays 0): nothing to check.
         let counts = policy.filter_counts();
-        assert!(counts.interventions > 0, "{name}: the barriers never bound, so this timed no QP");
+        assert!(k == 0 || counts.interventions > 0, "{name}: the barriers never bound, so this timed no QP");
     }
 }
 
