@@ -304,17 +304,8 @@ fn a_safety_filter_period_does_not_allocate_in_the_tube_or_out_of_it() {
                 let centres: Vec<_> = episode.discs().iter().map(|d| d.center).collect();
                 let scenario =
                     Scenario::hold(description.clone(), episode.state(), &centres, 600).with_delta(delta).unwrap();
-                let mut sim = Simulator::new(scenario).unwrap();
-                let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
-                policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
-                sim.advance_relaxed(&phi, v).unwrap();
-                let before = allocations();
-                for _ in 0..30 {
-                    policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
-                    sim.advance_relaxed(&phi, v).unwrap();
-                }
-                let after = allocations();
-                assert_eq!(after - before, 0, "{name} at delta {delta} allocated {} times", after - before);
+                let allocated = relaxed_periods_allocations(policy.as_mut(), Simulator::new(scenario).unwrap(), 30);
+                assert_eq!(allocated, 0, "{name} at delta {delta} allocated {allocated} times");
                 solved += policy.filter_counts().interventions;
             }
             assert!(solved > 0, "{name} at delta {delta}: no QP was solved, so the test proves nothing");
@@ -324,7 +315,7 @@ fn a_safety_filter_period_does_not_allocate_in_the_tube_or_out_of_it() {
 
 #[test]
 fn an_mpc_period_does_not_allocate_after_the_first() {
-    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    use spacebot_planner::{Scenario, Simulator};
     // E5 in a 10 mm tube: a moving obstacle, so the model's motions change every period; and a static
     // episode. The first period builds the model and the search's buffers; none after it allocates.
     let description = spacebot_dyn::ParameterSet::Paper.description();
@@ -337,17 +328,26 @@ fn an_mpc_period_does_not_allocate_after_the_first() {
         Scenario::hold(description.clone(), set.episodes[0].state(), &centres, 600).with_delta(0.01).unwrap(),
     ];
     for scenario in scenarios {
-        let mut sim = Simulator::new(scenario).unwrap();
         let mut policy = spacebot_bench::policies::by_name("mpc", 3).unwrap();
-        let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+        let allocated = relaxed_periods_allocations(policy.as_mut(), Simulator::new(scenario).unwrap(), 20);
+        assert_eq!(allocated, 0, "mpc allocated {allocated} times in 20 periods");
+    }
+}
+
+/// The allocations of `periods` relaxed control periods of `policy` on `sim`, after one period that
+/// may allocate (a planner builds its buffers there).
+fn relaxed_periods_allocations(
+    policy: &mut dyn spacebot_planner::NullSpacePolicy,
+    mut sim: spacebot_planner::Simulator,
+    periods: usize,
+) -> usize {
+    let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+    policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
+    sim.advance_relaxed(&phi, v).unwrap();
+    let before = allocations();
+    for _ in 0..periods {
         policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
         sim.advance_relaxed(&phi, v).unwrap();
-        let before = allocations();
-        for _ in 0..20 {
-            policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
-            sim.advance_relaxed(&phi, v).unwrap();
-        }
-        let after = allocations();
-        assert_eq!(after - before, 0, "mpc allocated {} times in 20 periods", after - before);
     }
+    allocations() - before
 }

@@ -1,5 +1,5 @@
 //! `mpc` (issue 37): the clairvoyant beam search made causal. Every control period it replans a few
-//! decisions ahead ([`crate::clairvoyant::plan_horizon`]) from the observed state, in a model of the
+//! decisions ahead ([`crate::clairvoyant::first_command`], the horizon search) from the observed state, in a model of the
 //! scene where each obstacle goes on at its measured velocity, and applies the first relaxed command
 //! of the best plan. Its searches are tried in turn ([`MpcConfig`]): by default the null-space search,
 //! then, when that finds no way through its horizon, one with shift directions, which can leave the
@@ -87,8 +87,7 @@ pub struct Mpc {
     work: SearchWork,
     /// The observed start of every search.
     start: Option<Snapshot>,
-    /// The obstacles' positions now and at the last period, and that period's time.
-    now: Vec<Vec2>,
+    /// The obstacles' positions at the last period, and its time.
     before: Vec<Vec2>,
     last_time: Option<Real>,
 }
@@ -106,15 +105,7 @@ impl Mpc {
     /// [`MpcConfig::validate`]'s.
     pub fn new(config: MpcConfig) -> Result<Self> {
         config.validate()?;
-        Ok(Self {
-            config,
-            model: None,
-            work: SearchWork::default(),
-            start: None,
-            now: Vec::new(),
-            before: Vec::new(),
-            last_time: None,
-        })
+        Ok(Self { config, model: None, work: SearchWork::default(), start: None, before: Vec::new(), last_time: None })
     }
 
     /// The settings.
@@ -127,10 +118,10 @@ impl Mpc {
     fn extrapolate(&mut self, observation: &Observation<'_>) -> Result<()> {
         let model = self.model.as_mut().expect("made before");
         let (t, end) = (observation.time, observation.scenario.steps as Real * observation.scenario.dt + 1.0);
-        self.now.clear();
-        self.now.extend(observation.obstacles.iter().map(|o| o.center));
-        let elapsed = self.last_time.map(|last| t - last).filter(|dt| *dt > 0.0 && self.before.len() == self.now.len());
-        for (j, now) in self.now.iter().enumerate() {
+        let obstacles = observation.obstacles;
+        let elapsed =
+            self.last_time.map(|last| t - last).filter(|dt| *dt > 0.0 && self.before.len() == obstacles.len());
+        for (j, now) in obstacles.iter().map(|o| o.center).enumerate() {
             let v = elapsed.map_or(Vec2::zeros(), |dt| (now - self.before[j]) / dt);
             let start = now - v * t;
             let stop = start + v * end;
@@ -142,7 +133,7 @@ impl Mpc {
             model.set_obstacle_motion(j, motion)?;
         }
         self.before.clear();
-        self.before.extend_from_slice(&self.now);
+        self.before.extend(obstacles.iter().map(|o| o.center));
         self.last_time = Some(t);
         Ok(())
     }
@@ -155,7 +146,6 @@ impl Mpc {
             for stage in &self.config.stages {
                 self.work.reserve(&start, &stage.search, stage.levels);
             }
-            self.now.reserve(observation.obstacles.len());
             self.before.reserve(observation.obstacles.len());
             (self.model, self.start) = (Some(model), Some(start));
         }
