@@ -21,9 +21,11 @@
 //! binned: the beam keeps the null-space search's variety), and among nodes of equal capped
 //! clearance the one nearer its path is kept and goes first. With no directions it is the
 //! null-space search judged by the relaxed rule (the shift stays zero). [`plan_horizon`] searches a
-//! given number of decisions ahead from a snapshot: `mpc`'s replanning ([`crate::mpc`]).
+//! given number of decisions ahead from a snapshot, and [`first_command`] does so in kept buffers
+//! ([`SearchWork`]) without allocating: `mpc`'s replanning ([`crate::mpc`]).
 //!
-//! The search is deterministic (merged nodes kept in the order of their bins, a stable sort), so a
+//! The search is deterministic (children merged in the order of their bins, survivors ranked with
+//! ties broken by bin), so a
 //! scenario always gets the same plan. Every plan is the simulator's own run (the search steps the same simulator the evaluation runs),
 //! so its reported outcome is what replaying it gives (tested). Its success is achievable, but not a
 //! bound: a policy deciding every period may solve what a coarser plan misses.
