@@ -20,6 +20,16 @@ from spacebot import _native
 DISCRETE_SPEEDS = np.array([-1.0, 0.0, 1.0])
 
 
+def _decision_values(native) -> np.ndarray | None:
+    """The number the Rust environment takes for each index of a ``Discrete(K)`` action space: the
+    null speed for ``null-speed-discrete``, the index itself for ``relaxed-discrete``."""
+    if native.decisions == 0:
+        return None
+    if native.action_kind == "null-speed-discrete":
+        return DISCRETE_SPEEDS
+    return np.arange(native.decisions, dtype=np.float64)
+
+
 def _dtype(dtype) -> np.dtype:
     """float32 (Gymnasium's and SB3's default) or float64, the two precisions the spaces take."""
     value = np.dtype(dtype)
@@ -32,8 +42,8 @@ def _spaces(native, dtype: np.dtype) -> tuple[spaces.Space, spaces.Space]:
     low, high = native.observation_bounds()
     # Rounding to float32 is monotonic, so an observation within the float64 bounds stays within these.
     observation = spaces.Box(low=low.astype(dtype), high=high.astype(dtype), dtype=dtype)
-    if native.action_kind == "null-speed-discrete":
-        action = spaces.Discrete(3)
+    if native.decisions > 0:
+        action = spaces.Discrete(native.decisions)
     else:
         action = spaces.Box(low=-1.0, high=1.0, shape=(native.action_len,), dtype=dtype)
     return observation, action
@@ -51,8 +61,11 @@ class NullSpaceEnv(gymnasium.Env):
     ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file).
     ``tube_mm`` (at most 50) runs the episodes in the relaxed regime (SPEC section 11): the end-effector
     may leave its path by that much, success is relaxed success (back within 1 mm once clear) and
-    leaving the tube ends the episode; the actions are still null-space ones (no formulation acts in
-    the tube yet, so the action space has no ``v_dev``).
+    leaving the tube ends the episode. Only ``action="relaxed-discrete"`` (``Discrete(15)``: three null
+    decisions times the return drive and four shift directions) moves the tube's shift; the other
+    actions are null-space ones. ``filter=True`` runs every command through the CBF safety filter
+    (Dalal et al.'s safety layer); a step's info then counts its ``interventions``, and carries the
+    end-effector's ``deviation`` from its path (m).
 
     Observations and the action space are float32 by default, as Gymnasium and Stable-Baselines3
     expect; ``dtype=np.float64`` gives the Rust core's float64 unrounded. Actions of either precision are
@@ -78,6 +91,7 @@ class NullSpaceEnv(gymnasium.Env):
         reward: dict | None = None,
         robot: str | None = None,
         tube_mm: float = 0.0,
+        filter: bool = False,
         oracle: bool = False,
         record: bool = False,
         render_mode: str | None = None,
@@ -98,9 +112,11 @@ class NullSpaceEnv(gymnasium.Env):
             reward=reward,
             robot=robot,
             tube_mm=tube_mm,
+            filter=filter,
         )
         self.observation_space, self.action_space = _spaces(self._native, self._dtype)
         self._discrete = isinstance(self.action_space, spaces.Discrete)
+        self._values = _decision_values(self._native)
         self._oracle = oracle
         self._native.set_recording(record or render_mode == "rgb_array")
 
@@ -134,9 +150,10 @@ class NullSpaceEnv(gymnasium.Env):
     def step(self, action):
         if self._discrete:
             index = int(action)
-            if not 0 <= index < 3:
-                raise ValueError(f"action {action!r} is not a decision of Discrete(3)")
-            action = DISCRETE_SPEEDS[index : index + 1]
+            count = len(self._values)
+            if not 0 <= index < count:
+                raise ValueError(f"action {action!r} is not a decision of Discrete({count})")
+            action = self._values[index : index + 1]
         observation, reward, terminated, truncated, success, collision, min_clearance, steps, clearances = (
             self._native.step(np.asarray(action, dtype=np.float64))
         )
@@ -146,6 +163,8 @@ class NullSpaceEnv(gymnasium.Env):
             "min_clearance": min_clearance,
             "clearances": clearances,
             "steps": steps,
+            "interventions": self._native.last_interventions,
+            "deviation": self._native.last_deviation,
         }
         return observation.astype(self._dtype, copy=False), reward, terminated, truncated, info
 
@@ -194,6 +213,7 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._discrete = isinstance(self.single_action_space, spaces.Discrete)
+        self._values = _decision_values(self._native)
         self._masks = None
 
     @property
@@ -222,11 +242,12 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
     def step(self, actions):
         if self._discrete:
             index = np.asarray(actions)
+            count = len(self._values)
             if index.shape != (self.num_envs,) or not np.issubdtype(index.dtype, np.integer):
-                raise ValueError(f"actions must be {self.num_envs} integer decisions of Discrete(3)")
-            if ((index < 0) | (index > 2)).any():
-                raise ValueError("a decision of Discrete(3) must be 0, 1 or 2")
-            actions = DISCRETE_SPEEDS[index].reshape(self.num_envs, 1)
+                raise ValueError(f"actions must be {self.num_envs} integer decisions of Discrete({count})")
+            if ((index < 0) | (index >= count)).any():
+                raise ValueError(f"a decision of Discrete({count}) must lie in 0..{count - 1}")
+            actions = self._values[index].reshape(self.num_envs, 1)
         actions = np.ascontiguousarray(actions, dtype=np.float64)
         if actions.ndim == 1 and self._native.action_len == 1:
             actions = actions.reshape(self.num_envs, 1)

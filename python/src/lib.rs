@@ -260,6 +260,7 @@ fn env_config(
     reward: Option<&Bound<'_, PyDict>>,
     robot: Option<&str>,
     tube_mm: Real,
+    filter: bool,
 ) -> PyResult<(EnvConfig, DistributionSource)> {
     let mut config = EnvConfig {
         state: StateKind::from_name(state).map_err(err)?,
@@ -269,6 +270,7 @@ fn env_config(
         delta: spacebot_planner::relaxed::delta_from_mm(tube_mm).map_err(|_| {
             err(format!("tube_mm = {tube_mm} must be finite, >= 0 and at most 50 (the tube's radius in mm)"))
         })?,
+        filter,
         ..EnvConfig::default()
     };
     if let Some(robot) = robot {
@@ -310,12 +312,14 @@ struct PyEnv {
     env: NullSpaceEnv<DistributionSource>,
     observation: Vec<Real>,
     action: Vec<Real>,
+    /// The last step's filter interventions and end-effector deviation (m).
+    last: (usize, Real),
 }
 
 #[pymethods]
 impl PyEnv {
     #[new]
-    #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0))]
+    #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0, filter=false))]
     fn new(
         state: &str,
         action: &str,
@@ -326,11 +330,45 @@ impl PyEnv {
         reward: Option<&Bound<'_, PyDict>>,
         robot: Option<&str>,
         tube_mm: Real,
+        filter: bool,
     ) -> PyResult<Self> {
-        let (config, source) =
-            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot, tube_mm)?;
+        let (config, source) = env_config(
+            state,
+            action,
+            action_repeat,
+            max_steps,
+            distribution,
+            obstacles,
+            reward,
+            robot,
+            tube_mm,
+            filter,
+        )?;
         let env = NullSpaceEnv::new(config, source).map_err(err)?;
-        Ok(Self { observation: vec![0.0; env.observation_len()], action: vec![0.0; env.action_len()], env })
+        Ok(Self {
+            observation: vec![0.0; env.observation_len()],
+            action: vec![0.0; env.action_len()],
+            last: (0, 0.0),
+            env,
+        })
+    }
+
+    /// The number of decisions of a discrete action kind (0 for a continuous one).
+    #[getter]
+    fn decisions(&self) -> usize {
+        self.env.config().action.decisions()
+    }
+
+    /// The last step's periods in which the safety filter changed the command (0 without `filter`).
+    #[getter]
+    fn last_interventions(&self) -> usize {
+        self.last.0
+    }
+
+    /// The end-effector's deviation from its path after the last step, m.
+    #[getter]
+    fn last_deviation(&self) -> Real {
+        self.last.1
     }
 
     /// The observation length.
@@ -403,6 +441,7 @@ impl PyEnv {
             self.action.copy_from_slice(&values);
         }
         let t = self.env.step(&self.action, &mut self.observation).map_err(err)?;
+        self.last = (t.info.interventions, t.info.deviation);
         Ok((
             PyArray1::from_slice(py, &self.observation),
             t.reward,
@@ -563,7 +602,7 @@ impl PyVectorEnv {
 #[pymethods]
 impl PyVectorEnv {
     #[new]
-    #[pyo3(signature = (num_envs, threads=None, state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0))]
+    #[pyo3(signature = (num_envs, threads=None, state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0, filter=false))]
     fn new(
         num_envs: usize,
         threads: Option<usize>,
@@ -576,9 +615,20 @@ impl PyVectorEnv {
         reward: Option<&Bound<'_, PyDict>>,
         robot: Option<&str>,
         tube_mm: Real,
+        filter: bool,
     ) -> PyResult<Self> {
-        let (config, source) =
-            env_config(state, action, action_repeat, max_steps, distribution, obstacles, reward, robot, tube_mm)?;
+        let (config, source) = env_config(
+            state,
+            action,
+            action_repeat,
+            max_steps,
+            distribution,
+            obstacles,
+            reward,
+            robot,
+            tube_mm,
+            filter,
+        )?;
         let probe = NullSpaceEnv::new(config.clone(), source).map_err(err)?;
         let (low, high) = bounds(&probe);
         let threads = threads.unwrap_or_else(spacebot_bench::default_threads);
@@ -590,6 +640,12 @@ impl PyVectorEnv {
     #[getter]
     fn num_envs(&self) -> usize {
         self.vector.len()
+    }
+
+    /// The number of decisions of a discrete action kind (0 for a continuous one).
+    #[getter]
+    fn decisions(&self) -> usize {
+        self.action_kind.decisions()
     }
 
     /// The threads that step them.
@@ -714,12 +770,15 @@ impl NullSpacePolicy for CallablePolicy {
             let decided: Vec<Real> = Python::attach(|py| -> PyResult<Vec<Real>> {
                 let obs = PyArray1::from_slice(py, &self.observation);
                 let out = self.callable.bind(py).call1((obs,))?;
-                // A discrete policy may answer with the decision's index, as Gymnasium's Discrete(3)
-                // space has it: 0, 1, 2 for -1, 0, +1.
+                // A discrete policy may answer with the decision's index, as Gymnasium's Discrete(K)
+                // space has it: 0, 1, 2 for -1, 0, +1 (null-speed-discrete), or the relaxed index.
                 if let (true, Ok(k)) = (discrete, out.extract::<i64>()) {
-                    return match usize::try_from(k).ok().and_then(|k| spacebot_planner::DISCRETE_SPEEDS.get(k)) {
-                        Some(speed) => Ok(vec![*speed]),
-                        None => Err(SpacebotError::new_err(format!("decision index {k} is not 0, 1 or 2"))),
+                    let decisions = self.action.decisions();
+                    return match usize::try_from(k).ok().filter(|k| *k < decisions) {
+                        Some(k) => Ok(vec![self.action.decision_value(k)]),
+                        None => Err(SpacebotError::new_err(format!(
+                            "decision index {k} is not one of 0..{decisions}"
+                        ))),
                     };
                 }
                 out.extract::<Vec<Real>>()
@@ -903,7 +962,12 @@ impl PyBaseline {
                     }
                     _ => 0.0,
                 };
-                if kind.is_discrete() { vec![speed.round()] } else { vec![speed] }
+                match kind {
+                    // The classical method's null decision with the return drive.
+                    ActionKind::RelaxedDiscrete => vec![ActionKind::relaxed_index(speed.round() as i8, 0) as Real],
+                    _ if kind.is_discrete() => vec![speed.round()],
+                    _ => vec![speed],
+                }
             }
         };
         Ok(PyArray1::from_vec(py, action))

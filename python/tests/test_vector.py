@@ -84,7 +84,7 @@ def test_discrete_decisions_and_bad_actions():
     v = spacebot.NullSpaceVectorEnv(num_envs=2, state="null-space-margins", action="null-speed-discrete", action_repeat=5)
     v.reset(seed=0)
     v.step(np.array([0, 2]))
-    with pytest.raises(ValueError, match="0, 1 or 2"):
+    with pytest.raises(ValueError, match=r"0\.\.2"):
         v.step(np.array([0, 3]))
     c = spacebot.NullSpaceVectorEnv(num_envs=2)
     with pytest.raises(spacebot.SpacebotError, match="reset"):

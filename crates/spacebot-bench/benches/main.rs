@@ -36,6 +36,7 @@ fn gpm(c: &mut Criterion) {
         scenario: &spacebot_planner::Scenario::paper_dynamic(),
         tube: 0.0,
         shift: spacebot_dyn::math::Vec2::zeros(),
+        v_dev: spacebot_dyn::math::Vec2::zeros(),
     };
     let mut phi = JointVector::zeros(3);
     for method in [GradientMethod::Analytic, GradientMethod::FiniteDifference] {

@@ -126,10 +126,17 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
                 }
                 Box::new(Shield::new(by_name(inner, joints)?, DEFAULT_FLOOR)?)
             } else if let Some(dir) = other.strip_prefix("model:") {
-                Box::new(
-                    ModelPolicy::load(Path::new(dir))
-                        .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?,
-                )
+                let model = ModelPolicy::load(Path::new(dir))
+                    .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
+                // A model trained inside the environment's safety filter runs inside it, as it trained.
+                if model.info().provenance.get(spacebot_rl::FILTER_KEY).map(String::as_str)
+                    == Some(spacebot_rl::FILTER_CBF)
+                {
+                    let name = model.name().to_owned();
+                    Box::new(Filter::new(Some(model), Method::Cbf, spacebot_rl::ENV_FILTER)?.named(name))
+                } else {
+                    Box::new(model)
+                }
             } else {
                 return Err(Error::InvalidConfig { message: format!("unknown policy `{other}` (known: {NAMES})") });
             }

@@ -271,6 +271,18 @@ impl<P: NullSpacePolicy> Filter<P> {
         &self.config
     }
 
+    /// The same filter reported as `name` (a deployed agent trained inside the filter keeps its own
+    /// name).
+    pub fn named(self, name: impl Into<String>) -> Self {
+        Self { name: name.into(), ..self }
+    }
+
+    /// The nominal policy, to be changed between periods (the RL environment sets the agent's command
+    /// in it).
+    pub fn nominal_mut(&mut self) -> Option<&mut P> {
+        self.nominal.as_mut()
+    }
+
     fn work(&mut self, observation: &Observation<'_>) -> crate::Result<&mut Work> {
         let n = observation.robot.joints();
         let fresh = match &self.work {

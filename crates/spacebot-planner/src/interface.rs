@@ -4,7 +4,7 @@
 //! environment, the trainer, the deployed model and the distillation all go through an [`Interface`],
 //! so that a model reads in deployment exactly what it read in training.
 
-use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
+use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
 use spacebot_dyn::{BodyId, GeneralizedJacobian};
 
 use crate::error::Result;
@@ -35,11 +35,26 @@ pub enum StateKind {
     /// of the task's time elapsed (0 for a held end-effector): `4n + 2 + 3 (n + 1) + 1` numbers (27 for
     /// 3 joints). For moving obstacles (issue 24): what is coming, and how much is left.
     NullSpaceMotion,
+    /// [`StateKind::NullSpaceMotion`] followed by the relaxed regime's own numbers (issue 37): the tube's
+    /// radius `delta` (m), the shift `s` of the tracked reference (2, m) and the rate `v_dev` it moved
+    /// at over the last period (2, m/s); then, for every component `i = 0..n`, the closest approach of
+    /// its nearest obstacle with the arm held: the time `t*` (s, in `[0, CLOSEST_APPROACH_HORIZON]`)
+    /// at which that obstacle, moving on at its present velocity, comes nearest to the component's
+    /// present closest point, then the miss distance there as a margin to `d_s` in its units,
+    /// `(clamp(miss, 0, range) - d_s) / d_s` (`t* = 0` and the saturated margin with no obstacle in
+    /// range): `4n + 2 + 3 (n + 1) + 1 + 5 + 2 (n + 1)` numbers (40 for 3 joints). The component's
+    /// closest point is held, not its shape: the miss distance is the point's, exact for a point and
+    /// an upper bound of the component's.
+    RelaxedMotion,
 }
+
+/// How far ahead [`StateKind::RelaxedMotion`]'s closest approach looks, s.
+pub const CLOSEST_APPROACH_HORIZON: Real = 10.0;
 
 impl StateKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 4] = [Self::Paper, Self::NullSpaceRates, Self::NullSpaceMargins, Self::NullSpaceMotion];
+    pub const ALL: [Self; 5] =
+        [Self::Paper, Self::NullSpaceRates, Self::NullSpaceMargins, Self::NullSpaceMotion, Self::RelaxedMotion];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
@@ -48,6 +63,7 @@ impl StateKind {
             Self::NullSpaceRates => "null-space-rates",
             Self::NullSpaceMargins => "null-space-margins",
             Self::NullSpaceMotion => "null-space-motion",
+            Self::RelaxedMotion => "relaxed-motion",
         }
     }
 
@@ -58,7 +74,8 @@ impl StateKind {
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
             message: format!(
-                "unknown state kind `{name}` (known: paper, null-space-rates, null-space-margins, null-space-motion)"
+                "unknown state kind `{name}` (known: paper, null-space-rates, null-space-margins, null-space-motion, \
+                 relaxed-motion)"
             ),
         })
     }
@@ -71,6 +88,7 @@ impl StateKind {
             Self::NullSpaceRates => paper + joints + 1,
             Self::NullSpaceMargins => paper + 2 * (joints + 1),
             Self::NullSpaceMotion => paper + 3 * (joints + 1) + 1,
+            Self::RelaxedMotion => paper + 5 * (joints + 1) + 6,
         }
     }
 }
@@ -103,15 +121,28 @@ impl StateKind {
             low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));
             high.extend(std::iter::repeat_n(Real::INFINITY, n + 1));
         }
-        if matches!(self, Self::NullSpaceMargins | Self::NullSpaceMotion) {
+        let margin_high = widen((sensing_range - safe_distance) / safe_distance);
+        if matches!(self, Self::NullSpaceMargins | Self::NullSpaceMotion | Self::RelaxedMotion) {
             low.extend(std::iter::repeat_n(-1.0, n + 1));
-            high.extend(std::iter::repeat_n(widen((sensing_range - safe_distance) / safe_distance), n + 1));
+            high.extend(std::iter::repeat_n(margin_high, n + 1));
         }
-        if self == Self::NullSpaceMotion {
+        if matches!(self, Self::NullSpaceMotion | Self::RelaxedMotion) {
             low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));
             high.extend(std::iter::repeat_n(Real::INFINITY, n + 1));
             low.push(0.0);
             high.push(1.0);
+        }
+        if self == Self::RelaxedMotion {
+            // delta, then the shift and its rate (bounded by the tube and V_DEV_MAX only up to the
+            // period in which the episode ends: read as unbounded).
+            low.push(0.0);
+            high.push(crate::relaxed::MAX_DELTA);
+            low.extend(std::iter::repeat_n(Real::NEG_INFINITY, 4));
+            high.extend(std::iter::repeat_n(Real::INFINITY, 4));
+            for _ in 0..=n {
+                low.extend([0.0, -1.0]);
+                high.extend([CLOSEST_APPROACH_HORIZON, margin_high]);
+            }
         }
         (low, high)
     }
@@ -180,7 +211,7 @@ impl StateWriter {
             self.gradient.gemv_tr(-1.0, &self.point_jacobian, &c.direction, 0.0);
             out[paper + i] = (0..n).map(|j| null[j] * self.gradient[j]).sum();
         }
-        if matches!(self.kind, StateKind::NullSpaceMargins | StateKind::NullSpaceMotion) {
+        if matches!(self.kind, StateKind::NullSpaceMargins | StateKind::NullSpaceMotion | StateKind::RelaxedMotion) {
             let d_s = observation.safe_distance;
             if !(d_s.is_finite() && d_s > 0.0) {
                 return Err(spacebot_geom::Error::InvalidConfig {
@@ -195,7 +226,7 @@ impl StateWriter {
                 out[margins + i] = (c.p.norm() - d_s) / d_s;
             }
         }
-        if self.kind == StateKind::NullSpaceMotion {
+        if matches!(self.kind, StateKind::NullSpaceMotion | StateKind::RelaxedMotion) {
             let (rates, progress) = (paper + 2 * (n + 1), paper + 3 * (n + 1));
             let t = observation.time;
             let specs = &observation.scenario.obstacles;
@@ -210,8 +241,38 @@ impl StateWriter {
                 crate::TaskSpec::Hold => 0.0,
             };
         }
+        if self.kind == StateKind::RelaxedMotion {
+            let tube = StateKind::NullSpaceMotion.len(n);
+            out[tube] = observation.tube;
+            out[tube + 1..tube + 5].copy_from_slice(&[
+                observation.shift.x,
+                observation.shift.y,
+                observation.v_dev.x,
+                observation.v_dev.y,
+            ]);
+            let (d_s, range, t) = (observation.safe_distance, observation.scenario.geometry.sensing_range, observation.time);
+            for (i, c) in observation.clearances.components().iter().enumerate() {
+                let nearest = c.nearest.and_then(|j| Some((observation.obstacles.get(j)?, observation.scenario.obstacles.get(j)?)));
+                let (time, miss) = match nearest {
+                    Some((obstacle, spec)) => closest_approach(c.robot_point, obstacle.center, spec.motion.velocity(t), obstacle.radius),
+                    None => (0.0, range),
+                };
+                out[tube + 5 + 2 * i] = time;
+                out[tube + 6 + 2 * i] = (miss.clamp(0.0, range) - d_s) / d_s;
+            }
+        }
         Ok(())
     }
+}
+
+/// The closest approach of a disc of radius `radius` at `center` moving at `velocity` (m, m/s) to the
+/// fixed point `point`, within [`CLOSEST_APPROACH_HORIZON`]: the time `t*` (s) and the distance from
+/// the point to the disc then (m, negative inside it). `t* = 0` for a disc at rest or moving away.
+pub fn closest_approach(point: Vec2, center: Vec2, velocity: Vec2, radius: Real) -> (Real, Real) {
+    let relative = center - point;
+    let speed2 = velocity.norm_squared();
+    let time = if speed2 > 0.0 { (-relative.dot(&velocity) / speed2).clamp(0.0, CLOSEST_APPROACH_HORIZON) } else { 0.0 };
+    (time, (relative + velocity * time).norm() - radius)
 }
 
 /// What a learned policy's action means.
@@ -231,14 +292,29 @@ pub enum ActionKind {
     /// the feasibility oracle walks, `phi_max ||n||_1` along `n`), against it, or standing still.
     /// A learner of it outputs one score per decision ([`ActionKind::head_len`]); one redundant joint only.
     NullSpeedDiscrete,
+    /// The relaxed command on the relaxed planners' grid (issue 37): one of 15 decisions, given as its
+    /// index `k` in `0..15` (the number given is rounded to the nearest and clipped). The null decision
+    /// is [`DISCRETE_SPEEDS`]`[k % 3]`, moved as [`ActionKind::NullSpeedDiscrete`] moves it; the shift
+    /// rate is [`crate::relaxed::shift_rate`]`(k / 3, RELAXED_DIRECTIONS, s, dt)`: 0 the return drive
+    /// toward the path, 1 to 4 the bound's rate toward +x, +y, -x and -y. At `delta = 0` the simulator
+    /// ignores the rate. One redundant joint only.
+    RelaxedDiscrete,
 }
 
 /// The decisions of [`ActionKind::NullSpeedDiscrete`], in the order of a discrete learner's outputs.
 pub const DISCRETE_SPEEDS: [Real; 3] = [-1.0, 0.0, 1.0];
 
+/// The shift directions of [`ActionKind::RelaxedDiscrete`] (those of the relaxed planners' default
+/// grid).
+pub const RELAXED_DIRECTIONS: usize = 4;
+
+/// The decisions of [`ActionKind::RelaxedDiscrete`]: three null decisions times the return drive and
+/// [`RELAXED_DIRECTIONS`] rates.
+pub const RELAXED_DECISIONS: usize = DISCRETE_SPEEDS.len() * (RELAXED_DIRECTIONS + 1);
+
 impl ActionKind {
     /// Every kind, in a fixed order.
-    pub const ALL: [Self; 3] = [Self::Joint, Self::NullSpeed, Self::NullSpeedDiscrete];
+    pub const ALL: [Self; 4] = [Self::Joint, Self::NullSpeed, Self::NullSpeedDiscrete, Self::RelaxedDiscrete];
 
     /// The name in configuration files and reports.
     pub fn name(self) -> &'static str {
@@ -246,6 +322,7 @@ impl ActionKind {
             Self::Joint => "joint",
             Self::NullSpeed => "null-speed",
             Self::NullSpeedDiscrete => "null-speed-discrete",
+            Self::RelaxedDiscrete => "relaxed-discrete",
         }
     }
 
@@ -255,7 +332,9 @@ impl ActionKind {
     /// [`crate::Error::InvalidScenario`] naming the known kinds.
     pub fn from_name(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| crate::Error::InvalidScenario {
-            message: format!("unknown action kind `{name}` (known: joint, null-speed, null-speed-discrete)"),
+            message: format!(
+                "unknown action kind `{name}` (known: joint, null-speed, null-speed-discrete, relaxed-discrete)"
+            ),
         })
     }
 
@@ -263,42 +342,94 @@ impl ActionKind {
     pub fn len(self, joints: usize) -> usize {
         match self {
             Self::Joint => joints,
-            Self::NullSpeed | Self::NullSpeedDiscrete => 1,
+            Self::NullSpeed | Self::NullSpeedDiscrete | Self::RelaxedDiscrete => 1,
         }
     }
 
-    /// Whether the action is one of finitely many decisions ([`ActionKind::NullSpeedDiscrete`]).
+    /// Whether the action is one of finitely many decisions ([`ActionKind::NullSpeedDiscrete`],
+    /// [`ActionKind::RelaxedDiscrete`]).
     pub fn is_discrete(self) -> bool {
-        self == Self::NullSpeedDiscrete
+        self.decisions() > 0
+    }
+
+    /// How many decisions a discrete kind has (3 or [`RELAXED_DECISIONS`]); 0 for a continuous one.
+    pub fn decisions(self) -> usize {
+        match self {
+            Self::NullSpeedDiscrete => DISCRETE_SPEEDS.len(),
+            Self::RelaxedDiscrete => RELAXED_DECISIONS,
+            Self::Joint | Self::NullSpeed => 0,
+        }
+    }
+
+    /// The discrete kind with `decisions` decisions, if there is one.
+    pub fn with_decisions(decisions: usize) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.is_discrete() && k.decisions() == decisions)
+    }
+
+    /// The index (`0..decisions`) of the action value `a` a discrete kind is given: `round(s) + 1` for
+    /// the null speed `s`, the rounded index itself for the relaxed kind, each clipped to its range
+    /// (0 for a continuous kind).
+    pub fn decision_index(self, a: Real) -> usize {
+        match self {
+            Self::NullSpeedDiscrete => (a.clamp(-1.0, 1.0).round() + 1.0) as usize,
+            Self::RelaxedDiscrete => a.clamp(0.0, (RELAXED_DECISIONS - 1) as Real).round() as usize,
+            Self::Joint | Self::NullSpeed => 0,
+        }
+    }
+
+    /// The action value of decision `index` of a discrete kind, the inverse of
+    /// [`ActionKind::decision_index`]: the null speed `s`, or the index (0 for a continuous kind).
+    pub fn decision_value(self, index: usize) -> Real {
+        match self {
+            Self::NullSpeedDiscrete => DISCRETE_SPEEDS[index.min(DISCRETE_SPEEDS.len() - 1)],
+            Self::RelaxedDiscrete => index.min(RELAXED_DECISIONS - 1) as Real,
+            Self::Joint | Self::NullSpeed => 0.0,
+        }
+    }
+
+    /// The relaxed kind's index of the planners' decision: null decision `null` in `{-1, 0, 1}` and
+    /// rate index `rate` in `0..=RELAXED_DIRECTIONS` (as [`crate::relaxed::shift_rate`] numbers them).
+    pub fn relaxed_index(null: i8, rate: u8) -> usize {
+        let null = usize::from((null.clamp(-1, 1) + 1) as u8);
+        usize::from(rate.min(RELAXED_DIRECTIONS as u8)) * DISCRETE_SPEEDS.len() + null
     }
 
     /// The width of a learned actor's output for this kind: a Gaussian's mean and log standard
-    /// deviation per action component (`2 len`), or one score per decision (3).
+    /// deviation per action component (`2 len`), or one score per decision.
     pub fn head_len(self, joints: usize) -> usize {
-        match self {
-            Self::NullSpeedDiscrete => DISCRETE_SPEEDS.len(),
-            other => 2 * other.len(joints),
+        if self.is_discrete() { self.decisions() } else { 2 * self.len(joints) }
+    }
+
+    /// The shift rate `v_dev` (m/s) of `action` at the shift `shift` (m) for a control period of `dt`
+    /// s: [`crate::relaxed::shift_rate`] of the relaxed kind's rate index, zero for every other kind
+    /// (they command `phi_dot` only).
+    pub fn v_dev(self, action: &[Real], shift: Vec2, dt: Real) -> Vec2 {
+        match (self, action.first()) {
+            (Self::RelaxedDiscrete, Some(a)) => {
+                let rate = (self.decision_index(*a) / DISCRETE_SPEEDS.len()) as u8;
+                crate::relaxed::shift_rate(rate, RELAXED_DIRECTIONS, shift, dt)
+            }
+            _ => Vec2::zeros(),
         }
     }
 
     /// The deterministic action of an actor's output `head` ([`ActionKind::head_len`] numbers) into
-    /// `out` ([`ActionKind::len`]): `tanh(mean)` per component, or the decision of the highest score
-    /// (the first of equal ones). Allocation-free.
+    /// `out` ([`ActionKind::len`]): `tanh(mean)` per component, or the value
+    /// ([`ActionKind::decision_value`]) of the decision of the highest score (the first of equal
+    /// ones). Allocation-free.
     pub fn deterministic(self, head: &[f32], out: &mut [f32]) {
-        match self {
-            Self::NullSpeedDiscrete => {
-                let best = head.iter().enumerate().fold(0, |best, (k, v)| if *v > head[best] { k } else { best });
-                out[0] = DISCRETE_SPEEDS[best] as f32;
-            }
-            _ => {
-                for (o, mean) in out.iter_mut().zip(head) {
-                    *o = mean.tanh();
-                }
+        if self.is_discrete() {
+            let best = head.iter().enumerate().fold(0, |best, (k, v)| if *v > head[best] { k } else { best });
+            out[0] = self.decision_value(best) as f32;
+        } else {
+            for (o, mean) in out.iter_mut().zip(head) {
+                *o = mean.tanh();
             }
         }
     }
 
-    /// `phi_dot` (rad/s) for `action` (each entry clipped to `[-1, 1]`) at the state of `jacobian`.
+    /// `phi_dot` (rad/s) for `action` (each entry clipped to `[-1, 1]`, the relaxed index to its
+    /// range) at the state of `jacobian`; the relaxed kind's shift rate is [`ActionKind::v_dev`].
     ///
     /// # Errors
     /// [`crate::Error::Geom`] for a wrong action or `phi_dot` length; for [`ActionKind::NullSpeed`] on a
@@ -321,7 +452,7 @@ impl ActionKind {
                     phi_dot[j] = phi_max * action[j].clamp(-1.0, 1.0);
                 }
             }
-            Self::NullSpeed | Self::NullSpeedDiscrete => {
+            Self::NullSpeed | Self::NullSpeedDiscrete | Self::RelaxedDiscrete => {
                 let v = match jacobian.null_vector() {
                     // A singular state: the null vector is undefined, so no null-space motion (the
                     // simulator's `Outcome::singular_steps` counts these periods).
@@ -340,7 +471,11 @@ impl ActionKind {
                         phi_dot[j] = scale * v[j];
                     }
                 } else {
-                    let s = action[0].clamp(-1.0, 1.0).round();
+                    let s = if self == Self::RelaxedDiscrete {
+                        DISCRETE_SPEEDS[self.decision_index(action[0]) % DISCRETE_SPEEDS.len()]
+                    } else {
+                        action[0].clamp(-1.0, 1.0).round()
+                    };
                     for j in 0..n {
                         let sign = if v[j] > 0.0 {
                             1.0
@@ -369,16 +504,29 @@ pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, stat
     scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
     scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
     scale.resize(state.len(joints), 1.0);
-    if state == StateKind::NullSpaceMotion {
+    if matches!(state, StateKind::NullSpaceMotion | StateKind::RelaxedMotion) {
         // The obstacles' clearance rates (m/s, a few mm/s) in units of 10 mm/s; the progress as it is.
         let rates = StateKind::NullSpaceMargins.len(joints);
         scale[rates..rates + joints + 1].fill(MOTION_RATE_SCALE);
+    }
+    if state == StateKind::RelaxedMotion {
+        // delta and the shift in cm, the shift's rate in units of its bound, t* in units of the
+        // horizon; the miss margins as they are.
+        let tube = StateKind::NullSpaceMotion.len(joints);
+        scale[tube..tube + 3].fill(TUBE_SCALE);
+        scale[tube + 3..tube + 5].fill((1.0 / crate::relaxed::V_DEV_MAX) as f32);
+        for i in 0..=joints {
+            scale[tube + 5 + 2 * i] = (1.0 / CLOSEST_APPROACH_HORIZON) as f32;
+        }
     }
     scale
 }
 
 /// The input scale of [`StateKind::NullSpaceMotion`]'s clearance rates, s/m: 10 mm/s reads 1.
 pub const MOTION_RATE_SCALE: f32 = 100.0;
+
+/// The input scale of [`StateKind::RelaxedMotion`]'s tube radius and shift, 1/m: 10 mm reads 1.
+pub const TUBE_SCALE: f32 = 100.0;
 
 /// Multiplies a raw state by the fixed normalisation, into f32 (the network's input). Allocation-free.
 pub fn scale_into(raw: &[Real], scale: &[f32], out: &mut [f32]) {
@@ -439,5 +587,15 @@ impl Interface {
         phi_dot: &mut JointVector,
     ) -> Result<()> {
         self.action.phi_dot(jacobian, action, phi_max, phi_dot)
+    }
+
+    /// The relaxed command of `action` at `observation`: `phi_dot` into `phi_dot` and the shift rate
+    /// `v_dev` returned ([`ActionKind::phi_dot`], [`ActionKind::v_dev`]).
+    ///
+    /// # Errors
+    /// As [`ActionKind::phi_dot`].
+    pub fn command(&self, observation: &Observation<'_>, action: &[Real], phi_dot: &mut JointVector) -> Result<Vec2> {
+        self.action.phi_dot(observation.jacobian, action, observation.phi_max, phi_dot)?;
+        Ok(self.action.v_dev(action, observation.shift, observation.step.dt))
     }
 }

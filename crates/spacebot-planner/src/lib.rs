@@ -67,7 +67,10 @@ pub fn check_count(what: &str, value: usize, max: usize) -> Result<()> {
     }
     Ok(())
 }
-pub use interface::{ActionKind, DISCRETE_SPEEDS, Interface, StateKind, StateWriter, observation_scale, scale_into};
+pub use interface::{
+    ActionKind, CLOSEST_APPROACH_HORIZON, DISCRETE_SPEEDS, Interface, RELAXED_DECISIONS, RELAXED_DIRECTIONS, StateKind,
+    StateWriter, closest_approach, observation_scale, scale_into,
+};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
 pub use policy::{NullSpacePolicy, Observation, StepModel, ZeroPolicy};
 pub use relaxed::FilterCounts;

@@ -44,6 +44,9 @@ pub struct Observation<'a> {
     /// The shift `s` of the reference the closed loop tracks now, m ([`crate::relaxed`]); zero at
     /// `delta = 0`.
     pub shift: Vec2,
+    /// The rate `v_dev` the shift moved at over the last control period, m/s (after the simulator's
+    /// bound; zero at the start and at `delta = 0`).
+    pub v_dev: Vec2,
 }
 
 /// The coming control period as the simulator will run it: its length, the integrator and the task

@@ -374,6 +374,7 @@ impl Simulator {
             time: self.time,
             steps: self.steps,
             shift: self.shift,
+            v_dev: self.v_dev,
             track: self.track,
         }
     }
@@ -392,6 +393,7 @@ impl Simulator {
         out.time = self.time;
         out.steps = self.steps;
         out.shift = self.shift;
+        out.v_dev = self.v_dev;
         out.track = self.track;
     }
 
@@ -431,6 +433,7 @@ impl Simulator {
         self.time = snapshot.time;
         self.steps = snapshot.steps;
         self.shift = snapshot.shift;
+        self.v_dev = snapshot.v_dev;
         self.track = snapshot.track;
         self.observe()
     }
@@ -530,6 +533,7 @@ impl Simulator {
             scenario: &self.scenario,
             tube: self.scenario.delta,
             shift: self.shift,
+            v_dev: self.v_dev,
         }
     }
 
@@ -805,6 +809,8 @@ pub struct Snapshot {
     pub steps: usize,
     /// The relaxed regime's shift of the tracked reference, m.
     pub shift: Vec2,
+    /// The shift's rate over the last period, m/s.
+    pub v_dev: Vec2,
     /// The relaxed regime's record so far.
     pub track: RelaxedTrack,
 }

@@ -153,6 +153,15 @@ pub struct TrainConfig {
     /// `moving` distribution (the end-effector on a line, obstacles crossing the arm) instead of `free`,
     /// chosen per episode from its seed. The test episodes and the fixed set stay `free`.
     pub moving_fraction: Real,
+    /// Draw each episode's obstacle count uniformly from `1..=obstacles` (from its seed) instead of
+    /// always `obstacles` (false by default).
+    pub mixed_obstacles: bool,
+    /// The tube's radius `delta`, mm (0, the default: the null-space regime): every training, test and
+    /// evaluation episode runs in the relaxed regime of SPEC section 11 ([`crate::EnvConfig::delta`]).
+    pub tube_mm: Real,
+    /// Run every command through the CBF safety filter ([`crate::EnvConfig::filter`]; false by
+    /// default).
+    pub filter: bool,
     /// Evaluate on the fixed `free` set every this many epochs (0: never).
     pub free_eval_every: usize,
     /// Episodes of the fixed `free` set.
@@ -197,6 +206,9 @@ impl Default for TrainConfig {
             return_threshold: -50.0,
             curriculum_step_deg: 15.0,
             moving_fraction: 0.0,
+            mixed_obstacles: false,
+            tube_mm: 0.0,
+            filter: false,
             free_eval_every: 10,
             free_eval_episodes: 100,
             free_eval_seed: 7,
@@ -323,16 +335,23 @@ impl TrainConfig {
     }
 
     /// The strategy, seed and interface in words, as reports name a run: `random-init, seed 0, state
-    /// \`paper\`, action \`joint\` held 1 period(s)`.
+    /// \`paper\`, action \`joint\` held 1 period(s)` (then the tube and the filter, when set).
     pub fn describe(&self) -> String {
-        format!(
+        let mut text = format!(
             "{}, seed {}, state `{}`, action `{}` held {} period(s)",
             self.strategy.name(),
             self.seed,
             self.state.name(),
             self.action.name(),
             self.action_repeat
-        )
+        );
+        if self.tube_mm > 0.0 {
+            text.push_str(&format!(", tube {} mm", self.tube_mm));
+        }
+        if self.filter {
+            text.push_str(", inside the CBF filter");
+        }
+        text
     }
 
     /// Whether the run takes the oracle's guidance.
@@ -392,15 +411,21 @@ impl TrainConfig {
             return bad("guide.fraction and guide.min_speed must lie in [0, 1], guide.weight be finite and >= 0, and \
                  guide.capacity and guide.batch be >= 1 when guide.fraction is above 0");
         }
-        let discrete_action = self.action == spacebot_planner::ActionKind::NullSpeedDiscrete;
+        let discrete_action = self.action.is_discrete();
         if discrete_action != (self.learner == LearnerKind::DiscreteSac) {
-            return bad("learner = \"discrete-sac\" and action = \"null-speed-discrete\" go together");
+            return bad("learner = \"discrete-sac\" and a discrete action (\"null-speed-discrete\", \"relaxed-discrete\") \
+                 go together");
         }
         if discrete_action && g.on() {
             return bad("the oracle's guidance regresses a continuous action; it does not apply to discrete-sac");
         }
         if !(0.0..=1.0).contains(&self.explore.epsilon) || self.explore.hold == 0 {
             return bad("explore.epsilon must lie in [0, 1] and explore.hold be >= 1");
+        }
+        spacebot_planner::relaxed::delta_from_mm(self.tube_mm)
+            .map_err(|e| Error::InvalidConfig { message: format!("tube_mm: {e}") })?;
+        if self.action == spacebot_planner::ActionKind::RelaxedDiscrete && self.tube_mm == 0.0 {
+            return bad("action = \"relaxed-discrete\" moves the tube's shift: it needs tube_mm > 0");
         }
         if !(0.0..=1.0).contains(&self.moving_fraction) {
             return bad("moving_fraction must lie in [0, 1]");

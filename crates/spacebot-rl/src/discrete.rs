@@ -1,9 +1,10 @@
 //! Soft actor-critic for discrete actions (Christodoulou 2019, "Soft Actor-Critic for Discrete Action
-//! Settings"), for the three decisions of `null-speed-discrete` (`s` in `{-1, 0, +1}`: full speed along
-//! the null vector, standing still, full speed against it).
+//! Settings"), for the decisions of a discrete action kind: the three of `null-speed-discrete` (`s` in
+//! `{-1, 0, +1}`: full speed along the null vector, standing still, full speed against it) or the 15 of
+//! `relaxed-discrete` (those three times five shift rates).
 //!
 //! The actor maps a state to one score (logit) per decision, `pi = softmax(scores)`; each critic maps a
-//! state to one value per decision. With every expectation over the policy taken exactly (three terms),
+//! state to one value per decision. With every expectation over the policy taken exactly (one term per decision),
 //! nothing is reparameterised:
 //!
 //! * target: `y = r + gamma^n (1 - d) sum_k pi'_k (min(Q1'_k, Q2'_k) - alpha ln pi'_k)` at the next state,
@@ -13,11 +14,12 @@
 //!   gradient with respect to the scores is `pi_j (f_j - sum_k pi_k f_k)`, `f_k = alpha ln pi_k - minQ_k`
 //!   ([`policy_score_gradient`]);
 //! * temperature: `d J(alpha) / d ln alpha = mean (H(pi) - H_bar)`, `H` the policy's exact entropy and
-//!   `H_bar` the target entropy (`sac.target_entropy`, in nats, below `ln 3`);
+//!   `H_bar` the target entropy (`sac.target_entropy`, in nats, below `ln K` for `K` decisions);
 //! * Polyak averaging of the target critics, Adam on every network and on `ln alpha`.
 //!
-//! The replay buffer stores the decision as the number `s` the environment was given; its index is
-//! `round(s) + 1`. The state is a [`SacState`] (the shapes of [`SacState::shapes`]), so checkpoints,
+//! The replay buffer stores the decision as the number the environment was given (the speed `s`, or
+//! the relaxed index); its index is [`ActionKind::decision_index`]. The decision count is the actor's
+//! output width, so a learner state says which action kind it chooses for. The state is a [`SacState`] (the shapes of [`SacState::shapes`]), so checkpoints,
 //! resumption and the model files work as for the continuous learner.
 
 use crate::error::{Error, Result};
@@ -27,11 +29,8 @@ use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
 use crate::sac::{SacConfig, finish_update};
 use crate::{ActionKind, LearnerKind};
+use spacebot_dyn::math::Real;
 use rand::RngExt;
-use spacebot_planner::DISCRETE_SPEEDS;
-
-/// The number of decisions.
-const K: usize = DISCRETE_SPEEDS.len();
 
 /// Writes `softmax(scores)` into `pi` and its logarithm into `log_pi` (stable: the largest score is
 /// subtracted first).
@@ -55,14 +54,12 @@ pub fn policy_score_gradient(pi: &[f32], log_pi: &[f32], m: &[f32], alpha: f32, 
     }
 }
 
-/// The index of the decision `s` of a replayed action.
-fn decision_index(s: f32) -> usize {
-    ((s.clamp(-1.0, 1.0).round() + 1.0) as usize).min(K - 1)
-}
-
 /// The discrete SAC learner.
 pub struct DiscreteSac {
     config: SacConfig,
+    /// The action kind chosen for and its decision count `K`.
+    action: ActionKind,
+    decisions: usize,
     learning_rate: f64,
     obs_dim: usize,
     state: SacState,
@@ -71,7 +68,11 @@ pub struct DiscreteSac {
     critic_work: [MlpWork; 2],
     actor_one: Vec<f32>,
     /// Per row and decision: the policy and its logarithm, the actor's output gradient, the critics'.
+    /// `one_pi`, `one_log_pi` and `m` serve one row.
     pi: Vec<f32>,
+    one_pi: Vec<f32>,
+    one_log_pi: Vec<f32>,
+    m: Vec<f32>,
     log_pi: Vec<f32>,
     d_scores: Vec<f32>,
     target: Vec<f32>,
@@ -80,51 +81,68 @@ pub struct DiscreteSac {
 }
 
 impl DiscreteSac {
-    /// A learner for `obs_dim` observations, all randomness from `seed`.
+    /// A learner for `obs_dim` observations choosing among the decisions of `action`, all randomness
+    /// from `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a configuration out of its domain.
-    pub fn new(obs_dim: usize, config: SacConfig, seed: u64) -> Result<Self> {
+    /// [`Error::InvalidConfig`] for a configuration out of its domain or a continuous `action`.
+    pub fn new(obs_dim: usize, action: ActionKind, config: SacConfig, seed: u64) -> Result<Self> {
         config.validate()?;
-        let state = SacState::initial_for(LearnerKind::DiscreteSac, obs_dim, 1, &config, seed);
+        if !action.is_discrete() {
+            return Err(Error::InvalidConfig {
+                message: format!("discrete-sac chooses among decisions; action `{}` is continuous", action.name()),
+            });
+        }
+        let state = SacState::initial_for(LearnerKind::DiscreteSac, obs_dim, (1, action.decisions()), &config, seed);
         Self::from_state(obs_dim, 1, config, state)
     }
 
-    /// A learner continuing from `state`; `act_dim` must be 1 (the decision).
+    /// A learner continuing from `state`; `act_dim` must be 1 (the decision). The decision count is
+    /// the width of the state's actor (3: `null-speed-discrete`, 15: `relaxed-discrete`).
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for a bad configuration, an action width other than 1 or a target
-    /// entropy outside `[0, ln 3)`; [`Error::Checkpoint`] when the networks do not fit.
+    /// [`Error::InvalidConfig`] for a bad configuration, an action width other than 1, an actor whose
+    /// width is no discrete kind's or a target entropy outside `[0, ln K)`; [`Error::Checkpoint`] when
+    /// the networks do not fit.
     pub fn from_state(obs_dim: usize, act_dim: usize, config: SacConfig, state: SacState) -> Result<Self> {
         config.validate()?;
-        if act_dim != ActionKind::NullSpeedDiscrete.len(3) {
+        if act_dim != 1 {
             return Err(Error::InvalidConfig {
                 message: format!("discrete-sac chooses one decision, not {act_dim} action components"),
             });
         }
-        let max_entropy = (K as f64).ln();
+        let k = state.actor.shape().output;
+        let action = ActionKind::with_decisions(k).ok_or_else(|| Error::InvalidConfig {
+            message: format!("discrete-sac's actor has {k} outputs; no discrete action kind has {k} decisions"),
+        })?;
+        let max_entropy = (k as f64).ln();
         if !(0.0..max_entropy).contains(&config.target_entropy) {
             return Err(Error::InvalidConfig {
                 message: format!(
-                    "sac.target_entropy = {} must lie in [0, ln 3 = {max_entropy:.4}) nats for discrete-sac",
+                    "sac.target_entropy = {} must lie in [0, ln {k} = {max_entropy:.4}) nats for discrete-sac",
                     config.target_entropy
                 ),
             });
         }
         let h = config.hidden;
-        let (actor_shape, q_shape) = state.check_for(LearnerKind::DiscreteSac, obs_dim, act_dim, h)?;
+        let (actor_shape, q_shape) = state.check_for(LearnerKind::DiscreteSac, obs_dim, (act_dim, k), h)?;
         let b = config.batch_size;
         Ok(Self {
             obs_dim,
+            action,
+            decisions: k,
             batch: Batch::new(b, obs_dim, act_dim),
             actor_work: MlpWork::new(actor_shape, b),
             critic_work: [MlpWork::new(q_shape, b), MlpWork::new(q_shape, b)],
-            actor_one: vec![0.0; 2 * h + K],
-            pi: vec![0.0; b * K],
-            log_pi: vec![0.0; b * K],
-            d_scores: vec![0.0; b * K],
+            actor_one: vec![0.0; 2 * h + k],
+            one_pi: vec![0.0; k],
+            one_log_pi: vec![0.0; k],
+            m: vec![0.0; k],
+            pi: vec![0.0; b * k],
+            log_pi: vec![0.0; b * k],
+            d_scores: vec![0.0; b * k],
             target: vec![0.0; b],
-            dq: [vec![0.0; b * K], vec![0.0; b * K]],
+            dq: [vec![0.0; b * k], vec![0.0; b * k]],
             entropy: vec![0.0; b],
             state,
             learning_rate: config.learning_rate,
@@ -142,7 +160,12 @@ impl DiscreteSac {
         self.state.log_alpha.exp()
     }
 
-    /// The decision for one observation, as the number `s` the environment takes: the highest score's
+    /// The action kind this learner chooses for.
+    pub fn action(&self) -> ActionKind {
+        self.action
+    }
+
+    /// The decision for one observation, as the number the environment takes: the highest score's
     /// when `deterministic`, else a draw from the policy. Allocation-free.
     ///
     /// # Errors
@@ -158,31 +181,31 @@ impl DiscreteSac {
         let (scratch, head) = self.actor_one.split_at_mut(2 * h);
         self.state.actor.forward_one(obs, scratch, head);
         if deterministic {
-            ActionKind::NullSpeedDiscrete.deterministic(head, out);
+            self.action.deterministic(head, out);
             return Ok(());
         }
-        let (mut pi, mut log_pi) = ([0.0f32; K], [0.0f32; K]);
-        softmax(head, &mut pi, &mut log_pi);
+        softmax(head, &mut self.one_pi, &mut self.one_log_pi);
         let u: f32 = self.state.rng.random_range(0.0..1.0);
         let mut cumulative = 0.0;
-        let mut chosen = K - 1;
-        for (k, p) in pi.iter().enumerate() {
+        let mut chosen = self.decisions - 1;
+        for (k, p) in self.one_pi.iter().enumerate() {
             cumulative += p;
             if u < cumulative {
                 chosen = k;
                 break;
             }
         }
-        out[0] = DISCRETE_SPEEDS[chosen] as f32;
+        out[0] = self.action.decision_value(chosen) as f32;
         Ok(())
     }
 
     /// The policy of every row of the actor's last forward pass, with its entropy.
     fn policy_of_batch(&mut self) {
-        for (row, scores) in self.actor_work.y.chunks_exact(K).enumerate() {
-            let (pi, log_pi) = (&mut self.pi[row * K..(row + 1) * K], &mut self.log_pi[row * K..(row + 1) * K]);
+        let k = self.decisions;
+        for (row, scores) in self.actor_work.y.chunks_exact(k).enumerate() {
+            let (pi, log_pi) = (&mut self.pi[row * k..(row + 1) * k], &mut self.log_pi[row * k..(row + 1) * k]);
             softmax(scores, pi, log_pi);
-            self.entropy[row] = -(0..K).map(|k| pi[k] * log_pi[k]).sum::<f32>();
+            self.entropy[row] = -pi.iter().zip(log_pi.iter()).map(|(p, lp)| p * lp).sum::<f32>();
         }
     }
 
@@ -204,6 +227,8 @@ impl DiscreteSac {
         let gamma = self.config.bootstrap_discount() as f32;
         let lr = self.learning_rate;
         let inv_b = 1.0 / b as f32;
+        #[allow(non_snake_case)]
+        let K = self.decisions;
 
         // Target: the soft value of the next state under the policy, from the target critics.
         self.actor_work.x.copy_from_slice(&self.batch.next_obs);
@@ -232,7 +257,7 @@ impl DiscreteSac {
             self.dq[k].fill(0.0);
             let mut loss = 0.0;
             for i in 0..b {
-                let a = decision_index(self.batch.act[i]);
+                let a = self.action.decision_index(Real::from(self.batch.act[i])).min(K - 1);
                 let e = work.y[i * K + a] - self.target[i];
                 loss += e * e;
                 self.dq[k][i * K + a] = 2.0 * e * inv_b;
@@ -242,7 +267,7 @@ impl DiscreteSac {
             self.state.adam[1 + k].step(lr, self.state.critics[k].params_mut(), &work.grad);
         }
 
-        // Actor: the exact expectation over the three decisions against the updated critics.
+        // Actor: the exact expectation over the decisions against the updated critics.
         self.actor_work.x.copy_from_slice(&self.batch.obs);
         self.actor_work.forward(&self.state.actor);
         self.policy_of_batch();
@@ -250,7 +275,7 @@ impl DiscreteSac {
             self.critic_work[k].forward(&self.state.critics[k]);
         }
         let mut actor_loss = 0.0;
-        let mut m = [0.0f32; K];
+        let m = &mut self.m;
         for i in 0..b {
             for (k, mk) in m.iter_mut().enumerate() {
                 *mk = self.critic_work[0].y[i * K + k].min(self.critic_work[1].y[i * K + k]);
@@ -258,7 +283,7 @@ impl DiscreteSac {
             let (pi, log_pi) = (&self.pi[i * K..(i + 1) * K], &self.log_pi[i * K..(i + 1) * K]);
             actor_loss += (0..K).map(|k| pi[k] * (alpha * log_pi[k] - m[k])).sum::<f32>() * inv_b;
             let out = &mut self.d_scores[i * K..(i + 1) * K];
-            policy_score_gradient(pi, log_pi, &m, alpha, out);
+            policy_score_gradient(pi, log_pi, m, alpha, out);
             for g in out.iter_mut() {
                 *g *= inv_b;
             }

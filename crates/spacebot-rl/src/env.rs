@@ -23,8 +23,10 @@ use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
 use spacebot_planner::episodes::{Distribution, Episode};
+use spacebot_planner::cbf::{CbfConfig, Filter, Method};
 use spacebot_planner::{
-    ActionKind, Interface, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter, TaskSpec, Termination, Trace,
+    ActionKind, Interface, NullSpacePolicy, Observation, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter,
+    TaskSpec, Termination, Trace,
 };
 
 use crate::error::{Error, Result};
@@ -49,6 +51,12 @@ pub struct RewardConfig {
     /// Sum `r_o` over links 1..n only (the literal Eq. (15)) instead of every component, base included
     /// (the text: "the base or the links").
     pub links_only: bool,
+    /// Paid in every control period in which the safety filter ([`EnvConfig::filter`]) changed the
+    /// agent's command (0 by default; a cost is negative).
+    pub intervention_penalty: Real,
+    /// Paid in every control period in the relaxed regime times the end-effector's deviation from
+    /// its path in units of the tube's radius, `deviation / delta` (0 by default; a cost is negative).
+    pub deviation_penalty: Real,
 }
 
 impl Default for RewardConfig {
@@ -61,6 +69,8 @@ impl Default for RewardConfig {
             a: -1.0,
             b: 0.0,
             links_only: false,
+            intervention_penalty: 0.0,
+            deviation_penalty: 0.0,
         }
     }
 }
@@ -76,6 +86,8 @@ impl RewardConfig {
             ("lambda_2", self.lambda_2),
             ("collision_penalty", self.collision_penalty),
             ("success_reward", self.success_reward),
+            ("intervention_penalty", self.intervention_penalty),
+            ("deviation_penalty", self.deviation_penalty),
             ("a", self.a),
             ("b", self.b),
         ];
@@ -122,8 +134,59 @@ pub struct EnvConfig {
     pub action_repeat: usize,
     /// The tube's radius `delta`, m (SPEC section 11; 0, the default, is the null-space regime): the
     /// episodes run in the relaxed regime and end by its success rule
-    /// ([`spacebot_planner::relaxed`]). The actions are still `phi_dot` only (`v_dev = 0`).
+    /// ([`spacebot_planner::relaxed`]). Only [`ActionKind::RelaxedDiscrete`] moves the shift; the
+    /// other actions are `phi_dot` only (`v_dev = 0`).
     pub delta: Real,
+    /// Runs every command through the CBF safety filter (`spacebot_planner::cbf`, Dalal et al. 2018's
+    /// safety layer) before the simulator takes it: the agent's command is the filter's nominal, passed
+    /// through unchanged when it keeps every barrier and the tube, else replaced by the nearest command
+    /// that does. The filter adds no return drive of its own ([`ENV_FILTER`]); the agent's actions
+    /// return the shift. Its interventions are counted in [`StepInfo::interventions`] and paid
+    /// [`RewardConfig::intervention_penalty`].
+    pub filter: bool,
+}
+
+/// The filter's settings in the environment: the defaults of the benchmark's `cbf` filter, without
+/// the return drive (`return_gain = 0`), so that a command the agent chose passes through whole.
+pub const ENV_FILTER: CbfConfig = CbfConfig {
+    d_min: 0.002,
+    gamma: 0.3,
+    recovery_margin: 0.001,
+    recovery_gamma: 0.5,
+    w_t: 1e3,
+    return_gain: 0.0,
+    recovery_weight: (1.0, 1.0),
+    tube_weight: (1e3, 1e3),
+    hard_weight: (1e6, 1e6),
+    tube_margin: 1e-5,
+};
+
+/// The agent's command as the filter's nominal policy.
+struct Commanded {
+    phi: JointVector,
+    v_dev: Vec2,
+}
+
+impl NullSpacePolicy for Commanded {
+    fn name(&self) -> &str {
+        "agent"
+    }
+
+    fn act(&mut self, _observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        phi_dot.copy_from(&self.phi);
+        Ok(())
+    }
+
+    fn act_relaxed(
+        &mut self,
+        _observation: &Observation<'_>,
+        phi_dot: &mut JointVector,
+        v_dev: &mut Vec2,
+    ) -> spacebot_planner::Result<()> {
+        phi_dot.copy_from(&self.phi);
+        *v_dev = self.v_dev;
+        Ok(())
+    }
 }
 
 impl Default for EnvConfig {
@@ -136,6 +199,7 @@ impl Default for EnvConfig {
             action: ActionKind::Joint,
             action_repeat: 1,
             delta: 0.0,
+            filter: false,
         }
     }
 }
@@ -155,6 +219,11 @@ pub struct StepInfo {
     pub obstacle_reward: Real,
     /// `r_a` of this step (summed over its control periods).
     pub motion_reward: Real,
+    /// Control periods of this step in which the safety filter changed the agent's command (0
+    /// without [`EnvConfig::filter`]).
+    pub interventions: usize,
+    /// The end-effector's deviation from its path at the end of the step, m.
+    pub deviation: Real,
 }
 
 /// The result of one environment step.
@@ -280,6 +349,9 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     recording: bool,
     /// A component collided earlier in this episode (a scenario that does not stop on collision runs on).
     collided: bool,
+    /// The safety filter around the agent's command ([`EnvConfig::filter`]).
+    filter: Option<Filter<Commanded>>,
+    filtered_phi: JointVector,
 }
 
 impl<S: EpisodeSource> NullSpaceEnv<S> {
@@ -305,7 +377,15 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         let geometry = RobotGeometry::new(scenario.geometry)?;
         let interface =
             Interface { joints: n, state: config.state, action: config.action, action_repeat: config.action_repeat };
+        let filter = if config.filter {
+            let nominal = Commanded { phi: JointVector::zeros(n), v_dev: Vec2::zeros() };
+            Some(Filter::new(Some(nominal), Method::Cbf, ENV_FILTER)?)
+        } else {
+            None
+        };
         Ok(Self {
+            filter,
+            filtered_phi: JointVector::zeros(n),
             simulator: Simulator::new(scenario)?,
             geometry,
             writer: interface.writer(),
@@ -392,6 +472,9 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
     fn start(&mut self, observation: &mut [Real]) -> Result<()> {
         self.done = false;
         self.collided = false;
+        if let Some(filter) = &mut self.filter {
+            filter.reset();
+        }
         self.trace = self.recording.then(|| self.simulator.new_trace());
         if let Some(trace) = &mut self.trace {
             self.simulator.record(trace);
@@ -445,19 +528,32 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         if let Some(index) = action.iter().position(|a| !a.is_finite()) {
             return Err(Error::NonFinite { what: "action", index });
         }
-        let phi_max = self.simulator.scenario().phi_max;
         let safe = self.simulator.scenario().geometry.safe_distance;
         let reward_config = self.config.reward;
         let at_end = self.simulator.scenario().succeeds_at_end();
         let (mut reward, mut obstacle_reward, mut motion_reward) = (0.0, 0.0, 0.0);
         let mut end = None;
         let mut hit = false;
+        let mut interventions = 0;
+        let delta = self.config.delta;
         for _ in 0..self.interface.action_repeat {
-            self.interface.phi_dot(self.simulator.jacobian(), action, phi_max, &mut self.phi)?;
+            let observed = self.simulator.observation();
+            let mut v_dev = self.interface.command(&observed, action, &mut self.phi)?;
+            let mut intervened = false;
+            if let Some(filter) = &mut self.filter {
+                let before = filter.filter_counts().interventions;
+                let nominal = filter.nominal_mut().expect("the environment's filter has a nominal");
+                nominal.phi.copy_from(&self.phi);
+                nominal.v_dev = v_dev;
+                filter.act_relaxed(&observed, &mut self.filtered_phi, &mut v_dev)?;
+                self.phi.copy_from(&self.filtered_phi);
+                intervened = filter.filter_counts().interventions > before;
+            }
+            interventions += usize::from(intervened);
             // Eq. (16) with N_f at the state the action is taken in.
             self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
             let motion = -self.null_motion.norm();
-            let period = self.simulator.advance(&self.phi)?;
+            let period = self.simulator.advance_relaxed(&self.phi, v_dev)?;
             if let Some(trace) = &mut self.trace {
                 self.simulator.record(trace);
             }
@@ -471,6 +567,12 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
                 _ => 0.0,
             };
             reward += reward_config.lambda_1 * obstacle + reward_config.lambda_2 * motion + penalty;
+            if intervened {
+                reward += reward_config.intervention_penalty;
+            }
+            if delta > 0.0 && reward_config.deviation_penalty != 0.0 {
+                reward += reward_config.deviation_penalty * self.simulator.deviation() / delta;
+            }
             obstacle_reward += obstacle;
             motion_reward += motion;
             if end.is_some() {
@@ -493,6 +595,8 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
             steps: self.simulator.steps(),
             obstacle_reward,
             motion_reward,
+            interventions,
+            deviation: self.simulator.deviation(),
         };
         self.write_observation(observation)?;
         Ok(Transition { reward, terminated, truncated, info })

@@ -152,19 +152,21 @@ impl SacState {
     /// `seed` (then two target networks, drawn and overwritten by the critics, as the candle learner
     /// draws them), zero optimiser moments, `alpha` at its initial value.
     pub fn initial(obs_dim: usize, act_dim: usize, config: &SacConfig, seed: u64) -> Self {
-        Self::initial_for(LearnerKind::HandWritten, obs_dim, act_dim, config, seed)
+        Self::initial_for(LearnerKind::HandWritten, obs_dim, (act_dim, 0), config, seed)
     }
 
-    /// The widths of the actor and of each critic for a learner of `kind`: a Gaussian actor (`obs ->
-    /// 2 act`: mean, log std) and critics of a state and an action (`obs + act -> 1`), or for
-    /// [`LearnerKind::DiscreteSac`] a categorical actor (`obs -> 3` scores) and critics of a state
-    /// giving one value per decision (`obs -> 3`).
-    pub fn shapes(kind: LearnerKind, obs_dim: usize, act_dim: usize, hidden: usize) -> (MlpShape, MlpShape) {
+    /// The widths of the actor and of each critic for a learner of `kind` and an action of `(act_dim,
+    /// decisions)` (the action's width, and its number of decisions, [`crate::ActionKind::decisions`],
+    /// 0 for a continuous one): a Gaussian actor (`obs -> 2 act`: mean, log std) and critics of a state
+    /// and an action (`obs + act -> 1`), or for [`LearnerKind::DiscreteSac`] a categorical actor (`obs
+    /// -> decisions` scores) and critics of a state giving one value per decision (`obs -> decisions`).
+    pub fn shapes(kind: LearnerKind, obs_dim: usize, action: (usize, usize), hidden: usize) -> (MlpShape, MlpShape) {
+        let (act_dim, decisions) = action;
         match kind {
-            LearnerKind::DiscreteSac => {
-                let k = spacebot_planner::DISCRETE_SPEEDS.len();
-                (MlpShape { input: obs_dim, hidden, output: k }, MlpShape { input: obs_dim, hidden, output: k })
-            }
+            LearnerKind::DiscreteSac => (
+                MlpShape { input: obs_dim, hidden, output: decisions },
+                MlpShape { input: obs_dim, hidden, output: decisions },
+            ),
             _ => (
                 MlpShape { input: obs_dim, hidden, output: 2 * act_dim },
                 MlpShape { input: obs_dim + act_dim, hidden, output: 1 },
@@ -173,9 +175,15 @@ impl SacState {
     }
 
     /// [`SacState::initial`] for a learner of `kind` ([`SacState::shapes`]).
-    pub fn initial_for(kind: LearnerKind, obs_dim: usize, act_dim: usize, config: &SacConfig, seed: u64) -> Self {
+    pub fn initial_for(
+        kind: LearnerKind,
+        obs_dim: usize,
+        action: (usize, usize),
+        config: &SacConfig,
+        seed: u64,
+    ) -> Self {
         let mut rng = TrainRng::seed_from_u64(seed);
-        let (actor_shape, q_shape) = Self::shapes(kind, obs_dim, act_dim, config.hidden);
+        let (actor_shape, q_shape) = Self::shapes(kind, obs_dim, action, config.hidden);
         let actor = Mlp::init(actor_shape, &mut rng);
         let q1 = Mlp::init(q_shape, &mut rng);
         let q2 = Mlp::init(q_shape, &mut rng);
@@ -228,7 +236,7 @@ impl SacState {
     /// # Errors
     /// [`Error::Checkpoint`] naming the widths otherwise.
     pub fn check(&self, obs_dim: usize, act_dim: usize, hidden: usize) -> Result<(MlpShape, MlpShape)> {
-        self.check_for(LearnerKind::HandWritten, obs_dim, act_dim, hidden)
+        self.check_for(LearnerKind::HandWritten, obs_dim, (act_dim, 0), hidden)
     }
 
     /// [`SacState::check`] for a learner of `kind` ([`SacState::shapes`]).
@@ -239,10 +247,11 @@ impl SacState {
         &self,
         kind: LearnerKind,
         obs_dim: usize,
-        act_dim: usize,
+        action: (usize, usize),
         hidden: usize,
     ) -> Result<(MlpShape, MlpShape)> {
-        let (actor_shape, q_shape) = Self::shapes(kind, obs_dim, act_dim, hidden);
+        let (actor_shape, q_shape) = Self::shapes(kind, obs_dim, action, hidden);
+        let act_dim = action.0;
         let nets_fit =
             self.actor.shape() == actor_shape && self.critics.iter().chain(&self.targets).all(|q| q.shape() == q_shape);
         let lens = [actor_shape.len(), q_shape.len(), q_shape.len(), 1];

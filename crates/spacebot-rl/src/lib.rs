@@ -52,14 +52,14 @@ pub use discrete::DiscreteSac;
 #[cfg(feature = "training")]
 pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
 pub use env::{
-    DistributionSource, EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo,
-    Transition,
+    DistributionSource, ENV_FILTER, EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig,
+    StepInfo, Transition,
 };
 pub use error::{Error, Result};
 #[cfg(feature = "training")]
 pub use learner::{GuideTerm, Learner, SacState, UpdateStats};
 pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
-pub use model::{ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, ModelInfo, ModelPolicy};
+pub use model::{ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy};
 #[cfg(feature = "training")]
 pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};
 #[cfg(feature = "training")]

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_planner::{ActionKind, Interface, NullSpacePolicy, Observation, StateKind, StateWriter, scale_into};
 
 use crate::error::{Error, Result};
@@ -416,6 +416,14 @@ impl ModelPolicy {
             return Err(Error::InvalidConfig { message: "an ensemble needs at least one member".into() });
         };
         let reference = first.info();
+        if members.len() > 1 && reference.action == ActionKind::RelaxedDiscrete {
+            // The median of decision indices is not a decision anyone voted for.
+            return Err(Error::InvalidConfig {
+                message: "a median ensemble of `relaxed-discrete` agents is not defined: their decisions are \
+                          indices, not speeds"
+                    .into(),
+            });
+        }
         for (k, m) in members.iter().enumerate().skip(1) {
             let info = m.info();
             let differs = if info.interface() != reference.interface() {
@@ -543,14 +551,44 @@ impl NullSpacePolicy for ModelPolicy {
     }
 
     fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        self.decide(observation, phi_dot.len())?;
+        let phi_max = self.info.phi_max.min(observation.phi_max);
+        self.info.action.phi_dot(observation.jacobian, &self.action, phi_max, phi_dot)
+    }
+
+    /// As [`NullSpacePolicy::act`], with the shift rate of a relaxed action
+    /// ([`spacebot_planner::ActionKind::v_dev`]; zero for the others).
+    fn act_relaxed(
+        &mut self,
+        observation: &Observation<'_>,
+        phi_dot: &mut JointVector,
+        v_dev: &mut Vec2,
+    ) -> spacebot_planner::Result<()> {
+        self.act(observation, phi_dot)?;
+        *v_dev = self.info.action.v_dev(&self.action, observation.shift, observation.step.dt);
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.held = 0;
+    }
+
+    fn decision_period(&self) -> usize {
+        self.info.action_repeat
+    }
+}
+
+impl ModelPolicy {
+    /// Takes a new decision into `self.action` when one is due (every `action_repeat` periods).
+    fn decide(&mut self, observation: &Observation<'_>, asked: usize) -> spacebot_planner::Result<()> {
         let policy_error = |message: String| spacebot_planner::Error::Policy { policy: self.name.clone(), message };
         let joints = self.info.interface().joints;
-        if observation.robot.joints() != joints || phi_dot.len() != joints {
+        if observation.robot.joints() != joints || asked != joints {
             return Err(policy_error(format!(
                 "the model drives {} joints; the robot has {} and asks for {}",
                 joints,
                 observation.robot.joints(),
-                phi_dot.len()
+                asked
             )));
         }
         if self.held == 0 {
@@ -564,18 +602,17 @@ impl NullSpacePolicy for ModelPolicy {
             }
         }
         self.held = (self.held + 1) % self.info.action_repeat;
-        let phi_max = self.info.phi_max.min(observation.phi_max);
-        self.info.action.phi_dot(observation.jacobian, &self.action, phi_max, phi_dot)
-    }
-
-    fn reset(&mut self) {
-        self.held = 0;
-    }
-
-    fn decision_period(&self) -> usize {
-        self.info.action_repeat
+        Ok(())
     }
 }
+
+/// The provenance key that says a model was trained inside the environment's safety filter
+/// ([`crate::EnvConfig::filter`]), and its one value: a deployment runs it inside the same filter
+/// ([`crate::ENV_FILTER`]).
+pub const FILTER_KEY: &str = "filter";
+
+/// The value of [`FILTER_KEY`] for the CBF filter.
+pub const FILTER_CBF: &str = "cbf";
 
 /// The `format` field of every `ensemble.json`.
 pub const ENSEMBLE_FORMAT: &str = "spacebot-ensemble";

@@ -10,7 +10,7 @@ fn untrained_agent(interface: Interface) -> ModelPolicy {
     // A discrete action's actor scores the three decisions (discrete SAC's); the others are Gaussian.
     let actor = if interface.action.is_discrete() {
         let config = SacConfig { target_entropy: 0.4, ..SacConfig::default() };
-        spacebot_rl::DiscreteSac::new(interface.obs_dim(), config, 3).unwrap().state().actor.clone()
+        spacebot_rl::DiscreteSac::new(interface.obs_dim(), interface.action, config, 3).unwrap().state().actor.clone()
     } else {
         Sac::new(interface.obs_dim(), interface.act_dim(), SacConfig::default(), 3).unwrap().actor().clone()
     };

@@ -28,6 +28,7 @@ fn gradients(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacl
         scenario: &spacebot_planner::Scenario::paper_dynamic(),
         tube: 0.0,
         shift: spacebot_dyn::math::Vec2::zeros(),
+        v_dev: spacebot_dyn::math::Vec2::zeros(),
     };
     let mut phi = JointVector::zeros(robot.joints());
     let mut analytic = Gpm::with_method(GpmConfig::default(), robot.joints(), GradientMethod::Analytic);

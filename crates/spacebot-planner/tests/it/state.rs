@@ -31,6 +31,7 @@ fn write(robot: &FreeFloatingRobot, state: &RobotState, obstacles: &[Obstacle], 
         scenario: &scenario,
         tube: 0.0,
         shift: spacebot_dyn::math::Vec2::zeros(),
+        v_dev: spacebot_dyn::math::Vec2::zeros(),
     };
     let mut writer = StateWriter::new(kind, robot.joints());
     let mut out = vec![f64::NAN; writer.len()];

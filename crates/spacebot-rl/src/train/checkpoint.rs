@@ -156,7 +156,7 @@ impl Checkpoint {
         let config = body.config;
         config.validate()?;
         let (od, ad, h) = (body.obs_dim, body.act_dim, config.sac.hidden);
-        let (actor_shape, q_shape) = SacState::shapes(config.learner, od, ad, h);
+        let (actor_shape, q_shape) = SacState::shapes(config.learner, od, (ad, config.action.decisions()), h);
         let net = |name: &str, shape: MlpShape| -> Result<Mlp> {
             Mlp::from_params(shape, file.get(name, &[shape.len()])?)
                 .map_err(|e| bad(format!("{}: {name}: {e}", tensors.display())))

@@ -73,6 +73,10 @@ pub struct EpochRow {
     pub free_success: Option<Real>,
     /// Oracle ceiling of the fixed `free` set.
     pub free_ceiling: Option<Real>,
+    /// The share of the epoch's training control periods in which the safety filter changed the
+    /// agent's command (0 without [`TrainConfig::filter`]).
+    #[serde(default)]
+    pub train_interventions: Real,
 }
 
 impl EpochRow {
@@ -85,7 +89,7 @@ impl EpochRow {
         for j in 1..=joints {
             h.push_str(&format!(",q_m0_{j}_deg"));
         }
-        h.push_str(",free_success,free_ceiling");
+        h.push_str(",free_success,free_ceiling,train_interventions");
         h
     }
 
@@ -112,7 +116,7 @@ impl EpochRow {
         for q in &self.q_m0_deg {
             line.push_str(&format!(",{q}"));
         }
-        line.push_str(&format!(",{},{}", opt(self.free_success), opt(self.free_ceiling)));
+        line.push_str(&format!(",{},{},{}", opt(self.free_success), opt(self.free_ceiling), self.train_interventions));
         line
     }
 }
@@ -183,6 +187,12 @@ pub struct EpochSums {
     pub train_return: f64,
     /// Training episodes that ended in success.
     pub successes: u64,
+    /// Control periods of the training episodes.
+    #[serde(default)]
+    pub periods: u64,
+    /// Of those, the ones in which the safety filter changed the agent's command.
+    #[serde(default)]
+    pub interventions: u64,
 }
 
 impl EpochSums {
@@ -200,20 +210,21 @@ pub struct BehaviourPolicy {
     config: ExploreConfig,
     /// Decisions the current exploration step still holds its action for.
     left: usize,
-    /// Uniform actions are uniform over the three decisions of `null-speed-discrete`.
-    discrete: bool,
+    /// Uniform actions are uniform over the decisions of this discrete action kind.
+    discrete: Option<crate::ActionKind>,
 }
 
 impl BehaviourPolicy {
     /// The behaviour of `config`.
     pub fn new(config: ExploreConfig) -> Self {
-        Self { config, left: 0, discrete: false }
+        Self { config, left: 0, discrete: None }
     }
 
-    /// The same behaviour for a discrete action: a uniform action is one of the decisions, each with
-    /// probability 1/3 (a uniform number in `[-1, 1]` would round to standing still half the time).
-    pub fn discrete(self) -> Self {
-        Self { discrete: true, ..self }
+    /// The same behaviour for the discrete action `action`: a uniform action is one of its decisions,
+    /// each with probability `1 / K` (a uniform number in `[-1, 1]` would round to standing still half
+    /// the time).
+    pub fn discrete(self, action: crate::ActionKind) -> Self {
+        Self { discrete: action.is_discrete().then_some(action), ..self }
     }
 
     /// Forgets a held exploration action (the start of an episode).
@@ -238,9 +249,8 @@ impl BehaviourPolicy {
         } else if !warm || (epsilon > 0.0 && learner.rng_mut().random_range(0.0..1.0) < epsilon) {
             let rng = learner.rng_mut();
             for a in action.iter_mut() {
-                *a = if self.discrete {
-                    let speeds = spacebot_planner::DISCRETE_SPEEDS;
-                    speeds[rng.random_range(0..speeds.len())] as f32
+                *a = if let Some(kind) = self.discrete {
+                    kind.decision_value(rng.random_range(0..kind.decisions())) as f32
                 } else {
                     rng.random_range(-1.0f32..1.0)
                 };
@@ -342,6 +352,9 @@ fn derive_seed(seed: u64, purpose: Purpose, epoch: usize, index: usize) -> u64 {
 /// Mixed into an episode's seed to decide whether a random-init episode is a moving one.
 const MOVING_SALT: u64 = 0x6d6f_7669_6e67_0001;
 
+/// Mixed into an episode's seed to draw its obstacle count ([`TrainConfig::mixed_obstacles`]).
+const OBSTACLES_SALT: u64 = 0x6f62_7374_6163_6c65;
+
 impl Trainer {
     /// A fresh run with the paper's robot.
     ///
@@ -352,7 +365,8 @@ impl Trainer {
         let env = Self::environment(&config)?;
         let obs_dim = env.observation_len();
         let act_dim = env.action_len();
-        let state = SacState::initial_for(config.learner, obs_dim, act_dim, &config.sac, config.seed);
+        let action = (act_dim, config.action.decisions());
+        let state = SacState::initial_for(config.learner, obs_dim, action, &config.sac, config.seed);
         let learner = crate::learner::build(config.learner, obs_dim, act_dim, config.sac.clone(), state)?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
         let joints = env.simulator().robot().joints();
@@ -384,7 +398,8 @@ impl Trainer {
             state: config.state,
             action: config.action,
             action_repeat: config.action_repeat,
-            delta: 0.0,
+            delta: spacebot_planner::relaxed::delta_from_mm(config.tube_mm)?,
+            filter: config.filter,
         };
         NullSpaceEnv::new(env_config, FixedEpisode::hold(start, Vec::new()))
     }
@@ -406,7 +421,7 @@ impl Trainer {
             learner.set_guide_term(GuideTerm { weight: config.guide.weight, batch: config.guide.batch });
         }
         let behaviour = if config.action.is_discrete() {
-            BehaviourPolicy::new(config.explore.clone()).discrete()
+            BehaviourPolicy::new(config.explore.clone()).discrete(config.action)
         } else {
             BehaviourPolicy::new(config.explore.clone())
         };
@@ -559,13 +574,23 @@ impl Trainer {
         provenance.insert("state".into(), self.config.state.name().into());
         provenance.insert("action".into(), self.config.action.name().into());
         provenance.insert("action_repeat".into(), self.config.action_repeat.to_string());
+        if self.config.tube_mm > 0.0 {
+            provenance.insert("tube_mm".into(), self.config.tube_mm.to_string());
+        }
+        if self.config.filter {
+            provenance.insert(crate::model::FILTER_KEY.into(), crate::model::FILTER_CBF.into());
+        }
         ActorModel::new(actor.clone(), self.env.interface(), self.scale.clone(), phi_max, provenance)
     }
 
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
     fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode> {
         let (robot, geometry) = (self.env.simulator().robot(), self.env.geometry());
-        let k = self.config.obstacles;
+        let k = if self.config.mixed_obstacles {
+            1 + StdRng::seed_from_u64(seed ^ OBSTACLES_SALT).random_range(0..self.config.obstacles)
+        } else {
+            self.config.obstacles
+        };
         match self.config.strategy {
             Strategy::RandomInit => {
                 // The share of moving episodes is drawn from the episode's own seed (no draw at 0).
@@ -623,6 +648,7 @@ impl Trainer {
             let step = (self.obs_f.as_slice(), self.action.as_slice(), t.reward);
             self.writer.store(step, &self.next_obs_f, (t.terminated, t.truncated), &mut self.buffer)?;
             self.progress.env_steps += 1;
+            self.progress.epoch_sums.interventions += t.info.interventions as u64;
             total += t.reward;
             if self.behaviour.warmed_up(self.progress.env_steps) && self.buffer.len() >= self.config.sac.batch_size {
                 for _ in 0..self.config.sac.gradient_steps {
@@ -636,6 +662,7 @@ impl Trainer {
             }
             std::mem::swap(&mut self.obs_f, &mut self.next_obs_f);
             if t.terminated || t.truncated {
+                self.progress.epoch_sums.periods += t.info.steps as u64;
                 return Ok((total, t.info.success));
             }
         }
@@ -773,6 +800,7 @@ impl Trainer {
             q_m0_deg: self.progress.q_m0.iter().map(|q| q.to_degrees()).collect(),
             free_success,
             free_ceiling,
+            train_interventions: sums.interventions as Real / sums.periods.max(1) as Real,
         };
         self.progress.epochs_done = epoch;
         self.progress.episode_in_epoch = 0;

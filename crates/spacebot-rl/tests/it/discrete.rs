@@ -63,7 +63,7 @@ fn a_one_state_bandit_is_learned_values_and_all() {
         learning_rate: 3e-3,
         ..SacConfig::default()
     };
-    let mut learner = DiscreteSac::new(2, config, 5).unwrap();
+    let mut learner = DiscreteSac::new(2, ActionKind::NullSpeedDiscrete, config, 5).unwrap();
     let mut buffer = ReplayBuffer::new(2, 1, 3000);
     let obs = [0.5f32, -0.25];
     let rewards = [-1.0f32, 1.0, 0.0];

@@ -10,6 +10,7 @@ mod distil;
 mod durability;
 mod ensemble;
 mod env;
+mod relaxed_agent;
 mod sac;
 mod train;
 mod vector;
