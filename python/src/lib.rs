@@ -776,9 +776,7 @@ impl NullSpacePolicy for CallablePolicy {
                     let decisions = self.action.decisions();
                     return match usize::try_from(k).ok().filter(|k| *k < decisions) {
                         Some(k) => Ok(vec![self.action.decision_value(k)]),
-                        None => Err(SpacebotError::new_err(format!(
-                            "decision index {k} is not one of 0..{decisions}"
-                        ))),
+                        None => Err(SpacebotError::new_err(format!("decision index {k} is not one of 0..{decisions}"))),
                     };
                 }
                 out.extract::<Vec<Real>>()

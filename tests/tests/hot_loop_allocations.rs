@@ -70,6 +70,39 @@ fn a_control_step_with_distances_does_not_allocate() {
 }
 
 #[test]
+fn a_relaxed_environment_step_inside_the_filter_does_not_allocate() {
+    use spacebot_planner::episodes::Distribution;
+    use spacebot_rl::{ActionKind, DistributionSource, EnvConfig, Environment, NullSpaceEnv, StateKind};
+    // The relaxed agent's environment: the 15 decisions, the relaxed state, the CBF filter around the
+    // command, a moving episode in a 10 mm tube. After the first step (the filter's buffers), none.
+    let config = EnvConfig {
+        state: StateKind::RelaxedMotion,
+        action: ActionKind::RelaxedDiscrete,
+        action_repeat: 5,
+        delta: 0.01,
+        filter: true,
+        ..EnvConfig::default()
+    };
+    let source = DistributionSource { distribution: Distribution::Moving, obstacles: 2 };
+    let mut env = NullSpaceEnv::new(config, source).unwrap();
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(3, &mut obs).unwrap();
+    let still = [ActionKind::relaxed_index(0, 0) as f64];
+    env.step(&still, &mut obs).unwrap();
+    let (before, mut interventions) = (allocations(), 0);
+    for _ in 0..60 {
+        let t = env.step(&still, &mut obs).unwrap();
+        interventions += t.info.interventions;
+        if t.terminated || t.truncated {
+            break;
+        }
+    }
+    let after = allocations();
+    assert!(interventions > 0, "the filter acted");
+    assert_eq!(after - before, 0, "the relaxed environment allocated {} times", after - before);
+}
+
+#[test]
 fn a_closed_loop_step_with_gpm_and_an_environment_step_do_not_allocate() {
     use spacebot_bench::{Gpm, GpmConfig};
     use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};

@@ -250,11 +250,16 @@ impl StateWriter {
                 observation.v_dev.x,
                 observation.v_dev.y,
             ]);
-            let (d_s, range, t) = (observation.safe_distance, observation.scenario.geometry.sensing_range, observation.time);
+            let (d_s, range, t) =
+                (observation.safe_distance, observation.scenario.geometry.sensing_range, observation.time);
             for (i, c) in observation.clearances.components().iter().enumerate() {
-                let nearest = c.nearest.and_then(|j| Some((observation.obstacles.get(j)?, observation.scenario.obstacles.get(j)?)));
+                let nearest = c
+                    .nearest
+                    .and_then(|j| Some((observation.obstacles.get(j)?, observation.scenario.obstacles.get(j)?)));
                 let (time, miss) = match nearest {
-                    Some((obstacle, spec)) => closest_approach(c.robot_point, obstacle.center, spec.motion.velocity(t), obstacle.radius),
+                    Some((obstacle, spec)) => {
+                        closest_approach(c.robot_point, obstacle.center, spec.motion.velocity(t), obstacle.radius)
+                    }
                     None => (0.0, range),
                 };
                 out[tube + 5 + 2 * i] = time;
@@ -271,7 +276,8 @@ impl StateWriter {
 pub fn closest_approach(point: Vec2, center: Vec2, velocity: Vec2, radius: Real) -> (Real, Real) {
     let relative = center - point;
     let speed2 = velocity.norm_squared();
-    let time = if speed2 > 0.0 { (-relative.dot(&velocity) / speed2).clamp(0.0, CLOSEST_APPROACH_HORIZON) } else { 0.0 };
+    let time =
+        if speed2 > 0.0 { (-relative.dot(&velocity) / speed2).clamp(0.0, CLOSEST_APPROACH_HORIZON) } else { 0.0 };
     (time, (relative + velocity * time).norm() - radius)
 }
 

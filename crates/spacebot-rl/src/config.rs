@@ -413,8 +413,10 @@ impl TrainConfig {
         }
         let discrete_action = self.action.is_discrete();
         if discrete_action != (self.learner == LearnerKind::DiscreteSac) {
-            return bad("learner = \"discrete-sac\" and a discrete action (\"null-speed-discrete\", \"relaxed-discrete\") \
-                 go together");
+            return bad(
+                "learner = \"discrete-sac\" and a discrete action (\"null-speed-discrete\", \"relaxed-discrete\") \
+                 go together",
+            );
         }
         if discrete_action && g.on() {
             return bad("the oracle's guidance regresses a continuous action; it does not apply to discrete-sac");

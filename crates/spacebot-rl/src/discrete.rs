@@ -29,8 +29,8 @@ use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
 use crate::sac::{SacConfig, finish_update};
 use crate::{ActionKind, LearnerKind};
-use spacebot_dyn::math::Real;
 use rand::RngExt;
+use spacebot_dyn::math::Real;
 
 /// Writes `softmax(scores)` into `pi` and its logarithm into `log_pi` (stable: the largest score is
 /// subtracted first).

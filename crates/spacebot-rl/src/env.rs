@@ -22,8 +22,8 @@ use rand::{RngExt, SeedableRng};
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::{Clearances, RobotGeometry};
-use spacebot_planner::episodes::{Distribution, Episode};
 use spacebot_planner::cbf::{CbfConfig, Filter, Method};
+use spacebot_planner::episodes::{Distribution, Episode};
 use spacebot_planner::{
     ActionKind, Interface, NullSpacePolicy, Observation, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter,
     TaskSpec, Termination, Trace,

@@ -59,7 +59,9 @@ pub use error::{Error, Result};
 #[cfg(feature = "training")]
 pub use learner::{GuideTerm, Learner, SacState, UpdateStats};
 pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
-pub use model::{ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy};
+pub use model::{
+    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy,
+};
 #[cfg(feature = "training")]
 pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};
 #[cfg(feature = "training")]

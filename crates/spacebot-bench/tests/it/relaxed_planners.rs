@@ -164,3 +164,75 @@ fn bad_settings_are_refused_and_the_planners_have_names() {
     assert_eq!(policies::uses_oracle("relaxed-clairvoyant"), Some(true));
     assert_eq!(policies::uses_oracle("mpc"), Some(false));
 }
+
+#[test]
+fn a_relaxed_agent_trained_inside_the_filter_deploys_inside_it_and_ends_as_in_training() {
+    use spacebot_rl::{
+        ActionKind, DistributionSource, EnvConfig, Environment, LearnerKind, ModelPolicy, NullSpaceEnv, SacConfig,
+        StateKind, Strategy, TrainConfig, Trainer,
+    };
+    let config = TrainConfig {
+        strategy: Strategy::RandomInit,
+        seed: 4,
+        epochs: 1,
+        episodes_per_epoch: 2,
+        test_episodes: 1,
+        max_steps: 40,
+        free_eval_every: 0,
+        moving_fraction: 1.0,
+        tube_mm: 10.0,
+        filter: true,
+        state: StateKind::RelaxedMotion,
+        action: ActionKind::RelaxedDiscrete,
+        action_repeat: 5,
+        learner: LearnerKind::DiscreteSac,
+        sac: SacConfig { hidden: 16, batch_size: 16, buffer_size: 200, target_entropy: 1.0, ..SacConfig::default() },
+        ..TrainConfig::default()
+    };
+    let mut trainer = Trainer::new(config).unwrap();
+    trainer.run_epoch(None, &std::sync::atomic::AtomicBool::new(false)).unwrap();
+    let dir = std::env::temp_dir().join(format!("spacebot-relaxed-deploy-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    trainer.save(&dir, "test").unwrap();
+    let name = format!("model:{}", dir.display());
+    let mut deployed = policies::by_name(&name, 3).unwrap();
+    assert_eq!(deployed.name(), name, "the filter keeps the agent's name");
+    let mut bare = ModelPolicy::load(&dir).unwrap();
+    // The environment the agent trained in and the simulator's closed loop with the deployed policy:
+    // the same end, the same time, the same clearance, on episodes where the filter acts.
+    let env_config = EnvConfig {
+        max_steps: 600,
+        state: StateKind::RelaxedMotion,
+        action: ActionKind::RelaxedDiscrete,
+        action_repeat: 5,
+        delta: TUBE,
+        filter: true,
+        ..EnvConfig::default()
+    };
+    let source = DistributionSource { distribution: Distribution::Moving, obstacles: 1 };
+    let mut env = NullSpaceEnv::new(env_config, source).unwrap();
+    let mut obs = vec![0.0; env.observation_len()];
+    let mut action = [0.0f32];
+    let mut acted = 0;
+    for seed in 0..3 {
+        env.reset(seed, &mut obs).unwrap();
+        let scenario = env.simulator().scenario().clone();
+        let (mut interventions, mut end) = (0, None);
+        loop {
+            bare.action(&obs, &mut action).unwrap();
+            let t = env.step(&[f64::from(action[0])], &mut obs).unwrap();
+            interventions += t.info.interventions;
+            if t.terminated || t.truncated {
+                end = Some((t.info.success, t.info.collision, env.simulator().steps()));
+                break;
+            }
+        }
+        let (outcome, _) = Simulator::new(scenario).unwrap().run(&mut deployed).unwrap();
+        let (success, collision, steps) = end.unwrap();
+        assert_eq!((outcome.success(), outcome.collided(), outcome.steps), (success, collision, steps), "seed {seed}");
+        assert_eq!(deployed.filter_counts().interventions, interventions, "seed {seed}");
+        acted += interventions;
+    }
+    assert!(acted > 0, "the filter acted in some episode");
+    let _ = std::fs::remove_dir_all(&dir);
+}

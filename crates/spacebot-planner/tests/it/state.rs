@@ -206,3 +206,61 @@ fn the_motion_state_reads_the_obstacles_clearance_rates_and_the_tasks_progress()
     let s = write(&robot, &state, &obstacles, StateKind::NullSpaceMotion);
     assert!(s[22..].iter().all(|v| *v == 0.0), "{:?}", &s[22..]);
 }
+
+#[test]
+fn the_relaxed_state_carries_the_tube_and_each_components_closest_approach() {
+    use spacebot_planner::episodes::{Distribution, generate};
+    use spacebot_planner::{CLOSEST_APPROACH_HORIZON, Simulator};
+    let description = ParameterSet::Paper.description();
+    let robot = FreeFloatingRobot::new(description.clone()).unwrap();
+    let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
+    let set = generate(&robot, &geometry, Distribution::Moving, 3, 2, 17).unwrap();
+    let mut checked = 0;
+    for episode in &set.episodes {
+        let scenario = episode.scenario(&description, 600).with_delta(0.01).unwrap();
+        let mut sim = Simulator::new(scenario).unwrap();
+        let v_dev = spacebot_dyn::math::Vec2::new(0.01, -0.005);
+        // The shift moves for the last 5 of 30 periods: 5 mm along x, -2.5 mm along y, inside the tube.
+        for k in 0..30 {
+            let rate = if k < 25 { spacebot_dyn::math::Vec2::zeros() } else { v_dev };
+            sim.advance_relaxed(&JointVector::zeros(3), rate).unwrap();
+        }
+        let o = sim.observation();
+        let (mut motion, mut relaxed) =
+            (StateWriter::new(StateKind::NullSpaceMotion, 3), StateWriter::new(StateKind::RelaxedMotion, 3));
+        let (mut a, mut b) = (vec![0.0; motion.len()], vec![0.0; relaxed.len()]);
+        motion.write(&o, &mut a).unwrap();
+        relaxed.write(&o, &mut b).unwrap();
+        assert_eq!(b.len(), 40);
+        assert_eq!(&b[..a.len()], &a[..], "the relaxed state extends the motion state");
+        let tube = a.len();
+        assert_eq!(b[tube], 0.01);
+        assert!((b[tube + 1] - 0.005).abs() < 1e-12 && (b[tube + 2] + 0.0025).abs() < 1e-12, "{:?}", &b[tube..]);
+        assert_eq!(&b[tube + 3..tube + 5], &[0.01, -0.005]);
+        let (low, high) =
+            StateKind::RelaxedMotion.bounds(robot.q_min().as_slice(), robot.q_max().as_slice(), 0.1, 0.02);
+        assert!(b.iter().zip(low.iter().zip(&high)).all(|(x, (l, h))| l <= x && x <= h));
+        // Each component's closest approach against a brute-force search of the obstacle's straight
+        // path at its present velocity, 0.1 ms apart over the horizon.
+        for (i, c) in o.clearances.components().iter().enumerate() {
+            let Some(j) = c.nearest else { continue };
+            let (center, radius) = (o.obstacles[j].center, o.obstacles[j].radius);
+            let velocity = o.scenario.obstacles[j].motion.velocity(o.time);
+            let (mut best_t, mut best_d) = (0.0, Real::INFINITY);
+            let steps = (CLOSEST_APPROACH_HORIZON / 1e-4) as usize;
+            for k in 0..=steps {
+                let t = k as Real * 1e-4;
+                let d = (center + velocity * t - c.robot_point).norm() - radius;
+                if d < best_d {
+                    (best_t, best_d) = (t, d);
+                }
+            }
+            let (time, margin) = (b[tube + 5 + 2 * i], b[tube + 6 + 2 * i]);
+            assert!((time - best_t).abs() < 2e-4, "component {i}: t* {time} vs {best_t}");
+            let expected = (best_d.clamp(0.0, 0.1) - 0.02) / 0.02;
+            assert!((margin - expected).abs() < 1e-6, "component {i}: margin {margin} vs {expected}");
+            checked += 1;
+        }
+    }
+    assert!(checked >= 6, "only {checked} components had an obstacle in range");
+}

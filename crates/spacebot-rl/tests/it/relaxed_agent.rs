@@ -160,7 +160,8 @@ fn the_intervention_penalty_is_paid_per_intervened_period() {
     let mut free = relaxed_env(true);
     let mut config = priced.config().clone();
     config.reward.intervention_penalty = -0.5;
-    priced = NullSpaceEnv::new(config, DistributionSource { distribution: Distribution::Moving, obstacles: 1 }).unwrap();
+    priced =
+        NullSpaceEnv::new(config, DistributionSource { distribution: Distribution::Moving, obstacles: 1 }).unwrap();
     let mut obs = vec![0.0; free.observation_len()];
     priced.reset(2, &mut obs).unwrap();
     free.reset(2, &mut obs).unwrap();
