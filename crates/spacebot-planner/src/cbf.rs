@@ -77,6 +77,10 @@ pub struct CbfConfig {
     pub hard_weight: (Real, Real),
     /// The margin the tube's polygon keeps inside `delta`, besides the tracking error, m.
     pub tube_margin: Real,
+    /// Whether the recovery barrier drives the clearances up in the hold task (true: the filter
+    /// clears a static obstacle itself). False leaves a safety layer only: the hard barriers, the
+    /// tube and the bounds, so that the nominal's progress is its own (the RL environment's filter).
+    pub recover: bool,
 }
 
 impl Default for CbfConfig {
@@ -92,6 +96,7 @@ impl Default for CbfConfig {
             tube_weight: (1e3, 1e3),
             hard_weight: (1e6, 1e6),
             tube_margin: 1e-5,
+            recover: true,
         }
     }
 }
@@ -594,7 +599,7 @@ impl<P: NullSpacePolicy> Filter<P> {
             shift: observation.shift,
             tube_face,
             safe: observation.safe_distance,
-            recover: observation.scenario.task == crate::TaskSpec::Hold,
+            recover: config.recover && observation.scenario.task == crate::TaskSpec::Hold,
             margin: 0.0,
             q: fixed(observation.state.q.as_slice()),
             q_min: fixed(observation.robot.q_min().as_slice()),

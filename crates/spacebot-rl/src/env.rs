@@ -140,14 +140,18 @@ pub struct EnvConfig {
     /// Runs every command through the CBF safety filter (`spacebot_planner::cbf`, Dalal et al. 2018's
     /// safety layer) before the simulator takes it: the agent's command is the filter's nominal, passed
     /// through unchanged when it keeps every barrier and the tube, else replaced by the nearest command
-    /// that does. The filter adds no return drive of its own ([`ENV_FILTER`]); the agent's actions
-    /// return the shift. Its interventions are counted in [`StepInfo::interventions`] and paid
+    /// that does. The filter adds no drive of its own ([`ENV_FILTER`]): the agent's actions clear the
+    /// obstacles and return the shift. Its interventions are counted in [`StepInfo::interventions`] and paid
     /// [`RewardConfig::intervention_penalty`].
     pub filter: bool,
 }
 
-/// The filter's settings in the environment: the defaults of the benchmark's `cbf` filter, without
-/// the return drive (`return_gain = 0`), so that a command the agent chose passes through whole.
+/// The filter's settings in the environment: the defaults of the benchmark's `cbf` filter without its
+/// two drives, a safety layer only (Dalal et al.): no return drive (`return_gain = 0`) and no recovery
+/// barrier (`recover = false`), so that a command that keeps the hard barriers and the tube passes
+/// through whole and every change the filter makes is a safety intervention. With the recovery
+/// barrier the filter changed the agent's command in 98% of the training periods (the first 50 epochs
+/// of seed 0 at f979571): it cleared the static obstacles itself.
 pub const ENV_FILTER: CbfConfig = CbfConfig {
     d_min: 0.002,
     gamma: 0.3,
@@ -159,6 +163,7 @@ pub const ENV_FILTER: CbfConfig = CbfConfig {
     tube_weight: (1e3, 1e3),
     hard_weight: (1e6, 1e6),
     tube_margin: 1e-5,
+    recover: false,
 };
 
 /// The agent's command as the filter's nominal policy.
