@@ -53,6 +53,18 @@ pub const MAX_PAIRS: usize = 24;
 /// Sides of the polygons that stand for the tube's disc and the rate's bound.
 const SIDES: usize = 16;
 
+/// The radius of the disc inside the filters' polygon of the rate bound, m/s: `V_DEV_MAX cos(pi /
+/// 16)`, 98% of [`V_DEV_MAX`]. A rate no longer passes the filter unchanged.
+pub fn rate_bound() -> Real {
+    V_DEV_MAX * (std::f64::consts::PI / SIDES as Real).cos()
+}
+
+/// `v` scaled down to [`rate_bound`] if it is longer: a rate the filter's rate rows pass unchanged.
+pub fn within_rate_bound(v: Vec2) -> Vec2 {
+    let (norm, bound) = (v.norm(), rate_bound());
+    if norm > bound { v * (bound / norm) } else { v }
+}
+
 /// The settings of the filters. The defaults were chosen on the development family
 /// (docs/decisions.md, "The relaxed regime").
 #[derive(Debug, Clone, Copy, PartialEq)]

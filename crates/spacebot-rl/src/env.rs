@@ -141,7 +141,8 @@ pub struct EnvConfig {
     /// safety layer) before the simulator takes it: the agent's command is the filter's nominal, passed
     /// through unchanged when it keeps every barrier and the tube, else replaced by the nearest command
     /// that does. The filter adds no drive of its own ([`ENV_FILTER`]): the agent's actions clear the
-    /// obstacles and return the shift. Its interventions are counted in [`StepInfo::interventions`] and paid
+    /// obstacles and return the shift. Inside the filter a shift rate moves at most at
+    /// [`spacebot_planner::cbf::rate_bound`], 98% of the bound. Its interventions are counted in [`StepInfo::interventions`] and paid
     /// [`RewardConfig::intervention_penalty`].
     pub filter: bool,
 }
@@ -151,7 +152,10 @@ pub struct EnvConfig {
 /// barrier (`recover = false`), so that a command that keeps the hard barriers and the tube passes
 /// through whole and every change the filter makes is a safety intervention. With the recovery
 /// barrier the filter changed the agent's command in 98% of the training periods (the first 50 epochs
-/// of seed 0 at f979571): it cleared the static obstacles itself.
+/// of seed 0 at f979571): it cleared the static obstacles itself. Without it, still in 90% (a89953b):
+/// the filter's polygon for the rate's bound lies inside the bound's disc, so every rate at the bound
+/// was cut by 2%; the environment now scales the agent's rate into that polygon before the filter
+/// ([`spacebot_planner::cbf::within_rate_bound`]).
 pub const ENV_FILTER: CbfConfig = CbfConfig {
     d_min: 0.002,
     gamma: 0.3,
@@ -549,6 +553,9 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
                 let before = filter.filter_counts().interventions;
                 let nominal = filter.nominal_mut().expect("the environment's filter has a nominal");
                 nominal.phi.copy_from(&self.phi);
+                // Inside the polygon that stands for the rate's bound in the filter (98% of it), so
+                // that a safe command passes whole and an intervention is a safety one.
+                v_dev = spacebot_planner::cbf::within_rate_bound(v_dev);
                 nominal.v_dev = v_dev;
                 filter.act_relaxed(&observed, &mut self.filtered_phi, &mut v_dev)?;
                 self.phi.copy_from(&self.filtered_phi);

@@ -105,7 +105,10 @@ fn episode(env: &mut NullSpaceEnv<DistributionSource>, seed: u64, k: usize) -> (
     let mut phi = JointVector::zeros(3);
     loop {
         let observed = env.simulator().observation();
-        let v_dev = env.interface().command(&observed, &[k as Real], &mut phi).unwrap();
+        let mut v_dev = env.interface().command(&observed, &[k as Real], &mut phi).unwrap();
+        if env.config().filter {
+            v_dev = spacebot_planner::cbf::within_rate_bound(v_dev);
+        }
         let shift = observed.shift;
         let t = env.step(&[k as Real], &mut obs).unwrap();
         collided |= t.info.collision;
