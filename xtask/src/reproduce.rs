@@ -365,6 +365,9 @@ fn quality_goals(
 }
 
 /// The classical baselines of the summary beyond GPM, by the names `--policy` takes.
+/// The relaxed agent of issue 37 under the models folder.
+const RELAXED_AGENT: &str = "relaxed/filter-mix";
+
 const BASELINES: [&str; 7] = [
     "gpm-steepest",
     "gpm-steepest-min",
@@ -848,11 +851,16 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
 
     // Issues 35 and 37: the relaxed regime, the safety filters and the relaxed planners on a few
     // development episodes at 0 and 10 mm, and E5 under `cbf`.
-    let started = step("relaxed regime: filters and planners at 0 and 10 mm; E5 under cbf");
-    const RELAXED_PLANNERS: [&str; 2] = ["mpc", "relaxed-clairvoyant"];
+    let started = step("relaxed regime: filters, planners and the relaxed agent at 0 and 10 mm; E5 under cbf");
+    // The relaxed agent (issue 37), trained in a 10 mm tube inside the CBF filter, where the models
+    // folder has it (a retrained folder does not).
+    let relaxed_agent = models.join(RELAXED_AGENT);
+    let relaxed_agent = relaxed_agent.join("actor.json").exists().then(|| format!("model:{}", relaxed_agent.display()));
+    let mut tube_only: Vec<String> = ["mpc", "relaxed-clairvoyant"].map(String::from).to_vec();
+    tube_only.extend(relaxed_agent.clone());
     let mut relaxed_policies: Vec<String> =
         ["cbf", "cbf:gpm-steepest", "priority", "gpm-steepest"].map(String::from).to_vec();
-    relaxed_policies.extend(RELAXED_PLANNERS.map(String::from));
+    relaxed_policies.extend(tube_only.iter().cloned());
     let mut relaxed = Vec::new();
     for (distribution, obstacles) in [(Distribution::Free, 1), (Distribution::NearStart, 1), (Distribution::Moving, 1)]
     {
@@ -866,11 +874,12 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                 delta: tube_mm * 1e-3,
                 ..spacebot_bench::BenchmarkConfig::default()
             };
-            // The planners run in the tube only (at 0 mm they are the null-space search, in E4's tables).
+            // The planners run in the tube only (at 0 mm they are the null-space search, in E4's tables),
+            // and so does the agent trained in it.
             let run: Vec<String> = if tube_mm > 0.0 {
                 relaxed_policies.clone()
             } else {
-                relaxed_policies.iter().filter(|p| !RELAXED_PLANNERS.contains(&p.as_str())).cloned().collect()
+                relaxed_policies.iter().filter(|p| !tube_only.contains(p)).cloned().collect()
             };
             let report = spacebot_bench::benchmark(&description, &config, &run, &[], |_| {})?;
             relaxed.push((distribution, tube_mm, report));
@@ -880,6 +889,20 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     cbf_e5.trace.write_csv(&out.join("e5_trajectory_cbf_10mm.csv"))?;
     spacebot_plot::run_figure(&cbf_e5.trace, &robot, scenario.obstacles.len(), safe, &out.join("e5_cbf_10mm.png"))?;
     figures.push(("E5 under the CBF filter `cbf` in a 10 mm tube".into(), "e5_cbf_10mm.png".into()));
+    let agent_e5 = match &relaxed_agent {
+        Some(name) => {
+            let run = experiments::e5_in(spacebot_bench::policies::by_name(name, 3)?.as_mut(), 0.01)?;
+            run.trace.write_csv(&out.join("e5_trajectory_relaxed_agent_10mm.csv"))?;
+            let figure = out.join("e5_relaxed_agent_10mm.png");
+            spacebot_plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &figure)?;
+            figures.push((
+                format!("E5 under the relaxed agent `{name}` in a 10 mm tube"),
+                "e5_relaxed_agent_10mm.png".into(),
+            ));
+            Some(run)
+        }
+        None => None,
+    };
     done(started);
 
     let free = &e4[0].1;
@@ -1240,6 +1263,21 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         cbf_e5.summary.min_clearance * 1e3,
         cbf_e5.summary.max_deviation * 1e3
     )?;
+    match (&relaxed_agent, &agent_e5) {
+        (Some(name), Some(run)) => writeln!(
+            md,
+            "E5 under the relaxed agent `{name}` (inside the filter it trained in) in a 10 mm tube: {}, \
+             smallest clearance {:.2} mm, largest deviation from the line {:.3} mm, {}.\n",
+            if run.summary.collision.is_some() { "collides" } else { "no collision" },
+            run.summary.min_clearance * 1e3,
+            run.summary.max_deviation * 1e3,
+            match run.summary.success_time {
+                Some(t) => format!("relaxed success at {t:.2} s"),
+                None => "no relaxed success".into(),
+            }
+        )?,
+        _ => writeln!(md, "The relaxed agent (`{RELAXED_AGENT}`) is not in the models folder: not run.\n")?,
+    }
     writeln!(md, "\n## Training (E1)\n")?;
     writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;

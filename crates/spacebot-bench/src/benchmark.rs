@@ -577,7 +577,13 @@ pub fn benchmark(
                 dir: dir.clone(),
                 successes: evaluation.successes,
                 collisions: evaluation.collisions,
-                share_of_ceiling: evaluation.fraction_of_ceiling(),
+                // A moving episode has no ceiling (the oracle decides none): the share is the success
+                // rate, as the report labels it.
+                share_of_ceiling: if config.distribution.is_moving() {
+                    evaluation.successes as Real / evaluation.episodes.max(1) as Real
+                } else {
+                    evaluation.fraction_of_ceiling()
+                },
                 training_updates: policies::training_updates(&name),
             });
             successes.push(evaluation.outcomes.iter().map(|o| o.success).collect::<Vec<_>>());

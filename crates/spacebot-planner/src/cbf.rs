@@ -54,7 +54,8 @@ pub const MAX_PAIRS: usize = 24;
 const SIDES: usize = 16;
 
 /// The radius of the disc inside the filters' polygon of the rate bound, m/s: `V_DEV_MAX cos(pi /
-/// 16)`, 98% of [`V_DEV_MAX`]. A rate no longer passes the filter unchanged.
+/// 16)`, 98% of [`V_DEV_MAX`]. A nominal rate longer than this is taken at this length before the
+/// filter checks it ([`within_rate_bound`]), so that a rate at the bound is not an intervention.
 pub fn rate_bound() -> Real {
     V_DEV_MAX * (std::f64::consts::PI / SIDES as Real).cos()
 }
@@ -576,6 +577,9 @@ impl<P: NullSpacePolicy> Filter<P> {
             None => self.nominal_phi.fill(0.0),
         }
         let relaxed = observation.tube > 0.0;
+        // A nominal rate at the bound is taken at the polygon's (98% of it), not changed by the QP: a
+        // relaxed policy's rate passes whole when it is safe (zero, and so unchanged, for the others).
+        v_nom = within_rate_bound(v_nom);
         v_nom = if relaxed {
             crate::relaxed::clamp_rate(v_nom - observation.shift * self.config.return_gain)
         } else {

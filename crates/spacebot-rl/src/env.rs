@@ -154,8 +154,8 @@ pub struct EnvConfig {
 /// barrier the filter changed the agent's command in 98% of the training periods (the first 50 epochs
 /// of seed 0 at f979571): it cleared the static obstacles itself. Without it, still in 90% (a89953b):
 /// the filter's polygon for the rate's bound lies inside the bound's disc, so every rate at the bound
-/// was cut by 2%; the environment now scales the agent's rate into that polygon before the filter
-/// ([`spacebot_planner::cbf::within_rate_bound`]).
+/// was cut by 2%; the filter now takes a nominal rate into that polygon before its check
+/// ([`spacebot_planner::cbf::within_rate_bound`]), here and in deployment alike.
 pub const ENV_FILTER: CbfConfig = CbfConfig {
     d_min: 0.002,
     gamma: 0.3,
@@ -553,9 +553,6 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
                 let before = filter.filter_counts().interventions;
                 let nominal = filter.nominal_mut().expect("the environment's filter has a nominal");
                 nominal.phi.copy_from(&self.phi);
-                // Inside the polygon that stands for the rate's bound in the filter (98% of it), so
-                // that a safe command passes whole and an intervention is a safety one.
-                v_dev = spacebot_planner::cbf::within_rate_bound(v_dev);
                 nominal.v_dev = v_dev;
                 filter.act_relaxed(&observed, &mut self.filtered_phi, &mut v_dev)?;
                 self.phi.copy_from(&self.filtered_phi);

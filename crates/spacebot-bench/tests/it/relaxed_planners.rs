@@ -213,6 +213,7 @@ fn a_relaxed_agent_trained_inside_the_filter_deploys_inside_it_and_ends_as_in_tr
     let mut env = NullSpaceEnv::new(env_config, source).unwrap();
     let mut obs = vec![0.0; env.observation_len()];
     let mut action = [0.0f32];
+    let description = ParameterSet::Paper.description();
     let mut acted = 0;
     for seed in 0..3 {
         env.reset(seed, &mut obs).unwrap();
@@ -234,5 +235,21 @@ fn a_relaxed_agent_trained_inside_the_filter_deploys_inside_it_and_ends_as_in_tr
         acted += interventions;
     }
     assert!(acted > 0, "the filter acted in some episode");
+    // As a group of training runs on moving episodes, the benchmark reports its success rate (there
+    // is no ceiling to share), the same as the policy's own row.
+    let config = spacebot_bench::BenchmarkConfig {
+        distribution: Distribution::Moving,
+        sets: 1,
+        episodes_per_set: 6,
+        latency_episodes: 1,
+        delta: TUBE,
+        ..spacebot_bench::BenchmarkConfig::default()
+    };
+    let group = vec![("relaxed".to_string(), vec![dir.display().to_string()])];
+    let report = spacebot_bench::benchmark(&description, &config, &[name.clone()], &group, |_| {}).unwrap();
+    let row = report.policies.iter().find(|p| p.policy == name).unwrap();
+    let run = &report.runs[0].runs[0];
+    assert_eq!(run.successes, row.successes);
+    assert!((run.share_of_ceiling - row.successes as f64 / 6.0).abs() < 1e-12, "{}", run.share_of_ceiling);
     let _ = std::fs::remove_dir_all(&dir);
 }
