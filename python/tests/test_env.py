@@ -14,6 +14,7 @@ KINDS = [
     ("paper", "joint", 1),
     ("null-space-margins", "null-speed", 5),
     ("null-space-motion", "null-speed-discrete", 5),
+    ("relaxed-motion", "relaxed-discrete", 5),
 ]
 
 
@@ -244,3 +245,38 @@ def test_the_tube_is_taken_checked_and_ends_episodes_by_the_relaxed_rule():
     # evaluate() takes the tube too, and says so.
     result = spacebot.evaluate("cbf", episodes=5, threads=1, tube_mm=10)
     assert result["delta"] == 0.01 and result["collisions"] == 0
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity.*")
+def test_the_relaxed_action_is_discrete_15_and_runs_inside_the_filter():
+    env = spacebot.NullSpaceEnv(
+        state="relaxed-motion",
+        action="relaxed-discrete",
+        action_repeat=5,
+        distribution="moving",
+        tube_mm=10,
+        filter=True,
+    )
+    assert env.action_space == gymnasium.spaces.Discrete(15)
+    assert env.observation_space.shape == (40,)
+    check_env(env, skip_render_check=True)
+    env.reset(seed=1)
+    # Standing still with the return drive (index 1: null decision 0, rate 0) on a moving episode,
+    # which collides without avoidance: the filter keeps it off the obstacle and says when it acts.
+    interventions, collided = 0, False
+    while True:
+        _, _, terminated, truncated, info = env.step(1)
+        interventions += info["interventions"]
+        collided |= info["collision"]
+        assert 0.0 <= info["deviation"] <= 0.02
+        if terminated or truncated:
+            break
+    assert interventions > 0 and not collided
+    with pytest.raises(ValueError, match="Discrete\\(15\\)"):
+        env.step(15)
+    vector = spacebot.NullSpaceVectorEnv(
+        num_envs=2, state="relaxed-motion", action="relaxed-discrete", tube_mm=10, filter=True
+    )
+    assert vector.single_action_space == gymnasium.spaces.Discrete(15)
+    vector.reset(seed=0)
+    vector.step(np.array([0, 14]))

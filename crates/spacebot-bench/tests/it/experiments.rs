@@ -7,12 +7,20 @@ use spacebot_bench::{Distribution, evaluate_known, feasibility};
 use spacebot_rl::{ActionKind, ActorModel, Interface, ModelPolicy, Sac, SacConfig, StateKind, observation_scale};
 
 fn untrained_agent(interface: Interface) -> ModelPolicy {
+    untrained_agent_seeded(interface, 3)
+}
+
+fn untrained_agent_seeded(interface: Interface, seed: u64) -> ModelPolicy {
     // A discrete action's actor scores the three decisions (discrete SAC's); the others are Gaussian.
     let actor = if interface.action.is_discrete() {
         let config = SacConfig { target_entropy: 0.4, ..SacConfig::default() };
-        spacebot_rl::DiscreteSac::new(interface.obs_dim(), interface.action, config, 3).unwrap().state().actor.clone()
+        spacebot_rl::DiscreteSac::new(interface.obs_dim(), interface.action, config, seed)
+            .unwrap()
+            .state()
+            .actor
+            .clone()
     } else {
-        Sac::new(interface.obs_dim(), interface.act_dim(), SacConfig::default(), 3).unwrap().actor().clone()
+        Sac::new(interface.obs_dim(), interface.act_dim(), SacConfig::default(), seed).unwrap().actor().clone()
     };
     let model = ActorModel::new(
         actor,
@@ -33,21 +41,32 @@ fn environment_and_simulator_agree_on_every_outcome() {
     let kinds = StateKind::ALL.into_iter().flat_map(|s| ActionKind::ALL.map(|a| (s, a, 1)));
     let held = ActionKind::ALL.map(|a| (StateKind::NullSpaceRates, a, 3));
     for (state, action, action_repeat) in kinds.chain(held) {
-        let mut agent = untrained_agent(Interface { joints: 3, state, action, action_repeat });
-        let runs = experiments::rollouts(&description, &set, &mut agent).unwrap();
-        let feasible = vec![true; set.episodes.len()];
-        let eval =
-            evaluate_known(&description, &set, &feasible, &mut agent, experiments::EPISODE_STEPS, |_, _| {}).unwrap();
-        let mut successes = 0;
-        for (i, (r, o)) in runs.iter().zip(&eval.outcomes).enumerate() {
-            assert_eq!(
-                r.success, o.success,
-                "{state:?} {action:?} x{action_repeat} episode {i}: environment and simulator disagree"
-            );
-            successes += usize::from(r.success);
-            assert!(r.ret <= 0.0, "every reward term is non-positive");
+        // An untrained actor that solves some episodes and not others, so that the agreement is
+        // tested at both ends (the first of a few actor seeds that does: one that always stands still
+        // solves none).
+        let interface = Interface { joints: 3, state, action, action_repeat };
+        let mut mixed = false;
+        for seed in 3..8 {
+            let mut agent = untrained_agent_seeded(interface, seed);
+            let runs = experiments::rollouts(&description, &set, &mut agent).unwrap();
+            let feasible = vec![true; set.episodes.len()];
+            let eval = evaluate_known(&description, &set, &feasible, &mut agent, experiments::EPISODE_STEPS, |_, _| {})
+                .unwrap();
+            let mut successes = 0;
+            for (i, (r, o)) in runs.iter().zip(&eval.outcomes).enumerate() {
+                assert_eq!(
+                    r.success, o.success,
+                    "{state:?} {action:?} x{action_repeat} episode {i}: environment and simulator disagree"
+                );
+                successes += usize::from(r.success);
+                assert!(r.ret <= 0.0, "every reward term is non-positive");
+            }
+            if successes > 0 && successes < runs.len() {
+                mixed = true;
+                break;
+            }
         }
-        assert!(successes > 0 && successes < runs.len(), "a mix of outcomes ({successes} of {})", runs.len());
+        assert!(mixed, "{state:?} {action:?} x{action_repeat}: no actor seed gave a mix of outcomes");
     }
 }
 
