@@ -218,18 +218,16 @@ fn a_relaxed_agent_trained_inside_the_filter_deploys_inside_it_and_ends_as_in_tr
     for seed in 0..3 {
         env.reset(seed, &mut obs).unwrap();
         let scenario = env.simulator().scenario().clone();
-        let (mut interventions, mut end) = (0, None);
-        loop {
+        let mut interventions = 0;
+        let (success, collision, steps) = loop {
             bare.action(&obs, &mut action).unwrap();
             let t = env.step(&[f64::from(action[0])], &mut obs).unwrap();
             interventions += t.info.interventions;
             if t.terminated || t.truncated {
-                end = Some((t.info.success, t.info.collision, env.simulator().steps()));
-                break;
+                break (t.info.success, t.info.collision, env.simulator().steps());
             }
-        }
+        };
         let (outcome, _) = Simulator::new(scenario).unwrap().run(&mut deployed).unwrap();
-        let (success, collision, steps) = end.unwrap();
         assert_eq!((outcome.success(), outcome.collided(), outcome.steps), (success, collision, steps), "seed {seed}");
         assert_eq!(deployed.filter_counts().interventions, interventions, "seed {seed}");
         acted += interventions;
@@ -246,7 +244,7 @@ fn a_relaxed_agent_trained_inside_the_filter_deploys_inside_it_and_ends_as_in_tr
         ..spacebot_bench::BenchmarkConfig::default()
     };
     let group = vec![("relaxed".to_string(), vec![dir.display().to_string()])];
-    let report = spacebot_bench::benchmark(&description, &config, &[name.clone()], &group, |_| {}).unwrap();
+    let report = spacebot_bench::benchmark(&description, &config, std::slice::from_ref(&name), &group, |_| {}).unwrap();
     let row = report.policies.iter().find(|p| p.policy == name).unwrap();
     let run = &report.runs[0].runs[0];
     assert_eq!(run.successes, row.successes);
