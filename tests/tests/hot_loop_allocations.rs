@@ -172,9 +172,10 @@ fn a_trained_actor_policy_step_and_a_learner_action_do_not_allocate() {
             })
             .collect();
         let members = [vec![model.clone()], others].concat();
-        for mut policy in
-            [ModelPolicy::new(&model, "model:test"), ModelPolicy::from_members(&members, "ensemble").unwrap()]
-        {
+        // (The relaxed decisions are indices: they form no median ensemble.)
+        let ensemble =
+            (action != ActionKind::RelaxedDiscrete).then(|| ModelPolicy::from_members(&members, "ensemble").unwrap());
+        for mut policy in std::iter::once(ModelPolicy::new(&model, "model:test")).chain(ensemble) {
             let mut sim = Simulator::new(Scenario::paper_dynamic()).unwrap();
             let mut phi = JointVector::zeros(3);
             sim.reset().unwrap();
