@@ -151,7 +151,11 @@ def test_every_committed_model_loads_and_acts(root):
         observation, _ = env.reset(seed=0)
         action = policy(observation)
         assert action.shape == (1 if interface["action"] != "joint" else 3,), model
-        assert np.all(np.abs(action) <= 1.0), model
+        if interface["action"] == "relaxed-discrete":
+            # The relaxed agent answers with its decision's index, Discrete(15)'s.
+            assert action[0] == int(action[0]) and 0 <= action[0] < 15, model
+        else:
+            assert np.all(np.abs(action) <= 1.0), model
 
 
 def test_hostile_counts_and_non_finite_observations_are_refused(root):
