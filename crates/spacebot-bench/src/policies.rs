@@ -133,7 +133,7 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
                     == Some(spacebot_rl::FILTER_CBF)
                 {
                     let name = model.name().to_owned();
-                    Box::new(Filter::new(Some(model), Method::Cbf, spacebot_rl::ENV_FILTER)?.named(name))
+                    Box::new(Filter::new(Some(model), Method::Cbf, spacebot_rl::env_filter())?.named(name))
                 } else {
                     Box::new(model)
                 }

@@ -140,7 +140,7 @@ pub struct EnvConfig {
     /// Runs every command through the CBF safety filter (`spacebot_planner::cbf`, Dalal et al. 2018's
     /// safety layer) before the simulator takes it: the agent's command is the filter's nominal, passed
     /// through unchanged when it keeps every barrier and the tube, else replaced by the nearest command
-    /// that does. The filter adds no drive of its own ([`ENV_FILTER`]): the agent's actions clear the
+    /// that does. The filter adds no drive of its own ([`env_filter`]): the agent's actions clear the
     /// obstacles and return the shift. Inside the filter a shift rate moves at most at
     /// [`spacebot_planner::cbf::rate_bound`], 98% of the bound. Its interventions are counted in [`StepInfo::interventions`] and paid
     /// [`RewardConfig::intervention_penalty`].
@@ -156,19 +156,9 @@ pub struct EnvConfig {
 /// the filter's polygon for the rate's bound lies inside the bound's disc, so every rate at the bound
 /// was cut by 2%; the filter now takes a nominal rate into that polygon before its check
 /// ([`spacebot_planner::cbf::within_rate_bound`]), here and in deployment alike.
-pub const ENV_FILTER: CbfConfig = CbfConfig {
-    d_min: 0.002,
-    gamma: 0.3,
-    recovery_margin: 0.001,
-    recovery_gamma: 0.5,
-    w_t: 1e3,
-    return_gain: 0.0,
-    recovery_weight: (1.0, 1.0),
-    tube_weight: (1e3, 1e3),
-    hard_weight: (1e6, 1e6),
-    tube_margin: 1e-5,
-    recover: false,
-};
+pub fn env_filter() -> CbfConfig {
+    CbfConfig { return_gain: 0.0, recover: false, ..CbfConfig::default() }
+}
 
 /// The agent's command as the filter's nominal policy.
 struct Commanded {
@@ -388,7 +378,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
             Interface { joints: n, state: config.state, action: config.action, action_repeat: config.action_repeat };
         let filter = if config.filter {
             let nominal = Commanded { phi: JointVector::zeros(n), v_dev: Vec2::zeros() };
-            Some(Filter::new(Some(nominal), Method::Cbf, ENV_FILTER)?)
+            Some(Filter::new(Some(nominal), Method::Cbf, env_filter())?)
         } else {
             None
         };

@@ -52,8 +52,8 @@ pub use discrete::DiscreteSac;
 #[cfg(feature = "training")]
 pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
 pub use env::{
-    DistributionSource, ENV_FILTER, EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig,
-    StepInfo, Transition,
+    DistributionSource, EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo,
+    Transition, env_filter,
 };
 pub use error::{Error, Result};
 #[cfg(feature = "training")]

@@ -608,7 +608,7 @@ impl ModelPolicy {
 
 /// The provenance key that says a model was trained inside the environment's safety filter
 /// ([`crate::EnvConfig::filter`]), and its one value: a deployment runs it inside the same filter
-/// ([`crate::ENV_FILTER`]).
+/// ([`crate::env_filter`]).
 pub const FILTER_KEY: &str = "filter";
 
 /// The value of [`FILTER_KEY`] for the CBF filter.
