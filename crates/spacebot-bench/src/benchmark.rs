@@ -282,6 +282,39 @@ pub struct Comparison {
     pub p: Real,
     /// The p-value after Holm's adjustment over every comparison of the benchmark.
     pub p_holm: Real,
+    /// In the relaxed regime: the episodes both solve, and over them each policy's mean largest
+    /// deviation from the path, m (`a`, then `b`); `None` in the null-space regime or when they share
+    /// no success.
+    pub shared_deviation: Option<SharedDeviation>,
+}
+
+/// Two policies' mean largest deviation over the episodes both solve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SharedDeviation {
+    /// Episodes both solve.
+    pub episodes: usize,
+    /// `a`'s mean largest deviation over them, m.
+    pub a: Real,
+    /// `b`'s, m.
+    pub b: Real,
+}
+
+impl SharedDeviation {
+    /// Over the episodes both rows solve; `None` without relaxed figures or without a shared success.
+    fn of(a: &PolicyRow, b: &PolicyRow) -> Option<Self> {
+        let (ra, rb) = (a.relaxed.as_ref()?, b.relaxed.as_ref()?);
+        let both: Vec<usize> = (0..a.success.len()).filter(|&i| a.success[i] && b.success[i]).collect();
+        if both.is_empty() {
+            return None;
+        }
+        let mean = |d: &[Real]| both.iter().map(|&i| d[i]).sum::<Real>() / both.len() as Real;
+        Some(Self { episodes: both.len(), a: mean(&ra.max_deviation), b: mean(&rb.max_deviation) })
+    }
+
+    /// `a`'s mean largest deviation relative to `b`'s, minus one (-0.3: 30% less); `None` when `b`'s is 0.
+    pub fn relative_change(&self) -> Option<Real> {
+        (self.b > 0.0).then(|| self.a / self.b - 1.0)
+    }
 }
 
 /// One training run of a group.
@@ -482,6 +515,7 @@ fn compare(a: &PolicyRow, b: &PolicyRow) -> Comparison {
         difference: stats::paired_difference(only_a, only_b, a.success.len()),
         p: stats::mcnemar_exact(only_a, only_b),
         p_holm: 1.0,
+        shared_deviation: SharedDeviation::of(a, b),
     }
 }
 
@@ -770,10 +804,17 @@ impl BenchmarkReport {
         }
         if !self.comparisons.is_empty() {
             s.push_str("\nPaired comparisons on the same episodes (exact McNemar, Holm-adjusted over the table; difference of success rates with the Agresti-Min 95% interval):\n\n");
-            s.push_str("| a | b | only a | only b | a - b (95%) | p | p (Holm) |\n|---|---|---|---|---|---|---|\n");
+            let relaxed = self.comparisons.iter().any(|c| c.shared_deviation.is_some());
+            s.push_str("| a | b | only a | only b | a - b (95%) | p | p (Holm) |");
+            s.push_str(if relaxed { " both solve | max deviation a / b |\n" } else { "\n" });
+            s.push_str(if relaxed {
+                "|---|---|---|---|---|---|---|---|---|\n"
+            } else {
+                "|---|---|---|---|---|---|---|\n"
+            });
             for c in &self.comparisons {
                 s.push_str(&format!(
-                    "| `{}` | `{}` | {} | {} | {:+.2} ({:+.2} to {:+.2}) points | {:.3e} | {:.3e} |\n",
+                    "| `{}` | `{}` | {} | {} | {:+.2} ({:+.2} to {:+.2}) points | {:.3e} | {:.3e} |",
                     c.a,
                     c.b,
                     c.only_a,
@@ -784,6 +825,17 @@ impl BenchmarkReport {
                     c.p,
                     c.p_holm,
                 ));
+                match (relaxed, c.shared_deviation) {
+                    (false, _) => s.push('\n'),
+                    (true, None) => s.push_str(" 0 | - |\n"),
+                    (true, Some(d)) => s.push_str(&format!(
+                        " {} | {:.2} / {:.2} mm ({}) |\n",
+                        d.episodes,
+                        d.a * 1e3,
+                        d.b * 1e3,
+                        d.relative_change().map_or_else(|| "-".to_string(), |r| format!("{:+.0}%", 100.0 * r)),
+                    )),
+                }
             }
         }
         for g in &self.runs {

@@ -120,3 +120,43 @@ fn an_evaluation_claims_a_ceiling_only_where_the_oracle_decides() {
     assert_eq!(evaluation.claimed_ceiling(Distribution::Moving), None);
     assert_eq!(evaluation.claimed_ceiling(Distribution::E5Family), None);
 }
+
+#[test]
+fn a_relaxed_comparison_gives_the_deviations_over_the_episodes_both_solve() {
+    let description = ParameterSet::Paper.description();
+    let policies: Vec<String> = ["cbf", "priority"].map(String::from).to_vec();
+    let config = BenchmarkConfig {
+        sets: 1,
+        episodes_per_set: 12,
+        latency_episodes: 1,
+        delta: 0.01,
+        ..BenchmarkConfig::default()
+    };
+    let report = benchmark(&description, &config, &policies, &[], |_| {}).unwrap();
+    let [c] = &report.comparisons[..] else { panic!("one pair") };
+    let (a, b) = (&report.policies[0], &report.policies[1]);
+    let both: Vec<usize> = (0..12).filter(|&i| a.success[i] && b.success[i]).collect();
+    assert!(!both.is_empty(), "the test needs a shared success");
+    let shared = c.shared_deviation.expect("relaxed figures");
+    assert_eq!(shared.episodes, both.len());
+    // Each side's mean, from its own row, and each success's deviation is inside the tube.
+    for (row, mean) in [(a, shared.a), (b, shared.b)] {
+        let d = &row.relaxed.as_ref().unwrap().max_deviation;
+        let own: f64 = both.iter().map(|&i| d[i]).sum::<f64>() / both.len() as f64;
+        assert!((own - mean).abs() < 1e-15, "{}", row.policy);
+        assert!(both.iter().all(|&i| d[i] <= 0.01 + 1e-12));
+    }
+    let ratio = shared.relative_change().unwrap();
+    assert!((ratio - (shared.a / shared.b - 1.0)).abs() < 1e-12);
+    let md = report.to_markdown();
+    let table: Vec<usize> = md
+        .lines()
+        .skip_while(|l| !l.starts_with("| a | b |"))
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| l.matches('|').count())
+        .collect();
+    assert_eq!(table, vec![10, 10, 10], "{md}");
+    // The null-space regime has no deviation to compare.
+    let fixed = benchmark(&description, &BenchmarkConfig { delta: 0.0, ..config }, &policies, &[], |_| {}).unwrap();
+    assert!(fixed.comparisons.iter().all(|c| c.shared_deviation.is_none()));
+}
