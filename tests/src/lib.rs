@@ -2,9 +2,10 @@
 //! harnesses: one function per loader of user files, each taking arbitrary bytes and returning without
 //! panicking whatever they hold. The cargo-fuzz targets in `fuzz/` call them, and the stable test
 //! `tests/tests/fuzz_corpus.rs` replays the committed corpus (`fuzz/corpus/<target>/`) through them.
-//! [`alloc`] is the counting allocator of the allocation tests.
+//! [`alloc`] is the counting allocator of the allocation tests; [`modules`] reads a crate's module graph.
 
 pub mod alloc;
+pub mod modules;
 use std::path::PathBuf;
 
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription};

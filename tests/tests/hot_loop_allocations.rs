@@ -213,7 +213,7 @@ fn learner(interface: spacebot_rl::Interface, seed: u64) -> Box<dyn spacebot_rl:
         (spacebot_rl::LearnerKind::HandWritten, spacebot_rl::SacConfig::default())
     };
     let state = spacebot_rl::SacState::initial_for(kind, od, (ad, interface.action.decisions()), &config, seed);
-    spacebot_rl::learner::build(kind, od, ad, config, state).unwrap()
+    spacebot_rl::backend::build(kind, od, ad, config, state).unwrap()
 }
 
 #[test]

@@ -15,6 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// The largest number of joints a robot may have (joint sets are kept in 64-bit masks and stack arrays).
+pub const MAX_JOINTS: usize = 32;
+
 /// Mass properties of one rigid body in the plane.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -250,8 +253,8 @@ impl RobotDescription {
         if self.joints.is_empty() {
             return Err(Error::NoJoints);
         }
-        if self.joints.len() > crate::MAX_JOINTS {
-            return Err(Error::TooManyJoints { max: crate::MAX_JOINTS, got: self.joints.len() });
+        if self.joints.len() > MAX_JOINTS {
+            return Err(Error::TooManyJoints { max: MAX_JOINTS, got: self.joints.len() });
         }
         check_inertial("base", &self.base)?;
         check_distance("mount.a", self.mount.a)?;

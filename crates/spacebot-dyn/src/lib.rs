@@ -11,11 +11,11 @@ pub mod robot;
 pub mod spatial;
 pub mod svd;
 
-pub use description::{EndEffector, Inertial, JointSpec, Mount, ParameterSet, RobotDescription};
+pub use description::{EndEffector, Inertial, JointSpec, MAX_JOINTS, Mount, ParameterSet, RobotDescription};
 pub use dynamics::Dynamics;
 pub use error::{Error, Result};
 pub use files::write_atomic;
 pub use jacobian::{GeneralizedJacobian, PseudoinverseConfig};
 pub use propagate::{Command, LimitEvent, PropagationConfig, Propagator, StepReport, SubStep};
-pub use robot::{BodyId, Frames, FreeFloatingRobot, MAX_JOINTS, RobotState};
+pub use robot::{BodyId, Frames, FreeFloatingRobot, RobotState};
 pub use svd::{PlanarSvd, ThinSvd};

@@ -21,10 +21,11 @@
 
 use std::ops::ControlFlow;
 
+use crate::description::MAX_JOINTS;
 use crate::error::{Error, Result, check_finite, check_len};
 use crate::jacobian::GeneralizedJacobian;
 use crate::math::{BasePose, JointVector, Matrix3xN, Real, Vec2};
-use crate::robot::{Frames, FreeFloatingRobot, MAX_JOINTS, RobotState};
+use crate::robot::{Frames, FreeFloatingRobot, RobotState};
 
 /// Settings of the propagation.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -6,8 +6,7 @@ use crate::description::RobotDescription;
 use crate::error::{Error, Result, check_finite, check_len};
 use crate::math::{BasePose, JointVector, Real, Vec2, cross, direction, perp, rotate_by};
 
-/// The largest number of joints a robot may have (joint sets are kept in 64-bit masks and stack arrays).
-pub const MAX_JOINTS: usize = 32;
+pub use crate::description::MAX_JOINTS;
 
 /// Which rigid body a point, a centroid or a component belongs to.
 ///

@@ -82,7 +82,7 @@ impl StateKind {
 
     /// The state length for a robot with `joints` joints.
     pub fn len(self, joints: usize) -> usize {
-        let paper = 2 * joints + 2 * (joints + 1);
+        let paper = crate::policy::paper_state_len(joints);
         match self {
             Self::Paper => paper,
             Self::NullSpaceRates => paper + joints + 1,

@@ -16,6 +16,7 @@
 //! ```
 
 pub mod cbf;
+pub mod episode;
 pub mod episodes;
 pub mod error;
 pub mod interface;

@@ -30,10 +30,11 @@ use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotState};
 use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
 
-use crate::episodes::{BASE, Episode, Rejections, segment_distance, self_intersects};
+pub use crate::episode::moving_scenario as scenario;
+use crate::episode::{BASE, DT, Episode, Rejections, segment_distance, self_intersects, steps_of};
 use crate::error::Result;
 use crate::lspb::ObstacleMotion;
-use crate::scenario::{ObstacleSpec, Scenario, TaskSpec};
+use crate::scenario::{Scenario, TaskSpec};
 use crate::simulator::Simulator;
 
 /// The end-effector line's length, m.
@@ -54,30 +55,6 @@ pub const MAX_TRACKING_ERROR: Real = 0.001;
 pub const TASK_TRIES: usize = 10;
 /// Placements tried per obstacle.
 pub const OBSTACLE_TRIES: usize = 100;
-
-/// The control period of the episodes, s.
-const DT: Real = 0.1;
-
-/// The scenario of a moving episode: its start, line and obstacle motions, run until the line ends
-/// (success unless something collides first).
-pub fn scenario(description: &spacebot_dyn::RobotDescription, episode: &Episode) -> Scenario {
-    let mut s = Scenario::hold(description.clone(), episode.state(), &[], 1);
-    s.name = "moving-episode".into();
-    if let Some(task) = episode.task {
-        s.task = task;
-        if let TaskSpec::Line { duration, .. } = task {
-            s.steps = steps_of(duration);
-        }
-    }
-    s.obstacles = episode.motions.iter().map(|m| ObstacleSpec { radius: Obstacle::PAPER_RADIUS, motion: *m }).collect();
-    s.stop_when_clear = false;
-    s
-}
-
-/// Control steps of a line of duration `t`.
-fn steps_of(t: Real) -> usize {
-    (t / DT).ceil() as usize
-}
 
 /// Each control step's link segments (`[start, end]` per link) of a run.
 type LinkTrace = Vec<Vec<(Vec2, Vec2)>>;

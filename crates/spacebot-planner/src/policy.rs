@@ -5,7 +5,6 @@ use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, PropagationConfig, Ro
 use spacebot_geom::{Clearances, Obstacle};
 
 use crate::error::Result;
-use crate::interface::StateKind;
 
 /// Everything a null-space method may look at in one control step.
 ///
@@ -83,10 +82,16 @@ impl StepModel {
     }
 }
 
+/// The length of the state of Eq. (13) for `joints` joints: `n + n + 2 (n + 1)`; the other state kinds
+/// ([`crate::StateKind`]) start with it.
+pub const fn paper_state_len(joints: usize) -> usize {
+    2 * joints + 2 * (joints + 1)
+}
+
 impl Observation<'_> {
     /// The length of the state of Eq. (13) for this robot: `n + n + 2 (n + 1)` (14 for 3 joints).
     pub fn state_len(&self) -> usize {
-        StateKind::Paper.len(self.robot.joints())
+        paper_state_len(self.robot.joints())
     }
 
     /// Writes the state of Eq. (13), `[q_m, q_m_dot, p_0, ..., p_n]` (rad, rad/s, m), into `out`.

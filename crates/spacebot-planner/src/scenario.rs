@@ -11,6 +11,20 @@ use spacebot_geom::GeometryConfig;
 use crate::error::{Error, Result};
 use crate::lspb::{LspbProfile, ObstacleMotion};
 
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Termination {
+    /// Every clearance exceeded the safe distance (only with `stop_when_clear`).
+    Clear,
+    /// A component touched an obstacle (only with `stop_on_collision`).
+    Collision,
+    /// The scenario's step budget was spent.
+    Timeout,
+    /// The end-effector left the tube (the relaxed regime, `delta > 0`).
+    TubeExit,
+}
+
 /// The end-effector task of a scenario, as written in a file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -238,12 +252,12 @@ impl Scenario {
     /// not (`collided`; a scenario that does not stop on collision runs on through one), succeeded
     /// ([`Scenario::succeeds_at_end`]): the one rule of success that the RL environment, the
     /// evaluation and the clairvoyant planner share.
-    pub fn success(&self, termination: crate::Termination, collided: bool) -> bool {
+    pub fn success(&self, termination: Termination, collided: bool) -> bool {
         !collided
             && match termination {
-                crate::Termination::Clear => true,
-                crate::Termination::Collision | crate::Termination::TubeExit => false,
-                crate::Termination::Timeout => self.succeeds_at_end(),
+                Termination::Clear => true,
+                Termination::Collision | Termination::TubeExit => false,
+                Termination::Timeout => self.succeeds_at_end(),
             }
     }
 

@@ -10,21 +10,8 @@ use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
 use crate::error::{Error, Result};
 use crate::lspb::{EndEffectorTask, LineTrajectory, LspbProfile};
 use crate::policy::{NullSpacePolicy, Observation, StepModel};
+pub use crate::scenario::Termination;
 use crate::scenario::{Scenario, TaskSpec};
-
-/// How an episode ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum Termination {
-    /// Every clearance exceeded the safe distance (only with `stop_when_clear`).
-    Clear,
-    /// A component touched an obstacle (only with `stop_on_collision`).
-    Collision,
-    /// The scenario's step budget was spent.
-    Timeout,
-    /// The end-effector left the tube (the relaxed regime, `delta > 0`).
-    TubeExit,
-}
 
 /// A collision: when and which component (0 = base, `i` = link `i`).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -14,7 +14,8 @@ use spacebot_planner::{ActionKind, StateKind};
 
 use crate::env::RewardConfig;
 use crate::error::{Error, Result};
-use crate::sac::SacConfig;
+pub use crate::learner::LearnerKind;
+use crate::learner::SacConfig;
 
 /// The version [`TrainConfig`] writes.
 pub const CONFIG_VERSION: u32 = 2;
@@ -55,20 +56,6 @@ impl Strategy {
             _ => Err(Error::InvalidConfig { message: format!("unknown strategy `{name}` (curriculum, random-init)") }),
         }
     }
-}
-
-/// Which [`crate::Learner`] trains.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LearnerKind {
-    /// The hand-written SAC ([`crate::Sac`]), the default.
-    #[default]
-    HandWritten,
-    /// The candle SAC (`crate::reference::CandleSac`; spacebot-rl's `candle` feature).
-    Candle,
-    /// Soft actor-critic for discrete actions ([`crate::DiscreteSac`]; Christodoulou 2019), with the
-    /// action `null-speed-discrete`.
-    DiscreteSac,
 }
 
 /// The behaviour policy's settings: which action a training step takes.
@@ -391,8 +378,8 @@ impl TrainConfig {
             ("max_steps", self.max_steps, spacebot_planner::MAX_STEPS),
             ("obstacles", self.obstacles, spacebot_planner::MAX_OBSTACLES),
             ("action_repeat", self.action_repeat, spacebot_planner::MAX_STEPS),
-            ("guide.capacity", self.guide.capacity, crate::sac::MAX_BUFFER),
-            ("guide.batch", self.guide.batch, crate::sac::MAX_BATCH),
+            ("guide.capacity", self.guide.capacity, crate::learner::MAX_BUFFER),
+            ("guide.batch", self.guide.batch, crate::learner::MAX_BATCH),
         ];
         for (what, value, max) in counts {
             if value > max {

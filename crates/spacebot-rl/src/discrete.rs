@@ -22,13 +22,13 @@
 //! output width, so a learner state says which action kind it chooses for. The state is a [`SacState`] (the shapes of [`SacState::shapes`]), so checkpoints,
 //! resumption and the model files work as for the continuous learner.
 
+use crate::ActionKind;
 use crate::error::{Error, Result};
-use crate::learner::{GuideTerm, Learner, SacState, UpdateStats};
+use crate::learner::{GuideTerm, Learner, LearnerKind, SacConfig, SacState, UpdateStats};
 use crate::mlp::{Mlp, MlpWork};
 use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::{SacConfig, finish_update};
-use crate::{ActionKind, LearnerKind};
+use crate::sac::finish_update;
 use rand::RngExt;
 use spacebot_dyn::math::Real;
 

@@ -393,7 +393,7 @@ pub fn distil(
     // The student is a learner whose actor starts at `net` (its critics are drawn and never used).
     let sac = SacConfig { hidden: info.hidden, ..SacConfig::default() };
     let state = SacState { actor: net, ..SacState::initial(info.obs_dim, info.act_dim, &sac, config.seed) };
-    let mut learner = crate::learner::build(config.learner, info.obs_dim, info.act_dim, sac, state)?;
+    let mut learner = crate::backend::build(config.learner, info.obs_dim, info.act_dim, sac, state)?;
     let mut rollouts = Rollouts::new(&info, config.max_steps)?;
     let validation = rollouts.episodes(config.validation_episodes, config.episode_seed(999))?;
     let teacher_success = rollouts.success(&validation, &mut teacher)?;

@@ -2,12 +2,167 @@
 //! ([`crate::Sac`]) is the default; the candle learner (`crate::reference::CandleSac`, feature `candle`)
 //! trains through the same trainer for other network shapes or candle's backends.
 
-use crate::config::LearnerKind;
+use serde::{Deserialize, Serialize};
+
 use crate::error::{Error, Result};
 use crate::mlp::{Adam, Mlp, MlpShape};
 use crate::replay::{GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::{Sac, SacConfig};
+
+/// Which [`crate::Learner`] trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnerKind {
+    /// The hand-written SAC ([`crate::Sac`]), the default.
+    #[default]
+    HandWritten,
+    /// The candle SAC (`crate::reference::CandleSac`; spacebot-rl's `candle` feature).
+    Candle,
+    /// Soft actor-critic for discrete actions ([`crate::DiscreteSac`]; Christodoulou 2019), with the
+    /// action `null-speed-discrete`.
+    DiscreteSac,
+}
+
+/// Most transitions a replay buffer may hold (its columns are allocated whole).
+pub const MAX_BUFFER: usize = 10_000_000;
+
+/// Largest minibatch.
+pub const MAX_BATCH: usize = 65_536;
+
+/// Every SAC hyperparameter; the defaults are the paper's (Table 4) and SPEC section 6.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Adam learning rate of every network and of `log alpha` (in the first epoch, where
+    /// [`SacConfig::final_learning_rate`] sets a schedule).
+    pub learning_rate: f64,
+    /// Beyond the paper (unset, a constant rate, by default): the trainer lowers the learning rate
+    /// linearly with the epoch, from `learning_rate` in the first epoch to this in the last (see
+    /// [`SacConfig::learning_rate_at`]), so that the last epochs refine the agent instead of moving it
+    /// about. The schedule spans the run's epochs: extending a resumed run stretches what is left.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_learning_rate: Option<f64>,
+    /// Discount factor `gamma`.
+    pub gamma: f64,
+    /// Polyak factor `tau`: `target <- tau source + (1 - tau) target`.
+    pub tau: f64,
+    /// Replay buffer capacity, transitions.
+    pub buffer_size: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Width of each of the two hidden ReLU layers.
+    pub hidden: usize,
+    /// Target entropy `H_bar`.
+    pub target_entropy: f64,
+    /// Initial temperature `alpha`.
+    pub initial_alpha: f64,
+    /// Lower clamp of the actor's log standard deviation.
+    pub log_std_min: f64,
+    /// Upper clamp of the actor's log standard deviation.
+    pub log_std_max: f64,
+    /// Gradient steps per environment step.
+    pub gradient_steps: usize,
+    /// Beyond the paper (1, the paper's one-step target, by default): each stored transition spans this
+    /// many environment steps, `r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1}` with bootstrapping
+    /// from `s_{t+n}` by `gamma^n` (see [`SacConfig::bootstrap_discount`]); a transition whose episode
+    /// terminates within its n steps keeps its shorter sum and does not bootstrap, and the last n - 1
+    /// steps before a truncation are not stored (they would need a shorter discount).
+    pub n_step: usize,
+}
+
+impl SacConfig {
+    /// Checks every setting's domain.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first setting out of its domain.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what: &str| Err(Error::InvalidConfig { message: format!("SAC setting {what}") });
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad("learning_rate must be positive");
+        }
+        if self.final_learning_rate.is_some_and(|lr| !non_negative(lr)) {
+            return bad("final_learning_rate must be finite and >= 0");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma must be in [0, 1]");
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau must be in (0, 1]");
+        }
+        if self.batch_size == 0 || self.buffer_size < self.batch_size {
+            return bad("batch_size must be >= 1 and buffer_size >= batch_size");
+        }
+        if self.hidden == 0 || self.hidden > crate::mlp::MAX_HIDDEN {
+            return bad(&format!("hidden must lie in 1..={}", crate::mlp::MAX_HIDDEN));
+        }
+        if self.buffer_size > MAX_BUFFER || self.batch_size > MAX_BATCH {
+            return bad(&format!("buffer_size must be at most {MAX_BUFFER} and batch_size at most {MAX_BATCH}"));
+        }
+        if self.gradient_steps > 1000 || self.n_step > 1000 {
+            return bad("gradient_steps and n_step must be at most 1000");
+        }
+        if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
+            return bad("initial_alpha must be positive");
+        }
+        if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less)
+            || !self.target_entropy.is_finite()
+        {
+            return bad("log_std_min must be below log_std_max and target_entropy finite");
+        }
+        if self.gradient_steps == 0 {
+            return bad("gradient_steps must be >= 1");
+        }
+        if self.n_step == 0 {
+            return bad("n_step must be >= 1");
+        }
+        Ok(())
+    }
+
+    /// The learning rate of epoch `epoch` (1-based) of a run of `epochs`: `learning_rate` throughout
+    /// without a [`SacConfig::final_learning_rate`], else the straight line from `learning_rate` at
+    /// epoch 1 to the final rate at epoch `epochs` (and the final rate past it; a one-epoch run keeps
+    /// `learning_rate`).
+    pub fn learning_rate_at(&self, epoch: usize, epochs: usize) -> f64 {
+        match self.final_learning_rate {
+            Some(end) if epochs > 1 => {
+                let t = (epoch.saturating_sub(1) as f64 / (epochs - 1) as f64).min(1.0);
+                self.learning_rate + (end - self.learning_rate) * t
+            }
+            _ => self.learning_rate,
+        }
+    }
+
+    /// The discount of the bootstrapped value in the critic's target, `gamma^n_step` (exactly `gamma`
+    /// for the paper's one-step target).
+    pub fn bootstrap_discount(&self) -> f64 {
+        self.gamma.powi(i32::try_from(self.n_step).unwrap_or(i32::MAX))
+    }
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            learning_rate: 1e-3,
+            final_learning_rate: None,
+            gamma: 0.99,
+            tau: 0.005,
+            buffer_size: 100_000,
+            batch_size: 100,
+            hidden: 256,
+            target_entropy: -4.0,
+            initial_alpha: 0.2,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            gradient_steps: 1,
+            n_step: 1,
+        }
+    }
+}
+
+/// Finite and `>= 0` (a rate, weight or margin that may be zero).
+pub(crate) fn non_negative(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
 
 /// Losses and temperature after one gradient step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,33 +254,6 @@ pub fn imitation_rows(x: &[f32], labels: &[f32], (obs_dim, act_dim): (usize, usi
         return Err(Error::DimensionMismatch { what: "imitation batch", expected: rows * obs_dim, got: x.len() });
     }
     Ok(rows)
-}
-
-/// A learner of `kind` continuing from `state` (a fresh one from [`SacState::initial`]).
-///
-/// # Errors
-/// The learner's configuration and state errors; [`Error::InvalidConfig`] naming the `candle` feature
-/// for a candle learner in a build without it.
-pub fn build(
-    kind: LearnerKind,
-    obs_dim: usize,
-    act_dim: usize,
-    config: SacConfig,
-    state: SacState,
-) -> Result<Box<dyn Learner>> {
-    match kind {
-        LearnerKind::HandWritten => Ok(Box::new(Sac::from_state(obs_dim, act_dim, config, state)?)),
-        LearnerKind::DiscreteSac => {
-            Ok(Box::new(crate::discrete::DiscreteSac::from_state(obs_dim, act_dim, config, state)?))
-        }
-        #[cfg(feature = "candle")]
-        LearnerKind::Candle => Ok(Box::new(crate::reference::CandleSac::from_state(obs_dim, act_dim, config, state)?)),
-        #[cfg(not(feature = "candle"))]
-        LearnerKind::Candle => Err(Error::InvalidConfig {
-            message: "learner = \"candle\" needs spacebot-rl's `candle` feature (cargo xtask: --features candle)"
-                .into(),
-        }),
-    }
 }
 
 /// Everything a checkpoint needs to continue a learner exactly.

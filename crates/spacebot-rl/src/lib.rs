@@ -20,6 +20,8 @@
 //! ```
 
 #[cfg(feature = "training")]
+pub mod backend;
+#[cfg(feature = "training")]
 pub mod config;
 #[cfg(feature = "training")]
 pub mod discrete;
@@ -46,7 +48,7 @@ pub mod train;
 pub mod vector;
 
 #[cfg(feature = "training")]
-pub use config::{CONFIG_VERSION, ExploreConfig, GuideConfig, LearnerKind, Strategy, TrainConfig};
+pub use config::{CONFIG_VERSION, ExploreConfig, GuideConfig, Strategy, TrainConfig};
 #[cfg(feature = "training")]
 pub use discrete::DiscreteSac;
 #[cfg(feature = "training")]
@@ -57,7 +59,7 @@ pub use env::{
 };
 pub use error::{Error, Result};
 #[cfg(feature = "training")]
-pub use learner::{GuideTerm, Learner, SacState, UpdateStats};
+pub use learner::{GuideTerm, Learner, LearnerKind, SacConfig, SacState, UpdateStats};
 pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
 pub use model::{
     ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy,
@@ -65,7 +67,7 @@ pub use model::{
 #[cfg(feature = "training")]
 pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};
 #[cfg(feature = "training")]
-pub use sac::{Sac, SacConfig};
+pub use sac::Sac;
 pub use spacebot_planner::{ActionKind, Interface, StateKind, observation_scale};
 #[cfg(feature = "training")]
 pub use train::{

@@ -10,11 +10,10 @@ use candle_core::{D, Device, Tensor, Var};
 use candle_nn::{Linear, Module};
 
 use crate::error::{Error, Result};
-use crate::learner::{GuideTerm, Learner, SacState, UpdateStats};
+use crate::learner::{GuideTerm, Learner, SacConfig, SacState, UpdateStats};
 use crate::mlp::{Adam, MlpShape};
 use crate::replay::{Batch, GuideBuffer, ReplayBuffer};
 use crate::rng::TrainRng;
-use crate::sac::SacConfig;
 
 /// A fully connected layer and its parameters.
 struct Layer {

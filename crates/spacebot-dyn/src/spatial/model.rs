@@ -4,9 +4,9 @@ use nalgebra::Unit;
 
 use super::description::{Shape, SpatialDescription, SpatialInertial};
 use super::urdf;
+use crate::description::MAX_JOINTS;
 use crate::error::{Error, Result, check_finite, check_len};
 use crate::math::{Iso3, JointVector, Mat3, Quat, Real, Vec3};
-use crate::robot::MAX_JOINTS;
 
 /// The state of a spatial free-floating robot: the base link frame's pose in the world and the joint
 /// angles (rad). With zero momentum the base velocity follows from the joint rates.

@@ -205,7 +205,7 @@ impl Checkpoint {
                 env.action_len()
             )));
         }
-        let learner = crate::learner::build(config.learner, od, ad, config.sac.clone(), state)?;
+        let learner = crate::backend::build(config.learner, od, ad, config.sac.clone(), state)?;
         let best_actor = match body.progress.best_free {
             Some(_) => Some(net("best_actor", actor_shape)?),
             None => None,

@@ -367,7 +367,7 @@ impl Trainer {
         let act_dim = env.action_len();
         let action = (act_dim, config.action.decisions());
         let state = SacState::initial_for(config.learner, obs_dim, action, &config.sac, config.seed);
-        let learner = crate::learner::build(config.learner, obs_dim, act_dim, config.sac.clone(), state)?;
+        let learner = crate::backend::build(config.learner, obs_dim, act_dim, config.sac.clone(), state)?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
         let joints = env.simulator().robot().joints();
         let q_m0 = Q_M0_DEG.iter().take(joints).map(|d| d.to_radians()).collect();

@@ -97,7 +97,7 @@ fn a_planted_nan_stops_training_with_a_named_error_and_the_last_checkpoint_stays
     state.adam[1].v[3] = f32::NAN;
     let config = trainer.config().clone();
     let (od, ad) = (state.actor.shape().input, state.actor.shape().output / 2);
-    let learner = spacebot_rl::learner::build(config.learner, od, ad, config.sac.clone(), state).unwrap();
+    let learner = spacebot_rl::backend::build(config.learner, od, ad, config.sac.clone(), state).unwrap();
     trainer.set_learner(learner).unwrap();
 
     // Saving it is refused before anything is written, naming the moment.

@@ -1,0 +1,158 @@
+//! One episode and the rules every distribution draws by: the start state and scenario of an
+//! [`Episode`], the rejection counts, the base pose, and the self-intersection test. Both generators
+//! ([`crate::episodes`] for the static distributions, [`crate::moving`] for the moving one) build on this
+//! module; it depends on neither.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::{Frames, RobotState};
+use spacebot_geom::Obstacle;
+
+use crate::lspb::ObstacleMotion;
+use crate::scenario::{ObstacleSpec, Scenario, TaskSpec};
+
+/// One test episode: a start configuration and obstacle centres (all obstacles have radius 0.005 m);
+/// for a moving episode also the end-effector's line and each obstacle's motion, in the scenario
+/// file's terms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// Base pose `[x, y, theta]`, m and rad.
+    pub base: [Real; 3],
+    /// Joint angles, rad.
+    pub q: Vec<Real>,
+    /// Obstacle centres (at the start, for moving ones), m.
+    pub obstacles: Vec<[Real; 2]>,
+    /// The end-effector task (absent: hold it where it starts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<TaskSpec>,
+    /// Each obstacle's motion (absent: static at `obstacles`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub motions: Vec<ObstacleMotion>,
+}
+
+impl Episode {
+    /// The start state.
+    pub fn state(&self) -> RobotState {
+        RobotState::new(Vector3::new(self.base[0], self.base[1], self.base[2]), JointVector::from_column_slice(&self.q))
+    }
+
+    /// Whether the scene moves (a task or an obstacle motion).
+    pub fn is_moving(&self) -> bool {
+        self.task.is_some() || !self.motions.is_empty()
+    }
+
+    /// The scenario of the episode for `robot`, 600 control steps for a static episode (stopped on
+    /// collision or when clear), the line's for a moving one (stopped on collision).
+    pub fn scenario(&self, robot: &spacebot_dyn::RobotDescription, steps: usize) -> crate::Scenario {
+        if self.is_moving() {
+            moving_scenario(robot, self)
+        } else {
+            let centres: Vec<Vec2> = self.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
+            crate::Scenario::hold(robot.clone(), self.state(), &centres, steps)
+        }
+    }
+
+    /// The obstacles as discs of the paper's radius (at the start, for moving ones).
+    pub fn discs(&self) -> Vec<Obstacle> {
+        self.obstacles
+            .iter()
+            .map(|o| Obstacle { center: Vec2::new(o[0], o[1]), radius: Obstacle::PAPER_RADIUS })
+            .collect()
+    }
+}
+
+/// Counts of rejected samples while generating a set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rejections {
+    /// Configurations rejected because the arm intersects itself or the base.
+    pub self_intersection: usize,
+    /// Obstacle samples with no link inside `(0, d_s)`.
+    pub no_link_within_safe_distance: usize,
+    /// Obstacle samples colliding with a component.
+    pub collision: usize,
+    /// Obstacle samples within `d_s` of the end-effector point (untestable by any null-space method).
+    pub near_end_effector: usize,
+    /// Moving: end-effector lines whose run without avoidance stopped a joint, neared a singularity or
+    /// left the line.
+    #[serde(default)]
+    pub task_not_trackable: usize,
+    /// Moving: obstacle placements starting within `d_s` of the robot.
+    #[serde(default)]
+    pub near_robot_at_start: usize,
+    /// Moving: obstacle placements whose path comes within `d_s` of the end-effector's line.
+    #[serde(default)]
+    pub near_end_effector_path: usize,
+    /// Moving: episodes whose run without avoidance did not collide.
+    #[serde(default)]
+    pub no_collision_without_avoidance: usize,
+}
+
+/// The paper's base pose for test episodes.
+pub const BASE: [Real; 3] = [-0.2, 0.0, 0.0];
+
+/// Distance from `p` to segment `[a, b]`.
+fn point_segment(p: Vec2, a: Vec2, b: Vec2) -> Real {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    (p - (a + ab * t)).norm()
+}
+
+/// Distance between segments `[a, b]` and `[c, d]` (0 when they cross).
+pub(crate) fn segment_distance(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Real {
+    let orient = |p: Vec2, q: Vec2, r: Vec2| spacebot_dyn::math::cross(q - p, r - p);
+    let (o1, o2, o3, o4) = (orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b));
+    if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
+        return 0.0;
+    }
+    point_segment(a, c, d).min(point_segment(b, c, d)).min(point_segment(c, a, b)).min(point_segment(d, a, b))
+}
+
+/// Distance from `p` to the base square (0 inside).
+fn point_base(p: Vec2, frames: &Frames, half: Real) -> Real {
+    let local = spacebot_dyn::math::rotate(-frames.base.z, p - frames.base_position());
+    let q = Vec2::new((local.x.abs() - half).max(0.0), (local.y.abs() - half).max(0.0));
+    q.norm()
+}
+
+/// The self-intersection rule of SPEC section 8 (3-joint arms): links 1 and 3 closer than 0.01 m, or
+/// joint 2, joint 3 or the end-effector within 0.01 m of the base square.
+pub fn self_intersects(frames: &Frames, base_half_size: Real) -> bool {
+    const GAP: Real = 0.01;
+    let n = frames.joint_origin.len();
+    if n >= 3 {
+        let (a, b) = frames.link_segment(1);
+        let (c, d) = frames.link_segment(3);
+        if segment_distance(a, b, c, d) < GAP {
+            return true;
+        }
+    }
+    let mut points: Vec<Vec2> = frames.joint_origin.iter().skip(1).copied().collect();
+    points.push(frames.end_effector);
+    points.iter().any(|p| point_base(*p, frames, base_half_size) < GAP)
+}
+
+/// The control period of the episodes, s.
+pub(crate) const DT: Real = 0.1;
+
+/// The scenario of a moving episode: its start, line and obstacle motions, run until the line ends
+/// (success unless something collides first).
+pub fn moving_scenario(description: &spacebot_dyn::RobotDescription, episode: &Episode) -> Scenario {
+    let mut s = Scenario::hold(description.clone(), episode.state(), &[], 1);
+    s.name = "moving-episode".into();
+    if let Some(task) = episode.task {
+        s.task = task;
+        if let TaskSpec::Line { duration, .. } = task {
+            s.steps = steps_of(duration);
+        }
+    }
+    s.obstacles = episode.motions.iter().map(|m| ObstacleSpec { radius: Obstacle::PAPER_RADIUS, motion: *m }).collect();
+    s.stop_when_clear = false;
+    s
+}
+
+/// Control steps of a line of duration `t`.
+pub(crate) fn steps_of(t: Real) -> usize {
+    (t / DT).ceil() as usize
+}
