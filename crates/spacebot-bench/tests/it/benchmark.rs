@@ -9,6 +9,16 @@ fn small(threads: usize) -> BenchmarkConfig {
     BenchmarkConfig { sets: 2, episodes_per_set: 30, threads, latency_episodes: 3, ..BenchmarkConfig::default() }
 }
 
+/// The `|` count of each line of the markdown table whose header starts with `header`.
+fn cells_per_row(markdown: &str, header: &str) -> Vec<usize> {
+    markdown
+        .lines()
+        .skip_while(|l| !l.starts_with(header))
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| l.matches('|').count())
+        .collect()
+}
+
 #[test]
 fn the_figures_do_not_depend_on_the_thread_count() {
     let description = ParameterSet::Paper.description();
@@ -85,12 +95,7 @@ fn a_moving_report_claims_no_ceiling_and_a_static_one_does() {
     assert!(!moving.contains("ceiling (") && !moving.contains("feasible missed") && !moving.contains("beyond oracle"));
     // The policy table's header, rule and rows have as many cells in both kinds of scene.
     for report in [&fixed, &moving] {
-        let table: Vec<usize> = report
-            .lines()
-            .skip_while(|l| !l.starts_with("| policy |"))
-            .take_while(|l| l.starts_with('|'))
-            .map(|l| l.matches('|').count())
-            .collect();
+        let table = cells_per_row(report, "| policy |");
         assert_eq!(table.len(), 3, "{report}");
         assert!(table.iter().all(|&n| n == table[0]), "{report}");
     }
@@ -149,13 +154,7 @@ fn a_relaxed_comparison_gives_the_deviations_over_the_episodes_both_solve() {
     let ratio = shared.relative_change().unwrap();
     assert!((ratio - (shared.a / shared.b - 1.0)).abs() < 1e-12);
     let md = report.to_markdown();
-    let table: Vec<usize> = md
-        .lines()
-        .skip_while(|l| !l.starts_with("| a | b |"))
-        .take_while(|l| l.starts_with('|'))
-        .map(|l| l.matches('|').count())
-        .collect();
-    assert_eq!(table, vec![10, 10, 10], "{md}");
+    assert_eq!(cells_per_row(&md, "| a | b |"), vec![10, 10, 10], "{md}");
     // The null-space regime has no deviation to compare.
     let fixed = benchmark(&description, &BenchmarkConfig { delta: 0.0, ..config }, &policies, &[], |_| {}).unwrap();
     assert!(fixed.comparisons.iter().all(|c| c.shared_deviation.is_none()));
