@@ -72,7 +72,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for (p, holm_p) in pairs.iter().zip(adjusted) {
         let more = p.diff.1 > 0.0 && holm_p < 0.05;
-        let less_deviation = p.shared.is_some_and(|(_, mine, theirs)| theirs > 0.0 && mine / theirs - 1.0 <= -0.3);
+        let less_deviation = p.shared.is_some_and(|(_, mine, theirs)| mine <= 0.7 * theirs);
         let matches = p.diff.1 > -0.02 && less_deviation;
         println!(
             "| {} | {} | `{}` | {:+.1} ({:+.1} to {:+.1}) points | {:.2e} | {:.2e} | {} | {} | {} | {} |",
@@ -86,10 +86,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             holm_p,
             p.shared.map_or("-".to_string(), |s| s.0.to_string()),
             p.shared.map_or("-".to_string(), |(_, m, t)| format!(
-                "{:.2} / {:.2} mm ({:+.0}%)",
+                "{:.2} / {:.2} mm{}",
                 m * 1e3,
                 t * 1e3,
-                100.0 * (m / t - 1.0)
+                if t >= 1e-6 { format!(" ({:+.0}%)", 100.0 * (m / t - 1.0)) } else { String::new() }
             )),
             p.of_clairvoyant.map_or("-".to_string(), |s| format!("{:.0}%", 100.0 * s)),
             if more {

@@ -311,9 +311,10 @@ impl SharedDeviation {
         Some(Self { episodes: both.len(), a: mean(&ra.max_deviation), b: mean(&rb.max_deviation) })
     }
 
-    /// `a`'s mean largest deviation relative to `b`'s, minus one (-0.3: 30% less); `None` when `b`'s is 0.
+    /// `a`'s mean largest deviation relative to `b`'s, minus one (-0.3: 30% less); `None` when `b`'s is
+    /// below 1 um (a method that keeps to its path, where a ratio says nothing).
     pub fn relative_change(&self) -> Option<Real> {
-        (self.b > 0.0).then(|| self.a / self.b - 1.0)
+        (self.b >= 1e-6).then(|| self.a / self.b - 1.0)
     }
 }
 

@@ -1,7 +1,7 @@
 //! The benchmark runner: its figures do not depend on the thread count, its families are disjoint and
 //! named, bad requests are refused before any work, and a moving report claims no ceiling.
 
-use spacebot_bench::benchmark::{BenchmarkConfig, Family, benchmark, family_episodes};
+use spacebot_bench::benchmark::{BenchmarkConfig, Family, SharedDeviation, benchmark, family_episodes};
 use spacebot_bench::{Distribution, Error, Evaluation};
 use spacebot_dyn::ParameterSet;
 
@@ -151,8 +151,10 @@ fn a_relaxed_comparison_gives_the_deviations_over_the_episodes_both_solve() {
         assert!((own - mean).abs() < 1e-15, "{}", row.policy);
         assert!(both.iter().all(|&i| d[i] <= 0.01 + 1e-12));
     }
-    let ratio = shared.relative_change().unwrap();
-    assert!((ratio - (shared.a / shared.b - 1.0)).abs() < 1e-12);
+    let ratio = SharedDeviation { episodes: 1, a: 0.7e-3, b: 1e-3 }.relative_change().unwrap();
+    assert!((ratio + 0.3).abs() < 1e-12);
+    // A method that keeps to its path (below 1 um) has no ratio.
+    assert_eq!(SharedDeviation { episodes: 1, a: 1e-3, b: 1e-7 }.relative_change(), None);
     let md = report.to_markdown();
     assert_eq!(cells_per_row(&md, "| a | b |"), vec![10, 10, 10], "{md}");
     // The null-space regime has no deviation to compare.
