@@ -96,35 +96,32 @@ pub fn crate_paths(code: &str) -> Vec<String> {
     names
 }
 
-/// The leading name of each top-level item of the group that `group` starts inside of (after its `{`).
-fn group_names(group: &str) -> Vec<String> {
-    let mut names = Vec::new();
-    let mut depth = 0usize;
-    let mut expect = true;
-    let mut current = String::new();
-    for c in group.chars() {
+/// The top-level items of the group that `group` starts inside of (after its `{`), up to its `}`.
+fn group_items(group: &str) -> Vec<&str> {
+    let (mut items, mut depth, mut start) = (Vec::new(), 0usize, 0);
+    for (i, c) in group.char_indices() {
         match c {
             '{' => depth += 1,
-            '}' if depth == 0 => break,
+            '}' if depth == 0 => return items.into_iter().chain([&group[start..i]]).collect(),
             '}' => depth -= 1,
             ',' if depth == 0 => {
-                if !current.is_empty() {
-                    names.push(std::mem::take(&mut current));
-                }
-                expect = true;
-            }
-            _ if expect && depth == 0 && is_ident(c) => current.push(c),
-            _ if expect && !current.is_empty() => {
-                names.push(std::mem::take(&mut current));
-                expect = false;
+                items.push(&group[start..i]);
+                start = i + 1;
             }
             _ => {}
         }
     }
-    if !current.is_empty() {
-        names.push(current);
-    }
-    names
+    items.push(&group[start..]);
+    items
+}
+
+/// The leading name of each top-level item of the group that `group` starts inside of.
+fn group_names(group: &str) -> Vec<String> {
+    group_items(group)
+        .into_iter()
+        .map(|item| item.trim_start().chars().take_while(|c| is_ident(*c)).collect::<String>())
+        .filter(|name| !name.is_empty())
+        .collect()
 }
 
 /// What the crate root (`root`, the text of `lib.rs` or `main.rs`) re-exports: item name to module.
@@ -149,21 +146,7 @@ pub fn root_reexports(root: &str) -> BTreeMap<String, String> {
 fn exported_names(tree: &str) -> Vec<String> {
     let tree = tree.trim();
     if let Some(open) = tree.find('{') {
-        let inner = &tree[open + 1..tree.rfind('}').unwrap_or(tree.len())];
-        let (mut items, mut depth, mut start) = (Vec::new(), 0usize, 0);
-        for (i, c) in inner.char_indices() {
-            match c {
-                '{' => depth += 1,
-                '}' => depth = depth.saturating_sub(1),
-                ',' if depth == 0 => {
-                    items.extend(exported_names(&inner[start..i]));
-                    start = i + 1;
-                }
-                _ => {}
-            }
-        }
-        items.extend(exported_names(&inner[start..]));
-        return items;
+        return group_items(&tree[open + 1..]).into_iter().flat_map(exported_names).collect();
     }
     let name = match tree.split_once(" as ") {
         Some((_, alias)) => alias.trim(),
