@@ -364,10 +364,10 @@ fn quality_goals(
     )
 }
 
-/// The classical baselines of the summary beyond GPM, by the names `--policy` takes.
 /// The relaxed agent of issue 37 under the models folder.
 const RELAXED_AGENT: &str = "relaxed/filter-mix";
 
+/// The classical baselines of the summary beyond GPM, by the names `--policy` takes.
 const BASELINES: [&str; 7] = [
     "gpm-steepest",
     "gpm-steepest-min",
@@ -885,22 +885,21 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             relaxed.push((distribution, tube_mm, report));
         }
     }
-    let cbf_e5 = experiments::e5_in(spacebot_bench::policies::by_name("cbf", 3)?.as_mut(), 0.01)?;
-    cbf_e5.trace.write_csv(&out.join("e5_trajectory_cbf_10mm.csv"))?;
-    spacebot_plot::run_figure(&cbf_e5.trace, &robot, scenario.obstacles.len(), safe, &out.join("e5_cbf_10mm.png"))?;
-    figures.push(("E5 under the CBF filter `cbf` in a 10 mm tube".into(), "e5_cbf_10mm.png".into()));
+    // E5 in a 10 mm tube under the policy `name`: its CSV and figure under `stem`.
+    let mut e5_in_tube = |name: &str, stem: &str, title: String| -> Result<experiments::DynamicRun> {
+        let run = experiments::e5_in(spacebot_bench::policies::by_name(name, 3)?.as_mut(), 0.01)?;
+        run.trace.write_csv(&out.join(format!("e5_trajectory_{stem}_10mm.csv")))?;
+        let figure = format!("e5_{stem}_10mm.png");
+        spacebot_plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &out.join(&figure))?;
+        figures.push((title, figure));
+        Ok(run)
+    };
+    let cbf_e5 = e5_in_tube("cbf", "cbf", "E5 under the CBF filter `cbf` in a 10 mm tube".into())?;
     let agent_e5 = match &relaxed_agent {
-        Some(name) => {
-            let run = experiments::e5_in(spacebot_bench::policies::by_name(name, 3)?.as_mut(), 0.01)?;
-            run.trace.write_csv(&out.join("e5_trajectory_relaxed_agent_10mm.csv"))?;
-            let figure = out.join("e5_relaxed_agent_10mm.png");
-            spacebot_plot::run_figure(&run.trace, &robot, scenario.obstacles.len(), safe, &figure)?;
-            figures.push((
-                format!("E5 under the relaxed agent `{name}` in a 10 mm tube"),
-                "e5_relaxed_agent_10mm.png".into(),
-            ));
-            Some(run)
-        }
+        Some(name) => Some((
+            name,
+            e5_in_tube(name, "relaxed_agent", format!("E5 under the relaxed agent `{name}` in a 10 mm tube"))?,
+        )),
         None => None,
     };
     done(started);
@@ -1263,8 +1262,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         cbf_e5.summary.min_clearance * 1e3,
         cbf_e5.summary.max_deviation * 1e3
     )?;
-    match (&relaxed_agent, &agent_e5) {
-        (Some(name), Some(run)) => writeln!(
+    match &agent_e5 {
+        Some((name, run)) => writeln!(
             md,
             "E5 under the relaxed agent `{name}` (inside the filter it trained in) in a 10 mm tube: {}, \
              smallest clearance {:.2} mm, largest deviation from the line {:.3} mm, {}.\n",
@@ -1276,7 +1275,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
                 None => "no relaxed success".into(),
             }
         )?,
-        _ => writeln!(md, "The relaxed agent (`{RELAXED_AGENT}`) is not in the models folder: not run.\n")?,
+        None => writeln!(md, "The relaxed agent (`{RELAXED_AGENT}`) is not in the models folder: not run.\n")?,
     }
     writeln!(md, "\n## Training (E1)\n")?;
     writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
