@@ -12,9 +12,10 @@
 //! bounds by scaling the whole vector (not by clipping each component, which would turn it and could make
 //! `grad_q H . N_f phi_dot` negative: the robot would then descend its own objective).
 
-use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
-use spacebot_dyn::{BodyId, Frames, FreeFloatingRobot, RobotState};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::{Frames, FreeFloatingRobot};
 use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+use spacebot_planner::kind::{Planar, RobotKind, Spatial};
 use spacebot_planner::{NullSpacePolicy, Observation};
 
 /// Settings of GPM.
@@ -49,20 +50,21 @@ pub enum GradientMethod {
     FiniteDifference,
 }
 
-/// The GPM policy.
+/// The GPM policy, for any kind of robot (the plane by default); the finite-difference gradient is
+/// the plane's.
 #[derive(Debug, Clone)]
-pub struct Gpm {
+pub struct Gpm<K: RobotKind = Planar> {
     config: GpmConfig,
     method: GradientMethod,
-    point_jacobian: Matrix2xN,
+    point_jacobian: K::PointJacobian,
     gradient: JointVector,
-    frames: Option<Frames>,
-    clearances: Option<Clearances>,
-    probe: Option<RobotState>,
-    geometry: Option<RobotGeometry>,
+    frames: Option<K::Frames>,
+    clearances: Option<K::Clearances>,
+    probe: Option<K::State>,
+    geometry: Option<K::Geometry>,
 }
 
-impl Gpm {
+impl Gpm<Planar> {
     /// GPM with the analytic gradient.
     pub fn new(config: GpmConfig, joints: usize) -> Self {
         Self::with_method(config, joints, GradientMethod::Analytic)
@@ -70,10 +72,17 @@ impl Gpm {
 
     /// GPM with a chosen gradient method.
     pub fn with_method(config: GpmConfig, joints: usize, method: GradientMethod) -> Self {
+        Self { method, ..Self::analytic(config, joints) }
+    }
+}
+
+impl<K: RobotKind> Gpm<K> {
+    /// GPM with the analytic gradient for a robot of this kind with `joints` joints.
+    pub fn analytic(config: GpmConfig, joints: usize) -> Self {
         Self {
             config,
-            method,
-            point_jacobian: Matrix2xN::zeros(joints),
+            method: GradientMethod::Analytic,
+            point_jacobian: K::point_jacobian_buffer(joints),
             gradient: JointVector::zeros(joints),
             frames: None,
             clearances: None,
@@ -87,6 +96,60 @@ impl Gpm {
         &self.gradient
     }
 
+    /// Adds the gradient of the joint-limit barrier to `self.gradient`.
+    fn add_limit_gradient(&mut self, (q_min, q_max): (&JointVector, &JointVector), q: &JointVector) {
+        let m = self.config.limit_margin;
+        for j in 0..q.len() {
+            let below = q[j] - q_min[j];
+            let above = q_max[j] - q[j];
+            // d/dq ln(delta) is +1/delta near the lower limit and -1/delta near the upper one.
+            if below < above && below < m {
+                self.gradient[j] += self.config.limit_weight / below.max(1e-12);
+            } else if above <= below && above < m {
+                self.gradient[j] -= self.config.limit_weight / above.max(1e-12);
+            }
+        }
+    }
+
+    /// `grad_q H` through the point Jacobians, written into `self.gradient`.
+    ///
+    /// # Errors
+    /// The point Jacobians' errors.
+    pub fn analytic_gradient(&mut self, observation: &Observation<'_, K>) -> spacebot_planner::Result<()> {
+        let influence = observation.safe_distance + self.config.margin;
+        self.gradient.fill(0.0);
+        for i in 0..K::components(observation.clearances) {
+            let c = K::nearest(observation.clearances, i);
+            if c.clearance >= influence || c.clearance <= 0.0 || c.obstacle.is_none() {
+                continue;
+            }
+            let weight = 1.0 / c.clearance - 1.0 / influence;
+            // grad d_i = -J_p^T u_i.
+            K::add_point_gradient(
+                observation.jacobian,
+                i,
+                c.point,
+                c.direction,
+                -weight,
+                &mut self.point_jacobian,
+                &mut self.gradient,
+            )?;
+        }
+        self.add_limit_gradient(K::joint_limits(observation.robot), K::q(observation.state));
+        Ok(())
+    }
+
+    /// `phi_dot = k grad_q H`, the whole vector scaled within the bound `phi_max`.
+    fn command(&self, phi_max: Real, phi_dot: &mut JointVector) {
+        let largest = self.gradient.amax() * self.config.gain;
+        let scale = if largest > phi_max { phi_max / largest } else { 1.0 };
+        for j in 0..phi_dot.len() {
+            phi_dot[j] = self.config.gain * scale * self.gradient[j];
+        }
+    }
+}
+
+impl Gpm<Planar> {
     /// The objective `H` for given clearances and joint angles: the clearance barrier `sum_i h(d_i)` plus the weighted
     /// joint-limit barrier `w sum_j ln(min(delta_j, m) / m)`, `delta_j` the distance of joint j to its
     /// nearer limit.
@@ -98,38 +161,6 @@ impl Gpm {
         influence: Real,
     ) -> Real {
         objective(&self.config, robot, q, clearances, influence)
-    }
-
-    /// Adds the gradient of the joint-limit barrier to `self.gradient`.
-    fn add_limit_gradient(&mut self, robot: &FreeFloatingRobot, q: &JointVector) {
-        let m = self.config.limit_margin;
-        for j in 0..q.len() {
-            let below = q[j] - robot.q_min()[j];
-            let above = robot.q_max()[j] - q[j];
-            // d/dq ln(delta) is +1/delta near the lower limit and -1/delta near the upper one.
-            if below < above && below < m {
-                self.gradient[j] += self.config.limit_weight / below.max(1e-12);
-            } else if above <= below && above < m {
-                self.gradient[j] -= self.config.limit_weight / above.max(1e-12);
-            }
-        }
-    }
-
-    /// `grad_q H` through the point Jacobians, written into `self.gradient`.
-    pub fn analytic_gradient(&mut self, observation: &Observation<'_>) -> spacebot_planner::Result<()> {
-        let influence = observation.safe_distance + self.config.margin;
-        self.gradient.fill(0.0);
-        for (i, c) in observation.clearances.components().iter().enumerate() {
-            if c.clearance >= influence || c.clearance <= 0.0 || c.nearest.is_none() {
-                continue;
-            }
-            let weight = 1.0 / c.clearance - 1.0 / influence;
-            observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
-            // grad d_i = -J_p^T u_i.
-            self.gradient.gemv_tr(-weight, &self.point_jacobian, &c.direction, 1.0);
-        }
-        self.add_limit_gradient(observation.robot, &observation.state.q);
-        Ok(())
     }
 
     /// `grad_q H` by central differences, written into `self.gradient`.
@@ -171,7 +202,7 @@ impl Gpm {
     }
 }
 
-impl NullSpacePolicy for Gpm {
+impl NullSpacePolicy for Gpm<Planar> {
     fn name(&self) -> &str {
         match self.method {
             GradientMethod::Analytic => "gpm",
@@ -184,11 +215,24 @@ impl NullSpacePolicy for Gpm {
             GradientMethod::Analytic => self.analytic_gradient(observation)?,
             GradientMethod::FiniteDifference => self.finite_difference_gradient(observation)?,
         }
-        let largest = self.gradient.amax() * self.config.gain;
-        let scale = if largest > observation.phi_max { observation.phi_max / largest } else { 1.0 };
-        for j in 0..phi_dot.len() {
-            phi_dot[j] = self.config.gain * scale * self.gradient[j];
-        }
+        self.command(observation.phi_max, phi_dot);
+        Ok(())
+    }
+}
+
+/// GPM on a spatial robot: the analytic gradient (the only one [`Gpm::analytic`] builds).
+impl NullSpacePolicy<Spatial> for Gpm<Spatial> {
+    fn name(&self) -> &str {
+        "gpm"
+    }
+
+    fn act(
+        &mut self,
+        observation: &Observation<'_, Spatial>,
+        phi_dot: &mut JointVector,
+    ) -> spacebot_planner::Result<()> {
+        self.analytic_gradient(observation)?;
+        self.command(observation.phi_max, phi_dot);
         Ok(())
     }
 }

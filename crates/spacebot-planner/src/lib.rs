@@ -20,6 +20,7 @@ pub mod episode;
 pub mod episodes;
 pub mod error;
 pub mod interface;
+pub mod kind;
 pub mod lspb;
 pub mod moving;
 pub mod policy;
@@ -72,6 +73,7 @@ pub use interface::{
     ActionKind, CLOSEST_APPROACH_HORIZON, DISCRETE_SPEEDS, Interface, RELAXED_DECISIONS, RELAXED_DIRECTIONS, StateKind,
     StateWriter, closest_approach, observation_scale, scale_into,
 };
+pub use kind::{Planar, RobotKind, Spatial};
 pub use lspb::{EndEffectorTask, LineTrajectory, LspbProfile, ObstacleMotion};
 pub use policy::{NullSpacePolicy, Observation, StepModel, ZeroPolicy};
 pub use relaxed::FilterCounts;

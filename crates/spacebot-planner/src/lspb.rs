@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{Real, Vec2};
 
 use crate::error::{Error, Result};
+use crate::kind::{Coords, Point};
 
 /// A normalised LSPB profile `s(t)` from 0 to 1 over `duration` seconds: constant acceleration for the
 /// blend time, constant velocity, constant deceleration for the blend time. At rest at both ends.
@@ -95,65 +96,65 @@ impl LspbProfile {
 
 /// A straight line from `start` to `end` (m) timed by an LSPB profile.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LineTrajectory {
+pub struct LineTrajectory<P: Point = Vec2> {
     /// Start point, m.
-    pub start: Vec2,
+    pub start: P,
     /// End point, m.
-    pub end: Vec2,
+    pub end: P,
     /// Timing.
     pub profile: LspbProfile,
 }
 
-impl LineTrajectory {
+impl<P: Point> LineTrajectory<P> {
     /// Position at time `t`, m.
-    pub fn position(&self, t: Real) -> Vec2 {
+    pub fn position(&self, t: Real) -> P {
         self.start + (self.end - self.start) * self.profile.position(t)
     }
 
     /// Velocity at time `t`, m/s.
-    pub fn velocity(&self, t: Real) -> Vec2 {
+    pub fn velocity(&self, t: Real) -> P {
         (self.end - self.start) * self.profile.velocity(t)
     }
 }
 
 /// What the end-effector must do.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum EndEffectorTask {
+pub enum EndEffectorTask<P: Point = Vec2> {
     /// Stay where it starts (the RL training and test episodes).
     Hold,
     /// Follow a straight line (the dynamic scenario E5).
-    Line(LineTrajectory),
+    Line(LineTrajectory<P>),
 }
 
 /// How an obstacle moves.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum ObstacleMotion {
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields, bound(deserialize = "C: Coords"))]
+pub enum ObstacleMotion<C: Coords = [Real; 2]> {
     /// At rest.
     Static {
         /// Position, m.
-        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-        position: [Real; 2],
+        #[serde(deserialize_with = "crate::kind::exact_coords")]
+        position: C,
     },
     /// From `start` to `end` at constant speed over `duration` s, then at rest.
     Linear {
         /// Start, m.
-        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-        start: [Real; 2],
+        #[serde(deserialize_with = "crate::kind::exact_coords")]
+        start: C,
         /// End, m.
-        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-        end: [Real; 2],
+        #[serde(deserialize_with = "crate::kind::exact_coords")]
+        end: C,
         /// Travel time, s.
         duration: Real,
     },
     /// From `start` to `end` on an LSPB profile.
     Lspb {
         /// Start, m.
-        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-        start: [Real; 2],
+        #[serde(deserialize_with = "crate::kind::exact_coords")]
+        start: C,
         /// End, m.
-        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-        end: [Real; 2],
+        #[serde(deserialize_with = "crate::kind::exact_coords")]
+        end: C,
         /// Travel time, s.
         duration: Real,
         /// Blend time, s.
@@ -161,13 +162,13 @@ pub enum ObstacleMotion {
     },
 }
 
-impl ObstacleMotion {
+impl<C: Coords> ObstacleMotion<C> {
     /// Checks durations and finiteness.
     ///
     /// # Errors
     /// [`Error::InvalidProfile`] for a bad duration or blend, [`Error::InvalidScenario`] for a non-finite point.
     pub fn validate(&self) -> Result<()> {
-        let finite = |p: &[Real; 2]| p.iter().all(|v| v.is_finite());
+        let finite = |p: &C| p.point().is_finite();
         match self {
             ObstacleMotion::Static { position } => {
                 if !finite(position) {
@@ -197,15 +198,15 @@ impl ObstacleMotion {
     }
 
     /// Velocity at time `t`, m/s (0 before the start and after the end of the motion).
-    pub fn velocity(&self, t: Real) -> Vec2 {
-        let v = |p: &[Real; 2]| Vec2::new(p[0], p[1]);
+    pub fn velocity(&self, t: Real) -> C::Point {
+        let v = |p: &C| p.point();
         match self {
-            ObstacleMotion::Static { .. } => Vec2::zeros(),
+            ObstacleMotion::Static { .. } => C::Point::origin(),
             ObstacleMotion::Linear { start, end, duration } => {
                 if (0.0..*duration).contains(&t) {
                     (v(end) - v(start)) / *duration
                 } else {
-                    Vec2::zeros()
+                    C::Point::origin()
                 }
             }
             ObstacleMotion::Lspb { start, end, duration, blend } => {
@@ -216,8 +217,8 @@ impl ObstacleMotion {
     }
 
     /// Position at time `t`, m.
-    pub fn position(&self, t: Real) -> Vec2 {
-        let v = |p: &[Real; 2]| Vec2::new(p[0], p[1]);
+    pub fn position(&self, t: Real) -> C::Point {
+        let v = |p: &C| p.point();
         match self {
             ObstacleMotion::Static { position } => v(position),
             ObstacleMotion::Linear { start, end, duration } => {

@@ -71,8 +71,8 @@ pub fn delta_from_mm(mm: Real) -> Result<Real> {
 
 /// `v` scaled down to the rate bound [`V_DEV_MAX`] if it is longer (a non-finite `v` is refused by the
 /// simulator before this).
-pub fn clamp_rate(v: Vec2) -> Vec2 {
-    let norm = v.norm();
+pub fn clamp_rate<P: crate::kind::Point>(v: P) -> P {
+    let norm = v.length();
     if norm > V_DEV_MAX { v * (V_DEV_MAX / norm) } else { v }
 }
 

@@ -4,11 +4,12 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{Real, Vec2};
+use spacebot_dyn::math::Real;
 use spacebot_dyn::{PropagationConfig, RobotDescription, RobotState};
 use spacebot_geom::GeometryConfig;
 
 use crate::error::{Error, Result};
+use crate::kind::{Coords, Planar, Point, RobotKind};
 use crate::lspb::{LspbProfile, ObstacleMotion};
 
 /// How an episode ended.
@@ -27,15 +28,16 @@ pub enum Termination {
 
 /// The end-effector task of a scenario, as written in a file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum TaskSpec {
-    /// Keep the end-effector where it starts.
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields, bound(deserialize = "C: Coords"))]
+pub enum TaskSpec<C: Coords = [Real; 2]> {
+    /// Keep the end-effector where it starts (in space its orientation too).
     Hold,
-    /// A straight line from the initial end-effector position to `end` (m) on an LSPB profile.
+    /// A straight line from the initial end-effector position to `end` (m) on an LSPB profile (in
+    /// space the orientation is held where it starts).
     Line {
         /// Target, m.
-        #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-        end: [Real; 2],
+        #[serde(deserialize_with = "crate::kind::exact_coords")]
+        end: C,
         /// Duration, s.
         duration: Real,
         /// Blend time, s.
@@ -45,46 +47,35 @@ pub enum TaskSpec {
 
 /// One obstacle of a scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObstacleSpec {
-    /// Disc radius, m.
+#[serde(deny_unknown_fields, bound(deserialize = "C: Coords"))]
+pub struct ObstacleSpec<C: Coords = [Real; 2]> {
+    /// Disc (sphere) radius, m.
     pub radius: Real,
     /// How it moves.
-    pub motion: ObstacleMotion,
+    pub motion: ObstacleMotion<C>,
 }
 
-/// The initial state as written in a scenario file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct InitialSpec {
-    /// Base position, m.
-    #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
-    pub base: [Real; 2],
-    /// Base orientation, degrees.
-    #[serde(default)]
-    pub base_theta_deg: Real,
-    /// Joint angles, degrees.
-    pub q_deg: Vec<Real>,
-}
+pub use crate::kind::{InitialSpec, SpatialInitialSpec};
 
-/// A scenario file (TOML). `robot` is a built-in parameter set name or a robot file path.
+/// A scenario file (TOML). `robot` is a built-in parameter set name or a robot file path (in space,
+/// a URDF file with its settings file beside it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScenarioFile {
+#[serde(deny_unknown_fields, bound(serialize = "", deserialize = ""))]
+pub struct ScenarioFile<K: RobotKind = Planar> {
     /// A name for reports.
     pub name: String,
-    /// `paper`, `uniform-rod` or a path to a robot TOML file.
+    /// `paper`, `uniform-rod` or a path to a robot TOML file; in space a URDF file.
     pub robot: String,
     /// Initial base pose and joint angles.
-    pub initial: InitialSpec,
+    pub initial: K::Initial,
     /// The end-effector task.
-    pub task: TaskSpec,
+    pub task: TaskSpec<K::Coords>,
     /// Obstacles.
     #[serde(default)]
-    pub obstacles: Vec<ObstacleSpec>,
-    /// Control period, s.
-    #[serde(default = "default_dt")]
-    pub dt: Real,
+    pub obstacles: Vec<ObstacleSpec<K::Coords>>,
+    /// Control period, s (the plane's 0.1 s, or the robot file's control period, when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<Real>,
     /// Number of control steps.
     pub steps: usize,
     /// Stop at the first collision.
@@ -93,38 +84,33 @@ pub struct ScenarioFile {
     /// Stop as soon as every clearance exceeds the safe distance (test episodes).
     #[serde(default)]
     pub stop_when_clear: bool,
-    /// Bound of each component of `phi_dot`, degrees per second.
-    #[serde(default = "default_phi_max_deg")]
-    pub phi_max_deg: Real,
+    /// Bound of each component of `phi_dot`, degrees per second (the plane's 10, or the robot file's
+    /// `max_joint_rate_deg`, when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_max_deg: Option<Real>,
     /// The tube's radius `delta` around the end-effector's reference, m (SPEC section 11; 0, the
     /// default, is the null-space regime).
     #[serde(default)]
     pub delta: Real,
 }
 
-fn default_dt() -> Real {
-    0.1
-}
 fn default_true() -> bool {
     true
-}
-fn default_phi_max_deg() -> Real {
-    10.0
 }
 
 /// A runnable scenario with every setting in SI units.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Scenario {
+pub struct Scenario<K: RobotKind = Planar> {
     /// A name for reports.
     pub name: String,
     /// The robot.
-    pub robot: RobotDescription,
+    pub robot: K::Description,
     /// Initial state (zero momentum is implied).
-    pub initial: RobotState,
+    pub initial: K::State,
     /// The end-effector task.
-    pub task: TaskSpec,
+    pub task: TaskSpec<K::Coords>,
     /// Obstacles.
-    pub obstacles: Vec<ObstacleSpec>,
+    pub obstacles: Vec<ObstacleSpec<K::Coords>>,
     /// Control period, s (0.1 in the paper).
     pub dt: Real,
     /// Control steps (600 in the paper).
@@ -150,7 +136,7 @@ pub const PAPER_DYNAMIC_DURATION: Real = 37.55;
 /// E5's calibrated LSPB blend fraction `beta` (blend time `beta T`).
 pub const PAPER_DYNAMIC_BLEND_FRACTION: Real = 0.21;
 
-impl Scenario {
+impl Scenario<Planar> {
     /// The paper's dynamic scenario (section 4.3.3, E5 of SPEC section 10) with duration `t` s and blend
     /// fraction `beta`: base [-0.2, 0], q0 = [20, -130, 140] deg, end-effector line to [0.076, 0.070] m,
     /// an obstacle moving at constant speed from [-0.094, 0.100] to [-0.023, -0.010] m.
@@ -188,28 +174,76 @@ impl Scenario {
             .unwrap_or_else(|_| unreachable!("the calibrated E5 constants form a valid profile"))
     }
 
-    /// A test episode: hold the end-effector, static obstacles, stop on collision or when clear.
-    pub fn hold(robot: RobotDescription, initial: RobotState, obstacles: &[Vec2], steps: usize) -> Self {
+    /// A built-in scenario (`paper-dynamic`) or a scenario TOML file.
+    ///
+    /// # Errors
+    /// As [`Scenario::load`].
+    pub fn builtin_or_file(name_or_path: &str) -> Result<Self> {
+        if name_or_path == "paper-dynamic" { Ok(Self::paper_dynamic()) } else { Self::load(name_or_path) }
+    }
+
+    /// A planar test episode ([`Scenario::episode`]): the paper's obstacle radius, period, rate bound and
+    /// scene.
+    pub fn hold(
+        robot: RobotDescription,
+        initial: RobotState,
+        obstacles: &[spacebot_dyn::math::Vec2],
+        steps: usize,
+    ) -> Self {
+        Self::episode(robot, initial, obstacles, steps)
+    }
+
+    /// Reads a planar scenario TOML file ([`Scenario::load_toml`]).
+    ///
+    /// # Errors
+    /// As [`Scenario::load_toml`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        Self::load_toml(path)
+    }
+
+    /// Parses a planar scenario from TOML ([`Scenario::parse_toml`]).
+    ///
+    /// # Errors
+    /// As [`Scenario::load_toml`].
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        Self::parse_toml(text)
+    }
+
+    /// Builds and validates a planar scenario from its file form ([`Scenario::from_file_form`]).
+    ///
+    /// # Errors
+    /// As [`Scenario::from_file_form`].
+    pub fn from_file(file: ScenarioFile) -> Result<Self> {
+        Self::from_file_form(file)
+    }
+}
+
+impl<K: RobotKind> Scenario<K> {
+    /// A test episode: hold the end-effector, static obstacles at `obstacles` (m) of the robot's
+    /// obstacle radius, stop on collision or when clear; the robot's control period, rate bound and
+    /// geometry settings (the plane's: 0.1 s, 10 deg/s, the paper's scene).
+    pub fn episode(robot: K::Description, initial: K::State, obstacles: &[K::Point], steps: usize) -> Self {
+        let radius = K::obstacle_radius(&robot);
         Self {
             name: "episode".into(),
-            robot,
             initial,
             task: TaskSpec::Hold,
             obstacles: obstacles
                 .iter()
                 .map(|p| ObstacleSpec {
-                    radius: spacebot_geom::Obstacle::PAPER_RADIUS,
-                    motion: ObstacleMotion::Static { position: [p.x, p.y] },
+                    radius,
+                    motion: ObstacleMotion::Static { position: K::Coords::from_point(*p) },
                 })
                 .collect(),
-            dt: 0.1,
+            dt: K::default_dt(&robot),
             steps,
             stop_on_collision: true,
             stop_when_clear: true,
-            phi_max: 10f64.to_radians(),
-            geometry: GeometryConfig::default(),
+            phi_max: K::default_phi_max(&robot),
+            geometry: K::geometry_config(&robot),
             propagation: PropagationConfig::default(),
             delta: 0.0,
+            robot,
         }
     }
 
@@ -261,55 +295,49 @@ impl Scenario {
             }
     }
 
-    /// A built-in scenario (`paper-dynamic`) or a scenario TOML file.
+    /// Reads a scenario TOML file of this kind of robot.
     ///
     /// # Errors
-    /// As [`Scenario::load`].
-    pub fn builtin_or_file(name_or_path: &str) -> Result<Self> {
-        if name_or_path == "paper-dynamic" { Ok(Self::paper_dynamic()) } else { Self::load(name_or_path) }
-    }
-
-    /// Reads a scenario TOML file.
-    ///
-    /// # Errors
-    /// [`Error::Io`], [`Error::Parse`] naming the key, or the validation errors of [`Scenario::from_file`].
-    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+    /// [`Error::Io`], [`Error::Parse`] naming the key, or the validation errors of
+    /// [`Scenario::from_file_form`].
+    pub fn load_toml(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let text =
             std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
-        Self::from_toml_str(&text)
+        Self::parse_toml(&text)
     }
 
-    /// Parses a scenario from TOML.
+    /// Parses a scenario of this kind of robot from TOML.
     ///
     /// # Errors
-    /// As [`Scenario::load`].
-    pub fn from_toml_str(text: &str) -> Result<Self> {
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::Parse { message: e.to_string() })?;
-        Self::from_file(file)
+    /// As [`Scenario::load_toml`].
+    pub fn parse_toml(text: &str) -> Result<Self> {
+        let file: ScenarioFile<K> = toml::from_str(text).map_err(|e| Error::Parse { message: e.to_string() })?;
+        Self::from_file_form(file)
     }
 
     /// Builds and validates a scenario from its file form.
     ///
     /// # Errors
     /// The robot's errors, [`Error::InvalidProfile`] or [`Error::InvalidScenario`].
-    pub fn from_file(file: ScenarioFile) -> Result<Self> {
-        let robot = RobotDescription::builtin_or_file(&file.robot)?;
-        let base = Vector3::new(file.initial.base[0], file.initial.base[1], file.initial.base_theta_deg.to_radians());
+    pub fn from_file_form(file: ScenarioFile<K>) -> Result<Self> {
+        let robot = K::load_description(&file.robot)?;
+        let dt = file.dt.unwrap_or_else(|| K::default_dt(&robot));
+        let phi_max = file.phi_max_deg.map_or_else(|| K::default_phi_max(&robot), Real::to_radians);
         let scenario = Self {
             name: file.name,
-            robot,
-            initial: RobotState::from_degrees(base, &file.initial.q_deg),
+            initial: K::initial_state(&file.initial),
             task: file.task,
             obstacles: file.obstacles,
-            dt: file.dt,
+            dt,
             steps: file.steps,
             stop_on_collision: file.stop_on_collision,
             stop_when_clear: file.stop_when_clear,
-            phi_max: file.phi_max_deg.to_radians(),
-            geometry: GeometryConfig::default(),
+            phi_max,
+            geometry: K::geometry_config(&robot),
             propagation: PropagationConfig::default(),
             delta: 0.0,
+            robot,
         };
         let scenario = scenario.with_delta(file.delta)?;
         scenario.validate()?;
@@ -334,7 +362,7 @@ impl Scenario {
             });
         }
         if let TaskSpec::Line { end, duration, blend } = self.task {
-            if !end.iter().all(|v| v.is_finite()) {
+            if !end.point().is_finite() {
                 return Err(Error::InvalidScenario { message: "task end point is not finite".into() });
             }
             LspbProfile::new(duration, blend)?;
@@ -347,9 +375,9 @@ impl Scenario {
             }
             o.motion.validate()?;
         }
-        let robot = spacebot_dyn::FreeFloatingRobot::new(self.robot.clone())?;
-        robot.check_state(&self.initial)?;
-        robot.check_configuration(&self.initial.q)?;
+        let robot = K::robot(&self.robot)?;
+        K::check_state(&robot, &self.initial)?;
+        K::check_configuration(&robot, K::q(&self.initial))?;
         Ok(())
     }
 }

@@ -3,11 +3,10 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
-use spacebot_dyn::math::{JointVector, Real, Vec2};
-use spacebot_dyn::{Command, FreeFloatingRobot, GeneralizedJacobian, Propagator, RobotState};
-use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+use spacebot_dyn::math::{JointVector, Real};
 
 use crate::error::{Error, Result};
+use crate::kind::{Coords, Planar, Point, RobotKind, Target};
 use crate::lspb::{EndEffectorTask, LineTrajectory, LspbProfile};
 use crate::policy::{NullSpacePolicy, Observation, StepModel};
 pub use crate::scenario::Termination;
@@ -96,13 +95,20 @@ pub struct Trace {
 }
 
 impl Trace {
-    fn new(joints: usize, obstacles: usize, capacity: usize) -> Self {
-        let mut columns: Vec<String> = ["t", "x_b", "y_b", "theta_b"].iter().map(|s| s.to_string()).collect();
+    /// The columns of SPEC section 10 (the plane) or 12 (space): time, the base pose, the joints, the
+    /// end-effector and its desired position, in space its orientation error, every obstacle's centre,
+    /// every component's clearance.
+    fn new<K: RobotKind>(joints: usize, obstacles: usize, capacity: usize) -> Self {
+        let mut columns: Vec<String> = vec!["t".into()];
+        columns.extend(K::BASE_COLUMNS.iter().map(|s| s.to_string()));
         columns.extend((1..=joints).map(|j| format!("q{j}")));
-        columns.extend(["x_e", "y_e", "x_e_des", "y_e_des"].iter().map(|s| s.to_string()));
+        columns.extend(K::AXES.iter().map(|a| format!("{a}_e")));
+        columns.extend(K::AXES.iter().map(|a| format!("{a}_e_des")));
+        if K::ORIENTED {
+            columns.push("orientation_error".into());
+        }
         for k in 1..=obstacles {
-            columns.push(format!("ox{k}"));
-            columns.push(format!("oy{k}"));
+            columns.extend(K::AXES.iter().map(|a| format!("o{a}{k}")));
         }
         columns.push("clearance_base".into());
         columns.extend((1..=joints).map(|j| format!("clearance_link{j}")));
@@ -172,7 +178,14 @@ pub struct RelaxedTrack {
 impl RelaxedTrack {
     /// Takes in the state at time `t`: its deviation `deviation` from the reference (m), whether
     /// something collides, and whether every clearance exceeds `d_s`. Nothing after success counts.
-    fn update(&mut self, scenario: &Scenario, t: Real, deviation: Real, collides: bool, all_clear: bool) {
+    fn update<K: RobotKind>(
+        &mut self,
+        scenario: &Scenario<K>,
+        t: Real,
+        deviation: Real,
+        collides: bool,
+        all_clear: bool,
+    ) {
         use crate::relaxed::{RETURN_TOLERANCE, TUBE_TOLERANCE};
         if self.success_at.is_some() {
             return;
@@ -205,69 +218,73 @@ impl RelaxedTrack {
     }
 }
 
-/// Runs a scenario in closed loop with a null-space policy.
-pub struct Simulator {
-    scenario: Scenario,
-    robot: FreeFloatingRobot,
-    geometry: RobotGeometry,
-    task: EndEffectorTask,
+/// Runs a scenario in closed loop with a null-space policy: one simulator for every kind of robot
+/// ([`RobotKind`]; the plane by default).
+pub struct Simulator<K: RobotKind = Planar> {
+    scenario: Scenario<K>,
+    robot: K::Robot,
+    geometry: K::Geometry,
+    task: EndEffectorTask<K::Point>,
     /// Also holds the generalized Jacobian of the current state (evaluated by the last step or by
     /// `observe`).
-    propagator: Propagator,
-    clearances: Clearances,
-    sub_clearances: Clearances,
-    obstacles: Vec<Obstacle>,
-    state: RobotState,
+    propagator: K::Propagator,
+    clearances: K::Clearances,
+    sub_clearances: K::Clearances,
+    obstacles: Vec<K::Obstacle>,
+    state: K::State,
     qdot: JointVector,
     phi: JointVector,
-    hold_point: Vec2,
+    hold_point: K::Point,
+    /// The orientation the task holds: the end-effector's at the start (nothing in the plane).
+    orientation: K::Orientation,
     policy_times: Vec<Real>,
     time: Real,
     /// Control periods since the last reset.
     steps: usize,
     /// The relaxed regime's shift `s` of the tracked reference, m (zero at `delta = 0`).
-    shift: Vec2,
+    shift: K::Point,
     /// The rate of the shift applied in the last period, m/s.
-    v_dev: Vec2,
+    v_dev: K::Point,
     track: RelaxedTrack,
 }
 
-impl Simulator {
+impl<K: RobotKind> Simulator<K> {
     /// Validates the scenario, prepares every buffer and observes the start: its kinematics and
     /// clearances are ready before the first step, as after [`Simulator::reset`].
     ///
     /// # Errors
     /// The scenario's validation errors; numerical errors of the start's kinematics and distances.
-    pub fn new(scenario: Scenario) -> Result<Self> {
+    pub fn new(scenario: Scenario<K>) -> Result<Self> {
         scenario.validate()?;
-        let robot = FreeFloatingRobot::new(scenario.robot.clone())?;
-        let geometry = RobotGeometry::new(scenario.geometry)?;
-        let mut propagator = Propagator::new(&robot, scenario.propagation);
-        let start = propagator.evaluate(&robot, &scenario.initial)?.frames().end_effector;
+        let robot = K::robot(&scenario.robot)?;
+        let geometry = K::geometry(&robot, &scenario.geometry)?;
+        let mut propagator = K::propagator(&robot, scenario.propagation);
+        let frames = K::frames(K::evaluate(&mut propagator, &robot, &scenario.initial)?);
+        let (start, orientation) = (K::end_effector(frames), K::orientation(frames));
         let task = match scenario.task {
             TaskSpec::Hold => EndEffectorTask::Hold,
             TaskSpec::Line { end, duration, blend } => EndEffectorTask::Line(LineTrajectory {
                 start,
-                end: Vec2::new(end[0], end[1]),
+                end: end.point(),
                 profile: LspbProfile::new(duration, blend)?,
             }),
         };
-        let n = robot.joints();
-        let obstacles =
-            scenario.obstacles.iter().map(|o| Obstacle { center: o.motion.position(0.0), radius: o.radius }).collect();
+        let n = K::joints(&robot);
+        let obstacles = scenario.obstacles.iter().map(|o| K::obstacle(o.motion.position(0.0), o.radius)).collect();
         let mut sim = Self {
             propagator,
-            clearances: Clearances::new(&robot),
-            sub_clearances: Clearances::new(&robot),
+            clearances: K::clearances(&robot),
+            sub_clearances: K::clearances(&robot),
             state: scenario.initial.clone(),
             qdot: JointVector::zeros(n),
             phi: JointVector::zeros(n),
             hold_point: start,
+            orientation,
             policy_times: Vec::with_capacity(scenario.steps.min(4096)),
             time: 0.0,
             steps: 0,
-            shift: Vec2::zeros(),
-            v_dev: Vec2::zeros(),
+            shift: K::Point::origin(),
+            v_dev: K::Point::origin(),
             track: RelaxedTrack::default(),
             obstacles,
             geometry,
@@ -280,17 +297,17 @@ impl Simulator {
     }
 
     /// The robot model.
-    pub fn robot(&self) -> &FreeFloatingRobot {
+    pub fn robot(&self) -> &K::Robot {
         &self.robot
     }
 
     /// The scenario.
-    pub fn scenario(&self) -> &Scenario {
+    pub fn scenario(&self) -> &Scenario<K> {
         &self.scenario
     }
 
     /// The current state.
-    pub fn state(&self) -> &RobotState {
+    pub fn state(&self) -> &K::State {
         &self.state
     }
 
@@ -298,9 +315,9 @@ impl Simulator {
     /// the secant `(x_des(t + dt) - x_des(t)) / dt`, so that the held motion reaches the next desired point
     /// exactly at the end of the period (holding the instantaneous velocity instead would lag by
     /// `a dt / (2 K_e)` through every blend).
-    fn desired(&self, t: Real) -> (Vec2, Vec2) {
+    fn desired(&self, t: Real) -> (K::Point, K::Point) {
         match &self.task {
-            EndEffectorTask::Hold => (self.hold_point, Vec2::zeros()),
+            EndEffectorTask::Hold => (self.hold_point, K::Point::origin()),
             EndEffectorTask::Line(line) => {
                 let dt = self.scenario.dt;
                 let now = line.position(t);
@@ -309,31 +326,34 @@ impl Simulator {
         }
     }
 
-    fn place_obstacles(obstacles: &mut [Obstacle], scenario: &Scenario, t: Real) {
+    fn place_obstacles(obstacles: &mut [K::Obstacle], scenario: &Scenario<K>, t: Real) {
         for (o, spec) in obstacles.iter_mut().zip(&scenario.obstacles) {
-            o.center = spec.motion.position(t);
+            K::set_center(o, spec.motion.position(t));
         }
     }
 
     /// An empty trace with this scenario's columns, for [`Simulator::record`].
     pub fn new_trace(&self) -> Trace {
-        Trace::new(self.robot.joints(), self.scenario.obstacles.len(), self.scenario.steps + 1)
+        Trace::new::<K>(K::joints(&self.robot), self.scenario.obstacles.len(), self.scenario.steps + 1)
     }
 
     /// Appends the current state as one row of `trace` (made by [`Simulator::new_trace`] of this
     /// simulator's scenario): the row [`Simulator::run`] records after every control period.
     pub fn record(&self, trace: &mut Trace) {
         let t = self.time;
-        let frames = self.propagator.jacobian().frames();
+        let frames = K::frames(K::jacobian(&self.propagator));
         let (x_des, _) = self.desired(t);
         let d = &mut trace.data;
-        d.extend([t, self.state.base.x, self.state.base.y, self.state.base.z]);
-        d.extend(self.state.q.iter());
-        d.extend([frames.end_effector.x, frames.end_effector.y, x_des.x, x_des.y]);
+        d.push(t);
+        K::push_base(&self.state, d);
+        d.extend(K::q(&self.state).iter());
+        d.extend(K::end_effector(frames).coords());
+        d.extend(x_des.coords());
+        d.extend(K::orientation_error(frames, &self.orientation));
         for o in &self.obstacles {
-            d.extend([o.center.x, o.center.y]);
+            d.extend(K::center(o).coords());
         }
-        d.extend(self.clearances.components().iter().map(|c| c.clearance));
+        d.extend(K::component_clearances(&self.clearances));
     }
 
     /// Puts the robot back to the scenario's initial state at `t = 0` and observes it.
@@ -345,16 +365,16 @@ impl Simulator {
         self.qdot.fill(0.0);
         self.time = 0.0;
         self.steps = 0;
-        self.shift = Vec2::zeros();
-        self.v_dev = Vec2::zeros();
+        self.shift = K::Point::origin();
+        self.v_dev = K::Point::origin();
         self.track = RelaxedTrack::default();
-        self.hold_point = self.scenario_start()?;
+        (self.hold_point, self.orientation) = self.scenario_start()?;
         self.observe()
     }
 
     /// Where the run is: the state, the last command, the time and the step count (the scenario fixes
     /// everything else). [`Simulator::restore`] continues from it exactly as the run would have.
-    pub fn snapshot(&self) -> Snapshot {
+    pub fn snapshot(&self) -> Snapshot<K> {
         Snapshot {
             state: self.state.clone(),
             qdot: self.qdot.clone(),
@@ -368,13 +388,11 @@ impl Simulator {
 
     /// [`Simulator::snapshot`] written into `out`, without allocating when `out` was taken from a
     /// simulator of the same robot (a search's node buffers).
-    pub fn snapshot_into(&self, out: &mut Snapshot) {
-        out.state.base = self.state.base;
-        if out.state.q.len() == self.state.q.len() && out.qdot.len() == self.qdot.len() {
-            out.state.q.copy_from(&self.state.q);
+    pub fn snapshot_into(&self, out: &mut Snapshot<K>) {
+        K::copy_state(&self.state, &mut out.state);
+        if out.qdot.len() == self.qdot.len() {
             out.qdot.copy_from(&self.qdot);
         } else {
-            out.state.q = self.state.q.clone();
             out.qdot = self.qdot.clone();
         }
         out.time = self.time;
@@ -390,7 +408,7 @@ impl Simulator {
     ///
     /// # Errors
     /// [`Error::InvalidScenario`] for an obstacle that does not exist.
-    pub fn set_obstacle_motion(&mut self, j: usize, motion: crate::lspb::ObstacleMotion) -> Result<()> {
+    pub fn set_obstacle_motion(&mut self, j: usize, motion: crate::lspb::ObstacleMotion<K::Coords>) -> Result<()> {
         let count = self.scenario.obstacles.len();
         let spec = self.scenario.obstacles.get_mut(j).ok_or_else(|| Error::InvalidScenario {
             message: format!("obstacle {j} does not exist (the scenario has {count})"),
@@ -404,8 +422,8 @@ impl Simulator {
     ///
     /// # Errors
     /// [`Error::Dyn`] for a snapshot of another robot or a state outside the joint limits.
-    pub fn restore(&mut self, snapshot: &Snapshot) -> Result<()> {
-        self.robot.check_state(&snapshot.state)?;
+    pub fn restore(&mut self, snapshot: &Snapshot<K>) -> Result<()> {
+        K::check_state(&self.robot, &snapshot.state)?;
         if snapshot.qdot.len() != self.qdot.len() {
             return Err(spacebot_dyn::Error::DimensionMismatch {
                 what: "snapshot command",
@@ -414,8 +432,7 @@ impl Simulator {
             }
             .into());
         }
-        self.state.base = snapshot.state.base;
-        self.state.q.copy_from(&snapshot.state.q);
+        K::copy_state(&snapshot.state, &mut self.state);
         self.qdot.copy_from(&snapshot.qdot);
         self.time = snapshot.time;
         self.steps = snapshot.steps;
@@ -426,25 +443,26 @@ impl Simulator {
     }
 
     /// Starts a new episode of the same robot and timing from `initial`, with static obstacles at
-    /// `obstacles` (m) of the paper's radius: the reset of the RL environment. The end-effector task
-    /// becomes "hold".
+    /// `obstacles` (m) of the robot's obstacle radius (the paper's in the plane): the reset of the RL
+    /// environment. The end-effector task becomes "hold".
     ///
     /// # Errors
     /// [`Error::Dyn`] for a state of the wrong length, non-finite or outside the joint limits.
-    pub fn reset_episode(&mut self, initial: RobotState, obstacles: &[Vec2]) -> Result<()> {
-        self.robot.check_state(&initial)?;
-        self.robot.check_configuration(&initial.q)?;
+    pub fn reset_episode(&mut self, initial: K::State, obstacles: &[K::Point]) -> Result<()> {
+        K::check_state(&self.robot, &initial)?;
+        K::check_configuration(&self.robot, K::q(&initial))?;
         self.scenario.initial = initial;
         self.scenario.task = TaskSpec::Hold;
         self.task = EndEffectorTask::Hold;
+        let radius = K::obstacle_radius(&self.scenario.robot);
         self.scenario.obstacles = obstacles
             .iter()
             .map(|p| crate::scenario::ObstacleSpec {
-                radius: Obstacle::PAPER_RADIUS,
-                motion: crate::lspb::ObstacleMotion::Static { position: [p.x, p.y] },
+                radius,
+                motion: crate::lspb::ObstacleMotion::Static { position: K::Coords::from_point(*p) },
             })
             .collect();
-        self.obstacles = obstacles.iter().map(|p| Obstacle { center: *p, radius: Obstacle::PAPER_RADIUS }).collect();
+        self.obstacles = obstacles.iter().map(|p| K::obstacle(*p, radius)).collect();
         self.reset()
     }
 
@@ -453,21 +471,25 @@ impl Simulator {
     fn observe(&mut self) -> Result<()> {
         Self::place_obstacles(&mut self.obstacles, &self.scenario, self.time);
         // A cache hit after a step: the propagator evaluated the state the step ended in.
-        let jacobian = self.propagator.evaluate(&self.robot, &self.state)?;
-        self.geometry.compute(jacobian.frames(), &self.obstacles, &mut self.clearances)?;
-        let deviation = (jacobian.frames().end_effector - self.desired(self.time).0).norm();
-        let all_clear = self.clearances.all_clear(self.scenario.geometry.safe_distance);
-        self.track.update(&self.scenario, self.time, deviation, self.clearances.collision(), all_clear);
+        let jacobian = K::evaluate(&mut self.propagator, &self.robot, &self.state)?;
+        let frames = K::frames(jacobian);
+        K::compute(&self.geometry, &self.robot, frames, &self.obstacles, &mut self.clearances)?;
+        let deviation = (K::end_effector(frames) - self.desired(self.time).0).length();
+        let all_clear = K::all_clear(&self.clearances, self.scenario.geometry.safe_distance);
+        let collision = K::colliding_component(&self.clearances).is_some();
+        self.track.update(&self.scenario, self.time, deviation, collision, all_clear);
         Ok(())
     }
 
-    /// The end-effector's position at the scenario's initial state (the hold task's point).
-    fn scenario_start(&mut self) -> Result<Vec2> {
-        Ok(self.propagator.evaluate(&self.robot, &self.scenario.initial)?.frames().end_effector)
+    /// The end-effector's pose at the scenario's initial state (the hold task's point, the orientation
+    /// the task holds).
+    fn scenario_start(&mut self) -> Result<(K::Point, K::Orientation)> {
+        let frames = K::frames(K::evaluate(&mut self.propagator, &self.robot, &self.scenario.initial)?);
+        Ok((K::end_effector(frames), K::orientation(frames)))
     }
 
     /// The relaxed regime's shift `s` of the tracked reference now, m.
-    pub fn shift(&self) -> Vec2 {
+    pub fn shift(&self) -> K::Point {
         self.shift
     }
 
@@ -478,7 +500,7 @@ impl Simulator {
 
     /// The deviation `|x_e - x_des|` of the end-effector from its reference now, m.
     pub fn deviation(&self) -> Real {
-        (self.propagator.jacobian().frames().end_effector - self.desired(self.time).0).norm()
+        (K::end_effector(K::frames(K::jacobian(&self.propagator))) - self.desired(self.time).0).length()
     }
 
     /// Time since the start of the scenario, s.
@@ -487,17 +509,17 @@ impl Simulator {
     }
 
     /// The distances at the current state.
-    pub fn clearances(&self) -> &Clearances {
+    pub fn clearances(&self) -> &K::Clearances {
         &self.clearances
     }
 
     /// The generalized Jacobian at the current state.
-    pub fn jacobian(&self) -> &GeneralizedJacobian {
-        self.propagator.jacobian()
+    pub fn jacobian(&self) -> &K::Jacobian {
+        K::jacobian(&self.propagator)
     }
 
     /// What the null-space module sees now.
-    pub fn observation(&self) -> Observation<'_> {
+    pub fn observation(&self) -> Observation<'_, K> {
         let (reference, xdot_des) = self.desired(self.time);
         let x_des = self.tracked(reference);
         Observation {
@@ -507,7 +529,7 @@ impl Simulator {
             qdot: &self.qdot,
             clearances: &self.clearances,
             obstacles: &self.obstacles,
-            jacobian: self.propagator.jacobian(),
+            jacobian: K::jacobian(&self.propagator),
             phi_max: self.scenario.phi_max,
             safe_distance: self.scenario.geometry.safe_distance,
             step: StepModel {
@@ -516,6 +538,7 @@ impl Simulator {
                 x_des,
                 xdot_des,
                 reference,
+                orientation: self.orientation,
             },
             scenario: &self.scenario,
             tube: self.scenario.delta,
@@ -526,12 +549,12 @@ impl Simulator {
 
     /// The point the closed loop tracks for the reference point `reference`: shifted by `s` in the
     /// relaxed regime, the reference itself (untouched, bit for bit) at `delta = 0`.
-    fn tracked(&self, reference: Vec2) -> Vec2 {
+    fn tracked(&self, reference: K::Point) -> K::Point {
         if self.scenario.delta > 0.0 { reference + self.shift } else { reference }
     }
 
     /// The desired end-effector position now, m.
-    pub fn desired_position(&self) -> Vec2 {
+    pub fn desired_position(&self) -> K::Point {
         self.desired(self.time).0
     }
 
@@ -543,7 +566,7 @@ impl Simulator {
     /// # Errors
     /// [`Error::Policy`] for a `phi_dot` that is not a finite joint vector; numerical errors below.
     pub fn advance(&mut self, phi_dot: &JointVector) -> Result<Period> {
-        self.advance_relaxed(phi_dot, Vec2::zeros())
+        self.advance_relaxed(phi_dot, K::Point::origin())
     }
 
     /// As [`Simulator::advance`] with the relaxed command (`phi_dot`, `v_dev`) of SPEC section 11: for
@@ -553,14 +576,14 @@ impl Simulator {
     ///
     /// # Errors
     /// As [`Simulator::advance`]; [`Error::Policy`] for a non-finite `v_dev`.
-    pub fn advance_relaxed(&mut self, phi_dot: &JointVector, v_dev: Vec2) -> Result<Period> {
-        if phi_dot.len() != self.robot.joints() || phi_dot.iter().any(|v| !v.is_finite()) {
+    pub fn advance_relaxed(&mut self, phi_dot: &JointVector, v_dev: K::Point) -> Result<Period> {
+        if phi_dot.len() != K::joints(&self.robot) || phi_dot.iter().any(|v| !v.is_finite()) {
             return Err(Error::Policy {
                 policy: "caller".into(),
                 message: "phi_dot is not a finite joint vector".into(),
             });
         }
-        if !(v_dev.x.is_finite() && v_dev.y.is_finite()) {
+        if !v_dev.is_finite() {
             return Err(Error::Policy { policy: "caller".into(), message: format!("v_dev = {v_dev:?} is not finite") });
         }
         let bound = self.scenario.phi_max;
@@ -568,51 +591,48 @@ impl Simulator {
             *p = v.clamp(-bound, bound);
         }
         let relaxed = self.scenario.delta > 0.0;
-        self.v_dev = if relaxed { crate::relaxed::clamp_rate(v_dev) } else { Vec2::zeros() };
+        self.v_dev = if relaxed { crate::relaxed::clamp_rate(v_dev) } else { K::Point::origin() };
         let t = self.time;
         let (reference, xdot_des) = self.desired(t);
         let x_des = self.tracked(reference);
         let xdot_tracked = if relaxed { xdot_des + self.v_dev } else { xdot_des };
-        let (geometry, obstacles, sub_clearances) = (&self.geometry, &mut self.obstacles, &mut self.sub_clearances);
+        let target = Target { position: x_des, velocity: xdot_tracked, orientation: self.orientation };
+        let (geometry, robot, obstacles, sub_clearances) =
+            (&self.geometry, &self.robot, &mut self.obstacles, &mut self.sub_clearances);
         let scenario = &self.scenario;
         let track = &mut self.track;
         let mut collision: Option<CollisionEvent> = None;
         let mut min_clearance = Real::INFINITY;
-        let report = self.propagator.step(
-            &self.robot,
-            &mut self.state,
-            Command::NullSpace { x_des, xdot_des: xdot_tracked, phi_dot: &self.phi },
-            scenario.dt,
-            |sub| {
+        let report =
+            K::step(&mut self.propagator, robot, &mut self.state, &target, &self.phi, scenario.dt, |time, frames| {
                 // Nothing after relaxed success counts: the episode ended there.
                 if track.success_at.is_some() {
                     return ControlFlow::Continue(());
                 }
-                Self::place_obstacles(obstacles, scenario, t + sub.time);
+                Self::place_obstacles(obstacles, scenario, t + time);
                 // The exact minimum over every component and obstacle, with the exact distance skipped
                 // for pairs that a conservative bound shows cannot be it; all distances only on contact.
-                let Ok(nearest) = geometry.min_signed_distance(sub.frames, obstacles) else {
+                let Ok(nearest) = K::min_signed_distance(geometry, robot, frames, obstacles) else {
                     return ControlFlow::Break(());
                 };
                 min_clearance = min_clearance.min(nearest.max(0.0));
                 if collision.is_none() && nearest <= 0.0 {
-                    if geometry.compute(sub.frames, obstacles, sub_clearances).is_err() {
+                    if K::compute(geometry, robot, frames, obstacles, sub_clearances).is_err() {
                         return ControlFlow::Break(());
                     }
-                    let component = sub_clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
-                    collision = Some(CollisionEvent { time: t + sub.time, component });
+                    let component = K::colliding_component(sub_clearances).unwrap_or(0);
+                    collision = Some(CollisionEvent { time: t + time, component });
                     if scenario.stop_on_collision {
                         track.collided = true;
                         return ControlFlow::Break(());
                     }
                 }
-                let deviation = (sub.frames.end_effector - (reference + xdot_des * sub.time)).norm();
+                let deviation = (K::end_effector(frames) - (reference + xdot_des * time)).length();
                 let all_clear = nearest > scenario.geometry.safe_distance;
-                track.update(scenario, t + sub.time, deviation, nearest <= 0.0, all_clear);
+                track.update(scenario, t + time, deviation, nearest <= 0.0, all_clear);
                 ControlFlow::Continue(())
-            },
-        )?;
-        self.qdot.copy_from(self.propagator.command_at_start());
+            })?;
+        self.qdot.copy_from(K::command_at_start(&self.propagator));
         self.time = if report.stopped { collision.map(|c| c.time).unwrap_or(t + scenario.dt) } else { t + scenario.dt };
         if relaxed {
             self.shift += self.v_dev * (self.time - t);
@@ -634,7 +654,8 @@ impl Simulator {
     /// closed-loop run, the RL environment, the evaluation, the distillation and the trainer's test
     /// episodes all end their episodes by it.
     pub fn termination(&self, period: Option<&Period>) -> Option<Termination> {
-        let collided = period.is_some_and(|p| p.collision.is_some()) || self.clearances.collision();
+        let collided =
+            period.is_some_and(|p| p.collision.is_some()) || K::colliding_component(&self.clearances).is_some();
         if self.scenario.delta > 0.0 {
             // Relaxed success is decided at the sub-step where it happens (nothing after it counts).
             return if self.track.success_at.is_some() {
@@ -651,7 +672,8 @@ impl Simulator {
         }
         if collided && self.scenario.stop_on_collision {
             Some(Termination::Collision)
-        } else if self.scenario.stop_when_clear && self.clearances.all_clear(self.scenario.geometry.safe_distance) {
+        } else if self.scenario.stop_when_clear && K::all_clear(&self.clearances, self.scenario.geometry.safe_distance)
+        {
             Some(Termination::Clear)
         } else if self.steps >= self.scenario.steps {
             Some(Termination::Timeout)
@@ -676,7 +698,7 @@ impl Simulator {
     ///
     /// # Errors
     /// Policy errors and numerical errors of the layers below.
-    pub fn run(&mut self, policy: &mut dyn NullSpacePolicy) -> Result<(Outcome, Trace)> {
+    pub fn run(&mut self, policy: &mut dyn NullSpacePolicy<K>) -> Result<(Outcome, Trace)> {
         self.reset()?;
         self.policy_times.clear();
         policy.reset();
@@ -706,18 +728,19 @@ impl Simulator {
             attitude_change: 0.0,
             filter: crate::FilterCounts::default(),
         };
-        let mut action = JointVector::zeros(self.robot.joints());
-        let mut v_dev = Vec2::zeros();
-        let (theta_0, mut squares, mut rows, mut first_off) = (self.state.base.z, 0.0, 0usize, None);
+        let mut action = JointVector::zeros(K::joints(&self.robot));
+        let mut v_dev = K::Point::origin();
+        let start = self.state.clone();
+        let (mut squares, mut rows, mut first_off) = (0.0, 0usize, None);
         loop {
             let t = self.time;
             self.record(&mut trace);
             let x_des = self.desired_position();
-            let min = self.clearances.min_clearance();
+            let min = K::min_clearance(&self.clearances);
             outcome.min_clearance = outcome.min_clearance.min(min);
-            let deviation = (self.propagator.jacobian().frames().end_effector - x_des).norm();
+            let deviation = (K::end_effector(K::frames(K::jacobian(&self.propagator))) - x_des).length();
             outcome.max_ee_error = outcome.max_ee_error.max(deviation);
-            outcome.attitude_change = outcome.attitude_change.max((self.state.base.z - theta_0).abs());
+            outcome.attitude_change = outcome.attitude_change.max(K::attitude_change(&start, &self.state));
             squares += deviation * deviation;
             rows += 1;
             if deviation > crate::relaxed::RETURN_TOLERANCE {
@@ -730,15 +753,16 @@ impl Simulator {
                     outcome.first_breach = Some(t);
                 }
             }
-            if outcome.collision.is_none() && self.clearances.collision() {
-                let component = self.clearances.components().iter().position(|c| c.collides()).unwrap_or(0);
+            if outcome.collision.is_none()
+                && let Some(component) = K::colliding_component(&self.clearances)
+            {
                 outcome.collision = Some(CollisionEvent { time: t, component });
             }
             if let Some(end) = self.termination(None) {
                 outcome.termination = end;
                 break;
             }
-            outcome.singular_steps += usize::from(self.propagator.jacobian().rank() < 2);
+            outcome.singular_steps += usize::from(K::rank(K::jacobian(&self.propagator)) < K::TASK_RANK);
             let started = std::time::Instant::now();
             policy.act_relaxed(&self.observation(), &mut action, &mut v_dev)?;
             self.policy_times.push(started.elapsed().as_secs_f64());
@@ -785,9 +809,9 @@ pub fn percentile_sorted(values: &[Real], p: Real) -> Real {
 
 /// A point of a run to continue from ([`Simulator::snapshot`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Snapshot {
+pub struct Snapshot<K: RobotKind = Planar> {
     /// Base pose and joint angles.
-    pub state: RobotState,
+    pub state: K::State,
     /// The last joint-rate command.
     pub qdot: JointVector,
     /// Time since the start, s.
@@ -795,9 +819,9 @@ pub struct Snapshot {
     /// Control steps taken.
     pub steps: usize,
     /// The relaxed regime's shift of the tracked reference, m.
-    pub shift: Vec2,
+    pub shift: K::Point,
     /// The shift's rate over the last period, m/s.
-    pub v_dev: Vec2,
+    pub v_dev: K::Point,
     /// The relaxed regime's record so far.
     pub track: RelaxedTrack,
 }

@@ -12,4 +12,5 @@ mod moving_env;
 mod oracle;
 mod perturb;
 mod relaxed_planners;
+mod spatial;
 mod stats;

@@ -160,6 +160,18 @@ impl SpatialPropagator {
         &self.jacobian.jacobian
     }
 
+    /// Evaluates the Jacobian in full at `state` and keeps it, as the plane's
+    /// [`crate::Propagator::evaluate`]: a following mode-(b) [`SpatialPropagator::step`] from the same
+    /// state reuses it, and so does a second call here.
+    ///
+    /// # Errors
+    /// As [`SpatialRobot::check_state`], and [`Error::SvdFailed`].
+    pub fn evaluate(&mut self, robot: &SpatialRobot, state: &SpatialState) -> Result<&SpatialJacobian> {
+        robot.check_state(state)?;
+        self.jacobian.at(robot, state, true)?;
+        Ok(&self.jacobian.jacobian)
+    }
+
     /// Propagates `state` over one period `dt` (s) under `command`, calling `observer` after every
     /// accepted sub-step; `ControlFlow::Break(())` stops the period there.
     ///
@@ -210,7 +222,7 @@ impl SpatialPropagator {
             let t0 = index as Real * h;
             self.substep(robot, state, &command, t0, h, index == 0, &mut report)?;
             report.substeps = index + 1;
-            self.evaluate(robot, state, &command)?;
+            self.evaluate_for(robot, state, &command)?;
             let view = SpatialSubStep { index, time: t0 + h, state, frames: self.jacobian.jacobian.frames() };
             if observer(&view).is_break() {
                 report.stopped = true;
@@ -227,7 +239,7 @@ impl SpatialPropagator {
         Ok(SpatialStepReport { step: report, orientation_error })
     }
 
-    fn evaluate(&mut self, robot: &SpatialRobot, state: &SpatialState, command: &SpatialCommand<'_>) -> Result<()> {
+    fn evaluate_for(&mut self, robot: &SpatialRobot, state: &SpatialState, command: &SpatialCommand<'_>) -> Result<()> {
         self.jacobian.at(robot, state, matches!(command, SpatialCommand::NullSpace { .. }))
     }
 

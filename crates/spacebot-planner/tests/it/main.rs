@@ -8,4 +8,5 @@ mod moving;
 mod relaxed;
 mod scenarios;
 mod singular;
+mod spatial;
 mod state;

@@ -1,0 +1,136 @@
+//! The classical baseline on the spatial robot, through the one simulator: GPM's analytic gradient
+//! against finite differences of its objective (the base following the momentum map), and a GPM run
+//! on the moving-sphere scenario that keeps the pose and the centre of mass.
+
+use spacebot_bench::{Gpm, GpmConfig};
+use spacebot_dyn::math::{Iso3, JointVector, Quat, Real, Vec3};
+use spacebot_dyn::spatial::{SpatialDescription, SpatialRobot, SpatialState, urdf};
+use spacebot_geom::spatial::{SpatialClearances, SpatialGeometry, SphereObstacle};
+use spacebot_planner::kind::Spatial;
+use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, ZeroPolicy};
+
+fn root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn spacebot7() -> SpatialDescription {
+    urdf::load_urdf(&root().join("robots/spacebot7.urdf"), None).unwrap()
+}
+
+/// The barrier `H = sum_i h(d_i)` of GPM's module documentation over every component.
+fn barrier(robot: &SpatialRobot, state: &SpatialState, obstacles: &[SphereObstacle], influence: Real) -> Real {
+    let geometry = SpatialGeometry::new(robot).unwrap();
+    let mut clearances = SpatialClearances::new(robot);
+    geometry.compute(robot, &robot.frames(state).unwrap(), obstacles, &mut clearances).unwrap();
+    clearances
+        .components()
+        .iter()
+        .map(|c| {
+            let d = c.clearance.min(influence);
+            (d / influence).ln() - (d - influence) / influence
+        })
+        .sum()
+}
+
+#[test]
+fn spatial_gpm_gradient_equals_finite_differences_with_the_base_following_momentum() {
+    let description = spacebot7();
+    let robot = SpatialRobot::new(description.clone()).unwrap();
+    let state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]);
+    let frames = robot.frames(&state).unwrap();
+    let radius = description.settings.obstacle_radius;
+    let mut checked = 0;
+    for (body, side) in [(4, Vec3::z()), (4, -Vec3::z()), (3, Vec3::y()), (6, Vec3::z())] {
+        // A sphere about 12 mm off the middle of the body's axis, on one side.
+        let (a, b) = (frames.joint_origin[body - 1], frames.joint_origin[body.min(6)]);
+        let axis = (b - a).normalize();
+        let normal = (side - axis * side.dot(&axis)).normalize();
+        let middle = (a + b) / 2.0;
+        let geometry = SpatialGeometry::new(&robot).unwrap();
+        let mut clearances = SpatialClearances::new(&robot);
+        let at = |t: Real, clearances: &mut SpatialClearances| {
+            let o = [SphereObstacle::new(middle + normal * t, radius).unwrap()];
+            geometry.compute(&robot, &frames, &o, clearances).unwrap();
+            clearances.min_clearance()
+        };
+        let t = 0.3;
+        let t = t + 0.012 - at(t, &mut clearances);
+        assert!((at(t, &mut clearances) - 0.012).abs() < 1e-9);
+        // The observation at the start.
+        let sim = Simulator::new(Scenario::<Spatial>::episode(
+            description.clone(),
+            state.clone(),
+            &[middle + normal * t],
+            10,
+        ))
+        .unwrap();
+        let observation = sim.observation();
+        let mut gpm = Gpm::<Spatial>::analytic(GpmConfig::default(), 7);
+        let mut phi = JointVector::zeros(7);
+        gpm.act(&observation, &mut phi).unwrap();
+        let g = gpm.gradient().clone();
+        assert!(g.norm() > 0.0);
+        // Central differences: joint j by +-h, the base by +-h times column j of J_bm (its twist).
+        let influence = observation.safe_distance + GpmConfig::default().margin;
+        let obstacles = observation.obstacles.to_vec();
+        let j_bm = observation.jacobian.j_bm().clone();
+        let h = 1e-7;
+        let mut fd = JointVector::zeros(7);
+        for j in 0..7 {
+            let value = |sign: Real| {
+                let twist = j_bm.column(j) * (sign * h);
+                let v = Vec3::new(twist[0], twist[1], twist[2]);
+                let w = Vec3::new(twist[3], twist[4], twist[5]);
+                let base = Iso3::from_parts(
+                    (state.base.translation.vector + v).into(),
+                    Quat::from_scaled_axis(w) * state.base.rotation,
+                );
+                let mut q = state.q.clone();
+                q[j] += sign * h;
+                barrier(&robot, &SpatialState::new(base, q), &obstacles, influence)
+            };
+            fd[j] = (value(1.0) - value(-1.0)) / (2.0 * h);
+        }
+        let err = (&g - &fd).norm() / g.norm();
+        assert!(err < 1e-5, "body {body}: analytic {g:?} fd {fd:?}");
+        checked += 1;
+    }
+    assert_eq!(checked, 4);
+}
+
+#[test]
+fn spatial_gpm_on_the_moving_sphere_keeps_the_pose_and_the_centre_of_mass() {
+    let text = std::fs::read_to_string(root().join("scenarios/spacebot7-moving.toml")).unwrap();
+    let urdf = root().join("robots/spacebot7.urdf").display().to_string();
+    let scenario = Scenario::<Spatial>::parse_toml(&text.replace("robots/spacebot7.urdf", &urdf)).unwrap();
+    let robot = SpatialRobot::new(scenario.robot.clone()).unwrap();
+    let mut sim = Simulator::new(scenario).unwrap();
+    let (none, _) = sim.run(&mut ZeroPolicy).unwrap();
+    let start = sim.scenario().initial.clone();
+    let (gpm, trace) = sim.run(&mut Gpm::<Spatial>::analytic(GpmConfig::default(), 7)).unwrap();
+    let com0 = robot.frames(&start).unwrap().center_of_mass;
+    let columns = trace.columns();
+    let at = |row: &[Real], name: &str| row[columns.iter().position(|c| c == name).unwrap()];
+    let (mut drift, mut moved) = (0.0f64, 0.0f64);
+    for i in 0..trace.rows() {
+        let row = trace.row(i);
+        let rotation = Quat::from_quaternion(nalgebra::Quaternion::new(
+            at(row, "qw_b"),
+            at(row, "qx_b"),
+            at(row, "qy_b"),
+            at(row, "qz_b"),
+        ));
+        let base = Iso3::from_parts(Vec3::new(at(row, "x_b"), at(row, "y_b"), at(row, "z_b")).into(), rotation);
+        let q = JointVector::from_iterator(7, (1..=7).map(|j| at(row, &format!("q{j}"))));
+        moved = moved.max((&q - &start.q).amax());
+        let frames = robot.frames(&SpatialState::new(base, q)).unwrap();
+        drift = drift.max((frames.center_of_mass - com0).norm());
+    }
+    assert!(moved > 0.1, "GPM moved the arm by {moved} rad");
+    assert!(gpm.max_ee_error < 1e-6, "the end-effector left its point by {} m", gpm.max_ee_error);
+    assert!(drift < 1e-9, "the centre of mass drifted {drift} m");
+    // The sphere hits the upper arm held still; GPM, local and bounded to 5 deg/s, only puts it off.
+    let (hit, gpm_hit) = (none.collision.unwrap(), gpm.collision.unwrap());
+    assert_eq!(hit.component, 3);
+    assert!(gpm_hit.time > hit.time + 1.0, "gpm hit at {} s, none at {} s", gpm_hit.time, hit.time);
+}

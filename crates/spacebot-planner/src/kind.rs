@@ -1,0 +1,798 @@
+//! The seam between the planner and a kind of robot: everything the scenario, the simulator, the
+//! observation and a policy need from the robot's kinematics and geometry, behind one trait.
+//!
+//! * [`Planar`]: the paper's robot in the plane (SPEC sections 2-4): a base with `s = 3`, a 2-D
+//!   end-effector position task, disc obstacles.
+//! * [`Spatial`]: a robot read from URDF (SPEC section 12): a base with `s = 6`, a 6-D pose task (the
+//!   position along the path, the orientation held where it starts), sphere obstacles.
+//!
+//! A kind names its types ([`RobotKind::Point`] for positions and velocities, the state, the
+//! propagator, the geometry, ...) and the few operations the closed loop performs on them. Everything
+//! above the seam ([`crate::Scenario`], [`crate::Simulator`], [`crate::Observation`],
+//! [`crate::NullSpacePolicy`]) is written once, generic over the kind, with [`Planar`] as the default
+//! type argument, so that planar code reads as before and runs the same instructions. A new kind of
+//! robot implements [`RobotKind`]; it adds no simulator, scenario or policy of its own
+//! (docs/architecture.md, "The robot seam").
+
+use std::fmt::Debug;
+use std::ops::{Add, AddAssign, ControlFlow, Div, Mul, Neg, Sub};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use spacebot_dyn::math::{Iso3, JointVector, Matrix2xN, Matrix6xN, Quat, Real, Vec2, Vec3};
+use spacebot_dyn::spatial::{
+    SpatialCommand, SpatialDescription, SpatialFrames, SpatialJacobian, SpatialPropagator, SpatialRobot, SpatialState,
+};
+use spacebot_dyn::{
+    BodyId, Command, Frames, FreeFloatingRobot, GeneralizedJacobian, PropagationConfig, Propagator, RobotDescription,
+    RobotState, StepReport,
+};
+use spacebot_geom::spatial::{SpatialClearances, SpatialGeometry, SphereObstacle};
+use spacebot_geom::{Clearances, GeometryConfig, Obstacle, RobotGeometry};
+
+use crate::error::Result;
+
+/// A position or velocity of the task space's translation: `Vec2` in the plane, `Vec3` in space.
+pub trait Point:
+    Copy
+    + Debug
+    + PartialEq
+    + Send
+    + Sync
+    + 'static
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Real, Output = Self>
+    + Div<Real, Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+{
+    /// The number of coordinates.
+    const DIM: usize;
+    /// The origin.
+    fn origin() -> Self;
+    /// The Euclidean length.
+    fn length(&self) -> Real;
+    /// The coordinates, `x` first.
+    fn coords(&self) -> &[Real];
+    /// Whether every coordinate is finite.
+    fn is_finite(&self) -> bool {
+        self.coords().iter().all(|v| v.is_finite())
+    }
+}
+
+impl Point for Vec2 {
+    const DIM: usize = 2;
+    fn origin() -> Self {
+        Vec2::zeros()
+    }
+    fn length(&self) -> Real {
+        self.norm()
+    }
+    fn coords(&self) -> &[Real] {
+        self.as_slice()
+    }
+}
+
+impl Point for Vec3 {
+    const DIM: usize = 3;
+    fn origin() -> Self {
+        Vec3::zeros()
+    }
+    fn length(&self) -> Real {
+        self.norm()
+    }
+    fn coords(&self) -> &[Real] {
+        self.as_slice()
+    }
+}
+
+/// A point as files write it: `[x, y]` or `[x, y, z]` in m, read with its length checked.
+pub trait Coords: Copy + Debug + PartialEq + Serialize + Send + Sync + 'static {
+    /// The point it writes.
+    type Point: Point;
+    /// As a point.
+    fn point(&self) -> Self::Point;
+    /// From a point.
+    fn from_point(p: Self::Point) -> Self;
+    /// From exactly [`Point::DIM`] numbers.
+    fn from_slice(values: &[Real]) -> Option<Self>;
+}
+
+impl Coords for [Real; 2] {
+    type Point = Vec2;
+    fn point(&self) -> Vec2 {
+        Vec2::new(self[0], self[1])
+    }
+    fn from_point(p: Vec2) -> Self {
+        [p.x, p.y]
+    }
+    fn from_slice(values: &[Real]) -> Option<Self> {
+        values.try_into().ok()
+    }
+}
+
+impl Coords for [Real; 3] {
+    type Point = Vec3;
+    fn point(&self) -> Vec3 {
+        Vec3::new(self[0], self[1], self[2])
+    }
+    fn from_point(p: Vec3) -> Self {
+        [p.x, p.y, p.z]
+    }
+    fn from_slice(values: &[Real]) -> Option<Self> {
+        values.try_into().ok()
+    }
+}
+
+/// [`Coords`] read from files with their length checked, as [`spacebot_dyn::math::exact_array`]. Use as
+/// `#[serde(deserialize_with = "crate::kind::exact_coords")]`.
+///
+/// # Errors
+/// The deserialiser's error, naming the expected and the given length.
+pub fn exact_coords<'de, D: serde::Deserializer<'de>, C: Coords>(d: D) -> std::result::Result<C, D::Error> {
+    use serde::Deserialize;
+    let values = Vec::<Real>::deserialize(d)?;
+    C::from_slice(&values).ok_or_else(|| {
+        let n = <C::Point as Point>::DIM;
+        serde::de::Error::invalid_length(values.len(), &format!("an array of exactly {n} numbers").as_str())
+    })
+}
+
+/// The initial state of a planar robot as written in a scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Base position, m.
+    #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
+    pub base: [Real; 2],
+    /// Base orientation, degrees.
+    #[serde(default)]
+    pub base_theta_deg: Real,
+    /// Joint angles, degrees.
+    pub q_deg: Vec<Real>,
+}
+
+/// The initial state of a spatial robot as written in a scenario file (SPEC section 12's base pose).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpatialInitialSpec {
+    /// Base link frame position, m.
+    #[serde(deserialize_with = "spacebot_dyn::math::exact_array")]
+    pub base: [Real; 3],
+    /// Base orientation `[roll, pitch, yaw]`, degrees, with URDF's `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+    #[serde(default, deserialize_with = "spacebot_dyn::math::exact_array")]
+    pub base_rpy_deg: [Real; 3],
+    /// Joint angles, degrees.
+    pub q_deg: Vec<Real>,
+}
+
+/// One component's nearest obstacle, as the classical methods read it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nearest<P> {
+    /// The clearance, m (zero on contact, `+inf` with no obstacle).
+    pub clearance: Real,
+    /// The closest point on the component, m.
+    pub point: P,
+    /// The unit vector from the component towards the obstacle (zero where undefined).
+    pub direction: P,
+    /// The nearest obstacle's index, none with no obstacle.
+    pub obstacle: Option<usize>,
+}
+
+/// What the closed loop tracks over one control period: the task's target at its start and its rate,
+/// held over the period (Eq. (4) with `K_e`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target<K: RobotKind> {
+    /// The desired end-effector position at the start of the period, m.
+    pub position: K::Point,
+    /// Its velocity, held over the period, m/s.
+    pub velocity: K::Point,
+    /// The desired orientation, held ([`RobotKind::Orientation`]; nothing in the plane).
+    pub orientation: K::Orientation,
+}
+
+/// A kind of robot the planner runs (module documentation). Every function is the kind's own
+/// operation on its own types; none allocates unless its documentation says so.
+pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static {
+    /// Positions and velocities of the task's translation, obstacle centres, the tube's shift.
+    type Point: Point;
+    /// A point as files write it.
+    type Coords: Coords<Point = Self::Point>;
+    /// The task's orientation beside its position: `()` in the plane, a unit quaternion in space.
+    type Orientation: Copy + Debug + PartialEq + Send + Sync + 'static;
+    /// The initial state as a scenario file writes it.
+    type Initial: Clone + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync;
+    /// What a robot file describes.
+    type Description: Clone + Debug + PartialEq + Send + Sync;
+    /// The validated model.
+    type Robot: Send + Sync;
+    /// The base pose and the joint angles.
+    type State: Clone + Debug + PartialEq + Send + Sync;
+    /// Forward kinematics of every body.
+    type Frames: Clone + Debug + Send + Sync;
+    /// The generalized Jacobian's workspace at one state.
+    type Jacobian;
+    /// The momentum-conserving propagation, with its buffers.
+    type Propagator: Send;
+    /// The collision geometry.
+    type Geometry: Copy + Debug + Send + Sync;
+    /// One obstacle at one time.
+    type Obstacle: Clone + Debug + PartialEq + Send + Sync;
+    /// Every component's distance to its nearest obstacle.
+    type Clearances: Clone + Debug + Send + Sync;
+    /// A point's generalized Jacobian (the plane's 2 x n, space's 6 x n).
+    type PointJacobian: Clone + Debug + Send + Sync;
+
+    /// The kind's name in reports and errors (`planar`, `spatial`).
+    const NAME: &'static str;
+    /// The rank of a non-singular task Jacobian `J*`: 2 in the plane, 6 in space.
+    const TASK_RANK: usize;
+    /// The names of the base pose's columns in a run's CSV (SPEC sections 10 and 12).
+    const BASE_COLUMNS: &'static [&'static str];
+    /// The axes' names (`x`, `y`, `z`), for the CSV's point columns.
+    const AXES: &'static [&'static str];
+    /// Whether the task has an orientation (the CSV then has its error's column).
+    const ORIENTED: bool;
+
+    /// Reads a robot: the plane's built-in parameter set name or robot TOML file, a URDF file (with its
+    /// settings file beside it) in space.
+    ///
+    /// # Errors
+    /// The files' errors, naming the problem.
+    fn load_description(robot: &str) -> Result<Self::Description>;
+    /// The state a scenario file's initial state writes.
+    fn initial_state(initial: &Self::Initial) -> Self::State;
+    /// The control period a scenario of this robot has unless its file says otherwise, s.
+    fn default_dt(description: &Self::Description) -> Real;
+    /// The bound of each component of `phi_dot` unless a scenario file says otherwise, rad/s.
+    fn default_phi_max(description: &Self::Description) -> Real;
+    /// Validates a description into a model.
+    ///
+    /// # Errors
+    /// The description's errors.
+    fn robot(description: &Self::Description) -> Result<Self::Robot>;
+    /// The number of joints.
+    fn joints(robot: &Self::Robot) -> usize;
+    /// The joint angles of a state.
+    fn q(state: &Self::State) -> &JointVector;
+    /// Checks a state's dimensions and finiteness.
+    ///
+    /// # Errors
+    /// The model's error naming the part.
+    fn check_state(robot: &Self::Robot, state: &Self::State) -> Result<()>;
+    /// Checks joint angles against the limits.
+    ///
+    /// # Errors
+    /// The model's error naming the joint.
+    fn check_configuration(robot: &Self::Robot, q: &JointVector) -> Result<()>;
+    /// Copies a state into a buffer of the same robot without allocating.
+    fn copy_state(from: &Self::State, to: &mut Self::State);
+    /// The largest rotation of the base between two states, rad.
+    fn attitude_change(start: &Self::State, now: &Self::State) -> Real;
+    /// Appends the base pose's CSV columns ([`RobotKind::BASE_COLUMNS`]).
+    fn push_base(state: &Self::State, out: &mut Vec<Real>);
+
+    /// The propagation's buffers for a robot.
+    fn propagator(robot: &Self::Robot, config: PropagationConfig) -> Self::Propagator;
+    /// Evaluates the Jacobian in full at a state and keeps it (a following step from the same state
+    /// reuses it).
+    ///
+    /// # Errors
+    /// The state's and the decomposition's errors.
+    fn evaluate<'a>(
+        propagator: &'a mut Self::Propagator,
+        robot: &Self::Robot,
+        state: &Self::State,
+    ) -> Result<&'a Self::Jacobian>;
+    /// The Jacobian the propagator holds (the state the last step ended in).
+    fn jacobian(propagator: &Self::Propagator) -> &Self::Jacobian;
+    /// The joint-rate command at the start of the last period, rad/s.
+    fn command_at_start(propagator: &Self::Propagator) -> &JointVector;
+    /// Propagates `state` over one period `dt` under Eq. (4) towards `target` with the null-space rate
+    /// `phi_dot`, calling `observer` with the time into the period and the frames after every sub-step;
+    /// `ControlFlow::Break(())` stops the period there.
+    ///
+    /// # Errors
+    /// The propagation's errors.
+    fn step(
+        propagator: &mut Self::Propagator,
+        robot: &Self::Robot,
+        state: &mut Self::State,
+        target: &Target<Self>,
+        phi_dot: &JointVector,
+        dt: Real,
+        observer: impl FnMut(Real, &Self::Frames) -> ControlFlow<()>,
+    ) -> Result<StepReport>;
+    /// The frames the Jacobian was evaluated with.
+    fn frames(jacobian: &Self::Jacobian) -> &Self::Frames;
+    /// The rank the Jacobian's decomposition decided for `J*`.
+    fn rank(jacobian: &Self::Jacobian) -> usize;
+    /// The end-effector's position, m.
+    fn end_effector(frames: &Self::Frames) -> Self::Point;
+    /// The end-effector's orientation.
+    fn orientation(frames: &Self::Frames) -> Self::Orientation;
+    /// The angle between the end-effector's orientation and `desired`, rad (none in the plane, where
+    /// the task has no orientation: the CSV then has no column for it).
+    fn orientation_error(frames: &Self::Frames, desired: &Self::Orientation) -> Option<Real>;
+
+    /// The collision geometry of a robot with a scenario's settings.
+    ///
+    /// # Errors
+    /// The geometry's errors for bad settings.
+    fn geometry(robot: &Self::Robot, config: &GeometryConfig) -> Result<Self::Geometry>;
+    /// The geometry settings a scenario of this robot starts from (`d_s` and the sensing range from
+    /// the robot's file in space).
+    fn geometry_config(description: &Self::Description) -> GeometryConfig;
+    /// The radius of an episode's obstacle, m (the plane's `r_o`, the robot file's in space).
+    fn obstacle_radius(description: &Self::Description) -> Real;
+    /// A distance buffer for a robot.
+    fn clearances(robot: &Self::Robot) -> Self::Clearances;
+    /// An obstacle.
+    fn obstacle(center: Self::Point, radius: Real) -> Self::Obstacle;
+    /// Moves an obstacle's centre.
+    fn set_center(obstacle: &mut Self::Obstacle, center: Self::Point);
+    /// An obstacle's centre.
+    fn center(obstacle: &Self::Obstacle) -> Self::Point;
+    /// Every component's distance to its nearest obstacle.
+    ///
+    /// # Errors
+    /// The geometry's errors for bad obstacles or buffers of another robot.
+    fn compute(
+        geometry: &Self::Geometry,
+        robot: &Self::Robot,
+        frames: &Self::Frames,
+        obstacles: &[Self::Obstacle],
+        out: &mut Self::Clearances,
+    ) -> Result<()>;
+    /// The smallest signed distance between any component and any obstacle, m, without allocating.
+    ///
+    /// # Errors
+    /// As [`RobotKind::compute`].
+    fn min_signed_distance(
+        geometry: &Self::Geometry,
+        robot: &Self::Robot,
+        frames: &Self::Frames,
+        obstacles: &[Self::Obstacle],
+    ) -> Result<Real>;
+    /// The clearance of every component, base first, m.
+    fn component_clearances(clearances: &Self::Clearances) -> impl Iterator<Item = Real> + '_;
+    /// The first component in contact, if any.
+    fn colliding_component(clearances: &Self::Clearances) -> Option<usize>;
+    /// The smallest clearance, m.
+    fn min_clearance(clearances: &Self::Clearances) -> Real;
+    /// Whether every clearance exceeds `safe_distance`.
+    fn all_clear(clearances: &Self::Clearances, safe_distance: Real) -> bool;
+    /// The number of components (the base and every link).
+    fn components(clearances: &Self::Clearances) -> usize;
+    /// Component `i`'s nearest obstacle.
+    fn nearest(clearances: &Self::Clearances, i: usize) -> Nearest<Self::Point>;
+    /// The joint limits `(q_min, q_max)`, rad.
+    fn joint_limits(robot: &Self::Robot) -> (&JointVector, &JointVector);
+    /// A point Jacobian's buffer for `joints` joints.
+    fn point_jacobian_buffer(joints: usize) -> Self::PointJacobian;
+    /// Adds `weight J_p^T direction` to `gradient`: the gradient in `q` of `weight (direction . x)` for
+    /// the point `x`, now at `point`, held on component `component`, through its generalized
+    /// (free-floating) Jacobian `J_p` (the translation rows in space), evaluated into `scratch`.
+    ///
+    /// # Errors
+    /// A component of another robot, buffers of the wrong size.
+    fn add_point_gradient(
+        jacobian: &Self::Jacobian,
+        component: usize,
+        point: Self::Point,
+        direction: Self::Point,
+        weight: Real,
+        scratch: &mut Self::PointJacobian,
+        gradient: &mut JointVector,
+    ) -> Result<()>;
+    /// Writes every component's `p_i` (Eq. (12)), base first, [`Point::DIM`] numbers each.
+    ///
+    /// # Errors
+    /// A buffer of the wrong length.
+    fn write_p(clearances: &Self::Clearances, out: &mut [Real]) -> Result<()>;
+}
+
+/// The planar robot of the paper (SPEC sections 2-4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Planar;
+
+/// A spatial robot read from URDF (SPEC section 12).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Spatial;
+
+impl RobotKind for Planar {
+    type Initial = InitialSpec;
+    type Point = Vec2;
+    type Coords = [Real; 2];
+    type Orientation = ();
+    type Description = RobotDescription;
+    type Robot = FreeFloatingRobot;
+    type State = RobotState;
+    type Frames = Frames;
+    type Jacobian = GeneralizedJacobian;
+    type Propagator = Propagator;
+    type Geometry = RobotGeometry;
+    type Obstacle = Obstacle;
+    type Clearances = Clearances;
+    type PointJacobian = Matrix2xN;
+
+    const NAME: &'static str = "planar";
+    const TASK_RANK: usize = 2;
+    const BASE_COLUMNS: &'static [&'static str] = &["x_b", "y_b", "theta_b"];
+    const AXES: &'static [&'static str] = &["x", "y"];
+    const ORIENTED: bool = false;
+
+    fn load_description(robot: &str) -> Result<RobotDescription> {
+        Ok(RobotDescription::builtin_or_file(robot)?)
+    }
+    fn initial_state(initial: &InitialSpec) -> RobotState {
+        let base = nalgebra::Vector3::new(initial.base[0], initial.base[1], initial.base_theta_deg.to_radians());
+        RobotState::from_degrees(base, &initial.q_deg)
+    }
+    fn default_dt(_description: &RobotDescription) -> Real {
+        0.1
+    }
+    fn default_phi_max(_description: &RobotDescription) -> Real {
+        10f64.to_radians()
+    }
+
+    fn robot(description: &RobotDescription) -> Result<FreeFloatingRobot> {
+        Ok(FreeFloatingRobot::new(description.clone())?)
+    }
+    fn joints(robot: &FreeFloatingRobot) -> usize {
+        robot.joints()
+    }
+    fn q(state: &RobotState) -> &JointVector {
+        &state.q
+    }
+    fn check_state(robot: &FreeFloatingRobot, state: &RobotState) -> Result<()> {
+        Ok(robot.check_state(state)?)
+    }
+    fn check_configuration(robot: &FreeFloatingRobot, q: &JointVector) -> Result<()> {
+        Ok(robot.check_configuration(q)?)
+    }
+    fn copy_state(from: &RobotState, to: &mut RobotState) {
+        to.base = from.base;
+        if to.q.len() == from.q.len() {
+            to.q.copy_from(&from.q);
+        } else {
+            to.q = from.q.clone();
+        }
+    }
+    fn attitude_change(start: &RobotState, now: &RobotState) -> Real {
+        (now.base.z - start.base.z).abs()
+    }
+    fn push_base(state: &RobotState, out: &mut Vec<Real>) {
+        out.extend([state.base.x, state.base.y, state.base.z]);
+    }
+
+    fn propagator(robot: &FreeFloatingRobot, config: PropagationConfig) -> Propagator {
+        Propagator::new(robot, config)
+    }
+    fn evaluate<'a>(
+        propagator: &'a mut Propagator,
+        robot: &FreeFloatingRobot,
+        state: &RobotState,
+    ) -> Result<&'a GeneralizedJacobian> {
+        Ok(propagator.evaluate(robot, state)?)
+    }
+    fn jacobian(propagator: &Propagator) -> &GeneralizedJacobian {
+        propagator.jacobian()
+    }
+    fn command_at_start(propagator: &Propagator) -> &JointVector {
+        propagator.command_at_start()
+    }
+    fn step(
+        propagator: &mut Propagator,
+        robot: &FreeFloatingRobot,
+        state: &mut RobotState,
+        target: &Target<Self>,
+        phi_dot: &JointVector,
+        dt: Real,
+        mut observer: impl FnMut(Real, &Frames) -> ControlFlow<()>,
+    ) -> Result<StepReport> {
+        let command = Command::NullSpace { x_des: target.position, xdot_des: target.velocity, phi_dot };
+        Ok(propagator.step(robot, state, command, dt, |sub| observer(sub.time, sub.frames))?)
+    }
+    fn frames(jacobian: &GeneralizedJacobian) -> &Frames {
+        jacobian.frames()
+    }
+    fn rank(jacobian: &GeneralizedJacobian) -> usize {
+        jacobian.rank()
+    }
+    fn end_effector(frames: &Frames) -> Vec2 {
+        frames.end_effector
+    }
+    fn orientation(_frames: &Frames) {}
+    fn orientation_error(_frames: &Frames, _desired: &()) -> Option<Real> {
+        None
+    }
+
+    fn geometry(_robot: &FreeFloatingRobot, config: &GeometryConfig) -> Result<RobotGeometry> {
+        Ok(RobotGeometry::new(*config)?)
+    }
+    fn geometry_config(_description: &RobotDescription) -> GeometryConfig {
+        GeometryConfig::default()
+    }
+    fn obstacle_radius(_description: &RobotDescription) -> Real {
+        Obstacle::PAPER_RADIUS
+    }
+    fn clearances(robot: &FreeFloatingRobot) -> Clearances {
+        Clearances::new(robot)
+    }
+    fn obstacle(center: Vec2, radius: Real) -> Obstacle {
+        Obstacle { center, radius }
+    }
+    fn set_center(obstacle: &mut Obstacle, center: Vec2) {
+        obstacle.center = center;
+    }
+    fn center(obstacle: &Obstacle) -> Vec2 {
+        obstacle.center
+    }
+    fn compute(
+        geometry: &RobotGeometry,
+        _robot: &FreeFloatingRobot,
+        frames: &Frames,
+        obstacles: &[Obstacle],
+        out: &mut Clearances,
+    ) -> Result<()> {
+        Ok(geometry.compute(frames, obstacles, out)?)
+    }
+    fn min_signed_distance(
+        geometry: &RobotGeometry,
+        _robot: &FreeFloatingRobot,
+        frames: &Frames,
+        obstacles: &[Obstacle],
+    ) -> Result<Real> {
+        Ok(geometry.min_signed_distance(frames, obstacles)?)
+    }
+    fn component_clearances(clearances: &Clearances) -> impl Iterator<Item = Real> + '_ {
+        clearances.components().iter().map(|c| c.clearance)
+    }
+    fn colliding_component(clearances: &Clearances) -> Option<usize> {
+        clearances.components().iter().position(|c| c.collides())
+    }
+    fn min_clearance(clearances: &Clearances) -> Real {
+        clearances.min_clearance()
+    }
+    fn all_clear(clearances: &Clearances, safe_distance: Real) -> bool {
+        clearances.all_clear(safe_distance)
+    }
+    fn write_p(clearances: &Clearances, out: &mut [Real]) -> Result<()> {
+        Ok(clearances.write_p(out)?)
+    }
+    fn components(clearances: &Clearances) -> usize {
+        clearances.components().len()
+    }
+    fn nearest(clearances: &Clearances, i: usize) -> Nearest<Vec2> {
+        let c = clearances.component(i);
+        Nearest { clearance: c.clearance, point: c.robot_point, direction: c.direction, obstacle: c.nearest }
+    }
+    fn joint_limits(robot: &FreeFloatingRobot) -> (&JointVector, &JointVector) {
+        (robot.q_min(), robot.q_max())
+    }
+    fn point_jacobian_buffer(joints: usize) -> Matrix2xN {
+        Matrix2xN::zeros(joints)
+    }
+    fn add_point_gradient(
+        jacobian: &GeneralizedJacobian,
+        component: usize,
+        point: Vec2,
+        direction: Vec2,
+        weight: Real,
+        scratch: &mut Matrix2xN,
+        gradient: &mut JointVector,
+    ) -> Result<()> {
+        jacobian.point_jacobian(BodyId::from_component(component), point, scratch)?;
+        gradient.gemv_tr(weight, scratch, &direction, 1.0);
+        Ok(())
+    }
+}
+
+impl RobotKind for Spatial {
+    type Initial = SpatialInitialSpec;
+    type Point = Vec3;
+    type Coords = [Real; 3];
+    type Orientation = Quat;
+    type Description = SpatialDescription;
+    type Robot = SpatialRobot;
+    type State = SpatialState;
+    type Frames = SpatialFrames;
+    type Jacobian = SpatialJacobian;
+    type Propagator = SpatialPropagator;
+    type Geometry = SpatialGeometry;
+    type Obstacle = SphereObstacle;
+    type Clearances = SpatialClearances;
+    type PointJacobian = Matrix6xN;
+
+    const NAME: &'static str = "spatial";
+    const TASK_RANK: usize = 6;
+    const BASE_COLUMNS: &'static [&'static str] = &["x_b", "y_b", "z_b", "qw_b", "qx_b", "qy_b", "qz_b"];
+    const AXES: &'static [&'static str] = &["x", "y", "z"];
+    const ORIENTED: bool = true;
+
+    fn load_description(robot: &str) -> Result<SpatialDescription> {
+        Ok(spacebot_dyn::spatial::urdf::load_urdf(std::path::Path::new(robot), None)?)
+    }
+    fn initial_state(initial: &SpatialInitialSpec) -> SpatialState {
+        SpatialState::from_degrees(initial.base, initial.base_rpy_deg, &initial.q_deg)
+    }
+    fn default_dt(description: &SpatialDescription) -> Real {
+        description.settings.control_period
+    }
+    fn default_phi_max(description: &SpatialDescription) -> Real {
+        description.settings.max_joint_rate_deg.to_radians()
+    }
+
+    fn robot(description: &SpatialDescription) -> Result<SpatialRobot> {
+        Ok(SpatialRobot::new(description.clone())?)
+    }
+    fn joints(robot: &SpatialRobot) -> usize {
+        robot.joints()
+    }
+    fn q(state: &SpatialState) -> &JointVector {
+        &state.q
+    }
+    fn check_state(robot: &SpatialRobot, state: &SpatialState) -> Result<()> {
+        Ok(robot.check_state(state)?)
+    }
+    fn check_configuration(robot: &SpatialRobot, q: &JointVector) -> Result<()> {
+        if q.len() != robot.joints() || q.iter().any(|v| !v.is_finite()) || !robot.within_limits(q) {
+            return Err(crate::Error::InvalidScenario {
+                message: format!(
+                    "the joint angles {:?} rad are not {} finite angles within the joint limits",
+                    q.as_slice(),
+                    robot.joints()
+                ),
+            });
+        }
+        Ok(())
+    }
+    fn copy_state(from: &SpatialState, to: &mut SpatialState) {
+        to.base = from.base;
+        if to.q.len() == from.q.len() {
+            to.q.copy_from(&from.q);
+        } else {
+            to.q = from.q.clone();
+        }
+    }
+    fn attitude_change(start: &SpatialState, now: &SpatialState) -> Real {
+        start.base.rotation.angle_to(&now.base.rotation)
+    }
+    fn push_base(state: &SpatialState, out: &mut Vec<Real>) {
+        let t = state.base.translation.vector;
+        let r = state.base.rotation;
+        out.extend([t.x, t.y, t.z, r.w, r.i, r.j, r.k]);
+    }
+
+    fn propagator(robot: &SpatialRobot, config: PropagationConfig) -> SpatialPropagator {
+        SpatialPropagator::new(robot, config)
+    }
+    fn evaluate<'a>(
+        propagator: &'a mut SpatialPropagator,
+        robot: &SpatialRobot,
+        state: &SpatialState,
+    ) -> Result<&'a SpatialJacobian> {
+        Ok(propagator.evaluate(robot, state)?)
+    }
+    fn jacobian(propagator: &SpatialPropagator) -> &SpatialJacobian {
+        propagator.jacobian()
+    }
+    fn command_at_start(propagator: &SpatialPropagator) -> &JointVector {
+        propagator.command_at_start()
+    }
+    fn step(
+        propagator: &mut SpatialPropagator,
+        robot: &SpatialRobot,
+        state: &mut SpatialState,
+        target: &Target<Self>,
+        phi_dot: &JointVector,
+        dt: Real,
+        mut observer: impl FnMut(Real, &SpatialFrames) -> ControlFlow<()>,
+    ) -> Result<StepReport> {
+        let command = SpatialCommand::NullSpace {
+            pose_des: Iso3::from_parts(target.position.into(), target.orientation),
+            v_des: target.velocity,
+            omega_des: Vec3::zeros(),
+            phi_dot,
+        };
+        Ok(propagator.step(robot, state, command, dt, |sub| observer(sub.time, sub.frames))?.step)
+    }
+    fn frames(jacobian: &SpatialJacobian) -> &SpatialFrames {
+        jacobian.frames()
+    }
+    fn rank(jacobian: &SpatialJacobian) -> usize {
+        jacobian.rank()
+    }
+    fn end_effector(frames: &SpatialFrames) -> Vec3 {
+        frames.end_effector_position()
+    }
+    fn orientation(frames: &SpatialFrames) -> Quat {
+        frames.end_effector.rotation
+    }
+    fn orientation_error(frames: &SpatialFrames, desired: &Quat) -> Option<Real> {
+        Some(frames.end_effector.rotation.angle_to(desired))
+    }
+
+    fn geometry(robot: &SpatialRobot, _config: &GeometryConfig) -> Result<SpatialGeometry> {
+        Ok(SpatialGeometry::new(robot)?)
+    }
+    fn geometry_config(description: &SpatialDescription) -> GeometryConfig {
+        let s = &description.settings;
+        GeometryConfig { sensing_range: s.sensing_range, safe_distance: s.safe_distance, ..GeometryConfig::default() }
+    }
+    fn obstacle_radius(description: &SpatialDescription) -> Real {
+        description.settings.obstacle_radius
+    }
+    fn clearances(robot: &SpatialRobot) -> SpatialClearances {
+        SpatialClearances::new(robot)
+    }
+    fn obstacle(center: Vec3, radius: Real) -> SphereObstacle {
+        SphereObstacle { center, radius }
+    }
+    fn set_center(obstacle: &mut SphereObstacle, center: Vec3) {
+        obstacle.center = center;
+    }
+    fn center(obstacle: &SphereObstacle) -> Vec3 {
+        obstacle.center
+    }
+    fn compute(
+        geometry: &SpatialGeometry,
+        robot: &SpatialRobot,
+        frames: &SpatialFrames,
+        obstacles: &[SphereObstacle],
+        out: &mut SpatialClearances,
+    ) -> Result<()> {
+        Ok(geometry.compute(robot, frames, obstacles, out)?)
+    }
+    fn min_signed_distance(
+        geometry: &SpatialGeometry,
+        robot: &SpatialRobot,
+        frames: &SpatialFrames,
+        obstacles: &[SphereObstacle],
+    ) -> Result<Real> {
+        Ok(geometry.min_signed_distance(robot, frames, obstacles)?)
+    }
+    fn component_clearances(clearances: &SpatialClearances) -> impl Iterator<Item = Real> + '_ {
+        clearances.components().iter().map(|c| c.clearance)
+    }
+    fn colliding_component(clearances: &SpatialClearances) -> Option<usize> {
+        clearances.components().iter().position(|c| c.collides())
+    }
+    fn min_clearance(clearances: &SpatialClearances) -> Real {
+        clearances.min_clearance()
+    }
+    fn all_clear(clearances: &SpatialClearances, safe_distance: Real) -> bool {
+        clearances.all_clear(safe_distance)
+    }
+    fn write_p(clearances: &SpatialClearances, out: &mut [Real]) -> Result<()> {
+        Ok(clearances.write_p(out)?)
+    }
+    fn components(clearances: &SpatialClearances) -> usize {
+        clearances.components().len()
+    }
+    fn nearest(clearances: &SpatialClearances, i: usize) -> Nearest<Vec3> {
+        let c = clearances.component(i);
+        Nearest { clearance: c.clearance, point: c.robot_point, direction: c.direction, obstacle: c.nearest }
+    }
+    fn joint_limits(robot: &SpatialRobot) -> (&JointVector, &JointVector) {
+        (robot.q_min(), robot.q_max())
+    }
+    fn point_jacobian_buffer(joints: usize) -> Matrix6xN {
+        Matrix6xN::zeros(joints)
+    }
+    fn add_point_gradient(
+        jacobian: &SpatialJacobian,
+        component: usize,
+        point: Vec3,
+        direction: Vec3,
+        weight: Real,
+        scratch: &mut Matrix6xN,
+        gradient: &mut JointVector,
+    ) -> Result<()> {
+        jacobian.point_jacobian(component, &point, scratch)?;
+        gradient.gemv_tr(weight, &scratch.fixed_rows::<3>(0), &direction, 1.0);
+        Ok(())
+    }
+}

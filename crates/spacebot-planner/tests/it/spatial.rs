@@ -1,0 +1,156 @@
+//! The spatial robot through the one simulator (SPEC section 12): a scenario file with a moving sphere,
+//! the run's CSV, and the physics checked against independent truths: the end-effector's pose held
+//! under pure null motion, the centre of mass fixed (zero linear momentum) recomputed from the CSV's
+//! poses, and zero angular momentum by the joint-by-joint formulation.
+
+use spacebot_dyn::math::{Iso3, JointVector, Quat, Real, Vec3};
+use spacebot_dyn::spatial::{SpatialRobot, SpatialState};
+use spacebot_planner::kind::Spatial;
+use spacebot_planner::{
+    NullSpacePolicy, Observation, Result, Scenario, ScenarioFile, Simulator, TaskSpec, Termination, ZeroPolicy,
+};
+
+fn root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The committed example with the robot's path made absolute (the file's is relative to the root).
+fn example() -> Scenario<Spatial> {
+    let text = std::fs::read_to_string(root().join("scenarios/spacebot7-moving.toml")).unwrap();
+    let mut file: ScenarioFile<Spatial> = toml::from_str(&text).unwrap();
+    file.robot = root().join(&file.robot).display().to_string();
+    Scenario::from_file_form(file).unwrap()
+}
+
+/// A constant `phi_dot`: the null-space module's output projected by `N_f`, so pure null motion.
+struct ConstantRate(JointVector);
+
+impl NullSpacePolicy<Spatial> for ConstantRate {
+    fn name(&self) -> &str {
+        "constant"
+    }
+    fn act(&mut self, _observation: &Observation<'_, Spatial>, phi_dot: &mut JointVector) -> Result<()> {
+        phi_dot.copy_from(&self.0);
+        Ok(())
+    }
+}
+
+/// The state of CSV row `row`: the base pose `x_b .. qz_b` and the joints.
+fn state_of(columns: &[String], row: &[Real], joints: usize) -> SpatialState {
+    let at = |name: &str| row[columns.iter().position(|c| c == name).unwrap()];
+    let rotation = Quat::from_quaternion(nalgebra::Quaternion::new(at("qw_b"), at("qx_b"), at("qy_b"), at("qz_b")));
+    let base = Iso3::from_parts(Vec3::new(at("x_b"), at("y_b"), at("z_b")).into(), rotation);
+    SpatialState::new(base, JointVector::from_iterator(joints, (1..=joints).map(|j| at(&format!("q{j}")))))
+}
+
+#[test]
+fn a_spatial_scenario_file_runs_with_the_spec_columns() {
+    let scenario = example();
+    assert_eq!(scenario.obstacles.len(), 1);
+    assert_eq!(scenario.task, TaskSpec::Hold);
+    // The robot file's period and rate bound: 0.1 s and 5 deg/s.
+    assert_eq!(scenario.dt, 0.1);
+    assert!((scenario.phi_max - 5f64.to_radians()).abs() < 1e-15);
+    let mut sim = Simulator::new(scenario).unwrap();
+    let (outcome, trace) = sim.run(&mut ZeroPolicy).unwrap();
+    assert_eq!(outcome.termination, Termination::Timeout);
+    assert_eq!(outcome.steps, 450);
+    let expected = "t,x_b,y_b,z_b,qw_b,qx_b,qy_b,qz_b,q1,q2,q3,q4,q5,q6,q7,x_e,y_e,z_e,x_e_des,y_e_des,z_e_des,\
+                    orientation_error,ox1,oy1,oz1,clearance_base,clearance_link1,clearance_link2,clearance_link3,\
+                    clearance_link4,clearance_link5,clearance_link6,clearance_link7";
+    assert_eq!(trace.columns().join(","), expected);
+    assert_eq!(trace.rows(), 451);
+    // The sphere crosses at 10 mm/s: y from 0.3 m, 0 at 30 s, -0.15 m at the end (45 s).
+    let oy = trace.column("oy1").unwrap();
+    assert!((oy[0] - 0.3).abs() < 1e-12 && oy[300].abs() < 1e-12 && (oy[450] + 0.15).abs() < 1e-12);
+    // With no null motion and a held pose nothing moves.
+    let q4 = trace.column("q4").unwrap();
+    assert!(q4.iter().all(|q| (q - 60f64.to_radians()).abs() < 1e-12));
+    // The sphere runs through the upper arm held still: its clearance falls to zero.
+    let c = trace.column("clearance_link3").unwrap();
+    let (lo, hi) = c.iter().fold((Real::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+    assert!(lo == 0.0 && hi > 0.05, "clearance of link 3 from {lo} to {hi} m");
+    assert_eq!(outcome.collision.map(|c| c.component), Some(3));
+}
+
+#[test]
+fn pure_null_motion_holds_the_pose_and_conserves_momentum_from_the_csv() {
+    let scenario = example();
+    let robot = SpatialRobot::new(scenario.robot.clone()).unwrap();
+    let n = robot.joints();
+    let mut sim = Simulator::new(scenario).unwrap();
+    let start = sim.state().clone();
+    let mut policy = ConstantRate(JointVector::from_element(n, 0.06));
+    let (outcome, trace) = sim.run(&mut policy).unwrap();
+    assert_eq!(outcome.steps, 450);
+    let columns = trace.columns().to_vec();
+    let com0 = robot.frames(&start).unwrap().center_of_mass;
+    let pose0 = robot.frames(&start).unwrap().end_effector;
+    let (mut drift, mut ee, mut angle, mut moved) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for i in 0..trace.rows() {
+        let state = state_of(&columns, trace.row(i), n);
+        // Forward kinematics of the CSV's pose, by the model alone: the centre of mass stays put.
+        let frames = robot.frames(&state).unwrap();
+        drift = drift.max((frames.center_of_mass - com0).norm());
+        ee = ee.max((frames.end_effector.translation.vector - pose0.translation.vector).norm());
+        angle = angle.max(frames.end_effector.rotation.angle_to(&pose0.rotation));
+        moved = moved.max((&state.q - &start.q).amax());
+    }
+    assert!(moved > 0.1, "the arm moved {moved} rad in null space");
+    assert!(ee < 1e-6, "the end-effector left its point by {ee} m");
+    assert!(angle < 1e-6, "the end-effector turned by {angle} rad");
+    assert!(drift < 1e-9, "the centre of mass drifted {drift} m");
+    // The CSV's own columns say the same.
+    let max_col = |name: &str| trace.column(name).unwrap().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(max_col("orientation_error") < 1e-6);
+    let dx = trace
+        .column("x_e")
+        .unwrap()
+        .iter()
+        .zip(trace.column("x_e_des").unwrap())
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(dx < 1e-6);
+    assert!(outcome.max_ee_error < 1e-6);
+}
+
+#[test]
+fn the_commanded_rates_carry_zero_momentum_by_the_joint_by_joint_formulation() {
+    let mut sim = Simulator::new(example()).unwrap();
+    let n = sim.robot().joints();
+    let phi = JointVector::from_fn(n, |j, _| if j % 2 == 0 { 0.08 } else { -0.05 });
+    let mut worst = (0.0f64, 0.0f64);
+    for _ in 0..60 {
+        sim.advance(&phi).unwrap();
+        let qdot = sim.observation().qdot.clone();
+        let jac = sim.jacobian();
+        let twist = jac.j_bm() * &qdot;
+        let (v_b, omega_b) = (twist.fixed_rows::<3>(0).into_owned(), twist.fixed_rows::<3>(3).into_owned());
+        let (p, l) = sim.robot().momentum(jac.frames(), &v_b, &omega_b, &qdot).unwrap();
+        worst = (worst.0.max(p.norm()), worst.1.max(l.norm()));
+    }
+    // 500 kg and rates of 0.1 rad/s carry momenta of order 10 kg m/s: zero to 1e-9 of that.
+    assert!(worst.0 < 1e-9 && worst.1 < 1e-9, "linear {} and angular {} momentum", worst.0, worst.1);
+}
+
+#[test]
+fn spatial_scenario_files_name_their_problems() {
+    let text = std::fs::read_to_string(root().join("scenarios/spacebot7-moving.toml")).unwrap();
+    let urdf = root().join("robots/spacebot7.urdf").display().to_string();
+    let text = text.replace("robots/spacebot7.urdf", &urdf);
+    // A planar point where space needs three coordinates.
+    let bad = text.replace("start = [0.77, 0.3, 0.96]", "start = [0.77, 0.3]");
+    let err = Scenario::<Spatial>::parse_toml(&bad).unwrap_err().to_string();
+    assert!(err.contains("exactly 3 numbers"), "{err}");
+    // Six joint angles for a 7-joint arm.
+    let bad = text
+        .replace("q_deg = [10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]", "q_deg = [10.0, 40.0, -20.0, 60.0, 15.0, 30.0]");
+    let err = Scenario::<Spatial>::parse_toml(&bad).unwrap_err().to_string();
+    assert!(err.contains("joint angles"), "{err}");
+    // A missing robot file.
+    let bad = text.replace(&urdf, "no/such/robot.urdf");
+    let err = Scenario::<Spatial>::parse_toml(&bad).unwrap_err().to_string();
+    assert!(err.contains("no/such/robot.urdf"), "{err}");
+    // The planar file's base where space has its own.
+    let bad = text.replace("base_rpy_deg", "base_theta_deg");
+    assert!(Scenario::<Spatial>::parse_toml(&bad).is_err());
+}
