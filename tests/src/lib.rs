@@ -93,6 +93,14 @@ pub fn scenario_toml(data: &[u8]) {
     {
         let _ = sim.run(&mut ZeroPolicy);
     }
+    // The same text as a spatial scenario, on the committed spacebot7 (whatever robot it names).
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/spacebot7.urdf");
+    if let Ok(scenario) = Scenario::<spacebot_planner::Spatial>::parse_toml_with_robot(text, urdf)
+        && scenario.steps <= 20
+        && let Ok(mut sim) = Simulator::new(scenario)
+    {
+        let _ = sim.run(&mut ZeroPolicy);
+    }
 }
 
 /// An `episodes.json`.

@@ -94,6 +94,11 @@ struct SimulateArgs {
     /// 0, the default, is the null-space regime. At most 50.
     #[arg(long = "tube-mm", default_value_t = 0.0, allow_hyphen_values = true)]
     tube_mm: f64,
+    /// A spatial robot's URDF file (its settings from the TOML file beside it): runs `--scenario`, a
+    /// spatial scenario file, on it (its `robot` replaced), with `none` or `gpm`; the CSV of SPEC
+    /// section 12 and a figure of three views over time and the clearances.
+    #[arg(long)]
+    robot: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -419,6 +424,9 @@ fn distil(args: &DistilArgs) -> Result<()> {
 
 fn simulate(args: &SimulateArgs) -> Result<()> {
     let delta = spacebot_planner::relaxed::delta_from_mm(args.tube_mm)?;
+    if let Some(robot) = &args.robot {
+        return simulate_spatial(args, robot, delta);
+    }
     let scenario = spacebot_planner::Scenario::builtin_or_file(&args.scenario)
         .with_context(|| format!("scenario `{}`", args.scenario))?;
     let scenario = if delta > 0.0 { scenario.with_delta(delta)? } else { scenario };
@@ -435,13 +443,47 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     spacebot_plot::run_figure(&trace, sim.robot(), obstacles, safe, &svg)?;
     let png = args.out.join(format!("{stem}.png"));
     spacebot_plot::run_figure(&trace, sim.robot(), obstacles, safe, &png)?;
-    println!(
-        "scenario {} with policy {}: {:?} after {} steps",
-        sim.scenario().name,
-        args.policy,
-        summary.termination,
-        summary.steps
-    );
+    report_run(&sim.scenario().name, &args.policy, &summary, safe, delta);
+    println!("wrote {}, {} and {}", csv.display(), png.display(), svg.display());
+    Ok(())
+}
+
+/// `simulate --robot FILE.urdf`: the spatial scenario `--scenario` on that robot, through the one
+/// simulator.
+fn simulate_spatial(args: &SimulateArgs, robot: &std::path::Path, delta: f64) -> Result<()> {
+    use spacebot_planner::kind::Spatial;
+    if args.scenario == "paper-dynamic" {
+        bail!(
+            "--robot runs a spatial scenario file: give --scenario FILE.toml (for example \
+             scenarios/spacebot7-moving.toml); `paper-dynamic` is the planar robot's"
+        );
+    }
+    let scenario =
+        spacebot_planner::Scenario::<Spatial>::load_toml_with_robot(&args.scenario, &robot.display().to_string())
+            .with_context(|| format!("spatial scenario `{}` on {}", args.scenario, robot.display()))?;
+    let scenario = if delta > 0.0 { scenario.with_delta(delta)? } else { scenario };
+    let safe = scenario.geometry.safe_distance;
+    let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
+    let mut sim = spacebot_planner::Simulator::new(scenario)?;
+    let mut policy = spacebot_bench::policies::by_name_spatial(&args.policy, sim.robot().joints())?;
+    outdir::writable(&args.out)?;
+    let (summary, trace) = sim.run(policy.as_mut())?;
+    let stem = format!("{}_{}", sim.scenario().name, policy_tag(&args.policy));
+    let csv = args.out.join(format!("{stem}.csv"));
+    trace.write_csv(&csv)?;
+    let png = args.out.join(format!("{stem}.png"));
+    spacebot_plot::spatial_run_figure(&trace, sim.robot(), &radii, safe, &png)?;
+    let svg = args.out.join(format!("{stem}.svg"));
+    spacebot_plot::spatial_run_figure(&trace, sim.robot(), &radii, safe, &svg)?;
+    report_run(&sim.scenario().name, &args.policy, &summary, safe, delta);
+    println!("largest base rotation {:.3e} rad", summary.attitude_change);
+    println!("wrote {}, {} and {}", csv.display(), png.display(), svg.display());
+    Ok(())
+}
+
+/// What `simulate` prints about a run.
+fn report_run(scenario: &str, policy: &str, summary: &spacebot_planner::Outcome, safe: f64, delta: f64) {
+    println!("scenario {scenario} with policy {policy}: {:?} after {} steps", summary.termination, summary.steps);
     match summary.first_breach {
         Some(t) => println!("first breach of d_s = {safe} m at {t:.1} s"),
         None => println!("no breach of d_s = {safe} m"),
@@ -479,8 +521,6 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
             );
         }
     }
-    println!("wrote {}, {} and {}", csv.display(), png.display(), svg.display());
-    Ok(())
 }
 
 /// A policy name as a file-name part: `model:models/curriculum` -> `model_models_curriculum`.

@@ -198,3 +198,32 @@ fn a_bad_tube_is_refused_naming_its_value_before_any_work() {
     // A filter that does not exist is refused naming the known ones.
     refused(&["evaluate", "--policy", "cbf:cbf", "--episodes", "5"], &["a filter does not nest"]);
 }
+
+#[test]
+fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let urdf = root.join("robots/spacebot7.urdf");
+    let scenario = root.join("scenarios/spacebot7-moving.toml");
+    let (urdf, scenario) = (urdf.to_str().unwrap(), scenario.to_str().unwrap());
+    let dir = scratch("spatial");
+    let out = dir.to_str().unwrap();
+    refused(&["simulate", "--robot", urdf, "--out", out], &["--scenario", "spatial"]);
+    refused(&["simulate", "--robot", "no/such.urdf", "--scenario", scenario, "--out", out], &["no/such.urdf"]);
+    refused(
+        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "sweep", "--out", out],
+        &["sweep", "gpm"],
+    );
+    // A planar scenario file is not a spatial one: its base has two coordinates.
+    let planar = dir.join("planar.toml");
+    std::fs::write(&planar, "name = \"p\"\nrobot = \"paper\"\nsteps = 5\n[initial]\nbase = [-0.2, 0.0]\nq_deg = [20.0, -130.0, 140.0]\n[task]\nkind = \"hold\"\n").unwrap();
+    refused(&["simulate", "--robot", urdf, "--scenario", planar.to_str().unwrap(), "--out", out], &["3 numbers"]);
+    let (code, text) = xtask(&["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "gpm", "--out", out]);
+    assert_eq!(code, 0, "{text}");
+    let csv = std::fs::read_to_string(dir.join("spacebot7-moving_gpm.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("t,x_b,y_b,z_b,qw_b,qx_b,qy_b,qz_b,q1,"), "{header}");
+    assert!(header.contains(",x_e_des,y_e_des,z_e_des,orientation_error,ox1,oy1,oz1,clearance_base,"), "{header}");
+    assert_eq!(csv.lines().count(), 452);
+    assert!(dir.join("spacebot7-moving_gpm.png").exists() && dir.join("spacebot7-moving_gpm.svg").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

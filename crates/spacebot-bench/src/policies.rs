@@ -77,6 +77,32 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
     Ok(spacebot_rl::TrainConfig::load(&dir.join("config.toml"))?.guide.fraction > 0.0)
 }
 
+/// The policies that run on a spatial robot so far (docs/architecture.md, "The robot seam").
+pub const SPATIAL_POLICIES: &[&str] = &["none", "gpm"];
+
+/// A fresh policy of this name for a spatial robot with `joints` joints: `none` or `gpm` (the analytic
+/// gradient through the spatial point Jacobians).
+///
+/// # Errors
+/// [`Error::InvalidConfig`] naming the spatial policies for any other name.
+pub fn by_name_spatial(
+    name: &str,
+    joints: usize,
+) -> Result<Box<dyn NullSpacePolicy<spacebot_planner::kind::Spatial> + Send>> {
+    Ok(match name {
+        "none" => Box::new(ZeroPolicy),
+        "gpm" => Box::new(crate::gpm::Gpm::<spacebot_planner::kind::Spatial>::analytic(GpmConfig::default(), joints)),
+        other => {
+            return Err(Error::InvalidConfig {
+                message: format!(
+                    "policy `{other}` does not run on a spatial robot yet; the spatial policies are {}",
+                    SPATIAL_POLICIES.join(", ")
+                ),
+            });
+        }
+    })
+}
+
 /// A fresh policy of this name for a robot with `joints` joints:
 ///
 /// * `none`: no avoidance; `gpm`, `gpm-fd`: GPM with the analytic or the finite-difference gradient;

@@ -307,6 +307,28 @@ impl<K: RobotKind> Scenario<K> {
         Self::parse_toml(&text)
     }
 
+    /// Reads a scenario TOML file of this kind of robot with its `robot` replaced by `robot` (a
+    /// command line's `--robot`).
+    ///
+    /// # Errors
+    /// As [`Scenario::load_toml`].
+    pub fn load_toml_with_robot(path: impl AsRef<Path>, robot: &str) -> Result<Self> {
+        let path = path.as_ref();
+        let text =
+            std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+        Self::parse_toml_with_robot(&text, robot)
+    }
+
+    /// Parses a scenario of this kind of robot from TOML with its `robot` replaced by `robot`.
+    ///
+    /// # Errors
+    /// As [`Scenario::load_toml`].
+    pub fn parse_toml_with_robot(text: &str, robot: &str) -> Result<Self> {
+        let mut file: ScenarioFile<K> = toml::from_str(text).map_err(|e| Error::Parse { message: e.to_string() })?;
+        file.robot = robot.to_string();
+        Self::from_file_form(file)
+    }
+
     /// Parses a scenario of this kind of robot from TOML.
     ///
     /// # Errors

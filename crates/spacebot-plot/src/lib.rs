@@ -4,7 +4,7 @@
 
 pub mod spatial;
 
-pub use spatial::spatial_views;
+pub use spatial::{spatial_run_figure, spatial_views};
 
 /// What can go wrong drawing a figure.
 #[derive(Debug, thiserror::Error)]
@@ -100,7 +100,6 @@ where
     root.fill(&WHITE).map_err(draw_error)?;
     let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
     let rows = trace.rows();
-    let t = column(trace, "t")?;
     let xb = column(trace, "x_b")?;
     let yb = column(trace, "y_b")?;
     let th = column(trace, "theta_b")?;
@@ -177,12 +176,29 @@ where
             .draw_series(std::iter::once(Circle::new((ox[last], oy[last]), 4, MAGENTA.filled())))
             .map_err(draw_error)?;
     }
-    // Clearance against time, clipped to 0.1 m for readability, with the safe distance.
+    clearance_panel(&right, trace, joints + 1, safe_distance)?;
+    root.present().map_err(draw_error)?;
+    Ok(())
+}
+
+/// The clearance of each of `components` components (the base and the links) against time, clipped
+/// to 0.1 m for readability, with the safe distance dashed.
+fn clearance_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    trace: &Trace,
+    components: usize,
+    safe_distance: f64,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let t = column(trace, "t")?;
+    let rows = trace.rows();
     let names: Vec<String> = std::iter::once("clearance_base".to_string())
-        .chain((1..=joints).map(|j| format!("clearance_link{j}")))
+        .chain((1..components).map(|j| format!("clearance_link{j}")))
         .collect();
     let t_end = t.last().copied().unwrap_or(1.0).max(1e-6);
-    let mut chart = ChartBuilder::on(&right)
+    let mut chart = ChartBuilder::on(area)
         .margin(20)
         .caption("clearance to the nearest obstacle (clipped at 0.1 m); d_s dashed", ("sans-serif", 14))
         .x_label_area_size(30)
@@ -190,7 +206,7 @@ where
         .build_cartesian_2d(0.0..t_end, 0.0..0.1)
         .map_err(draw_error)?;
     chart.configure_mesh().x_desc("t [s]").y_desc("clearance [m]").draw().map_err(draw_error)?;
-    let palette = [BLACK, BLUE, GREEN, RED, CYAN, MAGENTA];
+    let palette = [BLACK, BLUE, GREEN, RED, CYAN, MAGENTA, RGBColor(255, 140, 0), RGBColor(128, 0, 128)];
     for (k, name) in names.iter().enumerate() {
         let c = column(trace, name)?;
         let colour = palette[k % palette.len()];
@@ -205,7 +221,6 @@ where
         .draw_series(DashedLineSeries::new([(0.0, safe_distance), (t_end, safe_distance)], 6, 4, BLACK.stroke_width(1)))
         .map_err(draw_error)?;
     chart.configure_series_labels().border_style(BLACK).background_style(WHITE.mix(0.8)).draw().map_err(draw_error)?;
-    root.present().map_err(draw_error)?;
     Ok(())
 }
 

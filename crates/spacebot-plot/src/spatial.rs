@@ -1,11 +1,14 @@
-//! The figure of a spatial configuration: three orthographic views (front x-z, side y-z, top x-y) with
-//! the link capsules, the base box, the joints, the end-effector and sphere obstacles, to equal scale.
+//! The figures of a spatial robot: three orthographic views (front x-z, side y-z, top x-y) with the link
+//! capsules, the base box, the joints, the end-effector and sphere obstacles, to equal scale; of one
+//! configuration, or of a run (the robot at five times, fading with time, the paths of the
+//! end-effector, its reference and the obstacles, and the clearances against time).
 
 use plotters::prelude::*;
-use spacebot_dyn::math::{Real, Vec3};
-use spacebot_dyn::spatial::{Shape, SpatialFrames, SpatialRobot};
+use spacebot_dyn::math::{Iso3, JointVector, Quat, Real, Vec3};
+use spacebot_dyn::spatial::{Shape, SpatialFrames, SpatialRobot, SpatialState};
+use spacebot_planner::Trace;
 
-use crate::{Result, draw_error, register_font};
+use crate::{Error, Result, column, draw_error, register_font};
 
 /// The three views: the two world axes each one shows, and its title.
 const VIEWS: [(usize, usize, &str); 3] = [(0, 2, "front (x-z)"), (1, 2, "side (y-z)"), (0, 1, "top (x-y)")];
@@ -45,11 +48,119 @@ pub fn spatial_views(
 ) -> Result<()> {
     register_font()?;
     let size = (1500, 540);
+    let snapshots = [(frames.clone(), 1.0)];
+    let obstacles: Vec<(Vec3, Real, f64)> = obstacles.iter().map(|(c, r)| (*c, *r, 0.8)).collect();
+    let scene = Scene { robot, snapshots: &snapshots, obstacles: &obstacles, paths: &[] };
     if path.extension().is_some_and(|e| e == "png") {
-        draw(BitMapBackend::new(path, size).into_drawing_area(), robot, frames, obstacles)
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error)?;
+        draw_views(&root, &scene)?;
+        root.present().map_err(draw_error)
     } else {
-        draw(SVGBackend::new(path, size).into_drawing_area(), robot, frames, obstacles)
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error)?;
+        draw_views(&root, &scene)?;
+        root.present().map_err(draw_error)
     }
+}
+
+/// The state of row `i` of a spatial run's trace (SPEC section 12's columns).
+///
+/// # Errors
+/// [`Error::MissingColumn`] for a trace without them.
+pub fn trace_state(trace: &Trace, i: usize, joints: usize) -> Result<SpatialState> {
+    let columns = trace.columns();
+    let row = trace.row(i);
+    let at = |name: &str| {
+        columns.iter().position(|c| c == name).map(|k| row[k]).ok_or_else(|| Error::MissingColumn(name.into()))
+    };
+    let rotation = Quat::from_quaternion(nalgebra::Quaternion::new(at("qw_b")?, at("qx_b")?, at("qy_b")?, at("qz_b")?));
+    let base = Iso3::from_parts(Vec3::new(at("x_b")?, at("y_b")?, at("z_b")?).into(), rotation);
+    let mut q = JointVector::zeros(joints);
+    for j in 0..joints {
+        q[j] = at(&format!("q{}", j + 1))?;
+    }
+    Ok(SpatialState::new(base, q))
+}
+
+/// Writes the figure of a spatial run to `path` (PNG for `.png`, SVG otherwise): on top the three
+/// views with the robot at five times (fading towards the start), each obstacle where it was then (of
+/// radius `radii[k]`), and the paths of the end-effector (blue), its reference (black) and the
+/// obstacles (magenta); below, every component's clearance against time with `d_s` dashed.
+///
+/// # Errors
+/// [`Error::MissingColumn`] for a trace without SPEC section 12's columns; [`Error::Draw`] if the file
+/// cannot be written.
+pub fn spatial_run_figure(
+    trace: &Trace,
+    robot: &SpatialRobot,
+    radii: &[Real],
+    safe_distance: Real,
+    path: &std::path::Path,
+) -> Result<()> {
+    register_font()?;
+    let rows = trace.rows();
+    let n = robot.joints();
+    let mut snapshots = Vec::new();
+    let mut obstacles = Vec::new();
+    let picks: Vec<usize> = if rows == 0 { Vec::new() } else { (0..5).map(|k| k * (rows - 1) / 4).collect() };
+    let centre = |k: usize, i: usize| -> Result<Vec3> {
+        let c = |a: &str| column(trace, &format!("o{a}{}", k + 1)).map(|v| v[i]);
+        Ok(Vec3::new(c("x")?, c("y")?, c("z")?))
+    };
+    for (m, &i) in picks.iter().enumerate() {
+        let alpha = 0.2 + 0.8 * m as f64 / 4.0;
+        let frames = robot.frames(&trace_state(trace, i, n)?).map_err(|e| Error::Draw(e.to_string()))?;
+        snapshots.push((frames, alpha));
+        for (k, r) in radii.iter().enumerate() {
+            obstacles.push((centre(k, i)?, *r, 0.8 * alpha));
+        }
+    }
+    // The path of the columns `{prefix}x{suffix}`, `{prefix}y{suffix}`, `{prefix}z{suffix}`.
+    let series = |prefix: &str, suffix: &str| -> Result<Vec<Vec3>> {
+        let c = |a: &str| column(trace, &format!("{prefix}{a}{suffix}"));
+        let (x, y, z) = (c("x")?, c("y")?, c("z")?);
+        Ok((0..rows).map(|i| Vec3::new(x[i], y[i], z[i])).collect())
+    };
+    let mut paths = vec![(series("", "_e_des")?, BLACK), (series("", "_e")?, BLUE)];
+    for k in 0..radii.len() {
+        paths.push((series("o", &(k + 1).to_string())?, MAGENTA));
+    }
+    let scene = Scene { robot, snapshots: &snapshots, obstacles: &obstacles, paths: &paths };
+    let size = (1500, 1000);
+    if path.extension().is_some_and(|e| e == "png") {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        run_panels(&root, &scene, trace, robot.bodies(), safe_distance)
+    } else {
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        run_panels(&root, &scene, trace, robot.bodies(), safe_distance)
+    }
+}
+
+fn run_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    scene: &Scene<'_>,
+    trace: &Trace,
+    components: usize,
+    safe_distance: Real,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(draw_error)?;
+    let (top, bottom) = root.split_vertically(540);
+    draw_views(&top, scene)?;
+    crate::clearance_panel(&bottom, trace, components, safe_distance)?;
+    root.present().map_err(draw_error)
+}
+
+/// What the three views draw: the robot at some times with their opacities, the obstacles (centre,
+/// radius, opacity) and paths.
+struct Scene<'a> {
+    robot: &'a SpatialRobot,
+    snapshots: &'a [(SpatialFrames, f64)],
+    obstacles: &'a [(Vec3, Real, f64)],
+    paths: &'a [(Vec<Vec3>, RGBColor)],
 }
 
 fn outlines(robot: &SpatialRobot, frames: &SpatialFrames) -> Vec<(usize, Outline)> {
@@ -81,17 +192,12 @@ fn outlines(robot: &SpatialRobot, frames: &SpatialFrames) -> Vec<(usize, Outline
     out
 }
 
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    robot: &SpatialRobot,
-    frames: &SpatialFrames,
-    obstacles: &[(Vec3, Real)],
-) -> Result<()>
+fn draw_views<DB: DrawingBackend>(root: &DrawingArea<DB, plotters::coord::Shift>, scene: &Scene<'_>) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(draw_error)?;
-    let shapes = outlines(robot, frames);
+    let shapes: Vec<(Vec<(usize, Outline)>, f64)> =
+        scene.snapshots.iter().map(|(frames, alpha)| (outlines(scene.robot, frames), *alpha)).collect();
     // One scale for every view: the bounding cube of everything drawn.
     let mut lo = Vec3::repeat(Real::INFINITY);
     let mut hi = Vec3::repeat(Real::NEG_INFINITY);
@@ -99,7 +205,7 @@ where
         lo = lo.inf(&(p - Vec3::repeat(r)));
         hi = hi.sup(&(p + Vec3::repeat(r)));
     };
-    for (_, outline) in &shapes {
+    for (_, outline) in shapes.iter().flat_map(|(outlines, _)| outlines) {
         match outline {
             Outline::Stadium { a, b, radius } => {
                 grow(a, *radius);
@@ -108,8 +214,11 @@ where
             Outline::Corners(c) => c.iter().for_each(|p| grow(p, 0.0)),
         }
     }
-    for (c, r) in obstacles {
+    for (c, r, _) in scene.obstacles {
         grow(c, *r);
+    }
+    for (path, _) in scene.paths {
+        path.iter().for_each(|p| grow(p, 0.0));
     }
     let span = (hi - lo).max() * 1.1 + 1e-3;
     let centre = (hi + lo) * 0.5;
@@ -132,44 +241,58 @@ where
             .draw()
             .map_err(draw_error)?;
         let project = |p: &Vec3| (p[u], p[v]);
-        for (k, outline) in &shapes {
-            let colour = Palette99::pick(*k).to_rgba();
-            match outline {
-                Outline::Stadium { a, b, radius } => {
-                    let polygon = stadium(project(a), project(b), *radius);
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(polygon.clone(), colour.mix(0.35))))
-                        .map_err(draw_error)?;
-                    let mut closed = polygon;
-                    closed.push(closed[0]);
-                    chart
-                        .draw_series(std::iter::once(PathElement::new(closed, colour.stroke_width(1))))
-                        .map_err(draw_error)?;
-                }
-                Outline::Corners(c) => {
-                    for i in 0..8 {
-                        for bit in [1, 2, 4] {
-                            if i & bit == 0 {
-                                let edge = vec![project(&c[i]), project(&c[i | bit])];
-                                chart
-                                    .draw_series(std::iter::once(PathElement::new(edge, BLACK.stroke_width(1))))
-                                    .map_err(draw_error)?;
+        for ((outlines, alpha), (frames, _)) in shapes.iter().zip(scene.snapshots) {
+            for (k, outline) in outlines {
+                let colour = Palette99::pick(*k).to_rgba();
+                match outline {
+                    Outline::Stadium { a, b, radius } => {
+                        let polygon = stadium(project(a), project(b), *radius);
+                        chart
+                            .draw_series(std::iter::once(Polygon::new(polygon.clone(), colour.mix(0.35 * alpha))))
+                            .map_err(draw_error)?;
+                        let mut closed = polygon;
+                        closed.push(closed[0]);
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(closed, colour.mix(*alpha).stroke_width(1))))
+                            .map_err(draw_error)?;
+                    }
+                    Outline::Corners(c) => {
+                        for i in 0..8 {
+                            for bit in [1, 2, 4] {
+                                if i & bit == 0 {
+                                    let edge = vec![project(&c[i]), project(&c[i | bit])];
+                                    chart
+                                        .draw_series(std::iter::once(PathElement::new(
+                                            edge,
+                                            BLACK.mix(*alpha).stroke_width(1),
+                                        )))
+                                        .map_err(draw_error)?;
+                                }
                             }
                         }
                     }
                 }
             }
+            chart
+                .draw_series(frames.joint_origin.iter().map(|p| Circle::new(project(p), 3, BLACK.mix(*alpha).filled())))
+                .map_err(draw_error)?;
+            let ee = frames.end_effector_position();
+            chart
+                .draw_series(std::iter::once(Cross::new(project(&ee), 6, BLUE.mix(*alpha).stroke_width(2))))
+                .map_err(draw_error)?;
         }
-        for (c, r) in obstacles {
+        for (c, r, alpha) in scene.obstacles {
             let disc = stadium(project(c), project(c), *r);
-            chart.draw_series(std::iter::once(Polygon::new(disc, RED.mix(0.8)))).map_err(draw_error)?;
+            chart.draw_series(std::iter::once(Polygon::new(disc, RED.mix(*alpha)))).map_err(draw_error)?;
         }
-        chart
-            .draw_series(frames.joint_origin.iter().map(|p| Circle::new(project(p), 3, BLACK.filled())))
-            .map_err(draw_error)?;
-        let ee = frames.end_effector_position();
-        chart.draw_series(std::iter::once(Cross::new(project(&ee), 6, BLUE.stroke_width(2)))).map_err(draw_error)?;
+        for (path, colour) in scene.paths {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    path.iter().map(project).collect::<Vec<_>>(),
+                    colour.stroke_width(1),
+                )))
+                .map_err(draw_error)?;
+        }
     }
-    root.present().map_err(draw_error)?;
     Ok(())
 }
