@@ -297,6 +297,33 @@ fn a_spatial_control_step_with_distances_does_not_allocate() {
 }
 
 #[test]
+fn a_spatial_closed_loop_step_with_gpm_does_not_allocate() {
+    use spacebot_bench::{Gpm, GpmConfig};
+    use spacebot_planner::kind::Spatial;
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join("scenarios/spacebot7-moving.toml")).unwrap();
+    let urdf = root.join("robots/spacebot7.urdf").display().to_string();
+    let mut sim = Simulator::new(Scenario::<Spatial>::parse_toml_with_robot(&text, &urdf).unwrap()).unwrap();
+    let mut gpm = Gpm::<Spatial>::analytic(GpmConfig::default(), 7);
+    let mut phi = JointVector::zeros(7);
+    // Warm up to where the sphere is within GPM's influence distance of the upper arm.
+    for _ in 0..150 {
+        gpm.act(&sim.observation(), &mut phi).unwrap();
+        sim.advance(&phi).unwrap();
+    }
+    let before = allocations();
+    for _ in 0..20 {
+        gpm.act(&sim.observation(), &mut phi).unwrap();
+        sim.advance(&phi).unwrap();
+    }
+    let after = allocations();
+    assert!(gpm.gradient().norm() > 0.0, "GPM was active");
+    assert_eq!(after - before, 0, "the spatial closed loop allocated {} times", after - before);
+}
+
+#[test]
 fn a_qp_solve_does_not_allocate_feasible_or_not() {
     use spacebot_qp::{Kind, Problem, Solver, Status};
     let mut feasible = Problem::new(3, 8);

@@ -119,6 +119,54 @@ fn cbf_period(c: &mut Criterion) {
     }
 }
 
+/// One closed-loop period of the simulator (GPM's decision, then the period with its distances at
+/// every sub-step) on the planar paper robot and on spacebot7 (7 joints), each with one obstacle near
+/// an arm held at its point: the same code for both kinds, side by side.
+fn simulator_period(c: &mut Criterion) {
+    use spacebot_planner::kind::Spatial;
+    use spacebot_planner::{NullSpacePolicy, Scenario, Simulator};
+    let state = RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[-45.0, -90.0, 45.0]);
+    let scenario = Scenario::hold(ParameterSet::Paper.description(), state, &[Vector2::new(-0.2, -0.065)], 600);
+    let mut sim = Simulator::new(scenario).expect("valid scenario");
+    let mut gpm = Gpm::new(GpmConfig::default(), 3);
+    let mut phi = JointVector::zeros(3);
+    let mut k = 0usize;
+    c.bench_function("bench/simulator period with gpm, planar (3 joints, 1 disc)", |b| {
+        b.iter(|| {
+            if k.is_multiple_of(50) {
+                sim.reset().expect("valid start");
+            }
+            k += 1;
+            gpm.act(&sim.observation(), &mut phi).expect("gpm acts");
+            black_box(sim.advance(&phi).expect("valid period"))
+        })
+    });
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = std::fs::read_to_string(root.join("scenarios/spacebot7-moving.toml")).expect("the example");
+    let urdf = root.join("robots/spacebot7.urdf").display().to_string();
+    let scenario = Scenario::<Spatial>::parse_toml_with_robot(&text, &urdf).expect("valid scenario");
+    let mut sim = Simulator::new(scenario).expect("valid scenario");
+    let mut gpm = Gpm::<Spatial>::analytic(GpmConfig::default(), 7);
+    let mut phi = JointVector::zeros(7);
+    // From 14 s in, where the sphere is within GPM's influence of the upper arm; restarted there.
+    for _ in 0..140 {
+        gpm.act(&sim.observation(), &mut phi).expect("gpm acts");
+        sim.advance(&phi).expect("valid period");
+    }
+    let start = sim.snapshot();
+    let mut k = 0usize;
+    c.bench_function("bench/simulator period with gpm, spatial (spacebot7, 7 joints, 1 sphere)", |b| {
+        b.iter(|| {
+            if k.is_multiple_of(20) {
+                sim.restore(&start).expect("valid snapshot");
+            }
+            k += 1;
+            gpm.act(&sim.observation(), &mut phi).expect("gpm acts");
+            black_box(sim.advance(&phi).expect("valid period"))
+        })
+    });
+}
+
 /// One control period of `mpc` (its replanning, then the simulator's period) in E5 with a 10 mm tube,
 /// from 15 s in, as the obstacle nears; restarted there every 20 periods.
 fn mpc_period(c: &mut Criterion) {
@@ -149,5 +197,5 @@ fn mpc_period(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, gpm, oracle, cbf_period, mpc_period);
+criterion_group!(benches, gpm, oracle, cbf_period, simulator_period, mpc_period);
 criterion_main!(benches);
