@@ -401,6 +401,92 @@ pub struct Planar;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Spatial;
 
+/// The operations whose code is the same for every kind: each kind's types have these methods and
+/// fields under the same names (the kind's own types from spacebot-dyn and spacebot-geom).
+macro_rules! same_operations {
+    () => {
+        fn robot(description: &Self::Description) -> Result<Self::Robot> {
+            Ok(<Self::Robot>::new(description.clone())?)
+        }
+        fn joints(robot: &Self::Robot) -> usize {
+            robot.joints()
+        }
+        fn q(state: &Self::State) -> &JointVector {
+            &state.q
+        }
+        fn check_state(robot: &Self::Robot, state: &Self::State) -> Result<()> {
+            Ok(robot.check_state(state)?)
+        }
+        fn copy_state(from: &Self::State, to: &mut Self::State) {
+            to.base = from.base;
+            if to.q.len() == from.q.len() {
+                to.q.copy_from(&from.q);
+            } else {
+                to.q = from.q.clone();
+            }
+        }
+        fn propagator(robot: &Self::Robot, config: PropagationConfig) -> Self::Propagator {
+            <Self::Propagator>::new(robot, config)
+        }
+        fn evaluate<'a>(
+            propagator: &'a mut Self::Propagator,
+            robot: &Self::Robot,
+            state: &Self::State,
+        ) -> Result<&'a Self::Jacobian> {
+            Ok(propagator.evaluate(robot, state)?)
+        }
+        fn jacobian(propagator: &Self::Propagator) -> &Self::Jacobian {
+            propagator.jacobian()
+        }
+        fn command_at_start(propagator: &Self::Propagator) -> &JointVector {
+            propagator.command_at_start()
+        }
+        fn frames(jacobian: &Self::Jacobian) -> &Self::Frames {
+            jacobian.frames()
+        }
+        fn rank(jacobian: &Self::Jacobian) -> usize {
+            jacobian.rank()
+        }
+        fn clearances(robot: &Self::Robot) -> Self::Clearances {
+            <Self::Clearances>::new(robot)
+        }
+        fn obstacle(center: Self::Point, radius: Real) -> Self::Obstacle {
+            Self::Obstacle { center, radius }
+        }
+        fn set_center(obstacle: &mut Self::Obstacle, center: Self::Point) {
+            obstacle.center = center;
+        }
+        fn center(obstacle: &Self::Obstacle) -> Self::Point {
+            obstacle.center
+        }
+        fn component_clearances(clearances: &Self::Clearances) -> impl Iterator<Item = Real> + '_ {
+            clearances.components().iter().map(|c| c.clearance)
+        }
+        fn colliding_component(clearances: &Self::Clearances) -> Option<usize> {
+            clearances.components().iter().position(|c| c.collides())
+        }
+        fn min_clearance(clearances: &Self::Clearances) -> Real {
+            clearances.min_clearance()
+        }
+        fn all_clear(clearances: &Self::Clearances, safe_distance: Real) -> bool {
+            clearances.all_clear(safe_distance)
+        }
+        fn write_p(clearances: &Self::Clearances, out: &mut [Real]) -> Result<()> {
+            Ok(clearances.write_p(out)?)
+        }
+        fn components(clearances: &Self::Clearances) -> usize {
+            clearances.components().len()
+        }
+        fn nearest(clearances: &Self::Clearances, i: usize) -> Nearest<Self::Point> {
+            let c = clearances.component(i);
+            Nearest { clearance: c.clearance, point: c.robot_point, direction: c.direction, obstacle: c.nearest }
+        }
+        fn joint_limits(robot: &Self::Robot) -> (&JointVector, &JointVector) {
+            (robot.q_min(), robot.q_max())
+        }
+    };
+}
+
 impl RobotKind for Planar {
     type Initial = InitialSpec;
     type Point = Vec2;
@@ -437,28 +523,8 @@ impl RobotKind for Planar {
         10f64.to_radians()
     }
 
-    fn robot(description: &RobotDescription) -> Result<FreeFloatingRobot> {
-        Ok(FreeFloatingRobot::new(description.clone())?)
-    }
-    fn joints(robot: &FreeFloatingRobot) -> usize {
-        robot.joints()
-    }
-    fn q(state: &RobotState) -> &JointVector {
-        &state.q
-    }
-    fn check_state(robot: &FreeFloatingRobot, state: &RobotState) -> Result<()> {
-        Ok(robot.check_state(state)?)
-    }
     fn check_configuration(robot: &FreeFloatingRobot, q: &JointVector) -> Result<()> {
         Ok(robot.check_configuration(q)?)
-    }
-    fn copy_state(from: &RobotState, to: &mut RobotState) {
-        to.base = from.base;
-        if to.q.len() == from.q.len() {
-            to.q.copy_from(&from.q);
-        } else {
-            to.q = from.q.clone();
-        }
     }
     fn attitude_change(start: &RobotState, now: &RobotState) -> Real {
         (now.base.z - start.base.z).abs()
@@ -467,22 +533,6 @@ impl RobotKind for Planar {
         out.extend([state.base.x, state.base.y, state.base.z]);
     }
 
-    fn propagator(robot: &FreeFloatingRobot, config: PropagationConfig) -> Propagator {
-        Propagator::new(robot, config)
-    }
-    fn evaluate<'a>(
-        propagator: &'a mut Propagator,
-        robot: &FreeFloatingRobot,
-        state: &RobotState,
-    ) -> Result<&'a GeneralizedJacobian> {
-        Ok(propagator.evaluate(robot, state)?)
-    }
-    fn jacobian(propagator: &Propagator) -> &GeneralizedJacobian {
-        propagator.jacobian()
-    }
-    fn command_at_start(propagator: &Propagator) -> &JointVector {
-        propagator.command_at_start()
-    }
     fn step(
         propagator: &mut Propagator,
         robot: &FreeFloatingRobot,
@@ -494,12 +544,6 @@ impl RobotKind for Planar {
     ) -> Result<StepReport> {
         let command = Command::NullSpace { x_des: target.position, xdot_des: target.velocity, phi_dot };
         Ok(propagator.step(robot, state, command, dt, |sub| observer(sub.time, sub.frames))?)
-    }
-    fn frames(jacobian: &GeneralizedJacobian) -> &Frames {
-        jacobian.frames()
-    }
-    fn rank(jacobian: &GeneralizedJacobian) -> usize {
-        jacobian.rank()
     }
     fn end_effector(frames: &Frames) -> Vec2 {
         frames.end_effector
@@ -518,18 +562,6 @@ impl RobotKind for Planar {
     fn obstacle_radius(_description: &RobotDescription) -> Real {
         Obstacle::PAPER_RADIUS
     }
-    fn clearances(robot: &FreeFloatingRobot) -> Clearances {
-        Clearances::new(robot)
-    }
-    fn obstacle(center: Vec2, radius: Real) -> Obstacle {
-        Obstacle { center, radius }
-    }
-    fn set_center(obstacle: &mut Obstacle, center: Vec2) {
-        obstacle.center = center;
-    }
-    fn center(obstacle: &Obstacle) -> Vec2 {
-        obstacle.center
-    }
     fn compute(
         geometry: &RobotGeometry,
         _robot: &FreeFloatingRobot,
@@ -547,31 +579,6 @@ impl RobotKind for Planar {
     ) -> Result<Real> {
         Ok(geometry.min_signed_distance(frames, obstacles)?)
     }
-    fn component_clearances(clearances: &Clearances) -> impl Iterator<Item = Real> + '_ {
-        clearances.components().iter().map(|c| c.clearance)
-    }
-    fn colliding_component(clearances: &Clearances) -> Option<usize> {
-        clearances.components().iter().position(|c| c.collides())
-    }
-    fn min_clearance(clearances: &Clearances) -> Real {
-        clearances.min_clearance()
-    }
-    fn all_clear(clearances: &Clearances, safe_distance: Real) -> bool {
-        clearances.all_clear(safe_distance)
-    }
-    fn write_p(clearances: &Clearances, out: &mut [Real]) -> Result<()> {
-        Ok(clearances.write_p(out)?)
-    }
-    fn components(clearances: &Clearances) -> usize {
-        clearances.components().len()
-    }
-    fn nearest(clearances: &Clearances, i: usize) -> Nearest<Vec2> {
-        let c = clearances.component(i);
-        Nearest { clearance: c.clearance, point: c.robot_point, direction: c.direction, obstacle: c.nearest }
-    }
-    fn joint_limits(robot: &FreeFloatingRobot) -> (&JointVector, &JointVector) {
-        (robot.q_min(), robot.q_max())
-    }
     fn point_jacobian_buffer(joints: usize) -> Matrix2xN {
         Matrix2xN::zeros(joints)
     }
@@ -588,6 +595,8 @@ impl RobotKind for Planar {
         gradient.gemv_tr(weight, scratch, &direction, 1.0);
         Ok(())
     }
+
+    same_operations!();
 }
 
 impl RobotKind for Spatial {
@@ -625,18 +634,6 @@ impl RobotKind for Spatial {
         description.settings.max_joint_rate_deg.to_radians()
     }
 
-    fn robot(description: &SpatialDescription) -> Result<SpatialRobot> {
-        Ok(SpatialRobot::new(description.clone())?)
-    }
-    fn joints(robot: &SpatialRobot) -> usize {
-        robot.joints()
-    }
-    fn q(state: &SpatialState) -> &JointVector {
-        &state.q
-    }
-    fn check_state(robot: &SpatialRobot, state: &SpatialState) -> Result<()> {
-        Ok(robot.check_state(state)?)
-    }
     fn check_configuration(robot: &SpatialRobot, q: &JointVector) -> Result<()> {
         if q.len() != robot.joints() || q.iter().any(|v| !v.is_finite()) || !robot.within_limits(q) {
             return Err(crate::Error::InvalidScenario {
@@ -649,14 +646,6 @@ impl RobotKind for Spatial {
         }
         Ok(())
     }
-    fn copy_state(from: &SpatialState, to: &mut SpatialState) {
-        to.base = from.base;
-        if to.q.len() == from.q.len() {
-            to.q.copy_from(&from.q);
-        } else {
-            to.q = from.q.clone();
-        }
-    }
     fn attitude_change(start: &SpatialState, now: &SpatialState) -> Real {
         start.base.rotation.angle_to(&now.base.rotation)
     }
@@ -666,22 +655,6 @@ impl RobotKind for Spatial {
         out.extend([t.x, t.y, t.z, r.w, r.i, r.j, r.k]);
     }
 
-    fn propagator(robot: &SpatialRobot, config: PropagationConfig) -> SpatialPropagator {
-        SpatialPropagator::new(robot, config)
-    }
-    fn evaluate<'a>(
-        propagator: &'a mut SpatialPropagator,
-        robot: &SpatialRobot,
-        state: &SpatialState,
-    ) -> Result<&'a SpatialJacobian> {
-        Ok(propagator.evaluate(robot, state)?)
-    }
-    fn jacobian(propagator: &SpatialPropagator) -> &SpatialJacobian {
-        propagator.jacobian()
-    }
-    fn command_at_start(propagator: &SpatialPropagator) -> &JointVector {
-        propagator.command_at_start()
-    }
     fn step(
         propagator: &mut SpatialPropagator,
         robot: &SpatialRobot,
@@ -698,12 +671,6 @@ impl RobotKind for Spatial {
             phi_dot,
         };
         Ok(propagator.step(robot, state, command, dt, |sub| observer(sub.time, sub.frames))?.step)
-    }
-    fn frames(jacobian: &SpatialJacobian) -> &SpatialFrames {
-        jacobian.frames()
-    }
-    fn rank(jacobian: &SpatialJacobian) -> usize {
-        jacobian.rank()
     }
     fn end_effector(frames: &SpatialFrames) -> Vec3 {
         frames.end_effector_position()
@@ -725,18 +692,6 @@ impl RobotKind for Spatial {
     fn obstacle_radius(description: &SpatialDescription) -> Real {
         description.settings.obstacle_radius
     }
-    fn clearances(robot: &SpatialRobot) -> SpatialClearances {
-        SpatialClearances::new(robot)
-    }
-    fn obstacle(center: Vec3, radius: Real) -> SphereObstacle {
-        SphereObstacle { center, radius }
-    }
-    fn set_center(obstacle: &mut SphereObstacle, center: Vec3) {
-        obstacle.center = center;
-    }
-    fn center(obstacle: &SphereObstacle) -> Vec3 {
-        obstacle.center
-    }
     fn compute(
         geometry: &SpatialGeometry,
         robot: &SpatialRobot,
@@ -754,31 +709,6 @@ impl RobotKind for Spatial {
     ) -> Result<Real> {
         Ok(geometry.min_signed_distance(robot, frames, obstacles)?)
     }
-    fn component_clearances(clearances: &SpatialClearances) -> impl Iterator<Item = Real> + '_ {
-        clearances.components().iter().map(|c| c.clearance)
-    }
-    fn colliding_component(clearances: &SpatialClearances) -> Option<usize> {
-        clearances.components().iter().position(|c| c.collides())
-    }
-    fn min_clearance(clearances: &SpatialClearances) -> Real {
-        clearances.min_clearance()
-    }
-    fn all_clear(clearances: &SpatialClearances, safe_distance: Real) -> bool {
-        clearances.all_clear(safe_distance)
-    }
-    fn write_p(clearances: &SpatialClearances, out: &mut [Real]) -> Result<()> {
-        Ok(clearances.write_p(out)?)
-    }
-    fn components(clearances: &SpatialClearances) -> usize {
-        clearances.components().len()
-    }
-    fn nearest(clearances: &SpatialClearances, i: usize) -> Nearest<Vec3> {
-        let c = clearances.component(i);
-        Nearest { clearance: c.clearance, point: c.robot_point, direction: c.direction, obstacle: c.nearest }
-    }
-    fn joint_limits(robot: &SpatialRobot) -> (&JointVector, &JointVector) {
-        (robot.q_min(), robot.q_max())
-    }
     fn point_jacobian_buffer(joints: usize) -> Matrix6xN {
         Matrix6xN::zeros(joints)
     }
@@ -795,4 +725,6 @@ impl RobotKind for Spatial {
         gradient.gemv_tr(weight, &scratch.fixed_rows::<3>(0), &direction, 1.0);
         Ok(())
     }
+
+    same_operations!();
 }
