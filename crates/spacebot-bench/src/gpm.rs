@@ -125,12 +125,13 @@ impl<K: RobotKind> Gpm<K> {
             }
             let weight = 1.0 / c.clearance - 1.0 / influence;
             // grad d_i = -J_p^T u_i.
-            K::add_point_gradient(
+            K::point_gradient(
                 observation.jacobian,
                 i,
                 c.point,
                 c.direction,
                 -weight,
+                true,
                 &mut self.point_jacobian,
                 &mut self.gradient,
             )?;

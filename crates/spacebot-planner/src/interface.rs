@@ -4,10 +4,11 @@
 //! environment, the trainer, the deployed model and the distillation all go through an [`Interface`],
 //! so that a model reads in deployment exactly what it read in training.
 
-use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
-use spacebot_dyn::{BodyId, GeneralizedJacobian};
+use spacebot_dyn::GeneralizedJacobian;
+use spacebot_dyn::math::{JointVector, Real, Vec2};
 
 use crate::error::Result;
+use crate::kind::{Coords, Planar, Point, RobotKind};
 use crate::policy::Observation;
 
 /// Which state a learned policy sees.
@@ -80,15 +81,22 @@ impl StateKind {
         })
     }
 
-    /// The state length for a robot with `joints` joints.
+    /// The state length for a planar robot with `joints` joints.
     pub fn len(self, joints: usize) -> usize {
-        let paper = crate::policy::paper_state_len(joints);
+        self.len_in(joints, 2)
+    }
+
+    /// The state length for a robot with `joints` joints whose points have `dim` coordinates (2 in the
+    /// plane, 3 in space): Eq. (13)'s `2 n + dim (n + 1)`, then each kind's additions (the relaxed
+    /// kind's shift and its rate have `dim` numbers each).
+    pub fn len_in(self, joints: usize, dim: usize) -> usize {
+        let paper = 2 * joints + dim * (joints + 1);
         match self {
             Self::Paper => paper,
             Self::NullSpaceRates => paper + joints + 1,
             Self::NullSpaceMargins => paper + 2 * (joints + 1),
             Self::NullSpaceMotion => paper + 3 * (joints + 1) + 1,
-            Self::RelaxedMotion => paper + 5 * (joints + 1) + 6,
+            Self::RelaxedMotion => paper + 5 * (joints + 1) + 2 + 2 * dim,
         }
     }
 }
@@ -106,6 +114,18 @@ impl StateKind {
         sensing_range: Real,
         safe_distance: Real,
     ) -> (Vec<Real>, Vec<Real>) {
+        self.bounds_in(2, q_min, q_max, sensing_range, safe_distance)
+    }
+
+    /// [`StateKind::bounds`] for a robot whose points have `dim` coordinates.
+    pub fn bounds_in(
+        self,
+        dim: usize,
+        q_min: &[Real],
+        q_max: &[Real],
+        sensing_range: Real,
+        safe_distance: Real,
+    ) -> (Vec<Real>, Vec<Real>) {
         let n = q_min.len();
         let mut low = q_min.to_vec();
         let mut high = q_max.to_vec();
@@ -115,8 +135,8 @@ impl StateKind {
         // the range by a few units in the last place: the bounds of the `p_i` and the margins are
         // widened by 1e-12 relative.
         let widen = |v: Real| v + v.abs() * 1e-12;
-        low.extend(std::iter::repeat_n(-widen(sensing_range), 2 * (n + 1)));
-        high.extend(std::iter::repeat_n(widen(sensing_range), 2 * (n + 1)));
+        low.extend(std::iter::repeat_n(-widen(sensing_range), dim * (n + 1)));
+        high.extend(std::iter::repeat_n(widen(sensing_range), dim * (n + 1)));
         if self != Self::Paper {
             low.extend(std::iter::repeat_n(Real::NEG_INFINITY, n + 1));
             high.extend(std::iter::repeat_n(Real::INFINITY, n + 1));
@@ -137,8 +157,8 @@ impl StateKind {
             // period in which the episode ends: read as unbounded).
             low.push(0.0);
             high.push(crate::relaxed::MAX_DELTA);
-            low.extend(std::iter::repeat_n(Real::NEG_INFINITY, 4));
-            high.extend(std::iter::repeat_n(Real::INFINITY, 4));
+            low.extend(std::iter::repeat_n(Real::NEG_INFINITY, 2 * dim));
+            high.extend(std::iter::repeat_n(Real::INFINITY, 2 * dim));
             for _ in 0..=n {
                 low.extend([0.0, -1.0]);
                 high.extend([CLOSEST_APPROACH_HORIZON, margin_high]);
@@ -148,18 +168,32 @@ impl StateKind {
     }
 }
 
-/// Writes the state of a [`StateKind`], allocation-free after construction.
+/// Writes the state of a [`StateKind`] for a kind of robot (the plane by default), allocation-free
+/// after construction.
 #[derive(Debug, Clone)]
-pub struct StateWriter {
+pub struct StateWriter<K: RobotKind = Planar> {
     kind: StateKind,
-    point_jacobian: Matrix2xN,
+    point_jacobian: K::PointJacobian,
     gradient: JointVector,
+    null: JointVector,
 }
 
-impl StateWriter {
-    /// A writer for `kind` and a robot with `joints` joints.
+impl StateWriter<Planar> {
+    /// A writer for `kind` and a planar robot with `joints` joints.
     pub fn new(kind: StateKind, joints: usize) -> Self {
-        Self { kind, point_jacobian: Matrix2xN::zeros(joints), gradient: JointVector::zeros(joints) }
+        Self::for_robot(kind, joints)
+    }
+}
+
+impl<K: RobotKind> StateWriter<K> {
+    /// A writer for `kind` and a robot of this kind with `joints` joints.
+    pub fn for_robot(kind: StateKind, joints: usize) -> Self {
+        Self {
+            kind,
+            point_jacobian: K::point_jacobian_buffer(joints),
+            gradient: JointVector::zeros(joints),
+            null: JointVector::zeros(joints),
+        }
     }
 
     /// The kind.
@@ -169,7 +203,7 @@ impl StateWriter {
 
     /// The state length.
     pub fn len(&self) -> usize {
-        self.kind.len(self.gradient.len())
+        self.kind.len_in(self.gradient.len(), K::Point::DIM)
     }
 
     /// Always false: a state has at least the joint angles.
@@ -182,9 +216,9 @@ impl StateWriter {
     /// # Errors
     /// [`crate::Error::Geom`] if `out` does not have [`StateWriter::len`] entries or the robot has another
     /// number of joints; the Jacobian's errors.
-    pub fn write(&mut self, observation: &Observation<'_>, out: &mut [Real]) -> Result<()> {
+    pub fn write(&mut self, observation: &Observation<'_, K>, out: &mut [Real]) -> Result<()> {
         let n = self.gradient.len();
-        if observation.robot.joints() != n || out.len() != self.len() {
+        if K::joints(observation.robot) != n || out.len() != self.len() {
             return Err(spacebot_geom::Error::DimensionMismatch { expected: self.len(), got: out.len() }.into());
         }
         let paper = observation.state_len();
@@ -193,23 +227,27 @@ impl StateWriter {
             return Ok(());
         }
         // At a singular state the null vector is undefined: no motion along it, every rate 0.
-        let null = match observation.jacobian.null_vector() {
-            Err(spacebot_dyn::Error::Singular { .. }) => None,
-            other => Some(other?),
-        };
-        for (i, c) in observation.clearances.components().iter().enumerate() {
-            let Some(null) = null.as_ref() else {
-                out[paper + i] = 0.0;
-                continue;
-            };
-            if c.nearest.is_none() {
+        let null = &mut self.null;
+        let defined = K::with_null_vector(observation.jacobian, |v| null.copy_from_slice(v))?.is_some();
+        let components = K::components(observation.clearances);
+        for i in 0..components {
+            let c = K::nearest(observation.clearances, i);
+            if !defined || c.obstacle.is_none() {
                 out[paper + i] = 0.0;
                 continue;
             }
-            observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, &mut self.point_jacobian)?;
             // grad_q d_i = -J_p^T u_i (the envelope theorem, see spacebot-bench's GPM).
-            self.gradient.gemv_tr(-1.0, &self.point_jacobian, &c.direction, 0.0);
-            out[paper + i] = (0..n).map(|j| null[j] * self.gradient[j]).sum();
+            K::point_gradient(
+                observation.jacobian,
+                i,
+                c.point,
+                c.direction,
+                -1.0,
+                false,
+                &mut self.point_jacobian,
+                &mut self.gradient,
+            )?;
+            out[paper + i] = (0..n).map(|j| self.null[j] * self.gradient[j]).sum();
         }
         if matches!(self.kind, StateKind::NullSpaceMargins | StateKind::NullSpaceMotion | StateKind::RelaxedMotion) {
             let d_s = observation.safe_distance;
@@ -222,17 +260,18 @@ impl StateWriter {
                 .into());
             }
             let margins = paper + n + 1;
-            for (i, c) in observation.clearances.components().iter().enumerate() {
-                out[margins + i] = (c.p.norm() - d_s) / d_s;
+            for i in 0..components {
+                out[margins + i] = (K::nearest(observation.clearances, i).p.length() - d_s) / d_s;
             }
         }
         if matches!(self.kind, StateKind::NullSpaceMotion | StateKind::RelaxedMotion) {
             let (rates, progress) = (paper + 2 * (n + 1), paper + 3 * (n + 1));
             let t = observation.time;
             let specs = &observation.scenario.obstacles;
-            for (i, c) in observation.clearances.components().iter().enumerate() {
-                out[rates + i] = match c.nearest.and_then(|j| specs.get(j)) {
-                    Some(spec) if !c.collides() => c.direction.dot(&spec.motion.velocity(t)),
+            for i in 0..components {
+                let c = K::nearest(observation.clearances, i);
+                out[rates + i] = match c.obstacle.and_then(|j| specs.get(j)) {
+                    Some(spec) if !c.collides => c.direction.dot(&spec.motion.velocity(t)),
                     _ => 0.0,
                 };
             }
@@ -242,28 +281,27 @@ impl StateWriter {
             };
         }
         if self.kind == StateKind::RelaxedMotion {
-            let tube = StateKind::NullSpaceMotion.len(n);
+            let dim = K::Point::DIM;
+            let tube = StateKind::NullSpaceMotion.len_in(n, dim);
             out[tube] = observation.tube;
-            out[tube + 1..tube + 5].copy_from_slice(&[
-                observation.shift.x,
-                observation.shift.y,
-                observation.v_dev.x,
-                observation.v_dev.y,
-            ]);
+            out[tube + 1..tube + 1 + dim].copy_from_slice(observation.shift.coords());
+            out[tube + 1 + dim..tube + 1 + 2 * dim].copy_from_slice(observation.v_dev.coords());
+            let approach = tube + 1 + 2 * dim;
             let (d_s, range, t) =
                 (observation.safe_distance, observation.scenario.geometry.sensing_range, observation.time);
-            for (i, c) in observation.clearances.components().iter().enumerate() {
+            for i in 0..components {
+                let c = K::nearest(observation.clearances, i);
                 let nearest = c
-                    .nearest
+                    .obstacle
                     .and_then(|j| Some((observation.obstacles.get(j)?, observation.scenario.obstacles.get(j)?)));
                 let (time, miss) = match nearest {
                     Some((obstacle, spec)) => {
-                        closest_approach(c.robot_point, obstacle.center, spec.motion.velocity(t), obstacle.radius)
+                        closest_approach_of(c.point, K::center(obstacle), spec.motion.velocity(t), K::radius(obstacle))
                     }
                     None => (0.0, range),
                 };
-                out[tube + 5 + 2 * i] = time;
-                out[tube + 6 + 2 * i] = (miss.clamp(0.0, range) - d_s) / d_s;
+                out[approach + 2 * i] = time;
+                out[approach + 1 + 2 * i] = (miss.clamp(0.0, range) - d_s) / d_s;
             }
         }
         Ok(())
@@ -274,11 +312,16 @@ impl StateWriter {
 /// fixed point `point`, within [`CLOSEST_APPROACH_HORIZON`]: the time `t*` (s) and the distance from
 /// the point to the disc then (m, negative inside it). `t* = 0` for a disc at rest or moving away.
 pub fn closest_approach(point: Vec2, center: Vec2, velocity: Vec2, radius: Real) -> (Real, Real) {
+    closest_approach_of(point, center, velocity, radius)
+}
+
+/// [`closest_approach`] of a disc or a sphere (any kind's points).
+pub fn closest_approach_of<P: Point>(point: P, center: P, velocity: P, radius: Real) -> (Real, Real) {
     let relative = center - point;
-    let speed2 = velocity.norm_squared();
+    let speed2 = velocity.length_squared();
     let time =
         if speed2 > 0.0 { (-relative.dot(&velocity) / speed2).clamp(0.0, CLOSEST_APPROACH_HORIZON) } else { 0.0 };
-    (time, (relative + velocity * time).norm() - radius)
+    (time, (relative + velocity * time).length() - radius)
 }
 
 /// What a learned policy's action means.
@@ -419,6 +462,31 @@ impl ActionKind {
         }
     }
 
+    /// [`ActionKind::v_dev`] for a kind of robot: the relaxed decisions' grid of shift directions is
+    /// the plane's ([`RELAXED_DIRECTIONS`] directions in the plane).
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] for [`ActionKind::RelaxedDiscrete`] on a robot whose points
+    /// are not planar (no spatial grid is defined yet).
+    pub fn v_dev_in<K: RobotKind>(self, action: &[Real], shift: K::Point, dt: Real) -> Result<K::Point> {
+        if self != Self::RelaxedDiscrete {
+            return Ok(K::Point::origin());
+        }
+        let c = shift.coords();
+        if c.len() != 2 {
+            return Err(crate::Error::InvalidScenario {
+                message: format!(
+                    "the action `{}` shifts the reference on the plane's grid; a {} robot has no grid of shift \
+                     directions yet",
+                    self.name(),
+                    K::NAME
+                ),
+            });
+        }
+        let rate = self.v_dev(action, Vec2::new(c[0], c[1]), dt);
+        Ok(K::Coords::from_slice(rate.as_slice()).map_or_else(K::Point::origin, |r| r.point()))
+    }
+
     /// The deterministic action of an actor's output `head` ([`ActionKind::head_len`] numbers) into
     /// `out` ([`ActionKind::len`]): `tanh(mean)` per component, or the value
     /// ([`ActionKind::decision_value`]) of the decision of the highest score (the first of equal
@@ -448,6 +516,20 @@ impl ActionKind {
         phi_max: Real,
         phi_dot: &mut JointVector,
     ) -> Result<()> {
+        self.phi_dot_in::<Planar>(jacobian, action, phi_max, phi_dot)
+    }
+
+    /// [`ActionKind::phi_dot`] at the state of a Jacobian of any kind of robot.
+    ///
+    /// # Errors
+    /// As [`ActionKind::phi_dot`].
+    pub fn phi_dot_in<K: RobotKind>(
+        self,
+        jacobian: &K::Jacobian,
+        action: &[Real],
+        phi_max: Real,
+        phi_dot: &mut JointVector,
+    ) -> Result<()> {
         let n = phi_dot.len();
         if action.len() != self.len(n) {
             return Err(spacebot_geom::Error::DimensionMismatch { expected: self.len(n), got: action.len() }.into());
@@ -459,39 +541,41 @@ impl ActionKind {
                 }
             }
             Self::NullSpeed | Self::NullSpeedDiscrete | Self::RelaxedDiscrete => {
-                let v = match jacobian.null_vector() {
+                let kind = self;
+                let moved = K::with_null_vector(jacobian, |v| -> Result<()> {
+                    if v.len() != n {
+                        return Err(spacebot_geom::Error::DimensionMismatch { expected: v.len(), got: n }.into());
+                    }
+                    if kind == Self::NullSpeed {
+                        let largest = v.iter().fold(0.0, |m: Real, x| m.max(x.abs()));
+                        let scale = phi_max * action[0].clamp(-1.0, 1.0) / largest;
+                        for j in 0..n {
+                            phi_dot[j] = scale * v[j];
+                        }
+                    } else {
+                        let s = if kind == Self::RelaxedDiscrete {
+                            DISCRETE_SPEEDS[kind.decision_index(action[0]) % DISCRETE_SPEEDS.len()]
+                        } else {
+                            action[0].clamp(-1.0, 1.0).round()
+                        };
+                        for j in 0..n {
+                            let sign = if v[j] > 0.0 {
+                                1.0
+                            } else if v[j] < 0.0 {
+                                -1.0
+                            } else {
+                                0.0
+                            };
+                            phi_dot[j] = s * phi_max * sign;
+                        }
+                    }
+                    Ok(())
+                })?;
+                match moved {
+                    Some(result) => result?,
                     // A singular state: the null vector is undefined, so no null-space motion (the
                     // simulator's `Outcome::singular_steps` counts these periods).
-                    Err(spacebot_dyn::Error::Singular { .. }) => {
-                        phi_dot.fill(0.0);
-                        return Ok(());
-                    }
-                    other => other?,
-                };
-                if v.len() != n {
-                    return Err(spacebot_geom::Error::DimensionMismatch { expected: v.len(), got: n }.into());
-                }
-                if self == Self::NullSpeed {
-                    let scale = phi_max * action[0].clamp(-1.0, 1.0) / v.amax();
-                    for j in 0..n {
-                        phi_dot[j] = scale * v[j];
-                    }
-                } else {
-                    let s = if self == Self::RelaxedDiscrete {
-                        DISCRETE_SPEEDS[self.decision_index(action[0]) % DISCRETE_SPEEDS.len()]
-                    } else {
-                        action[0].clamp(-1.0, 1.0).round()
-                    };
-                    for j in 0..n {
-                        let sign = if v[j] > 0.0 {
-                            1.0
-                        } else if v[j] < 0.0 {
-                            -1.0
-                        } else {
-                            0.0
-                        };
-                        phi_dot[j] = s * phi_max * sign;
-                    }
+                    None => phi_dot.fill(0.0),
                 }
             }
         }
@@ -506,23 +590,34 @@ impl ActionKind {
 /// [`StateKind::NullSpaceMargins`] (already in units of `d_s`) are taken as they are, the obstacles'
 /// clearance rates of [`StateKind::NullSpaceMotion`] in units of 10 mm/s ([`MOTION_RATE_SCALE`]).
 pub fn observation_scale(joints: usize, phi_max: Real, sensing_range: Real, state: StateKind) -> Vec<f32> {
+    observation_scale_in(joints, 2, phi_max, sensing_range, state)
+}
+
+/// [`observation_scale`] for a robot whose points have `dim` coordinates (2 in the plane, 3 in space).
+pub fn observation_scale_in(
+    joints: usize,
+    dim: usize,
+    phi_max: Real,
+    sensing_range: Real,
+    state: StateKind,
+) -> Vec<f32> {
     let mut scale = vec![(1.0 / std::f64::consts::PI) as f32; joints];
     scale.extend(std::iter::repeat_n((1.0 / phi_max) as f32, joints));
-    scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, 2 * (joints + 1)));
-    scale.resize(state.len(joints), 1.0);
+    scale.extend(std::iter::repeat_n((1.0 / sensing_range) as f32, dim * (joints + 1)));
+    scale.resize(state.len_in(joints, dim), 1.0);
     if matches!(state, StateKind::NullSpaceMotion | StateKind::RelaxedMotion) {
         // The obstacles' clearance rates (m/s, a few mm/s) in units of 10 mm/s; the progress as it is.
-        let rates = StateKind::NullSpaceMargins.len(joints);
+        let rates = StateKind::NullSpaceMargins.len_in(joints, dim);
         scale[rates..rates + joints + 1].fill(MOTION_RATE_SCALE);
     }
     if state == StateKind::RelaxedMotion {
         // delta and the shift in cm, the shift's rate in units of its bound, t* in units of the
         // horizon; the miss margins as they are.
-        let tube = StateKind::NullSpaceMotion.len(joints);
-        scale[tube..tube + 3].fill(TUBE_SCALE);
-        scale[tube + 3..tube + 5].fill((1.0 / crate::relaxed::V_DEV_MAX) as f32);
+        let tube = StateKind::NullSpaceMotion.len_in(joints, dim);
+        scale[tube..tube + 1 + dim].fill(TUBE_SCALE);
+        scale[tube + 1 + dim..tube + 1 + 2 * dim].fill((1.0 / crate::relaxed::V_DEV_MAX) as f32);
         for i in 0..=joints {
-            scale[tube + 5 + 2 * i] = (1.0 / CLOSEST_APPROACH_HORIZON) as f32;
+            scale[tube + 1 + 2 * dim + 2 * i] = (1.0 / CLOSEST_APPROACH_HORIZON) as f32;
         }
     }
     scale
@@ -571,9 +666,14 @@ impl Interface {
         self.action.len(self.joints)
     }
 
-    /// The state writer of this interface.
-    pub fn writer(&self) -> StateWriter {
-        StateWriter::new(self.state, self.joints)
+    /// The network's input width for a robot whose points have `dim` coordinates.
+    pub fn obs_dim_in(&self, dim: usize) -> usize {
+        self.state.len_in(self.joints, dim)
+    }
+
+    /// The state writer of this interface (for the kind of robot its use names).
+    pub fn writer<K: RobotKind>(&self) -> StateWriter<K> {
+        StateWriter::for_robot(self.state, self.joints)
     }
 
     /// The input normalisation of this interface for a bound `phi_max` (rad/s) and a sensing range (m).
@@ -600,8 +700,13 @@ impl Interface {
     ///
     /// # Errors
     /// As [`ActionKind::phi_dot`].
-    pub fn command(&self, observation: &Observation<'_>, action: &[Real], phi_dot: &mut JointVector) -> Result<Vec2> {
-        self.action.phi_dot(observation.jacobian, action, observation.phi_max, phi_dot)?;
-        Ok(self.action.v_dev(action, observation.shift, observation.step.dt))
+    pub fn command<K: RobotKind>(
+        &self,
+        observation: &Observation<'_, K>,
+        action: &[Real],
+        phi_dot: &mut JointVector,
+    ) -> Result<K::Point> {
+        self.action.phi_dot_in::<K>(observation.jacobian, action, observation.phi_max, phi_dot)?;
+        self.action.v_dev_in::<K>(action, observation.shift, observation.step.dt)
     }
 }

@@ -53,6 +53,10 @@ pub trait Point:
     fn origin() -> Self;
     /// The Euclidean length.
     fn length(&self) -> Real;
+    /// The squared length.
+    fn length_squared(&self) -> Real;
+    /// The dot product.
+    fn dot(&self, other: &Self) -> Real;
     /// The coordinates, `x` first.
     fn coords(&self) -> &[Real];
     /// Whether every coordinate is finite.
@@ -69,6 +73,12 @@ impl Point for Vec2 {
     fn length(&self) -> Real {
         self.norm()
     }
+    fn length_squared(&self) -> Real {
+        self.norm_squared()
+    }
+    fn dot(&self, other: &Self) -> Real {
+        nalgebra::Matrix::dot(self, other)
+    }
     fn coords(&self) -> &[Real] {
         self.as_slice()
     }
@@ -81,6 +91,12 @@ impl Point for Vec3 {
     }
     fn length(&self) -> Real {
         self.norm()
+    }
+    fn length_squared(&self) -> Real {
+        self.norm_squared()
+    }
+    fn dot(&self, other: &Self) -> Real {
+        nalgebra::Matrix::dot(self, other)
     }
     fn coords(&self) -> &[Real] {
         self.as_slice()
@@ -178,6 +194,10 @@ pub struct Nearest<P> {
     pub direction: P,
     /// The nearest obstacle's index, none with no obstacle.
     pub obstacle: Option<usize>,
+    /// `p_i` of Eq. (12): to the obstacle's closest surface point, saturated to the sensing range.
+    pub p: P,
+    /// Whether the component touches or overlaps the obstacle.
+    pub collides: bool,
 }
 
 /// What the closed loop tracks over one control period: the task's target at its start and its rate,
@@ -334,6 +354,8 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     fn set_center(obstacle: &mut Self::Obstacle, center: Self::Point);
     /// An obstacle's centre.
     fn center(obstacle: &Self::Obstacle) -> Self::Point;
+    /// An obstacle's radius, m.
+    fn radius(obstacle: &Self::Obstacle) -> Real;
     /// Every component's distance to its nearest obstacle.
     ///
     /// # Errors
@@ -371,21 +393,33 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     fn joint_limits(robot: &Self::Robot) -> (&JointVector, &JointVector);
     /// A point Jacobian's buffer for `joints` joints.
     fn point_jacobian_buffer(joints: usize) -> Self::PointJacobian;
-    /// Adds `weight J_p^T direction` to `gradient`: the gradient in `q` of `weight (direction . x)` for
-    /// the point `x`, now at `point`, held on component `component`, through its generalized
-    /// (free-floating) Jacobian `J_p` (the translation rows in space), evaluated into `scratch`.
+    /// The gradient in `q` of `weight (direction . x)` for the point `x`, now at `point`, held on
+    /// component `component`: `weight J_p^T direction`, through the point's generalized (free-floating)
+    /// Jacobian `J_p` (the translation rows in space), evaluated into `scratch`; added to `gradient`
+    /// with `accumulate`, written over it otherwise.
     ///
     /// # Errors
     /// A component of another robot, buffers of the wrong size.
-    fn add_point_gradient(
+    #[allow(clippy::too_many_arguments)]
+    fn point_gradient(
         jacobian: &Self::Jacobian,
         component: usize,
         point: Self::Point,
         direction: Self::Point,
         weight: Real,
+        accumulate: bool,
         scratch: &mut Self::PointJacobian,
         gradient: &mut JointVector,
     ) -> Result<()>;
+    /// `f` of the unit null vector of `J*` (one redundant joint; signed so that `det([J*; n^T]) > 0`),
+    /// none at a singular state, where it is undefined; without allocating.
+    ///
+    /// # Errors
+    /// The decomposition's errors other than a singular `J*` (a robot with more than one redundant
+    /// joint).
+    fn with_null_vector<R>(jacobian: &Self::Jacobian, f: impl FnOnce(&[Real]) -> R) -> Result<Option<R>>;
+    /// The null-space projector `N_f` (n x n).
+    fn null_projector(jacobian: &Self::Jacobian) -> &spacebot_dyn::math::MatrixN;
     /// Writes every component's `p_i` (Eq. (12)), base first, [`Point::DIM`] numbers each.
     ///
     /// # Errors
@@ -459,6 +493,19 @@ macro_rules! same_operations {
         fn center(obstacle: &Self::Obstacle) -> Self::Point {
             obstacle.center
         }
+        fn radius(obstacle: &Self::Obstacle) -> Real {
+            obstacle.radius
+        }
+        fn null_projector(jacobian: &Self::Jacobian) -> &spacebot_dyn::math::MatrixN {
+            jacobian.null_projector()
+        }
+        fn with_null_vector<R>(jacobian: &Self::Jacobian, f: impl FnOnce(&[Real]) -> R) -> Result<Option<R>> {
+            match jacobian.null_vector() {
+                Err(spacebot_dyn::Error::Singular { .. }) => Ok(None),
+                Err(e) => Err(e.into()),
+                Ok(v) => Ok(Some(f(v.as_slice()))),
+            }
+        }
         fn component_clearances(clearances: &Self::Clearances) -> impl Iterator<Item = Real> + '_ {
             clearances.components().iter().map(|c| c.clearance)
         }
@@ -479,7 +526,14 @@ macro_rules! same_operations {
         }
         fn nearest(clearances: &Self::Clearances, i: usize) -> Nearest<Self::Point> {
             let c = clearances.component(i);
-            Nearest { clearance: c.clearance, point: c.robot_point, direction: c.direction, obstacle: c.nearest }
+            Nearest {
+                clearance: c.clearance,
+                point: c.robot_point,
+                direction: c.direction,
+                obstacle: c.nearest,
+                p: c.p,
+                collides: c.collides(),
+            }
         }
         fn joint_limits(robot: &Self::Robot) -> (&JointVector, &JointVector) {
             (robot.q_min(), robot.q_max())
@@ -582,17 +636,18 @@ impl RobotKind for Planar {
     fn point_jacobian_buffer(joints: usize) -> Matrix2xN {
         Matrix2xN::zeros(joints)
     }
-    fn add_point_gradient(
+    fn point_gradient(
         jacobian: &GeneralizedJacobian,
         component: usize,
         point: Vec2,
         direction: Vec2,
         weight: Real,
+        accumulate: bool,
         scratch: &mut Matrix2xN,
         gradient: &mut JointVector,
     ) -> Result<()> {
         jacobian.point_jacobian(BodyId::from_component(component), point, scratch)?;
-        gradient.gemv_tr(weight, scratch, &direction, 1.0);
+        gradient.gemv_tr(weight, scratch, &direction, if accumulate { 1.0 } else { 0.0 });
         Ok(())
     }
 
@@ -712,17 +767,18 @@ impl RobotKind for Spatial {
     fn point_jacobian_buffer(joints: usize) -> Matrix6xN {
         Matrix6xN::zeros(joints)
     }
-    fn add_point_gradient(
+    fn point_gradient(
         jacobian: &SpatialJacobian,
         component: usize,
         point: Vec3,
         direction: Vec3,
         weight: Real,
+        accumulate: bool,
         scratch: &mut Matrix6xN,
         gradient: &mut JointVector,
     ) -> Result<()> {
         jacobian.point_jacobian(component, &point, scratch)?;
-        gradient.gemv_tr(weight, &scratch.fixed_rows::<3>(0), &direction, 1.0);
+        gradient.gemv_tr(weight, &scratch.fixed_rows::<3>(0), &direction, if accumulate { 1.0 } else { 0.0 });
         Ok(())
     }
 

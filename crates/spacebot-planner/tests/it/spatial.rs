@@ -154,3 +154,67 @@ fn spatial_scenario_files_name_their_problems() {
     let bad = text.replace("base_rpy_deg", "base_theta_deg");
     assert!(Scenario::<Spatial>::parse_toml(&bad).is_err());
 }
+
+#[test]
+fn the_spatial_state_writer_gives_eq_13_and_null_space_rates_equal_to_finite_differences() {
+    use spacebot_geom::spatial::{SpatialClearances, SpatialGeometry, SphereObstacle};
+    use spacebot_planner::{StateKind, StateWriter};
+    let description = example().robot;
+    let robot = SpatialRobot::new(description.clone()).unwrap();
+    let state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]);
+    // Two spheres: one 30 mm above the upper arm's middle, one beside the forearm.
+    let frames = robot.frames(&state).unwrap();
+    let upper = (frames.joint_origin[2] + frames.joint_origin[3]) / 2.0 + Vec3::new(0.0, 0.0, 0.11);
+    let fore = (frames.joint_origin[3] + frames.joint_origin[4]) / 2.0 + Vec3::new(0.0, 0.09, 0.0);
+    let scenario = Scenario::<Spatial>::episode(description, state.clone(), &[upper, fore], 10);
+    let sim = Simulator::new(scenario).unwrap();
+    let observation = sim.observation();
+    let n = 7;
+    let mut writer = StateWriter::<Spatial>::for_robot(StateKind::NullSpaceMargins, n);
+    // Eq. (13) in space: q, q_dot, a 3-D p_i for the base and each of the 7 bodies; then 8 rates, 8 margins.
+    assert_eq!(writer.len(), 2 * n + 3 * (n + 1) + 2 * (n + 1));
+    let mut out = vec![0.0; writer.len()];
+    writer.write(&observation, &mut out).unwrap();
+    assert_eq!(&out[..n], state.q.as_slice());
+    assert!(out[n..2 * n].iter().all(|v| *v == 0.0));
+    let clearances = sim.clearances();
+    let paper = 2 * n + 3 * (n + 1);
+    let d_s = observation.safe_distance;
+    for (i, c) in clearances.components().iter().enumerate() {
+        assert_eq!(&out[2 * n + 3 * i..2 * n + 3 * i + 3], c.p.as_slice());
+        assert!((out[paper + (n + 1) + i] - (c.p.norm() - d_s) / d_s).abs() < 1e-15);
+    }
+    // The rates: d_i along the unit null vector, the base following the momentum map, by central
+    // differences of the distances alone.
+    let jac = sim.jacobian();
+    let null = jac.null_vector().unwrap().clone();
+    let twist = jac.j_bm() * &null;
+    let geometry = SpatialGeometry::new(&robot).unwrap();
+    let obstacles: Vec<SphereObstacle> = observation.obstacles.to_vec();
+    let h = 1e-6;
+    let distances = |sign: Real| {
+        let v = Vec3::new(twist[0], twist[1], twist[2]) * (sign * h);
+        let w = Vec3::new(twist[3], twist[4], twist[5]) * (sign * h);
+        let base = Iso3::from_parts(
+            (state.base.translation.vector + v).into(),
+            Quat::from_scaled_axis(w) * state.base.rotation,
+        );
+        let q = &state.q + &null * (sign * h);
+        let mut c = SpatialClearances::new(&robot);
+        geometry.compute(&robot, &robot.frames(&SpatialState::new(base, q)).unwrap(), &obstacles, &mut c).unwrap();
+        c.components().iter().map(|c| c.signed_distance).collect::<Vec<_>>()
+    };
+    let (plus, minus) = (distances(1.0), distances(-1.0));
+    let mut checked = 0;
+    for (i, c) in clearances.components().iter().enumerate() {
+        let rate = out[paper + i];
+        if c.clearance > 0.1 || c.nearest.is_none() {
+            continue;
+        }
+        let fd = (plus[i] - minus[i]) / (2.0 * h);
+        assert!((rate - fd).abs() < 1e-6 * (1.0 + fd.abs()), "component {i}: rate {rate}, finite differences {fd}");
+        checked += 1;
+    }
+    assert!(checked >= 2, "{checked} components within range");
+    assert!(out[paper..paper + n + 1].iter().any(|r| r.abs() > 1e-3), "some clearance moves along the null vector");
+}
