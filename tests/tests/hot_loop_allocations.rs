@@ -324,6 +324,42 @@ fn a_spatial_closed_loop_step_with_gpm_does_not_allocate() {
 }
 
 #[test]
+fn a_spatial_environment_step_does_not_allocate() {
+    use spacebot_dyn::math::Vec3;
+    use spacebot_dyn::spatial::{SpatialState, urdf};
+    use spacebot_planner::kind::Spatial;
+    use spacebot_rl::{ActionKind, EnvConfig, Environment, NullSpaceEnv, Start, StateKind};
+
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/spacebot7.urdf");
+    let description = urdf::load_urdf(&path, None).unwrap();
+    let state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]);
+    // A sphere 12 mm from the upper arm (within d_s; spacebot-rl's spatial environment test).
+    let start = Start::<Spatial>::Hold { state, obstacles: vec![Vec3::new(0.769, 0.0474, 0.9994)] };
+    let config = EnvConfig::<Spatial> {
+        state: StateKind::NullSpaceMargins,
+        action: ActionKind::NullSpeedDiscrete,
+        max_steps: 100_000,
+        ..EnvConfig::with_robot(description)
+    };
+    let mut env = NullSpaceEnv::new(config, start).unwrap();
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(0, &mut obs).unwrap();
+    env.step(&[1.0], &mut obs).unwrap();
+    let before = allocations();
+    let mut steps = 0;
+    for k in 0..30 {
+        let t = env.step(&[if k % 10 < 5 { 1.0 } else { -1.0 }], &mut obs).unwrap();
+        steps += 1;
+        if t.terminated || t.truncated {
+            break;
+        }
+    }
+    let after = allocations();
+    assert_eq!(steps, 30, "the episode ended after {steps} steps");
+    assert_eq!(after - before, 0, "the spatial environment step allocated {} times", after - before);
+}
+
+#[test]
 fn a_qp_solve_does_not_allocate_feasible_or_not() {
     use spacebot_qp::{Kind, Problem, Solver, Status};
     let mut feasible = Problem::new(3, 8);

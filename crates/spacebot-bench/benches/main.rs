@@ -142,6 +142,7 @@ fn simulator_period(c: &mut Criterion) {
         })
     });
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    spatial_env_step(c, &root);
     let text = std::fs::read_to_string(root.join("scenarios/spacebot7-moving.toml")).expect("the example");
     let urdf = root.join("robots/spacebot7.urdf").display().to_string();
     let scenario = Scenario::<Spatial>::parse_toml_with_robot(&text, &urdf).expect("valid scenario");
@@ -163,6 +164,38 @@ fn simulator_period(c: &mut Criterion) {
             k += 1;
             gpm.act(&sim.observation(), &mut phi).expect("gpm acts");
             black_box(sim.advance(&phi).expect("valid period"))
+        })
+    });
+}
+
+/// One RL environment step of spacebot7 (7 joints, Eq. (13) with the null-space rates and margins,
+/// a full-speed null decision, mode (b) with 4 sub-steps, one sphere 12 mm from the upper arm): the
+/// spatial counterpart of `env step (paper, ...)` above.
+fn spatial_env_step(c: &mut Criterion, root: &std::path::Path) {
+    use spacebot_dyn::spatial::{SpatialState, urdf};
+    use spacebot_planner::kind::Spatial;
+    use spacebot_rl::{ActionKind, EnvConfig, Environment, NullSpaceEnv, Start, StateKind};
+    let description = urdf::load_urdf(&root.join("robots/spacebot7.urdf"), None).expect("the robot");
+    let state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]);
+    let start = Start::<Spatial>::Hold { state, obstacles: vec![spacebot_dyn::math::Vec3::new(0.769, 0.0474, 0.9994)] };
+    let config = EnvConfig::<Spatial> {
+        state: StateKind::NullSpaceMargins,
+        action: ActionKind::NullSpeedDiscrete,
+        ..EnvConfig::with_robot(description)
+    };
+    let mut env = NullSpaceEnv::new(config, start).expect("valid environment");
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(0, &mut obs).expect("valid episode");
+    let mut k = 0usize;
+    c.bench_function("bench/env step (spacebot7, 7 joints, mode (b), 4 sub-steps, 1 sphere)", |b| {
+        b.iter(|| {
+            let sign = if (k / 10) & 1 == 0 { 1.0 } else { -1.0 };
+            k += 1;
+            let t = env.step(black_box(&[sign]), &mut obs).expect("valid step");
+            if t.terminated || t.truncated {
+                env.reset(0, &mut obs).expect("valid episode");
+            }
+            black_box(obs[0])
         })
     });
 }

@@ -21,9 +21,10 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use spacebot_dyn::math::{JointVector, Real, Vec2};
 use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
-use spacebot_geom::{Clearances, RobotGeometry};
+use spacebot_geom::RobotGeometry;
 use spacebot_planner::cbf::{CbfConfig, Filter, Method};
 use spacebot_planner::episodes::{Distribution, Episode};
+use spacebot_planner::kind::{Planar, Point, RobotKind, Spatial};
 use spacebot_planner::{
     ActionKind, Interface, NullSpacePolicy, Observation, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter,
     TaskSpec, Termination, Trace,
@@ -109,18 +110,18 @@ impl RewardConfig {
         (((eb - ea) / safe_distance * d.max(0.0) + ea).ln() - self.b).min(0.0)
     }
 
-    /// `r_o` of Eq. (15) over the components of `clearances`.
-    pub fn obstacle_reward(&self, clearances: &Clearances, safe_distance: Real) -> Real {
+    /// `r_o` of Eq. (15) over the components of `clearances` (of any kind of robot).
+    pub fn obstacle_reward<K: RobotKind>(&self, clearances: &K::Clearances, safe_distance: Real) -> Real {
         let skip = usize::from(self.links_only);
-        clearances.components().iter().skip(skip).map(|c| self.obstacle_term(c.clearance, safe_distance)).sum()
+        K::component_clearances(clearances).skip(skip).map(|d| self.obstacle_term(d, safe_distance)).sum()
     }
 }
 
-/// Settings of the environment.
+/// Settings of the environment, for a kind of robot (the plane by default).
 #[derive(Debug, Clone, PartialEq)]
-pub struct EnvConfig {
-    /// The robot (either parameter set, any payload or base mass).
-    pub robot: RobotDescription,
+pub struct EnvConfig<K: RobotKind = Planar> {
+    /// The robot (in the plane either parameter set, any payload or base mass; in space a URDF's).
+    pub robot: K::Description,
     /// Steps before truncation (600 in the paper).
     pub max_steps: usize,
     /// The reward.
@@ -161,7 +162,7 @@ pub fn env_filter() -> CbfConfig {
 }
 
 /// The agent's command as the filter's nominal policy.
-struct Commanded {
+pub struct Commanded {
     phi: JointVector,
     v_dev: Vec2,
 }
@@ -188,10 +189,19 @@ impl NullSpacePolicy for Commanded {
     }
 }
 
-impl Default for EnvConfig {
+impl Default for EnvConfig<Planar> {
+    /// The paper's robot and settings.
     fn default() -> Self {
+        Self::with_robot(spacebot_dyn::ParameterSet::Paper.description())
+    }
+}
+
+impl<K: RobotKind> EnvConfig<K> {
+    /// The paper's settings (600 steps, Eq. (14)-(17)'s reward, Eq. (13)'s state, joint-space actions,
+    /// no repeat, no tube, no filter) for `robot`.
+    pub fn with_robot(robot: K::Description) -> Self {
         Self {
-            robot: spacebot_dyn::ParameterSet::Paper.description(),
+            robot,
             max_steps: 600,
             reward: RewardConfig::default(),
             state: StateKind::Paper,
@@ -256,14 +266,69 @@ pub trait Environment {
     fn step(&mut self, action: &[Real], observation: &mut [Real]) -> Result<Transition>;
 }
 
-/// Where the episodes of a [`NullSpaceEnv`] come from: a start state and static obstacle centres.
-pub trait EpisodeSource {
-    /// Draws one episode: a static one (the end-effector held, obstacles at rest) or a moving one (its
-    /// line and obstacle motions; [`Episode::is_moving`]).
+/// How an episode of a [`NullSpaceEnv`] starts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Start<K: RobotKind = Planar> {
+    /// The end-effector held where `state` puts it, obstacles at rest at `obstacles` (m) of the robot's
+    /// obstacle radius: a reset of the held scenario, no new simulator.
+    Hold {
+        /// The start state.
+        state: K::State,
+        /// The obstacle centres, m.
+        obstacles: Vec<K::Point>,
+    },
+    /// A scenario of its own (a moving episode's line and obstacle motions), run in the environment's
+    /// tube.
+    Scenario(Box<Scenario<K>>),
+}
+
+impl Start<Planar> {
+    /// The start of a planar episode for `robot` with `steps` control steps ([`Episode::scenario`] for a
+    /// moving one).
+    pub fn of_episode(episode: &Episode, robot: &RobotDescription, steps: usize) -> Self {
+        if episode.is_moving() {
+            Start::Scenario(Box::new(episode.scenario(robot, steps)))
+        } else {
+            Start::Hold {
+                state: episode.state(),
+                obstacles: episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect(),
+            }
+        }
+    }
+}
+
+/// Where the episodes of a [`NullSpaceEnv`] come from: a start state and static obstacle centres, or a
+/// scenario of their own.
+pub trait EpisodeSource<K: RobotKind = Planar> {
+    /// Draws one episode for `description` (validated as `robot`, with `geometry`) of `steps` control
+    /// steps: a static one (the end-effector held, obstacles at rest) or a moving one (its line and
+    /// obstacle motions).
     ///
     /// # Errors
     /// If no episode can be drawn.
-    fn draw(&mut self, robot: &FreeFloatingRobot, geometry: &RobotGeometry, rng: &mut StdRng) -> Result<Episode>;
+    fn draw(
+        &mut self,
+        description: &K::Description,
+        robot: &K::Robot,
+        geometry: &K::Geometry,
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Start<K>>;
+}
+
+/// A start is a source that always draws itself (tests, demonstrations, a spatial robot's fixed
+/// episode).
+impl<K: RobotKind> EpisodeSource<K> for Start<K> {
+    fn draw(
+        &mut self,
+        _: &K::Description,
+        _: &K::Robot,
+        _: &K::Geometry,
+        _: usize,
+        _: &mut StdRng,
+    ) -> Result<Start<K>> {
+        Ok(self.clone())
+    }
 }
 
 /// Always the same episode (tests, demonstrations; the trainer sets it before each reset).
@@ -297,14 +362,22 @@ impl FixedEpisode {
 }
 
 impl EpisodeSource for FixedEpisode {
-    fn draw(&mut self, _: &FreeFloatingRobot, _: &RobotGeometry, _: &mut StdRng) -> Result<Episode> {
-        Ok(Episode {
+    fn draw(
+        &mut self,
+        description: &RobotDescription,
+        _: &FreeFloatingRobot,
+        _: &RobotGeometry,
+        steps: usize,
+        _: &mut StdRng,
+    ) -> Result<Start> {
+        let episode = Episode {
             base: [self.state.base.x, self.state.base.y, self.state.base.z],
             q: self.state.q.iter().copied().collect(),
             obstacles: self.obstacles.iter().map(|o| [o.x, o.y]).collect(),
             task: self.task,
             motions: self.motions.clone(),
-        })
+        };
+        Ok(Start::of_episode(&episode, description, steps))
     }
 }
 
@@ -320,23 +393,125 @@ pub struct DistributionSource {
 }
 
 impl EpisodeSource for DistributionSource {
-    fn draw(&mut self, robot: &FreeFloatingRobot, geometry: &RobotGeometry, rng: &mut StdRng) -> Result<Episode> {
+    fn draw(
+        &mut self,
+        description: &RobotDescription,
+        robot: &FreeFloatingRobot,
+        geometry: &RobotGeometry,
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Start> {
         let seed = rng.random::<u64>();
         let set = spacebot_planner::episodes::generate(robot, geometry, self.distribution, 1, self.obstacles, seed)?;
-        set.episodes.into_iter().next().ok_or_else(|| Error::InvalidConfig {
+        let episode = set.episodes.into_iter().next().ok_or_else(|| Error::InvalidConfig {
             message: format!("the `{}` distribution gave no episode", self.distribution.name()),
-        })
+        })?;
+        Ok(Start::of_episode(&episode, description, steps))
     }
 }
 
-/// The null-space obstacle-avoidance environment (SPEC section 5).
-pub struct NullSpaceEnv<S: EpisodeSource> {
-    config: EnvConfig,
+/// What the environment needs of a kind of robot beyond the planner's seam: the safety layer around
+/// the agent's command ([`EnvConfig::filter`]) and a start state for the simulator it holds before the
+/// first reset.
+pub trait EnvKind: RobotKind {
+    /// The safety layer.
+    type Layer: Send;
+    /// The layer for a robot with `joints` joints.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a kind that has none yet; the layer's configuration errors.
+    fn layer(joints: usize) -> Result<Self::Layer>;
+    /// Runs the agent's command (`phi`, `v_dev`) at `observed` through `layer` (`scratch` a joint
+    /// vector's buffer); whether it changed it.
+    ///
+    /// # Errors
+    /// The layer's errors.
+    fn filter(
+        layer: &mut Self::Layer,
+        observed: &Observation<'_, Self>,
+        phi: &mut JointVector,
+        scratch: &mut JointVector,
+        v_dev: &mut Self::Point,
+    ) -> Result<bool>;
+    /// Starts a new episode of the layer.
+    fn reset_layer(layer: &mut Self::Layer);
+    /// A valid state of `description` (the simulator's before the first reset).
+    fn placeholder(description: &Self::Description) -> Self::State;
+}
+
+impl EnvKind for Planar {
+    type Layer = Filter<Commanded>;
+
+    fn layer(joints: usize) -> Result<Filter<Commanded>> {
+        let nominal = Commanded { phi: JointVector::zeros(joints), v_dev: Vec2::zeros() };
+        Ok(Filter::new(Some(nominal), Method::Cbf, env_filter())?)
+    }
+
+    fn filter(
+        layer: &mut Filter<Commanded>,
+        observed: &Observation<'_>,
+        phi: &mut JointVector,
+        scratch: &mut JointVector,
+        v_dev: &mut Vec2,
+    ) -> Result<bool> {
+        let before = layer.filter_counts().interventions;
+        let nominal = layer.nominal_mut().expect("the environment's filter has a nominal");
+        nominal.phi.copy_from(phi);
+        nominal.v_dev = *v_dev;
+        layer.act_relaxed(observed, scratch, v_dev)?;
+        phi.copy_from(scratch);
+        Ok(layer.filter_counts().interventions > before)
+    }
+
+    fn reset_layer(layer: &mut Filter<Commanded>) {
+        layer.reset();
+    }
+
+    fn placeholder(description: &RobotDescription) -> RobotState {
+        RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(description.joints.len()))
+    }
+}
+
+impl EnvKind for Spatial {
+    /// None yet: the CBF filter is the plane's.
+    type Layer = std::convert::Infallible;
+
+    fn layer(_joints: usize) -> Result<std::convert::Infallible> {
+        Err(Error::InvalidConfig {
+            message: "the CBF safety layer (`filter = true`) runs on planar robots only so far".into(),
+        })
+    }
+
+    fn filter(
+        layer: &mut std::convert::Infallible,
+        _: &Observation<'_, Spatial>,
+        _: &mut JointVector,
+        _: &mut JointVector,
+        _: &mut spacebot_dyn::math::Vec3,
+    ) -> Result<bool> {
+        match *layer {}
+    }
+
+    fn reset_layer(layer: &mut std::convert::Infallible) {
+        match *layer {}
+    }
+
+    fn placeholder(description: &spacebot_dyn::spatial::SpatialDescription) -> spacebot_dyn::spatial::SpatialState {
+        // Every joint at zero, or at its nearer limit where zero is outside.
+        let q = description.joints.iter().map(|j| j.limits.map_or(0.0, |(lo, hi)| 0.0f64.clamp(lo, hi))).collect();
+        spacebot_dyn::spatial::SpatialState::new(spacebot_dyn::math::Iso3::identity(), JointVector::from_vec(q))
+    }
+}
+
+/// The null-space obstacle-avoidance environment (SPEC section 5), for any kind of robot (the plane by
+/// default).
+pub struct NullSpaceEnv<S: EpisodeSource<K>, K: EnvKind = Planar> {
+    config: EnvConfig<K>,
     source: S,
-    simulator: Simulator,
-    geometry: RobotGeometry,
+    simulator: Simulator<K>,
+    geometry: K::Geometry,
     interface: Interface,
-    writer: StateWriter,
+    writer: StateWriter<K>,
     phi: JointVector,
     null_motion: JointVector,
     done: bool,
@@ -349,16 +524,16 @@ pub struct NullSpaceEnv<S: EpisodeSource> {
     /// A component collided earlier in this episode (a scenario that does not stop on collision runs on).
     collided: bool,
     /// The safety filter around the agent's command ([`EnvConfig::filter`]).
-    filter: Option<Filter<Commanded>>,
+    filter: Option<K::Layer>,
     filtered_phi: JointVector,
 }
 
-impl<S: EpisodeSource> NullSpaceEnv<S> {
+impl<S: EpisodeSource<K>, K: EnvKind> NullSpaceEnv<S, K> {
     /// An environment drawing its episodes from `source`.
     ///
     /// # Errors
     /// The robot's validation errors.
-    pub fn new(config: EnvConfig, source: S) -> Result<Self> {
+    pub fn new(config: EnvConfig<K>, source: S) -> Result<Self> {
         if config.action_repeat == 0 || config.max_steps == 0 {
             return Err(Error::InvalidConfig {
                 message: format!(
@@ -369,19 +544,15 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         }
         config.reward.validate()?;
         spacebot_planner::relaxed::check_delta(config.delta)?;
-        let robot = FreeFloatingRobot::new(config.robot.clone())?;
-        let n = robot.joints();
-        let start = RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(n));
-        let scenario = Scenario::hold(config.robot.clone(), start, &[], config.max_steps).with_delta(config.delta)?;
-        let geometry = RobotGeometry::new(scenario.geometry)?;
+        let robot = K::robot(&config.robot)?;
+        let n = K::joints(&robot);
+        let start = K::placeholder(&config.robot);
+        let scenario =
+            Scenario::<K>::episode(config.robot.clone(), start, &[], config.max_steps).with_delta(config.delta)?;
+        let geometry = K::geometry(&robot, &scenario.geometry)?;
         let interface =
             Interface { joints: n, state: config.state, action: config.action, action_repeat: config.action_repeat };
-        let filter = if config.filter {
-            let nominal = Commanded { phi: JointVector::zeros(n), v_dev: Vec2::zeros() };
-            Some(Filter::new(Some(nominal), Method::Cbf, env_filter())?)
-        } else {
-            None
-        };
+        let filter = if config.filter { Some(K::layer(n)?) } else { None };
         Ok(Self {
             filter,
             filtered_phi: JointVector::zeros(n),
@@ -408,16 +579,24 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
 
     /// The fixed input normalisation of this environment's states ([`Interface::observation_scale`]).
     pub fn observation_scale(&self) -> Vec<f32> {
-        self.interface.observation_scale(self.simulator.scenario().phi_max, self.geometry.config().sensing_range)
+        let scenario = self.simulator.scenario();
+        let i = &self.interface;
+        spacebot_planner::interface::observation_scale_in(
+            i.joints,
+            K::Point::DIM,
+            scenario.phi_max,
+            scenario.geometry.sensing_range,
+            i.state,
+        )
     }
 
     /// The simulator (state, clearances, Jacobian of the current step).
-    pub fn simulator(&self) -> &Simulator {
+    pub fn simulator(&self) -> &Simulator<K> {
         &self.simulator
     }
 
     /// The robot's geometry (base box, links, `d_s`).
-    pub fn geometry(&self) -> &RobotGeometry {
+    pub fn geometry(&self) -> &K::Geometry {
         &self.geometry
     }
 
@@ -427,7 +606,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
     }
 
     /// The configuration.
-    pub fn config(&self) -> &EnvConfig {
+    pub fn config(&self) -> &EnvConfig<K> {
         &self.config
     }
 
@@ -452,14 +631,13 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
     /// # Errors
     /// [`Error::InvalidConfig`] when the scenario's robot has another joint count than this
     /// environment's interface, and the simulator's errors.
-    pub fn reset_scenario(&mut self, scenario: Scenario, observation: &mut [Real]) -> Result<()> {
-        if scenario.robot.joints.len() != self.interface.joints {
+    pub fn reset_scenario(&mut self, scenario: Scenario<K>, observation: &mut [Real]) -> Result<()> {
+        let joints = K::joints(&K::robot(&scenario.robot)?);
+        if joints != self.interface.joints {
             return Err(Error::InvalidConfig {
                 message: format!(
                     "scenario `{}` has a robot of {} joints; this environment's is of {}",
-                    scenario.name,
-                    scenario.robot.joints.len(),
-                    self.interface.joints
+                    scenario.name, joints, self.interface.joints
                 ),
             });
         }
@@ -472,7 +650,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
         self.done = false;
         self.collided = false;
         if let Some(filter) = &mut self.filter {
-            filter.reset();
+            K::reset_layer(filter);
         }
         self.trace = self.recording.then(|| self.simulator.new_trace());
         if let Some(trace) = &mut self.trace {
@@ -486,7 +664,7 @@ impl<S: EpisodeSource> NullSpaceEnv<S> {
     }
 }
 
-impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
+impl<S: EpisodeSource<K>, K: EnvKind> Environment for NullSpaceEnv<S, K> {
     fn observation_len(&self) -> usize {
         self.writer.len()
     }
@@ -497,21 +675,29 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
 
     fn reset(&mut self, seed: u64, observation: &mut [Real]) -> Result<()> {
         let mut rng = StdRng::seed_from_u64(seed);
-        let episode = self.source.draw(self.simulator.robot(), &self.geometry, &mut rng)?;
-        if episode.is_moving() {
-            // Its own line and obstacle motions: a simulator of its own (a reset, not a step).
-            let scenario = episode.scenario(&self.config.robot, self.config.max_steps).with_delta(self.config.delta)?;
-            self.simulator = Simulator::new(scenario)?;
-            self.own_scenario = true;
-        } else {
-            if self.own_scenario {
-                let hold = Scenario::hold(self.config.robot.clone(), episode.state(), &[], self.config.max_steps)
-                    .with_delta(self.config.delta)?;
-                self.simulator = Simulator::new(hold)?;
-                self.own_scenario = false;
+        let start = self.source.draw(
+            &self.config.robot,
+            self.simulator.robot(),
+            &self.geometry,
+            self.config.max_steps,
+            &mut rng,
+        )?;
+        match start {
+            Start::Scenario(scenario) => {
+                // Its own line and obstacle motions: a simulator of its own (a reset, not a step).
+                self.simulator = Simulator::new(scenario.with_delta(self.config.delta)?)?;
+                self.own_scenario = true;
             }
-            let centres: Vec<Vec2> = episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
-            self.simulator.reset_episode(episode.state(), &centres)?;
+            Start::Hold { state, obstacles } => {
+                if self.own_scenario {
+                    let hold =
+                        Scenario::<K>::episode(self.config.robot.clone(), state.clone(), &[], self.config.max_steps)
+                            .with_delta(self.config.delta)?;
+                    self.simulator = Simulator::new(hold)?;
+                    self.own_scenario = false;
+                }
+                self.simulator.reset_episode(state, &obstacles)?;
+            }
         }
         self.start(observation)
     }
@@ -540,26 +726,20 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
             let mut v_dev = self.interface.command(&observed, action, &mut self.phi)?;
             let mut intervened = false;
             if let Some(filter) = &mut self.filter {
-                let before = filter.filter_counts().interventions;
-                let nominal = filter.nominal_mut().expect("the environment's filter has a nominal");
-                nominal.phi.copy_from(&self.phi);
-                nominal.v_dev = v_dev;
-                filter.act_relaxed(&observed, &mut self.filtered_phi, &mut v_dev)?;
-                self.phi.copy_from(&self.filtered_phi);
-                intervened = filter.filter_counts().interventions > before;
+                intervened = K::filter(filter, &observed, &mut self.phi, &mut self.filtered_phi, &mut v_dev)?;
             }
             interventions += usize::from(intervened);
             // Eq. (16) with N_f at the state the action is taken in.
-            self.null_motion.gemv(1.0, self.simulator.jacobian().null_projector(), &self.phi, 0.0);
+            self.null_motion.gemv(1.0, K::null_projector(self.simulator.jacobian()), &self.phi, 0.0);
             let motion = -self.null_motion.norm();
             let period = self.simulator.advance_relaxed(&self.phi, v_dev)?;
             if let Some(trace) = &mut self.trace {
                 self.simulator.record(trace);
             }
             end = self.simulator.termination(Some(&period));
-            hit |= period.collision.is_some() || self.simulator.clearances().collision();
+            hit |= period.collision.is_some() || K::colliding_component(self.simulator.clearances()).is_some();
             self.collided |= hit;
-            let obstacle = reward_config.obstacle_reward(self.simulator.clearances(), safe);
+            let obstacle = reward_config.obstacle_reward::<K>(self.simulator.clearances(), safe);
             let penalty = match end {
                 Some(Termination::Collision) => reward_config.collision_penalty,
                 Some(end) if self.simulator.scenario().success(end, self.collided) => reward_config.success_reward,
@@ -590,7 +770,7 @@ impl<S: EpisodeSource> Environment for NullSpaceEnv<S> {
         let info = StepInfo {
             success,
             collision: hit,
-            min_clearance: self.simulator.clearances().min_clearance(),
+            min_clearance: K::min_clearance(self.simulator.clearances()),
             steps: self.simulator.steps(),
             obstacle_reward,
             motion_reward,

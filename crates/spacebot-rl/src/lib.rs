@@ -54,8 +54,8 @@ pub use discrete::DiscreteSac;
 #[cfg(feature = "training")]
 pub use distil::{DistilConfig, Distilled, RoundRow, StudentInit, distil};
 pub use env::{
-    DistributionSource, EnvConfig, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv, RewardConfig, StepInfo,
-    Transition, env_filter,
+    Commanded, DistributionSource, EnvConfig, EnvKind, Environment, EpisodeSource, FixedEpisode, NullSpaceEnv,
+    RewardConfig, Start, StepInfo, Transition, env_filter,
 };
 pub use error::{Error, Result};
 #[cfg(feature = "training")]

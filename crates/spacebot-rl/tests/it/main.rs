@@ -12,5 +12,6 @@ mod ensemble;
 mod env;
 mod relaxed_agent;
 mod sac;
+mod spatial;
 mod train;
 mod vector;
