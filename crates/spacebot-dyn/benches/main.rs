@@ -17,6 +17,36 @@ fn paper() -> (FreeFloatingRobot, RobotState) {
     (robot, state)
 }
 
+/// spacebot7's `J*` with its projector (one full evaluation: frames, momentum map, `J_bm`, QR, `N_f`) and
+/// one mode-(b) period with 4 sub-steps (17 full evaluations): where a spatial control period's time goes.
+fn spatial(c: &mut Criterion) {
+    use spacebot_dyn::math::Vec3;
+    use spacebot_dyn::spatial::{SpatialCommand, SpatialJacobian, SpatialPropagator, SpatialRobot, SpatialState};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/spacebot7.urdf");
+    let robot = SpatialRobot::from_urdf(&path, None).expect("the committed robot");
+    let state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]);
+    let mut jac = SpatialJacobian::new(&robot);
+    c.bench_function("dyn/spatial J*+N_f (spacebot7, frames + momentum map + J_bm + QR + N_f)", |b| {
+        b.iter(|| {
+            jac.update(&robot, black_box(&state)).expect("valid state");
+            black_box(jac.null_projector()[(0, 0)])
+        })
+    });
+    jac.update(&robot, &state).expect("valid state");
+    let pose_des = jac.frames().end_effector;
+    let phi = JointVector::from_element(7, 0.05);
+    let mut prop = SpatialPropagator::new(&robot, PropagationConfig::default());
+    c.bench_function("dyn/spatial step mode (b), 4 RK4 sub-steps (spacebot7)", |b| {
+        b.iter(|| {
+            let mut s = state.clone();
+            let command =
+                SpatialCommand::NullSpace { pose_des, v_des: Vec3::zeros(), omega_des: Vec3::zeros(), phi_dot: &phi };
+            prop.step(&robot, &mut s, command, 0.1, |_| ControlFlow::Continue(())).expect("valid step");
+            black_box(s.q[0])
+        })
+    });
+}
+
 fn jacobian(c: &mut Criterion) {
     let (robot, state) = paper();
     let mut jac = GeneralizedJacobian::new(&robot);
@@ -63,7 +93,7 @@ fn propagation(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, jacobian, propagation);
+criterion_group!(benches, jacobian, propagation, spatial);
 criterion_main!(benches, svd_only);
 
 fn faer_svd_alone(c: &mut Criterion) {
