@@ -372,7 +372,7 @@ impl EpisodeSet {
             for m in &e.motions {
                 m.validate().map_err(bad)?;
             }
-            if let Some(TaskSpec::Line { end, duration, blend }) = e.task {
+            if let Some(TaskSpec::Line { end, duration, blend, .. }) = e.task {
                 if !end.iter().all(|v| v.is_finite()) {
                     return Err(Error::Parse {
                         message: format!("episodes file: episode {i}: task end is not finite"),

@@ -4,7 +4,8 @@
 //! * [`Planar`]: the paper's robot in the plane (SPEC sections 2-4): a base with `s = 3`, a 2-D
 //!   end-effector position task, disc obstacles.
 //! * [`Spatial`]: a robot read from URDF (SPEC section 12): a base with `s = 6`, a 6-D pose task (the
-//!   position along the path, the orientation held where it starts), sphere obstacles.
+//!   position along the path, the orientation held where it starts or slerped to a line's end), sphere
+//!   obstacles.
 //!
 //! A kind names its types ([`RobotKind::Point`] for positions and velocities, the state, the
 //! propagator, the geometry, ...) and the few operations the closed loop performs on them. Everything
@@ -200,6 +201,15 @@ pub struct Nearest<P> {
     pub collides: bool,
 }
 
+/// An optional `[roll, pitch, yaw]` read from files with its length checked (as
+/// [`spacebot_dyn::math::exact_array`]).
+///
+/// # Errors
+/// The deserialiser's error, naming the expected and the given length.
+pub fn exact_rpy<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Option<[Real; 3]>, D::Error> {
+    spacebot_dyn::math::exact_array(d).map(Some)
+}
+
 /// What the closed loop tracks over one control period: the task's target at its start and its rate,
 /// held over the period (Eq. (4) with `K_e`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -208,8 +218,11 @@ pub struct Target<K: RobotKind> {
     pub position: K::Point,
     /// Its velocity, held over the period, m/s.
     pub velocity: K::Point,
-    /// The desired orientation, held ([`RobotKind::Orientation`]; nothing in the plane).
+    /// The desired orientation at the start of the period ([`RobotKind::Orientation`]; nothing in the
+    /// plane).
     pub orientation: K::Orientation,
+    /// Its angular velocity, world axes, held over the period, rad/s (zero in the plane).
+    pub angular_velocity: Vec3,
 }
 
 /// A kind of robot the planner runs (module documentation). Every function is the kind's own
@@ -335,6 +348,16 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     /// The angle between the end-effector's orientation and `desired`, rad (none in the plane, where
     /// the task has no orientation: the CSV then has no column for it).
     fn orientation_error(frames: &Self::Frames, desired: &Self::Orientation) -> Option<Real>;
+    /// A task's orientation as files write it, `[roll, pitch, yaw]` in degrees.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] in the plane (its task has no orientation) or for a
+    /// non-finite angle.
+    fn orientation_from_rpy(rpy_deg: [Real; 3]) -> Result<Self::Orientation>;
+    /// The orientation the fraction `s` of the way from `start` to `end` (a slerp).
+    fn slerp(start: &Self::Orientation, end: &Self::Orientation, s: Real) -> Self::Orientation;
+    /// The constant angular velocity (world axes, rad/s) that turns `from` into `to` in `dt`.
+    fn angular_rate(from: &Self::Orientation, to: &Self::Orientation, dt: Real) -> Vec3;
 
     /// The collision geometry of a robot with a scenario's settings.
     ///
@@ -606,6 +629,15 @@ impl RobotKind for Planar {
     fn orientation_error(_frames: &Frames, _desired: &()) -> Option<Real> {
         None
     }
+    fn orientation_from_rpy(_rpy_deg: [Real; 3]) -> Result<()> {
+        Err(crate::Error::InvalidScenario {
+            message: "a planar robot's task has no orientation: `end_rpy_deg` is for spatial robots".into(),
+        })
+    }
+    fn slerp(_start: &(), _end: &(), _s: Real) {}
+    fn angular_rate(_from: &(), _to: &(), _dt: Real) -> Vec3 {
+        Vec3::zeros()
+    }
 
     fn geometry(_robot: &FreeFloatingRobot, config: &GeometryConfig) -> Result<RobotGeometry> {
         Ok(RobotGeometry::new(*config)?)
@@ -722,7 +754,7 @@ impl RobotKind for Spatial {
         let command = SpatialCommand::NullSpace {
             pose_des: Iso3::from_parts(target.position.into(), target.orientation),
             v_des: target.velocity,
-            omega_des: Vec3::zeros(),
+            omega_des: target.angular_velocity,
             phi_dot,
         };
         Ok(propagator.step(robot, state, command, dt, |sub| observer(sub.time, sub.frames))?.step)
@@ -735,6 +767,19 @@ impl RobotKind for Spatial {
     }
     fn orientation_error(frames: &SpatialFrames, desired: &Quat) -> Option<Real> {
         Some(frames.end_effector.rotation.angle_to(desired))
+    }
+    fn orientation_from_rpy(rpy_deg: [Real; 3]) -> Result<Quat> {
+        if rpy_deg.iter().any(|v| !v.is_finite()) {
+            return Err(crate::Error::InvalidScenario { message: format!("end_rpy_deg {rpy_deg:?} is not finite") });
+        }
+        let [r, p, y] = rpy_deg.map(Real::to_radians);
+        Ok(Quat::from_euler_angles(r, p, y))
+    }
+    fn slerp(start: &Quat, end: &Quat, s: Real) -> Quat {
+        start.slerp(end, s)
+    }
+    fn angular_rate(from: &Quat, to: &Quat, dt: Real) -> Vec3 {
+        (to * from.inverse()).scaled_axis() / dt
     }
 
     fn geometry(robot: &SpatialRobot, _config: &GeometryConfig) -> Result<SpatialGeometry> {

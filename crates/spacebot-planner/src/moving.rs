@@ -112,7 +112,8 @@ pub fn draw(
         let length = rng.random_range(LINE_LENGTH.0..LINE_LENGTH.1);
         let duration = rng.random_range(DURATION.0..DURATION.1);
         let end = x0 + Vec2::new(angle.cos(), angle.sin()) * length;
-        let task = TaskSpec::Line { end: [end.x, end.y], duration, blend: BLEND_FRACTION * duration };
+        let task =
+            TaskSpec::Line { end: [end.x, end.y], duration, blend: BLEND_FRACTION * duration, end_rpy_deg: None };
         let steps = steps_of(duration);
         let bare = Episode {
             base: BASE,
@@ -223,7 +224,7 @@ pub fn e5_member(
     rejections: &mut Rejections,
 ) -> Result<Option<Episode>> {
     let e5 = Scenario::paper_dynamic();
-    let (TaskSpec::Line { end, duration, blend }, ObstacleMotion::Linear { start: a, end: b, duration: d }) =
+    let (TaskSpec::Line { end, duration, blend, .. }, ObstacleMotion::Linear { start: a, end: b, duration: d }) =
         (e5.task, e5.obstacles[0].motion)
     else {
         unreachable!("E5 is a line and a linear obstacle")
@@ -237,7 +238,12 @@ pub fn e5_member(
         base: [e5.initial.base.x, e5.initial.base.y, e5.initial.base.z],
         q: e5.initial.q.iter().copied().collect(),
         obstacles: vec![start],
-        task: Some(TaskSpec::Line { end, duration: duration * task_scale, blend: blend * task_scale }),
+        task: Some(TaskSpec::Line {
+            end,
+            duration: duration * task_scale,
+            blend: blend * task_scale,
+            end_rpy_deg: None,
+        }),
         motions: vec![ObstacleMotion::Linear { start, end: stop, duration: obstacle_duration }],
     };
     let mut check = Simulator::new(scenario(description, &episode))?;

@@ -66,15 +66,23 @@ pub struct StepModel<K: RobotKind = Planar> {
     pub xdot_des: K::Point,
     /// The reference (the path's point) at the start of the period, m: deviations are measured from it.
     pub reference: K::Point,
-    /// The orientation the task holds (nothing in the plane).
+    /// The task's orientation at the start of the period (nothing in the plane).
     pub orientation: K::Orientation,
+    /// Its angular velocity over the period, world axes, rad/s (zero in the plane, and for a held
+    /// orientation).
+    pub angular_velocity: spacebot_dyn::math::Vec3,
 }
 
 impl<K: RobotKind> StepModel<K> {
     /// The task part of the relaxed command (`phi_dot`, `v_dev`) over this period as the simulator
     /// runs it: the shifted reference moves at `xdot_des + v_dev`.
     pub fn target(&self, v_dev: K::Point) -> crate::kind::Target<K> {
-        crate::kind::Target { position: self.x_des, velocity: self.xdot_des + v_dev, orientation: self.orientation }
+        crate::kind::Target {
+            position: self.x_des,
+            velocity: self.xdot_des + v_dev,
+            orientation: self.orientation,
+            angular_velocity: self.angular_velocity,
+        }
     }
 }
 
@@ -89,6 +97,7 @@ impl StepModel {
             xdot_des: Vec2::zeros(),
             reference: x_des,
             orientation: (),
+            angular_velocity: spacebot_dyn::math::Vec3::zeros(),
         }
     }
 

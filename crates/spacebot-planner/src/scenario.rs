@@ -42,6 +42,11 @@ pub enum TaskSpec<C: Coords = [Real; 2]> {
         duration: Real,
         /// Blend time, s.
         blend: Real,
+        /// Space only: the end-effector's orientation at `end`, `[roll, pitch, yaw]` in degrees with
+        /// URDF's `R = Rz(yaw) Ry(pitch) Rx(roll)`, reached by a slerp on the same profile (absent: held
+        /// where it starts).
+        #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "crate::kind::exact_rpy")]
+        end_rpy_deg: Option<[Real; 3]>,
     },
 }
 
@@ -149,7 +154,12 @@ impl Scenario<Planar> {
             name: "paper-dynamic".into(),
             robot: spacebot_dyn::ParameterSet::Paper.description(),
             initial: RobotState::from_degrees(Vector3::new(-0.2, 0.0, 0.0), &[20.0, -130.0, 140.0]),
-            task: TaskSpec::Line { end: [0.076, 0.070], duration: profile.duration(), blend: profile.blend() },
+            task: TaskSpec::Line {
+                end: [0.076, 0.070],
+                duration: profile.duration(),
+                blend: profile.blend(),
+                end_rpy_deg: None,
+            },
             obstacles: vec![ObstacleSpec {
                 radius: spacebot_geom::Obstacle::PAPER_RADIUS,
                 motion: ObstacleMotion::Linear { start: [-0.094, 0.100], end: [-0.023, -0.010], duration: t },
@@ -383,11 +393,14 @@ impl<K: RobotKind> Scenario<K> {
                 message: format!("phi_max = {} must be finite and >= 0", self.phi_max),
             });
         }
-        if let TaskSpec::Line { end, duration, blend } = self.task {
+        if let TaskSpec::Line { end, duration, blend, end_rpy_deg } = self.task {
             if !end.point().is_finite() {
                 return Err(Error::InvalidScenario { message: "task end point is not finite".into() });
             }
             LspbProfile::new(duration, blend)?;
+            if let Some(rpy) = end_rpy_deg {
+                K::orientation_from_rpy(rpy)?;
+            }
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             if !(o.radius.is_finite() && o.radius >= 0.0) {

@@ -235,8 +235,10 @@ pub struct Simulator<K: RobotKind = Planar> {
     qdot: JointVector,
     phi: JointVector,
     hold_point: K::Point,
-    /// The orientation the task holds: the end-effector's at the start (nothing in the plane).
+    /// The task's orientation at the start: the end-effector's (nothing in the plane).
     orientation: K::Orientation,
+    /// The orientation a line's end turns it to (`end_rpy_deg`; none: held).
+    end_orientation: Option<K::Orientation>,
     policy_times: Vec<Real>,
     time: Real,
     /// Control periods since the last reset.
@@ -263,11 +265,15 @@ impl<K: RobotKind> Simulator<K> {
         let (start, orientation) = (K::end_effector(frames), K::orientation(frames));
         let task = match scenario.task {
             TaskSpec::Hold => EndEffectorTask::Hold,
-            TaskSpec::Line { end, duration, blend } => EndEffectorTask::Line(LineTrajectory {
+            TaskSpec::Line { end, duration, blend, .. } => EndEffectorTask::Line(LineTrajectory {
                 start,
                 end: end.point(),
                 profile: LspbProfile::new(duration, blend)?,
             }),
+        };
+        let end_orientation = match scenario.task {
+            TaskSpec::Line { end_rpy_deg: Some(rpy), .. } => Some(K::orientation_from_rpy(rpy)?),
+            _ => None,
         };
         let n = K::joints(&robot);
         let obstacles = scenario.obstacles.iter().map(|o| K::obstacle(o.motion.position(0.0), o.radius)).collect();
@@ -280,6 +286,7 @@ impl<K: RobotKind> Simulator<K> {
             phi: JointVector::zeros(n),
             hold_point: start,
             orientation,
+            end_orientation,
             policy_times: Vec::with_capacity(scenario.steps.min(4096)),
             time: 0.0,
             steps: 0,
@@ -326,6 +333,21 @@ impl<K: RobotKind> Simulator<K> {
         }
     }
 
+    /// The task's orientation at `t` and the angular velocity held over the period that starts at `t`
+    /// (the secant, as for the position): a slerp from the start to a line's end orientation on the
+    /// line's profile, or the start's held.
+    fn desired_orientation(&self, t: Real) -> (K::Orientation, spacebot_dyn::math::Vec3) {
+        match (&self.task, &self.end_orientation) {
+            (EndEffectorTask::Line(line), Some(end)) => {
+                let dt = self.scenario.dt;
+                let now = K::slerp(&self.orientation, end, line.profile.position(t));
+                let next = K::slerp(&self.orientation, end, line.profile.position(t + dt));
+                (now, K::angular_rate(&now, &next, dt))
+            }
+            _ => (self.orientation, spacebot_dyn::math::Vec3::zeros()),
+        }
+    }
+
     fn place_obstacles(obstacles: &mut [K::Obstacle], scenario: &Scenario<K>, t: Real) {
         for (o, spec) in obstacles.iter_mut().zip(&scenario.obstacles) {
             K::set_center(o, spec.motion.position(t));
@@ -349,7 +371,7 @@ impl<K: RobotKind> Simulator<K> {
         d.extend(K::q(&self.state).iter());
         d.extend(K::end_effector(frames).coords());
         d.extend(x_des.coords());
-        d.extend(K::orientation_error(frames, &self.orientation));
+        d.extend(K::orientation_error(frames, &self.desired_orientation(t).0));
         for o in &self.obstacles {
             d.extend(K::center(o).coords());
         }
@@ -522,6 +544,7 @@ impl<K: RobotKind> Simulator<K> {
     pub fn observation(&self) -> Observation<'_, K> {
         let (reference, xdot_des) = self.desired(self.time);
         let x_des = self.tracked(reference);
+        let (orientation, angular_velocity) = self.desired_orientation(self.time);
         Observation {
             time: self.time,
             robot: &self.robot,
@@ -538,7 +561,8 @@ impl<K: RobotKind> Simulator<K> {
                 x_des,
                 xdot_des,
                 reference,
-                orientation: self.orientation,
+                orientation,
+                angular_velocity,
             },
             scenario: &self.scenario,
             tube: self.scenario.delta,
@@ -596,7 +620,8 @@ impl<K: RobotKind> Simulator<K> {
         let (reference, xdot_des) = self.desired(t);
         let x_des = self.tracked(reference);
         let xdot_tracked = if relaxed { xdot_des + self.v_dev } else { xdot_des };
-        let target = Target { position: x_des, velocity: xdot_tracked, orientation: self.orientation };
+        let (orientation, angular_velocity) = self.desired_orientation(t);
+        let target = Target { position: x_des, velocity: xdot_tracked, orientation, angular_velocity };
         let (geometry, robot, obstacles, sub_clearances) =
             (&self.geometry, &self.robot, &mut self.obstacles, &mut self.sub_clearances);
         let scenario = &self.scenario;

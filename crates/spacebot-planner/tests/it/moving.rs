@@ -28,7 +28,9 @@ fn every_moving_episode_collides_without_avoidance_and_could_be_avoided() {
         for e in &set.episodes {
             assert!(e.is_moving());
             assert_eq!((e.obstacles.len(), e.motions.len()), (obstacles, obstacles));
-            let Some(TaskSpec::Line { end, duration, blend }) = e.task else { panic!("a moving episode has a line") };
+            let Some(TaskSpec::Line { end, duration, blend, .. }) = e.task else {
+                panic!("a moving episode has a line")
+            };
             assert!((DURATION.0..DURATION.1).contains(&duration) && (blend - 0.2 * duration).abs() < 1e-12);
             let frames = robot.frames(&e.state()).unwrap();
             let (x0, x1) = (frames.end_effector, Vec2::new(end[0], end[1]));

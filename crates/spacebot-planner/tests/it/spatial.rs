@@ -218,3 +218,60 @@ fn the_spatial_state_writer_gives_eq_13_and_null_space_rates_equal_to_finite_dif
     assert!(checked >= 2, "{checked} components within range");
     assert!(out[paper..paper + n + 1].iter().any(|r| r.abs() > 1e-3), "some clearance moves along the null vector");
 }
+
+#[test]
+fn a_spatial_line_with_an_end_orientation_follows_the_slerp_on_the_profile() {
+    let mut scenario = example();
+    scenario.obstacles.clear();
+    let robot = SpatialRobot::new(scenario.robot.clone()).unwrap();
+    let pose0 = robot.frames(&scenario.initial).unwrap().end_effector;
+    // 40 mm along -z, and a turn of 15 degrees about the world's z axis, over 6 s with 1.5 s blends.
+    let end_rotation = Quat::from_axis_angle(&Vec3::z_axis(), 15f64.to_radians()) * pose0.rotation;
+    let (r, p, y) = end_rotation.euler_angles();
+    let end = pose0.translation.vector + Vec3::new(0.0, 0.0, -0.04);
+    scenario.task = TaskSpec::Line {
+        end: [end.x, end.y, end.z],
+        duration: 6.0,
+        blend: 1.5,
+        end_rpy_deg: Some([r.to_degrees(), p.to_degrees(), y.to_degrees()]),
+    };
+    scenario.steps = 70;
+    let mut sim = Simulator::new(scenario).unwrap();
+    let (outcome, trace) = sim.run(&mut ZeroPolicy).unwrap();
+    assert_eq!(outcome.steps, 70);
+    let profile = spacebot_planner::LspbProfile::new(6.0, 1.5).unwrap();
+    let columns = trace.columns().to_vec();
+    let mut worst = (0.0f64, 0.0f64);
+    for i in 0..trace.rows() {
+        let row = trace.row(i);
+        let t = row[0];
+        let frames = robot.frames(&state_of(&columns, row, 7)).unwrap();
+        // The closed form: the slerp of the start and end orientations at the profile's fraction.
+        let desired = pose0.rotation.slerp(&end_rotation, profile.position(t));
+        let position = pose0.translation.vector + (end - pose0.translation.vector) * profile.position(t);
+        worst.0 = worst.0.max(frames.end_effector.rotation.angle_to(&desired));
+        worst.1 = worst.1.max((frames.end_effector.translation.vector - position).norm());
+    }
+    assert!(worst.0 < 1e-6 && worst.1 < 1e-6, "orientation {} rad, position {} m off", worst.0, worst.1);
+    let last = robot.frames(&state_of(&columns, trace.row(trace.rows() - 1), 7)).unwrap().end_effector;
+    assert!(last.rotation.angle_to(&end_rotation) < 1e-6, "it ends turned 15 degrees");
+    let max_col = trace.column("orientation_error").unwrap().iter().fold(0.0f64, |m, v| m.max(*v));
+    assert!(max_col < 1e-6);
+    // A planar task has no orientation.
+    let planar = r#"
+name = "p"
+robot = "paper"
+steps = 5
+[initial]
+base = [-0.2, 0.0]
+q_deg = [20.0, -130.0, 140.0]
+[task]
+kind = "line"
+end = [0.07, 0.07]
+duration = 1.0
+blend = 0.2
+end_rpy_deg = [0.0, 0.0, 10.0]
+"#;
+    let err = Scenario::from_toml_str(planar).unwrap_err().to_string();
+    assert!(err.contains("end_rpy_deg"), "{err}");
+}
