@@ -14,6 +14,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use nalgebra::Vector3;
 use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotDescription, RobotState};
+use spacebot_planner::kind::RobotKind;
 
 #[derive(Parser)]
 #[command(name = "cargo xtask", about = "spacebot: RL null-space obstacle avoidance for free-floating space robots")]
@@ -137,6 +138,10 @@ struct EvaluateArgs {
     /// 0, the default, is the null-space regime. At most 50.
     #[arg(long = "tube-mm", default_value_t = 0.0, allow_hyphen_values = true)]
     tube_mm: f64,
+    /// A spatial robot's URDF file (its settings from the TOML file beside it): its `free` or
+    /// `near-start` episodes (docs/decisions.md, "Spatial episodes") under the policies that run on it.
+    #[arg(long)]
+    robot: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -531,13 +536,12 @@ fn policy_tag(name: &str) -> String {
 fn evaluate(args: &EvaluateArgs) -> Result<()> {
     use spacebot_bench::{Distribution, EpisodeSet};
     let delta = spacebot_planner::relaxed::delta_from_mm(args.tube_mm)?;
+    if let Some(robot) = &args.robot {
+        return evaluate_spatial(args, robot, delta);
+    }
     let description = spacebot_dyn::ParameterSet::Paper.description();
     let robot = FreeFloatingRobot::new(description.clone())?;
-    let threads = match args.threads {
-        Some(0) => bail!("--threads must be at least 1"),
-        Some(n) => n,
-        None => spacebot_bench::default_threads(),
-    };
+    let threads = threads_of(args.threads)?;
     // One copy of the policy per thread; each episode runs on one of them after a reset.
     let policies = (0..threads).map(|_| policy_by_name(&args.policy, robot.joints())).collect::<Result<Vec<_>>>()?;
     if let Some(out) = &args.out {
@@ -552,21 +556,86 @@ fn evaluate(args: &EvaluateArgs) -> Result<()> {
         }
     };
     let held = policies[0].decision_period();
+    let result = run_evaluation(args, &description, &set, policies, threads, delta)?;
+    finish_evaluation(args, &set, &result, held, delta)
+}
+
+/// `--threads`, or one per core.
+fn threads_of(threads: Option<usize>) -> Result<usize> {
+    Ok(match threads {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None => spacebot_bench::default_threads(),
+    })
+}
+
+/// The oracle's pass and the policies' runs over `set`, with a progress bar.
+fn run_evaluation<K: RobotKind, P: spacebot_planner::NullSpacePolicy<K> + Send>(
+    args: &EvaluateArgs,
+    description: &K::Description,
+    set: &spacebot_bench::EpisodeSet<K>,
+    policies: Vec<P>,
+    threads: usize,
+    delta: f64,
+) -> Result<spacebot_bench::Evaluation> {
     let bar = indicatif::ProgressBar::new(set.episodes.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let (successes, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
-    let feasible = spacebot_bench::feasibility_threads(&description, &set, 600, threads)?;
+    let feasible = spacebot_bench::feasibility_threads(description, set, 600, threads)?;
     let result =
-        spacebot_bench::evaluate_parallel_in(&description, &set, &feasible, policies, 600, delta, |_, outcome| {
+        spacebot_bench::evaluate_parallel_in(description, set, &feasible, policies, 600, delta, |_, outcome| {
             let s = successes.fetch_add(usize::from(outcome.success), Ordering::Relaxed) + usize::from(outcome.success);
             let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
             bar.set_message(format!("{} {:.1}%", args.policy, 100.0 * s as f64 / done as f64));
             bar.inc(1);
         })?;
     bar.finish_and_clear();
+    Ok(result)
+}
+
+/// `evaluate --robot FILE.urdf`: the spatial robot's static episodes under a spatial policy.
+fn evaluate_spatial(args: &EvaluateArgs, robot: &std::path::Path, delta: f64) -> Result<()> {
+    use spacebot_planner::kind::Spatial;
+    let description = spacebot_dyn::spatial::urdf::load_urdf(robot, None)
+        .with_context(|| format!("spatial robot {}", robot.display()))?;
+    let model = spacebot_dyn::spatial::SpatialRobot::new(description.clone())?;
+    let threads = threads_of(args.threads)?;
+    let policies = (0..threads)
+        .map(|_| spacebot_bench::policies::by_name_spatial(&args.policy, model.joints()))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    if let Some(out) = &args.out {
+        outdir::writable(out)?;
+    }
+    let set = match &args.episodes_file {
+        Some(path) => spacebot_bench::EpisodeSet::<Spatial>::read(path)?,
+        None => {
+            let geometry = spacebot_geom::spatial::SpatialGeometry::new(&model)?;
+            let distribution = spacebot_bench::Distribution::from_name(&args.distribution)?;
+            spacebot_planner::episodes::generate_for::<Spatial>(
+                &model,
+                &geometry,
+                distribution,
+                args.episodes,
+                args.obstacles,
+                args.seed,
+            )?
+        }
+    };
+    let result = run_evaluation(args, &description, &set, policies, threads, delta)?;
+    finish_evaluation(args, &set, &result, 1, delta)
+}
+
+/// What `evaluate` writes and prints about a finished evaluation.
+fn finish_evaluation<K: RobotKind>(
+    args: &EvaluateArgs,
+    set: &spacebot_bench::EpisodeSet<K>,
+    result: &spacebot_bench::Evaluation,
+    held: usize,
+    delta: f64,
+) -> Result<()> {
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         set.save(&out.join("episodes.json"))?;

@@ -1,9 +1,8 @@
 //! Running a null-space policy over a set of test episodes, next to the feasibility oracle.
 
 use serde::Serialize;
-use spacebot_dyn::math::{Real, Vec2};
-use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
-use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_dyn::math::Real;
+use spacebot_planner::kind::{Coords, RobotKind};
 use spacebot_planner::{NullSpacePolicy, Scenario, Simulator, median};
 
 use crate::error::Result;
@@ -117,24 +116,29 @@ impl Evaluation {
 ///
 /// # Errors
 /// Errors of the oracle.
-pub fn feasibility(description: &RobotDescription, set: &EpisodeSet, steps: usize) -> Result<Vec<bool>> {
+pub fn feasibility<K: RobotKind>(description: &K::Description, set: &EpisodeSet<K>, steps: usize) -> Result<Vec<bool>> {
     feasibility_threads(description, set, steps, default_threads())
 }
 
 /// As [`feasibility`] on `threads` threads (one oracle each; the verdicts do not depend on the count).
+/// The oracle clears the robot's safe distance at its rate bound and control period
+/// ([`OracleConfig::for_robot`]; the plane's: the paper's scene, 10 deg/s, 0.1 s).
 ///
 /// # Errors
 /// Errors of the oracle.
-pub fn feasibility_threads(
-    description: &RobotDescription,
-    set: &EpisodeSet,
+pub fn feasibility_threads<K: RobotKind>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
     steps: usize,
     threads: usize,
 ) -> Result<Vec<bool>> {
-    let robot = FreeFloatingRobot::new(description.clone())?;
-    let geometry = RobotGeometry::new(GeometryConfig::default())?;
-    let config = OracleConfig { steps, ..OracleConfig::default() };
-    let mut oracles = (0..threads.max(1)).map(|_| Oracle::new(&robot, geometry, config)).collect::<Result<Vec<_>>>()?;
+    let robot = K::robot(description)?;
+    let settings = K::geometry_config(description);
+    let geometry = K::geometry(&robot, &settings)?;
+    let config = OracleConfig::for_robot::<K>(description, steps);
+    let mut oracles = (0..threads.max(1))
+        .map(|_| Oracle::<K>::for_robot(&robot, geometry, settings.safe_distance, config))
+        .collect::<Result<Vec<_>>>()?;
     map_indexed(&mut oracles, set.episodes.len(), |oracle, i| {
         let e = &set.episodes[i];
         // The oracle walks a static scene; a moving episode is not decided here (it was accepted only
@@ -142,7 +146,7 @@ pub fn feasibility_threads(
         if e.is_moving() {
             return Ok(true);
         }
-        Ok(oracle.decide(&robot, &e.state(), &e.discs())?.is_feasible())
+        Ok(oracle.decide(&robot, &e.state(), &e.obstacles_at_start(description))?.is_feasible())
     })
 }
 
@@ -151,10 +155,10 @@ pub fn feasibility_threads(
 ///
 /// # Errors
 /// Errors of the simulator, the oracle or the policy.
-pub fn evaluate(
-    description: &RobotDescription,
-    set: &EpisodeSet,
-    policy: &mut dyn NullSpacePolicy,
+pub fn evaluate<K: RobotKind>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
+    policy: &mut dyn NullSpacePolicy<K>,
     steps: usize,
     progress: impl FnMut(usize, &EpisodeOutcome),
 ) -> Result<Evaluation> {
@@ -165,14 +169,19 @@ pub fn evaluate(
 /// One thread's runs: the simulator is made for the first static episode and reset for the next; a
 /// moving episode (its own line and obstacle motions) gets a simulator of its own. Every episode runs
 /// with the tube `delta` (m).
-#[derive(Default)]
-pub(crate) struct Runner {
-    simulator: Option<Simulator>,
-    moving: Option<Simulator>,
+pub(crate) struct Runner<K: RobotKind = spacebot_planner::kind::Planar> {
+    simulator: Option<Simulator<K>>,
+    moving: Option<Simulator<K>>,
     delta: Real,
 }
 
-impl Runner {
+impl<K: RobotKind> Default for Runner<K> {
+    fn default() -> Self {
+        Self { simulator: None, moving: None, delta: 0.0 }
+    }
+}
+
+impl<K: RobotKind> Runner<K> {
     /// A runner of episodes in the tube `delta` (m).
     pub(crate) fn in_tube(delta: Real) -> Self {
         Self { delta, ..Self::default() }
@@ -181,18 +190,19 @@ impl Runner {
     /// The simulator of `episode`, at its start.
     pub(crate) fn simulator(
         &mut self,
-        description: &RobotDescription,
-        episode: &Episode,
+        description: &K::Description,
+        episode: &Episode<K>,
         steps: usize,
-    ) -> Result<&mut Simulator> {
+    ) -> Result<&mut Simulator<K>> {
         if episode.is_moving() {
             let scenario = episode.scenario(description, steps).with_delta(self.delta)?;
             return Ok(self.moving.insert(Simulator::new(scenario)?));
         }
         let state = episode.state();
-        let centres: Vec<Vec2> = episode.discs().iter().map(|d| d.center).collect();
+        let centres: Vec<K::Point> = episode.obstacles.iter().map(Coords::point).collect();
         if self.simulator.is_none() {
-            let scenario = Scenario::hold(description.clone(), state, &centres, steps).with_delta(self.delta)?;
+            let scenario =
+                Scenario::<K>::episode(description.clone(), state, &centres, steps).with_delta(self.delta)?;
             let fresh = Simulator::new(scenario)?;
             return Ok(self.simulator.insert(fresh));
         }
@@ -203,9 +213,9 @@ impl Runner {
 
     fn run(
         &mut self,
-        policy: &mut dyn NullSpacePolicy,
-        description: &RobotDescription,
-        set: &EpisodeSet,
+        policy: &mut dyn NullSpacePolicy<K>,
+        description: &K::Description,
+        set: &EpisodeSet<K>,
         feasible: &[bool],
         steps: usize,
         i: usize,
@@ -237,7 +247,7 @@ impl Runner {
     }
 }
 
-fn check_verdicts(set: &EpisodeSet, feasible: &[bool]) -> Result<()> {
+fn check_verdicts<K: RobotKind>(set: &EpisodeSet<K>, feasible: &[bool]) -> Result<()> {
     if feasible.len() != set.episodes.len() {
         return Err(crate::Error::InvalidConfig { message: "one feasibility verdict per episode".into() });
     }
@@ -249,17 +259,17 @@ fn check_verdicts(set: &EpisodeSet, feasible: &[bool]) -> Result<()> {
 /// # Errors
 /// [`crate::Error::InvalidConfig`] if `feasible` does not have one entry per episode; errors of the
 /// simulator or the policy.
-pub fn evaluate_known(
-    description: &RobotDescription,
-    set: &EpisodeSet,
+pub fn evaluate_known<K: RobotKind>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
     feasible: &[bool],
-    policy: &mut dyn NullSpacePolicy,
+    policy: &mut dyn NullSpacePolicy<K>,
     steps: usize,
     mut progress: impl FnMut(usize, &EpisodeOutcome),
 ) -> Result<Evaluation> {
     check_verdicts(set, feasible)?;
     let name = policy.name().to_owned();
-    let mut runner = Runner::default();
+    let mut runner = Runner::<K>::default();
     let mut outcomes = Vec::with_capacity(set.episodes.len());
     for i in 0..set.episodes.len() {
         let outcome = runner.run(policy, description, set, feasible, steps, i)?;
@@ -276,9 +286,9 @@ pub fn evaluate_known(
 ///
 /// # Errors
 /// As [`evaluate_known`]; [`crate::Error::InvalidConfig`] for an empty `policies`.
-pub fn evaluate_parallel<P: NullSpacePolicy + Send>(
-    description: &RobotDescription,
-    set: &EpisodeSet,
+pub fn evaluate_parallel<K: RobotKind, P: NullSpacePolicy<K> + Send>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
     feasible: &[bool],
     policies: Vec<P>,
     steps: usize,
@@ -292,9 +302,9 @@ pub fn evaluate_parallel<P: NullSpacePolicy + Send>(
 ///
 /// # Errors
 /// As [`evaluate_parallel`]; [`crate::Error::Planner`] for a bad `delta`.
-pub fn evaluate_parallel_in<P: NullSpacePolicy + Send>(
-    description: &RobotDescription,
-    set: &EpisodeSet,
+pub fn evaluate_parallel_in<K: RobotKind, P: NullSpacePolicy<K> + Send>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
     feasible: &[bool],
     policies: Vec<P>,
     steps: usize,
@@ -307,7 +317,8 @@ pub fn evaluate_parallel_in<P: NullSpacePolicy + Send>(
         return Err(crate::Error::InvalidConfig { message: "evaluate_parallel needs at least one policy".into() });
     };
     let name = first.name().to_owned();
-    let mut workers: Vec<(P, Runner)> = policies.into_iter().map(|policy| (policy, Runner::in_tube(delta))).collect();
+    let mut workers: Vec<(P, Runner<K>)> =
+        policies.into_iter().map(|policy| (policy, Runner::in_tube(delta))).collect();
     let outcomes = map_indexed(&mut workers, set.episodes.len(), |(policy, runner), i| {
         let outcome = runner.run(policy, description, set, feasible, steps, i)?;
         progress(i, &outcome);

@@ -50,5 +50,7 @@ pub use parallel::default_threads;
 pub use shield::Shield;
 /// The test-episode distributions live in spacebot-planner, so that the learning strategies can use the
 /// obstacle rule too; they are re-exported here, where the experiments use them.
-pub use spacebot_planner::episodes::{self, Distribution, Episode, EpisodeSet, Rejections, generate, place_obstacles};
+pub use spacebot_planner::episodes::{
+    self, Distribution, Episode, EpisodeSet, Rejections, generate, generate_for, place_obstacles,
+};
 pub use training::{Driven, drive};

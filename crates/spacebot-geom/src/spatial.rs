@@ -438,3 +438,81 @@ pub fn to_parry_pose(iso: &Iso3) -> Pose {
     let q = iso.rotation;
     Pose::from_parts(to_parry(&iso.translation.vector), parry3d_f64::math::Rotation::from_xyzw(q.i, q.j, q.k, q.w))
 }
+
+/// The signed distance from `obstacle` to body `body`'s shapes at `frames` (the smallest over them), m:
+/// what [`SpatialGeometry::compute`] gives that component for that obstacle alone.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] for frames of another robot or a body it does not have,
+/// [`Error::InvalidObstacle`] for a bad obstacle.
+pub fn body_distance(
+    robot: &SpatialRobot,
+    frames: &SpatialFrames,
+    body: usize,
+    obstacle: &SphereObstacle,
+) -> Result<Real> {
+    if frames.body.len() != robot.bodies() || body >= robot.bodies() {
+        return Err(Error::DimensionMismatch { expected: robot.bodies(), got: frames.body.len().min(body) });
+    }
+    obstacle.validate(0)?;
+    let mut best = Real::INFINITY;
+    for shape in robot.shapes(body) {
+        let (_, core, radius) = Posed::new(shape, &frames.body[body]).core(&obstacle.center);
+        best = best.min(core - radius - obstacle.radius);
+    }
+    Ok(best)
+}
+
+/// The distance between bodies `k` and `l` at `frames`, the smallest over their shapes (parry3d-f64's;
+/// 0 where they touch or overlap), m; `+inf` if either has no shape.
+fn bodies_apart(robot: &SpatialRobot, frames: &SpatialFrames, k: usize, l: usize) -> Real {
+    let mut best = Real::INFINITY;
+    for a in robot.shapes(k) {
+        for b in robot.shapes(l) {
+            let (pa, sa) = parry_shape(a, &frames.body[k]);
+            let (pb, sb) = parry_shape(b, &frames.body[l]);
+            // Every pair of these shapes is supported; an unsupported pair would read as apart.
+            if let Ok(d) = parry3d_f64::query::distance(&pa, sa.as_ref(), &pb, sb.as_ref()) {
+                best = best.min(d.distance);
+            }
+        }
+    }
+    best
+}
+
+/// A body's shape as parry3d-f64 poses and holds it, in the world.
+fn parry_shape(shape: &Shape, body: &Iso3) -> (Pose, Box<dyn parry3d_f64::shape::Shape>) {
+    match Posed::new(shape, body) {
+        Posed::Capsule { a, b, radius } => {
+            (Pose::identity(), Box::new(parry3d_f64::shape::Capsule::new(to_parry(&a), to_parry(&b), radius)))
+        }
+        Posed::Sphere { center, radius } => {
+            (Pose::from_translation(to_parry(&center)), Box::new(parry3d_f64::shape::Ball::new(radius)))
+        }
+        Posed::Cuboid { pose, half_extents } => (to_parry_pose(&pose), Box::new(Cuboid::new(to_parry(&half_extents)))),
+    }
+}
+
+/// The self-intersection rule of the spatial episode distributions: whether two bodies of the robot
+/// at `frames` are closer than `gap` (m), among the pairs that the rule checks. It skips a pair that a
+/// joint joins (a body and its parent) and a pair already closer than `gap` at `home` (the robot's
+/// frames with every joint at zero): the "adjacent" and "default" pairs whose collision checks MoveIt's
+/// setup assistant disables, shapes that overlap by design (on `spacebot7` each capsule with the one
+/// two bodies on, across the 5 cm bodies between them). Allocates; for the episode generators.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] for frames of another robot.
+pub fn self_intersects(robot: &SpatialRobot, frames: &SpatialFrames, home: &SpatialFrames, gap: Real) -> Result<bool> {
+    let n = robot.bodies();
+    if frames.body.len() != n || home.body.len() != n {
+        return Err(Error::DimensionMismatch { expected: n, got: frames.body.len().min(home.body.len()) });
+    }
+    for k in 0..n {
+        for l in k + 2..n {
+            if bodies_apart(robot, home, k, l) >= gap && bodies_apart(robot, frames, k, l) < gap {
+                return Ok(true);
+            }
+        }
+    }
+    Ok(false)
+}

@@ -3,38 +3,41 @@
 //! ([`crate::episodes`] for the static distributions, [`crate::moving`] for the moving one) build on this
 //! module; it depends on neither.
 
-use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{JointVector, Real, Vec2};
-use spacebot_dyn::{Frames, RobotState};
+use spacebot_dyn::Frames;
+use spacebot_dyn::math::{Real, Vec2};
 use spacebot_geom::Obstacle;
+
+use crate::kind::{Coords, Planar, RobotKind};
 
 use crate::lspb::ObstacleMotion;
 use crate::scenario::{ObstacleSpec, Scenario, TaskSpec};
 
-/// One test episode: a start configuration and obstacle centres (all obstacles have radius 0.005 m);
-/// for a moving episode also the end-effector's line and each obstacle's motion, in the scenario
-/// file's terms.
+/// One test episode: a start configuration and obstacle centres (every obstacle of the robot's
+/// obstacle radius: the plane's 0.005 m); for a moving episode also the end-effector's line and each
+/// obstacle's motion, in the scenario file's terms. Generic over the kind of robot (planar by
+/// default): the base pose and the points have the kind's lengths, the file's form is the same.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Episode {
-    /// Base pose `[x, y, theta]`, m and rad.
-    pub base: [Real; 3],
+#[serde(bound(serialize = "", deserialize = ""))]
+pub struct Episode<K: RobotKind = Planar> {
+    /// Base pose: `[x, y, theta]` in the plane, `[x, y, z, roll, pitch, yaw]` in space; m and rad.
+    pub base: K::BasePose,
     /// Joint angles, rad.
     pub q: Vec<Real>,
     /// Obstacle centres (at the start, for moving ones), m.
-    pub obstacles: Vec<[Real; 2]>,
+    pub obstacles: Vec<K::Coords>,
     /// The end-effector task (absent: hold it where it starts).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub task: Option<TaskSpec>,
+    pub task: Option<TaskSpec<K::Coords>>,
     /// Each obstacle's motion (absent: static at `obstacles`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub motions: Vec<ObstacleMotion>,
+    pub motions: Vec<ObstacleMotion<K::Coords>>,
 }
 
-impl Episode {
+impl<K: RobotKind> Episode<K> {
     /// The start state.
-    pub fn state(&self) -> RobotState {
-        RobotState::new(Vector3::new(self.base[0], self.base[1], self.base[2]), JointVector::from_column_slice(&self.q))
+    pub fn state(&self) -> K::State {
+        K::state_at(&self.base, &self.q)
     }
 
     /// Whether the scene moves (a task or an obstacle motion).
@@ -42,17 +45,26 @@ impl Episode {
         self.task.is_some() || !self.motions.is_empty()
     }
 
-    /// The scenario of the episode for `robot`, 600 control steps for a static episode (stopped on
+    /// The scenario of the episode for `robot`: `steps` control steps for a static episode (stopped on
     /// collision or when clear), the line's for a moving one (stopped on collision).
-    pub fn scenario(&self, robot: &spacebot_dyn::RobotDescription, steps: usize) -> crate::Scenario {
+    pub fn scenario(&self, robot: &K::Description, steps: usize) -> Scenario<K> {
         if self.is_moving() {
             moving_scenario(robot, self)
         } else {
-            let centres: Vec<Vec2> = self.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect();
-            crate::Scenario::hold(robot.clone(), self.state(), &centres, steps)
+            let centres: Vec<K::Point> = self.obstacles.iter().map(Coords::point).collect();
+            Scenario::<K>::episode(robot.clone(), self.state(), &centres, steps)
         }
     }
 
+    /// The obstacles at the start, of the robot's obstacle radius (the plane's discs of the paper's
+    /// radius).
+    pub fn obstacles_at_start(&self, robot: &K::Description) -> Vec<K::Obstacle> {
+        let radius = K::obstacle_radius(robot);
+        self.obstacles.iter().map(|o| K::obstacle(o.point(), radius)).collect()
+    }
+}
+
+impl Episode {
     /// The obstacles as discs of the paper's radius (at the start, for moving ones).
     pub fn discs(&self) -> Vec<Obstacle> {
         self.obstacles
@@ -138,8 +150,8 @@ pub(crate) const DT: Real = 0.1;
 
 /// The scenario of a moving episode: its start, line and obstacle motions, run until the line ends
 /// (success unless something collides first).
-pub fn moving_scenario(description: &spacebot_dyn::RobotDescription, episode: &Episode) -> Scenario {
-    let mut s = Scenario::hold(description.clone(), episode.state(), &[], 1);
+pub fn moving_scenario<K: RobotKind>(description: &K::Description, episode: &Episode<K>) -> Scenario<K> {
+    let mut s = Scenario::<K>::episode(description.clone(), episode.state(), &[], 1);
     s.name = "moving-episode".into();
     if let Some(task) = episode.task {
         s.task = task;
@@ -147,7 +159,8 @@ pub fn moving_scenario(description: &spacebot_dyn::RobotDescription, episode: &E
             s.steps = steps_of(duration);
         }
     }
-    s.obstacles = episode.motions.iter().map(|m| ObstacleSpec { radius: Obstacle::PAPER_RADIUS, motion: *m }).collect();
+    let radius = K::obstacle_radius(description);
+    s.obstacles = episode.motions.iter().map(|m| ObstacleSpec { radius, motion: *m }).collect();
     s.stop_when_clear = false;
     s
 }

@@ -6,12 +6,13 @@ use nalgebra::Vector3;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::math::{JointVector, Real};
 use spacebot_dyn::{Frames, FreeFloatingRobot, RobotState};
 use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
 
 pub use crate::episode::{BASE, Episode, Rejections, self_intersects};
 use crate::error::{Error, Result};
+use crate::kind::{Coords, Planar, Point, RobotKind};
 use crate::scenario::TaskSpec;
 
 /// The named distributions of test episodes.
@@ -63,9 +64,11 @@ impl Distribution {
     }
 }
 
-/// A seeded set of episodes, the content of `episodes.json`.
+/// A seeded set of episodes, the content of `episodes.json` (planar by default; a spatial robot's
+/// set has the same form with its own base poses and 3-D points).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeSet {
+#[serde(bound(serialize = "", deserialize = ""))]
+pub struct EpisodeSet<K: RobotKind = Planar> {
     /// `free` or `near-start`.
     pub distribution: Distribution,
     /// The seed the set was drawn with.
@@ -73,7 +76,7 @@ pub struct EpisodeSet {
     /// Always `m, rad`.
     pub units: String,
     /// The episodes.
-    pub episodes: Vec<Episode>,
+    pub episodes: Vec<Episode<K>>,
     /// What the generator rejected.
     #[serde(default)]
     pub rejections: Rejections,
@@ -91,6 +94,7 @@ pub const Q_M0_DEG: [Real; 3] = [-45.0, -90.0, 45.0];
 /// # Errors
 /// [`Error::Geom`] if `clearances` was sized for another robot.
 pub fn place_obstacles(
+    robot: &FreeFloatingRobot,
     frames: &Frames,
     geometry: &RobotGeometry,
     count: usize,
@@ -98,43 +102,69 @@ pub fn place_obstacles(
     clearances: &mut Clearances,
     rejections: &mut Rejections,
 ) -> Result<Option<Vec<Obstacle>>> {
-    let safe = geometry.config().safe_distance;
-    let grow = safe + Obstacle::PAPER_RADIUS;
-    let n = frames.joint_origin.len();
-    let mut lo = frames.end_effector;
-    let mut hi = frames.end_effector;
-    for p in &frames.joint_origin {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
+    let rule =
+        ObstacleRule::<Planar> { geometry, safe: geometry.config().safe_distance, radius: Obstacle::PAPER_RADIUS };
+    rule.place(robot, frames, count, rng, clearances, rejections)
+}
+
+/// The obstacle rule of SPEC section 8 for one kind of robot: its geometry, `d_s` and `r_o`.
+pub struct ObstacleRule<'a, K: RobotKind> {
+    /// The collision geometry.
+    pub geometry: &'a K::Geometry,
+    /// The safe distance `d_s`, m.
+    pub safe: Real,
+    /// The obstacles' radius `r_o`, m.
+    pub radius: Real,
+}
+
+impl<K: RobotKind> ObstacleRule<'_, K> {
+    /// [`place_obstacles`] for any kind: in space the box is the body origins' and the end-effector's,
+    /// and "near the end-effector" is within `d_s` of its body ([`RobotKind::near_end_effector`]).
+    ///
+    /// # Errors
+    /// As [`place_obstacles`].
+    pub fn place(
+        &self,
+        robot: &K::Robot,
+        frames: &K::Frames,
+        count: usize,
+        rng: &mut StdRng,
+        clearances: &mut K::Clearances,
+        rejections: &mut Rejections,
+    ) -> Result<Option<Vec<K::Obstacle>>> {
+        let safe = self.safe;
+        let grow = safe + self.radius;
+        let (mut lo, mut hi) = K::arm_box(frames);
+        lo = lo - K::Point::splat(grow);
+        hi += K::Point::splat(grow);
+        let n = K::components(clearances) - 1;
+        let mut placed: Vec<K::Obstacle> = Vec::with_capacity(count);
+        let mut tries = 0;
+        while placed.len() < count && tries < 1000 {
+            tries += 1;
+            let c = K::Point::from_fn(|d| rng.random_range(lo.coords()[d]..hi.coords()[d]));
+            let candidate = K::obstacle(c, self.radius);
+            if K::near_end_effector(self.geometry, robot, frames, &candidate, safe)? {
+                rejections.near_end_effector += 1;
+                continue;
+            }
+            K::compute(self.geometry, robot, frames, std::slice::from_ref(&candidate), clearances)?;
+            if K::colliding_component(clearances).is_some() {
+                rejections.collision += 1;
+                continue;
+            }
+            let near_link = (1..=n).any(|i| {
+                let d = K::nearest(clearances, i).clearance;
+                d > 0.0 && d < safe
+            });
+            if !near_link {
+                rejections.no_link_within_safe_distance += 1;
+                continue;
+            }
+            placed.push(candidate);
+        }
+        Ok(if placed.len() == count { Some(placed) } else { None })
     }
-    lo -= Vec2::new(grow, grow);
-    hi += Vec2::new(grow, grow);
-    let mut placed: Vec<Obstacle> = Vec::with_capacity(count);
-    let mut tries = 0;
-    while placed.len() < count && tries < 1000 {
-        tries += 1;
-        let c = Vec2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
-        let candidate = Obstacle { center: c, radius: Obstacle::PAPER_RADIUS };
-        if (c - frames.end_effector).norm() - candidate.radius <= safe {
-            rejections.near_end_effector += 1;
-            continue;
-        }
-        geometry.compute(frames, std::slice::from_ref(&candidate), clearances)?;
-        if clearances.collision() {
-            rejections.collision += 1;
-            continue;
-        }
-        let near_link = (1..=n).any(|i| {
-            let d = clearances.component(i).clearance;
-            d > 0.0 && d < safe
-        });
-        if !near_link {
-            rejections.no_link_within_safe_distance += 1;
-            continue;
-        }
-        placed.push(candidate);
-    }
-    Ok(if placed.len() == count { Some(placed) } else { None })
 }
 
 /// `x` folded back into `[lo, hi]` by reflection at the bounds (clamped if it overshoots by more than
@@ -200,7 +230,9 @@ pub fn curriculum_episode(
     for _ in 0..100 {
         let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::from_column_slice(&q));
         robot.update_frames(&state, frames)?;
-        if let Some(placed) = place_obstacles(frames, geometry, obstacles, &mut rng, clearances, &mut rejections)? {
+        if let Some(placed) =
+            place_obstacles(robot, frames, geometry, obstacles, &mut rng, clearances, &mut rejections)?
+        {
             return Ok(Some(Episode {
                 base: BASE,
                 q,
@@ -226,6 +258,129 @@ pub fn generate(
     obstacles: usize,
     seed: u64,
 ) -> Result<EpisodeSet> {
+    let description = robot.description().clone();
+    let mut clearances = Clearances::new(robot);
+    let rule =
+        ObstacleRule::<Planar> { geometry, safe: geometry.config().safe_distance, radius: Obstacle::PAPER_RADIUS };
+    let mut drawer = StaticDrawer::<Planar>::new(robot, distribution)?;
+    let mut e5_drawn = 0;
+    draw_set(distribution, count, obstacles, seed, |rng, rejections| match distribution {
+        Distribution::E5Family => {
+            let drawn = crate::moving::e5_member(&description, e5_drawn == 0 && seed == 0, rng, rejections)?;
+            e5_drawn += usize::from(drawn.is_some());
+            Ok(drawn)
+        }
+        Distribution::Moving => {
+            crate::moving::draw(robot, &description, geometry, obstacles, rng, &mut clearances, rejections)
+        }
+        Distribution::Free | Distribution::NearStart => {
+            drawer.draw(robot, &rule, obstacles, rng, &mut clearances, rejections)
+        }
+    })
+}
+
+/// [`generate`] for any kind of robot: the static distributions `free` and `near-start` by the same
+/// rules (docs/decisions.md, "Spatial episodes"), the base at [`RobotKind::episode_base`]. For a
+/// planar robot it draws the same episodes as [`generate`].
+///
+/// # Errors
+/// As [`generate`]; [`Error::InvalidScenario`] for `moving` and `e5-family` on a spatial robot (not
+/// drawn yet) and for `near-start` on a robot without `q_m0`.
+pub fn generate_for<K: RobotKind>(
+    robot: &K::Robot,
+    geometry: &K::Geometry,
+    distribution: Distribution,
+    count: usize,
+    obstacles: usize,
+    seed: u64,
+) -> Result<EpisodeSet<K>> {
+    if distribution.is_moving() {
+        return Err(Error::InvalidScenario {
+            message: format!(
+                "`{}` episodes are drawn for planar robots only; a {} robot has `free` and `near-start`",
+                distribution.name(),
+                K::NAME
+            ),
+        });
+    }
+    let description = K::description(robot);
+    let config = K::geometry_config(description);
+    let rule = ObstacleRule::<K> { geometry, safe: config.safe_distance, radius: K::obstacle_radius(description) };
+    let mut clearances = K::clearances(robot);
+    let mut drawer = StaticDrawer::<K>::new(robot, distribution)?;
+    draw_set(distribution, count, obstacles, seed, |rng, rejections| {
+        drawer.draw(robot, &rule, obstacles, rng, &mut clearances, rejections)
+    })
+}
+
+/// One static episode at a time: a configuration by the distribution's rule, then the obstacle rule.
+struct StaticDrawer<K: RobotKind> {
+    distribution: Distribution,
+    /// The centre of `near-start` (rad), empty for the other distributions.
+    centre: Vec<Real>,
+    frames: K::Frames,
+}
+
+impl<K: RobotKind> StaticDrawer<K> {
+    fn new(robot: &K::Robot, distribution: Distribution) -> Result<Self> {
+        let centre = if distribution == Distribution::NearStart {
+            K::near_start_centre(K::description(robot), K::joints(robot))?
+        } else {
+            Vec::new()
+        };
+        Ok(Self { distribution, centre, frames: K::frames_buffer(robot) })
+    }
+
+    /// One attempt: an episode, or none when the configuration intersects itself or admits no obstacles.
+    fn draw(
+        &mut self,
+        robot: &K::Robot,
+        rule: &ObstacleRule<'_, K>,
+        obstacles: usize,
+        rng: &mut StdRng,
+        clearances: &mut K::Clearances,
+        rejections: &mut Rejections,
+    ) -> Result<Option<Episode<K>>> {
+        let (q_min, q_max) = K::joint_limits(robot);
+        let q: Vec<Real> = (0..K::joints(robot))
+            .map(|j| {
+                let (lo, hi) = (q_min[j], q_max[j]);
+                match self.distribution {
+                    Distribution::NearStart => {
+                        (self.centre[j] + rng.random_range(-45f64.to_radians()..45f64.to_radians())).clamp(lo, hi)
+                    }
+                    _ => rng.random_range(lo..hi),
+                }
+            })
+            .collect();
+        let base = K::episode_base(K::description(robot));
+        let state = K::state_at(&base, &q);
+        K::update_frames(robot, &state, &mut self.frames)?;
+        if K::self_intersects(robot, rule.geometry, &self.frames)? {
+            rejections.self_intersection += 1;
+            return Ok(None);
+        }
+        let Some(placed) = rule.place(robot, &self.frames, obstacles, rng, clearances, rejections)? else {
+            return Ok(None);
+        };
+        Ok(Some(Episode {
+            base,
+            q,
+            obstacles: placed.iter().map(|o| K::Coords::from_point(K::center(o))).collect(),
+            task: None,
+            motions: Vec::new(),
+        }))
+    }
+}
+
+/// The generators' loop: `attempt` until `count` episodes, with the checks and bounds of [`generate`].
+fn draw_set<K: RobotKind>(
+    distribution: Distribution,
+    count: usize,
+    obstacles: usize,
+    seed: u64,
+    mut attempt: impl FnMut(&mut StdRng, &mut Rejections) -> Result<Option<Episode<K>>>,
+) -> Result<EpisodeSet<K>> {
     crate::check_count("episodes", count, crate::MAX_EPISODES)?;
     crate::check_count("obstacles", obstacles, crate::MAX_OBSTACLES)?;
     // Checked before any work: without an obstacle no episode can be accepted (a static one needs an
@@ -247,10 +402,6 @@ pub fn generate(
     let mut rng = StdRng::seed_from_u64(seed);
     let mut rejections = Rejections::default();
     let mut episodes = Vec::with_capacity(count.min(1024));
-    let mut frames = Frames::new(robot);
-    let mut clearances = Clearances::new(robot);
-    let n = robot.joints();
-    let description = robot.description().clone();
     const ATTEMPTS: usize = 100_000;
     const FIRST_ATTEMPTS: usize = 2_000;
     let mut attempts = 0;
@@ -271,60 +422,12 @@ pub fn generate(
                 ),
             });
         }
-        if distribution == Distribution::E5Family {
-            let paper = episodes.is_empty() && seed == 0;
-            episodes.extend(crate::moving::e5_member(&description, paper, &mut rng, &mut rejections)?);
-            continue;
-        }
-        if distribution.is_moving() {
-            let drawn = crate::moving::draw(
-                robot,
-                &description,
-                geometry,
-                obstacles,
-                &mut rng,
-                &mut clearances,
-                &mut rejections,
-            )?;
-            episodes.extend(drawn);
-            continue;
-        }
-        let q = JointVector::from_iterator(
-            n,
-            (0..n).map(|j| {
-                let (lo, hi) = (robot.q_min()[j], robot.q_max()[j]);
-                match distribution {
-                    Distribution::Free => rng.random_range(lo..hi),
-                    Distribution::NearStart => {
-                        let centre = Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians();
-                        (centre + rng.random_range(-45f64.to_radians()..45f64.to_radians())).clamp(lo, hi)
-                    }
-                    Distribution::Moving | Distribution::E5Family => unreachable!("drawn above"),
-                }
-            }),
-        );
-        let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), q);
-        robot.update_frames(&state, &mut frames)?;
-        if self_intersects(&frames, geometry.config().base_half_size) {
-            rejections.self_intersection += 1;
-            continue;
-        }
-        let Some(placed) = place_obstacles(&frames, geometry, obstacles, &mut rng, &mut clearances, &mut rejections)?
-        else {
-            continue;
-        };
-        episodes.push(Episode {
-            base: BASE,
-            q: state.q.iter().copied().collect(),
-            obstacles: placed.iter().map(|o| [o.center.x, o.center.y]).collect(),
-            task: None,
-            motions: Vec::new(),
-        });
+        episodes.extend(attempt(&mut rng, &mut rejections)?);
     }
     Ok(EpisodeSet { distribution, seed, units: "m, rad".into(), episodes, rejections })
 }
 
-impl EpisodeSet {
+impl<K: RobotKind> EpisodeSet<K> {
     /// Writes the set as JSON, atomically.
     ///
     /// # Errors
@@ -335,27 +438,29 @@ impl EpisodeSet {
             .map_err(|source| Error::Io { path: path.display().to_string(), source })
     }
 
-    /// Reads a set written by [`EpisodeSet::save`].
+    /// Reads a set written by [`EpisodeSet::save`] (a planar one: [`EpisodeSet::load`]).
     ///
     /// # Errors
-    /// [`Error::Io`], or [`Error::Parse`] for malformed JSON or episodes with non-finite numbers.
-    pub fn load(path: &Path) -> Result<Self> {
+    /// [`Error::Io`], or [`Error::Parse`] for malformed JSON, episodes with non-finite numbers or of
+    /// another kind of robot.
+    pub fn read(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
-        Self::from_json_str(&text)
+        Self::parse(&text)
     }
 
-    /// Reads a set from the text of an `episodes.json`.
+    /// Reads a set from the text of an `episodes.json` (a planar one: [`EpisodeSet::from_json_str`]).
     ///
     /// # Errors
-    /// As [`EpisodeSet::load`].
-    pub fn from_json_str(text: &str) -> Result<Self> {
+    /// As [`EpisodeSet::read`].
+    pub fn parse(text: &str) -> Result<Self> {
         let set: Self =
             serde_json::from_str(text).map_err(|e| Error::Parse { message: format!("episodes file: {e}") })?;
         crate::check_count("episodes", set.episodes.len(), crate::MAX_EPISODES)?;
         for (i, e) in set.episodes.iter().enumerate() {
             crate::check_count(&format!("episode {i}: obstacles"), e.obstacles.len(), crate::MAX_OBSTACLES)?;
-            let finite = e.base.iter().chain(&e.q).chain(e.obstacles.iter().flatten()).all(|v| v.is_finite());
+            let finite = K::base_values(&e.base).iter().chain(&e.q).all(|v| v.is_finite())
+                && e.obstacles.iter().all(|o| o.point().is_finite());
             if !finite {
                 return Err(Error::Parse { message: format!("episodes file: episode {i} has a non-finite number") });
             }
@@ -373,7 +478,7 @@ impl EpisodeSet {
                 m.validate().map_err(bad)?;
             }
             if let Some(TaskSpec::Line { end, duration, blend, .. }) = e.task {
-                if !end.iter().all(|v| v.is_finite()) {
+                if !end.point().is_finite() {
                     return Err(Error::Parse {
                         message: format!("episodes file: episode {i}: task end is not finite"),
                     });
@@ -387,5 +492,23 @@ impl EpisodeSet {
             }
         }
         Ok(set)
+    }
+}
+
+impl EpisodeSet<Planar> {
+    /// Reads a planar set written by [`EpisodeSet::save`].
+    ///
+    /// # Errors
+    /// [`Error::Io`], or [`Error::Parse`] for malformed JSON or episodes with non-finite numbers.
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::read(path)
+    }
+
+    /// Reads a planar set from the text of an `episodes.json`.
+    ///
+    /// # Errors
+    /// As [`EpisodeSet::load`].
+    pub fn from_json_str(text: &str) -> Result<Self> {
+        Self::parse(text)
     }
 }

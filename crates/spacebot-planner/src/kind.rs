@@ -60,6 +60,20 @@ pub trait Point:
     fn dot(&self, other: &Self) -> Real;
     /// The coordinates, `x` first.
     fn coords(&self) -> &[Real];
+    /// The point whose coordinate `d` is `f(d)`, called for `d = 0, 1, ...` in that order.
+    fn from_fn(f: impl FnMut(usize) -> Real) -> Self;
+    /// Every coordinate `v`.
+    fn splat(v: Real) -> Self {
+        Self::from_fn(|_| v)
+    }
+    /// The coordinate-wise minimum.
+    fn inf(&self, other: &Self) -> Self {
+        Self::from_fn(|d| self.coords()[d].min(other.coords()[d]))
+    }
+    /// The coordinate-wise maximum.
+    fn sup(&self, other: &Self) -> Self {
+        Self::from_fn(|d| self.coords()[d].max(other.coords()[d]))
+    }
     /// Whether every coordinate is finite.
     fn is_finite(&self) -> bool {
         self.coords().iter().all(|v| v.is_finite())
@@ -83,6 +97,10 @@ impl Point for Vec2 {
     fn coords(&self) -> &[Real] {
         self.as_slice()
     }
+    fn from_fn(mut f: impl FnMut(usize) -> Real) -> Self {
+        let x = f(0);
+        Vec2::new(x, f(1))
+    }
 }
 
 impl Point for Vec3 {
@@ -102,10 +120,15 @@ impl Point for Vec3 {
     fn coords(&self) -> &[Real] {
         self.as_slice()
     }
+    fn from_fn(mut f: impl FnMut(usize) -> Real) -> Self {
+        let x = f(0);
+        let y = f(1);
+        Vec3::new(x, y, f(2))
+    }
 }
 
 /// A point as files write it: `[x, y]` or `[x, y, z]` in m, read with its length checked.
-pub trait Coords: Copy + Debug + PartialEq + Serialize + Send + Sync + 'static {
+pub trait Coords: Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync + 'static {
     /// The point it writes.
     type Point: Point;
     /// As a point.
@@ -256,6 +279,9 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     type Clearances: Clone + Debug + Send + Sync;
     /// A point's generalized Jacobian (the plane's 2 x n, space's 6 x n).
     type PointJacobian: Clone + Debug + Send + Sync;
+    /// An episode's base pose as episodes files write it: `[x, y, theta]` in the plane, `[x, y, z,
+    /// roll, pitch, yaw]` in space (m and rad; roll-pitch-yaw as URDF's).
+    type BasePose: Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync + 'static;
 
     /// The kind's name in reports and errors (`planar`, `spatial`).
     const NAME: &'static str;
@@ -448,6 +474,53 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     /// # Errors
     /// A buffer of the wrong length.
     fn write_p(clearances: &Self::Clearances, out: &mut [Real]) -> Result<()>;
+
+    /// The description a model was validated from.
+    fn description(robot: &Self::Robot) -> &Self::Description;
+    /// A frames buffer for a robot.
+    fn frames_buffer(robot: &Self::Robot) -> Self::Frames;
+    /// Forward kinematics of `state` into `frames` (no Jacobian).
+    ///
+    /// # Errors
+    /// The model's errors for a state or frames of another robot.
+    fn update_frames(robot: &Self::Robot, state: &Self::State, frames: &mut Self::Frames) -> Result<()>;
+    /// The base pose of every generated episode: the plane's [`crate::episode::BASE`], the origin with
+    /// the world's axes in space.
+    fn episode_base(description: &Self::Description) -> Self::BasePose;
+    /// The numbers of a base pose, as a file writes them.
+    fn base_values(base: &Self::BasePose) -> &[Real];
+    /// The state with the base at `base` and the joints at `q` (rad).
+    fn state_at(base: &Self::BasePose, q: &[Real]) -> Self::State;
+    /// The centre `q_m0` of the `near-start` distribution, rad, one per joint: the paper's
+    /// `[-45, -90, 45]` deg in the plane (zero for further joints), the settings file's `q_m0_deg` in
+    /// space.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidScenario`] for a spatial robot whose settings file has no `q_m0_deg`.
+    fn near_start_centre(description: &Self::Description, joints: usize) -> Result<Vec<Real>>;
+    /// The self-intersection rule of the episode distributions (docs/decisions.md, "Spatial episodes"):
+    /// in the plane SPEC section 8's (links 1 and 3, the joints and the end-effector against the base);
+    /// in space, two bodies that no joint joins and that are apart at the home pose closer than 0.01 m.
+    ///
+    /// # Errors
+    /// Frames of another robot.
+    fn self_intersects(robot: &Self::Robot, geometry: &Self::Geometry, frames: &Self::Frames) -> Result<bool>;
+    /// The smallest box holding the joints' origins and the end-effector: where the obstacle rule
+    /// draws (before it grows by `d_s + r_o`).
+    fn arm_box(frames: &Self::Frames) -> (Self::Point, Self::Point);
+    /// Whether `obstacle` is within `safe` of what the task holds fixed, which no null-space motion can
+    /// move away: the end-effector point in the plane, the end-effector's body in space (the 6-D task
+    /// fixes its pose).
+    ///
+    /// # Errors
+    /// Frames of another robot.
+    fn near_end_effector(
+        geometry: &Self::Geometry,
+        robot: &Self::Robot,
+        frames: &Self::Frames,
+        obstacle: &Self::Obstacle,
+        safe: Real,
+    ) -> Result<bool>;
 }
 
 /// The planar robot of the paper (SPEC sections 2-4).
@@ -467,6 +540,15 @@ macro_rules! same_operations {
         }
         fn joints(robot: &Self::Robot) -> usize {
             robot.joints()
+        }
+        fn description(robot: &Self::Robot) -> &Self::Description {
+            robot.description()
+        }
+        fn frames_buffer(robot: &Self::Robot) -> Self::Frames {
+            <Self::Frames>::new(robot)
+        }
+        fn update_frames(robot: &Self::Robot, state: &Self::State, frames: &mut Self::Frames) -> Result<()> {
+            Ok(robot.update_frames(state, frames)?)
         }
         fn q(state: &Self::State) -> &JointVector {
             &state.q
@@ -579,6 +661,7 @@ impl RobotKind for Planar {
     type Obstacle = Obstacle;
     type Clearances = Clearances;
     type PointJacobian = Matrix2xN;
+    type BasePose = [Real; 3];
 
     const NAME: &'static str = "planar";
     const TASK_RANK: usize = 2;
@@ -683,6 +766,40 @@ impl RobotKind for Planar {
         Ok(())
     }
 
+    fn episode_base(_description: &RobotDescription) -> [Real; 3] {
+        crate::episode::BASE
+    }
+    fn base_values(base: &[Real; 3]) -> &[Real] {
+        base
+    }
+    fn state_at(base: &[Real; 3], q: &[Real]) -> RobotState {
+        RobotState::new(nalgebra::Vector3::new(base[0], base[1], base[2]), JointVector::from_column_slice(q))
+    }
+    fn near_start_centre(_description: &RobotDescription, joints: usize) -> Result<Vec<Real>> {
+        Ok((0..joints).map(|j| crate::episodes::Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians()).collect())
+    }
+    fn self_intersects(_robot: &FreeFloatingRobot, geometry: &RobotGeometry, frames: &Frames) -> Result<bool> {
+        Ok(crate::episode::self_intersects(frames, geometry.config().base_half_size))
+    }
+    fn arm_box(frames: &Frames) -> (Vec2, Vec2) {
+        let mut lo = frames.end_effector;
+        let mut hi = frames.end_effector;
+        for p in &frames.joint_origin {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        (lo, hi)
+    }
+    fn near_end_effector(
+        _geometry: &RobotGeometry,
+        _robot: &FreeFloatingRobot,
+        frames: &Frames,
+        obstacle: &Obstacle,
+        safe: Real,
+    ) -> Result<bool> {
+        Ok((obstacle.center - frames.end_effector).norm() - obstacle.radius <= safe)
+    }
+
     same_operations!();
 }
 
@@ -701,6 +818,7 @@ impl RobotKind for Spatial {
     type Obstacle = SphereObstacle;
     type Clearances = SpatialClearances;
     type PointJacobian = Matrix6xN;
+    type BasePose = [Real; 6];
 
     const NAME: &'static str = "spatial";
     const TASK_RANK: usize = 6;
@@ -827,5 +945,57 @@ impl RobotKind for Spatial {
         Ok(())
     }
 
+    fn episode_base(_description: &SpatialDescription) -> [Real; 6] {
+        [0.0; 6]
+    }
+    fn base_values(base: &[Real; 6]) -> &[Real] {
+        base
+    }
+    fn state_at(base: &[Real; 6], q: &[Real]) -> SpatialState {
+        let rotation = Quat::from_euler_angles(base[3], base[4], base[5]);
+        SpatialState::new(Iso3::from_parts(Vec3::new(base[0], base[1], base[2]).into(), rotation), q.to_vec().into())
+    }
+    fn near_start_centre(description: &SpatialDescription, joints: usize) -> Result<Vec<Real>> {
+        match &description.settings.q_m0_deg {
+            Some(q) if q.len() == joints => Ok(q.iter().map(|v| v.to_radians()).collect()),
+            Some(q) => Err(crate::Error::InvalidScenario {
+                message: format!("q_m0_deg of {} has {} angles for {joints} joints", description.name, q.len()),
+            }),
+            None => Err(crate::Error::InvalidScenario {
+                message: format!(
+                    "`near-start` needs the centre q_m0: {}'s settings file (beside its URDF) has no `q_m0_deg`",
+                    description.name
+                ),
+            }),
+        }
+    }
+    fn self_intersects(robot: &SpatialRobot, _geometry: &SpatialGeometry, frames: &SpatialFrames) -> Result<bool> {
+        let home = robot.frames(&SpatialState::new(Iso3::identity(), JointVector::zeros(robot.joints())))?;
+        Ok(spacebot_geom::spatial::self_intersects(robot, frames, &home, SELF_GAP)?)
+    }
+    fn arm_box(frames: &SpatialFrames) -> (Vec3, Vec3) {
+        let mut lo = frames.end_effector_position();
+        let mut hi = lo;
+        for body in frames.body.iter().skip(1) {
+            let p = body.translation.vector;
+            lo = lo.inf(&p);
+            hi = hi.sup(&p);
+        }
+        (lo, hi)
+    }
+    fn near_end_effector(
+        _geometry: &SpatialGeometry,
+        robot: &SpatialRobot,
+        frames: &SpatialFrames,
+        obstacle: &SphereObstacle,
+        safe: Real,
+    ) -> Result<bool> {
+        let body = robot.description().end_effector_body;
+        Ok(spacebot_geom::spatial::body_distance(robot, frames, body, obstacle)? <= safe)
+    }
+
     same_operations!();
 }
+
+/// The self-intersection rule's gap in space, m (the plane's 0.01 m of SPEC section 8).
+pub const SELF_GAP: Real = 0.01;

@@ -115,6 +115,7 @@ fn threads_change_no_outcome_and_no_verdict() {
     let mixed = key(&alone).iter().map(|k| k.0).filter(|s| *s).count();
     assert!(mixed > 0 && mixed < set.episodes.len(), "a mix of outcomes ({mixed})");
     assert!(
-        spacebot_bench::evaluate_parallel::<ModelPolicy>(&description, &set, &one, vec![], steps, |_, _| {}).is_err()
+        spacebot_bench::evaluate_parallel::<_, ModelPolicy>(&description, &set, &one, vec![], steps, |_, _| {})
+            .is_err()
     );
 }

@@ -134,3 +134,57 @@ fn spatial_gpm_on_the_moving_sphere_keeps_the_pose_and_the_centre_of_mass() {
     assert_eq!(hit.component, 3);
     assert!(gpm_hit.time > hit.time + 1.0, "gpm hit at {} s, none at {} s", gpm_hit.time, hit.time);
 }
+
+/// The near-start centre of spacebot7 (its settings file's `q_m0_deg`).
+fn near_start_centre(robot: &SpatialRobot) -> SpatialState {
+    let q: Vec<Real> = robot.description().settings.q_m0_deg.clone().unwrap();
+    SpatialState::from_degrees([0.0; 3], [0.0; 3], &q)
+}
+
+#[test]
+fn the_spatial_oracle_cannot_clear_what_the_pose_task_fixes_and_clears_a_link_that_moves() {
+    use spacebot_bench::{Feasibility, Oracle, OracleConfig, WayEnd};
+    let description = spacebot7();
+    let robot = SpatialRobot::new(description.clone()).unwrap();
+    let geometry = SpatialGeometry::new(&robot).unwrap();
+    let safe = description.settings.safe_distance;
+    let radius = description.settings.obstacle_radius;
+    let config = OracleConfig::for_robot::<Spatial>(&description, 300);
+    assert_eq!(config.phi_max, 5f64.to_radians(), "the robot's rate bound");
+    let mut oracle = Oracle::<Spatial>::for_robot(&robot, geometry, safe, config).unwrap();
+    let state = near_start_centre(&robot);
+    let frames = robot.frames(&state).unwrap();
+    // Beside a capsule of body k, `gap` m from its surface, halfway along its core.
+    let beside = |k: usize, gap: Real| {
+        let spacebot_dyn::spatial::Shape::Capsule { a, b, radius: r } = robot.shapes(k)[0] else { panic!("capsule") };
+        let mid = (a + b) * 0.5;
+        let side = (b - a).cross(&Vec3::new(0.0, 1.0, 0.0)).try_normalize(1e-9).unwrap_or(Vec3::x());
+        SphereObstacle::new(frames.point_on(k, &(mid + side * (r + radius + gap))), radius).unwrap()
+    };
+    // Nothing near: clear at the start.
+    assert_eq!(oracle.decide(&robot, &state, &[]).unwrap(), Feasibility::Feasible { steps: 0, direction: 0 });
+    // The 6-D task fixes the end-effector's body (link 7) in the world: no self-motion clears it.
+    let fixed = beside(7, 0.5 * safe);
+    assert_eq!(oracle.decide(&robot, &state, &[fixed]).unwrap(), Feasibility::Infeasible);
+    // In contact at the start: infeasible, and either way along the curve reads a collision.
+    let touching = beside(3, -0.01);
+    assert_eq!(oracle.decide(&robot, &state, &[touching]).unwrap(), Feasibility::Infeasible);
+    assert_eq!(oracle.walk_way(&robot, &state, &[touching], 1).unwrap(), WayEnd::Collision);
+    // Beside the elbow (link 3), which the self-motion moves: one way clears it, and the verdict's
+    // step count is that way's.
+    let elbow = beside(3, 0.5 * safe);
+    let Feasibility::Feasible { steps, direction } = oracle.decide(&robot, &state, &[elbow]).unwrap() else {
+        panic!("the elbow's obstacle is not cleared");
+    };
+    assert!(steps > 0 && direction.abs() == 1);
+    assert_eq!(oracle.walk_way(&robot, &state, &[elbow], direction).unwrap(), WayEnd::Clear(steps));
+    assert!(oracle.walk_way(&robot, &state, &[elbow], 2).is_err(), "a way is +1 or -1");
+    // One redundant joint only: the arm without its last joint has none for the 6-D task.
+    let mut six = description.clone();
+    six.joints.pop();
+    six.end_effector_body = 6;
+    six.settings.q_m0_deg = None;
+    let six = SpatialRobot::new(six).unwrap();
+    let refused = Oracle::<Spatial>::for_robot(&six, geometry, safe, config).err().unwrap().to_string();
+    assert!(refused.contains('6'), "{refused}");
+}

@@ -121,7 +121,7 @@ pub struct SpatialJoint {
 
 /// What URDF cannot say: the scene and controller settings of SPEC section 12, read from a TOML file
 /// beside the URDF (same stem, `.toml`), each with a documented default.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpatialSettings {
     /// The safe distance `d_s`, m.
@@ -140,6 +140,10 @@ pub struct SpatialSettings {
     /// The arm's reach `L` in m, which scales the angular rows of `J*` for its rank decision; 0 means the
     /// sum of the joint offsets from joint 1 to the end-effector.
     pub reach: Real,
+    /// The centre `q_m0` of the `near-start` episode distribution, degrees, one per joint (the plane's
+    /// is the paper's `[-45, -90, 45]`); absent: the robot has no `near-start` episodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_m0_deg: Option<Vec<Real>>,
 }
 
 impl Default for SpatialSettings {
@@ -152,6 +156,7 @@ impl Default for SpatialSettings {
             max_joint_rate_deg: 10.0,
             default_link_radius: 0.02,
             reach: 0.0,
+            q_m0_deg: None,
         }
     }
 }

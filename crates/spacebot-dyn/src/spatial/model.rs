@@ -222,6 +222,19 @@ impl SpatialRobot {
             1.0
         };
         let id = NEXT_SPATIAL_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if let Some(q) = &description.settings.q_m0_deg {
+            let within = q
+                .iter()
+                .zip(q_min.iter().zip(q_max.iter()))
+                .all(|(v, (lo, hi))| v.is_finite() && (*lo..=*hi).contains(&v.to_radians()));
+            if q.len() != n || !within {
+                return Err(invalid(
+                    "settings",
+                    "q_m0_deg",
+                    format!("{q:?} must be {n} finite angles in degrees within the joint limits"),
+                ));
+            }
+        }
         Ok(Self { description, origins, axes, q_min, q_max, inertials, shapes, total_mass, reach, id })
     }
 

@@ -9,4 +9,5 @@ mod relaxed;
 mod scenarios;
 mod singular;
 mod spatial;
+mod spatial_episodes;
 mod state;
