@@ -83,6 +83,11 @@ pub struct BenchmarkArgs {
     /// Output folder for `benchmark.json` and `benchmark.md`.
     #[arg(long, default_value = "out/benchmark")]
     out: PathBuf,
+    /// A spatial robot's URDF file (its settings from the TOML file beside it): its `free` or
+    /// `near-start` episodes under the policies that run on it (`none`, `gpm`, `gpm-steepest`,
+    /// `gpm-steepest-min`, `sweep`), with its own oracle's ceiling.
+    #[arg(long)]
+    robot: Option<PathBuf>,
 }
 
 /// Parses `LABEL=DIR1,DIR2` (or `DIR1,DIR2`, labelled by the first folder's name).
@@ -419,11 +424,25 @@ fn benchmark_count(
         delta,
         ..BenchmarkConfig::default()
     };
-    let description = spacebot_dyn::ParameterSet::Paper.description();
     let started = std::time::Instant::now();
-    let report = spacebot_bench::benchmark(&description, &config, &args.policies, &groups, |what| {
-        eprintln!("[{:>6.1} s] {what}", started.elapsed().as_secs_f64());
-    })?;
+    let progress = |what: &str| eprintln!("[{:>6.1} s] {what}", started.elapsed().as_secs_f64());
+    let report = match &args.robot {
+        Some(robot) => {
+            let description = spacebot_dyn::spatial::urdf::load_urdf(robot, None)
+                .with_context(|| format!("spatial robot {}", robot.display()))?;
+            spacebot_bench::benchmark::benchmark_for::<spacebot_planner::kind::Spatial>(
+                &description,
+                &config,
+                &args.policies,
+                &groups,
+                progress,
+            )?
+        }
+        None => {
+            let description = spacebot_dyn::ParameterSet::Paper.description();
+            spacebot_bench::benchmark(&description, &config, &args.policies, &groups, progress)?
+        }
+    };
     let revision = git_revision();
     let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
     let value = serde_json::json!({

@@ -14,9 +14,10 @@
 //! * [`OraclePlanner`]: the way the oracle finds to clear, planned once at the start from the exact
 //!   model and obstacles (`oracle-planner`).
 
-use spacebot_dyn::math::{JointVector, Matrix2xN, Real};
-use spacebot_dyn::{BodyId, FreeFloatingRobot, GeneralizedJacobian};
-use spacebot_geom::{Clearances, GeometryConfig, RobotGeometry};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian};
+use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_planner::kind::{Planar, RobotKind};
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation};
 
 use crate::gpm::{Gpm, GpmConfig};
@@ -33,9 +34,22 @@ pub fn full_speed(
     phi_max: Real,
     phi_dot: &mut JointVector,
 ) -> spacebot_planner::Result<()> {
+    full_speed_in::<Planar>(jacobian, direction, phi_max, phi_dot)
+}
+
+/// [`full_speed`] for a robot of any kind.
+///
+/// # Errors
+/// As [`full_speed`].
+pub fn full_speed_in<K: RobotKind>(
+    jacobian: &K::Jacobian,
+    direction: i8,
+    phi_max: Real,
+    phi_dot: &mut JointVector,
+) -> spacebot_planner::Result<()> {
     // The discrete null-speed action is exactly this corner (sign(0) = 0: a joint the curve does not
     // move stays put; a singular state gives zero).
-    ActionKind::NullSpeedDiscrete.phi_dot(jacobian, &[Real::from(direction.signum())], phi_max, phi_dot)
+    ActionKind::NullSpeedDiscrete.phi_dot_in::<K>(jacobian, &[Real::from(direction.signum())], phi_max, phi_dot)
 }
 
 /// `n . grad_q d_i` for the component `i` of smallest clearance: the rate (m/rad) at which the smallest
@@ -43,34 +57,30 @@ pub fn full_speed(
 ///
 /// # Errors
 /// The Jacobian's errors other than a singular state.
-pub fn min_clearance_rate(
-    observation: &Observation<'_>,
-    point_jacobian: &mut Matrix2xN,
+pub fn min_clearance_rate<K: RobotKind>(
+    observation: &Observation<'_, K>,
+    point_jacobian: &mut K::PointJacobian,
     gradient: &mut JointVector,
 ) -> spacebot_planner::Result<Real> {
-    let Some((i, c)) = nearest_component(observation.clearances) else { return Ok(0.0) };
-    observation.jacobian.point_jacobian(BodyId::from_component(i), c.robot_point, point_jacobian)?;
+    let Some((i, c)) = nearest_component::<K>(observation.clearances) else { return Ok(0.0) };
     // grad_q d_i = -J_p^T u_i (the envelope theorem; see the GPM module).
-    gradient.gemv_tr(-1.0, point_jacobian, &c.direction, 0.0);
-    null_rate(observation.jacobian, gradient)
+    K::point_gradient(observation.jacobian, i, c.point, c.direction, -1.0, false, point_jacobian, gradient)?;
+    null_rate::<K>(observation.jacobian, gradient)
 }
 
 /// `n . g` for a joint-space gradient `g`; 0 at a singular state.
-fn null_rate(jacobian: &GeneralizedJacobian, gradient: &JointVector) -> spacebot_planner::Result<Real> {
-    match jacobian.null_vector() {
-        Ok(n) => Ok(n.dot(gradient)),
-        Err(spacebot_dyn::Error::Singular { .. }) => Ok(0.0),
-        Err(e) => Err(e.into()),
-    }
+fn null_rate<K: RobotKind>(jacobian: &K::Jacobian, gradient: &JointVector) -> spacebot_planner::Result<Real> {
+    let rate = K::with_null_vector(jacobian, |n| nalgebra::DVectorView::from_slice(n, n.len()).dot(gradient))?;
+    Ok(rate.unwrap_or(0.0))
 }
 
 /// The component of smallest clearance that has a nearest obstacle.
-fn nearest_component(clearances: &Clearances) -> Option<(usize, &spacebot_geom::ComponentDistance)> {
-    clearances
-        .components()
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c.nearest.is_some())
+fn nearest_component<K: RobotKind>(
+    clearances: &K::Clearances,
+) -> Option<(usize, spacebot_planner::kind::Nearest<K::Point>)> {
+    (0..K::components(clearances))
+        .map(|i| (i, K::nearest(clearances, i)))
+        .filter(|(_, c)| c.obstacle.is_some())
         .min_by(|a, b| a.1.clearance.total_cmp(&b.1.clearance))
 }
 
@@ -99,20 +109,29 @@ pub enum Potential {
 /// `phi_dot = phi_max sign(n) sign(n . grad_q H)`. Memoryless; zero where the gradient has no
 /// component along the curve (and, for the barrier, where every clearance is beyond its influence).
 #[derive(Debug, Clone)]
-pub struct GpmSteepest {
+pub struct GpmSteepest<K: RobotKind = Planar> {
     potential: Potential,
-    gpm: Gpm,
-    point_jacobian: Matrix2xN,
+    gpm: Gpm<K>,
+    point_jacobian: K::PointJacobian,
     gradient: JointVector,
 }
 
-impl GpmSteepest {
-    /// The steepest ascent of `potential` for a robot with `joints` joints (GPM's default barrier).
+impl GpmSteepest<Planar> {
+    /// The steepest ascent of `potential` for a planar robot with `joints` joints (GPM's default
+    /// barrier).
     pub fn new(potential: Potential, joints: usize) -> Self {
+        Self::for_kind(potential, joints)
+    }
+}
+
+impl<K: RobotKind> GpmSteepest<K> {
+    /// The steepest ascent of `potential` for a robot of any kind with `joints` joints (GPM's default
+    /// barrier with its analytic gradient).
+    pub fn for_kind(potential: Potential, joints: usize) -> Self {
         Self {
             potential,
-            gpm: Gpm::new(GpmConfig::default(), joints),
-            point_jacobian: Matrix2xN::zeros(joints),
+            gpm: Gpm::<K>::analytic(GpmConfig::default(), joints),
+            point_jacobian: K::point_jacobian_buffer(joints),
             gradient: JointVector::zeros(joints),
         }
     }
@@ -123,7 +142,7 @@ impl GpmSteepest {
     }
 }
 
-impl NullSpacePolicy for GpmSteepest {
+impl<K: RobotKind> NullSpacePolicy<K> for GpmSteepest<K> {
     fn name(&self) -> &str {
         match self.potential {
             Potential::Barrier => "gpm-steepest",
@@ -131,15 +150,15 @@ impl NullSpacePolicy for GpmSteepest {
         }
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         let rate = match self.potential {
             Potential::Barrier => {
                 self.gpm.analytic_gradient(observation)?;
-                null_rate(observation.jacobian, self.gpm.gradient())?
+                null_rate::<K>(observation.jacobian, self.gpm.gradient())?
             }
             Potential::MinClearance => min_clearance_rate(observation, &mut self.point_jacobian, &mut self.gradient)?,
         };
-        full_speed(observation.jacobian, direction_of(rate), observation.phi_max, phi_dot)
+        full_speed_in::<K>(observation.jacobian, direction_of(rate), observation.phi_max, phi_dot)
     }
 }
 
@@ -178,7 +197,7 @@ pub enum Reversal {
 /// clearance is falling and below `fall_fraction` of its start value, or when the summed clearance
 /// term `sum_i min(d_i, d_s)` has not risen for `patience` steps; after the reversal it keeps going.
 #[derive(Debug, Clone)]
-pub struct Sweep {
+pub struct Sweep<K: RobotKind = Planar> {
     config: SweepConfig,
     direction: i8,
     reversal: Option<Reversal>,
@@ -187,13 +206,20 @@ pub struct Sweep {
     best_sum: Real,
     since_best: usize,
     last_q: JointVector,
-    point_jacobian: Matrix2xN,
+    point_jacobian: K::PointJacobian,
     gradient: JointVector,
 }
 
-impl Sweep {
-    /// A sweep for a robot with `joints` joints.
+impl Sweep<Planar> {
+    /// A sweep for a planar robot with `joints` joints.
     pub fn new(config: SweepConfig, joints: usize) -> Self {
+        Self::for_kind(config, joints)
+    }
+}
+
+impl<K: RobotKind> Sweep<K> {
+    /// A sweep for a robot of any kind with `joints` joints.
+    pub fn for_kind(config: SweepConfig, joints: usize) -> Self {
         Self {
             config,
             direction: 0,
@@ -203,7 +229,7 @@ impl Sweep {
             best_sum: 0.0,
             since_best: 0,
             last_q: JointVector::zeros(joints),
-            point_jacobian: Matrix2xN::zeros(joints),
+            point_jacobian: K::point_jacobian_buffer(joints),
             gradient: JointVector::zeros(joints),
         }
     }
@@ -219,13 +245,14 @@ impl Sweep {
         self.reversal
     }
 
-    fn summed_clearance(clearances: &Clearances, safe: Real) -> Real {
-        clearances.components().iter().map(|c| c.clearance.min(safe)).sum()
+    fn summed_clearance(clearances: &K::Clearances, safe: Real) -> Real {
+        K::component_clearances(clearances).map(|c| c.min(safe)).sum()
     }
 
     /// The rule that reverses, checked at every step after the first until it fires.
-    fn reason(&self, observation: &Observation<'_>, min: Real) -> Option<Reversal> {
-        let moved = observation.state.q.iter().zip(self.last_q.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, Real::max);
+    fn reason(&self, observation: &Observation<'_, K>, min: Real) -> Option<Reversal> {
+        let moved =
+            K::q(observation.state).iter().zip(self.last_q.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, Real::max);
         if moved < self.config.stall_fraction * observation.phi_max * observation.step.dt {
             return Some(Reversal::JointLimit);
         }
@@ -239,13 +266,13 @@ impl Sweep {
     }
 }
 
-impl NullSpacePolicy for Sweep {
+impl<K: RobotKind> NullSpacePolicy<K> for Sweep<K> {
     fn name(&self) -> &str {
         "sweep"
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
-        let min = observation.clearances.min_clearance();
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        let min = K::min_clearance(observation.clearances);
         let sum = Self::summed_clearance(observation.clearances, observation.safe_distance);
         if self.direction == 0 {
             let rate = min_clearance_rate(observation, &mut self.point_jacobian, &mut self.gradient)?;
@@ -268,8 +295,8 @@ impl NullSpacePolicy for Sweep {
             }
         }
         self.last_min = min;
-        self.last_q.copy_from(&observation.state.q);
-        full_speed(observation.jacobian, self.direction, observation.phi_max, phi_dot)
+        self.last_q.copy_from(K::q(observation.state));
+        full_speed_in::<K>(observation.jacobian, self.direction, observation.phi_max, phi_dot)
     }
 
     fn reset(&mut self) {

@@ -16,16 +16,16 @@
 //! latencies depends on the thread count.
 
 use serde::Serialize;
+use spacebot_dyn::RobotDescription;
 use spacebot_dyn::math::Real;
-use spacebot_dyn::{FreeFloatingRobot, RobotDescription};
-use spacebot_geom::{GeometryConfig, RobotGeometry};
-use spacebot_planner::episodes::{Distribution, EpisodeSet, Rejections, generate};
+use spacebot_planner::episodes::{Distribution, EpisodeSet, Rejections};
+use spacebot_planner::kind::{Planar, RobotKind};
 use spacebot_planner::{NullSpacePolicy, median};
 
 use crate::error::{Error, Result};
 use crate::evaluate::{Evaluation, evaluate_parallel_in, feasibility_threads};
-use crate::perturb::{PerturbConfig, Perturbed};
-use crate::policies;
+use crate::perturb::PerturbConfig;
+use crate::policies::{self, BenchKind};
 use crate::stats::{self, Interval, Z95};
 
 /// How far below `d_s` E5's goal lets a clearance go, m.
@@ -390,15 +390,26 @@ pub struct BenchmarkReport {
 /// # Errors
 /// [`Error::InvalidConfig`] for no sets or episodes; the generator's errors.
 pub fn family_episodes(description: &RobotDescription, config: &BenchmarkConfig) -> Result<(EpisodeSet, Vec<u64>)> {
+    family_episodes_for::<Planar>(description, config)
+}
+
+/// [`family_episodes`] for a robot of any kind (its geometry from its own settings).
+///
+/// # Errors
+/// As [`family_episodes`].
+pub fn family_episodes_for<K: BenchKind>(
+    description: &K::Description,
+    config: &BenchmarkConfig,
+) -> Result<(EpisodeSet<K>, Vec<u64>)> {
     if config.sets == 0 || config.episodes_per_set == 0 {
         return Err(Error::InvalidConfig { message: "a benchmark needs at least one set of one episode".into() });
     }
-    let robot = FreeFloatingRobot::new(description.clone())?;
-    let geometry = RobotGeometry::new(GeometryConfig::default())?;
+    let robot = K::robot(description)?;
+    let geometry = K::geometry(&robot, &K::geometry_config(description))?;
     let seeds = (0..config.sets).map(|k| config.family.seed(k)).collect::<Result<Vec<_>>>()?;
-    let mut all: Option<EpisodeSet> = None;
+    let mut all: Option<EpisodeSet<K>> = None;
     for &seed in &seeds {
-        let set = generate(&robot, &geometry, config.distribution, config.episodes_per_set, config.obstacles, seed)?;
+        let set = K::episodes(&robot, &geometry, config.distribution, config.episodes_per_set, config.obstacles, seed)?;
         match &mut all {
             None => all = Some(set),
             Some(all) => {
@@ -418,10 +429,10 @@ pub fn family_episodes(description: &RobotDescription, config: &BenchmarkConfig)
 ///
 /// # Errors
 /// Errors of the simulator or the policy.
-pub fn latency(
-    description: &RobotDescription,
-    set: &EpisodeSet,
-    policy: &mut dyn NullSpacePolicy,
+pub fn latency<K: RobotKind>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
+    policy: &mut dyn NullSpacePolicy<K>,
     steps: usize,
     episodes: usize,
     delta: Real,
@@ -449,7 +460,13 @@ pub fn latency(
     })
 }
 
-fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency: Latency) -> PolicyRow {
+fn row(
+    name: &str,
+    evaluation: &Evaluation,
+    (sets, per_set): (usize, usize),
+    safe: Real,
+    latency: Latency,
+) -> PolicyRow {
     let feasible = evaluation.oracle_feasible;
     let within = evaluation.outcomes.iter().filter(|o| o.success && o.feasible == Some(true)).count();
     let mut share = stats::wilson(within, feasible, Z95);
@@ -464,11 +481,7 @@ fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency
         timeouts: evaluation.timeouts,
         successes_beyond_oracle: evaluation.successes_beyond_oracle,
         feasible_missed: feasible - within,
-        clearance_kept: evaluation
-            .outcomes
-            .iter()
-            .filter(|o| o.min_clearance >= GeometryConfig::default().safe_distance - CLEARANCE_MARGIN)
-            .count(),
+        clearance_kept: evaluation.outcomes.iter().filter(|o| o.min_clearance >= safe - CLEARANCE_MARGIN).count(),
         time_below_safe_mean: evaluation.outcomes.iter().map(|o| o.time_below_safe).sum::<Real>()
             / evaluation.outcomes.len().max(1) as Real,
         success_rate: stats::wilson(evaluation.successes, evaluation.episodes, Z95),
@@ -483,24 +496,24 @@ fn row(name: &str, evaluation: &Evaluation, sets: usize, per_set: usize, latency
 }
 
 /// The policy called `name`, behind the benchmark's perturbation if it has one.
-fn named(name: &str, joints: usize, config: &BenchmarkConfig) -> Result<Box<dyn NullSpacePolicy + Send>> {
-    let policy = policies::by_name(name, joints)?;
-    Ok(match config.perturb {
-        Some(p) if !p.is_identity() => Box::new(Perturbed::new(policy, p)?),
-        _ => policy,
-    })
+fn named<K: BenchKind>(
+    name: &str,
+    joints: usize,
+    config: &BenchmarkConfig,
+) -> Result<Box<dyn NullSpacePolicy<K> + Send>> {
+    K::policy(name, joints, config.perturb)
 }
 
 /// Evaluates the policy called `name` on `set` with one copy per thread.
-fn evaluate_named(
-    description: &RobotDescription,
-    set: &EpisodeSet,
+fn evaluate_named<K: BenchKind>(
+    description: &K::Description,
+    set: &EpisodeSet<K>,
     feasible: &[bool],
     name: &str,
     config: &BenchmarkConfig,
 ) -> Result<Evaluation> {
-    let joints = FreeFloatingRobot::new(description.clone())?.joints();
-    let copies = (0..config.threads.max(1)).map(|_| named(name, joints, config)).collect::<Result<Vec<_>>>()?;
+    let joints = K::joints(&K::robot(description)?);
+    let copies = (0..config.threads.max(1)).map(|_| named::<K>(name, joints, config)).collect::<Result<Vec<_>>>()?;
     evaluate_parallel_in(description, set, feasible, copies, config.steps, config.delta, |_, _| {})
 }
 
@@ -531,6 +544,21 @@ pub fn benchmark(
     config: &BenchmarkConfig,
     policy_names: &[String],
     run_groups: &[(String, Vec<String>)],
+    progress: impl FnMut(&str),
+) -> Result<BenchmarkReport> {
+    benchmark_for::<Planar>(description, config, policy_names, run_groups, progress)
+}
+
+/// [`benchmark`] for a robot of any kind: its episodes, its oracle and its policies by name
+/// ([`BenchKind`]), with the same tables and tests.
+///
+/// # Errors
+/// As [`benchmark`].
+pub fn benchmark_for<K: BenchKind>(
+    description: &K::Description,
+    config: &BenchmarkConfig,
+    policy_names: &[String],
+    run_groups: &[(String, Vec<String>)],
     mut progress: impl FnMut(&str),
 ) -> Result<BenchmarkReport> {
     if policy_names.is_empty() && run_groups.is_empty() {
@@ -554,14 +582,15 @@ pub fn benchmark(
         return Err(Error::InvalidConfig { message: "a group of runs needs at least one model folder".into() });
     }
     // Every name is checked before any work.
-    let joints = FreeFloatingRobot::new(description.clone())?.joints();
+    let joints = K::joints(&K::robot(description)?);
     for name in
         policy_names.iter().cloned().chain(run_groups.iter().flat_map(|(_, d)| d.iter().map(|d| format!("model:{d}"))))
     {
-        policies::by_name(&name, joints)?;
+        K::policy(&name, joints, None)?;
     }
+    let safe = K::geometry_config(description).safe_distance;
     progress("episodes");
-    let (set, seeds) = family_episodes(description, config)?;
+    let (set, seeds) = family_episodes_for::<K>(description, config)?;
     progress("oracle");
     let feasible = feasibility_threads(description, &set, config.steps, config.threads.max(1))?;
     let oracle_feasible = feasible.iter().filter(|f| **f).count();
@@ -569,9 +598,9 @@ pub fn benchmark(
     for name in policy_names {
         progress(name);
         let evaluation = evaluate_named(description, &set, &feasible, name, config)?;
-        let mut timed = named(name, joints, config)?;
-        let latency = latency(description, &set, &mut timed, config.steps, config.latency_episodes, config.delta)?;
-        rows.push(row(name, &evaluation, config.sets, config.episodes_per_set, latency));
+        let mut timed = named::<K>(name, joints, config)?;
+        let latency = latency(description, &set, &mut *timed, config.steps, config.latency_episodes, config.delta)?;
+        rows.push(row(name, &evaluation, (config.sets, config.episodes_per_set), safe, latency));
     }
     let mut comparisons = Vec::new();
     match &config.baseline {

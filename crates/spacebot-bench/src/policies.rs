@@ -78,10 +78,11 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 }
 
 /// The policies that run on a spatial robot so far (docs/architecture.md, "The robot seam").
-pub const SPATIAL_POLICIES: &[&str] = &["none", "gpm"];
+pub const SPATIAL_POLICIES: &[&str] = &["none", "gpm", "gpm-steepest", "gpm-steepest-min", "sweep"];
 
-/// A fresh policy of this name for a spatial robot with `joints` joints: `none` or `gpm` (the analytic
-/// gradient through the spatial point Jacobians).
+/// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
+/// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min` and `sweep` (the
+/// same code as the plane's, [`by_name`]).
 ///
 /// # Errors
 /// [`Error::InvalidConfig`] naming the spatial policies for any other name.
@@ -92,6 +93,13 @@ pub fn by_name_spatial(
     Ok(match name {
         "none" => Box::new(ZeroPolicy),
         "gpm" => Box::new(crate::gpm::Gpm::<spacebot_planner::kind::Spatial>::analytic(GpmConfig::default(), joints)),
+        "gpm-steepest" => {
+            Box::new(GpmSteepest::<spacebot_planner::kind::Spatial>::for_kind(Potential::Barrier, joints))
+        }
+        "gpm-steepest-min" => {
+            Box::new(GpmSteepest::<spacebot_planner::kind::Spatial>::for_kind(Potential::MinClearance, joints))
+        }
+        "sweep" => Box::new(Sweep::<spacebot_planner::kind::Spatial>::for_kind(SweepConfig::default(), joints)),
         other => {
             return Err(Error::InvalidConfig {
                 message: format!(
@@ -168,4 +176,85 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
             }
         }
     })
+}
+
+/// What the benchmark needs from a kind of robot beyond [`RobotKind`]: its episodes and its policies by
+/// name. Both kinds run the same benchmark ([`crate::benchmark::benchmark_for`]).
+pub trait BenchKind: spacebot_planner::kind::RobotKind {
+    /// The seeded episodes of `distribution` ([`spacebot_planner::episodes::generate`] in the plane,
+    /// which also draws `moving` and `e5-family`; [`spacebot_planner::episodes::generate_for`] in space).
+    ///
+    /// # Errors
+    /// The generator's errors.
+    fn episodes(
+        robot: &Self::Robot,
+        geometry: &Self::Geometry,
+        distribution: spacebot_planner::episodes::Distribution,
+        count: usize,
+        obstacles: usize,
+        seed: u64,
+    ) -> Result<spacebot_planner::episodes::EpisodeSet<Self>>;
+
+    /// A fresh policy of this name ([`by_name`], [`by_name_spatial`]), behind the benchmark's
+    /// perturbation if it has one.
+    ///
+    /// # Errors
+    /// An unknown name; a perturbation on a kind that has none.
+    fn policy(
+        name: &str,
+        joints: usize,
+        perturb: Option<crate::perturb::PerturbConfig>,
+    ) -> Result<Box<dyn NullSpacePolicy<Self> + Send>>;
+}
+
+impl BenchKind for spacebot_planner::kind::Planar {
+    fn episodes(
+        robot: &spacebot_dyn::FreeFloatingRobot,
+        geometry: &spacebot_geom::RobotGeometry,
+        distribution: spacebot_planner::episodes::Distribution,
+        count: usize,
+        obstacles: usize,
+        seed: u64,
+    ) -> Result<spacebot_planner::episodes::EpisodeSet> {
+        Ok(spacebot_planner::episodes::generate(robot, geometry, distribution, count, obstacles, seed)?)
+    }
+
+    fn policy(
+        name: &str,
+        joints: usize,
+        perturb: Option<crate::perturb::PerturbConfig>,
+    ) -> Result<Box<dyn NullSpacePolicy + Send>> {
+        let policy = by_name(name, joints)?;
+        Ok(match perturb {
+            Some(p) if !p.is_identity() => Box::new(crate::perturb::Perturbed::new(policy, p)?),
+            _ => policy,
+        })
+    }
+}
+
+impl BenchKind for spacebot_planner::kind::Spatial {
+    fn episodes(
+        robot: &spacebot_dyn::spatial::SpatialRobot,
+        geometry: &spacebot_geom::spatial::SpatialGeometry,
+        distribution: spacebot_planner::episodes::Distribution,
+        count: usize,
+        obstacles: usize,
+        seed: u64,
+    ) -> Result<spacebot_planner::episodes::EpisodeSet<Self>> {
+        Ok(spacebot_planner::episodes::generate_for::<Self>(robot, geometry, distribution, count, obstacles, seed)?)
+    }
+
+    fn policy(
+        name: &str,
+        joints: usize,
+        perturb: Option<crate::perturb::PerturbConfig>,
+    ) -> Result<Box<dyn NullSpacePolicy<Self> + Send>> {
+        if perturb.is_some_and(|p| !p.is_identity()) {
+            return Err(Error::InvalidConfig {
+                message: "the perturbations (--perturb) are the planar robot's; a spatial benchmark runs without"
+                    .into(),
+            });
+        }
+        by_name_spatial(name, joints)
+    }
 }

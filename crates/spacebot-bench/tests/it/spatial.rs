@@ -188,3 +188,54 @@ fn the_spatial_oracle_cannot_clear_what_the_pose_task_fixes_and_clears_a_link_th
     let refused = Oracle::<Spatial>::for_robot(&six, geometry, safe, config).err().unwrap().to_string();
     assert!(refused.contains('6'), "{refused}");
 }
+
+#[test]
+fn the_spatial_benchmark_runs_the_classical_methods_by_pure_null_motion_on_its_own_ceiling() {
+    use spacebot_bench::benchmark::{BenchmarkConfig, benchmark_for};
+    use spacebot_bench::{Distribution, Family, feasibility_threads, generate_for};
+    let description = spacebot7();
+    let robot = SpatialRobot::new(description.clone()).unwrap();
+    let geometry = SpatialGeometry::new(&robot).unwrap();
+    let config = BenchmarkConfig {
+        distribution: Distribution::NearStart,
+        family: Family::Development,
+        sets: 1,
+        episodes_per_set: 10,
+        threads: 2,
+        latency_episodes: 1,
+        ..BenchmarkConfig::default()
+    };
+    let names: Vec<String> = ["none", "gpm-steepest", "sweep"].map(String::from).to_vec();
+    let report = benchmark_for::<Spatial>(&description, &config, &names, &[], |_| {}).unwrap();
+    // The ceiling is the oracle's verdict on the same episodes, drawn by the spatial generator.
+    let set = generate_for::<Spatial>(&robot, &geometry, Distribution::NearStart, 10, 1, 0).unwrap();
+    let feasible = feasibility_threads(&description, &set, 600, 1).unwrap();
+    assert_eq!(report.oracle_feasible, feasible.iter().filter(|f| **f).count());
+    assert_eq!(report.episodes, 10);
+    let none = &report.policies[0];
+    assert_eq!((none.successes, none.collisions), (0, 0), "standing still clears nothing");
+    assert!(report.policies[1].successes > 0, "gpm-steepest cleared nothing");
+    // Every method moves the arm in the null space only: the end-effector's pose held on each episode.
+    let mut steepest = spacebot_bench::GpmSteepest::<Spatial>::for_kind(spacebot_bench::Potential::Barrier, 7);
+    for e in &set.episodes {
+        let centres: Vec<Vec3> = e.obstacles.iter().map(|o| Vec3::new(o[0], o[1], o[2])).collect();
+        let scenario = Scenario::<Spatial>::episode(description.clone(), e.state(), &centres, 600);
+        let mut sim = Simulator::new(scenario).unwrap();
+        let (outcome, _) = sim.run(&mut steepest).unwrap();
+        assert!(outcome.max_ee_error < 1e-6, "{}", outcome.max_ee_error);
+    }
+    // Bad requests are named.
+    let model = benchmark_for::<Spatial>(&description, &config, &["model:models/curriculum".into()], &[], |_| {});
+    assert!(model.unwrap_err().to_string().contains("spatial"));
+    let perturbed = BenchmarkConfig {
+        perturb: Some(spacebot_bench::perturb::PerturbConfig {
+            position_sigma: 0.0,
+            q_sigma: 0.0,
+            latency: 1,
+            seed: 0,
+        }),
+        ..config
+    };
+    let refused = benchmark_for::<Spatial>(&description, &perturbed, &names, &[], |_| {}).unwrap_err();
+    assert!(refused.to_string().contains("perturb"), "{refused}");
+}
