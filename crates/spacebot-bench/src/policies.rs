@@ -78,11 +78,12 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 }
 
 /// The policies that run on a spatial robot so far (docs/architecture.md, "The robot seam").
-pub const SPATIAL_POLICIES: &[&str] = &["none", "gpm", "gpm-steepest", "gpm-steepest-min", "sweep"];
+pub const SPATIAL_POLICIES: &[&str] =
+    &["none", "gpm", "gpm-steepest", "gpm-steepest-min", "sweep", "shield:NAME (any of these inside the shield)"];
 
 /// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
-/// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min` and `sweep` (the
-/// same code as the plane's, [`by_name`]).
+/// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`, and any
+/// of them as `shield:NAME` (the same code as the plane's, [`by_name`]).
 ///
 /// # Errors
 /// [`Error::InvalidConfig`] naming the spatial policies for any other name.
@@ -100,6 +101,13 @@ pub fn by_name_spatial(
             Box::new(GpmSteepest::<spacebot_planner::kind::Spatial>::for_kind(Potential::MinClearance, joints))
         }
         "sweep" => Box::new(Sweep::<spacebot_planner::kind::Spatial>::for_kind(SweepConfig::default(), joints)),
+        other if other.starts_with("shield:") => {
+            let inner = &other["shield:".len()..];
+            if inner.starts_with("shield:") {
+                return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
+            }
+            Box::new(Shield::for_kind(by_name_spatial(inner, joints)?, DEFAULT_FLOOR)?)
+        }
         other => {
             return Err(Error::InvalidConfig {
                 message: format!(

@@ -18,8 +18,8 @@
 use std::ops::ControlFlow;
 
 use spacebot_dyn::math::{JointVector, Real};
-use spacebot_dyn::{Command, Propagator, RobotState};
-use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_geom::GeometryConfig;
+use spacebot_planner::kind::{Planar, RobotKind, Target};
 use spacebot_planner::{NullSpacePolicy, Observation, StepModel};
 
 /// The default floor, m.
@@ -31,12 +31,12 @@ const TOLERANCE: Real = 1e-9;
 /// The scales of the proposed `phi_dot` the shield tries, in order.
 pub const CANDIDATE_SCALES: [Real; 5] = [1.0, 0.5, 0.25, 0.0, -0.5];
 
-/// A policy wrapped by the shield (named `shield:NAME`).
-pub struct Shield<P> {
+/// A policy wrapped by the shield (named `shield:NAME`), for a robot of any kind (planar by default).
+pub struct Shield<P, K: RobotKind = Planar> {
     inner: P,
     name: String,
     floor: Real,
-    lookahead: Option<Lookahead>,
+    lookahead: Option<Lookahead<K>>,
     proposed: JointVector,
     candidate: JointVector,
     interventions: usize,
@@ -44,18 +44,29 @@ pub struct Shield<P> {
 }
 
 /// The look-ahead's buffers, made at the first step (they need the robot).
-struct Lookahead {
-    propagator: Propagator,
-    geometry: RobotGeometry,
-    probe: RobotState,
+struct Lookahead<K: RobotKind> {
+    propagator: K::Propagator,
+    geometry: K::Geometry,
+    probe: K::State,
 }
 
 impl<P: NullSpacePolicy> Shield<P> {
-    /// Wraps `inner` with a clearance floor of `floor` m (for example [`DEFAULT_FLOOR`]).
+    /// Wraps a planar policy `inner` with a clearance floor of `floor` m (for example
+    /// [`DEFAULT_FLOOR`]).
     ///
     /// # Errors
     /// [`crate::Error::InvalidConfig`] for a floor that is not finite and `>= 0`.
     pub fn new(inner: P, floor: Real) -> crate::Result<Self> {
+        Self::for_kind(inner, floor)
+    }
+}
+
+impl<K: RobotKind, P: NullSpacePolicy<K>> Shield<P, K> {
+    /// Wraps a policy of any kind of robot ([`Shield::new`]).
+    ///
+    /// # Errors
+    /// As [`Shield::new`].
+    pub fn for_kind(inner: P, floor: Real) -> crate::Result<Self> {
         if !(floor.is_finite() && floor >= 0.0) {
             return Err(crate::Error::InvalidConfig {
                 message: format!("the shield's floor must be finite and >= 0 m, not {floor}"),
@@ -92,15 +103,16 @@ impl<P: NullSpacePolicy> Shield<P> {
     /// The smallest signed distance over the coming period's sub-steps under `phi_dot` (clipped as
     /// the simulator clips), m: negative in contact, so that of candidates that all collide the
     /// shallowest is chosen; `-inf` if the look-ahead fails (it is then never preferred).
-    fn predict(lookahead: &mut Lookahead, observation: &Observation<'_>, phi_dot: &JointVector) -> Real {
-        let StepModel { dt, x_des, xdot_des, .. } = observation.step;
+    fn predict(lookahead: &mut Lookahead<K>, observation: &Observation<'_, K>, phi_dot: &JointVector) -> Real {
+        let StepModel { dt, x_des, xdot_des, orientation, angular_velocity, .. } = observation.step;
+        let target = Target::<K> { position: x_des, velocity: xdot_des, orientation, angular_velocity };
         let Lookahead { propagator, geometry, probe } = lookahead;
-        probe.base = observation.state.base;
-        probe.q.copy_from(&observation.state.q);
+        K::copy_state(observation.state, probe);
+        let robot = observation.robot;
         let mut min = Real::INFINITY;
         let report =
-            propagator.step(observation.robot, probe, Command::NullSpace { x_des, xdot_des, phi_dot }, dt, |sub| {
-                match geometry.min_signed_distance(sub.frames, observation.obstacles) {
+            K::step(propagator, robot, probe, &target, phi_dot, dt, |_, frames| {
+                match K::min_signed_distance(geometry, robot, frames, observation.obstacles) {
                     Ok(d) => {
                         min = min.min(d);
                         ControlFlow::Continue(())
@@ -115,7 +127,7 @@ impl<P: NullSpacePolicy> Shield<P> {
     }
 }
 
-impl<P: NullSpacePolicy + Clone> Clone for Shield<P> {
+impl<K: RobotKind, P: NullSpacePolicy<K> + Clone> Clone for Shield<P, K> {
     /// A shield of the same floor around a copy of the policy (the look-ahead's buffers are made on
     /// first use).
     fn clone(&self) -> Self {
@@ -132,30 +144,30 @@ impl<P: NullSpacePolicy + Clone> Clone for Shield<P> {
     }
 }
 
-impl<P: NullSpacePolicy> NullSpacePolicy for Shield<P> {
+impl<K: RobotKind, P: NullSpacePolicy<K>> NullSpacePolicy<K> for Shield<P, K> {
     fn name(&self) -> &str {
         &self.name
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         self.inner.act(observation, phi_dot)?;
         self.steps += 1;
         let robot = observation.robot;
-        if self.lookahead.is_none() || self.proposed.len() != robot.joints() {
-            let geometry = RobotGeometry::new(GeometryConfig {
-                safe_distance: observation.safe_distance,
-                ..GeometryConfig::default()
-            })?;
+        let joints = K::joints(robot);
+        if self.lookahead.is_none() || self.proposed.len() != joints {
+            let settings = K::geometry_config(&observation.scenario.robot);
+            let geometry =
+                K::geometry(robot, &GeometryConfig { safe_distance: observation.safe_distance, ..settings })?;
             self.lookahead = Some(Lookahead {
-                propagator: Propagator::new(robot, observation.step.propagation),
+                propagator: K::propagator(robot, observation.step.propagation),
                 geometry,
                 probe: observation.state.clone(),
             });
-            self.proposed = JointVector::zeros(robot.joints());
-            self.candidate = JointVector::zeros(robot.joints());
+            self.proposed = JointVector::zeros(joints);
+            self.candidate = JointVector::zeros(joints);
         }
         let lookahead = self.lookahead.as_mut().expect("made above");
-        let now = observation.clearances.min_clearance();
+        let now = K::min_clearance(observation.clearances);
         let bound = observation.phi_max;
         if phi_dot.iter().any(|v| !v.is_finite()) {
             return Err(spacebot_planner::Error::Policy {

@@ -205,7 +205,7 @@ fn the_spatial_benchmark_runs_the_classical_methods_by_pure_null_motion_on_its_o
         latency_episodes: 1,
         ..BenchmarkConfig::default()
     };
-    let names: Vec<String> = ["none", "gpm-steepest", "sweep"].map(String::from).to_vec();
+    let names: Vec<String> = ["none", "gpm-steepest", "sweep", "shield:sweep"].map(String::from).to_vec();
     let report = benchmark_for::<Spatial>(&description, &config, &names, &[], |_| {}).unwrap();
     // The ceiling is the oracle's verdict on the same episodes, drawn by the spatial generator.
     let set = generate_for::<Spatial>(&robot, &geometry, Distribution::NearStart, 10, 1, 0).unwrap();
@@ -215,6 +215,10 @@ fn the_spatial_benchmark_runs_the_classical_methods_by_pure_null_motion_on_its_o
     let none = &report.policies[0];
     assert_eq!((none.successes, none.collisions), (0, 0), "standing still clears nothing");
     assert!(report.policies[1].successes > 0, "gpm-steepest cleared nothing");
+    // The shield's look-ahead is the spatial simulator's period: inside it nothing collides here.
+    let (sweep, shielded) = (&report.policies[2], &report.policies[3]);
+    assert_eq!(shielded.policy, "shield:sweep");
+    assert_eq!(shielded.collisions, 0, "sweep had {} collisions", sweep.collisions);
     // Every method moves the arm in the null space only: the end-effector's pose held on each episode.
     let mut steepest = spacebot_bench::GpmSteepest::<Spatial>::for_kind(spacebot_bench::Potential::Barrier, 7);
     for e in &set.episodes {
