@@ -30,6 +30,11 @@ def _decision_values(native) -> np.ndarray | None:
     return np.arange(native.decisions, dtype=np.float64)
 
 
+def _is_urdf(robot) -> bool:
+    """Whether ``robot`` names a spatial robot: a URDF file (its settings in the TOML file beside it)."""
+    return robot is not None and str(robot).lower().endswith(".urdf")
+
+
 def _dtype(dtype) -> np.dtype:
     """float32 (Gymnasium's and SB3's default) or float64, the two precisions the spaces take."""
     value = np.dtype(dtype)
@@ -58,7 +63,10 @@ class NullSpaceEnv(gymnasium.Env):
     obstacle. Keyword arguments choose the other states (``null-space-rates``, ``null-space-margins``,
     ``null-space-motion``), actions (``null-speed``, ``null-speed-discrete``), the action repeat, the
     reward terms (a dict of ``RewardConfig`` fields), the distribution (``free``, ``near-start``,
-    ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file).
+    ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file, or a
+    spatial robot's URDF file, whose settings file beside it says ``d_s``, the rate bound and the
+    ``near-start`` centre: its episodes are ``free`` and ``near-start``, its state has a 3-D ``p_i`` per
+    component, its full state's base is ``[x, y, z, qw, qx, qy, qz]``).
     ``tube_mm`` (at most 50) runs the episodes in the relaxed regime (SPEC section 11): the end-effector
     may leave its path by that much, success is relaxed success (back within 1 mm once clear) and
     leaving the tube ends the episode. Only ``action="relaxed-discrete"`` (``Discrete(15)``: three null
@@ -102,7 +110,14 @@ class NullSpaceEnv(gymnasium.Env):
             raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None, 'rgb_array')")
         self.render_mode = render_mode
         self.render_size = (1200, 560)
-        self._native = _native.NativeEnv(
+        spatial = _is_urdf(robot)
+        if spatial and render_mode is not None:
+            raise ValueError(
+                "render_mode='rgb_array' draws planar runs only; a spatial run's figure is "
+                "`cargo xtask simulate --robot`'s"
+            )
+        native = _native.NativeSpatialEnv if spatial else _native.NativeEnv
+        self._native = native(
             state=state,
             action=action,
             action_repeat=action_repeat,
@@ -207,6 +222,11 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
             raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None)")
         self.render_mode = None
         self._dtype = _dtype(kwargs.pop("dtype", np.float32))
+        if _is_urdf(kwargs.get("robot")):
+            raise ValueError(
+                "NullSpaceVectorEnv runs planar robots only so far; for a spatial robot (a URDF file) use "
+                "NullSpaceEnv(robot=...)"
+            )
         self._native = _native.NativeVectorEnv(num_envs, threads=threads, **kwargs)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self._native, self._dtype)

@@ -15,6 +15,7 @@ use spacebot_dyn::math::{JointVector, Real};
 use spacebot_dyn::spatial::{SpatialDynamics, SpatialJacobian, SpatialRobot, SpatialState};
 use spacebot_dyn::{FreeFloatingRobot, GeneralizedJacobian, RobotDescription, RobotState};
 use spacebot_planner::episodes::Distribution;
+use spacebot_planner::kind::Spatial;
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, StateKind, StateWriter};
 use spacebot_rl::{DistributionSource, EnvConfig, Environment, NullSpaceEnv, RewardConfig, VectorEnv};
 
@@ -306,205 +307,79 @@ fn bounds(env: &NullSpaceEnv<DistributionSource>) -> (Vec<Real>, Vec<Real>) {
     )
 }
 
-/// One null-space environment (the Rust `NullSpaceEnv`), stepped from Python.
-#[pyclass(name = "NativeEnv", module = "spacebot._native", unsendable)]
-struct PyEnv {
-    env: NullSpaceEnv<DistributionSource>,
-    observation: Vec<Real>,
-    action: Vec<Real>,
-    /// The last step's filter interventions and end-effector deviation (m).
-    last: (usize, Real),
+/// What the Python environment needs of a kind of robot beyond the environment's seam: its
+/// configuration from the constructor's settings, its observation bounds, the kind's parts of the full
+/// state, its scenario files, its oracle and its figure.
+trait PyKind: spacebot_rl::EnvKind
+where
+    DistributionSource: spacebot_rl::EpisodeSource<Self>,
+{
+    /// The configuration of the settings `planar` parsed (its robot the plane's) for `robot`.
+    fn config(robot: Option<&str>, planar: EnvConfig) -> PyResult<EnvConfig<Self>>;
+    /// The true bounds of the observation.
+    fn bounds(env: &NullSpaceEnv<DistributionSource, Self>) -> (Vec<Real>, Vec<Real>);
+    /// The base pose, the end-effector and its target, and the obstacles' centres into `out`.
+    fn state_into(env: &NullSpaceEnv<DistributionSource, Self>, out: &Bound<'_, PyDict>) -> PyResult<()>;
+    /// A scenario file (or, in the plane, a built-in name).
+    fn scenario(name: &str) -> PyResult<Scenario<Self>>;
+    /// The oracle's verdict on the static scene as it stands (none for a moving one).
+    fn oracle_feasible(env: &NullSpaceEnv<DistributionSource, Self>) -> PyResult<Option<bool>>;
+    /// `simulate`'s figure of the recorded run, RGB bytes.
+    fn render(env: &NullSpaceEnv<DistributionSource, Self>, width: u32, height: u32) -> PyResult<Vec<u8>>;
 }
 
-#[pymethods]
-impl PyEnv {
-    #[new]
-    #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0, filter=false))]
-    fn new(
-        state: &str,
-        action: &str,
-        action_repeat: usize,
-        max_steps: usize,
-        distribution: &str,
-        obstacles: usize,
-        reward: Option<&Bound<'_, PyDict>>,
-        robot: Option<&str>,
-        tube_mm: Real,
-        filter: bool,
-    ) -> PyResult<Self> {
-        let (config, source) = env_config(
-            state,
-            action,
-            action_repeat,
-            max_steps,
-            distribution,
-            obstacles,
-            reward,
-            robot,
-            tube_mm,
-            filter,
-        )?;
-        let env = NullSpaceEnv::new(config, source).map_err(err)?;
-        Ok(Self {
-            observation: vec![0.0; env.observation_len()],
-            action: vec![0.0; env.action_len()],
-            last: (0, 0.0),
-            env,
-        })
-    }
+/// Rows of points as a `rows x dim` array (`0 x dim` for none).
+fn points<'py>(py: Python<'py>, rows: Vec<Vec<Real>>, dim: usize) -> PyResult<Bound<'py, PyArray2<Real>>> {
+    if rows.is_empty() { Ok(PyArray2::zeros(py, [0, dim], false)) } else { PyArray2::from_vec2(py, &rows).map_err(err) }
+}
 
-    /// The number of decisions of a discrete action kind (0 for a continuous one).
-    #[getter]
-    fn decisions(&self) -> usize {
-        self.env.config().action.decisions()
-    }
-
-    /// The last step's periods in which the safety filter changed the command (0 without `filter`).
-    #[getter]
-    fn last_interventions(&self) -> usize {
-        self.last.0
-    }
-
-    /// The end-effector's deviation from its path after the last step, m.
-    #[getter]
-    fn last_deviation(&self) -> Real {
-        self.last.1
-    }
-
-    /// The observation length.
-    #[getter]
-    fn observation_len(&self) -> usize {
-        self.env.observation_len()
-    }
-
-    /// The action length.
-    #[getter]
-    fn action_len(&self) -> usize {
-        self.env.action_len()
-    }
-
-    /// The state kind's name.
-    #[getter]
-    fn state_kind(&self) -> &'static str {
-        self.env.config().state.name()
-    }
-
-    /// The action kind's name.
-    #[getter]
-    fn action_kind(&self) -> &'static str {
-        self.env.config().action.name()
-    }
-
-    /// The true bounds of the observation, `(low, high)` (infinite where no finite bound exists).
-    fn observation_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
-        let (low, high) = bounds(&self.env);
-        (PyArray1::from_vec(py, low), PyArray1::from_vec(py, high))
-    }
-
-    /// Starts the episode drawn from `seed` and returns its first observation.
-    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyArray1<Real>>> {
-        self.env.reset(seed, &mut self.observation).map_err(err)?;
-        Ok(PyArray1::from_slice(py, &self.observation))
-    }
-
-    /// Starts the scenario `scenario` (a built-in name such as `paper-dynamic`, or a scenario TOML file)
-    /// and returns its first observation.
-    fn reset_scenario<'py>(&mut self, py: Python<'py>, scenario: &str) -> PyResult<Bound<'py, PyArray1<Real>>> {
-        let scenario = Scenario::builtin_or_file(scenario).map_err(|e| err(format!("scenario `{scenario}`: {e}")))?;
-        self.env.reset_scenario(scenario, &mut self.observation).map_err(err)?;
-        Ok(PyArray1::from_slice(py, &self.observation))
-    }
-
-    /// One step: `(observation, reward, terminated, truncated, success, collision, min_clearance, steps,
-    /// clearances)`, the last every component's clearance (base, then each link).
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<Real>>, Real, bool, bool, bool, bool, Real, usize, Bound<'py, PyArray1<Real>>)>
-    {
-        let expected = self.action.len();
-        let wrong = |got: usize| err(format!("action has length {got}, expected {expected}"));
-        if let Ok(array) = action.extract::<PyReadonlyArray1<'py, Real>>() {
-            let slice = array.as_slice().map_err(err)?;
-            if slice.len() != expected {
-                return Err(wrong(slice.len()));
-            }
-            self.action.copy_from_slice(slice);
-        } else {
-            let values: Vec<Real> =
-                action.extract().map_err(|_| err(format!("action must be a sequence of {expected} numbers")))?;
-            if values.len() != expected {
-                return Err(wrong(values.len()));
-            }
-            self.action.copy_from_slice(&values);
+impl PyKind for spacebot_planner::kind::Planar {
+    fn config(robot: Option<&str>, mut planar: EnvConfig) -> PyResult<EnvConfig> {
+        if let Some(robot) = robot {
+            planar.robot = RobotDescription::builtin_or_file(robot).map_err(err)?;
         }
-        let t = self.env.step(&self.action, &mut self.observation).map_err(err)?;
-        self.last = (t.info.interventions, t.info.deviation);
-        Ok((
-            PyArray1::from_slice(py, &self.observation),
-            t.reward,
-            t.terminated,
-            t.truncated,
-            t.info.success,
-            t.info.collision,
-            t.info.min_clearance,
-            t.info.steps,
-            PyArray1::from_iter(py, self.env.simulator().clearances().components().iter().map(|c| c.clearance)),
-        ))
+        Ok(planar)
     }
 
-    /// Benchmark helper: steps the environment `steps` times in Rust with the fixed `action` (a new
-    /// episode, from seeds 0, 1, ..., whenever one ends; resets not timed) and returns the mean seconds
-    /// of one step, the Rust step that `step` wraps.
-    fn _bench_time_steps(&mut self, py: Python<'_>, steps: usize, action: Vec<Real>) -> PyResult<Real> {
-        finite("action", &action, self.action.len())?;
-        let (env, observation) = (&mut self.env, &mut self.observation);
-        py.detach(|| -> spacebot_rl::Result<Real> {
-            let mut seed = 0;
-            env.reset(seed, observation)?;
-            let mut stepping = std::time::Duration::ZERO;
-            for _ in 0..steps {
-                let started = std::time::Instant::now();
-                let t = env.step(&action, observation)?;
-                stepping += started.elapsed();
-                if t.terminated || t.truncated {
-                    seed += 1;
-                    env.reset(seed, observation)?;
-                }
-            }
-            Ok(stepping.as_secs_f64() / steps.max(1) as Real)
-        })
-        .map_err(err)
+    fn bounds(env: &NullSpaceEnv<DistributionSource>) -> (Vec<Real>, Vec<Real>) {
+        bounds(env)
     }
 
-    /// Records the run from the next reset on (`False`: stops and drops the record).
-    fn set_recording(&mut self, on: bool) {
-        self.env.set_recording(on);
+    fn state_into(env: &NullSpaceEnv<DistributionSource>, out: &Bound<'_, PyDict>) -> PyResult<()> {
+        let py = out.py();
+        let sim = env.simulator();
+        let o = sim.observation();
+        out.set_item("base", PyArray1::from_slice(py, o.state.base.as_slice()))?;
+        let ee = o.jacobian.frames().end_effector;
+        out.set_item("end_effector", PyArray1::from_slice(py, &[ee.x, ee.y]))?;
+        let target = sim.desired_position();
+        out.set_item("end_effector_target", PyArray1::from_slice(py, &[target.x, target.y]))?;
+        let centres = o.obstacles.iter().map(|d| vec![d.center.x, d.center.y]).collect();
+        out.set_item("obstacles", points(py, centres, 2)?)?;
+        Ok(())
     }
 
-    /// The episode so far while recording: `(columns, rows x columns array)`, the columns of
-    /// `cargo xtask simulate`'s CSV. None when not recording.
-    #[allow(clippy::type_complexity)]
-    fn trace<'py>(&self, py: Python<'py>) -> PyResult<Option<(Vec<String>, Bound<'py, PyArray2<Real>>)>> {
-        let Some(trace) = self.env.trace() else { return Ok(None) };
-        let rows: Vec<Vec<Real>> = (0..trace.rows()).map(|i| trace.row(i).to_vec()).collect();
-        let array = if rows.is_empty() {
-            PyArray2::zeros(py, [0, trace.columns().len()], false)
-        } else {
-            PyArray2::from_vec2(py, &rows).map_err(err)?
-        };
-        Ok(Some((trace.columns().to_vec(), array)))
+    fn scenario(name: &str) -> PyResult<Scenario> {
+        Scenario::builtin_or_file(name).map_err(|e| err(format!("scenario `{name}`: {e}")))
     }
 
-    /// The figure of `cargo xtask simulate` of the episode so far (recording must be on), `height x
-    /// width x 3` uint8 RGB.
-    fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let trace = self.env.trace().ok_or_else(|| err("rendering needs the recorded run (record=True)"))?;
-        let sim = self.env.simulator();
+    fn oracle_feasible(env: &NullSpaceEnv<DistributionSource>) -> PyResult<Option<bool>> {
+        let sim = env.simulator();
+        if sim.scenario().succeeds_at_end() {
+            return Ok(None);
+        }
+        let o = sim.observation();
+        let config = spacebot_bench::OracleConfig { steps: env.config().max_steps, ..Default::default() };
+        let mut oracle = spacebot_bench::Oracle::new(o.robot, *env.geometry(), config).map_err(err)?;
+        let verdict = oracle.decide(o.robot, o.state, o.obstacles).map_err(err)?;
+        Ok(Some(verdict.is_feasible()))
+    }
+
+    fn render(env: &NullSpaceEnv<DistributionSource>, width: u32, height: u32) -> PyResult<Vec<u8>> {
+        let trace = env.trace().ok_or_else(|| err("rendering needs the recorded run (record=True)"))?;
+        let sim = env.simulator();
         let scenario = sim.scenario();
-        let buffer = spacebot_plot::run_figure_rgb(
+        spacebot_plot::run_figure_rgb(
             trace,
             sim.robot(),
             scenario.obstacles.len(),
@@ -512,54 +387,347 @@ impl PyEnv {
             width,
             height,
         )
-        .map_err(err)?;
-        PyArray1::from_vec(py, buffer).reshape([height as usize, width as usize, 3])
+        .map_err(err)
+    }
+}
+
+impl PyKind for Spatial {
+    fn config(robot: Option<&str>, planar: EnvConfig) -> PyResult<EnvConfig<Spatial>> {
+        let path = robot.ok_or_else(|| err("a spatial environment needs robot=PATH.urdf"))?;
+        let description = spacebot_dyn::spatial::urdf::load_urdf(std::path::Path::new(path), None)
+            .map_err(|e| err(format!("robot `{path}`: {e}")))?;
+        let EnvConfig { max_steps, reward, state, action, action_repeat, delta, filter, .. } = planar;
+        Ok(EnvConfig { robot: description, max_steps, reward, state, action, action_repeat, delta, filter })
     }
 
-    /// The full state: time, base pose, joint angles and rates, end-effector and its target, obstacle
-    /// centres and radii, every component's clearance, `d_s`, `phi_max` and the step count.
-    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let sim = self.env.simulator();
+    fn bounds(env: &NullSpaceEnv<DistributionSource, Spatial>) -> (Vec<Real>, Vec<Real>) {
+        let robot = env.simulator().robot();
+        let scenario = env.simulator().scenario();
+        env.config().state.bounds_in(
+            3,
+            robot.q_min().as_slice(),
+            robot.q_max().as_slice(),
+            scenario.geometry.sensing_range,
+            scenario.geometry.safe_distance,
+        )
+    }
+
+    fn state_into(env: &NullSpaceEnv<DistributionSource, Spatial>, out: &Bound<'_, PyDict>) -> PyResult<()> {
+        let py = out.py();
+        let sim = env.simulator();
         let o = sim.observation();
-        let out = PyDict::new(py);
-        out.set_item("time", o.time)?;
-        out.set_item("steps", sim.steps())?;
-        out.set_item("base", PyArray1::from_slice(py, o.state.base.as_slice()))?;
-        out.set_item("q", PyArray1::from_slice(py, o.state.q.as_slice()))?;
-        out.set_item("qdot", PyArray1::from_slice(py, o.qdot.as_slice()))?;
-        let ee = o.jacobian.frames().end_effector;
-        out.set_item("end_effector", PyArray1::from_slice(py, &[ee.x, ee.y]))?;
-        let target = sim.desired_position();
-        out.set_item("end_effector_target", PyArray1::from_slice(py, &[target.x, target.y]))?;
-        let centres: Vec<Vec<Real>> = o.obstacles.iter().map(|d| vec![d.center.x, d.center.y]).collect();
-        let centres = if centres.is_empty() {
-            PyArray2::zeros(py, [0, 2], false)
-        } else {
-            PyArray2::from_vec2(py, &centres).map_err(err)?
-        };
-        out.set_item("obstacles", centres)?;
-        out.set_item("obstacle_radii", PyArray1::from_vec(py, o.obstacles.iter().map(|d| d.radius).collect()))?;
-        let clearances: Vec<Real> = o.clearances.components().iter().map(|c| c.clearance).collect();
-        out.set_item("clearances", PyArray1::from_vec(py, clearances))?;
-        out.set_item("safe_distance", o.safe_distance)?;
-        out.set_item("phi_max", o.phi_max)?;
-        out.set_item("scenario", &sim.scenario().name)?;
-        Ok(out)
+        let (t, r) = (o.state.base.translation.vector, o.state.base.rotation);
+        out.set_item("base", PyArray1::from_slice(py, &[t.x, t.y, t.z, r.w, r.i, r.j, r.k]))?;
+        let ee = o.jacobian.frames().end_effector_position();
+        out.set_item("end_effector", PyArray1::from_slice(py, ee.as_slice()))?;
+        out.set_item("end_effector_target", PyArray1::from_slice(py, sim.desired_position().as_slice()))?;
+        let centres = o.obstacles.iter().map(|d| d.center.as_slice().to_vec()).collect();
+        out.set_item("obstacles", points(py, centres, 3)?)?;
+        Ok(())
     }
 
-    /// The feasibility oracle's verdict on the episode as it stands now (a static scene: whether a
-    /// walk along the null-space curve clears every obstacle), or None for a moving scene.
-    fn oracle_feasible(&self) -> PyResult<Option<bool>> {
-        let sim = self.env.simulator();
+    fn scenario(name: &str) -> PyResult<Scenario<Spatial>> {
+        Scenario::<Spatial>::load_toml(name).map_err(|e| err(format!("scenario `{name}`: {e}")))
+    }
+
+    fn oracle_feasible(env: &NullSpaceEnv<DistributionSource, Spatial>) -> PyResult<Option<bool>> {
+        let sim = env.simulator();
         if sim.scenario().succeeds_at_end() {
             return Ok(None);
         }
         let o = sim.observation();
-        let config = spacebot_bench::OracleConfig { steps: self.env.config().max_steps, ..Default::default() };
-        let mut oracle = spacebot_bench::Oracle::new(o.robot, *self.env.geometry(), config).map_err(err)?;
+        let config = spacebot_bench::OracleConfig::for_robot::<Spatial>(&sim.scenario().robot, env.config().max_steps);
+        let mut oracle =
+            spacebot_bench::Oracle::<Spatial>::for_robot(o.robot, *env.geometry(), o.safe_distance, config)
+                .map_err(err)?;
         let verdict = oracle.decide(o.robot, o.state, o.obstacles).map_err(err)?;
         Ok(Some(verdict.is_feasible()))
     }
+
+    fn render(_env: &NullSpaceEnv<DistributionSource, Spatial>, _width: u32, _height: u32) -> PyResult<Vec<u8>> {
+        Err(err(
+            "render_mode='rgb_array' draws planar runs only; a spatial run's figure is `cargo xtask simulate --robot`'s",
+        ))
+    }
+}
+
+/// One null-space environment class over a kind of robot: `NativeEnv` (planar) and `NativeSpatialEnv`
+/// share every method; the kind's own parts are [`PyKind`]'s.
+macro_rules! env_class {
+    ($class:ident, $name:literal, $kind:ty, $doc:literal) => {
+        #[doc = $doc]
+        #[pyclass(name = $name, module = "spacebot._native", unsendable)]
+        struct $class {
+            env: NullSpaceEnv<DistributionSource, $kind>,
+            observation: Vec<Real>,
+            action: Vec<Real>,
+            /// The last step's filter interventions and end-effector deviation (m).
+            last: (usize, Real),
+        }
+
+        #[pymethods]
+        impl $class {
+            #[new]
+            #[pyo3(signature = (state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0, filter=false))]
+            fn new(
+                state: &str,
+                action: &str,
+                action_repeat: usize,
+                max_steps: usize,
+                distribution: &str,
+                obstacles: usize,
+                reward: Option<&Bound<'_, PyDict>>,
+                robot: Option<&str>,
+                tube_mm: Real,
+                filter: bool,
+            ) -> PyResult<Self> {
+                let (config, source) = env_config(
+                    state,
+                    action,
+                    action_repeat,
+                    max_steps,
+                    distribution,
+                    obstacles,
+                    reward,
+                    None,
+                    tube_mm,
+                    filter,
+                )?;
+                let config = <$kind as PyKind>::config(robot, config)?;
+                let env = NullSpaceEnv::new(config, source).map_err(err)?;
+                Ok(Self {
+                    observation: vec![0.0; env.observation_len()],
+                    action: vec![0.0; env.action_len()],
+                    last: (0, 0.0),
+                    env,
+                })
+            }
+
+            /// The number of decisions of a discrete action kind (0 for a continuous one).
+            #[getter]
+            fn decisions(&self) -> usize {
+                self.env.config().action.decisions()
+            }
+
+            /// The last step's periods in which the safety filter changed the command (0 without `filter`).
+            #[getter]
+            fn last_interventions(&self) -> usize {
+                self.last.0
+            }
+
+            /// The end-effector's deviation from its path after the last step, m.
+            #[getter]
+            fn last_deviation(&self) -> Real {
+                self.last.1
+            }
+
+            /// The observation length.
+            #[getter]
+            fn observation_len(&self) -> usize {
+                self.env.observation_len()
+            }
+
+            /// The action length.
+            #[getter]
+            fn action_len(&self) -> usize {
+                self.env.action_len()
+            }
+
+            /// The state kind's name.
+            #[getter]
+            fn state_kind(&self) -> &'static str {
+                self.env.config().state.name()
+            }
+
+            /// The action kind's name.
+            #[getter]
+            fn action_kind(&self) -> &'static str {
+                self.env.config().action.name()
+            }
+
+            /// The kind of robot (`planar`, `spatial`).
+            #[getter]
+            fn robot_kind(&self) -> &'static str {
+                <$kind as spacebot_planner::kind::RobotKind>::NAME
+            }
+
+            /// The true bounds of the observation, `(low, high)` (infinite where no finite bound exists).
+            fn observation_bounds<'py>(
+                &self,
+                py: Python<'py>,
+            ) -> (Bound<'py, PyArray1<Real>>, Bound<'py, PyArray1<Real>>) {
+                let (low, high) = <$kind as PyKind>::bounds(&self.env);
+                (PyArray1::from_vec(py, low), PyArray1::from_vec(py, high))
+            }
+
+            /// Starts the episode drawn from `seed` and returns its first observation.
+            fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Bound<'py, PyArray1<Real>>> {
+                self.env.reset(seed, &mut self.observation).map_err(err)?;
+                Ok(PyArray1::from_slice(py, &self.observation))
+            }
+
+            /// Starts the scenario `scenario` (a scenario TOML file; in the plane also a built-in name
+            /// such as `paper-dynamic`) and returns its first observation.
+            fn reset_scenario<'py>(
+                &mut self,
+                py: Python<'py>,
+                scenario: &str,
+            ) -> PyResult<Bound<'py, PyArray1<Real>>> {
+                let scenario = <$kind as PyKind>::scenario(scenario)?;
+                self.env.reset_scenario(scenario, &mut self.observation).map_err(err)?;
+                Ok(PyArray1::from_slice(py, &self.observation))
+            }
+
+            /// One step: `(observation, reward, terminated, truncated, success, collision, min_clearance,
+            /// steps, clearances)`, the last every component's clearance (base, then each link).
+            #[allow(clippy::type_complexity)]
+            fn step<'py>(
+                &mut self,
+                py: Python<'py>,
+                action: &Bound<'py, PyAny>,
+            ) -> PyResult<(
+                Bound<'py, PyArray1<Real>>,
+                Real,
+                bool,
+                bool,
+                bool,
+                bool,
+                Real,
+                usize,
+                Bound<'py, PyArray1<Real>>,
+            )> {
+                read_action(action, &mut self.action)?;
+                let t = self.env.step(&self.action, &mut self.observation).map_err(err)?;
+                self.last = (t.info.interventions, t.info.deviation);
+                let clearances = <$kind as spacebot_planner::kind::RobotKind>::component_clearances(
+                    self.env.simulator().clearances(),
+                );
+                Ok((
+                    PyArray1::from_slice(py, &self.observation),
+                    t.reward,
+                    t.terminated,
+                    t.truncated,
+                    t.info.success,
+                    t.info.collision,
+                    t.info.min_clearance,
+                    t.info.steps,
+                    PyArray1::from_iter(py, clearances),
+                ))
+            }
+
+            /// Benchmark helper: steps the environment `steps` times in Rust with the fixed `action` (a
+            /// new episode, from seeds 0, 1, ..., whenever one ends; resets not timed) and returns the
+            /// mean seconds of one step, the Rust step that `step` wraps.
+            fn _bench_time_steps(&mut self, py: Python<'_>, steps: usize, action: Vec<Real>) -> PyResult<Real> {
+                finite("action", &action, self.action.len())?;
+                let (env, observation) = (&mut self.env, &mut self.observation);
+                py.detach(|| -> spacebot_rl::Result<Real> {
+                    let mut seed = 0;
+                    env.reset(seed, observation)?;
+                    let mut stepping = std::time::Duration::ZERO;
+                    for _ in 0..steps {
+                        let started = std::time::Instant::now();
+                        let t = env.step(&action, observation)?;
+                        stepping += started.elapsed();
+                        if t.terminated || t.truncated {
+                            seed += 1;
+                            env.reset(seed, observation)?;
+                        }
+                    }
+                    Ok(stepping.as_secs_f64() / steps.max(1) as Real)
+                })
+                .map_err(err)
+            }
+
+            /// Records the run from the next reset on (`False`: stops and drops the record).
+            fn set_recording(&mut self, on: bool) {
+                self.env.set_recording(on);
+            }
+
+            /// The episode so far while recording: `(columns, rows x columns array)`, the columns of
+            /// `cargo xtask simulate`'s CSV. None when not recording.
+            #[allow(clippy::type_complexity)]
+            fn trace<'py>(&self, py: Python<'py>) -> PyResult<Option<(Vec<String>, Bound<'py, PyArray2<Real>>)>> {
+                let Some(trace) = self.env.trace() else { return Ok(None) };
+                let rows: Vec<Vec<Real>> = (0..trace.rows()).map(|i| trace.row(i).to_vec()).collect();
+                let array = if rows.is_empty() {
+                    PyArray2::zeros(py, [0, trace.columns().len()], false)
+                } else {
+                    PyArray2::from_vec2(py, &rows).map_err(err)?
+                };
+                Ok(Some((trace.columns().to_vec(), array)))
+            }
+
+            /// The figure of `cargo xtask simulate` of the episode so far (recording must be on),
+            /// `height x width x 3` uint8 RGB (planar robots).
+            fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyArray3<u8>>> {
+                let buffer = <$kind as PyKind>::render(&self.env, width, height)?;
+                PyArray1::from_vec(py, buffer).reshape([height as usize, width as usize, 3])
+            }
+
+            /// The full state: time, base pose (`[x, y, theta]`, or `[x, y, z, qw, qx, qy, qz]` in
+            /// space), joint angles and rates, end-effector and its target, obstacle centres and radii,
+            /// every component's clearance, `d_s`, `phi_max` and the step count.
+            fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                let sim = self.env.simulator();
+                let o = sim.observation();
+                let out = PyDict::new(py);
+                out.set_item("time", o.time)?;
+                out.set_item("steps", sim.steps())?;
+                out.set_item("q", PyArray1::from_slice(py, o.state.q.as_slice()))?;
+                out.set_item("qdot", PyArray1::from_slice(py, o.qdot.as_slice()))?;
+                <$kind as PyKind>::state_into(&self.env, &out)?;
+                out.set_item("obstacle_radii", PyArray1::from_vec(py, o.obstacles.iter().map(|d| d.radius).collect()))?;
+                let clearances: Vec<Real> =
+                    <$kind as spacebot_planner::kind::RobotKind>::component_clearances(o.clearances).collect();
+                out.set_item("clearances", PyArray1::from_vec(py, clearances))?;
+                out.set_item("safe_distance", o.safe_distance)?;
+                out.set_item("phi_max", o.phi_max)?;
+                out.set_item("scenario", &sim.scenario().name)?;
+                Ok(out)
+            }
+
+            /// The feasibility oracle's verdict on the episode as it stands now (a static scene: whether
+            /// a walk along the null-space curve clears every obstacle), or None for a moving scene.
+            fn oracle_feasible(&self) -> PyResult<Option<bool>> {
+                <$kind as PyKind>::oracle_feasible(&self.env)
+            }
+        }
+    };
+}
+
+env_class!(
+    PyEnv,
+    "NativeEnv",
+    spacebot_planner::kind::Planar,
+    "One null-space environment of a planar robot (the Rust `NullSpaceEnv`), stepped from Python."
+);
+env_class!(
+    PySpatialEnv,
+    "NativeSpatialEnv",
+    Spatial,
+    "One null-space environment of a spatial robot (`NullSpaceEnv<_, Spatial>`; `robot` a URDF file), stepped from Python."
+);
+
+/// Copies an action (a float64 array or a sequence of numbers) of `buffer`'s length into it.
+fn read_action(action: &Bound<'_, PyAny>, buffer: &mut [Real]) -> PyResult<()> {
+    let expected = buffer.len();
+    let wrong = |got: usize| err(format!("action has length {got}, expected {expected}"));
+    if let Ok(array) = action.extract::<PyReadonlyArray1<'_, Real>>() {
+        let slice = array.as_slice().map_err(err)?;
+        if slice.len() != expected {
+            return Err(wrong(slice.len()));
+        }
+        buffer.copy_from_slice(slice);
+    } else {
+        let values: Vec<Real> =
+            action.extract().map_err(|_| err(format!("action must be a sequence of {expected} numbers")))?;
+        if values.len() != expected {
+            return Err(wrong(values.len()));
+        }
+        buffer.copy_from_slice(&values);
+    }
+    Ok(())
 }
 
 /// `num_envs` environments stepped in Rust on `threads` threads with next-step autoreset.
@@ -1103,6 +1271,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SpacebotError", m.py().get_type::<SpacebotError>())?;
     m.add_class::<PyRobot>()?;
     m.add_class::<PyEnv>()?;
+    m.add_class::<PySpatialEnv>()?;
     m.add_class::<PyVectorEnv>()?;
     m.add_class::<PyModelPolicy>()?;
     m.add_class::<PyBaseline>()?;

@@ -103,3 +103,61 @@ def test_bad_arguments_name_the_problem(tmp_path):
         spacebot.Robot.from_urdf(str(bad))
     with pytest.raises(spacebot.SpacebotError, match="ee-link"):
         spacebot.Robot.from_urdf(str(ROOT / "robots" / "spacebot7.urdf"), ee_link="hand")
+
+
+SPACEBOT7 = str(ROOT / "robots" / "spacebot7.urdf")
+
+
+@pytest.mark.parametrize(
+    "state, action, distribution",
+    [("paper", "joint", "free"), ("null-space-margins", "null-speed", "near-start"), ("paper", "null-speed-discrete", "free")],
+)
+def test_the_spatial_environment_passes_gymnasiums_checker(state, action, distribution):
+    from gymnasium.utils.env_checker import check_env
+
+    env = spacebot.NullSpaceEnv(robot=SPACEBOT7, state=state, action=action, distribution=distribution, max_steps=40)
+    assert env.native.robot_kind == "spatial"
+    check_env(env, skip_render_check=True)
+
+
+def test_the_spatial_environment_passes_sb3s_checker():
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env
+
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(spacebot.NullSpaceEnv(robot=SPACEBOT7, max_steps=40))
+    assert sb3 is not None
+
+
+def test_a_spatial_episode_holds_the_pose_and_matches_the_oracle():
+    env = spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="near-start", oracle=True)
+    # Eq. (13) in space: q and q_dot (7 each) and a 3-D p_i for the base and each of the 7 links.
+    assert env.observation_space.shape == (7 + 7 + 3 * 8,)
+    observation, info = env.reset(seed=3)
+    assert env.observation_space.contains(observation)
+    assert isinstance(info["oracle_feasible"], bool)
+    state = env.full_state()
+    assert state["base"].shape == (7,) and state["obstacles"].shape == (1, 3)
+    assert state["clearances"].shape == (8,)
+    start = state["end_effector"].copy()
+    for _ in range(30):
+        observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert np.isfinite(reward)
+        if terminated or truncated:
+            break
+    # Pure null motion: the end-effector stays where it started (the held pose of the 6-D task).
+    assert np.linalg.norm(env.full_state()["end_effector"] - start) < 1e-6
+
+
+def test_spatial_requests_that_cannot_run_are_named():
+    with pytest.raises(spacebot.SpacebotError, match="moving"):
+        spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="moving").reset(seed=0)
+    with pytest.raises(ValueError, match="planar runs only"):
+        spacebot.NullSpaceEnv(robot=SPACEBOT7, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="planar robots only"):
+        spacebot.NullSpaceVectorEnv(num_envs=2, robot=SPACEBOT7)
+    with pytest.raises(spacebot.SpacebotError, match="missing.urdf"):
+        spacebot.NullSpaceEnv(robot="missing.urdf")

@@ -24,7 +24,7 @@ use spacebot_dyn::{FreeFloatingRobot, RobotDescription, RobotState};
 use spacebot_geom::RobotGeometry;
 use spacebot_planner::cbf::{CbfConfig, Filter, Method};
 use spacebot_planner::episodes::{Distribution, Episode};
-use spacebot_planner::kind::{Planar, Point, RobotKind, Spatial};
+use spacebot_planner::kind::{Coords, Planar, Point, RobotKind, Spatial};
 use spacebot_planner::{
     ActionKind, Interface, NullSpacePolicy, Observation, ObstacleMotion, Scenario, Simulator, StateKind, StateWriter,
     TaskSpec, Termination, Trace,
@@ -282,17 +282,14 @@ pub enum Start<K: RobotKind = Planar> {
     Scenario(Box<Scenario<K>>),
 }
 
-impl Start<Planar> {
-    /// The start of a planar episode for `robot` with `steps` control steps ([`Episode::scenario`] for a
+impl<K: RobotKind> Start<K> {
+    /// The start of an episode for `robot` with `steps` control steps ([`Episode::scenario`] for a
     /// moving one).
-    pub fn of_episode(episode: &Episode, robot: &RobotDescription, steps: usize) -> Self {
+    pub fn of_episode(episode: &Episode<K>, robot: &K::Description, steps: usize) -> Self {
         if episode.is_moving() {
             Start::Scenario(Box::new(episode.scenario(robot, steps)))
         } else {
-            Start::Hold {
-                state: episode.state(),
-                obstacles: episode.obstacles.iter().map(|o| Vec2::new(o[0], o[1])).collect(),
-            }
+            Start::Hold { state: episode.state(), obstacles: episode.obstacles.iter().map(Coords::point).collect() }
         }
     }
 }
@@ -403,6 +400,33 @@ impl EpisodeSource for DistributionSource {
     ) -> Result<Start> {
         let seed = rng.random::<u64>();
         let set = spacebot_planner::episodes::generate(robot, geometry, self.distribution, 1, self.obstacles, seed)?;
+        let episode = set.episodes.into_iter().next().ok_or_else(|| Error::InvalidConfig {
+            message: format!("the `{}` distribution gave no episode", self.distribution.name()),
+        })?;
+        Ok(Start::of_episode(&episode, description, steps))
+    }
+}
+
+/// A spatial robot's episodes: `free` and `near-start` ([`spacebot_planner::episodes::generate_for`]),
+/// each reset the one episode of a seed drawn from its RNG, as in the plane.
+impl EpisodeSource<Spatial> for DistributionSource {
+    fn draw(
+        &mut self,
+        description: &spacebot_dyn::spatial::SpatialDescription,
+        robot: &spacebot_dyn::spatial::SpatialRobot,
+        geometry: &spacebot_geom::spatial::SpatialGeometry,
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Start<Spatial>> {
+        let seed = rng.random::<u64>();
+        let set = spacebot_planner::episodes::generate_for::<Spatial>(
+            robot,
+            geometry,
+            self.distribution,
+            1,
+            self.obstacles,
+            seed,
+        )?;
         let episode = set.episodes.into_iter().next().ok_or_else(|| Error::InvalidConfig {
             message: format!("the `{}` distribution gave no episode", self.distribution.name()),
         })?;

@@ -99,3 +99,33 @@ fn what_the_spatial_environment_lacks_is_refused_by_name() {
     assert!(env.step(&[0.0; 6], &mut obs[..38]).is_err());
     let _ = JointVector::zeros(1);
 }
+
+#[test]
+fn a_spatial_environment_draws_its_episodes_from_the_spatial_distributions() {
+    use spacebot_planner::episodes::{Distribution, generate_for};
+    use spacebot_rl::DistributionSource;
+    let description = spacebot7();
+    let source = DistributionSource { distribution: Distribution::NearStart, obstacles: 2 };
+    let mut env: NullSpaceEnv<DistributionSource, Spatial> =
+        NullSpaceEnv::new(EnvConfig::<Spatial>::with_robot(description.clone()), source).unwrap();
+    let mut observation = vec![0.0; env.observation_len()];
+    env.reset(7, &mut observation).unwrap();
+    // The episode is the generator's for the seed the reset drew: the same start and obstacles.
+    let sim = env.simulator();
+    let robot = spacebot_dyn::spatial::SpatialRobot::new(description).unwrap();
+    let geometry = spacebot_geom::spatial::SpatialGeometry::new(&robot).unwrap();
+    assert_eq!(sim.scenario().obstacles.len(), 2);
+    let q = sim.observation().state.q.clone();
+    let centre = [0.0, 30.0, 0.0, 60.0, 0.0, 45.0, 0.0];
+    assert!(q.iter().zip(centre).all(|(v, c): (&f64, f64)| (v - c.to_radians()).abs() <= 45f64.to_radians() + 1e-12));
+    let clearances = sim.observation().clearances;
+    let safe = sim.scenario().geometry.safe_distance;
+    assert!(clearances.components()[1..].iter().any(|c| c.clearance > 0.0 && c.clearance < safe));
+    assert!(generate_for::<Spatial>(&robot, &geometry, Distribution::NearStart, 1, 2, 7).is_ok());
+    // `moving` has no spatial rule yet: the reset says so.
+    let moving = DistributionSource { distribution: Distribution::Moving, obstacles: 1 };
+    let mut env: NullSpaceEnv<DistributionSource, Spatial> =
+        NullSpaceEnv::new(EnvConfig::<Spatial>::with_robot(spacebot7()), moving).unwrap();
+    let refused = env.reset(0, &mut observation).unwrap_err().to_string();
+    assert!(refused.contains("moving"), "{refused}");
+}
