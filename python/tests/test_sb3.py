@@ -26,6 +26,6 @@ def test_sb3_check_env_and_a_short_sac_run():
     model.learn(total_timesteps=200)
     observation, _ = env.reset(seed=0)
     action, _ = model.predict(observation, deterministic=True)
-    assert env.action_space.contains(action.astype(np.float64))
+    assert env.action_space.contains(action)
     result = spacebot.evaluate(lambda o: model.predict(o, deterministic=True)[0], episodes=3, seed=0, threads=1)
     assert result["episodes"] == 3
