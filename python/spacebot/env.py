@@ -222,12 +222,8 @@ class NullSpaceVectorEnv(gymnasium.vector.VectorEnv):
             raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None)")
         self.render_mode = None
         self._dtype = _dtype(kwargs.pop("dtype", np.float32))
-        if _is_urdf(kwargs.get("robot")):
-            raise ValueError(
-                "NullSpaceVectorEnv runs planar robots only so far; for a spatial robot (a URDF file) use "
-                "NullSpaceEnv(robot=...)"
-            )
-        self._native = _native.NativeVectorEnv(num_envs, threads=threads, **kwargs)
+        native = _native.NativeSpatialVectorEnv if _is_urdf(kwargs.get("robot")) else _native.NativeVectorEnv
+        self._native = native(num_envs, threads=threads, **kwargs)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self._native, self._dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

@@ -730,15 +730,6 @@ fn read_action(action: &Bound<'_, PyAny>, buffer: &mut [Real]) -> PyResult<()> {
     Ok(())
 }
 
-/// `num_envs` environments stepped in Rust on `threads` threads with next-step autoreset.
-#[pyclass(name = "NativeVectorEnv", module = "spacebot._native")]
-struct PyVectorEnv {
-    vector: VectorEnv,
-    low: Vec<Real>,
-    high: Vec<Real>,
-    action_kind: ActionKind,
-}
-
 type VectorStep<'py> = (
     Bound<'py, PyArray2<Real>>,
     Bound<'py, PyArray1<Real>>,
@@ -747,7 +738,20 @@ type VectorStep<'py> = (
     Bound<'py, PyDict>,
 );
 
-impl PyVectorEnv {
+/// One vector environment class over a kind of robot: `NativeVectorEnv` (planar) and
+/// `NativeSpatialVectorEnv` share every method.
+macro_rules! vector_class {
+    ($class:ident, $name:literal, $kind:ty, $doc:literal) => {
+#[doc = $doc]
+#[pyclass(name = $name, module = "spacebot._native")]
+struct $class {
+    vector: VectorEnv<$kind>,
+    low: Vec<Real>,
+    high: Vec<Real>,
+    action_kind: ActionKind,
+}
+
+impl $class {
     fn outputs<'py>(&self, py: Python<'py>) -> PyResult<VectorStep<'py>> {
         let o = self.vector.outputs();
         let n = self.vector.len();
@@ -768,7 +772,7 @@ impl PyVectorEnv {
 }
 
 #[pymethods]
-impl PyVectorEnv {
+impl $class {
     #[new]
     #[pyo3(signature = (num_envs, threads=None, state="paper", action="joint", action_repeat=1, max_steps=600, distribution="free", obstacles=1, reward=None, robot=None, tube_mm=0.0, filter=false))]
     fn new(
@@ -793,12 +797,13 @@ impl PyVectorEnv {
             distribution,
             obstacles,
             reward,
-            robot,
+            None,
             tube_mm,
             filter,
         )?;
+        let config = <$kind as PyKind>::config(robot, config)?;
         let probe = NullSpaceEnv::new(config.clone(), source).map_err(err)?;
-        let (low, high) = bounds(&probe);
+        let (low, high) = <$kind as PyKind>::bounds(&probe);
         let threads = threads.unwrap_or_else(spacebot_bench::default_threads);
         let vector = VectorEnv::new(&config, source, num_envs, threads).map_err(err)?;
         Ok(Self { vector, low, high, action_kind: config.action })
@@ -868,6 +873,22 @@ impl PyVectorEnv {
         self.outputs(py)
     }
 }
+
+    };
+}
+
+vector_class!(
+    PyVectorEnv,
+    "NativeVectorEnv",
+    spacebot_planner::kind::Planar,
+    "`num_envs` planar environments stepped in Rust on `threads` threads with next-step autoreset."
+);
+vector_class!(
+    PySpatialVectorEnv,
+    "NativeSpatialVectorEnv",
+    Spatial,
+    "`num_envs` spatial environments (`robot` a URDF file) stepped in Rust on `threads` threads with next-step autoreset."
+);
 
 /// A deployed model (a single actor or an ensemble's median), as the CLI's `model:DIR`.
 #[pyclass(name = "ModelPolicy", module = "spacebot._native", unsendable)]
@@ -1273,6 +1294,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PySpatialEnv>()?;
     m.add_class::<PyVectorEnv>()?;
+    m.add_class::<PySpatialVectorEnv>()?;
     m.add_class::<PyModelPolicy>()?;
     m.add_class::<PyBaseline>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;

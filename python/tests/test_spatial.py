@@ -157,7 +157,28 @@ def test_spatial_requests_that_cannot_run_are_named():
         spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="moving").reset(seed=0)
     with pytest.raises(ValueError, match="planar runs only"):
         spacebot.NullSpaceEnv(robot=SPACEBOT7, render_mode="rgb_array")
-    with pytest.raises(ValueError, match="planar robots only"):
-        spacebot.NullSpaceVectorEnv(num_envs=2, robot=SPACEBOT7)
     with pytest.raises(spacebot.SpacebotError, match="missing.urdf"):
         spacebot.NullSpaceEnv(robot="missing.urdf")
+
+
+def test_the_spatial_vector_environment_autoresets_and_does_not_depend_on_threads():
+    runs = []
+    for threads, seed in [(1, 0), (2, 0), (2, 1)]:
+        v = spacebot.NullSpaceVectorEnv(num_envs=3, threads=threads, robot=SPACEBOT7, max_steps=5)
+        assert v.single_observation_space.shape == (38,) and v.single_action_space.shape == (7,)
+        observations, _ = v.reset(seed=seed)
+        assert v.observation_space.contains(observations)
+        rng = np.random.default_rng(0)
+        out = [observations]
+        ended = False
+        for _ in range(8):
+            observations, rewards, terminated, truncated, info = v.step(rng.uniform(-1, 1, size=(3, 7)))
+            out.append(observations)
+            if ended:
+                # The step after an end is the next episode's first: reward 0, both flags false.
+                assert info["reset"].all() and (rewards == 0).all() and not (terminated | truncated).any()
+                ended = False
+            ended = bool((terminated | truncated).all())
+        runs.append(np.stack(out))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])

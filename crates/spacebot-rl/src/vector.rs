@@ -18,7 +18,9 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use spacebot_dyn::math::Real;
 
-use crate::env::{DistributionSource, EnvConfig, Environment, NullSpaceEnv};
+use spacebot_planner::kind::Planar;
+
+use crate::env::{DistributionSource, EnvConfig, EnvKind, Environment, EpisodeSource, NullSpaceEnv};
 use crate::error::{Error, Result};
 
 /// What one call of [`VectorEnv::reset`] or [`VectorEnv::step`] gives, environment by environment
@@ -59,9 +61,12 @@ impl VectorOutputs {
 }
 
 /// One environment with its own episode RNG and the outputs of its last step.
-struct Slot {
+struct Slot<K: EnvKind>
+where
+    DistributionSource: EpisodeSource<K>,
+{
     index: usize,
-    env: NullSpaceEnv<DistributionSource>,
+    env: NullSpaceEnv<DistributionSource, K>,
     rng: StdRng,
     needs_reset: bool,
     observation: Vec<Real>,
@@ -77,8 +82,11 @@ enum Job {
     Stop,
 }
 
-struct Shared {
-    slots: Vec<Mutex<Slot>>,
+struct Shared<K: EnvKind>
+where
+    DistributionSource: EpisodeSource<K>,
+{
+    slots: Vec<Mutex<Slot<K>>>,
     actions: RwLock<Vec<Real>>,
     job: Mutex<Job>,
     /// Per thread, its home range of environments `[first, end)` and the next one to take: a thread
@@ -102,7 +110,10 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-impl Slot {
+impl<K: EnvKind> Slot<K>
+where
+    DistributionSource: EpisodeSource<K>,
+{
     fn run(&mut self, job: Job, actions: &[Real], action_len: usize) {
         let i = self.index;
         let result = match job {
@@ -132,7 +143,7 @@ impl Slot {
         self.env.reset(seed, &mut self.observation)?;
         self.needs_reset = false;
         self.transition = None;
-        self.min_clearance = self.env.simulator().clearances().min_clearance();
+        self.min_clearance = K::min_clearance(self.env.simulator().clearances());
         Ok(())
     }
 }
@@ -140,7 +151,10 @@ impl Slot {
 /// Runs the current job for thread `t`: the environments of its home range one after another, then
 /// any left in the other threads' ranges (an environment stays on its home thread, and its data in
 /// that core's cache, unless its thread falls behind).
-fn take_and_run(shared: &Shared, job: Job, action_len: usize, t: usize) {
+fn take_and_run<K: EnvKind>(shared: &Shared<K>, job: Job, action_len: usize, t: usize)
+where
+    DistributionSource: EpisodeSource<K>,
+{
     let actions = shared.actions.read().unwrap_or_else(std::sync::PoisonError::into_inner);
     let threads = shared.ranges.len();
     for c in (t..threads).chain(0..t) {
@@ -162,8 +176,11 @@ pub const MAX_ENVS: usize = 65_536;
 /// `len` null-space environments of one configuration and episode distribution, stepped on `threads`
 /// threads with Gymnasium's next-step autoreset. Environment `i` of a reset with seed `s` draws its
 /// episodes from the RNG of seed `s + i`, so the outcomes do not depend on the thread count.
-pub struct VectorEnv {
-    shared: Arc<Shared>,
+pub struct VectorEnv<K: EnvKind = Planar>
+where
+    DistributionSource: EpisodeSource<K>,
+{
+    shared: Arc<Shared<K>>,
     workers: Vec<JoinHandle<()>>,
     outputs: VectorOutputs,
     len: usize,
@@ -172,13 +189,17 @@ pub struct VectorEnv {
     reset_once: bool,
 }
 
-impl VectorEnv {
+impl<K: EnvKind> VectorEnv<K>
+where
+    DistributionSource: EpisodeSource<K>,
+{
     /// `len` environments of `config` drawing from `source`, stepped on `threads` threads (at most
-    /// `len`; 1 steps them all on the calling thread).
+    /// `len`; 1 steps them all on the calling thread). A spatial robot's (`K = Spatial`) draws the
+    /// spatial distributions.
     ///
     /// # Errors
     /// [`Error::InvalidConfig`] for `len` or `threads` of 0, and the environment's errors.
-    pub fn new(config: &EnvConfig, source: DistributionSource, len: usize, threads: usize) -> Result<Self> {
+    pub fn new(config: &EnvConfig<K>, source: DistributionSource, len: usize, threads: usize) -> Result<Self> {
         if len > MAX_ENVS {
             return Err(Error::InvalidConfig {
                 message: format!(
@@ -357,14 +378,20 @@ impl VectorEnv {
 }
 
 /// Starts the job set in `shared.job` on every worker.
-fn release(shared: &Shared) {
+fn release<K: EnvKind>(shared: &Shared<K>)
+where
+    DistributionSource: EpisodeSource<K>,
+{
     shared.generation.fetch_add(1, Ordering::AcqRel);
     // Under the lock, so that a worker between its last look and its sleep cannot miss the change.
     let _guard = lock(&shared.sleep);
     shared.wake.notify_all();
 }
 
-fn worker(shared: &Shared, action_len: usize, t: usize) {
+fn worker<K: EnvKind>(shared: &Shared<K>, action_len: usize, t: usize)
+where
+    DistributionSource: EpisodeSource<K>,
+{
     let mut seen = 0;
     loop {
         let mut spins = 0;
@@ -394,7 +421,10 @@ fn worker(shared: &Shared, action_len: usize, t: usize) {
     }
 }
 
-impl Drop for VectorEnv {
+impl<K: EnvKind> Drop for VectorEnv<K>
+where
+    DistributionSource: EpisodeSource<K>,
+{
     fn drop(&mut self) {
         if self.workers.is_empty() {
             return;
