@@ -82,8 +82,7 @@ pub struct EpisodeSet<K: RobotKind = Planar> {
     pub rejections: Rejections,
 }
 
-/// The paper's initial configuration `q_m0 = [-45, -90, 45]` deg, the centre of `near-start`.
-pub const Q_M0_DEG: [Real; 3] = [-45.0, -90.0, 45.0];
+pub use crate::planar_rules::Q_M0_DEG;
 
 /// Places `count` obstacles around the arm of `frames` by the obstacle rule of SPEC section 8: each
 /// uniform in the bounding box of the arm's joints and end-effector grown by `d_s + r_o`, accepted when

@@ -484,7 +484,7 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     /// # Errors
     /// The model's errors for a state or frames of another robot.
     fn update_frames(robot: &Self::Robot, state: &Self::State, frames: &mut Self::Frames) -> Result<()>;
-    /// The base pose of every generated episode: the plane's [`crate::episode::BASE`], the origin with
+    /// The base pose of every generated episode: the plane's [`crate::planar_rules::BASE`], the origin with
     /// the world's axes in space.
     fn episode_base(description: &Self::Description) -> Self::BasePose;
     /// The numbers of a base pose, as a file writes them.
@@ -767,7 +767,7 @@ impl RobotKind for Planar {
     }
 
     fn episode_base(_description: &RobotDescription) -> [Real; 3] {
-        crate::episode::BASE
+        crate::planar_rules::BASE
     }
     fn base_values(base: &[Real; 3]) -> &[Real] {
         base
@@ -776,10 +776,10 @@ impl RobotKind for Planar {
         RobotState::new(nalgebra::Vector3::new(base[0], base[1], base[2]), JointVector::from_column_slice(q))
     }
     fn near_start_centre(_description: &RobotDescription, joints: usize) -> Result<Vec<Real>> {
-        Ok((0..joints).map(|j| crate::episodes::Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians()).collect())
+        Ok((0..joints).map(|j| crate::planar_rules::Q_M0_DEG.get(j).copied().unwrap_or(0.0).to_radians()).collect())
     }
     fn self_intersects(_robot: &FreeFloatingRobot, geometry: &RobotGeometry, frames: &Frames) -> Result<bool> {
-        Ok(crate::episode::self_intersects(frames, geometry.config().base_half_size))
+        Ok(crate::planar_rules::self_intersects(frames, geometry.config().base_half_size))
     }
     fn arm_box(frames: &Frames) -> (Vec2, Vec2) {
         let mut lo = frames.end_effector;

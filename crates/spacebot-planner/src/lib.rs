@@ -23,6 +23,7 @@ pub mod interface;
 pub mod kind;
 pub mod lspb;
 pub mod moving;
+pub mod planar_rules;
 pub mod policy;
 pub mod relaxed;
 pub mod scenario;

@@ -82,7 +82,7 @@ fn spatial_episodes_obey_their_rules_by_an_independent_distance() {
         .collect();
     // The rule checks most pairs; on spacebot7 the capsules two bodies apart across a 5 cm body overlap
     // at home and are skipped (links 2 and 4, 4 and 6).
-    assert!(checked.len() >= 15, "{checked:?}");
+    assert_eq!(checked.len(), 19, "{checked:?}");
     assert!(!checked.contains(&(2, 4)) && !checked.contains(&(4, 6)), "{checked:?}");
     let centre: Vec<Real> = settings.q_m0_deg.clone().unwrap().iter().map(|v| v.to_radians()).collect();
     for (distribution, obstacles) in [(Distribution::Free, 1), (Distribution::NearStart, 2)] {
