@@ -210,8 +210,14 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
     refused(&["simulate", "--robot", urdf, "--out", out], &["--scenario", "spatial"]);
     refused(&["simulate", "--robot", "no/such.urdf", "--scenario", scenario, "--out", out], &["no/such.urdf"]);
     refused(
-        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "sweep", "--out", out],
-        &["sweep", "gpm"],
+        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "clairvoyant", "--out", out],
+        &["clairvoyant", "gpm-steepest"],
+    );
+    // The spatial episodes are `free` and `near-start`; the planar-only methods are named.
+    refused(&["evaluate", "--robot", urdf, "--distribution", "moving", "--episodes", "2"], &["moving", "planar"]);
+    refused(
+        &["benchmark", "--robot", urdf, "--policies", "cbf", "--sets", "1", "--episodes", "2", "--out", out],
+        &["cbf", "spatial"],
     );
     // A planar scenario file is not a spatial one: its base has two coordinates.
     let planar = dir.join("planar.toml");
