@@ -251,7 +251,7 @@ fn spatial_kinematics<'py>(
 }
 
 /// The settings every environment constructor takes, parsed once.
-fn env_config(
+fn env_config<K: PyKind>(
     state: &str,
     action: &str,
     action_repeat: usize,
@@ -262,8 +262,12 @@ fn env_config(
     robot: Option<&str>,
     tube_mm: Real,
     filter: bool,
-) -> PyResult<(EnvConfig, DistributionSource)> {
-    let mut config = EnvConfig {
+) -> PyResult<(EnvConfig<K>, DistributionSource)>
+where
+    DistributionSource: spacebot_rl::EpisodeSource<K>,
+{
+    // The settings on the plane's configuration; the kind's robot then replaces its robot.
+    let mut config: EnvConfig = EnvConfig {
         state: StateKind::from_name(state).map_err(err)?,
         action: ActionKind::from_name(action).map_err(err)?,
         action_repeat,
@@ -274,9 +278,6 @@ fn env_config(
         filter,
         ..EnvConfig::default()
     };
-    if let Some(robot) = robot {
-        config.robot = RobotDescription::builtin_or_file(robot).map_err(err)?;
-    }
     if let Some(reward) = reward {
         let mut map = serde_json::Map::new();
         for (key, value) in reward.iter() {
@@ -293,7 +294,7 @@ fn env_config(
     let source = DistributionSource { distribution: Distribution::from_name(distribution).map_err(err)?, obstacles };
     // Built once here so that a bad setting fails at construction, not at the first reset.
     spacebot_planner::check_count("obstacles", obstacles, spacebot_planner::MAX_OBSTACLES).map_err(err)?;
-    Ok((config, source))
+    Ok((K::config(robot, config)?, source))
 }
 
 /// The observation bounds of a configuration.
@@ -481,7 +482,7 @@ macro_rules! env_class {
                 tube_mm: Real,
                 filter: bool,
             ) -> PyResult<Self> {
-                let (config, source) = env_config(
+                let (config, source) = env_config::<$kind>(
                     state,
                     action,
                     action_repeat,
@@ -489,11 +490,10 @@ macro_rules! env_class {
                     distribution,
                     obstacles,
                     reward,
-                    None,
+                    robot,
                     tube_mm,
                     filter,
                 )?;
-                let config = <$kind as PyKind>::config(robot, config)?;
                 let env = NullSpaceEnv::new(config, source).map_err(err)?;
                 Ok(Self {
                     observation: vec![0.0; env.observation_len()],
@@ -789,7 +789,7 @@ impl $class {
         tube_mm: Real,
         filter: bool,
     ) -> PyResult<Self> {
-        let (config, source) = env_config(
+        let (config, source) = env_config::<$kind>(
             state,
             action,
             action_repeat,
@@ -797,11 +797,10 @@ impl $class {
             distribution,
             obstacles,
             reward,
-            None,
+            robot,
             tube_mm,
             filter,
         )?;
-        let config = <$kind as PyKind>::config(robot, config)?;
         let probe = NullSpaceEnv::new(config.clone(), source).map_err(err)?;
         let (low, high) = <$kind as PyKind>::bounds(&probe);
         let threads = threads.unwrap_or_else(spacebot_bench::default_threads);

@@ -80,52 +80,36 @@ pub trait Point:
     }
 }
 
-impl Point for Vec2 {
-    const DIM: usize = 2;
-    fn origin() -> Self {
-        Vec2::zeros()
-    }
-    fn length(&self) -> Real {
-        self.norm()
-    }
-    fn length_squared(&self) -> Real {
-        self.norm_squared()
-    }
-    fn dot(&self, other: &Self) -> Real {
-        nalgebra::Matrix::dot(self, other)
-    }
-    fn coords(&self) -> &[Real] {
-        self.as_slice()
-    }
-    fn from_fn(mut f: impl FnMut(usize) -> Real) -> Self {
-        let x = f(0);
-        Vec2::new(x, f(1))
-    }
+/// [`Point`] for a nalgebra vector of `$dim` coordinates: each operation nalgebra's own.
+macro_rules! point_impl {
+    ($t:ty, $dim:literal) => {
+        impl Point for $t {
+            const DIM: usize = $dim;
+            fn origin() -> Self {
+                <$t>::zeros()
+            }
+            fn length(&self) -> Real {
+                self.norm()
+            }
+            fn length_squared(&self) -> Real {
+                self.norm_squared()
+            }
+            fn dot(&self, other: &Self) -> Real {
+                nalgebra::Matrix::dot(self, other)
+            }
+            fn coords(&self) -> &[Real] {
+                self.as_slice()
+            }
+            fn from_fn(f: impl FnMut(usize) -> Real) -> Self {
+                // In order: `from_iterator` takes the coordinates one after another.
+                <$t>::from_iterator((0..$dim).map(f))
+            }
+        }
+    };
 }
 
-impl Point for Vec3 {
-    const DIM: usize = 3;
-    fn origin() -> Self {
-        Vec3::zeros()
-    }
-    fn length(&self) -> Real {
-        self.norm()
-    }
-    fn length_squared(&self) -> Real {
-        self.norm_squared()
-    }
-    fn dot(&self, other: &Self) -> Real {
-        nalgebra::Matrix::dot(self, other)
-    }
-    fn coords(&self) -> &[Real] {
-        self.as_slice()
-    }
-    fn from_fn(mut f: impl FnMut(usize) -> Real) -> Self {
-        let x = f(0);
-        let y = f(1);
-        Vec3::new(x, y, f(2))
-    }
-}
+point_impl!(Vec2, 2);
+point_impl!(Vec3, 3);
 
 /// A point as files write it: `[x, y]` or `[x, y, z]` in m, read with its length checked.
 pub trait Coords: Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync + 'static {
@@ -139,31 +123,26 @@ pub trait Coords: Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send
     fn from_slice(values: &[Real]) -> Option<Self>;
 }
 
-impl Coords for [Real; 2] {
-    type Point = Vec2;
-    fn point(&self) -> Vec2 {
-        Vec2::new(self[0], self[1])
-    }
-    fn from_point(p: Vec2) -> Self {
-        [p.x, p.y]
-    }
-    fn from_slice(values: &[Real]) -> Option<Self> {
-        values.try_into().ok()
-    }
+/// [`Coords`] for `[Real; $dim]` written from the point `$p`.
+macro_rules! coords_impl {
+    ($dim:literal, $p:ty) => {
+        impl Coords for [Real; $dim] {
+            type Point = $p;
+            fn point(&self) -> $p {
+                <$p>::from_column_slice(self)
+            }
+            fn from_point(p: $p) -> Self {
+                p.into()
+            }
+            fn from_slice(values: &[Real]) -> Option<Self> {
+                values.try_into().ok()
+            }
+        }
+    };
 }
 
-impl Coords for [Real; 3] {
-    type Point = Vec3;
-    fn point(&self) -> Vec3 {
-        Vec3::new(self[0], self[1], self[2])
-    }
-    fn from_point(p: Vec3) -> Self {
-        [p.x, p.y, p.z]
-    }
-    fn from_slice(values: &[Real]) -> Option<Self> {
-        values.try_into().ok()
-    }
-}
+coords_impl!(2, Vec2);
+coords_impl!(3, Vec3);
 
 /// [`Coords`] read from files with their length checked, as [`spacebot_dyn::math::exact_array`]. Use as
 /// `#[serde(deserialize_with = "crate::kind::exact_coords")]`.
