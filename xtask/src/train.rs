@@ -6,7 +6,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use spacebot_rl::{Strategy, TrainConfig, Trainer};
+use spacebot_planner::kind::{Planar, Spatial};
+use spacebot_rl::{Checkpoint, Strategy, TrainConfig, TrainKind, Trainer};
 
 /// Arguments of `cargo xtask train`.
 #[derive(clap::Args)]
@@ -32,6 +33,10 @@ pub struct TrainArgs {
     /// Seed of everything.
     #[arg(long)]
     seed: Option<u64>,
+    /// Train on this spatial robot (a URDF file, its settings in the TOML file beside it) instead of
+    /// the planar paper robot; the configuration's `robot` key says the same.
+    #[arg(long)]
+    robot: Option<PathBuf>,
     /// A TrainConfig TOML file (missing keys take the paper's values).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -73,6 +78,10 @@ impl TrainArgs {
         if let Some(seed) = self.seed {
             differs("--seed", seed.to_string(), saved.seed.to_string());
         }
+        if let Some(robot) = &self.robot {
+            let kept = saved.robot.clone().unwrap_or_else(|| "the planar paper robot".into());
+            differs("--robot", robot.display().to_string(), kept);
+        }
         if let Some(path) = &self.config {
             let given = TrainConfig::load(path).with_context(|| format!("reading {}", path.display()))?;
             let given = TrainConfig { epochs: saved.epochs, ..given };
@@ -100,35 +109,10 @@ pub fn git_revision() -> String {
 }
 
 pub fn train(args: &TrainArgs) -> Result<()> {
-    let revision = git_revision();
-    let (mut trainer, out) = match &args.resume {
+    match &args.resume {
         Some(dir) => {
-            let mut t = Trainer::resume(dir).with_context(|| format!("resuming from {}", dir.display()))?;
-            let conflicts = args.conflicts(t.config())?;
-            if !conflicts.is_empty() {
-                bail!(
-                    "--resume {} continues the run as it was configured; these options conflict with it: {}",
-                    dir.display(),
-                    conflicts.join("; ")
-                );
-            }
-            if let Some(e) = args.epochs {
-                let done = t.progress().epochs_done;
-                if e < done.max(1) {
-                    bail!("--epochs {e} is below the {done} epochs the run has done (raise it to extend the run)");
-                }
-                t.set_epochs(e);
-            }
-            let out = args.out.clone().unwrap_or_else(|| dir.clone());
-            let same = |a: &std::path::Path, b: &std::path::Path| {
-                a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(x, y)| x == y)
-            };
-            if same(&out, dir) {
-                crate::outdir::writable(&out)?;
-            } else {
-                crate::outdir::claim(&out, args.force, "train")?;
-            }
-            (t, out)
+            let spatial = Checkpoint::robot(dir).with_context(|| format!("resuming from {}", dir.display()))?.is_some();
+            if spatial { resume::<Spatial>(args, dir) } else { resume::<Planar>(args, dir) }
         }
         None => {
             let mut config = match &args.config {
@@ -153,13 +137,58 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             if let Some(s) = args.seed {
                 config.seed = s;
             }
+            if let Some(robot) = &args.robot {
+                config.robot = Some(robot.display().to_string());
+            }
             let out =
                 args.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/train/{}", config.strategy.name())));
             config.validate()?;
-            crate::outdir::claim(&out, args.force, "train")?;
-            (Trainer::new(config)?, out)
+            if config.robot.is_some() {
+                let trainer = Trainer::<Spatial>::new_for(config)?;
+                crate::outdir::claim(&out, args.force, "train")?;
+                run(args, trainer, out)
+            } else {
+                let trainer = Trainer::new(config)?;
+                crate::outdir::claim(&out, args.force, "train")?;
+                run(args, trainer, out)
+            }
         }
+    }
+}
+
+/// Continues the run in `dir` as a run of kind `K`.
+fn resume<K: TrainKind>(args: &TrainArgs, dir: &std::path::Path) -> Result<()> {
+    let mut t = Trainer::<K>::resume_for(dir).with_context(|| format!("resuming from {}", dir.display()))?;
+    let conflicts = args.conflicts(t.config())?;
+    if !conflicts.is_empty() {
+        bail!(
+            "--resume {} continues the run as it was configured; these options conflict with it: {}",
+            dir.display(),
+            conflicts.join("; ")
+        );
+    }
+    if let Some(e) = args.epochs {
+        let done = t.progress().epochs_done;
+        if e < done.max(1) {
+            bail!("--epochs {e} is below the {done} epochs the run has done (raise it to extend the run)");
+        }
+        t.set_epochs(e);
+    }
+    let out = args.out.clone().unwrap_or_else(|| dir.to_path_buf());
+    let same = |a: &std::path::Path, b: &std::path::Path| {
+        a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(x, y)| x == y)
     };
+    if same(&out, dir) {
+        crate::outdir::writable(&out)?;
+    } else {
+        crate::outdir::claim(&out, args.force, "train")?;
+    }
+    run(args, t, out)
+}
+
+/// Drives `trainer` into `out` with the progress bar and the closing report.
+fn run<K: TrainKind>(args: &TrainArgs, mut trainer: Trainer<K>, out: PathBuf) -> Result<()> {
+    let revision = git_revision();
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);

@@ -409,7 +409,7 @@ pub fn family_episodes_for<K: BenchKind>(
     let seeds = (0..config.sets).map(|k| config.family.seed(k)).collect::<Result<Vec<_>>>()?;
     let mut all: Option<EpisodeSet<K>> = None;
     for &seed in &seeds {
-        let set = K::episodes(&robot, &geometry, config.distribution, config.episodes_per_set, config.obstacles, seed)?;
+        let set = K::generate(&robot, &geometry, config.distribution, config.episodes_per_set, config.obstacles, seed)?;
         match &mut all {
             None => all = Some(set),
             Some(all) => {

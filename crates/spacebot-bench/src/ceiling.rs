@@ -2,54 +2,68 @@
 //! the `test_ceiling` and `free_ceiling` columns of the training CSV) and its way as the guide of a
 //! guided run ([`spacebot_rl::Relabel`]).
 
-use spacebot_dyn::FreeFloatingRobot;
 use spacebot_dyn::math::Real;
-use spacebot_geom::{GeometryConfig, RobotGeometry};
+use spacebot_geom::GeometryConfig;
 use spacebot_planner::Observation;
 use spacebot_planner::episodes::Episode;
+use spacebot_planner::kind::{Planar, RobotKind};
 
 use crate::oracle::{Feasibility, Oracle, OracleConfig, WayEnd};
 
-/// The oracle in `slot`, built at the first call for the observation's robot and safe distance.
-fn oracle_for<'a>(
-    slot: &'a mut Option<Oracle>,
-    observation: &Observation<'_>,
-    config: OracleConfig,
-) -> crate::Result<&'a mut Oracle> {
+/// The oracle in `slot`, built at the first call for the observation's robot and safe distance
+/// (the robot's full speed and control period: [`OracleConfig::for_robot`]).
+fn oracle_for<'a, K: RobotKind>(
+    slot: &'a mut Option<Oracle<K>>,
+    observation: &Observation<'_, K>,
+    steps: usize,
+) -> crate::Result<&'a mut Oracle<K>> {
     if slot.is_none() {
-        let geometry = RobotGeometry::new(GeometryConfig {
-            safe_distance: observation.safe_distance,
-            ..GeometryConfig::default()
-        })?;
-        *slot = Some(Oracle::new(observation.robot, geometry, config)?);
+        let safe = observation.safe_distance;
+        let geometry =
+            K::geometry(observation.robot, &GeometryConfig { safe_distance: safe, ..GeometryConfig::default() })?;
+        let config = OracleConfig::for_robot::<K>(K::description(observation.robot), steps);
+        *slot = Some(Oracle::for_robot(observation.robot, geometry, safe, config)?);
     }
     Ok(slot.as_mut().expect("built above"))
 }
 
-/// Counts feasible episodes with the [`Oracle`] (600 steps, both directions, full speed).
-pub struct OracleCeiling {
-    oracle: Option<Oracle>,
-    config: OracleConfig,
+/// Counts feasible episodes with the [`Oracle`] (600 steps, both directions, full speed), for any
+/// kind of robot.
+pub struct OracleCeiling<K: RobotKind = Planar> {
+    oracle: Option<Oracle<K>>,
+    steps: usize,
 }
 
-impl OracleCeiling {
+impl OracleCeiling<Planar> {
     /// An oracle over `steps` control steps (the episodes' step budget).
     pub fn new(steps: usize) -> Self {
-        Self { oracle: None, config: OracleConfig { steps, ..OracleConfig::default() } }
+        Self::for_kind(steps)
     }
 }
 
-impl spacebot_rl::CeilingOracle for OracleCeiling {
-    fn feasible(&mut self, robot: &FreeFloatingRobot, episodes: &[Episode]) -> spacebot_rl::Result<usize> {
+impl<K: RobotKind> OracleCeiling<K> {
+    /// An oracle for a robot of this kind over `steps` control steps at the robot's full speed and
+    /// control period ([`OracleConfig::for_robot`]).
+    pub fn for_kind(steps: usize) -> Self {
+        Self { oracle: None, steps }
+    }
+}
+
+impl<K: RobotKind> spacebot_rl::CeilingOracle<K> for OracleCeiling<K> {
+    fn feasible(&mut self, robot: &K::Robot, episodes: &[Episode<K>]) -> spacebot_rl::Result<usize> {
         let to_rl = |e: crate::Error| spacebot_rl::Error::InvalidConfig { message: format!("oracle: {e}") };
+        let description = K::description(robot);
         if self.oracle.is_none() {
-            let geometry = RobotGeometry::new(GeometryConfig::default())?;
-            self.oracle = Some(Oracle::new(robot, geometry, self.config).map_err(to_rl)?);
+            let config = K::geometry_config(description);
+            let geometry = K::geometry(robot, &config).map_err(|e| to_rl(e.into()))?;
+            let oracle_config = OracleConfig::for_robot::<K>(description, self.steps);
+            self.oracle = Some(Oracle::for_robot(robot, geometry, config.safe_distance, oracle_config).map_err(to_rl)?);
         }
         let oracle = self.oracle.as_mut().expect("built above");
         let mut feasible = 0;
         for e in episodes {
-            feasible += usize::from(oracle.decide(robot, &e.state(), &e.discs()).map_err(to_rl)?.is_feasible());
+            let obstacles = e.obstacles_at_start(description);
+            feasible += usize::from(oracle.decide(robot, &e.state(), &obstacles).map_err(to_rl)?.is_feasible());
         }
         Ok(feasible)
     }
@@ -62,32 +76,39 @@ impl spacebot_rl::CeilingOracle for OracleCeiling {
 /// way when that one does. Every other action, and every action in a state no way clears, stays.
 ///
 /// One call walks at most two ways of up to the oracle's step budget (the ceiling's settings).
-pub struct OracleRelabel {
-    oracle: Option<Oracle>,
-    config: OracleConfig,
+pub struct OracleRelabel<K: RobotKind = Planar> {
+    oracle: Option<Oracle<K>>,
+    steps: usize,
     min_speed: f32,
 }
 
-impl OracleRelabel {
+impl OracleRelabel<Planar> {
     /// A correction that treats labels below `min_speed` as standing still, walking up to `steps`
     /// control steps each way.
     pub fn new(min_speed: Real, steps: usize) -> Self {
-        Self { oracle: None, config: OracleConfig { steps, ..OracleConfig::default() }, min_speed: min_speed as f32 }
+        Self::for_kind(min_speed, steps)
+    }
+}
+
+impl<K: spacebot_rl::TrainKind> OracleRelabel<K> {
+    /// [`OracleRelabel::new`] for a robot of this kind.
+    pub fn for_kind(min_speed: Real, steps: usize) -> Self {
+        Self { oracle: None, steps, min_speed: min_speed as f32 }
     }
 
     /// Attaches this correction to `trainer` as its guide when its configuration asks for guidance
     /// (`guide.fraction > 0`, with its `guide.min_speed` and `max_steps`); nothing otherwise.
-    pub fn attach(trainer: &mut spacebot_rl::Trainer) {
+    pub fn attach(trainer: &mut spacebot_rl::Trainer<K>) {
         let config = trainer.config();
         if config.guided() {
-            let guide = Self::new(config.guide.min_speed, config.max_steps);
+            let guide = Self::for_kind(config.guide.min_speed, config.max_steps);
             trainer.set_guide(Box::new(guide));
         }
     }
 }
 
-impl spacebot_rl::Relabel for OracleRelabel {
-    fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
+impl<K: RobotKind> spacebot_rl::Relabel<K> for OracleRelabel<K> {
+    fn relabel(&mut self, observation: &Observation<'_, K>, label: &mut [f32]) -> spacebot_rl::Result<bool> {
         let to_rl = |e: crate::Error| spacebot_rl::Error::InvalidConfig { message: format!("oracle relabel: {e}") };
         if label.len() != 1 {
             return Err(spacebot_rl::Error::InvalidConfig {
@@ -97,7 +118,7 @@ impl spacebot_rl::Relabel for OracleRelabel {
                 ),
             });
         }
-        let oracle = oracle_for(&mut self.oracle, observation, self.config).map_err(to_rl)?;
+        let oracle = oracle_for(&mut self.oracle, observation, self.steps).map_err(to_rl)?;
         let (robot, state, obstacles) = (observation.robot, observation.state, observation.obstacles);
         let way = if label[0].abs() < self.min_speed {
             match oracle.decide(robot, state, obstacles).map_err(to_rl)? {

@@ -78,11 +78,19 @@ pub fn model_uses_oracle(dir: &Path) -> Result<bool> {
 }
 
 /// The policies that run on a spatial robot so far (docs/architecture.md, "The robot seam").
-pub const SPATIAL_POLICIES: &[&str] =
-    &["none", "gpm", "gpm-steepest", "gpm-steepest-min", "sweep", "shield:NAME (any of these inside the shield)"];
+pub const SPATIAL_POLICIES: &[&str] = &[
+    "none",
+    "gpm",
+    "gpm-steepest",
+    "gpm-steepest-min",
+    "sweep",
+    "model:DIR (a model trained on a spatial robot)",
+    "shield:NAME (any of these inside the shield)",
+];
 
 /// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
-/// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`, and any
+/// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`,
+/// `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), and any
 /// of them as `shield:NAME` (the same code as the plane's, [`by_name`]).
 ///
 /// # Errors
@@ -107,6 +115,12 @@ pub fn by_name_spatial(
                 return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
             }
             Box::new(Shield::for_kind(by_name_spatial(inner, joints)?, DEFAULT_FLOOR)?)
+        }
+        other if other.starts_with("model:") => {
+            let dir = &other["model:".len()..];
+            let model = ModelPolicy::<spacebot_planner::kind::Spatial>::load_for(Path::new(dir))
+                .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
+            Box::new(model)
         }
         other => {
             return Err(Error::InvalidConfig {
@@ -186,23 +200,9 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
     })
 }
 
-/// What the benchmark needs from a kind of robot beyond [`RobotKind`]: its episodes and its policies by
-/// name. Both kinds run the same benchmark ([`crate::benchmark::benchmark_for`]).
-pub trait BenchKind: spacebot_planner::kind::RobotKind {
-    /// The seeded episodes of `distribution` ([`spacebot_planner::episodes::generate`] in the plane,
-    /// which also draws `moving` and `e5-family`; [`spacebot_planner::episodes::generate_for`] in space).
-    ///
-    /// # Errors
-    /// The generator's errors.
-    fn episodes(
-        robot: &Self::Robot,
-        geometry: &Self::Geometry,
-        distribution: spacebot_planner::episodes::Distribution,
-        count: usize,
-        obstacles: usize,
-        seed: u64,
-    ) -> Result<spacebot_planner::episodes::EpisodeSet<Self>>;
-
+/// What the benchmark needs from a kind of robot beyond [`RobotKind`]: its episodes (the planner's
+/// [`spacebot_planner::episodes::Generate`]) and its policies by name. Both kinds run the same benchmark ([`crate::benchmark::benchmark_for`]).
+pub trait BenchKind: spacebot_planner::kind::RobotKind + spacebot_planner::episodes::Generate {
     /// A fresh policy of this name ([`by_name`], [`by_name_spatial`]), behind the benchmark's
     /// perturbation if it has one.
     ///
@@ -216,17 +216,6 @@ pub trait BenchKind: spacebot_planner::kind::RobotKind {
 }
 
 impl BenchKind for spacebot_planner::kind::Planar {
-    fn episodes(
-        robot: &spacebot_dyn::FreeFloatingRobot,
-        geometry: &spacebot_geom::RobotGeometry,
-        distribution: spacebot_planner::episodes::Distribution,
-        count: usize,
-        obstacles: usize,
-        seed: u64,
-    ) -> Result<spacebot_planner::episodes::EpisodeSet> {
-        Ok(spacebot_planner::episodes::generate(robot, geometry, distribution, count, obstacles, seed)?)
-    }
-
     fn policy(
         name: &str,
         joints: usize,
@@ -241,17 +230,6 @@ impl BenchKind for spacebot_planner::kind::Planar {
 }
 
 impl BenchKind for spacebot_planner::kind::Spatial {
-    fn episodes(
-        robot: &spacebot_dyn::spatial::SpatialRobot,
-        geometry: &spacebot_geom::spatial::SpatialGeometry,
-        distribution: spacebot_planner::episodes::Distribution,
-        count: usize,
-        obstacles: usize,
-        seed: u64,
-    ) -> Result<spacebot_planner::episodes::EpisodeSet<Self>> {
-        Ok(spacebot_planner::episodes::generate_for::<Self>(robot, geometry, distribution, count, obstacles, seed)?)
-    }
-
     fn policy(
         name: &str,
         joints: usize,

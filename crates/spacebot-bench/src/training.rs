@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use spacebot_rl::{CeilingOracle, EpochOutcome, EpochRow, Trainer};
+use spacebot_rl::{CeilingOracle, EpochOutcome, EpochRow, TrainKind, Trainer};
 
 use crate::ceiling::{OracleCeiling, OracleRelabel};
 use crate::error::Result;
@@ -26,22 +26,22 @@ pub enum Driven {
 ///
 /// # Errors
 /// The trainer's and the saves' errors (a diverged run stops before it is saved).
-pub fn drive(
-    trainer: &mut Trainer,
+pub fn drive<K: TrainKind>(
+    trainer: &mut Trainer<K>,
     out: &Path,
     revision: &str,
     ceiling: bool,
     stop: &AtomicBool,
-    mut on_epoch: impl FnMut(&EpochRow, &Trainer, bool),
+    mut on_epoch: impl FnMut(&EpochRow, &Trainer<K>, bool),
 ) -> Result<Driven> {
     // What a killed save left behind (temporaries, a save the pointer never reached).
     Trainer::clean_leftovers(out)?;
     // The guide is not part of a checkpoint: attach it for new and resumed runs alike.
     OracleRelabel::attach(trainer);
     let config = trainer.config().clone();
-    let mut oracle = OracleCeiling::new(config.max_steps);
+    let mut oracle = OracleCeiling::<K>::for_kind(config.max_steps);
     while !trainer.finished() {
-        let hook: Option<&mut dyn CeilingOracle> = if ceiling { Some(&mut oracle) } else { None };
+        let hook: Option<&mut dyn CeilingOracle<K>> = if ceiling { Some(&mut oracle) } else { None };
         match trainer.run_epoch(hook, stop)? {
             EpochOutcome::Finished(row) => {
                 let due = row.epoch.is_multiple_of(config.checkpoint_every.max(1))

@@ -312,6 +312,49 @@ pub fn generate_for<K: RobotKind>(
     })
 }
 
+/// The episode generator of a kind of robot, every distribution it draws: [`generate`] in the plane
+/// (`moving` and `e5-family` included), [`generate_for`] in space.
+pub trait Generate: RobotKind {
+    /// The `count` seeded episodes of `distribution` with `obstacles` obstacles each.
+    ///
+    /// # Errors
+    /// The generator's errors; a distribution the kind does not draw, by name.
+    fn generate(
+        robot: &Self::Robot,
+        geometry: &Self::Geometry,
+        distribution: Distribution,
+        count: usize,
+        obstacles: usize,
+        seed: u64,
+    ) -> Result<EpisodeSet<Self>>;
+}
+
+impl Generate for Planar {
+    fn generate(
+        robot: &FreeFloatingRobot,
+        geometry: &RobotGeometry,
+        distribution: Distribution,
+        count: usize,
+        obstacles: usize,
+        seed: u64,
+    ) -> Result<EpisodeSet> {
+        generate(robot, geometry, distribution, count, obstacles, seed)
+    }
+}
+
+impl Generate for crate::kind::Spatial {
+    fn generate(
+        robot: &spacebot_dyn::spatial::SpatialRobot,
+        geometry: &spacebot_geom::spatial::SpatialGeometry,
+        distribution: Distribution,
+        count: usize,
+        obstacles: usize,
+        seed: u64,
+    ) -> Result<EpisodeSet<Self>> {
+        generate_for::<Self>(robot, geometry, distribution, count, obstacles, seed)
+    }
+}
+
 /// One static episode at a time: a configuration by the distribution's rule, then the obstacle rule.
 struct StaticDrawer<K: RobotKind> {
     distribution: Distribution,

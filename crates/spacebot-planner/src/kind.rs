@@ -241,7 +241,7 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     /// What a robot file describes.
     type Description: Clone + Debug + PartialEq + Send + Sync;
     /// The validated model.
-    type Robot: Send + Sync;
+    type Robot: Clone + Send + Sync;
     /// The base pose and the joint angles.
     type State: Clone + Debug + PartialEq + Send + Sync;
     /// Forward kinematics of every body.

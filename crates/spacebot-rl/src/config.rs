@@ -149,6 +149,10 @@ pub struct TrainConfig {
     /// Run every command through the CBF safety filter ([`crate::EnvConfig::filter`]; false by
     /// default).
     pub filter: bool,
+    /// The robot's URDF file for a spatial run (its settings from the TOML file beside it); absent,
+    /// the default: the planar paper robot. A relative path is read from the working directory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robot: Option<String>,
     /// Evaluate on the fixed `free` set every this many epochs (0: never).
     pub free_eval_every: usize,
     /// Episodes of the fixed `free` set.
@@ -196,6 +200,7 @@ impl Default for TrainConfig {
             mixed_obstacles: false,
             tube_mm: 0.0,
             filter: false,
+            robot: None,
             free_eval_every: 10,
             free_eval_episodes: 100,
             free_eval_seed: 7,
@@ -337,6 +342,9 @@ impl TrainConfig {
         }
         if self.filter {
             text.push_str(", inside the CBF filter");
+        }
+        if let Some(robot) = &self.robot {
+            text.push_str(&format!(", robot {robot}"));
         }
         text
     }

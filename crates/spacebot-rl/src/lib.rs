@@ -62,7 +62,7 @@ pub use error::{Error, Result};
 pub use learner::{GuideTerm, Learner, LearnerKind, SacConfig, SacState, UpdateStats};
 pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
 pub use model::{
-    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy,
+    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy, ROBOT_KEY,
 };
 #[cfg(feature = "training")]
 pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};
@@ -72,6 +72,6 @@ pub use spacebot_planner::{ActionKind, Interface, StateKind, observation_scale};
 #[cfg(feature = "training")]
 pub use train::{
     BehaviourPolicy, BestFree, CeilingOracle, Checkpoint, EpochOutcome, EpochRow, EpochSums, Progress, Relabel,
-    Trainer, exploration_duration,
+    TrainKind, Trainer, exploration_duration,
 };
 pub use vector::{MAX_ENVS, VectorEnv, VectorOutputs};

@@ -15,7 +15,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_planner::kind::{Planar, RobotKind};
 use spacebot_planner::{ActionKind, Interface, NullSpacePolicy, Observation, StateKind, StateWriter, scale_into};
 
 use crate::error::{Error, Result};
@@ -85,7 +86,23 @@ impl ModelInfo {
             action_repeat: self.action_repeat,
         }
     }
+
+    /// The robot file a spatial model was trained on ([`ROBOT_KEY`] in its provenance); `None` for
+    /// the planar paper robot.
+    pub fn robot(&self) -> Option<&str> {
+        self.provenance.get(ROBOT_KEY).map(String::as_str)
+    }
+
+    /// The numbers of one point of the state's `p_i`: 3 for a model trained on a spatial robot
+    /// ([`ModelInfo::robot`]), 2 in the plane.
+    pub fn point_dim(&self) -> usize {
+        if self.robot().is_some() { 3 } else { 2 }
+    }
 }
+
+/// The provenance key that names the robot file (URDF) a model was trained on; absent for the
+/// planar paper robot.
+pub const ROBOT_KEY: &str = "robot";
 
 /// A trained actor.
 #[derive(Debug, Clone, PartialEq)]
@@ -138,7 +155,7 @@ impl ActorModel {
         }
         if shape.output != info.head_len()
             || shape.input != info.obs_dim
-            || info.interface().obs_dim() != info.obs_dim
+            || info.interface().obs_dim_in(info.point_dim()) != info.obs_dim
             || info.interface().act_dim() != info.act_dim
         {
             return Err(Error::InvalidConfig { message: format!("actor widths {shape:?} do not fit {info:?}") });
@@ -370,14 +387,18 @@ fn rows_sum(wt: &[f32], b: &[f32], x: &[f32], y: &mut [f32], relu: bool) {
 /// ([`ModelPolicy::from_members`]) computes the state once, runs every member's network on it and takes,
 /// per action component, the median of the members' `tanh(mean)` (the mean of the middle two for an
 /// even count); for the one-number `null-speed` action that is the median signed speed along the curve.
+///
+/// One type for every kind of robot (the plane by default): the state writer is the kind's, and a
+/// model drives only a robot with its joint count ([`ModelInfo::robot`] names the robot it was
+/// trained on).
 #[derive(Debug, Clone)]
-pub struct ModelPolicy {
+pub struct ModelPolicy<K: RobotKind = Planar> {
     name: String,
     /// The first member's description (every member shares its interface, scale and `phi_max`).
     info: ModelInfo,
     ensemble: Option<EnsembleInfo>,
     nets: Vec<FrozenMlp>,
-    writer: StateWriter,
+    writer: StateWriter<K>,
     action: Vec<Real>,
     state: Vec<Real>,
     x: Vec<f32>,
@@ -394,18 +415,41 @@ pub struct ModelPolicy {
     held: usize,
 }
 
-impl ModelPolicy {
+impl ModelPolicy<Planar> {
     /// The policy of `model`, reported as `name`.
     pub fn new(model: &ActorModel, name: impl Into<String>) -> Self {
-        Self::build(std::slice::from_ref(model), name.into())
+        Self::new_for(model, name)
     }
 
     /// The median ensemble of `members`, reported as `name`.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`] for no member, or a member whose interface (joints, state, action,
-    /// action repeat), `phi_max` or observation scale differs from the first member's.
+    /// As [`ModelPolicy::from_members_for`].
     pub fn from_members(members: &[ActorModel], name: impl Into<String>) -> Result<Self> {
+        Self::from_members_for(members, name)
+    }
+
+    /// Loads `dir` for the plane ([`ModelPolicy::load_for`]).
+    ///
+    /// # Errors
+    /// As [`ModelPolicy::load_for`].
+    pub fn load(dir: &Path) -> Result<Self> {
+        Self::load_for(dir)
+    }
+}
+
+impl<K: RobotKind> ModelPolicy<K> {
+    /// The policy of `model` for a robot of this kind, reported as `name`.
+    pub fn new_for(model: &ActorModel, name: impl Into<String>) -> Self {
+        Self::build(std::slice::from_ref(model), name.into())
+    }
+
+    /// The median ensemble of `members` for a robot of this kind, reported as `name`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for no member, or a member whose interface (joints, state, action,
+    /// action repeat), `phi_max`, observation scale or robot differs from the first member's.
+    pub fn from_members_for(members: &[ActorModel], name: impl Into<String>) -> Result<Self> {
         Self::check_members(members)?;
         Ok(Self::build(members, name.into()))
     }
@@ -432,6 +476,8 @@ impl ModelPolicy {
                 Some(format!("phi_max {} (member 0: {})", info.phi_max, reference.phi_max))
             } else if info.observation_scale != reference.observation_scale {
                 Some("observation scale".into())
+            } else if info.robot() != reference.robot() {
+                Some(format!("robot {:?} (member 0: {:?})", info.robot(), reference.robot()))
             } else {
                 None
             };
@@ -498,21 +544,40 @@ impl ModelPolicy {
         self.ensemble.as_ref()
     }
 
-    /// Loads `dir` (a model, or an ensemble when it holds `ensemble.json`) and names the policy
-    /// `model:<dir>`.
+    /// Loads `dir` (a model, or an ensemble when it holds `ensemble.json`) for a robot of this kind and
+    /// names the policy `model:<dir>`.
     ///
     /// # Errors
     /// As [`ActorModel::load`] and [`EnsembleInfo::load`]; [`ModelPolicy::from_members`]'s for members
-    /// that do not agree.
-    pub fn load(dir: &Path) -> Result<Self> {
+    /// that do not agree; [`Error::InvalidConfig`] for a model trained on a robot of another kind.
+    pub fn load_for(dir: &Path) -> Result<Self> {
         let name = format!("model:{}", dir.display());
         if !EnsembleInfo::is_ensemble(dir) {
-            return Ok(Self::new(&ActorModel::load(dir)?, name));
+            let model = ActorModel::load(dir)?;
+            Self::check_kind(&model, dir)?;
+            return Ok(Self::new_for(&model, name));
         }
         let ensemble = EnsembleInfo::load(dir)?;
-        let mut policy = Self::from_members(&ensemble.load_members(dir)?, name)?;
+        let members = ensemble.load_members(dir)?;
+        if let Some(first) = members.first() {
+            Self::check_kind(first, dir)?;
+        }
+        let mut policy = Self::from_members_for(&members, name)?;
         policy.ensemble = Some(ensemble);
         Ok(policy)
+    }
+
+    /// That `model` was trained on a robot of this kind (the plane: no robot file named).
+    fn check_kind(model: &ActorModel, dir: &Path) -> Result<()> {
+        let spatial = model.info().robot().is_some();
+        if spatial != (K::NAME != Planar::NAME) {
+            let trained =
+                model.info().robot().map_or_else(|| "the planar paper robot".to_string(), |r| format!("`{r}`"));
+            return Err(Error::InvalidConfig {
+                message: format!("{} was trained on {trained}; it cannot drive a {} robot", dir.display(), K::NAME),
+            });
+        }
+        Ok(())
     }
 
     /// The deterministic action in `[-1, 1]` for a raw state of Eq. (13). Allocation-free.
@@ -545,27 +610,27 @@ fn median(v: &mut [f32]) -> f32 {
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
-impl NullSpacePolicy for ModelPolicy {
+impl<K: RobotKind> NullSpacePolicy<K> for ModelPolicy<K> {
     fn name(&self) -> &str {
         &self.name
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         self.decide(observation, phi_dot.len())?;
         let phi_max = self.info.phi_max.min(observation.phi_max);
-        self.info.action.phi_dot(observation.jacobian, &self.action, phi_max, phi_dot)
+        self.info.action.phi_dot_in::<K>(observation.jacobian, &self.action, phi_max, phi_dot)
     }
 
     /// As [`NullSpacePolicy::act`], with the shift rate of a relaxed action
     /// ([`spacebot_planner::ActionKind::v_dev`]; zero for the others).
     fn act_relaxed(
         &mut self,
-        observation: &Observation<'_>,
+        observation: &Observation<'_, K>,
         phi_dot: &mut JointVector,
-        v_dev: &mut Vec2,
+        v_dev: &mut K::Point,
     ) -> spacebot_planner::Result<()> {
         self.act(observation, phi_dot)?;
-        *v_dev = self.info.action.v_dev(&self.action, observation.shift, observation.step.dt);
+        *v_dev = self.info.action.v_dev_in::<K>(&self.action, observation.shift, observation.step.dt)?;
         Ok(())
     }
 
@@ -578,16 +643,16 @@ impl NullSpacePolicy for ModelPolicy {
     }
 }
 
-impl ModelPolicy {
+impl<K: RobotKind> ModelPolicy<K> {
     /// Takes a new decision into `self.action` when one is due (every `action_repeat` periods).
-    fn decide(&mut self, observation: &Observation<'_>, asked: usize) -> spacebot_planner::Result<()> {
+    fn decide(&mut self, observation: &Observation<'_, K>, asked: usize) -> spacebot_planner::Result<()> {
         let policy_error = |message: String| spacebot_planner::Error::Policy { policy: self.name.clone(), message };
         let joints = self.info.interface().joints;
-        if observation.robot.joints() != joints || asked != joints {
+        if K::joints(observation.robot) != joints || asked != joints {
             return Err(policy_error(format!(
                 "the model drives {} joints; the robot has {} and asks for {}",
                 joints,
-                observation.robot.joints(),
+                K::joints(observation.robot),
                 asked
             )));
         }
@@ -731,7 +796,7 @@ impl EnsembleInfo {
         // `config.toml` and `train.csv`), so that the ensemble keeps loading as the run trains on.
         let resolved = sources.iter().map(|s| crate::io::resolve_saved(s)).collect::<Result<Vec<_>>>()?;
         let models = resolved.iter().map(|s| ActorModel::load(s)).collect::<Result<Vec<_>>>()?;
-        ModelPolicy::check_members(&models)?;
+        ModelPolicy::<Planar>::check_members(&models)?;
         std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
         let mut pinned_paths = Vec::with_capacity(sources.len());
         for (k, ((original, save), model)) in sources.iter().zip(&resolved).zip(&models).enumerate() {

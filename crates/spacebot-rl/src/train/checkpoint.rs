@@ -1,13 +1,13 @@
 //! The checkpoint of a training run: `checkpoint.safetensors` (networks, optimiser moments, replay and
 //! guide buffers, the best actor) and `checkpoint.json` (configuration, progress, rows, counters), tied
-//! by a token, in the save folder that [`Trainer::save`] writes whole; [`Trainer::resume`] continues
+//! by a token, in the save folder that [`Trainer::save`] writes whole; [`Trainer::resume_for`] continues
 //! bit for bit.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{EpochRow, Progress, Trainer};
+use super::{EpochRow, Progress, TrainKind, Trainer};
 use crate::config::TrainConfig;
 use crate::env::Environment;
 use crate::error::{Error, Result};
@@ -56,13 +56,34 @@ impl Checkpoint {
     /// The version written and read (2: configuration version 2, named epoch sums).
     pub const VERSION: u32 = 2;
 
+    /// The robot file of the run saved in `dir` (its configuration's [`TrainConfig::robot`]: `None`
+    /// for a planar run), to choose the kind to resume it as ([`Trainer::resume_for`]). The whole
+    /// checkpoint is checked when it is resumed.
+    ///
+    /// # Errors
+    /// [`Error::Io`] for a missing file, [`Error::Checkpoint`] for one that is not a checkpoint.
+    pub fn robot(dir: &Path) -> Result<Option<String>> {
+        let dir = &crate::io::resolve_saved(dir)?;
+        let json = Self::files(dir).1;
+        let bad =
+            |e: String| Error::Checkpoint { message: format!("{} is not a spacebot checkpoint: {e}", json.display()) };
+        let value: serde_json::Value =
+            serde_json::from_slice(&crate::io::read(&json)?).map_err(|e| bad(e.to_string()))?;
+        let config = value.get("config").ok_or_else(|| bad("no `config`".into()))?;
+        match config.get("robot") {
+            None | Some(serde_json::Value::Null) => Ok(None),
+            Some(serde_json::Value::String(path)) => Ok(Some(path.clone())),
+            Some(other) => Err(bad(format!("`config.robot` is {other}, not a file name"))),
+        }
+    }
+
     /// The two files in `dir`.
     pub fn files(dir: &Path) -> (PathBuf, PathBuf) {
         (dir.join("checkpoint.safetensors"), dir.join("checkpoint.json"))
     }
 
     /// The bytes of `checkpoint.safetensors` and `checkpoint.json`.
-    pub(super) fn encode(trainer: &Trainer, state: &SacState) -> Result<[Vec<u8>; 2]> {
+    pub(super) fn encode<K: TrainKind>(trainer: &Trainer<K>, state: &SacState) -> Result<[Vec<u8>; 2]> {
         let p = &trainer.progress;
         let token = format!("{}-{}-{}-{}", p.epochs_done, p.episode_in_epoch, p.env_steps, state.updates);
         let mut w = TensorWriter::new();
@@ -118,7 +139,7 @@ impl Checkpoint {
         Ok([w.to_bytes()?, text.into_bytes()])
     }
 
-    pub(super) fn read(dir: &Path) -> Result<Trainer> {
+    pub(super) fn read<K: TrainKind>(dir: &Path) -> Result<Trainer<K>> {
         let dir = &crate::io::resolve_saved(dir)?;
         let (tensors, json) = Self::files(dir);
         let bad = |message: String| Error::Checkpoint { message };
@@ -192,7 +213,7 @@ impl Checkpoint {
             file.get("buffer.terminated", &[cap, 1])?,
         ];
         let buffer = ReplayBuffer::from_columns(od, ad, cap, body.buffer_len, body.buffer_cursor, columns)?;
-        let env = Trainer::environment(&config)?;
+        let env = Trainer::<K>::environment(&config)?;
         if env.observation_len() != od || env.action_len() != ad {
             return Err(bad(format!(
                 "{}: the networks take {od} observations and give {ad} actions, but the configuration (state {}, \
@@ -200,7 +221,7 @@ impl Checkpoint {
                 json.display(),
                 config.state.name(),
                 config.action.name(),
-                env.simulator().robot().joints(),
+                K::joints(env.simulator().robot()),
                 env.observation_len(),
                 env.action_len()
             )));

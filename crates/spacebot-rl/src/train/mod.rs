@@ -16,14 +16,13 @@ use std::time::Instant;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
-use spacebot_dyn::math::{JointVector, Real};
-use spacebot_dyn::{Frames, FreeFloatingRobot, ParameterSet, RobotState};
-use spacebot_geom::Clearances;
-use spacebot_planner::episodes::{self, BASE, Distribution, Episode, EpisodeSet, Q_M0_DEG};
+use spacebot_dyn::math::Real;
+use spacebot_planner::episodes::{Distribution, Episode, EpisodeSet};
+use spacebot_planner::kind::{Planar, RobotKind};
 use spacebot_planner::{Observation, scale_into};
 
 use crate::config::{CONFIG_VERSION, ExploreConfig, Strategy, TrainConfig};
-use crate::env::{EnvConfig, Environment, FixedEpisode, NullSpaceEnv};
+use crate::env::{EnvConfig, Environment, NullSpaceEnv, Start};
 use crate::error::{Error, Result};
 use crate::io::{CURRENT_FILE, SAVE_PREFIX, write_atomic};
 use crate::learner::{GuideTerm, Learner, SacState};
@@ -34,7 +33,9 @@ use crate::replay::{GuideBuffer, NStepWriter, ReplayBuffer};
 use spacebot_dyn::files::{self, DirWriter};
 
 mod checkpoint;
+mod kind;
 pub use checkpoint::Checkpoint;
+pub use kind::TrainKind;
 
 /// One row of the training CSV: one epoch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -123,24 +124,24 @@ impl EpochRow {
 
 /// Counts how many of a set of episodes the feasibility oracle can solve (filled in by the caller:
 /// the oracle lives in `spacebot-bench`, a layer above this crate).
-pub trait CeilingOracle {
-    /// Feasible episodes among `episodes`.
+pub trait CeilingOracle<K: RobotKind = Planar> {
+    /// Feasible episodes among `episodes` of `robot`.
     ///
     /// # Errors
     /// Whatever the oracle fails with, as [`Error::InvalidConfig`] or a layer error.
-    fn feasible(&mut self, robot: &FreeFloatingRobot, episodes: &[Episode]) -> Result<usize>;
+    fn feasible(&mut self, robot: &K::Robot, episodes: &[Episode<K>]) -> Result<usize>;
 }
 
 /// A correction of the actor's action at a training decision (the guide of
 /// [`TrainConfig::guide`]; the feasibility oracle's is `spacebot_bench::OracleRelabel`, a layer
 /// above this crate).
-pub trait Relabel {
+pub trait Relabel<K: RobotKind = Planar> {
     /// May replace `label`, the actor's deterministic action (action units, each in `[-1, 1]`) at
     /// `observation`; returns whether it did.
     ///
     /// # Errors
     /// Whatever the correction fails with.
-    fn relabel(&mut self, observation: &Observation<'_>, label: &mut [f32]) -> Result<bool>;
+    fn relabel(&mut self, observation: &Observation<'_, K>, label: &mut [f32]) -> Result<bool>;
 }
 
 /// Where a run stands between episodes: everything beside the learner and the buffer.
@@ -302,16 +303,16 @@ pub enum EpochOutcome {
     Interrupted,
 }
 
-/// A training run.
-pub struct Trainer {
+/// A training run, for any kind of robot ([`TrainKind`]; the planar paper robot by default).
+pub struct Trainer<K: TrainKind = Planar> {
     config: TrainConfig,
-    env: NullSpaceEnv<FixedEpisode>,
+    env: NullSpaceEnv<Start<K>, K>,
     learner: Box<dyn Learner>,
     buffer: ReplayBuffer,
     progress: Progress,
     rows: Vec<EpochRow>,
     scale: Vec<f32>,
-    free_set: Option<EpisodeSet>,
+    free_set: Option<EpisodeSet<K>>,
     obs: Vec<Real>,
     next_obs: Vec<Real>,
     obs_f: Vec<f32>,
@@ -322,10 +323,10 @@ pub struct Trainer {
     behaviour: BehaviourPolicy,
     /// The actor of [`Progress::best_free`].
     best_actor: Option<Mlp>,
-    frames: Frames,
-    clearances: Clearances,
+    /// The curriculum's scratch buffers.
+    scratch: K::Scratch,
     /// The guide of [`TrainConfig::guide`], its labelled states, and the label scratch.
-    guide: Option<Box<dyn Relabel>>,
+    guide: Option<Box<dyn Relabel<K>>>,
     guide_buffer: GuideBuffer,
     guide_label: Vec<f32>,
 }
@@ -355,12 +356,58 @@ const MOVING_SALT: u64 = 0x6d6f_7669_6e67_0001;
 /// Mixed into an episode's seed to draw its obstacle count ([`TrainConfig::mixed_obstacles`]).
 const OBSTACLES_SALT: u64 = 0x6f62_7374_6163_6c65;
 
-impl Trainer {
+impl Trainer<Planar> {
     /// A fresh run with the paper's robot.
     ///
     /// # Errors
     /// Bad configuration; the environment's errors.
     pub fn new(config: TrainConfig) -> Result<Self> {
+        Self::new_for(config)
+    }
+
+    /// Removes from the run folder `dir` (of a run of any kind) what a killed [`Trainer::save`] left: temporaries, and save
+    /// folders that `CURRENT` does not name (a new one renamed before the pointer switched, an old one
+    /// not yet removed after). Returns the current save folder, if any.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; [`Error::Checkpoint`] for a `CURRENT` that names no save folder.
+    pub fn clean_leftovers(dir: &Path) -> Result<Option<PathBuf>> {
+        let io = |source| Error::Io { path: dir.to_path_buf(), source };
+        files::remove_temporaries(dir).map_err(io)?;
+        files::remove_temporaries(&dir.join("snapshots")).map_err(io)?;
+        let current = crate::io::current_save(dir)?;
+        let Ok(entries) = std::fs::read_dir(dir) else { return Ok(current) };
+        for entry in entries {
+            let path = entry.map_err(io)?.path();
+            if save_number(&path).is_some() && Some(&path) != current.as_ref() && path.is_dir() {
+                files::remove(&path).map_err(io)?;
+            }
+        }
+        Ok(current)
+    }
+
+    /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
+    /// (`dir/snapshots/epochNNNN`).
+    pub fn snapshot_dir(dir: &Path, epoch: usize) -> PathBuf {
+        dir.join("snapshots").join(format!("epoch{epoch:04}"))
+    }
+
+    /// Continues the planar run saved in `dir` ([`Trainer::resume_for`]).
+    ///
+    /// # Errors
+    /// As [`Trainer::resume_for`].
+    pub fn resume(dir: &Path) -> Result<Self> {
+        Self::resume_for(dir)
+    }
+}
+
+impl<K: TrainKind> Trainer<K> {
+    /// A fresh run on the robot of this kind that `config` names ([`TrainKind::robot_of`]).
+    ///
+    /// # Errors
+    /// Bad configuration, or one this kind refuses ([`TrainKind::check`]); the robot file's and the
+    /// environment's errors.
+    pub fn new_for(config: TrainConfig) -> Result<Self> {
         config.validate()?;
         let env = Self::environment(&config)?;
         let obs_dim = env.observation_len();
@@ -369,8 +416,8 @@ impl Trainer {
         let state = SacState::initial_for(config.learner, obs_dim, action, &config.sac, config.seed);
         let learner = crate::backend::build(config.learner, obs_dim, act_dim, config.sac.clone(), state)?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.sac.buffer_size);
-        let joints = env.simulator().robot().joints();
-        let q_m0 = Q_M0_DEG.iter().take(joints).map(|d| d.to_radians()).collect();
+        let joints = K::joints(env.simulator().robot());
+        let q_m0 = K::near_start_centre(&env.config().robot, joints)?;
         let progress = Progress {
             epochs_done: 0,
             episode_in_epoch: 0,
@@ -387,10 +434,10 @@ impl Trainer {
         Self::assemble(config, env, learner, buffer, progress, Vec::new())
     }
 
-    fn environment(config: &TrainConfig) -> Result<NullSpaceEnv<FixedEpisode>> {
-        let robot = ParameterSet::Paper.description();
-        let n = robot.joints.len();
-        let start = RobotState::new(nalgebra::Vector3::new(BASE[0], BASE[1], BASE[2]), JointVector::zeros(n));
+    fn environment(config: &TrainConfig) -> Result<NullSpaceEnv<Start<K>, K>> {
+        K::check(config)?;
+        let robot = K::robot_of(config)?;
+        let start = Start::Hold { state: K::placeholder(&robot), obstacles: Vec::new() };
         let env_config = EnvConfig {
             robot,
             max_steps: config.max_steps,
@@ -401,12 +448,12 @@ impl Trainer {
             delta: spacebot_planner::relaxed::delta_from_mm(config.tube_mm)?,
             filter: config.filter,
         };
-        NullSpaceEnv::new(env_config, FixedEpisode::hold(start, Vec::new()))
+        NullSpaceEnv::new(env_config, start)
     }
 
     fn assemble(
         config: TrainConfig,
-        env: NullSpaceEnv<FixedEpisode>,
+        env: NullSpaceEnv<Start<K>, K>,
         mut learner: Box<dyn Learner>,
         buffer: ReplayBuffer,
         progress: Progress,
@@ -429,8 +476,7 @@ impl Trainer {
             guide: None,
             guide_buffer,
             guide_label: vec![0.0; act_dim],
-            frames: Frames::new(&robot),
-            clearances: Clearances::new(&robot),
+            scratch: K::scratch(&robot),
             config,
             learner,
             buffer,
@@ -454,7 +500,7 @@ impl Trainer {
     /// Attaches the guide of [`TrainConfig::guide`] (see there); a run with guidance fails at
     /// its first guided decision without one. Not saved in checkpoints (the labelled states are):
     /// attach it again after [`Trainer::resume`].
-    pub fn set_guide(&mut self, guide: Box<dyn Relabel>) {
+    pub fn set_guide(&mut self, guide: Box<dyn Relabel<K>>) {
         self.guide = Some(guide);
     }
 
@@ -499,8 +545,13 @@ impl Trainer {
     }
 
     /// The robot.
-    pub fn robot(&self) -> &FreeFloatingRobot {
+    pub fn robot(&self) -> &K::Robot {
         self.env.simulator().robot()
+    }
+
+    /// The robot's description (the one the configuration names).
+    pub fn description(&self) -> &K::Description {
+        &self.env.config().robot
     }
 
     /// The epoch, success rate and actor of the best evaluation of the fixed `free` set so far (the
@@ -580,11 +631,14 @@ impl Trainer {
         if self.config.filter {
             provenance.insert(crate::model::FILTER_KEY.into(), crate::model::FILTER_CBF.into());
         }
+        if let Some(robot) = &self.config.robot {
+            provenance.insert(crate::model::ROBOT_KEY.into(), robot.clone());
+        }
         ActorModel::new(actor.clone(), self.env.interface(), self.scale.clone(), phi_max, provenance)
     }
 
     /// Draws one episode the way the strategy draws (`q_m0` is the curriculum's start configuration).
-    fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode> {
+    fn draw(&mut self, seed: u64, q_m0: &[Real]) -> Result<Episode<K>> {
         let (robot, geometry) = (self.env.simulator().robot(), self.env.geometry());
         let k = if self.config.mixed_obstacles {
             1 + StdRng::seed_from_u64(seed ^ OBSTACLES_SALT).random_range(0..self.config.obstacles)
@@ -598,15 +652,14 @@ impl Trainer {
                 let moving =
                     fraction > 0.0 && StdRng::seed_from_u64(seed ^ MOVING_SALT).random_range(0.0..1.0) < fraction;
                 let distribution = if moving { Distribution::Moving } else { Distribution::Free };
-                let set = episodes::generate(robot, geometry, distribution, 1, k, seed)?;
+                let set = K::generate(robot, geometry, distribution, 1, k, seed)?;
                 Ok(set.episodes[0].clone())
             }
             Strategy::Curriculum => {
                 let walk = (q_m0, k, self.config.curriculum_step_deg);
-                episodes::curriculum_episode(robot, geometry, walk, seed, &mut self.frames, &mut self.clearances)?
-                    .ok_or_else(|| Error::InvalidConfig {
-                        message: format!("no obstacle can be placed near q_m0 = {q_m0:?}"),
-                    })
+                K::curriculum_episode(robot, geometry, walk, seed, &mut self.scratch)?.ok_or_else(|| {
+                    Error::InvalidConfig { message: format!("no obstacle can be placed near q_m0 = {q_m0:?}") }
+                })
             }
         }
     }
@@ -614,11 +667,11 @@ impl Trainer {
     /// One step of the curriculum's walk of `q` ([`episodes::curriculum_step`]).
     fn curriculum_step(&mut self, q: &[Real], rng: &mut StdRng) -> Result<Vec<Real>> {
         let (robot, geometry) = (self.env.simulator().robot(), self.env.geometry());
-        Ok(episodes::curriculum_step(robot, geometry, q, self.config.curriculum_step_deg, rng, &mut self.frames)?)
+        K::curriculum_step(robot, geometry, q, self.config.curriculum_step_deg, rng, &mut self.scratch)
     }
 
-    fn start(&mut self, episode: &Episode) -> Result<()> {
-        *self.env.source_mut() = FixedEpisode::of(episode);
+    fn start(&mut self, episode: &Episode<K>) -> Result<()> {
+        *self.env.source_mut() = Start::of_episode(episode, &self.env.config().robot, self.config.max_steps);
         let mut obs = std::mem::take(&mut self.obs);
         let result = self.env.reset(0, &mut obs);
         self.obs = obs;
@@ -628,7 +681,7 @@ impl Trainer {
     }
 
     /// Runs one training episode: explore, store, learn. Returns `(return, success)`.
-    fn train_episode(&mut self, episode: &Episode) -> Result<(Real, bool)> {
+    fn train_episode(&mut self, episode: &Episode<K>) -> Result<(Real, bool)> {
         self.start(episode)?;
         self.writer.clear();
         self.behaviour.start_episode();
@@ -687,7 +740,7 @@ impl Trainer {
     }
 
     /// Runs one deterministic episode of the current actor. Returns `(return, success, truncated)`.
-    fn test_episode(&mut self, episode: &Episode) -> Result<(Real, bool, bool)> {
+    fn test_episode(&mut self, episode: &Episode<K>) -> Result<(Real, bool, bool)> {
         self.start(episode)?;
         let mut total = 0.0;
         loop {
@@ -708,7 +761,7 @@ impl Trainer {
     ///
     /// # Errors
     /// The environment's errors.
-    pub fn success_rate(&mut self, episodes: &[Episode]) -> Result<Real> {
+    pub fn success_rate(&mut self, episodes: &[Episode<K>]) -> Result<Real> {
         let mut ok = 0usize;
         for e in episodes {
             ok += usize::from(self.test_episode(e)?.1);
@@ -721,7 +774,11 @@ impl Trainer {
     ///
     /// # Errors
     /// Numerical or drawing errors; the oracle's errors.
-    pub fn run_epoch(&mut self, mut oracle: Option<&mut dyn CeilingOracle>, stop: &AtomicBool) -> Result<EpochOutcome> {
+    pub fn run_epoch(
+        &mut self,
+        mut oracle: Option<&mut dyn CeilingOracle<K>>,
+        stop: &AtomicBool,
+    ) -> Result<EpochOutcome> {
         let started = Instant::now();
         let epoch = self.progress.epochs_done + 1;
         self.learner.set_learning_rate(self.config.sac.learning_rate_at(epoch, self.config.epochs))?;
@@ -813,13 +870,12 @@ impl Trainer {
     ///
     /// # Errors
     /// The generator's errors.
-    pub fn free_set(&mut self) -> Result<&EpisodeSet> {
+    pub fn free_set(&mut self) -> Result<&EpisodeSet<K>> {
         if self.free_set.is_none() {
-            let robot = self.robot().clone();
-            let geometry = *self.env.geometry();
-            let set = episodes::generate(
-                &robot,
-                &geometry,
+            let (robot, geometry) = (self.env.simulator().robot(), self.env.geometry());
+            let set = K::generate(
+                robot,
+                geometry,
                 Distribution::Free,
                 self.config.free_eval_episodes,
                 self.config.obstacles,
@@ -832,7 +888,7 @@ impl Trainer {
 
     /// The training CSV of the finished epochs.
     pub fn csv(&self) -> String {
-        let mut text = EpochRow::csv_header(self.env.simulator().robot().joints());
+        let mut text = EpochRow::csv_header(K::joints(self.env.simulator().robot()));
         text.push('\n');
         for row in &self.rows {
             text.push_str(&row.csv_line());
@@ -864,11 +920,11 @@ impl Trainer {
             let path = path.to_path_buf();
             move |source| Error::Io { path, source }
         };
-        let previous = Self::clean_leftovers(dir)?;
+        let previous = Trainer::clean_leftovers(dir)?;
         let model = self.model(revision)?;
         let epoch = self.progress.epochs_done;
         if self.progress.episode_in_epoch == 0 && self.config.snapshot_due(epoch) {
-            let snapshot = Self::snapshot_dir(dir, epoch);
+            let snapshot = Trainer::snapshot_dir(dir, epoch);
             files::remove(&snapshot).map_err(io(&snapshot))?;
             let unit = DirWriter::new(&snapshot).map_err(io(&snapshot))?;
             write_model(&unit, "", &model, None)?;
@@ -952,38 +1008,11 @@ impl Trainer {
         Ok(())
     }
 
-    /// Removes from the run folder `dir` what a killed [`Trainer::save`] left: temporaries, and save
-    /// folders that `CURRENT` does not name (a new one renamed before the pointer switched, an old one
-    /// not yet removed after). Returns the current save folder, if any.
-    ///
-    /// # Errors
-    /// [`Error::Io`]; [`Error::Checkpoint`] for a `CURRENT` that names no save folder.
-    pub fn clean_leftovers(dir: &Path) -> Result<Option<PathBuf>> {
-        let io = |source| Error::Io { path: dir.to_path_buf(), source };
-        files::remove_temporaries(dir).map_err(io)?;
-        files::remove_temporaries(&dir.join("snapshots")).map_err(io)?;
-        let current = crate::io::current_save(dir)?;
-        let Ok(entries) = std::fs::read_dir(dir) else { return Ok(current) };
-        for entry in entries {
-            let path = entry.map_err(io)?.path();
-            if save_number(&path).is_some() && Some(&path) != current.as_ref() && path.is_dir() {
-                files::remove(&path).map_err(io)?;
-            }
-        }
-        Ok(current)
-    }
-
-    /// Where [`Trainer::save`] keeps the actor of `epoch` of the run saved in `dir`
-    /// (`dir/snapshots/epochNNNN`).
-    pub fn snapshot_dir(dir: &Path, epoch: usize) -> PathBuf {
-        dir.join("snapshots").join(format!("epoch{epoch:04}"))
-    }
-
-    /// Continues the run saved in `dir`.
+    /// Continues the run saved in `dir` (a run of this kind: [`Checkpoint::robot`] says which).
     ///
     /// # Errors
     /// [`Error::Io`] for missing files, [`Error::Checkpoint`] for truncated, foreign or mismatched ones.
-    pub fn resume(dir: &Path) -> Result<Self> {
+    pub fn resume_for(dir: &Path) -> Result<Self> {
         Checkpoint::read(dir)
     }
 }

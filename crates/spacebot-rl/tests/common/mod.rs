@@ -2,7 +2,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-use spacebot_rl::{EpochOutcome, ExploreConfig, ReplayBuffer, SacConfig, Strategy, TrainConfig, Trainer};
+use spacebot_rl::{EpochOutcome, ExploreConfig, ReplayBuffer, SacConfig, Strategy, TrainConfig, TrainKind, Trainer};
 
 /// A buffer of smooth pseudo-transitions, some terminated.
 #[allow(dead_code)] // Not every test binary that shares this module fills a buffer.
@@ -38,7 +38,7 @@ pub fn tiny(strategy: Strategy) -> TrainConfig {
 
 /// Runs `epochs` epochs, each to its end.
 #[allow(dead_code)] // Not every test binary that shares this module trains.
-pub fn run(trainer: &mut Trainer, epochs: usize) {
+pub fn run<K: TrainKind>(trainer: &mut Trainer<K>, epochs: usize) {
     let stop = AtomicBool::new(false);
     for _ in 0..epochs {
         assert!(matches!(trainer.run_epoch(None, &stop).unwrap(), EpochOutcome::Finished(_)));

@@ -129,3 +129,91 @@ fn a_spatial_environment_draws_its_episodes_from_the_spatial_distributions() {
     let refused = env.reset(0, &mut observation).unwrap_err().to_string();
     assert!(refused.contains("moving"), "{refused}");
 }
+
+/// A tiny discrete run (the best planar formulation's interface) on spacebot7.
+fn tiny_spatial() -> spacebot_rl::TrainConfig {
+    let base = super::common::tiny(spacebot_rl::Strategy::RandomInit);
+    let robot = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/spacebot7.urdf");
+    spacebot_rl::TrainConfig {
+        seed: 5,
+        state: StateKind::NullSpaceMargins,
+        action: ActionKind::NullSpeedDiscrete,
+        action_repeat: 5,
+        learner: spacebot_rl::LearnerKind::DiscreteSac,
+        sac: spacebot_rl::SacConfig { target_entropy: 0.4, ..base.sac },
+        robot: Some(robot.display().to_string()),
+        ..base
+    }
+}
+
+#[test]
+fn a_spatial_run_trains_resumes_bit_for_bit_and_deploys_on_the_spatial_robot_only() {
+    use spacebot_rl::{Checkpoint, ModelPolicy, Trainer};
+    let mut straight = Trainer::<Spatial>::new_for(tiny_spatial()).unwrap();
+    super::common::run(&mut straight, 4);
+    assert!(straight.progress().gradient_steps > 0);
+    // Eq. (13) in space with the margins: 7 + 7 joint numbers, 3 per component (base and 7 links),
+    // then the 8 clearance rates and 8 margins.
+    let actor = straight.learner().actor().unwrap();
+    assert_eq!((actor.shape().input, actor.shape().output), (14 + 24 + 16, 3));
+    let dir = std::env::temp_dir().join(format!("spacebot-spatial-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut first = Trainer::<Spatial>::new_for(tiny_spatial()).unwrap();
+    super::common::run(&mut first, 2);
+    first.save(&dir, "test").unwrap();
+    drop(first);
+    assert_eq!(Checkpoint::robot(&dir).unwrap(), tiny_spatial().robot);
+    // The planar trainer refuses the spatial checkpoint by name.
+    let planar = Trainer::resume(&dir).err().expect("a planar resume of a spatial run");
+    assert!(planar.to_string().contains("spatial robot"), "{planar}");
+    let mut resumed = Trainer::<Spatial>::resume_for(&dir).unwrap();
+    super::common::run(&mut resumed, 2);
+    assert_eq!(straight.learner().state().unwrap(), resumed.learner().state().unwrap());
+    assert_eq!(straight.rows().len(), resumed.rows().len());
+    for (a, b) in straight.rows().iter().zip(resumed.rows()) {
+        assert_eq!(
+            (a.env_steps, a.test_success, a.test_return_mean),
+            (b.env_steps, b.test_success, b.test_return_mean)
+        );
+    }
+    resumed.save(&dir, "test").unwrap();
+    // The model names its robot, drives the spatial robot, and is refused on the plane.
+    let policy = ModelPolicy::<Spatial>::load_for(&dir).unwrap();
+    assert_eq!(policy.info().robot(), tiny_spatial().robot.as_deref());
+    assert_eq!(policy.info().point_dim(), 3);
+    let refused = ModelPolicy::load(&dir).expect_err("a spatial model on the plane");
+    assert!(refused.to_string().contains("cannot drive a planar robot"), "{refused}");
+    // Run it in the environment: decisions of the discrete set, one per five periods.
+    let config = EnvConfig::<Spatial> {
+        state: StateKind::NullSpaceMargins,
+        action: ActionKind::NullSpeedDiscrete,
+        ..EnvConfig::with_robot(spacebot7())
+    };
+    let mut env = NullSpaceEnv::new(config, start()).unwrap();
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(0, &mut obs).unwrap();
+    let mut policy = policy;
+    let mut action = [0.0f32];
+    policy.action(&obs, &mut action).unwrap();
+    assert!([-1.0, 0.0, 1.0].contains(&action[0]), "{action:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_spatial_run_refuses_what_space_does_not_have_by_name() {
+    use spacebot_rl::{Strategy, TrainConfig, Trainer};
+    let refused = |config: TrainConfig| Trainer::<Spatial>::new_for(config).err().expect("accepted").to_string();
+    let e = refused(TrainConfig { strategy: Strategy::Curriculum, ..tiny_spatial() });
+    assert!(e.contains("curriculum"), "{e}");
+    let e = refused(TrainConfig { moving_fraction: 0.5, ..tiny_spatial() });
+    assert!(e.contains("moving"), "{e}");
+    let e = refused(TrainConfig { filter: true, ..tiny_spatial() });
+    assert!(e.contains("CBF"), "{e}");
+    let e = refused(TrainConfig { robot: None, ..tiny_spatial() });
+    assert!(e.contains("robot"), "{e}");
+    let e = refused(TrainConfig { robot: Some("/nowhere/robot.urdf".into()), ..tiny_spatial() });
+    assert!(e.contains("/nowhere/robot.urdf"), "{e}");
+    // The planar trainer refuses a robot file.
+    let e = Trainer::new(tiny_spatial()).err().expect("accepted").to_string();
+    assert!(e.contains("spatial robot"), "{e}");
+}
