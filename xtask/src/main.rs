@@ -4,6 +4,7 @@ mod benchmark;
 mod charts;
 mod outdir;
 mod reproduce;
+mod spatial_section;
 mod summary;
 mod train;
 

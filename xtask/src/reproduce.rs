@@ -904,6 +904,12 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     };
     done(started);
 
+    // Issue 38: the spatial arm through the same benchmark, and one spatial run's figure.
+    let started = step("spatial arm: benchmark of spacebot7 and the moving-sphere run");
+    let spatial = crate::spatial_section::run(out, &models, counts.moving)?;
+    figures.push(("The spatial arm: the sphere crossing the elbow under `sweep`".into(), spatial.figure.0.clone()));
+    done(started);
+
     let free = &e4[0].1;
     let near = &e4[1].1;
     let (free_beyond, near_beyond) = (&e4[0].2, &e4[1].2);
@@ -1277,6 +1283,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
         )?,
         None => writeln!(md, "The relaxed agent (`{RELAXED_AGENT}`) is not in the models folder: not run.\n")?,
     }
+    spatial.markdown(&mut md, pct)?;
     writeln!(md, "\n## Training (E1)\n")?;
     writeln!(md, "| strategy | epochs | env steps | wall time | last-50 success | last-50 ceiling | ratio |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
@@ -1369,6 +1376,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
             "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
             "collisions": r.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
         })).collect::<Vec<_>>(),
+        "spatial": spatial.json(),
         "e5_cbf_10mm": {"collision": cbf_e5.summary.collision.is_some(), "min_clearance_m": cbf_e5.summary.min_clearance, "max_deviation_m": cbf_e5.summary.max_deviation},
         "beyond": beyond.iter().zip(free_beyond).zip(near_beyond).zip(&beyond_e5).map(|(((b, f), n), run)| json!({
             "name": b.name,

@@ -229,8 +229,11 @@ fn the_spatial_benchmark_runs_the_classical_methods_by_pure_null_motion_on_its_o
         assert!(outcome.max_ee_error < 1e-6, "{}", outcome.max_ee_error);
     }
     // Bad requests are named.
-    let model = benchmark_for::<Spatial>(&description, &config, &["model:models/curriculum".into()], &[], |_| {});
-    assert!(model.unwrap_err().to_string().contains("spatial"));
+    // A planar model cannot drive the spatial arm.
+    let planar = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/curriculum");
+    let model = benchmark_for::<Spatial>(&description, &config, &[format!("model:{}", planar.display())], &[], |_| {});
+    let refused = model.unwrap_err().to_string();
+    assert!(refused.contains("cannot drive a spatial robot"), "{refused}");
     let perturbed = BenchmarkConfig {
         perturb: Some(spacebot_bench::perturb::PerturbConfig {
             position_sigma: 0.0,

@@ -1,0 +1,147 @@
+//! `reproduce`'s spatial section (issue 38): the spatial benchmark of spacebot7 on a few development
+//! episodes of `free` and `near-start` (the oracle's ceiling, the classical methods, the shield and the
+//! committed spatial agent where the models folder has it), and one spatial run's figure: the
+//! moving-sphere scenario under `sweep`, three orthographic views over time and the clearances.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde_json::json;
+use spacebot_bench::{BenchmarkConfig, BenchmarkReport, Distribution};
+use spacebot_planner::kind::Spatial;
+
+/// The robot and the scenario of the section, relative to the working directory (the repository's
+/// root for `cargo xtask reproduce`).
+pub const ROBOT: &str = "robots/spacebot7.urdf";
+/// The moving-sphere scenario of the figure.
+pub const SCENARIO: &str = "scenarios/spacebot7-moving.toml";
+/// The committed spatial agent under the models folder.
+pub const AGENT: &str = "spatial/discrete-success";
+
+/// What the section measured.
+pub struct Section {
+    /// One benchmark per distribution.
+    pub reports: Vec<BenchmarkReport>,
+    /// The policies, in the tables' order.
+    pub policies: Vec<String>,
+    /// The figure's file name and the run's outcome in words.
+    pub figure: (String, String),
+}
+
+/// Runs the section: `episodes` development episodes per distribution, the figure into `out`.
+///
+/// # Errors
+/// A missing robot or scenario file; the benchmark's and the simulator's errors.
+pub fn run(out: &Path, models: &Path, episodes: usize) -> Result<Section> {
+    let description = spacebot_dyn::spatial::urdf::load_urdf(Path::new(ROBOT), None)
+        .with_context(|| format!("the spatial section's robot {ROBOT} (run from the repository's root)"))?;
+    let mut policies: Vec<String> =
+        ["none", "gpm", "gpm-steepest", "sweep", "shield:gpm-steepest", "shield:sweep"].map(String::from).to_vec();
+    let agent: PathBuf = models.join(AGENT);
+    if agent.join("actor.json").exists() {
+        policies.push(format!("model:{}", agent.display()));
+        policies.push(format!("shield:model:{}", agent.display()));
+    }
+    let mut reports = Vec::new();
+    for distribution in [Distribution::Free, Distribution::NearStart] {
+        let config = BenchmarkConfig {
+            distribution,
+            sets: 1,
+            episodes_per_set: episodes,
+            obstacles: 1,
+            latency_episodes: 1,
+            ..BenchmarkConfig::default()
+        };
+        reports.push(spacebot_bench::benchmark::benchmark_for::<Spatial>(
+            &description,
+            &config,
+            &policies,
+            &[],
+            |_| {},
+        )?);
+    }
+    let scenario = spacebot_planner::Scenario::<Spatial>::load_toml_with_robot(SCENARIO, ROBOT)
+        .with_context(|| format!("the spatial section's scenario {SCENARIO}"))?;
+    let (safe, radii): (f64, Vec<f64>) =
+        (scenario.geometry.safe_distance, scenario.obstacles.iter().map(|o| o.radius).collect());
+    let mut sim = spacebot_planner::Simulator::new(scenario)?;
+    let mut policy = spacebot_bench::policies::by_name_spatial("sweep", sim.robot().joints())?;
+    let (outcome, trace) = sim.run(policy.as_mut())?;
+    trace.write_csv(&out.join("spatial_moving_sweep.csv"))?;
+    let figure = "spatial_moving_sweep.png".to_string();
+    spacebot_plot::spatial_run_figure(&trace, sim.robot(), &radii, safe, &out.join(&figure))?;
+    let words = format!(
+        "{}, smallest clearance {:.1} mm, largest end-effector error {:.1e} m",
+        match outcome.collision {
+            Some(c) => format!("collision of component {} at {:.2} s", c.component, c.time),
+            None => "no collision".into(),
+        },
+        outcome.min_clearance * 1e3,
+        outcome.max_ee_error
+    );
+    Ok(Section { reports, policies, figure: (figure, words) })
+}
+
+impl Section {
+    /// The section's Markdown.
+    ///
+    /// # Errors
+    /// Formatting errors.
+    pub fn markdown(&self, md: &mut String, pct: impl Fn(f64) -> String) -> Result<()> {
+        let episodes = self.reports.first().map_or(0, |r| r.episodes);
+        writeln!(md, "\n## The spatial arm (issue 38; spacebot7, development family, {episodes} episodes each)\n")?;
+        writeln!(
+            md,
+            "Success with its 95% Wilson interval, collisions in brackets, for the 7-joint arm on a 6-DoF base \
+             ({ROBOT}) holding its end-effector's pose. The test family's tables (2,000 episodes each) and the \
+             trained seeds: docs/results/spatial.md.\n"
+        )?;
+        let header: Vec<&str> = self.reports.iter().map(|r| r.distribution.name()).collect();
+        writeln!(md, "| method | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
+        let ceiling: Vec<String> = self
+            .reports
+            .iter()
+            .map(|r| format!("{} ({}-{})", pct(r.ceiling.estimate), pct(r.ceiling.lo), pct(r.ceiling.hi)))
+            .collect();
+        writeln!(md, "| oracle ceiling | {} |", ceiling.join(" | "))?;
+        for name in &self.policies {
+            let cells: Vec<String> = self
+                .reports
+                .iter()
+                .map(|r| match r.policies.iter().find(|p| &p.policy == name) {
+                    Some(p) => {
+                        let i = &p.success_rate;
+                        format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
+                    }
+                    None => "-".into(),
+                })
+                .collect();
+            writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
+        }
+        if !self.policies.iter().any(|p| p.starts_with("model:")) {
+            writeln!(md, "\nThe spatial agent (`{AGENT}`) is not in the models folder: not run.")?;
+        }
+        writeln!(
+            md,
+            "\nThe sphere of {SCENARIO} crossing the elbow under `sweep`: {} ({}).\n",
+            self.figure.1, self.figure.0
+        )?;
+        Ok(())
+    }
+
+    /// The section's JSON.
+    pub fn json(&self) -> serde_json::Value {
+        json!({
+            "robot": ROBOT,
+            "benchmarks": self.reports.iter().map(|r| json!({
+                "distribution": r.distribution.name(),
+                "episodes": r.episodes,
+                "ceiling": r.ceiling,
+                "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
+                "collisions": r.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
+            })).collect::<Vec<_>>(),
+            "moving_sweep": self.figure.1,
+        })
+    }
+}
