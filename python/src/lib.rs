@@ -1185,6 +1185,22 @@ fn json_to_toml(value: serde_json::Value, key: &str) -> PyResult<toml::Value> {
     })
 }
 
+/// Drives `trainer` into `out`, sending each epoch's row to `tx` (the GIL-holding thread reads them).
+fn drive_rows<K: spacebot_rl::TrainKind>(
+    mut trainer: spacebot_rl::Trainer<K>,
+    out: &std::path::Path,
+    ceiling: bool,
+    stop: &std::sync::atomic::AtomicBool,
+    tx: &std::sync::mpsc::Sender<spacebot_rl::EpochRow>,
+) -> Result<spacebot_bench::Driven, String> {
+    let revision = format!("spacebot-py {}", env!("CARGO_PKG_VERSION"));
+    spacebot_bench::drive(&mut trainer, out, &revision, ceiling, stop, |row, _, _| {
+        // The receiver outlives the run unless Python is gone; then no one reads the rows.
+        let _ = tx.send(row.clone());
+    })
+    .map_err(|e| e.to_string())
+}
+
 /// Trains one run as `cargo xtask train` does, on a thread of its own with the GIL released:
 /// `config` is the JSON text of a `config.toml` table (missing keys take the paper's values), or
 /// None with `resume` to continue the run saved in `out`. `callback(row)` gets each epoch's row (the
@@ -1227,17 +1243,25 @@ fn train(
         std::thread::Builder::new()
             .name("spacebot-train".into())
             .spawn(move || -> Result<spacebot_bench::Driven, String> {
-                let mut trainer = match start {
-                    Some(config) => spacebot_rl::Trainer::new(config),
-                    None => spacebot_rl::Trainer::resume(&out),
+                let at = |e: spacebot_rl::Error| format!("{}: {e}", out.display());
+                // A configuration (or a checkpoint) that names a robot file trains the spatial robot.
+                let spatial = match &start {
+                    Some(config) => config.robot.is_some(),
+                    None => spacebot_rl::Checkpoint::robot(&out).map_err(at)?.is_some(),
+                };
+                if spatial {
+                    let trainer = match start {
+                        Some(config) => spacebot_rl::Trainer::<Spatial>::new_for(config),
+                        None => spacebot_rl::Trainer::<Spatial>::resume_for(&out),
+                    };
+                    drive_rows(trainer.map_err(at)?, &out, ceiling, &stop, &tx)
+                } else {
+                    let trainer = match start {
+                        Some(config) => spacebot_rl::Trainer::new(config),
+                        None => spacebot_rl::Trainer::resume(&out),
+                    };
+                    drive_rows(trainer.map_err(at)?, &out, ceiling, &stop, &tx)
                 }
-                .map_err(|e| format!("{}: {e}", out.display()))?;
-                let revision = format!("spacebot-py {}", env!("CARGO_PKG_VERSION"));
-                spacebot_bench::drive(&mut trainer, &out, &revision, ceiling, &stop, |row, _, _| {
-                    // The receiver outlives the run unless Python is gone; then no one reads the rows.
-                    let _ = tx.send(row.clone());
-                })
-                .map_err(|e| e.to_string())
             })
             .map_err(|e| err(format!("cannot start the training thread: {e}")))?
     };

@@ -152,9 +152,22 @@ def test_a_spatial_episode_holds_the_pose_and_matches_the_oracle():
     assert np.linalg.norm(env.full_state()["end_effector"] - start) < 1e-6
 
 
+def test_a_spatial_moving_episode_runs_its_line_with_the_sphere_crossing():
+    env = spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="moving")
+    observation, _ = env.reset(seed=3)
+    first = env.full_state()["end_effector"].copy()
+    for _ in range(40):
+        observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert np.isfinite(reward) and np.all(np.isfinite(observation))
+        if terminated or truncated:
+            break
+    # The end-effector follows its line: it has moved from where it started.
+    assert np.linalg.norm(env.full_state()["end_effector"] - first) > 1e-4
+
+
 def test_spatial_requests_that_cannot_run_are_named():
-    with pytest.raises(spacebot.SpacebotError, match="moving"):
-        spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="moving").reset(seed=0)
+    with pytest.raises(spacebot.SpacebotError, match="e5-family"):
+        spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="e5-family").reset(seed=0)
     with pytest.raises(ValueError, match="planar runs only"):
         spacebot.NullSpaceEnv(robot=SPACEBOT7, render_mode="rgb_array")
     with pytest.raises(spacebot.SpacebotError, match="missing.urdf"):

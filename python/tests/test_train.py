@@ -3,6 +3,7 @@ resumes, the CLI's refusal to overwrite, and a two-trial Ray Tune sweep that the
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -10,7 +11,7 @@ import subprocess
 import pytest
 
 import spacebot
-from conftest import xtask
+from conftest import ROOT, xtask
 
 #: Runs in a few seconds: the integration tests' tiny configuration.
 TINY = {
@@ -140,3 +141,22 @@ def test_a_two_trial_ray_tune_sweep_writes_what_the_benchmark_reads(tmp_path):
         str(tmp_path / "bench"),
     )
     assert "tiny" in (tmp_path / "bench" / "benchmark.md").read_text(), out
+
+
+def test_a_config_that_names_a_robot_file_trains_the_spatial_arm_and_resumes(tmp_path):
+    robot = str(ROOT / "robots" / "spacebot7.urdf")
+    config = dict(TINY, robot=robot, state="null-space-margins", action="null-speed-discrete", learner="discrete-sac")
+    rows = []
+    out = str(tmp_path / "spatial")
+    assert spacebot.train(dict(config, epochs=2), out, callback=rows.append, ceiling=False) == "finished"
+    # Seven joints: the curriculum's q_m0 columns of the spatial arm.
+    assert len(rows) == 2 and "q_m0_deg" in rows[0] and len(rows[0]["q_m0_deg"]) == 7
+    with open(tmp_path / "spatial" / "CURRENT") as f:
+        save = tmp_path / "spatial" / f.read().strip()
+    with open(save / "actor.json") as f:
+        assert json.load(f)["provenance"]["robot"] == robot
+    # The checkpoint names its robot: it resumes as a spatial run (a planar resume would refuse it).
+    assert spacebot.train(None, out, resume=True, ceiling=False) == "finished"
+    # What space lacks is refused by name.
+    with pytest.raises(spacebot.SpacebotError, match="curriculum"):
+        spacebot.train(dict(config, strategy="curriculum"), str(tmp_path / "refused"))

@@ -213,8 +213,8 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
         &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "clairvoyant", "--out", out],
         &["clairvoyant", "gpm-steepest"],
     );
-    // The spatial episodes are `free` and `near-start`; the planar-only methods are named.
-    refused(&["evaluate", "--robot", urdf, "--distribution", "moving", "--episodes", "2"], &["moving", "planar"]);
+    // E5's neighbourhood is the planar scene's; the planar-only methods are named.
+    refused(&["evaluate", "--robot", urdf, "--distribution", "e5-family", "--episodes", "2"], &["e5-family", "planar"]);
     refused(
         &["benchmark", "--robot", urdf, "--policies", "cbf", "--sets", "1", "--episodes", "2", "--out", out],
         &["cbf", "spatial"],
@@ -231,5 +231,25 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
     assert!(header.contains(",x_e_des,y_e_des,z_e_des,orientation_error,ox1,oy1,oz1,clearance_base,"), "{header}");
     assert_eq!(csv.lines().count(), 452);
     assert!(dir.join("spacebot7-moving_gpm.png").exists() && dir.join("spacebot7-moving_gpm.svg").exists());
+    // `train --robot`: what space lacks is refused by name before the output folder is touched.
+    let run = dir.join("run");
+    let run = run.to_str().unwrap();
+    refused(&["train", "--robot", urdf, "--out", run], &["curriculum", "random-init"]);
+    refused(&["train", "--robot", "no/such.urdf", "--strategy", "random-init", "--out", run], &["no/such.urdf"]);
+    assert!(!Path::new(run).exists());
+    // A spatial run resumes as one, and refuses another robot beside --resume.
+    let (code, text) =
+        xtask(&["train", "--robot", urdf, "--strategy", "random-init", "--epochs", "1", "--no-ceiling", "--out", run]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("robot "), "{text}");
+    refused(&["train", "--resume", run, "--robot", "other.urdf", "--epochs", "2"], &["--robot other.urdf"]);
+    let (code, text) = xtask(&["train", "--resume", run, "--epochs", "2", "--no-ceiling"]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("done: 2 epochs"), "{text}");
+    // Its model drives the spatial arm and is refused on the plane.
+    let model = format!("model:{run}");
+    let (code, text) = xtask(&["evaluate", "--robot", urdf, "--policy", &model, "--episodes", "2"]);
+    assert_eq!(code, 0, "{text}");
+    refused(&["evaluate", "--policy", &model, "--episodes", "2"], &["cannot drive a planar robot"]);
     let _ = std::fs::remove_dir_all(&dir);
 }

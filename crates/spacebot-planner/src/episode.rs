@@ -99,11 +99,7 @@ pub struct Rejections {
     pub no_collision_without_avoidance: usize,
 }
 
-pub(crate) use crate::planar_rules::segment_distance;
 pub use crate::planar_rules::{BASE, self_intersects};
-
-/// The control period of the episodes, s.
-pub(crate) const DT: Real = 0.1;
 
 /// The scenario of a moving episode: its start, line and obstacle motions, run until the line ends
 /// (success unless something collides first).
@@ -113,7 +109,7 @@ pub fn moving_scenario<K: RobotKind>(description: &K::Description, episode: &Epi
     if let Some(task) = episode.task {
         s.task = task;
         if let TaskSpec::Line { duration, .. } = task {
-            s.steps = steps_of(duration);
+            s.steps = steps_of(duration, s.dt);
         }
     }
     let radius = K::obstacle_radius(description);
@@ -122,7 +118,7 @@ pub fn moving_scenario<K: RobotKind>(description: &K::Description, episode: &Epi
     s
 }
 
-/// Control steps of a line of duration `t`.
-pub(crate) fn steps_of(t: Real) -> usize {
-    (t / DT).ceil() as usize
+/// Control steps of `dt` s of a line of duration `t` s.
+pub(crate) fn steps_of(t: Real, dt: Real) -> usize {
+    (t / dt).ceil() as usize
 }

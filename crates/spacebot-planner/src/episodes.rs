@@ -278,13 +278,14 @@ pub fn generate(
     })
 }
 
-/// [`generate`] for any kind of robot: the static distributions `free` and `near-start` by the same
-/// rules (docs/decisions.md, "Spatial episodes"), the base at [`RobotKind::episode_base`]. For a
-/// planar robot it draws the same episodes as [`generate`].
+/// [`generate`] for any kind of robot: `free` and `near-start` by the same rules (docs/decisions.md,
+/// "Spatial episodes"), the base at [`RobotKind::episode_base`], and `moving` by the rule of
+/// [`crate::moving`] ([`crate::moving::draw_for`]). For a planar robot it draws the same episodes as
+/// [`generate`].
 ///
 /// # Errors
-/// As [`generate`]; [`Error::InvalidScenario`] for `moving` and `e5-family` on a spatial robot (not
-/// drawn yet) and for `near-start` on a robot without `q_m0`.
+/// As [`generate`]; [`Error::InvalidScenario`] for `e5-family` on a spatial robot (E5's neighbourhood
+/// is the planar scene's) and for `near-start` on a robot without `q_m0`.
 pub fn generate_for<K: RobotKind>(
     robot: &K::Robot,
     geometry: &K::Geometry,
@@ -293,10 +294,10 @@ pub fn generate_for<K: RobotKind>(
     obstacles: usize,
     seed: u64,
 ) -> Result<EpisodeSet<K>> {
-    if distribution.is_moving() {
+    if distribution == Distribution::E5Family {
         return Err(Error::InvalidScenario {
             message: format!(
-                "`{}` episodes are drawn for planar robots only; a {} robot has `free` and `near-start`",
+                "`{}` is the planar E5 scene's neighbourhood; a {} robot has `free`, `near-start` and `moving`",
                 distribution.name(),
                 K::NAME
             ),
@@ -306,6 +307,12 @@ pub fn generate_for<K: RobotKind>(
     let config = K::geometry_config(description);
     let rule = ObstacleRule::<K> { geometry, safe: config.safe_distance, radius: K::obstacle_radius(description) };
     let mut clearances = K::clearances(robot);
+    if distribution == Distribution::Moving {
+        return draw_set(distribution, count, obstacles, seed, |rng, rejections| {
+            let scratch = (&mut clearances, rejections);
+            crate::moving::draw_for::<K>(robot, description, (geometry, config.safe_distance), obstacles, rng, scratch)
+        });
+    }
     let mut drawer = StaticDrawer::<K>::new(robot, distribution)?;
     draw_set(distribution, count, obstacles, seed, |rng, rejections| {
         drawer.draw(robot, &rule, obstacles, rng, &mut clearances, rejections)

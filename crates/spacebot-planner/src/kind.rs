@@ -18,6 +18,8 @@
 use std::fmt::Debug;
 use std::ops::{Add, AddAssign, ControlFlow, Div, Mul, Neg, Sub};
 
+use rand::RngExt;
+use rand::rngs::StdRng;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use spacebot_dyn::math::{Iso3, JointVector, Matrix2xN, Matrix6xN, Quat, Real, Vec2, Vec3};
@@ -78,11 +80,28 @@ pub trait Point:
     fn is_finite(&self) -> bool {
         self.coords().iter().all(|v| v.is_finite())
     }
+    /// A direction uniform on the unit circle (one draw: the angle in `[0, 2 pi)`) or the unit sphere
+    /// (two draws: `z` in `[-1, 1)`, then the azimuth).
+    fn random_unit(rng: &mut StdRng) -> Self;
+}
+
+/// [`Point::random_unit`] on the circle.
+fn unit_circle(rng: &mut StdRng) -> Vec2 {
+    let angle = rng.random_range(0.0..std::f64::consts::TAU);
+    Vec2::new(angle.cos(), angle.sin())
+}
+
+/// [`Point::random_unit`] on the sphere (Archimedes: `z` uniform gives a uniform area).
+fn unit_sphere(rng: &mut StdRng) -> Vec3 {
+    let z: Real = rng.random_range(-1.0..1.0);
+    let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    Vec3::new(r * azimuth.cos(), r * azimuth.sin(), z)
 }
 
 /// [`Point`] for a nalgebra vector of `$dim` coordinates: each operation nalgebra's own.
 macro_rules! point_impl {
-    ($t:ty, $dim:literal) => {
+    ($t:ty, $dim:literal, $unit:ident) => {
         impl Point for $t {
             const DIM: usize = $dim;
             fn origin() -> Self {
@@ -104,12 +123,15 @@ macro_rules! point_impl {
                 // In order: `from_iterator` takes the coordinates one after another.
                 <$t>::from_iterator((0..$dim).map(f))
             }
+            fn random_unit(rng: &mut StdRng) -> Self {
+                $unit(rng)
+            }
         }
     };
 }
 
-point_impl!(Vec2, 2);
-point_impl!(Vec3, 3);
+point_impl!(Vec2, 2, unit_circle);
+point_impl!(Vec3, 3, unit_sphere);
 
 /// A point as files write it: `[x, y]` or `[x, y, z]` in m, read with its length checked.
 pub trait Coords: Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync + 'static {
@@ -500,6 +522,32 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
         obstacle: &Self::Obstacle,
         safe: Real,
     ) -> Result<bool>;
+    /// The smallest singular value of the task Jacobian `J*` at `jacobian`'s state, m/rad (in space
+    /// of `diag(I, L I) J*` with the arm's reach `L`): the `moving` rule's trackability check. May
+    /// allocate.
+    ///
+    /// # Errors
+    /// The decomposition's errors.
+    fn task_singular_value(robot: &Self::Robot, jacobian: &Self::Jacobian) -> Result<Real>;
+    /// Link `i`'s axis (`1..=n`): from joint `i` to joint `i + 1`, the last link's to the end-effector.
+    fn link_segment(frames: &Self::Frames, i: usize) -> (Self::Point, Self::Point);
+    /// Whether an obstacle of `radius` moving from `start` at `velocity` to `end` comes within `safe`
+    /// of what the task holds fixed during the run `run` (the frames of each control step of `dt` s
+    /// without avoidance): in the plane the end-effector's line `line` (the segment distance), in space
+    /// the end-effector's body at each step (the pose task fixes it; no null motion clears it).
+    ///
+    /// # Errors
+    /// Frames of another robot.
+    #[allow(clippy::too_many_arguments)] // the obstacle's path and the task's, each whole
+    fn path_near_task(
+        robot: &Self::Robot,
+        run: &[Self::Frames],
+        dt: Real,
+        path: (Self::Point, Self::Point, Self::Point),
+        radius: Real,
+        line: (Self::Point, Self::Point),
+        safe: Real,
+    ) -> Result<bool>;
 }
 
 /// The planar robot of the paper (SPEC sections 2-4).
@@ -778,6 +826,23 @@ impl RobotKind for Planar {
     ) -> Result<bool> {
         Ok((obstacle.center - frames.end_effector).norm() - obstacle.radius <= safe)
     }
+    fn task_singular_value(_robot: &FreeFloatingRobot, jacobian: &GeneralizedJacobian) -> Result<Real> {
+        Ok(jacobian.singular_values()[1])
+    }
+    fn link_segment(frames: &Frames, i: usize) -> (Vec2, Vec2) {
+        frames.link_segment(i)
+    }
+    fn path_near_task(
+        _robot: &FreeFloatingRobot,
+        _run: &[Frames],
+        _dt: Real,
+        (start, _velocity, end): (Vec2, Vec2, Vec2),
+        radius: Real,
+        (line_start, line_end): (Vec2, Vec2),
+        safe: Real,
+    ) -> Result<bool> {
+        Ok(crate::planar_rules::segment_distance(start, end, line_start, line_end) - radius <= safe)
+    }
 
     same_operations!();
 }
@@ -971,6 +1036,37 @@ impl RobotKind for Spatial {
     ) -> Result<bool> {
         let body = robot.description().end_effector_body;
         Ok(spacebot_geom::spatial::body_distance(robot, frames, body, obstacle)? <= safe)
+    }
+    fn task_singular_value(robot: &SpatialRobot, jacobian: &SpatialJacobian) -> Result<Real> {
+        // The scaled A = diag(I, L I) J*: the angular rows in m/rad through the reach L.
+        let mut a = jacobian.j_f().clone();
+        for r in 3..6 {
+            let mut row = a.row_mut(r);
+            row *= robot.reach();
+        }
+        Ok(a.singular_values().iter().copied().fold(Real::INFINITY, Real::min))
+    }
+    fn link_segment(frames: &SpatialFrames, i: usize) -> (Vec3, Vec3) {
+        let to = frames.joint_origin.get(i).copied().unwrap_or_else(|| frames.end_effector_position());
+        (frames.joint_origin[i - 1], to)
+    }
+    fn path_near_task(
+        robot: &SpatialRobot,
+        run: &[SpatialFrames],
+        dt: Real,
+        (start, velocity, _end): (Vec3, Vec3, Vec3),
+        radius: Real,
+        _line: (Vec3, Vec3),
+        safe: Real,
+    ) -> Result<bool> {
+        let body = robot.description().end_effector_body;
+        for (k, frames) in run.iter().enumerate() {
+            let sphere = SphereObstacle::new(start + velocity * (k as Real * dt), radius)?;
+            if spacebot_geom::spatial::body_distance(robot, frames, body, &sphere)? <= safe {
+                return Ok(true);
+            }
+        }
+        Ok(false)
     }
 
     same_operations!();

@@ -23,16 +23,16 @@
 //!
 //! The episode lasts `ceil(T / dt)` control steps and succeeds when nothing collides by then.
 
-use nalgebra::Vector3;
 use rand::RngExt;
 use rand::rngs::StdRng;
-use spacebot_dyn::math::{JointVector, Real, Vec2};
-use spacebot_dyn::{FreeFloatingRobot, RobotState};
-use spacebot_geom::{Clearances, Obstacle, RobotGeometry};
+use spacebot_dyn::FreeFloatingRobot;
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_geom::{Clearances, RobotGeometry};
 
 pub use crate::episode::moving_scenario as scenario;
-use crate::episode::{BASE, DT, Episode, Rejections, segment_distance, self_intersects, steps_of};
+use crate::episode::{Episode, Rejections, steps_of};
 use crate::error::Result;
+use crate::kind::{Coords, Planar, Point, RobotKind};
 use crate::lspb::ObstacleMotion;
 use crate::scenario::{Scenario, TaskSpec};
 use crate::simulator::Simulator;
@@ -56,24 +56,21 @@ pub const TASK_TRIES: usize = 10;
 /// Placements tried per obstacle.
 pub const OBSTACLE_TRIES: usize = 100;
 
-/// Each control step's link segments (`[start, end]` per link) of a run.
-type LinkTrace = Vec<Vec<(Vec2, Vec2)>>;
-
-/// The run without avoidance: each control step's link segments, or `None` when it stops a joint at a
-/// limit, nears a singularity or leaves its line.
-fn free_run(sim: &mut Simulator, steps: usize) -> Result<Option<LinkTrace>> {
-    let n = sim.robot().joints();
+/// The run without avoidance: each control step's frames, or `None` when it stops a joint at a limit,
+/// nears a singularity or leaves its line.
+fn free_run<K: RobotKind>(sim: &mut Simulator<K>, steps: usize) -> Result<Option<Vec<K::Frames>>> {
+    let n = K::joints(sim.robot());
     let zero = JointVector::zeros(n);
-    let mut links = Vec::with_capacity(steps + 1);
+    let mut run = Vec::with_capacity(steps + 1);
     for step in 0..=steps {
         let jacobian = sim.jacobian();
-        let frames = jacobian.frames();
-        if jacobian.singular_values()[1] < MIN_SINGULAR_VALUE
-            || (frames.end_effector - sim.desired_position()).norm() > MAX_TRACKING_ERROR
+        let frames = K::frames(jacobian);
+        if K::task_singular_value(sim.robot(), jacobian)? < MIN_SINGULAR_VALUE
+            || (K::end_effector(frames) - sim.desired_position()).length() > MAX_TRACKING_ERROR
         {
             return Ok(None);
         }
-        links.push((1..=n).map(|i| frames.link_segment(i)).collect());
+        run.push(frames.clone());
         if step == steps {
             break;
         }
@@ -81,14 +78,13 @@ fn free_run(sim: &mut Simulator, steps: usize) -> Result<Option<LinkTrace>> {
             return Ok(None);
         }
     }
-    Ok(Some(links))
+    Ok(Some(run))
 }
 
-/// One `moving` episode with `count` obstacles from `rng`, or `None` when the configuration drawn
-/// admits none (draw again). `clearances` is scratch for `robot`.
+/// One `moving` episode of the plane with `count` obstacles from `rng` ([`draw_for`]).
 ///
 /// # Errors
-/// Numerical errors of the layers below.
+/// As [`draw_for`].
 pub fn draw(
     robot: &FreeFloatingRobot,
     description: &spacebot_dyn::RobotDescription,
@@ -98,40 +94,63 @@ pub fn draw(
     clearances: &mut Clearances,
     rejections: &mut Rejections,
 ) -> Result<Option<Episode>> {
-    let n = robot.joints();
-    let q = JointVector::from_iterator(n, (0..n).map(|j| rng.random_range(robot.q_min()[j]..robot.q_max()[j])));
-    let state = RobotState::new(Vector3::new(BASE[0], BASE[1], BASE[2]), q);
-    let start_frames = robot.frames(&state)?;
-    if self_intersects(&start_frames, geometry.config().base_half_size) {
+    let scratch = (clearances, rejections);
+    draw_for::<Planar>(robot, description, (geometry, geometry.config().safe_distance), count, rng, scratch)
+}
+
+/// One `moving` episode of a robot of any kind with `count` obstacles from `rng`, or `None` when the
+/// configuration drawn admits none (draw again). `geometry` comes with its safe distance `d_s`;
+/// `clearances` is scratch for `robot`, and the rejections are counted into `rejections`. The rule is
+/// the module's; in space the line's direction is uniform on the sphere, the end-effector's
+/// orientation is held, the smallest singular value is that of `diag(I, L I) J*`, a link's points
+/// lie on its axis between its joint and the next, and an obstacle's path is rejected when it comes
+/// within `d_s` of the end-effector's body at any control step of the run without avoidance.
+///
+/// # Errors
+/// Numerical errors of the layers below.
+pub fn draw_for<K: RobotKind>(
+    robot: &K::Robot,
+    description: &K::Description,
+    (geometry, safe): (&K::Geometry, Real),
+    count: usize,
+    rng: &mut StdRng,
+    (clearances, rejections): (&mut K::Clearances, &mut Rejections),
+) -> Result<Option<Episode<K>>> {
+    let n = K::joints(robot);
+    let (q_min, q_max) = K::joint_limits(robot);
+    let q: Vec<Real> = (0..n).map(|j| rng.random_range(q_min[j]..q_max[j])).collect();
+    let base = K::episode_base(description);
+    let state = K::state_at(&base, &q);
+    let mut start_frames = K::frames_buffer(robot);
+    K::update_frames(robot, &state, &mut start_frames)?;
+    if K::self_intersects(robot, geometry, &start_frames)? {
         rejections.self_intersection += 1;
         return Ok(None);
     }
-    let x0 = start_frames.end_effector;
+    let x0 = K::end_effector(&start_frames);
+    let dt = K::default_dt(description);
     for _ in 0..TASK_TRIES {
-        let angle = rng.random_range(0.0..std::f64::consts::TAU);
+        let direction = K::Point::random_unit(rng);
         let length = rng.random_range(LINE_LENGTH.0..LINE_LENGTH.1);
         let duration = rng.random_range(DURATION.0..DURATION.1);
-        let end = x0 + Vec2::new(angle.cos(), angle.sin()) * length;
-        let task =
-            TaskSpec::Line { end: [end.x, end.y], duration, blend: BLEND_FRACTION * duration, end_rpy_deg: None };
-        let steps = steps_of(duration);
-        let bare = Episode {
-            base: BASE,
-            q: state.q.iter().copied().collect(),
-            obstacles: vec![],
-            task: Some(task),
-            motions: vec![],
+        let end = x0 + direction * length;
+        let task = TaskSpec::Line {
+            end: K::Coords::from_point(end),
+            duration,
+            blend: BLEND_FRACTION * duration,
+            end_rpy_deg: None,
         };
+        let steps = steps_of(duration, dt);
+        let bare = Episode::<K> { base, q: q.clone(), obstacles: vec![], task: Some(task), motions: vec![] };
         let mut sim = Simulator::new(scenario(description, &bare))?;
-        let Some(links) = free_run(&mut sim, steps)? else {
+        let Some(run) = free_run(&mut sim, steps)? else {
             rejections.task_not_trackable += 1;
             continue;
         };
         let mut motions = Vec::with_capacity(count);
         while motions.len() < count {
-            let Some(motion) =
-                place_moving(&links, (x0, end), duration, geometry, &start_frames, rng, clearances, rejections)?
-            else {
+            let placing = Placing::<K> { robot, description, geometry, safe, run: &run, line: (x0, end), duration, dt };
+            let Some(motion) = placing.place(&start_frames, rng, clearances, rejections)? else {
                 break;
             };
             motions.push(motion);
@@ -139,16 +158,10 @@ pub fn draw(
         if motions.len() < count {
             continue;
         }
-        let episode = Episode {
-            base: BASE,
-            q: state.q.iter().copied().collect(),
-            obstacles: motions
-                .iter()
-                .map(|m| {
-                    let p = m.position(0.0);
-                    [p.x, p.y]
-                })
-                .collect(),
+        let episode = Episode::<K> {
+            base,
+            q: q.clone(),
+            obstacles: motions.iter().map(|m| K::Coords::from_point(m.position(0.0))).collect(),
             task: Some(task),
             motions,
         };
@@ -164,44 +177,59 @@ pub fn draw(
     Ok(None)
 }
 
-/// One obstacle crossing the run `links` (control-step link segments), or `None` after
-/// [`OBSTACLE_TRIES`] rejected placements.
-fn place_moving(
-    links: &LinkTrace,
-    (line_start, line_end): (Vec2, Vec2),
+/// What placing an obstacle across the run without avoidance needs.
+struct Placing<'a, K: RobotKind> {
+    robot: &'a K::Robot,
+    description: &'a K::Description,
+    geometry: &'a K::Geometry,
+    /// The safe distance `d_s`, m.
+    safe: Real,
+    /// The frames of each control step of the run without avoidance.
+    run: &'a [K::Frames],
+    /// The end-effector's line.
+    line: (K::Point, K::Point),
     duration: Real,
-    geometry: &RobotGeometry,
-    start_frames: &spacebot_dyn::Frames,
-    rng: &mut StdRng,
-    clearances: &mut Clearances,
-    rejections: &mut Rejections,
-) -> Result<Option<ObstacleMotion>> {
-    let safe = geometry.config().safe_distance;
-    let last = links.len() - 1;
-    for _ in 0..OBSTACLE_TRIES {
-        let k = rng.random_range(((CROSSING.0 * last as Real) as usize)..=((CROSSING.1 * last as Real) as usize));
-        let link = rng.random_range(0..links[k].len());
-        let (a, b) = links[k][link];
-        let through = a + (b - a) * rng.random_range(0.0..1.0);
-        let speed = rng.random_range(SPEED.0..SPEED.1);
-        let heading = rng.random_range(0.0..std::f64::consts::TAU);
-        let velocity = Vec2::new(heading.cos(), heading.sin()) * speed;
-        let t = k as Real * DT;
-        let start = through - velocity * t;
-        let end = start + velocity * duration;
-        let disc = Obstacle { center: start, radius: Obstacle::PAPER_RADIUS };
-        geometry.compute(start_frames, std::slice::from_ref(&disc), clearances)?;
-        if clearances.min_clearance() <= safe {
-            rejections.near_robot_at_start += 1;
-            continue;
+    dt: Real,
+}
+
+impl<K: RobotKind> Placing<'_, K> {
+    /// One obstacle crossing the run, or `None` after [`OBSTACLE_TRIES`] rejected placements.
+    fn place(
+        &self,
+        start_frames: &K::Frames,
+        rng: &mut StdRng,
+        clearances: &mut K::Clearances,
+        rejections: &mut Rejections,
+    ) -> Result<Option<ObstacleMotion<K::Coords>>> {
+        let safe = self.safe;
+        let radius = K::obstacle_radius(self.description);
+        let n = K::joints(self.robot);
+        let last = self.run.len() - 1;
+        for _ in 0..OBSTACLE_TRIES {
+            let k = rng.random_range(((CROSSING.0 * last as Real) as usize)..=((CROSSING.1 * last as Real) as usize));
+            let link = rng.random_range(0..n);
+            let (a, b) = K::link_segment(&self.run[k], link + 1);
+            let through = a + (b - a) * rng.random_range(0.0..1.0);
+            let speed = rng.random_range(SPEED.0..SPEED.1);
+            let velocity = K::Point::random_unit(rng) * speed;
+            let t = k as Real * self.dt;
+            let start = through - velocity * t;
+            let end = start + velocity * self.duration;
+            let obstacle = K::obstacle(start, radius);
+            K::compute(self.geometry, self.robot, start_frames, std::slice::from_ref(&obstacle), clearances)?;
+            if K::min_clearance(clearances) <= safe {
+                rejections.near_robot_at_start += 1;
+                continue;
+            }
+            if K::path_near_task(self.robot, self.run, self.dt, (start, velocity, end), radius, self.line, safe)? {
+                rejections.near_end_effector_path += 1;
+                continue;
+            }
+            let (start, end) = (K::Coords::from_point(start), K::Coords::from_point(end));
+            return Ok(Some(ObstacleMotion::Linear { start, end, duration: self.duration }));
         }
-        if segment_distance(start, end, line_start, line_end) - disc.radius <= safe {
-            rejections.near_end_effector_path += 1;
-            continue;
-        }
-        return Ok(Some(ObstacleMotion::Linear { start: [start.x, start.y], end: [end.x, end.y], duration }));
+        Ok(None)
     }
-    Ok(None)
 }
 
 /// The neighbourhood of E5 (issue 24): both durations (the end-effector's line and the obstacle's

@@ -118,13 +118,94 @@ fn spatial_episodes_obey_their_rules_by_an_independent_distance() {
 }
 
 #[test]
+fn spatial_moving_episodes_obey_the_moving_rule_by_an_independent_distance() {
+    use spacebot_planner::lspb::ObstacleMotion;
+    use spacebot_planner::moving::{CROSSING, DURATION, LINE_LENGTH, SPEED};
+    use spacebot_planner::{Simulator, TaskSpec, ZeroPolicy};
+    let robot = spacebot7();
+    let geometry = SpatialGeometry::new(&robot).unwrap();
+    let settings = &robot.description().settings;
+    let (safe, radius) = (settings.safe_distance, settings.obstacle_radius);
+    let ee = robot.description().end_effector_body;
+    let n = robot.bodies();
+    let set = generate_for::<Spatial>(&robot, &geometry, Distribution::Moving, 8, 2, 5).unwrap();
+    assert_eq!(set.episodes.len(), 8);
+    assert!(set.rejections.task_not_trackable + set.rejections.near_robot_at_start > 0);
+    for e in &set.episodes {
+        let start = robot.frames(&e.state()).unwrap();
+        let x0 = start.end_effector.translation.vector;
+        // The line: from the start point, of the rule's length and duration, the orientation held.
+        let Some(TaskSpec::Line { end, duration, blend, end_rpy_deg }) = e.task else { panic!("{:?}", e.task) };
+        let length = (Vec3::new(end[0], end[1], end[2]) - x0).norm();
+        assert!((LINE_LENGTH.0..LINE_LENGTH.1).contains(&length), "{length}");
+        assert!((DURATION.0..DURATION.1).contains(&duration) && (blend - 0.2 * duration).abs() < 1e-12);
+        assert!(end_rpy_deg.is_none());
+        // The run without avoidance and without obstacles stays on its line with the pose held.
+        let scenario = e.scenario(robot.description(), 0);
+        let steps = scenario.steps;
+        assert_eq!(steps, (duration / 0.1).ceil() as usize);
+        let mut bare = scenario.clone();
+        bare.obstacles.clear();
+        let (outcome, trace) = Simulator::new(bare).unwrap().run(&mut ZeroPolicy).unwrap();
+        assert!(outcome.max_ee_error < 1e-3 && outcome.limit_steps == 0, "{outcome:?}");
+        let error = trace.column("orientation_error").unwrap();
+        assert!(error.iter().all(|v| *v < 1e-3), "the orientation drifts");
+        // Each sphere: at constant speed within the rule's, starting clear of d_s of every body, never
+        // within d_s of the end-effector's body along the run (parry3d on the CSV's poses).
+        let states: Vec<_> = (0..trace.rows())
+            .map(|i| {
+                let row = trace.row(i);
+                let at = |name: &str| row[trace.columns().iter().position(|c| c == name).unwrap()];
+                let rotation = spacebot_dyn::math::Quat::from_quaternion(nalgebra::Quaternion::new(
+                    at("qw_b"),
+                    at("qx_b"),
+                    at("qy_b"),
+                    at("qz_b"),
+                ));
+                let base = Iso3::from_parts(Vec3::new(at("x_b"), at("y_b"), at("z_b")).into(), rotation);
+                let q = (1..=7).map(|j| at(&format!("q{j}"))).collect::<Vec<_>>();
+                robot.frames(&spacebot_dyn::spatial::SpatialState::new(base, q.into())).unwrap()
+            })
+            .collect();
+        assert_eq!(e.motions.len(), 2);
+        for m in &e.motions {
+            let ObstacleMotion::Linear { start: a, end: b, duration: d } = *m else { panic!("{m:?}") };
+            assert_eq!(d, duration);
+            let (a, b) = (Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
+            let speed = (b - a).norm() / d;
+            assert!((SPEED.0 - 1e-12..SPEED.1 + 1e-12).contains(&speed), "{speed}");
+            assert!((0..n).all(|k| sphere_to_body(&robot, &start, k, &a, radius) > safe), "starts within d_s");
+            for (k, frames) in states.iter().enumerate() {
+                let centre = a + (b - a) * (k as Real * 0.1 / d);
+                assert!(sphere_to_body(&robot, frames, ee, &centre, radius) > safe, "near the end-effector at {k}");
+            }
+            // It crosses a link of the run without avoidance inside the crossing window.
+            let touching = states.iter().enumerate().find(|(k, frames)| {
+                let centre = a + (b - a) * (*k as Real * 0.1 / d);
+                (1..n).any(|l| sphere_to_body(&robot, frames, l, &centre, radius) == 0.0)
+            });
+            let (k, _) = touching.expect("the sphere never reaches the arm held still");
+            assert!(k as Real <= CROSSING.1 * steps as Real + 1.0, "{k} of {steps}");
+        }
+        // The definition: without avoidance it collides.
+        let (outcome, _) = Simulator::new(scenario).unwrap().run(&mut ZeroPolicy).unwrap();
+        assert!(outcome.collided());
+    }
+    // The same seed draws the same set; the file's form round-trips.
+    let again = generate_for::<Spatial>(&robot, &geometry, Distribution::Moving, 8, 2, 5).unwrap();
+    assert_eq!(again, set);
+    assert_eq!(EpisodeSet::<Spatial>::parse(&serde_json::to_string(&set).unwrap()).unwrap(), set);
+}
+
+#[test]
 fn the_generic_generator_draws_the_planar_episodes_exactly() {
     let robot = spacebot_dyn::FreeFloatingRobot::new(spacebot_dyn::ParameterSet::Paper.description()).unwrap();
     let geometry = RobotGeometry::new(GeometryConfig::default()).unwrap();
-    for distribution in [Distribution::Free, Distribution::NearStart] {
+    for distribution in [Distribution::Free, Distribution::NearStart, Distribution::Moving] {
         for obstacles in [1, 3] {
-            let planar = generate(&robot, &geometry, distribution, 40, obstacles, 11).unwrap();
-            let generic = generate_for::<Planar>(&robot, &geometry, distribution, 40, obstacles, 11).unwrap();
+            let count = if distribution == Distribution::Moving { 10 } else { 40 };
+            let planar = generate(&robot, &geometry, distribution, count, obstacles, 11).unwrap();
+            let generic = generate_for::<Planar>(&robot, &geometry, distribution, count, obstacles, 11).unwrap();
             assert_eq!(serde_json::to_string(&planar).unwrap(), serde_json::to_string(&generic).unwrap());
         }
     }
@@ -134,8 +215,8 @@ fn the_generic_generator_draws_the_planar_episodes_exactly() {
 fn spatial_requests_that_cannot_be_drawn_are_named() {
     let robot = spacebot7();
     let geometry = SpatialGeometry::new(&robot).unwrap();
-    let moving = generate_for::<Spatial>(&robot, &geometry, Distribution::Moving, 2, 1, 0).unwrap_err().to_string();
-    assert!(moving.contains("moving") && moving.contains("planar"), "{moving}");
+    let e5 = generate_for::<Spatial>(&robot, &geometry, Distribution::E5Family, 2, 1, 0).unwrap_err().to_string();
+    assert!(e5.contains("e5-family") && e5.contains("planar"), "{e5}");
     let mut description = robot.description().clone();
     description.settings.q_m0_deg = None;
     let bare = SpatialRobot::new(description.clone()).unwrap();

@@ -118,11 +118,6 @@ impl TrainKind for Spatial {
     fn check(config: &TrainConfig) -> Result<()> {
         let refused = if config.strategy == Strategy::Curriculum {
             Some("strategy `curriculum` (its walk of q_m0 is the plane's); use `random-init`".to_string())
-        } else if config.moving_fraction > 0.0 {
-            Some(format!(
-                "moving_fraction = {}: the spatial `moving` distribution is not drawn yet",
-                config.moving_fraction
-            ))
         } else if config.filter {
             Some("filter = true: the CBF safety layer runs on planar robots only so far".into())
         } else if config.action == spacebot_planner::ActionKind::RelaxedDiscrete {

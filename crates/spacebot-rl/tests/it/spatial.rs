@@ -122,12 +122,19 @@ fn a_spatial_environment_draws_its_episodes_from_the_spatial_distributions() {
     let safe = sim.scenario().geometry.safe_distance;
     assert!(clearances.components()[1..].iter().any(|c| c.clearance > 0.0 && c.clearance < safe));
     assert!(generate_for::<Spatial>(&robot, &geometry, Distribution::NearStart, 1, 2, 7).is_ok());
-    // `moving` has no spatial rule yet: the reset says so.
+    // `moving`: the end-effector on a line, the sphere crossing the arm.
     let moving = DistributionSource { distribution: Distribution::Moving, obstacles: 1 };
     let mut env: NullSpaceEnv<DistributionSource, Spatial> =
         NullSpaceEnv::new(EnvConfig::<Spatial>::with_robot(spacebot7()), moving).unwrap();
+    env.reset(0, &mut observation).unwrap();
+    assert!(matches!(env.simulator().scenario().task, spacebot_planner::TaskSpec::Line { .. }));
+    assert!(env.simulator().scenario().obstacles[0].motion.velocity(0.0).norm() > 0.0);
+    // E5's neighbourhood is the planar scene's: the reset says so.
+    let e5 = DistributionSource { distribution: Distribution::E5Family, obstacles: 1 };
+    let mut env: NullSpaceEnv<DistributionSource, Spatial> =
+        NullSpaceEnv::new(EnvConfig::<Spatial>::with_robot(spacebot7()), e5).unwrap();
     let refused = env.reset(0, &mut observation).unwrap_err().to_string();
-    assert!(refused.contains("moving"), "{refused}");
+    assert!(refused.contains("e5-family"), "{refused}");
 }
 
 /// A tiny discrete run (the best planar formulation's interface) on spacebot7.
@@ -205,8 +212,6 @@ fn a_spatial_run_refuses_what_space_does_not_have_by_name() {
     let refused = |config: TrainConfig| Trainer::<Spatial>::new_for(config).err().expect("accepted").to_string();
     let e = refused(TrainConfig { strategy: Strategy::Curriculum, ..tiny_spatial() });
     assert!(e.contains("curriculum"), "{e}");
-    let e = refused(TrainConfig { moving_fraction: 0.5, ..tiny_spatial() });
-    assert!(e.contains("moving"), "{e}");
     let e = refused(TrainConfig { filter: true, ..tiny_spatial() });
     assert!(e.contains("CBF"), "{e}");
     let e = refused(TrainConfig { robot: None, ..tiny_spatial() });
