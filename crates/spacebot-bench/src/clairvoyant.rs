@@ -30,7 +30,8 @@
 //! so its reported outcome is what replaying it gives (tested). Its success is achievable, but not a
 //! bound: a policy deciding every period may solve what a coarser plan misses.
 
-use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_planner::kind::{Planar, Point, RobotKind};
 use spacebot_planner::{ActionKind, NullSpacePolicy, Observation, Scenario, Simulator, Snapshot, Termination};
 
 use crate::error::{Error, Result};
@@ -85,7 +86,7 @@ impl ClairvoyantConfig {
 pub const MAX_DIRECTIONS: usize = 64;
 
 /// The shift-rate grid of the searches (in the planner, where a learned relaxed action can use it).
-pub use spacebot_planner::relaxed::shift_rate;
+pub use spacebot_planner::relaxed::{shift_rate, shift_rate_in};
 
 /// What the search found.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,8 +116,8 @@ pub struct Plan {
 const KEY_LEN: usize = spacebot_dyn::MAX_JOINTS + 1;
 
 /// A node of the beam.
-struct Node {
-    snapshot: Snapshot,
+struct Node<K: RobotKind> {
+    snapshot: Snapshot<K>,
     decisions: Vec<i8>,
     rates: Vec<u8>,
     clearance: Real,
@@ -125,9 +126,9 @@ struct Node {
     key: [i64; KEY_LEN],
 }
 
-impl Node {
+impl<K: RobotKind> Node<K> {
     /// A node at `start` with room for `depth` decisions.
-    fn new(start: &Snapshot, depth: usize) -> Self {
+    fn new(start: &Snapshot<K>, depth: usize) -> Self {
         Self {
             snapshot: start.clone(),
             decisions: Vec::with_capacity(depth),
@@ -139,7 +140,7 @@ impl Node {
     }
 
     /// Takes `parent`'s plan followed by (`decision`, `rate`), in its own buffers.
-    fn extend(&mut self, parent: &Node, decision: i8, rate: u8) {
+    fn extend(&mut self, parent: &Self, decision: i8, rate: u8) {
         self.decisions.clear();
         self.decisions.extend_from_slice(&parent.decisions);
         self.decisions.push(decision);
@@ -149,10 +150,9 @@ impl Node {
     }
 
     /// Becomes a copy of `src`, without allocating when its buffers are large enough.
-    fn copy_from(&mut self, src: &Node) {
+    fn copy_from(&mut self, src: &Self) {
         let (to, from) = (&mut self.snapshot, &src.snapshot);
-        to.state.base = from.state.base;
-        to.state.q.copy_from(&from.state.q);
+        K::copy_state(&from.state, &mut to.state);
         to.qdot.copy_from(&from.qdot);
         (to.time, to.steps, to.shift, to.track) = (from.time, from.steps, from.shift, from.track);
         self.decisions.clear();
@@ -167,33 +167,33 @@ impl Node {
 /// were reserved for it, [`SearchWork::reserve`]), searching again allocates nothing. `mpc` keeps
 /// one.
 #[derive(Default)]
-pub struct SearchWork {
+pub struct SearchWork<K: RobotKind = Planar> {
     /// The beam, its first `live` nodes in play.
-    beam: Vec<Node>,
+    beam: Vec<Node<K>>,
     live: usize,
     /// The children of a level, the first `born` in play.
-    children: Vec<Node>,
+    children: Vec<Node<K>>,
     born: usize,
     /// Children's indices: sorted by bin, then the survivors of each bin.
     order: Vec<usize>,
     kept: Vec<usize>,
     /// The best node that reached success, and the failed plan kept when none does (`failed_safe`:
     /// it ends without a collision).
-    finished: Option<Node>,
+    finished: Option<Node<K>>,
     has_finished: bool,
-    failed: Option<Node>,
+    failed: Option<Node<K>>,
     has_failed: bool,
     failed_safe: bool,
     phi: JointVector,
     expanded: usize,
 }
 
-impl SearchWork {
+impl<K: RobotKind> SearchWork<K> {
     /// Buffers for searches from states like `start` with `config` and at most `levels` decisions:
     /// every node the search can hold, so that it allocates nothing.
-    pub fn reserve(&mut self, start: &Snapshot, config: &ClairvoyantConfig, levels: usize) {
+    pub fn reserve(&mut self, start: &Snapshot<K>, config: &ClairvoyantConfig, levels: usize) {
         let children = config.beam * 3 * (1 + config.directions);
-        let grow = |nodes: &mut Vec<Node>, count: usize| {
+        let grow = |nodes: &mut Vec<Node<K>>, count: usize| {
             for node in nodes.iter_mut() {
                 at_least(&mut node.decisions, levels);
                 at_least(&mut node.rates, levels);
@@ -222,7 +222,7 @@ impl SearchWork {
 
     /// The node a finished search chose: the success, else the best surviving node of a search with a
     /// horizon, else the failed plan kept (none: no plan at all); and whether it succeeded.
-    fn chosen(&self, horizon: bool) -> (Option<&Node>, bool) {
+    fn chosen(&self, horizon: bool) -> (Option<&Node<K>>, bool) {
         if self.has_finished {
             (self.finished.as_ref(), true)
         } else if horizon && self.live > 0 {
@@ -244,11 +244,11 @@ fn at_least<T>(v: &mut Vec<T>, capacity: usize) {
 
 /// The nodes' order in the beam: larger current clearance saturated at `cap`, then nearer the path,
 /// then larger smallest clearance so far.
-fn rank(a: &Node, b: &Node, cap: Real) -> std::cmp::Ordering {
+fn rank<K: RobotKind>(a: &Node<K>, b: &Node<K>, cap: Real) -> std::cmp::Ordering {
     b.clearance
         .min(cap)
         .total_cmp(&a.clearance.min(cap))
-        .then(a.snapshot.shift.norm().total_cmp(&b.snapshot.shift.norm()))
+        .then(a.snapshot.shift.length().total_cmp(&b.snapshot.shift.length()))
         .then(b.min_clearance.total_cmp(&a.min_clearance))
 }
 
@@ -267,8 +267,8 @@ enum Segment {
 /// simulator's state. A static episode (it stops when clear) succeeds when every clearance exceeds
 /// `d_s`, a moving one when its steps run out without a collision; in the relaxed regime, by relaxed
 /// success ([`Simulator::termination`]), and leaving the tube fails.
-fn segment(
-    sim: &mut Simulator,
+fn segment<K: RobotKind>(
+    sim: &mut Simulator<K>,
     decision: i8,
     rate: u8,
     config: &ClairvoyantConfig,
@@ -277,8 +277,9 @@ fn segment(
     let mut min = Real::INFINITY;
     let dt = sim.scenario().dt;
     for _ in 0..config.interval {
-        ActionKind::NullSpeedDiscrete.phi_dot(sim.jacobian(), &[Real::from(decision)], sim.scenario().phi_max, phi)?;
-        let v_dev = shift_rate(rate, config.directions, sim.shift(), dt);
+        let phi_max = sim.scenario().phi_max;
+        ActionKind::NullSpeedDiscrete.phi_dot_in::<K>(sim.jacobian(), &[Real::from(decision)], phi_max, phi)?;
+        let v_dev = shift_rate_in::<K>(rate, config.directions, sim.shift(), dt)?;
         let period = sim.advance_relaxed(phi, v_dev)?;
         min = min.min(period.min_clearance);
         match sim.termination(Some(&period)) {
@@ -297,11 +298,11 @@ fn segment(
 ///
 /// # Errors
 /// The configuration's and the simulator's errors.
-pub fn plan(scenario: &Scenario, config: &ClairvoyantConfig) -> Result<Plan> {
+pub fn plan<K: RobotKind>(scenario: &Scenario<K>, config: &ClairvoyantConfig) -> Result<Plan> {
     config.validate()?;
     let mut sim = Simulator::new(scenario.clone())?;
     let start = sim.snapshot();
-    let mut work = SearchWork::default();
+    let mut work = SearchWork::<K>::default();
     search(&mut work, &mut sim, &start, config, None)?;
     Ok(plan_of(&work, config, start.steps, false))
 }
@@ -313,8 +314,13 @@ pub fn plan(scenario: &Scenario, config: &ClairvoyantConfig) -> Result<Plan> {
 ///
 /// # Errors
 /// The configuration's and the simulator's errors.
-pub fn plan_horizon(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantConfig, levels: usize) -> Result<Plan> {
-    let mut work = SearchWork::default();
+pub fn plan_horizon<K: RobotKind>(
+    sim: &mut Simulator<K>,
+    start: &Snapshot<K>,
+    config: &ClairvoyantConfig,
+    levels: usize,
+) -> Result<Plan> {
+    let mut work = SearchWork::<K>::default();
     first_command(&mut work, sim, start, config, levels)?;
     Ok(plan_of(&work, config, start.steps, true))
 }
@@ -325,10 +331,10 @@ pub fn plan_horizon(sim: &mut Simulator, start: &Snapshot, config: &ClairvoyantC
 ///
 /// # Errors
 /// The configuration's and the simulator's errors.
-pub fn first_command(
-    work: &mut SearchWork,
-    sim: &mut Simulator,
-    start: &Snapshot,
+pub fn first_command<K: RobotKind>(
+    work: &mut SearchWork<K>,
+    sim: &mut Simulator<K>,
+    start: &Snapshot<K>,
     config: &ClairvoyantConfig,
     levels: usize,
 ) -> Result<(i8, u8, bool)> {
@@ -341,7 +347,7 @@ pub fn first_command(
 }
 
 /// The plan a search in `work` chose.
-fn plan_of(work: &SearchWork, config: &ClairvoyantConfig, start_steps: usize, horizon: bool) -> Plan {
+fn plan_of<K: RobotKind>(work: &SearchWork<K>, config: &ClairvoyantConfig, start_steps: usize, horizon: bool) -> Plan {
     let (node, success) = work.chosen(horizon);
     let base = Plan {
         interval: config.interval,
@@ -368,10 +374,10 @@ fn plan_of(work: &SearchWork, config: &ClairvoyantConfig, start_steps: usize, ho
 
 /// The beam search from `start`, to the scenario's end (`levels` none) or `levels` decisions ahead,
 /// in `work`'s buffers.
-fn search(
-    work: &mut SearchWork,
-    sim: &mut Simulator,
-    start: &Snapshot,
+fn search<K: RobotKind>(
+    work: &mut SearchWork<K>,
+    sim: &mut Simulator<K>,
+    start: &Snapshot<K>,
     config: &ClairvoyantConfig,
     levels: Option<usize>,
 ) -> Result<()> {
@@ -383,7 +389,7 @@ fn search(
     let cap = 2.0 * safe;
     // At delta = 0 the shift rate is ignored: one rate index.
     let rates = if relaxed { 1 + config.directions } else { 1 };
-    let joints = sim.robot().joints();
+    let joints = K::joints(sim.robot());
     let SearchWork {
         beam,
         live,
@@ -400,7 +406,7 @@ fn search(
         expanded,
     } = work;
     let (finished, failed) = (finished.as_mut().expect("reserved"), failed.as_mut().expect("reserved"));
-    let clearance = sim.clearances().min_clearance();
+    let clearance = K::min_clearance(sim.clearances());
     {
         let root = &mut beam[0];
         sim.snapshot_into(&mut root.snapshot);
@@ -438,7 +444,7 @@ fn search(
                     let child = &mut children[*born];
                     sim.snapshot_into(&mut child.snapshot);
                     child.extend(parent, decision, rate);
-                    child.clearance = sim.clearances().min_clearance();
+                    child.clearance = K::min_clearance(sim.clearances());
                     child.min_clearance = parent.min_clearance.min(min);
                     if ended {
                         if !*has_finished || child.min_clearance > finished.min_clearance {
@@ -449,10 +455,10 @@ fn search(
                     }
                     let state = &child.snapshot.state;
                     child.key = [0; KEY_LEN];
-                    for (k, q) in child.key.iter_mut().zip(state.q.iter()) {
+                    for (k, q) in child.key.iter_mut().zip(K::q(state).iter()) {
                         *k = (q / config.q_bin).floor() as i64;
                     }
-                    child.key[joints] = (state.base.z / config.attitude_bin).floor() as i64;
+                    child.key[joints] = (K::attitude_key(state) / config.attitude_bin).floor() as i64;
                     *born += 1;
                 }
             }
@@ -470,7 +476,7 @@ fn search(
                     let held = &children[*last];
                     // Both clear by the cap in the relaxed regime: the one nearer its path.
                     let keep = if relaxed && held.clearance.min(cap) == child.clearance.min(cap) {
-                        held.snapshot.shift.norm() <= child.snapshot.shift.norm()
+                        held.snapshot.shift.length() <= child.snapshot.shift.length()
                     } else {
                         held.clearance >= child.clearance
                     };
@@ -505,16 +511,17 @@ fn search(
 ///
 /// # Errors
 /// As [`ActionKind::phi_dot`].
-pub fn relaxed_command(
-    observation: &Observation<'_>,
+pub fn relaxed_command<K: RobotKind>(
+    observation: &Observation<'_, K>,
     decision: i8,
     rate: u8,
     directions: usize,
     phi_dot: &mut JointVector,
-    v_dev: &mut Vec2,
+    v_dev: &mut K::Point,
 ) -> spacebot_planner::Result<()> {
-    *v_dev = shift_rate(rate, directions, observation.shift, observation.step.dt);
-    ActionKind::NullSpeedDiscrete.phi_dot(observation.jacobian, &[Real::from(decision)], observation.phi_max, phi_dot)
+    *v_dev = shift_rate_in::<K>(rate, directions, observation.shift, observation.step.dt)?;
+    let phi_max = observation.phi_max;
+    ActionKind::NullSpeedDiscrete.phi_dot_in::<K>(observation.jacobian, &[Real::from(decision)], phi_max, phi_dot)
 }
 
 /// The settings the `clairvoyant` policy tries in turn: the default, then a beam four times as wide.
@@ -532,7 +539,7 @@ pub fn yardstick_settings() -> Vec<ClairvoyantConfig> {
 ///
 /// # Errors
 /// [`Error::InvalidConfig`] for no settings; [`plan`]'s errors.
-pub fn plan_any(scenario: &Scenario, settings: &[ClairvoyantConfig]) -> Result<Plan> {
+pub fn plan_any<K: RobotKind>(scenario: &Scenario<K>, settings: &[ClairvoyantConfig]) -> Result<Plan> {
     let Some((first, rest)) = settings.split_first() else {
         return Err(Error::InvalidConfig { message: "the clairvoyant planner needs at least one setting".into() });
     };
@@ -596,21 +603,21 @@ impl Clairvoyant {
     }
 }
 
-impl NullSpacePolicy for Clairvoyant {
+impl<K: RobotKind> NullSpacePolicy<K> for Clairvoyant {
     fn name(&self) -> &str {
         self.name
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
-        let mut v_dev = Vec2::zeros();
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        let mut v_dev = K::Point::origin();
         self.act_relaxed(observation, phi_dot, &mut v_dev)
     }
 
     fn act_relaxed(
         &mut self,
-        observation: &Observation<'_>,
+        observation: &Observation<'_, K>,
         phi_dot: &mut JointVector,
-        v_dev: &mut Vec2,
+        v_dev: &mut K::Point,
     ) -> spacebot_planner::Result<()> {
         if self.plan.is_none() {
             let made = plan_any(observation.scenario, &self.settings)

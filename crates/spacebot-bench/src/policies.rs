@@ -84,13 +84,14 @@ pub const SPATIAL_POLICIES: &[&str] = &[
     "gpm-steepest",
     "gpm-steepest-min",
     "sweep",
+    "clairvoyant (the moving yardstick: it knows the future)",
     "model:DIR (a model trained on a spatial robot)",
     "shield:NAME (any of these inside the shield)",
 ];
 
 /// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
 /// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`,
-/// `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), and any
+/// `clairvoyant` (the beam search over the whole scenario, [`crate::clairvoyant`]), `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), and any
 /// of them as `shield:NAME` (the same code as the plane's, [`by_name`]).
 ///
 /// # Errors
@@ -109,6 +110,9 @@ pub fn by_name_spatial(
             Box::new(GpmSteepest::<spacebot_planner::kind::Spatial>::for_kind(Potential::MinClearance, joints))
         }
         "sweep" => Box::new(Sweep::<spacebot_planner::kind::Spatial>::for_kind(SweepConfig::default(), joints)),
+        "clairvoyant" => {
+            Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
+        }
         other if other.starts_with("shield:") => {
             let inner = &other["shield:".len()..];
             if inner.starts_with("shield:") {

@@ -330,6 +330,9 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
     fn copy_state(from: &Self::State, to: &mut Self::State);
     /// The largest rotation of the base between two states, rad.
     fn attitude_change(start: &Self::State, now: &Self::State) -> Real;
+    /// One number of the base's attitude for a search's merge bins, rad: the plane's angle; in space
+    /// the rotation's angle from the world's axes (attitudes of equal angle share its bins).
+    fn attitude_key(state: &Self::State) -> Real;
     /// Appends the base pose's CSV columns ([`RobotKind::BASE_COLUMNS`]).
     fn push_base(state: &Self::State, out: &mut Vec<Real>);
 
@@ -716,6 +719,9 @@ impl RobotKind for Planar {
     fn attitude_change(start: &RobotState, now: &RobotState) -> Real {
         (now.base.z - start.base.z).abs()
     }
+    fn attitude_key(state: &RobotState) -> Real {
+        state.base.z
+    }
     fn push_base(state: &RobotState, out: &mut Vec<Real>) {
         out.extend([state.base.x, state.base.y, state.base.z]);
     }
@@ -897,6 +903,9 @@ impl RobotKind for Spatial {
     }
     fn attitude_change(start: &SpatialState, now: &SpatialState) -> Real {
         start.base.rotation.angle_to(&now.base.rotation)
+    }
+    fn attitude_key(state: &SpatialState) -> Real {
+        state.base.rotation.angle()
     }
     fn push_base(state: &SpatialState, out: &mut Vec<Real>) {
         let t = state.base.translation.vector;

@@ -88,6 +88,36 @@ pub fn shift_rate(choice: u8, directions: usize, shift: Vec2, dt: Real) -> Vec2 
     Vec2::new(angle.cos(), angle.sin()) * V_DEV_MAX
 }
 
+/// [`shift_rate`] for a kind of robot: the return drive in any dimension; the grid of directions is
+/// the plane's.
+///
+/// # Errors
+/// [`Error::InvalidScenario`] for a direction (`choice > 0` with `directions > 0`) on a robot whose
+/// points are not planar.
+pub fn shift_rate_in<K: crate::kind::RobotKind>(
+    choice: u8,
+    directions: usize,
+    shift: K::Point,
+    dt: Real,
+) -> Result<K::Point> {
+    use crate::kind::{Coords, Point};
+    if choice == 0 || directions == 0 {
+        return Ok(clamp_rate(-shift / dt));
+    }
+    let c = shift.coords();
+    if c.len() != 2 {
+        return Err(Error::InvalidScenario {
+            message: format!(
+                "the shift directions are the plane's grid; a {} robot's relaxed searches have the return drive only \
+                 (directions = 0)",
+                K::NAME
+            ),
+        });
+    }
+    let rate = shift_rate(choice, directions, Vec2::new(c[0], c[1]), dt);
+    Ok(K::Coords::from_slice(rate.as_slice()).map_or_else(K::Point::origin, |r| r.point()))
+}
+
 /// What a safety filter did over a run ([`crate::NullSpacePolicy::filter_counts`]): control periods,
 /// those where it changed the nominal command, those it solved only with slacks on its hard barriers,
 /// and those where even that failed (it then commanded the safest fallback).

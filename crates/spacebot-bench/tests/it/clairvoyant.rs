@@ -82,7 +82,10 @@ fn bad_settings_are_refused() {
     ] {
         assert!(plan(&scenario, &config).is_err());
     }
-    assert_eq!(Clairvoyant::new(ClairvoyantConfig::default()).name(), "clairvoyant");
+    assert_eq!(
+        NullSpacePolicy::<spacebot_planner::kind::Planar>::name(&Clairvoyant::new(ClairvoyantConfig::default())),
+        "clairvoyant"
+    );
 }
 
 #[test]

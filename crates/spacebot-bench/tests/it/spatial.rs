@@ -246,3 +246,37 @@ fn the_spatial_benchmark_runs_the_classical_methods_by_pure_null_motion_on_its_o
     let refused = benchmark_for::<Spatial>(&description, &perturbed, &names, &[], |_| {}).unwrap_err();
     assert!(refused.to_string().contains("perturb"), "{refused}");
 }
+
+#[test]
+fn the_spatial_clairvoyant_plans_moving_episodes_that_replay_exactly_by_pure_null_motion() {
+    use spacebot_bench::clairvoyant::{self, Clairvoyant, ClairvoyantConfig};
+    use spacebot_planner::episodes::{Distribution, generate_for};
+    let description = spacebot7();
+    let robot = SpatialRobot::new(description.clone()).unwrap();
+    let geometry = SpatialGeometry::new(&robot).unwrap();
+    let set = generate_for::<Spatial>(&robot, &geometry, Distribution::Moving, 6, 1, 2).unwrap();
+    let config = ClairvoyantConfig::default();
+    let mut solved = 0;
+    for e in &set.episodes {
+        let scenario = e.scenario(&description, 0);
+        let plan = clairvoyant::plan(&scenario, &config).unwrap();
+        // The policy replays the plan in the simulator: the same verdict.
+        let mut policy = Clairvoyant::new(config);
+        let mut sim = Simulator::new(scenario.clone()).unwrap();
+        let (outcome, _) = sim.run(&mut policy).unwrap();
+        assert_eq!(!outcome.collided(), plan.success, "{outcome:?}");
+        // Pure null motion keeps the end-effector on its line wherever no joint stops at a limit (a
+        // stop clips the command out of the null space: the search does not avoid it, as in the plane).
+        if outcome.limit_steps == 0 {
+            assert!(outcome.max_ee_error < 1e-6, "{}", outcome.max_ee_error);
+        }
+        // Without avoidance every episode collides; the search solves what it solves by null motion.
+        let (bare, _) = Simulator::new(scenario).unwrap().run(&mut ZeroPolicy).unwrap();
+        assert!(bare.collided());
+        solved += usize::from(plan.success);
+    }
+    assert!(solved > 0, "the search solved none of {} episodes", set.episodes.len());
+    // The relaxed planners' shift directions are the plane's grid: refused by name in space.
+    let refused = spacebot_bench::policies::by_name_spatial("relaxed-clairvoyant", 7).err().unwrap().to_string();
+    assert!(refused.contains("relaxed-clairvoyant"), "{refused}");
+}
