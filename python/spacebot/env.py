@@ -109,13 +109,10 @@ class NullSpaceEnv(gymnasium.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} is not supported (supported: None, 'rgb_array')")
         self.render_mode = render_mode
-        self.render_size = (1200, 560)
         spatial = _is_urdf(robot)
-        if spatial and render_mode is not None:
-            raise ValueError(
-                "render_mode='rgb_array' draws planar runs only; a spatial run's figure is "
-                "`cargo xtask simulate --robot`'s"
-            )
+        # The planar figure: the run and the clearances; the spatial one: three orthographic views of
+        # five snapshots over time above the clearances (`cargo xtask simulate --robot`'s figure).
+        self.render_size = (1500, 1000) if spatial else (1200, 560)
         native = _native.NativeSpatialEnv if spatial else _native.NativeEnv
         self._native = native(
             state=state,

@@ -445,10 +445,20 @@ impl PyKind for Spatial {
         Ok(Some(verdict.is_feasible()))
     }
 
-    fn render(_env: &NullSpaceEnv<DistributionSource, Spatial>, _width: u32, _height: u32) -> PyResult<Vec<u8>> {
-        Err(err(
-            "render_mode='rgb_array' draws planar runs only; a spatial run's figure is `cargo xtask simulate --robot`'s",
-        ))
+    fn render(env: &NullSpaceEnv<DistributionSource, Spatial>, width: u32, height: u32) -> PyResult<Vec<u8>> {
+        let trace = env.trace().ok_or_else(|| err("rendering needs the recorded run (record=True)"))?;
+        let sim = env.simulator();
+        let scenario = sim.scenario();
+        let radii: Vec<f64> = scenario.obstacles.iter().map(|o| o.radius).collect();
+        spacebot_plot::spatial_run_figure_rgb(
+            trace,
+            sim.robot(),
+            &radii,
+            scenario.geometry.safe_distance,
+            width,
+            height,
+        )
+        .map_err(err)
     }
 }
 

@@ -165,11 +165,20 @@ def test_a_spatial_moving_episode_runs_its_line_with_the_sphere_crossing():
     assert np.linalg.norm(env.full_state()["end_effector"] - first) > 1e-4
 
 
+def test_a_spatial_run_renders_its_three_views_and_clearances_as_rgb():
+    env = spacebot.NullSpaceEnv(robot=SPACEBOT7, render_mode="rgb_array")
+    env.reset(seed=1)
+    for _ in range(5):
+        env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape == (1000, 1500, 3)
+    # Drawn: not one colour (the white background, the arm, the obstacle and the curves).
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 10
+
+
 def test_spatial_requests_that_cannot_run_are_named():
     with pytest.raises(spacebot.SpacebotError, match="e5-family"):
         spacebot.NullSpaceEnv(robot=SPACEBOT7, distribution="e5-family").reset(seed=0)
-    with pytest.raises(ValueError, match="planar runs only"):
-        spacebot.NullSpaceEnv(robot=SPACEBOT7, render_mode="rgb_array")
     with pytest.raises(spacebot.SpacebotError, match="missing.urdf"):
         spacebot.NullSpaceEnv(robot="missing.urdf")
 

@@ -83,9 +83,10 @@ pub struct BenchmarkArgs {
     /// Output folder for `benchmark.json` and `benchmark.md`.
     #[arg(long, default_value = "out/benchmark")]
     out: PathBuf,
-    /// A spatial robot's URDF file (its settings from the TOML file beside it): its `free` or
-    /// `near-start` episodes under the policies that run on it (`none`, `gpm`, `gpm-steepest`,
-    /// `gpm-steepest-min`, `sweep`), with its own oracle's ceiling.
+    /// A spatial robot's URDF file (its settings from the TOML file beside it): its `free`,
+    /// `near-start` or `moving` episodes under the policies that run on it (`none`, `gpm`,
+    /// `gpm-steepest`, `gpm-steepest-min`, `sweep`, `clairvoyant`, `model:DIR` of a spatial model,
+    /// `shield:NAME`), with its own oracle's ceiling.
     #[arg(long)]
     robot: Option<PathBuf>,
 }

@@ -97,8 +97,8 @@ struct SimulateArgs {
     #[arg(long = "tube-mm", default_value_t = 0.0, allow_hyphen_values = true)]
     tube_mm: f64,
     /// A spatial robot's URDF file (its settings from the TOML file beside it): runs `--scenario`, a
-    /// spatial scenario file, on it (its `robot` replaced), with `none` or `gpm`; the CSV of SPEC
-    /// section 12 and a figure of three views over time and the clearances.
+    /// spatial scenario file, on it (its `robot` replaced), with a policy that runs in space; the CSV
+    /// of SPEC section 12 and a figure of three views over time and the clearances.
     #[arg(long)]
     robot: Option<PathBuf>,
 }
@@ -139,8 +139,9 @@ struct EvaluateArgs {
     /// 0, the default, is the null-space regime. At most 50.
     #[arg(long = "tube-mm", default_value_t = 0.0, allow_hyphen_values = true)]
     tube_mm: f64,
-    /// A spatial robot's URDF file (its settings from the TOML file beside it): its `free` or
-    /// `near-start` episodes (docs/decisions.md, "Spatial episodes") under the policies that run on it.
+    /// A spatial robot's URDF file (its settings from the TOML file beside it): its `free`,
+    /// `near-start` or `moving` episodes (docs/decisions.md, "Spatial episodes") under the policies
+    /// that run on it.
     #[arg(long)]
     robot: Option<PathBuf>,
 }

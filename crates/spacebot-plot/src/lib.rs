@@ -4,7 +4,7 @@
 
 pub mod spatial;
 
-pub use spatial::{spatial_run_figure, spatial_views};
+pub use spatial::{spatial_run_figure, spatial_run_figure_rgb, spatial_views};
 
 /// What can go wrong drawing a figure.
 #[derive(Debug, thiserror::Error)]

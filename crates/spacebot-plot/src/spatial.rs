@@ -99,34 +99,8 @@ pub fn spatial_run_figure(
     path: &std::path::Path,
 ) -> Result<()> {
     register_font()?;
-    let rows = trace.rows();
-    let n = robot.joints();
-    let mut snapshots = Vec::new();
-    let mut obstacles = Vec::new();
-    let picks: Vec<usize> = if rows == 0 { Vec::new() } else { (0..5).map(|k| k * (rows - 1) / 4).collect() };
-    let centre = |k: usize, i: usize| -> Result<Vec3> {
-        let c = |a: &str| column(trace, &format!("o{a}{}", k + 1)).map(|v| v[i]);
-        Ok(Vec3::new(c("x")?, c("y")?, c("z")?))
-    };
-    for (m, &i) in picks.iter().enumerate() {
-        let alpha = 0.2 + 0.8 * m as f64 / 4.0;
-        let frames = robot.frames(&trace_state(trace, i, n)?).map_err(|e| Error::Draw(e.to_string()))?;
-        snapshots.push((frames, alpha));
-        for (k, r) in radii.iter().enumerate() {
-            obstacles.push((centre(k, i)?, *r, 0.8 * alpha));
-        }
-    }
-    // The path of the columns `{prefix}x{suffix}`, `{prefix}y{suffix}`, `{prefix}z{suffix}`.
-    let series = |prefix: &str, suffix: &str| -> Result<Vec<Vec3>> {
-        let c = |a: &str| column(trace, &format!("{prefix}{a}{suffix}"));
-        let (x, y, z) = (c("x")?, c("y")?, c("z")?);
-        Ok((0..rows).map(|i| Vec3::new(x[i], y[i], z[i])).collect())
-    };
-    let mut paths = vec![(series("", "_e_des")?, BLACK), (series("", "_e")?, BLUE)];
-    for k in 0..radii.len() {
-        paths.push((series("o", &(k + 1).to_string())?, MAGENTA));
-    }
-    let scene = Scene { robot, snapshots: &snapshots, obstacles: &obstacles, paths: &paths };
+    let parts = ScenePartsOf::of(trace, robot, radii)?;
+    let scene = parts.scene(robot);
     let size = (1500, 1000);
     if path.extension().is_some_and(|e| e == "png") {
         let root = BitMapBackend::new(path, size).into_drawing_area();
@@ -134,6 +108,77 @@ pub fn spatial_run_figure(
     } else {
         let root = SVGBackend::new(path, size).into_drawing_area();
         run_panels(&root, &scene, trace, robot.bodies(), safe_distance)
+    }
+}
+
+/// The figure of [`spatial_run_figure`], `width x height` pixels, as an RGB buffer (row-major, 3
+/// bytes a pixel): what Gymnasium's `render_mode="rgb_array"` returns for a spatial run.
+///
+/// # Errors
+/// As [`spatial_run_figure`]; [`Error::Draw`] for a size below 300 x 200 pixels.
+pub fn spatial_run_figure_rgb(
+    trace: &Trace,
+    robot: &SpatialRobot,
+    radii: &[Real],
+    safe_distance: Real,
+    width: u32,
+    height: u32,
+) -> Result<Vec<u8>> {
+    if width < 300 || height < 200 {
+        return Err(Error::Draw(format!("a figure of {width} x {height} pixels is too small (at least 300 x 200)")));
+    }
+    register_font()?;
+    let parts = ScenePartsOf::of(trace, robot, radii)?;
+    let scene = parts.scene(robot);
+    let mut buffer = vec![0u8; width as usize * height as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
+        run_panels(&root, &scene, trace, robot.bodies(), safe_distance)?;
+    }
+    Ok(buffer)
+}
+
+/// What a run's figure draws: five snapshots of the arm and the obstacles, and the paths.
+struct ScenePartsOf {
+    snapshots: Vec<(SpatialFrames, f64)>,
+    obstacles: Vec<(Vec3, Real, f64)>,
+    paths: Vec<(Vec<Vec3>, RGBColor)>,
+}
+
+impl ScenePartsOf {
+    fn of(trace: &Trace, robot: &SpatialRobot, radii: &[Real]) -> Result<Self> {
+        let rows = trace.rows();
+        let n = robot.joints();
+        let mut snapshots = Vec::new();
+        let mut obstacles = Vec::new();
+        let picks: Vec<usize> = if rows == 0 { Vec::new() } else { (0..5).map(|k| k * (rows - 1) / 4).collect() };
+        let centre = |k: usize, i: usize| -> Result<Vec3> {
+            let c = |a: &str| column(trace, &format!("o{a}{}", k + 1)).map(|v| v[i]);
+            Ok(Vec3::new(c("x")?, c("y")?, c("z")?))
+        };
+        for (m, &i) in picks.iter().enumerate() {
+            let alpha = 0.2 + 0.8 * m as f64 / 4.0;
+            let frames = robot.frames(&trace_state(trace, i, n)?).map_err(|e| Error::Draw(e.to_string()))?;
+            snapshots.push((frames, alpha));
+            for (k, r) in radii.iter().enumerate() {
+                obstacles.push((centre(k, i)?, *r, 0.8 * alpha));
+            }
+        }
+        // The path of the columns `{prefix}x{suffix}`, `{prefix}y{suffix}`, `{prefix}z{suffix}`.
+        let series = |prefix: &str, suffix: &str| -> Result<Vec<Vec3>> {
+            let c = |a: &str| column(trace, &format!("{prefix}{a}{suffix}"));
+            let (x, y, z) = (c("x")?, c("y")?, c("z")?);
+            Ok((0..rows).map(|i| Vec3::new(x[i], y[i], z[i])).collect())
+        };
+        let mut paths = vec![(series("", "_e_des")?, BLACK), (series("", "_e")?, BLUE)];
+        for k in 0..radii.len() {
+            paths.push((series("o", &(k + 1).to_string())?, MAGENTA));
+        }
+        Ok(Self { snapshots, obstacles, paths })
+    }
+
+    fn scene<'a>(&'a self, robot: &'a SpatialRobot) -> Scene<'a> {
+        Scene { robot, snapshots: &self.snapshots, obstacles: &self.obstacles, paths: &self.paths }
     }
 }
 
