@@ -13,7 +13,8 @@
 //! families), its predictions are exact; it differs from `relaxed-clairvoyant` by its horizon and its
 //! beam, and by the first period's velocity guess.
 
-use spacebot_dyn::math::{JointVector, Real, Vec2};
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_planner::kind::{Coords, Planar, Point, RobotKind};
 use spacebot_planner::lspb::ObstacleMotion;
 use spacebot_planner::{NullSpacePolicy, Observation, RelaxedTrack, Simulator, Snapshot};
 
@@ -77,33 +78,44 @@ impl MpcConfig {
     }
 }
 
-/// The `mpc` policy.
-pub struct Mpc {
+/// The `mpc` policy, for any kind of robot (the plane by default; in space the null-space regime's
+/// search, the shift directions being the plane's grid).
+pub struct Mpc<K: RobotKind = Planar> {
     config: MpcConfig,
     /// The model of the scene, made at an episode's first period; the obstacles' motions are set anew
     /// every period.
-    model: Option<Simulator>,
+    model: Option<Simulator<K>>,
     /// The search's buffers, reserved for the largest stage.
-    work: SearchWork,
+    work: SearchWork<K>,
     /// The observed start of every search.
-    start: Option<Snapshot>,
+    start: Option<Snapshot<K>>,
     /// The obstacles' positions at the last period, and its time.
-    before: Vec<Vec2>,
+    before: Vec<K::Point>,
     last_time: Option<Real>,
 }
 
-impl std::fmt::Debug for Mpc {
+impl<K: RobotKind> std::fmt::Debug for Mpc<K> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Mpc").field("config", &self.config).finish_non_exhaustive()
     }
 }
 
-impl Mpc {
+impl Mpc<Planar> {
     /// An `mpc` with `config`.
     ///
     /// # Errors
     /// [`MpcConfig::validate`]'s.
     pub fn new(config: MpcConfig) -> Result<Self> {
+        Self::for_kind(config)
+    }
+}
+
+impl<K: RobotKind> Mpc<K> {
+    /// An `mpc` with `config` for a robot of this kind.
+    ///
+    /// # Errors
+    /// [`MpcConfig::validate`]'s.
+    pub fn for_kind(config: MpcConfig) -> Result<Self> {
         config.validate()?;
         Ok(Self { config, model: None, work: SearchWork::default(), start: None, before: Vec::new(), last_time: None })
     }
@@ -115,30 +127,31 @@ impl Mpc {
 
     /// Moves every obstacle of the model on from where it is now at the velocity of its last two
     /// observed positions (at rest with one observation), until after the scenario's end.
-    fn extrapolate(&mut self, observation: &Observation<'_>) -> Result<()> {
+    fn extrapolate(&mut self, observation: &Observation<'_, K>) -> Result<()> {
         let model = self.model.as_mut().expect("made before");
         let (t, end) = (observation.time, observation.scenario.steps as Real * observation.scenario.dt + 1.0);
         let obstacles = observation.obstacles;
         let elapsed =
             self.last_time.map(|last| t - last).filter(|dt| *dt > 0.0 && self.before.len() == obstacles.len());
-        for (j, now) in obstacles.iter().map(|o| o.center).enumerate() {
-            let v = elapsed.map_or(Vec2::zeros(), |dt| (now - self.before[j]) / dt);
+        for (j, now) in obstacles.iter().map(K::center).enumerate() {
+            let v = elapsed.map_or(K::Point::origin(), |dt| (now - self.before[j]) / dt);
             let start = now - v * t;
             let stop = start + v * end;
-            let motion = if v.norm() == 0.0 {
-                ObstacleMotion::Static { position: [now.x, now.y] }
+            let motion = if v.length() == 0.0 {
+                ObstacleMotion::Static { position: K::Coords::from_point(now) }
             } else {
-                ObstacleMotion::Linear { start: [start.x, start.y], end: [stop.x, stop.y], duration: end }
+                let (start, end_at) = (K::Coords::from_point(start), K::Coords::from_point(stop));
+                ObstacleMotion::Linear { start, end: end_at, duration: end }
             };
             model.set_obstacle_motion(j, motion)?;
         }
         self.before.clear();
-        self.before.extend(obstacles.iter().map(|o| o.center));
+        self.before.extend(obstacles.iter().map(K::center));
         self.last_time = Some(t);
         Ok(())
     }
 
-    fn plan(&mut self, observation: &Observation<'_>) -> Result<(i8, u8, usize)> {
+    fn plan(&mut self, observation: &Observation<'_, K>) -> Result<(i8, u8, usize)> {
         if self.model.is_none() {
             // An episode's first period: the model and every buffer (this period allocates).
             let model = Simulator::new(observation.scenario.clone())?;
@@ -151,8 +164,7 @@ impl Mpc {
         }
         self.extrapolate(observation)?;
         let (model, start) = (self.model.as_mut().expect("made above"), self.start.as_mut().expect("made above"));
-        start.state.base = observation.state.base;
-        start.state.q.copy_from(&observation.state.q);
+        K::copy_state(observation.state, &mut start.state);
         start.qdot.copy_from(observation.qdot);
         start.time = observation.time;
         start.steps = (observation.time / observation.scenario.dt).round() as usize;
@@ -170,21 +182,21 @@ impl Mpc {
     }
 }
 
-impl NullSpacePolicy for Mpc {
+impl<K: RobotKind> NullSpacePolicy<K> for Mpc<K> {
     fn name(&self) -> &str {
         "mpc"
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
-        let mut v_dev = Vec2::zeros();
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+        let mut v_dev = K::Point::origin();
         self.act_relaxed(observation, phi_dot, &mut v_dev)
     }
 
     fn act_relaxed(
         &mut self,
-        observation: &Observation<'_>,
+        observation: &Observation<'_, K>,
         phi_dot: &mut JointVector,
-        v_dev: &mut Vec2,
+        v_dev: &mut K::Point,
     ) -> spacebot_planner::Result<()> {
         let (decision, rate, directions) = self
             .plan(observation)

@@ -85,13 +85,16 @@ pub const SPATIAL_POLICIES: &[&str] = &[
     "gpm-steepest-min",
     "sweep",
     "clairvoyant (the moving yardstick: it knows the future)",
+    "mpc (the search replanned every period, the obstacles extrapolated)",
     "model:DIR (a model trained on a spatial robot)",
     "shield:NAME (any of these inside the shield)",
 ];
 
 /// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
 /// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`,
-/// `clairvoyant` (the beam search over the whole scenario, [`crate::clairvoyant`]), `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), and any
+/// `clairvoyant` (the beam search over the whole scenario, [`crate::clairvoyant`]), `mpc` (the
+/// search replanned every period, [`crate::mpc`]; its shift directions are refused in a tube),
+/// `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), and any
 /// of them as `shield:NAME` (the same code as the plane's, [`by_name`]).
 ///
 /// # Errors
@@ -112,6 +115,9 @@ pub fn by_name_spatial(
         "sweep" => Box::new(Sweep::<spacebot_planner::kind::Spatial>::for_kind(SweepConfig::default(), joints)),
         "clairvoyant" => {
             Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
+        }
+        "mpc" => {
+            Box::new(crate::mpc::Mpc::<spacebot_planner::kind::Spatial>::for_kind(crate::mpc::MpcConfig::default())?)
         }
         other if other.starts_with("shield:") => {
             let inner = &other["shield:".len()..];

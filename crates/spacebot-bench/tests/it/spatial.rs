@@ -276,6 +276,14 @@ fn the_spatial_clairvoyant_plans_moving_episodes_that_replay_exactly_by_pure_nul
         solved += usize::from(plan.success);
     }
     assert!(solved > 0, "the search solved none of {} episodes", set.episodes.len());
+    // `mpc` replans the same search every period from the present: 30 periods of the first episode,
+    // by null motion, the end-effector on its line.
+    let mut scenario = set.episodes[0].scenario(&description, 0);
+    scenario.steps = 30;
+    let mut mpc = spacebot_bench::policies::by_name_spatial("mpc", 7).unwrap();
+    let (outcome, _) = Simulator::new(scenario).unwrap().run(mpc.as_mut()).unwrap();
+    assert_eq!(outcome.steps, 30);
+    assert!(outcome.limit_steps > 0 || outcome.max_ee_error < 1e-6, "{outcome:?}");
     // The relaxed planners' shift directions are the plane's grid: refused by name in space.
     let refused = spacebot_bench::policies::by_name_spatial("relaxed-clairvoyant", 7).err().unwrap().to_string();
     assert!(refused.contains("relaxed-clairvoyant"), "{refused}");
