@@ -146,6 +146,7 @@ def test_a_two_trial_ray_tune_sweep_writes_what_the_benchmark_reads(tmp_path):
 def test_a_config_that_names_a_robot_file_trains_the_spatial_arm_and_resumes(tmp_path):
     robot = str(ROOT / "robots" / "spacebot7.urdf")
     config = dict(TINY, robot=robot, state="null-space-margins", action="null-speed-discrete", learner="discrete-sac")
+    config["sac"] = dict(TINY["sac"], target_entropy=0.4)
     rows = []
     out = str(tmp_path / "spatial")
     assert spacebot.train(dict(config, epochs=2), out, callback=rows.append, ceiling=False) == "finished"
