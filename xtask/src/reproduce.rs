@@ -907,7 +907,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     // Issue 38: the spatial arm through the same benchmark, and one spatial run's figure.
     let started = step("spatial arm: benchmark of spacebot7 and the moving-sphere run");
     let spatial = crate::spatial_section::run(out, &models, counts.moving)?;
-    figures.push(("The spatial arm: the sphere crossing the elbow under `sweep`".into(), spatial.figure.0.clone()));
+    figures
+        .push(("The spatial arm: the sphere crossing the elbow under `gpm-steepest`".into(), spatial.figure.0.clone()));
     done(started);
 
     let free = &e4[0].1;

@@ -1,7 +1,7 @@
 //! `reproduce`'s spatial section (issue 38): the spatial benchmark of spacebot7 on a few development
 //! episodes of `free` and `near-start` (the oracle's ceiling, the classical methods, the shield and the
 //! committed spatial agent where the models folder has it), and one spatial run's figure: the
-//! moving-sphere scenario under `sweep`, three orthographic views over time and the clearances.
+//! moving-sphere scenario under `gpm-steepest`, three orthographic views over time and the clearances.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -19,6 +19,13 @@ pub const SCENARIO: &str = "scenarios/spacebot7-moving.toml";
 /// The committed spatial agent under the models folder.
 pub const AGENT: &str = "spatial/discrete-success";
 
+/// `relative` (a path from the repository's root) from the working directory when it is there, else
+/// from the root of the checkout this binary was built in (`cargo test` runs it from `xtask/`).
+fn repository_file(relative: &str) -> PathBuf {
+    let here = PathBuf::from(relative);
+    if here.exists() { here } else { Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(relative) }
+}
+
 /// What the section measured.
 pub struct Section {
     /// One benchmark per distribution.
@@ -34,8 +41,9 @@ pub struct Section {
 /// # Errors
 /// A missing robot or scenario file; the benchmark's and the simulator's errors.
 pub fn run(out: &Path, models: &Path, episodes: usize) -> Result<Section> {
-    let description = spacebot_dyn::spatial::urdf::load_urdf(Path::new(ROBOT), None)
-        .with_context(|| format!("the spatial section's robot {ROBOT} (run from the repository's root)"))?;
+    let (robot, scenario) = (repository_file(ROBOT), repository_file(SCENARIO));
+    let description = spacebot_dyn::spatial::urdf::load_urdf(&robot, None)
+        .with_context(|| format!("the spatial section's robot {}", robot.display()))?;
     let mut policies: Vec<String> =
         ["none", "gpm", "gpm-steepest", "sweep", "shield:gpm-steepest", "shield:sweep"].map(String::from).to_vec();
     let agent: PathBuf = models.join(AGENT);
@@ -61,15 +69,15 @@ pub fn run(out: &Path, models: &Path, episodes: usize) -> Result<Section> {
             |_| {},
         )?);
     }
-    let scenario = spacebot_planner::Scenario::<Spatial>::load_toml_with_robot(SCENARIO, ROBOT)
-        .with_context(|| format!("the spatial section's scenario {SCENARIO}"))?;
+    let scenario = spacebot_planner::Scenario::<Spatial>::load_toml_with_robot(&scenario, &robot.display().to_string())
+        .with_context(|| format!("the spatial section's scenario {}", scenario.display()))?;
     let (safe, radii): (f64, Vec<f64>) =
         (scenario.geometry.safe_distance, scenario.obstacles.iter().map(|o| o.radius).collect());
     let mut sim = spacebot_planner::Simulator::new(scenario)?;
-    let mut policy = spacebot_bench::policies::by_name_spatial("sweep", sim.robot().joints())?;
+    let mut policy = spacebot_bench::policies::by_name_spatial("gpm-steepest", sim.robot().joints())?;
     let (outcome, trace) = sim.run(policy.as_mut())?;
-    trace.write_csv(&out.join("spatial_moving_sweep.csv"))?;
-    let figure = "spatial_moving_sweep.png".to_string();
+    trace.write_csv(&out.join("spatial_moving_gpm_steepest.csv"))?;
+    let figure = "spatial_moving_gpm_steepest.png".to_string();
     spacebot_plot::spatial_run_figure(&trace, sim.robot(), &radii, safe, &out.join(&figure))?;
     let words = format!(
         "{}, smallest clearance {:.1} mm, largest end-effector error {:.1e} m",
@@ -124,7 +132,7 @@ impl Section {
         }
         writeln!(
             md,
-            "\nThe sphere of {SCENARIO} crossing the elbow under `sweep`: {} ({}).\n",
+            "\nThe sphere of {SCENARIO} crossing the elbow under `gpm-steepest`: {} ({}).\n",
             self.figure.1, self.figure.0
         )?;
         Ok(())
@@ -141,7 +149,7 @@ impl Section {
                 "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
                 "collisions": r.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
             })).collect::<Vec<_>>(),
-            "moving_sweep": self.figure.1,
+            "moving_gpm_steepest": self.figure.1,
         })
     }
 }

@@ -96,6 +96,15 @@ fn quick_reproduce_writes_the_report_schema_and_valid_figures() {
         }
     }
     assert_eq!(report["e5_cbf_10mm"]["collision"], false);
+    // The spatial arm (issue 38): its own ceiling and the classical methods on both static
+    // distributions; the shield keeps `sweep` from colliding.
+    let spatial = report["spatial"]["benchmarks"].as_array().unwrap();
+    assert_eq!(spatial.len(), 2);
+    for b in spatial {
+        assert!(b["ceiling"]["estimate"].is_number() && b["episodes"].as_u64().unwrap() > 0, "{b}");
+        assert!(b["success_rate"]["gpm-steepest"]["estimate"].is_number(), "{b}");
+        assert_eq!(b["collisions"]["shield:sweep"], 0, "{b}");
+    }
     assert!(report["e5_cbf_10mm"]["max_deviation_m"].as_f64().unwrap() <= 0.01);
 
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
