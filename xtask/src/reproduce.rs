@@ -1249,16 +1249,8 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<()> {
     let header: Vec<String> = relaxed.iter().map(|(d, mm, _)| format!("{} {mm} mm", d.name())).collect();
     writeln!(md, "| method | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()))?;
     for name in &relaxed_policies {
-        let cells: Vec<String> = relaxed
-            .iter()
-            .map(|(_, _, r)| match r.policies.iter().find(|p| &p.policy == name) {
-                Some(p) => {
-                    let i = &p.success_rate;
-                    format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
-                }
-                None => "-".into(),
-            })
-            .collect();
+        let cells: Vec<String> =
+            relaxed.iter().map(|(_, _, r)| crate::spatial_section::success_cell(r, name, &pct)).collect();
         writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
     }
     writeln!(

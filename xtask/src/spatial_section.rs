@@ -91,6 +91,18 @@ pub fn run(out: &Path, models: &Path, episodes: usize) -> Result<Section> {
     Ok(Section { reports, policies, figure: (figure, words) })
 }
 
+/// A report's cell for the policy `name`: success with its Wilson interval and the collisions in
+/// brackets (`-` when the report has no such row).
+pub fn success_cell(report: &BenchmarkReport, name: &str, pct: &impl Fn(f64) -> String) -> String {
+    match report.policies.iter().find(|p| p.policy == name) {
+        Some(p) => {
+            let i = &p.success_rate;
+            format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
+        }
+        None => "-".into(),
+    }
+}
+
 impl Section {
     /// The section's Markdown.
     ///
@@ -114,17 +126,7 @@ impl Section {
             .collect();
         writeln!(md, "| oracle ceiling | {} |", ceiling.join(" | "))?;
         for name in &self.policies {
-            let cells: Vec<String> = self
-                .reports
-                .iter()
-                .map(|r| match r.policies.iter().find(|p| &p.policy == name) {
-                    Some(p) => {
-                        let i = &p.success_rate;
-                        format!("{} ({}-{}) [{}]", pct(i.estimate), pct(i.lo), pct(i.hi), p.collisions)
-                    }
-                    None => "-".into(),
-                })
-                .collect();
+            let cells: Vec<String> = self.reports.iter().map(|r| success_cell(r, name, &pct)).collect();
             writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
         }
         if !self.policies.iter().any(|p| p.starts_with("model:")) {
