@@ -16,8 +16,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::fs::copy(saved.join(name), out.join(name))?;
     }
     Manifest::of_files(out, ManifestKind::Model, Some(spacebot_rl::CONFIG_VERSION), &ActorModel::FILES)?.save(out)?;
-    // Loads as a model, hashes checked.
-    spacebot_rl::ModelPolicy::load(out)?;
+    // Loads as a model of its kind, hashes checked.
+    if ActorModel::load(out)?.info().robot().is_some() {
+        spacebot_rl::ModelPolicy::<spacebot_planner::kind::Spatial>::load_for(out)?;
+    } else {
+        spacebot_rl::ModelPolicy::load(out)?;
+    }
     println!("exported {} to {}", saved.display(), out.display());
     Ok(())
 }
