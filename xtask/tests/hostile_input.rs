@@ -210,8 +210,8 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
     refused(&["simulate", "--robot", urdf, "--out", out], &["--scenario", "spatial"]);
     refused(&["simulate", "--robot", "no/such.urdf", "--scenario", scenario, "--out", out], &["no/such.urdf"]);
     refused(
-        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "clairvoyant", "--out", out],
-        &["clairvoyant", "gpm-steepest"],
+        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "priority", "--out", out],
+        &["priority", "gpm-steepest"],
     );
     // E5's neighbourhood is the planar scene's; the planar-only methods are named.
     refused(&["evaluate", "--robot", urdf, "--distribution", "e5-family", "--episodes", "2"], &["e5-family", "planar"]);
