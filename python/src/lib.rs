@@ -899,34 +899,69 @@ vector_class!(
     "`num_envs` spatial environments (`robot` a URDF file) stepped in Rust on `threads` threads with next-step autoreset."
 );
 
-/// A deployed model (a single actor or an ensemble's median), as the CLI's `model:DIR`.
+/// A deployed model (a single actor or an ensemble's median), as the CLI's `model:DIR`: a planar
+/// model or one trained on a spatial robot (its provenance names the robot file).
 #[pyclass(name = "ModelPolicy", module = "spacebot._native", unsendable)]
 struct PyModelPolicy {
-    policy: spacebot_rl::ModelPolicy,
+    policy: LoadedPolicy,
     dir: PathBuf,
     out: Vec<f32>,
 }
 
+/// A model of either kind.
+enum LoadedPolicy {
+    Planar(spacebot_rl::ModelPolicy),
+    Spatial(spacebot_rl::ModelPolicy<Spatial>),
+}
+
+impl LoadedPolicy {
+    fn info(&self) -> &spacebot_rl::ModelInfo {
+        match self {
+            Self::Planar(p) => p.info(),
+            Self::Spatial(p) => p.info(),
+        }
+    }
+
+    fn action(&mut self, state: &[Real], out: &mut [f32]) -> spacebot_rl::Result<()> {
+        match self {
+            Self::Planar(p) => p.action(state, out),
+            Self::Spatial(p) => p.action(state, out),
+        }
+    }
+}
+
 #[pymethods]
 impl PyModelPolicy {
-    /// Loads the model or ensemble in `dir` (hashes checked; a training run's folder follows CURRENT).
+    /// Loads the model or ensemble in `dir` (hashes checked; a training run's folder follows CURRENT),
+    /// planar or spatial as its provenance says.
     #[staticmethod]
     fn load(dir: PathBuf) -> PyResult<Self> {
-        let policy = spacebot_rl::ModelPolicy::load(&dir).map_err(|e| err(format!("{}: {e}", dir.display())))?;
+        let at = |e: spacebot_rl::Error| err(format!("{}: {e}", dir.display()));
+        let resolved = spacebot_rl::io::resolve_saved(&dir).map_err(at)?;
+        let spatial = !spacebot_rl::EnsembleInfo::is_ensemble(&resolved)
+            && spacebot_rl::ActorModel::load(&resolved).map_err(at)?.info().robot().is_some();
+        let policy = if spatial {
+            LoadedPolicy::Spatial(spacebot_rl::ModelPolicy::<Spatial>::load_for(&dir).map_err(at)?)
+        } else {
+            LoadedPolicy::Planar(spacebot_rl::ModelPolicy::load(&dir).map_err(at)?)
+        };
         let out = vec![0.0; policy.info().interface().action.len(policy.info().interface().joints)];
         Ok(Self { policy, dir, out })
     }
 
     /// What the model reads and writes: `state`, `action`, `action_repeat` and `joints`, the keyword
-    /// arguments of an environment it drives.
+    /// arguments of an environment it drives, and `robot`, the URDF file of a spatial model (None for
+    /// the planar paper robot).
     #[getter]
     fn interface<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let i = self.policy.info().interface();
+        let info = self.policy.info();
+        let i = info.interface();
         let out = PyDict::new(py);
         out.set_item("state", i.state.name())?;
         out.set_item("action", i.action.name())?;
         out.set_item("action_repeat", i.action_repeat)?;
         out.set_item("joints", i.joints)?;
+        out.set_item("robot", info.robot())?;
         Ok(out)
     }
 

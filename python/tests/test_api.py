@@ -147,10 +147,13 @@ def test_every_committed_model_loads_and_acts(root):
             continue  # a member, loaded with its ensemble
         policy = spacebot.ModelPolicy.load(str(model))
         interface = policy.interface
-        env = spacebot.NullSpaceEnv(state=interface["state"], action=interface["action"], action_repeat=interface["action_repeat"])
+        # A spatial model names its robot file (relative to the repository's root).
+        robot = None if interface["robot"] is None else str(root / interface["robot"])
+        kinds = {"state": interface["state"], "action": interface["action"], "action_repeat": interface["action_repeat"]}
+        env = spacebot.NullSpaceEnv(robot=robot, **kinds)
         observation, _ = env.reset(seed=0)
         action = policy(observation)
-        assert action.shape == (1 if interface["action"] != "joint" else 3,), model
+        assert action.shape == (1 if interface["action"] != "joint" else interface["joints"],), model
         if interface["action"] == "relaxed-discrete":
             # The relaxed agent answers with its decision's index, Discrete(15)'s.
             assert action[0] == int(action[0]) and 0 <= action[0] < 15, model
