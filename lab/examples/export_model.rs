@@ -17,7 +17,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     Manifest::of_files(out, ManifestKind::Model, Some(spacebot_rl::CONFIG_VERSION), &ActorModel::FILES)?.save(out)?;
     // Loads as a model of its kind, hashes checked.
-    if ActorModel::load(out)?.info().robot().is_some() {
+    if spacebot_rl::trained_robot(out)?.is_some() {
         spacebot_rl::ModelPolicy::<spacebot_planner::kind::Spatial>::load_for(out)?;
     } else {
         spacebot_rl::ModelPolicy::load(out)?;

@@ -937,10 +937,7 @@ impl PyModelPolicy {
     #[staticmethod]
     fn load(dir: PathBuf) -> PyResult<Self> {
         let at = |e: spacebot_rl::Error| err(format!("{}: {e}", dir.display()));
-        let resolved = spacebot_rl::io::resolve_saved(&dir).map_err(at)?;
-        let spatial = !spacebot_rl::EnsembleInfo::is_ensemble(&resolved)
-            && spacebot_rl::ActorModel::load(&resolved).map_err(at)?.info().robot().is_some();
-        let policy = if spatial {
+        let policy = if spacebot_rl::trained_robot(&dir).map_err(at)?.is_some() {
             LoadedPolicy::Spatial(spacebot_rl::ModelPolicy::<Spatial>::load_for(&dir).map_err(at)?)
         } else {
             LoadedPolicy::Planar(spacebot_rl::ModelPolicy::load(&dir).map_err(at)?)

@@ -147,9 +147,9 @@ pub fn draw_for<K: RobotKind>(
             rejections.task_not_trackable += 1;
             continue;
         };
+        let placing = Placing::<K> { robot, description, geometry, safe, run: &run, line: (x0, end), duration, dt };
         let mut motions = Vec::with_capacity(count);
         while motions.len() < count {
-            let placing = Placing::<K> { robot, description, geometry, safe, run: &run, line: (x0, end), duration, dt };
             let Some(motion) = placing.place(&start_frames, rng, clearances, rejections)? else {
                 break;
             };

@@ -74,15 +74,25 @@ pub fn run_figure_rgb(
     width: u32,
     height: u32,
 ) -> Result<Vec<u8>> {
-    if width < 200 || height < 100 {
-        return Err(Error::Draw(format!("a figure of {width} x {height} pixels is too small (at least 200 x 100)")));
+    rgb((width, height), (200, 100), |root| draw(root, trace, robot, obstacles, safe_distance))
+}
+
+/// A `width x height` RGB buffer (row-major, 3 bytes a pixel) drawn by `paint`, refused below
+/// `minimum` pixels.
+pub(crate) fn rgb(
+    (width, height): (u32, u32),
+    minimum: (u32, u32),
+    paint: impl FnOnce(DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<()>,
+) -> Result<Vec<u8>> {
+    if width < minimum.0 || height < minimum.1 {
+        return Err(Error::Draw(format!(
+            "a figure of {width} x {height} pixels is too small (at least {} x {})",
+            minimum.0, minimum.1
+        )));
     }
     register_font()?;
     let mut buffer = vec![0u8; width as usize * height as usize * 3];
-    {
-        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
-        draw(root, trace, robot, obstacles, safe_distance)?;
-    }
+    paint(BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area())?;
     Ok(buffer)
 }
 

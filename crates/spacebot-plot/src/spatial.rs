@@ -124,18 +124,9 @@ pub fn spatial_run_figure_rgb(
     width: u32,
     height: u32,
 ) -> Result<Vec<u8>> {
-    if width < 300 || height < 200 {
-        return Err(Error::Draw(format!("a figure of {width} x {height} pixels is too small (at least 300 x 200)")));
-    }
-    register_font()?;
     let parts = ScenePartsOf::of(trace, robot, radii)?;
     let scene = parts.scene(robot);
-    let mut buffer = vec![0u8; width as usize * height as usize * 3];
-    {
-        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
-        run_panels(&root, &scene, trace, robot.bodies(), safe_distance)?;
-    }
-    Ok(buffer)
+    crate::rgb((width, height), (300, 200), |root| run_panels(&root, &scene, trace, robot.bodies(), safe_distance))
 }
 
 /// What a run's figure draws: five snapshots of the arm and the obstacles, and the paths.

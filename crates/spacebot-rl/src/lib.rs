@@ -62,7 +62,8 @@ pub use error::{Error, Result};
 pub use learner::{GuideTerm, Learner, LearnerKind, SacConfig, SacState, UpdateStats};
 pub use manifest::{MANIFEST_FILE, Manifest, ManifestKind, ManifestMember, content_hash};
 pub use model::{
-    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy, ROBOT_KEY,
+    ActorModel, ENSEMBLE_FILE, ENSEMBLE_FORMAT, EnsembleInfo, FILTER_CBF, FILTER_KEY, ModelInfo, ModelPolicy,
+    ROBOT_KEY, trained_robot,
 };
 #[cfg(feature = "training")]
 pub use replay::{Batch, GuideBuffer, NStepWriter, ReplayBuffer};

@@ -100,6 +100,24 @@ impl ModelInfo {
     }
 }
 
+/// The robot file the model or ensemble in `dir` was trained on ([`ModelInfo::robot`]; an ensemble's
+/// first member's): `None` for the planar paper robot. Chooses the kind to load it as
+/// ([`ModelPolicy::load_for`], which checks every member).
+///
+/// # Errors
+/// As [`ActorModel::load`] and [`EnsembleInfo::load`].
+pub fn trained_robot(dir: &Path) -> Result<Option<String>> {
+    let dir = crate::io::resolve_saved(dir)?;
+    let model = if EnsembleInfo::is_ensemble(&dir) {
+        let info = EnsembleInfo::load(&dir)?;
+        let Some(first) = info.members.first() else { return Ok(None) };
+        ActorModel::load(&dir.join(first))?
+    } else {
+        ActorModel::load(&dir)?
+    };
+    Ok(model.info().robot().map(str::to_owned))
+}
+
 /// The provenance key that names the robot file (URDF) a model was trained on; absent for the
 /// planar paper robot.
 pub const ROBOT_KEY: &str = "robot";
@@ -569,8 +587,7 @@ impl<K: RobotKind> ModelPolicy<K> {
 
     /// That `model` was trained on a robot of this kind (the plane: no robot file named).
     fn check_kind(model: &ActorModel, dir: &Path) -> Result<()> {
-        let spatial = model.info().robot().is_some();
-        if spatial != (K::NAME != Planar::NAME) {
+        if model.info().point_dim() != <K::Point as spacebot_planner::kind::Point>::DIM {
             let trained =
                 model.info().robot().map_or_else(|| "the planar paper robot".to_string(), |r| format!("`{r}`"));
             return Err(Error::InvalidConfig {
