@@ -433,12 +433,14 @@ fn an_mpc_period_does_not_allocate_after_the_first() {
 
 /// The allocations of `periods` relaxed control periods of `policy` on `sim`, after one period that
 /// may allocate (a planner builds its buffers there).
-fn relaxed_periods_allocations(
-    policy: &mut dyn spacebot_planner::NullSpacePolicy,
-    mut sim: spacebot_planner::Simulator,
+fn relaxed_periods_allocations<K: spacebot_planner::kind::RobotKind>(
+    policy: &mut dyn spacebot_planner::NullSpacePolicy<K>,
+    mut sim: spacebot_planner::Simulator<K>,
     periods: usize,
 ) -> usize {
-    let (mut phi, mut v) = (JointVector::zeros(3), spacebot_dyn::math::Vec2::zeros());
+    use spacebot_planner::kind::Point;
+    let joints = K::joints(sim.observation().robot);
+    let (mut phi, mut v) = (JointVector::zeros(joints), K::Point::origin());
     policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
     sim.advance_relaxed(&phi, v).unwrap();
     let before = allocations();
@@ -447,4 +449,33 @@ fn relaxed_periods_allocations(
         sim.advance_relaxed(&phi, v).unwrap();
     }
     allocations() - before
+}
+
+#[test]
+fn a_spatial_safety_filter_period_does_not_allocate_in_the_tube_or_out_of_it() {
+    use spacebot_planner::kind::Spatial;
+    use spacebot_planner::{Scenario, Simulator};
+    // The moving sphere of the spatial example, from 12 s on: it is near the arm, so the filters'
+    // QPs are solved.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join("scenarios/spacebot7-moving.toml")).unwrap();
+    let urdf = root.join("robots/spacebot7.urdf").display().to_string();
+    for name in ["cbf", "priority"] {
+        for delta in [0.0, 0.01] {
+            let scenario = Scenario::<Spatial>::parse_toml_with_robot(&text, &urdf).unwrap();
+            let scenario = if delta > 0.0 { scenario.with_delta(delta).unwrap() } else { scenario };
+            let mut sim = Simulator::new(scenario).unwrap();
+            let mut policy = spacebot_bench::policies::by_name_spatial(name, 7).unwrap();
+            let (mut phi, mut v) = (JointVector::zeros(7), spacebot_dyn::math::Vec3::zeros());
+            for _ in 0..120 {
+                policy.act_relaxed(&sim.observation(), &mut phi, &mut v).unwrap();
+                sim.advance_relaxed(&phi, v).unwrap();
+            }
+            let before = policy.filter_counts().interventions;
+            let allocated = relaxed_periods_allocations(policy.as_mut(), sim, 30);
+            assert_eq!(allocated, 0, "{name} at delta {delta} allocated {allocated} times");
+            let solved = policy.filter_counts().interventions - before;
+            assert!(solved > 0, "{name} at delta {delta}: no QP was solved, so the test proves nothing");
+        }
+    }
 }

@@ -210,14 +210,26 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
     refused(&["simulate", "--robot", urdf, "--out", out], &["--scenario", "spatial"]);
     refused(&["simulate", "--robot", "no/such.urdf", "--scenario", scenario, "--out", out], &["no/such.urdf"]);
     refused(
-        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "priority", "--out", out],
-        &["priority", "gpm-steepest"],
+        &["simulate", "--robot", urdf, "--scenario", scenario, "--policy", "oracle-planner", "--out", out],
+        &["oracle-planner", "gpm-steepest"],
     );
     // E5's neighbourhood is the planar scene's; the planar-only methods are named.
     refused(&["evaluate", "--robot", urdf, "--distribution", "e5-family", "--episodes", "2"], &["e5-family", "planar"]);
     refused(
-        &["benchmark", "--robot", urdf, "--policies", "cbf", "--sets", "1", "--episodes", "2", "--out", out],
-        &["cbf", "spatial"],
+        &[
+            "benchmark",
+            "--robot",
+            urdf,
+            "--policies",
+            "relaxed-clairvoyant",
+            "--sets",
+            "1",
+            "--episodes",
+            "2",
+            "--out",
+            out,
+        ],
+        &["relaxed-clairvoyant", "spatial"],
     );
     // A planar scenario file is not a spatial one: its base has two coordinates.
     let planar = dir.join("planar.toml");

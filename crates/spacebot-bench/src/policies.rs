@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use spacebot_planner::kind::Spatial;
 use spacebot_planner::{NullSpacePolicy, ZeroPolicy};
 use spacebot_rl::ModelPolicy;
 
@@ -88,14 +89,17 @@ pub const SPATIAL_POLICIES: &[&str] = &[
     "mpc (the search replanned every period, the obstacles extrapolated)",
     "model:DIR (a model trained on a spatial robot)",
     "shield:NAME (any of these inside the shield)",
+    "cbf, cbf:NAME (the CBF safety filter, around nothing or NAME)",
+    "priority (the three-level task priority)",
 ];
 
 /// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
 /// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`,
 /// `clairvoyant` (the beam search over the whole scenario, [`crate::clairvoyant`]), `mpc` (the
 /// search replanned every period, [`crate::mpc`]; its shift directions are refused in a tube),
-/// `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), and any
-/// of them as `shield:NAME` (the same code as the plane's, [`by_name`]).
+/// `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), any of
+/// them as `shield:NAME`, the CBF filter `cbf` and `cbf:NAME` and the task priority `priority` (the
+/// same code as the plane's, [`by_name`]).
 ///
 /// # Errors
 /// [`Error::InvalidConfig`] naming the spatial policies for any other name.
@@ -119,6 +123,23 @@ pub fn by_name_spatial(
         "mpc" => {
             Box::new(crate::mpc::Mpc::<spacebot_planner::kind::Spatial>::for_kind(crate::mpc::MpcConfig::default())?)
         }
+        "cbf" => Box::new(Filter::<Box<dyn NullSpacePolicy<Spatial> + Send>, Spatial>::for_kind(
+            None,
+            Method::Cbf,
+            CbfConfig::default(),
+        )?),
+        "priority" => Box::new(Filter::<Box<dyn NullSpacePolicy<Spatial> + Send>, Spatial>::for_kind(
+            None,
+            Method::Priority,
+            CbfConfig::default(),
+        )?),
+        other if other.starts_with("cbf:") => {
+            let inner = &other["cbf:".len()..];
+            if inner.starts_with("cbf") || inner.starts_with("priority") {
+                return Err(Error::InvalidConfig { message: format!("`{other}`: a filter does not nest") });
+            }
+            Box::new(Filter::for_kind(Some(by_name_spatial(inner, joints)?), Method::Cbf, CbfConfig::default())?)
+        }
         other if other.starts_with("shield:") => {
             let inner = &other["shield:".len()..];
             if inner.starts_with("shield:") {
@@ -130,7 +151,7 @@ pub fn by_name_spatial(
             let dir = &other["model:".len()..];
             let model = ModelPolicy::<spacebot_planner::kind::Spatial>::load_for(Path::new(dir))
                 .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
-            Box::new(model)
+            deployed(model)?
         }
         other => {
             return Err(Error::InvalidConfig {
@@ -194,19 +215,22 @@ pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Se
             } else if let Some(dir) = other.strip_prefix("model:") {
                 let model = ModelPolicy::load(Path::new(dir))
                     .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
-                // A model trained inside the environment's safety filter runs inside it, as it trained.
-                if model.info().provenance.get(spacebot_rl::FILTER_KEY).map(String::as_str)
-                    == Some(spacebot_rl::FILTER_CBF)
-                {
-                    let name = model.name().to_owned();
-                    Box::new(Filter::new(Some(model), Method::Cbf, spacebot_rl::env_filter())?.named(name))
-                } else {
-                    Box::new(model)
-                }
+                deployed(model)?
             } else {
                 return Err(Error::InvalidConfig { message: format!("unknown policy `{other}` (known: {NAMES})") });
             }
         }
+    })
+}
+
+/// A loaded model as it runs: a model trained inside the environment's safety filter runs inside it,
+/// as it trained, under its own name.
+fn deployed<K: spacebot_planner::kind::RobotKind>(model: ModelPolicy<K>) -> Result<Box<dyn NullSpacePolicy<K> + Send>> {
+    Ok(if model.info().provenance.get(spacebot_rl::FILTER_KEY).map(String::as_str) == Some(spacebot_rl::FILTER_CBF) {
+        let name = model.name().to_owned();
+        Box::new(Filter::for_kind(Some(model), Method::Cbf, spacebot_rl::env_filter())?.named(name))
+    } else {
+        Box::new(model)
     })
 }
 

@@ -323,6 +323,35 @@ impl SpatialGeometry {
         Ok(())
     }
 
+    /// Component `k`'s (0 the base, `i` link `i`) distance to one obstacle, the `index`-th: the
+    /// nearest of its shapes, as [`SpatialGeometry::compute`] measures each pair.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for frames of another robot or a component it does not have,
+    /// [`Error::InvalidObstacle`] for a bad obstacle.
+    pub fn pair_distance(
+        &self,
+        robot: &SpatialRobot,
+        frames: &SpatialFrames,
+        k: usize,
+        obstacle: &SphereObstacle,
+        index: usize,
+    ) -> Result<SpatialComponentDistance> {
+        self.check(robot, frames, &[])?;
+        obstacle.validate(index)?;
+        if k >= robot.bodies() {
+            return Err(Error::DimensionMismatch { expected: robot.bodies(), got: k + 1 });
+        }
+        let mut best = SpatialComponentDistance::empty(self.sensing_range);
+        for shape in robot.shapes(k) {
+            let candidate = self.distance(&Posed::new(shape, &frames.body[k]), obstacle, index);
+            if candidate.signed_distance < best.signed_distance {
+                best = candidate;
+            }
+        }
+        Ok(best)
+    }
+
     fn check(&self, robot: &SpatialRobot, frames: &SpatialFrames, obstacles: &[SphereObstacle]) -> Result<()> {
         if frames.body.len() != robot.bodies() {
             return Err(Error::DimensionMismatch { expected: robot.bodies(), got: frames.body.len() });

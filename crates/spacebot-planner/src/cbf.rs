@@ -16,12 +16,17 @@
 //!   toward `d_r = d_s + recovery_margin`, soft, with one slack shared by its rows; for the hold task
 //!   only (a task that moves has only to come through untouched, and the drive would push the
 //!   end-effector out of its tube whenever an obstacle passes);
-//! * **the tube**: the shift at the period's end `s + dt v_dev` in a regular polygon inscribed in the
-//!   disc of radius `delta` less the present tracking error `|x_e - x_des - s|` and a margin (the
-//!   closed loop tracks the shifted reference, whose shift moves on a straight segment in the
-//!   period, so the polygon's corners bound every sub-step); soft, its slack weighted above tracking;
-//! * `|v_dev| <= V_DEV_MAX` (an inscribed polygon) and `|phi_dot_j| <= phi_max`; at `delta = 0`,
+//! * **the tube**: the shift at the period's end `s + dt v_dev` in a polytope inscribed in the ball
+//!   of radius `delta` less the present tracking error `|x_e - x_des - s|` and a margin (the closed
+//!   loop tracks the shifted reference, whose shift moves on a straight segment in the period, so the
+//!   polytope's corners bound every sub-step); soft, its slack weighted above tracking. The polytope
+//!   is [`crate::kind::Point::ball_normals`]'s: a regular 16-gon in the plane, 42 faces in space;
+//! * `|v_dev| <= V_DEV_MAX` (an inscribed polytope) and `|phi_dot_j| <= phi_max`; at `delta = 0`,
 //!   `v_dev = 0` instead of both (no deviation: a null-space CBF).
+//!
+//! Both kinds of robot run the same filter ([`Filter::for_kind`]): in space `v_dev` is a 3-D shift of
+//! the position (the orientation is tracked as the task holds it), the barrier rows take the
+//! translation rows of each closest point's generalized Jacobian, and `u` is the 6-D task rate.
 //!
 //! `cbf` minimises `1/2 |q_dot - q_nom|_W^2` with `W = w_t (I - N_f) + N_f`: leaving the path costs
 //! `w_t` times what moving in the null space does. The nominal is the policy's `phi_dot` with the
@@ -40,29 +45,31 @@
 //! above, most static episodes drove the end-effector out of its tube (71 of 100 development
 //! episodes at 10 mm, docs/decisions.md).
 
+use spacebot_dyn::MAX_JOINTS;
+use spacebot_dyn::PropagationConfig;
+use spacebot_dyn::math::{JointVector, Real};
+use spacebot_geom::GeometryConfig;
+use spacebot_qp::{Kind, Problem, Solver, Status};
+
+use crate::kind::{PairDistance, Planar, Point, RobotKind, Target};
 use crate::relaxed::V_DEV_MAX;
 use crate::{FilterCounts, NullSpacePolicy, Observation};
-use spacebot_dyn::math::{JointVector, Matrix2xN, Real, Vec2};
-use spacebot_dyn::{BodyId, MAX_JOINTS, Propagator, RobotState};
-use spacebot_geom::{ComponentDistance, Obstacle, RobotGeometry};
-use spacebot_qp::{Kind, Problem, Solver, Status};
 
 /// The most component-obstacle pairs a period's barriers take (the nearest ones).
 pub const MAX_PAIRS: usize = 24;
 
-/// Sides of the polygons that stand for the tube's disc and the rate's bound.
-const SIDES: usize = 16;
-
-/// The radius of the disc inside the filters' polygon of the rate bound, m/s: `V_DEV_MAX cos(pi /
-/// 16)`, 98% of [`V_DEV_MAX`]. A nominal rate longer than this is taken at this length before the
-/// filter checks it ([`within_rate_bound`]), so that a rate at the bound is not an intervention.
-pub fn rate_bound() -> Real {
-    V_DEV_MAX * (std::f64::consts::PI / SIDES as Real).cos()
+/// The radius of the ball inside the filters' polytope of the rate bound for points `P`, m/s:
+/// `V_DEV_MAX` times the polytope's face distance ([`Point::ball_face`]): `V_DEV_MAX cos(pi / 16)`,
+/// 98% of [`V_DEV_MAX`], in the plane, 93% in space. A nominal rate longer than this is taken at this
+/// length before the filter checks it ([`within_rate_bound`]), so that a rate at the bound is not an
+/// intervention.
+pub fn rate_bound<P: Point>() -> Real {
+    V_DEV_MAX * P::ball_face()
 }
 
 /// `v` scaled down to [`rate_bound`] if it is longer: a rate the filter's rate rows pass unchanged.
-pub fn within_rate_bound(v: Vec2) -> Vec2 {
-    let (norm, bound) = (v.norm(), rate_bound());
+pub fn within_rate_bound<P: Point>(v: P) -> P {
+    let (norm, bound) = (v.length(), rate_bound::<P>());
     if norm > bound { v * (bound / norm) } else { v }
 }
 
@@ -176,21 +183,24 @@ struct Pair {
     obstacle_rate: Real,
 }
 
-/// What a period's rows need, computed once. The variables are `x = [phi_dot (n), v_dev (2), sigma_t,
-/// sigma_r, sigma_h (one per hard barrier, slackened problems only)]`; the joint rates they give at the
-/// period's start are `q_dot = A (u + v_dev) + N phi_dot`, `A` the task pseudoinverse the simulator
-/// uses (damped near a singularity), so that the rows see exactly the command the simulator runs.
-struct Period {
+/// What a period's rows need, computed once. The variables are `x = [phi_dot (n), v_dev (D), sigma_t,
+/// sigma_r, sigma_h (one per hard barrier, slackened problems only)]`, `D` the task's translations (2
+/// in the plane, 3 in space); the joint rates they give at the period's start are `q_dot = A u + A_p
+/// v_dev + N phi_dot`, `A` the task pseudoinverse the simulator uses (damped near a singularity), `u`
+/// the task rate with its error term (the orientation's too in space) and `A_p` the columns of `A`
+/// the position's rate enters by, so that the rows see exactly the command the simulator runs.
+struct Period<P> {
     n: usize,
     dt: Real,
     delta: Real,
     phi_max: Real,
-    /// `A` (n x 2) and `N_f` (n x n) at the period's start.
-    pinv: [[Real; 2]; MAX_JOINTS],
+    /// `A_p` (n x D) and `N_f` (n x n) at the period's start.
+    pinv: [[Real; 3]; MAX_JOINTS],
     null: [[Real; MAX_JOINTS]; MAX_JOINTS],
-    /// The task term `u` and the shift `s`, m/s and m.
-    u: Vec2,
-    shift: Vec2,
+    /// The task term's joint rates `A u`, rad/s.
+    task: [Real; MAX_JOINTS],
+    /// The shift `s`, m.
+    shift: P,
     /// The tube polygon's face distance, m.
     tube_face: Real,
     /// The safe distance `d_s`, m.
@@ -205,65 +215,83 @@ struct Period {
     q_max: [Real; MAX_JOINTS],
 }
 
-impl Period {
+impl<P: Point> Period<P> {
     /// A pair's row `g^T q_dot` (`g = -J_c^T p_hat`) in the variables: the coefficients of `phi_dot`
-    /// (`N g`) and of `v_dev` (`A^T g`), and the constant `g^T A u`.
+    /// (`N g`) and of `v_dev` (`A_p^T g`), and the constant `g^T A u`.
     fn barrier(&self, g: &[Real; MAX_JOINTS], row: &mut [Real]) -> Real {
         let n = self.n;
         for a in 0..n {
             row[a] = (0..n).map(|b| self.null[b][a] * g[b]).sum();
         }
-        for axis in 0..2 {
+        for axis in 0..P::DIM {
             row[n + axis] = (0..n).map(|b| self.pinv[b][axis] * g[b]).sum();
         }
-        (0..n).map(|b| g[b] * (self.pinv[b][0] * self.u.x + self.pinv[b][1] * self.u.y)).sum::<Real>()
+        (0..n).map(|b| g[b] * self.task[b]).sum::<Real>()
     }
 }
 
 /// The solver buffers, made at the first period (they need the robot).
-struct Work {
-    geometry: RobotGeometry,
+struct Work<K: RobotKind> {
+    joints: usize,
+    geometry: K::Geometry,
+    /// The settings the geometry and the look-ahead's propagator were made with.
+    geometry_config: GeometryConfig,
+    propagation: PropagationConfig,
     pairs: Vec<Pair>,
-    candidates: Vec<(usize, ComponentDistance)>,
-    point_jacobian: Matrix2xN,
+    candidates: Vec<(usize, usize, PairDistance<K::Point>)>,
+    point_jacobian: K::PointJacobian,
+    gradient: JointVector,
     /// The QP in (`phi_dot`, `v_dev`) and the two soft slacks (tube, recovery).
     problem: Problem,
     solver: Solver,
     /// The slackened QPs, one per number of hard barriers `k` (index `k - 1`): `k` slacks more.
     slackened: Vec<(Problem, Solver)>,
     x: Vec<Real>,
-    previous: Vec<Vec2>,
+    previous: Vec<K::Point>,
     previous_time: Option<Real>,
     /// Each obstacle's differenced velocity, m/s.
-    velocities: Vec<Vec2>,
+    velocities: Vec<K::Point>,
     probe_phi: JointVector,
     /// The look-ahead: the simulator's integrator, a probe state and the obstacles moved along.
-    propagator: Propagator,
-    probe: RobotState,
-    moved: Vec<Obstacle>,
+    propagator: K::Propagator,
+    probe: K::State,
+    moved: Vec<K::Obstacle>,
 }
 
-/// Rows per problem: tube and rate polygons, two equalities, the box, the joint limits, the slacks'
-/// signs and caps, and two rows per pair plus its slack's sign.
-const ROWS: usize = 2 * SIDES + 2 + 4 * MAX_JOINTS + 4 + 3 * MAX_PAIRS;
+/// Rows per problem for points `P`: the tube's and the rate's polytopes, `D` equalities, the box, the
+/// joint limits, the slacks' signs and caps, and two rows per pair plus its slack's sign.
+fn rows<P: Point>() -> usize {
+    2 * P::ball_normals().len() + P::DIM + 4 * MAX_JOINTS + 4 + 3 * MAX_PAIRS
+}
 
-/// A safety filter around a nominal null-space policy (none: `phi_dot = 0`).
-pub struct Filter<P> {
+/// A safety filter around a nominal null-space policy (none: `phi_dot = 0`), for a robot of kind `K`.
+pub struct Filter<P, K: RobotKind = Planar> {
     nominal: Option<P>,
     method: Method,
     config: CbfConfig,
     name: String,
-    work: Option<Box<Work>>,
+    work: Option<Box<Work<K>>>,
     nominal_phi: JointVector,
     counts: FilterCounts,
 }
 
 impl<P: NullSpacePolicy> Filter<P> {
-    /// The filter `method` around `nominal` with `config`.
+    /// The filter `method` around `nominal` with `config`, for the planar robot ([`Filter::for_kind`]
+    /// for either kind).
     ///
     /// # Errors
     /// [`crate::Error::InvalidConfig`] for a bad setting.
     pub fn new(nominal: Option<P>, method: Method, config: CbfConfig) -> crate::Result<Self> {
+        Self::for_kind(nominal, method, config)
+    }
+}
+
+impl<K: RobotKind, P: NullSpacePolicy<K>> Filter<P, K> {
+    /// The filter `method` around `nominal` with `config`, for a robot of kind `K`.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidConfig`] for a bad setting.
+    pub fn for_kind(nominal: Option<P>, method: Method, config: CbfConfig) -> crate::Result<Self> {
         config.validate()?;
         let prefix = match method {
             Method::Cbf => "cbf",
@@ -301,34 +329,39 @@ impl<P: NullSpacePolicy> Filter<P> {
         self.nominal.as_mut()
     }
 
-    fn work(&mut self, observation: &Observation<'_>) -> crate::Result<&mut Work> {
-        let n = observation.robot.joints();
+    fn work(&mut self, observation: &Observation<'_, K>) -> crate::Result<&mut Work<K>> {
+        let n = K::joints(observation.robot);
         let fresh = match &self.work {
             Some(w) => {
-                w.point_jacobian.ncols() != n
-                    || w.geometry.config() != &observation.scenario.geometry
-                    || w.propagator.config() != &observation.step.propagation
+                w.joints != n
+                    || w.geometry_config != observation.scenario.geometry
+                    || w.propagation != observation.step.propagation
             }
             None => true,
         };
         if fresh {
-            let base = n + 4;
+            let base = n + K::Point::DIM + 2;
+            let rows = rows::<K::Point>();
             self.work = Some(Box::new(Work {
-                geometry: RobotGeometry::new(observation.scenario.geometry)?,
+                joints: n,
+                geometry: K::geometry(observation.robot, &observation.scenario.geometry)?,
+                geometry_config: observation.scenario.geometry,
+                propagation: observation.step.propagation,
                 pairs: Vec::with_capacity(MAX_PAIRS),
                 candidates: Vec::with_capacity((MAX_JOINTS + 1) * crate::MAX_OBSTACLES),
-                point_jacobian: Matrix2xN::zeros(n),
-                problem: Problem::new(base, ROWS),
-                solver: Solver::new(base, ROWS),
+                point_jacobian: K::point_jacobian_buffer(n),
+                gradient: JointVector::zeros(n),
+                problem: Problem::new(base, rows),
+                solver: Solver::new(base, rows),
                 slackened: (1..=MAX_PAIRS)
-                    .map(|k| (Problem::new(base + k, ROWS), Solver::new(base + k, ROWS)))
+                    .map(|k| (Problem::new(base + k, rows), Solver::new(base + k, rows)))
                     .collect(),
                 x: vec![0.0; base + MAX_PAIRS],
                 previous: Vec::with_capacity(crate::MAX_OBSTACLES),
                 previous_time: None,
                 velocities: Vec::with_capacity(crate::MAX_OBSTACLES),
                 probe_phi: JointVector::zeros(n),
-                propagator: Propagator::new(observation.robot, observation.step.propagation),
+                propagator: K::propagator(observation.robot, observation.step.propagation),
                 probe: observation.state.clone(),
                 moved: Vec::with_capacity(crate::MAX_OBSTACLES),
             }));
@@ -338,13 +371,13 @@ impl<P: NullSpacePolicy> Filter<P> {
     }
 }
 
-impl Work {
+impl<K: RobotKind> Work<K> {
     /// The barrier pairs of this period (the nearest [`MAX_PAIRS`] within the sensing range) and the
     /// obstacles' differenced velocities.
-    fn pairs(&mut self, observation: &Observation<'_>) -> crate::Result<()> {
-        let frames = observation.jacobian.frames();
+    fn pairs(&mut self, observation: &Observation<'_, K>) -> crate::Result<()> {
+        let frames = K::frames(observation.jacobian);
         let range = observation.scenario.geometry.sensing_range;
-        let obstacles: &[Obstacle] = observation.obstacles;
+        let obstacles: &[K::Obstacle] = observation.obstacles;
         let t = observation.time;
         // The obstacles' velocities from their last two observed positions (zero at the first period).
         let dt_seen = self.previous_time.map(|p| t - p).filter(|d| *d > 0.0);
@@ -352,47 +385,43 @@ impl Work {
         self.velocities.clear();
         for (k, o) in obstacles.iter().enumerate() {
             self.velocities.push(match (dt_seen, same) {
-                (Some(d), true) => (o.center - self.previous[k]) / d,
-                _ => Vec2::zeros(),
+                (Some(d), true) => (K::center(o) - self.previous[k]) / d,
+                _ => K::Point::origin(),
             });
         }
         self.candidates.clear();
-        for i in 0..=observation.robot.joints() {
+        for i in 0..=self.joints {
             for (k, o) in obstacles.iter().enumerate() {
-                let c = self.geometry.pair_distance(frames, i, o, k);
+                let c = K::pair_distance(&self.geometry, observation.robot, frames, i, o, k)?;
                 if c.signed_distance < range && self.candidates.len() < self.candidates.capacity() {
-                    self.candidates.push((i, c));
+                    self.candidates.push((i, k, c));
                 }
             }
         }
-        self.candidates.sort_unstable_by(|a, b| a.1.signed_distance.total_cmp(&b.1.signed_distance));
+        self.candidates.sort_unstable_by(|a, b| a.2.signed_distance.total_cmp(&b.2.signed_distance));
         self.pairs.clear();
-        for (component, c) in self.candidates.iter().take(MAX_PAIRS) {
-            let component = *component;
-            let k = c.nearest.unwrap_or(0);
-            observation.jacobian.point_jacobian(
-                BodyId::from_component(component),
-                c.robot_point,
+        for &(component, k, c) in self.candidates.iter().take(MAX_PAIRS) {
+            // The row -J_c^T p_hat.
+            K::point_gradient(
+                observation.jacobian,
+                component,
+                c.point,
+                c.direction,
+                -1.0,
+                false,
                 &mut self.point_jacobian,
+                &mut self.gradient,
             )?;
             let mut row = [0.0; MAX_JOINTS];
-            for (j, r) in row.iter_mut().enumerate().take(self.point_jacobian.ncols()) {
-                *r = -(c.direction.x * self.point_jacobian[(0, j)] + c.direction.y * self.point_jacobian[(1, j)]);
-            }
+            row[..self.joints].copy_from_slice(self.gradient.as_slice());
             let velocity = self.velocities[k];
             self.pairs.push(Pair { distance: c.signed_distance, row, obstacle_rate: c.direction.dot(&velocity) });
         }
         self.previous.clear();
-        self.previous.extend(obstacles.iter().map(|o| o.center));
+        self.previous.extend(obstacles.iter().map(K::center));
         self.previous_time = Some(t);
         Ok(())
     }
-}
-
-/// The unit normal of side `k` of the polygons.
-fn normal(k: usize) -> Vec2 {
-    let a = 2.0 * std::f64::consts::PI * k as Real / SIDES as Real;
-    Vec2::new(a.cos(), a.sin())
 }
 
 /// What the objective of a problem is.
@@ -413,18 +442,18 @@ const REGULARISATION: Real = 1e-6;
 /// Fills `problem` with the period's objective and rows; `hard_slacks` adds a slack to each hard
 /// barrier; `caps` bounds the tube's and the recovery's slacks from above (priority's fixed levels).
 #[allow(clippy::too_many_arguments)]
-fn build(
+fn build<P: Point>(
     problem: &mut Problem,
-    period: &Period,
+    period: &Period<P>,
     pairs: &[Pair],
-    nominal: (&JointVector, Vec2),
+    nominal: (&JointVector, P),
     config: &CbfConfig,
     objective: Objective,
     hard_slacks: bool,
     caps: (Option<Real>, Option<Real>),
 ) -> crate::Result<()> {
-    let n = period.n;
-    let (v0, tube, rec, hard0) = (n, n + 2, n + 3, n + 4);
+    let (n, dim) = (period.n, P::DIM);
+    let (v0, tube, rec, hard0) = (n, n + dim, n + dim + 1, n + dim + 2);
     let vars = problem.variables();
     problem.hessian.fill(0.0);
     problem.gradient.fill(0.0);
@@ -440,17 +469,17 @@ fn build(
             problem.hessian[(a, b)] = scale * (period.null[a][b] + reg);
         }
     }
-    for a in 0..2 {
-        for b in 0..2 {
+    for a in 0..dim {
+        for b in 0..dim {
             let ata: Real = (0..n).map(|k| period.pinv[k][a] * period.pinv[k][b]).sum();
             let reg = if a == b { REGULARISATION } else { 0.0 };
             problem.hessian[(v0 + a, v0 + b)] = scale * (config.w_t * ata + reg);
         }
     }
     let (phi_nom, v_nom) = nominal;
-    for a in 0..n + 2 {
-        let x_nom = |b: usize| if b < n { phi_nom[b] } else { v_nom[b - n] };
-        problem.gradient[a] = -(0..n + 2).map(|b| problem.hessian[(a, b)] * x_nom(b)).sum::<Real>();
+    for a in 0..n + dim {
+        let x_nom = |b: usize| if b < n { phi_nom[b] } else { v_nom.coords()[b - n] };
+        problem.gradient[a] = -(0..n + dim).map(|b| problem.hessian[(a, b)] * x_nom(b)).sum::<Real>();
     }
     let (tube_w, rec_w) = match objective {
         Objective::Nominal => (config.tube_weight, config.recovery_weight),
@@ -466,7 +495,7 @@ fn build(
         problem.gradient[k] = config.hard_weight.0;
     }
     problem.clear_rows();
-    let mut buffer = [0.0; MAX_JOINTS + 4 + MAX_PAIRS];
+    let mut buffer = [0.0; MAX_JOINTS + 5 + MAX_PAIRS];
     let row = &mut buffer[..vars];
     let push = |problem: &mut Problem, row: &mut [Real], bound: Real, kind: Kind| -> crate::Result<()> {
         problem.push(row, bound, kind).map_err(qp_error)?;
@@ -476,21 +505,22 @@ fn build(
     let (dt, s) = (period.dt, period.shift);
     if period.delta == 0.0 {
         // The null-space regime: no deviation.
-        for axis in 0..2 {
+        for axis in 0..dim {
             row[v0 + axis] = 1.0;
             push(problem, row, 0.0, Kind::Equality)?;
         }
     } else {
-        let face = (std::f64::consts::PI / SIDES as Real).cos();
-        for k in 0..SIDES {
-            let m = normal(k);
-            // The rate: m^T v <= V cos(pi / S).
-            row[v0] = -m.x;
-            row[v0 + 1] = -m.y;
+        let face = P::ball_face();
+        for m in P::ball_normals() {
+            // The rate: m^T v <= V c, the polytope inscribed in the ball of radius V.
+            for (axis, c) in m.coords().iter().enumerate() {
+                row[v0 + axis] = -c;
+            }
             push(problem, row, -V_DEV_MAX * face, Kind::Inequality)?;
             // The tube: m^T (s + dt v) <= face + 1e-3 sigma_t.
-            row[v0] = -dt * m.x;
-            row[v0 + 1] = -dt * m.y;
+            for (axis, c) in m.coords().iter().enumerate() {
+                row[v0 + axis] = -dt * c;
+            }
             row[tube] = 1e-3;
             push(problem, row, m.dot(&s) - period.tube_face, Kind::Inequality)?;
         }
@@ -560,18 +590,19 @@ fn policy_error(name: &str, e: crate::Error) -> crate::Error {
     crate::Error::Policy { policy: name.to_owned(), message: e.to_string() }
 }
 
-impl<P: NullSpacePolicy> Filter<P> {
+impl<K: RobotKind, P: NullSpacePolicy<K>> Filter<P, K> {
     /// The filtered relaxed command into `phi_dot` and `v_dev`.
     fn filter(
         &mut self,
-        observation: &Observation<'_>,
+        observation: &Observation<'_, K>,
         phi_dot: &mut JointVector,
-        v_dev: &mut Vec2,
+        v_dev: &mut K::Point,
     ) -> crate::Result<()> {
-        let n = observation.robot.joints();
+        let n = K::joints(observation.robot);
+        let dim = K::Point::DIM;
         self.work(observation)?;
         // The nominal: the policy's command (or standing still) and the return drive.
-        let mut v_nom = Vec2::zeros();
+        let mut v_nom = K::Point::origin();
         match self.nominal.as_mut() {
             Some(p) => p.act_relaxed(observation, &mut self.nominal_phi, &mut v_nom)?,
             None => self.nominal_phi.fill(0.0),
@@ -583,27 +614,32 @@ impl<P: NullSpacePolicy> Filter<P> {
         v_nom = if relaxed {
             crate::relaxed::clamp_rate(v_nom - observation.shift * self.config.return_gain)
         } else {
-            Vec2::zeros()
+            K::Point::origin()
         };
         let config = self.config;
         let method = self.method;
         let work = self.work.as_mut().expect("made by work()");
         work.pairs(observation)?;
         let jac = observation.jacobian;
-        let frames = jac.frames();
+        let frames = K::frames(jac);
         let step = observation.step;
-        let u = step.xdot_des + (step.x_des - frames.end_effector) * step.propagation.k_e;
         let mut null = [[0.0; MAX_JOINTS]; MAX_JOINTS];
-        let mut pinv = [[0.0; 2]; MAX_JOINTS];
         for a in 0..n {
             for b in 0..n {
-                null[a][b] = jac.null_projector()[(a, b)];
+                null[a][b] = K::null_projector(jac)[(a, b)];
             }
-            pinv[a] = [jac.task_pinv()[(a, 0)], jac.task_pinv()[(a, 1)]];
         }
-        let tracking = (frames.end_effector - step.x_des).norm();
-        let face = (std::f64::consts::PI / SIDES as Real).cos();
-        let tube_face = (observation.tube - tracking - config.tube_margin).max(0.0) * face;
+        let (mut pinv, mut task) = ([[0.0; 3]; MAX_JOINTS], [0.0; MAX_JOINTS]);
+        let target = Target::<K> {
+            position: step.x_des,
+            velocity: step.xdot_des,
+            orientation: step.orientation,
+            angular_velocity: step.angular_velocity,
+        };
+        K::task_term(jac, &target, step.propagation.k_e, &mut task[..n], &mut pinv[..n]);
+        let tracking = (K::end_effector(frames) - step.x_des).length();
+        let tube_face = (observation.tube - tracking - config.tube_margin).max(0.0) * K::Point::ball_face();
+        let (q_min, q_max) = K::joint_limits(observation.robot);
         let mut period = Period {
             n,
             dt: step.dt,
@@ -611,15 +647,15 @@ impl<P: NullSpacePolicy> Filter<P> {
             phi_max: observation.phi_max,
             pinv,
             null,
-            u,
+            task,
             shift: observation.shift,
             tube_face,
             safe: observation.safe_distance,
-            recover: config.recover && observation.scenario.task == crate::TaskSpec::Hold,
+            recover: config.recover && matches!(observation.scenario.task, crate::TaskSpec::Hold),
             margin: 0.0,
-            q: fixed(observation.state.q.as_slice()),
-            q_min: fixed(observation.robot.q_min().as_slice()),
-            q_max: fixed(observation.robot.q_max().as_slice()),
+            q: fixed(K::q(observation.state).as_slice()),
+            q_min: fixed(q_min.as_slice()),
+            q_max: fixed(q_max.as_slice()),
         };
         self.counts.periods += 1;
         let pairs = &work.pairs[..];
@@ -629,11 +665,10 @@ impl<P: NullSpacePolicy> Filter<P> {
         for a in 0..n {
             work.x[a] = self.nominal_phi[a];
         }
-        work.x[n] = v_nom.x;
-        work.x[n + 1] = v_nom.y;
-        work.x[n + 2] = 0.0;
-        work.x[n + 3] = 0.0;
-        if satisfies(&work.problem, &work.x[..n + 4]) {
+        work.x[n..n + dim].copy_from_slice(v_nom.coords());
+        work.x[n + dim] = 0.0;
+        work.x[n + dim + 1] = 0.0;
+        if satisfies(&work.problem, &work.x[..n + dim + 2]) {
             phi_dot.copy_from(&self.nominal_phi);
             *v_dev = v_nom;
             return Ok(());
@@ -649,20 +684,19 @@ impl<P: NullSpacePolicy> Filter<P> {
             .map(|p| (1.0 - config.gamma) * (p.distance - config.d_min) + config.d_min)
             .fold(Real::INFINITY, Real::min)
             .min(work.pairs.iter().map(|p| p.distance).fold(Real::INFINITY, Real::min));
-        let mut best: Option<(Real, [Real; MAX_JOINTS + 2])> = None;
+        let mut best: Option<(Real, [Real; MAX_JOINTS + 3])> = None;
         for attempt in 0..=LOOKAHEAD_RETRIES {
             let Some(mut candidate) = solve_period(work, counts, &period, nominal_phi, v_nom, method, &config)? else {
                 break;
             };
             if !relaxed {
-                candidate[n] = 0.0;
-                candidate[n + 1] = 0.0;
+                candidate[n..n + dim].fill(0.0);
             }
             if work.pairs.is_empty() {
                 best = Some((Real::INFINITY, candidate));
                 break;
             }
-            let predicted = work.lookahead(observation, &candidate[..n + 2], period.phi_max);
+            let predicted = work.lookahead(observation, &candidate[..n + dim], period.phi_max);
             if best.is_none_or(|(b, _)| predicted > b) {
                 best = Some((predicted, candidate));
             }
@@ -679,40 +713,40 @@ impl<P: NullSpacePolicy> Filter<P> {
             // Nothing solved (never seen): stand still in the null space, no deviation.
             counts.failed += 1;
             phi_dot.fill(0.0);
-            *v_dev = Vec2::zeros();
+            *v_dev = K::Point::origin();
             return Ok(());
         };
         // If every solution still falls through the floor, standing still may be safer.
         let mut x = x;
         if predicted < floor - 1e-9 {
-            let still = [0.0; MAX_JOINTS + 2];
-            if work.lookahead(observation, &still[..n + 2], period.phi_max) > predicted {
+            let still = [0.0; MAX_JOINTS + 3];
+            if work.lookahead(observation, &still[..n + dim], period.phi_max) > predicted {
                 x = still;
             }
         }
         for a in 0..n {
             phi_dot[a] = x[a].clamp(-period.phi_max, period.phi_max);
         }
-        *v_dev = if relaxed { Vec2::new(x[n], x[n + 1]) } else { Vec2::zeros() };
+        *v_dev = if relaxed { K::Point::from_fn(|d| x[n + d]) } else { K::Point::origin() };
         Ok(())
     }
 }
 
 /// Solves the period's problem by the filter's method, falling back to the slackened problem
 /// (counted in `counts`); the solution's `phi_dot` and `v_dev`, or `None` when nothing solved.
-fn solve_period(
-    work: &mut Work,
+fn solve_period<K: RobotKind>(
+    work: &mut Work<K>,
     counts: &mut FilterCounts,
-    period: &Period,
+    period: &Period<K::Point>,
     phi_nom: &JointVector,
-    v_nom: Vec2,
+    v_nom: K::Point,
     method: Method,
     config: &CbfConfig,
-) -> crate::Result<Option<[Real; MAX_JOINTS + 2]>> {
-    let n = period.n;
+) -> crate::Result<Option<[Real; MAX_JOINTS + 3]>> {
+    let (n, dim) = (period.n, K::Point::DIM);
     let pairs = &work.pairs[..];
     let nominal = (phi_nom, v_nom);
-    let mut out = [0.0; MAX_JOINTS + 2];
+    let mut out = [0.0; MAX_JOINTS + 3];
     let solved = match method {
         Method::Cbf => {
             build(&mut work.problem, period, pairs, nominal, config, Objective::Nominal, false, (None, None))?;
@@ -731,8 +765,8 @@ fn solve_period(
                 let x = work.solver.x();
                 // Keep what this level reached (with a hair of room for rounding).
                 match level {
-                    0 => caps.0 = Some(x[n + 2] * (1.0 + 1e-9) + 1e-9),
-                    1 => caps.1 = Some(x[n + 3] * (1.0 + 1e-9) + 1e-9),
+                    0 => caps.0 = Some(x[n + dim] * (1.0 + 1e-9) + 1e-9),
+                    1 => caps.1 = Some(x[n + dim + 1] * (1.0 + 1e-9) + 1e-9),
                     _ => {}
                 }
             }
@@ -740,7 +774,7 @@ fn solve_period(
         }
     };
     if solved {
-        out[..n + 2].copy_from_slice(&work.solver.x().as_slice()[..n + 2]);
+        out[..n + dim].copy_from_slice(&work.solver.x().as_slice()[..n + dim]);
         return Ok(Some(out));
     }
     if pairs.is_empty() {
@@ -753,7 +787,7 @@ fn solve_period(
     if !solve(solver, problem)? {
         return Ok(None);
     }
-    out[..n + 2].copy_from_slice(&solver.x().as_slice()[..n + 2]);
+    out[..n + dim].copy_from_slice(&solver.x().as_slice()[..n + dim]);
     Ok(Some(out))
 }
 
@@ -773,32 +807,32 @@ const LIMIT_GAMMA: Real = 0.3;
 /// Times the look-ahead may send a period back with tighter barriers.
 pub const LOOKAHEAD_RETRIES: usize = 3;
 
-impl Work {
+impl<K: RobotKind> Work<K> {
     /// The smallest signed distance over the coming period's sub-steps under the command `x`
     /// (`phi_dot`, then `v_dev`), simulated through the model with the obstacles moving at their
     /// differenced velocities, m; `-inf` if the look-ahead fails.
-    fn lookahead(&mut self, observation: &Observation<'_>, x: &[Real], phi_max: Real) -> Real {
-        let n = observation.robot.joints();
+    fn lookahead(&mut self, observation: &Observation<'_, K>, x: &[Real], phi_max: Real) -> Real {
+        let n = self.joints;
         let mut phi = [0.0; MAX_JOINTS];
         for a in 0..n {
             phi[a] = x[a].clamp(-phi_max, phi_max);
         }
         let phi_dot = &mut self.probe_phi;
         phi_dot.as_mut_slice().copy_from_slice(&phi[..n]);
-        let v = Vec2::new(x[n], x[n + 1]);
+        let v = K::Point::from_fn(|d| x[n + d]);
         let step = observation.step;
-        self.probe.base = observation.state.base;
-        self.probe.q.copy_from(&observation.state.q);
+        K::copy_state(observation.state, &mut self.probe);
         let (geometry, moved, velocities) = (&self.geometry, &mut self.moved, &self.velocities);
         moved.clear();
         moved.extend_from_slice(observation.obstacles);
         let mut min = Real::INFINITY;
+        let robot = observation.robot;
         let report =
-            self.propagator.step(observation.robot, &mut self.probe, step.command(phi_dot, v), step.dt, |sub| {
+            K::step(&mut self.propagator, robot, &mut self.probe, &step.target(v), phi_dot, step.dt, |time, frames| {
                 for ((o, seen), v) in moved.iter_mut().zip(observation.obstacles).zip(velocities) {
-                    o.center = seen.center + v * sub.time;
+                    K::set_center(o, K::center(seen) + *v * time);
                 }
-                match geometry.min_signed_distance(sub.frames, moved) {
+                match K::min_signed_distance(geometry, robot, frames, moved) {
                     Ok(d) => {
                         min = min.min(d);
                         std::ops::ControlFlow::Continue(())
@@ -830,21 +864,21 @@ fn solve(solver: &mut Solver, problem: &Problem) -> crate::Result<bool> {
     Ok(solver.solve(problem).map_err(qp_error)? == Status::Optimal)
 }
 
-impl<P: NullSpacePolicy> NullSpacePolicy for Filter<P> {
+impl<K: RobotKind, P: NullSpacePolicy<K>> NullSpacePolicy<K> for Filter<P, K> {
     fn name(&self) -> &str {
         &self.name
     }
 
-    fn act(&mut self, observation: &Observation<'_>, phi_dot: &mut JointVector) -> crate::Result<()> {
-        let mut v_dev = Vec2::zeros();
+    fn act(&mut self, observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> crate::Result<()> {
+        let mut v_dev = K::Point::origin();
         self.act_relaxed(observation, phi_dot, &mut v_dev)
     }
 
     fn act_relaxed(
         &mut self,
-        observation: &Observation<'_>,
+        observation: &Observation<'_, K>,
         phi_dot: &mut JointVector,
-        v_dev: &mut Vec2,
+        v_dev: &mut K::Point,
     ) -> crate::Result<()> {
         self.filter(observation, phi_dot, v_dev).map_err(|e| policy_error(&self.name, e))
     }

@@ -83,6 +83,83 @@ pub trait Point:
     /// A direction uniform on the unit circle (one draw: the angle in `[0, 2 pi)`) or the unit sphere
     /// (two draws: `z` in `[-1, 1)`, then the azimuth).
     fn random_unit(rng: &mut StdRng) -> Self;
+    /// The unit outward normals of the polytope that stands for a ball in linear rows (the safety
+    /// filter's tube and rate bound, [`crate::cbf`]): 16 directions round the circle; on the sphere the
+    /// 42 vertices of a once-subdivided icosahedron (its 12 vertices and its 30 edges' midpoints).
+    fn ball_normals() -> &'static [Self];
+    /// The faces' distance of that polytope inscribed in the unit ball: `{x : m^T x <= c}` for every
+    /// normal `m` has its farthest vertex at 1. In the plane `cos(pi / 16)`; on the sphere the cosine
+    /// of the largest angle between a triangle of the normals' hull and its circumcentre.
+    fn ball_face() -> Real;
+}
+
+/// [`Point::ball_normals`] and [`Point::ball_face`] in the plane: the regular 16-gon.
+fn circle_polygon() -> &'static (Vec<Vec2>, Real) {
+    static POLYGON: std::sync::OnceLock<(Vec<Vec2>, Real)> = std::sync::OnceLock::new();
+    POLYGON.get_or_init(|| {
+        const SIDES: usize = 16;
+        let normals = (0..SIDES)
+            .map(|k| {
+                let a = 2.0 * std::f64::consts::PI * k as Real / SIDES as Real;
+                Vec2::new(a.cos(), a.sin())
+            })
+            .collect();
+        (normals, (std::f64::consts::PI / SIDES as Real).cos())
+    })
+}
+
+/// [`Point::ball_normals`] and [`Point::ball_face`] on the sphere: the icosahedron subdivided once,
+/// its vertices pushed onto the sphere. The polytope's vertices lie along the circumcentres of the
+/// hull's triangles, at `c / cos(angle)`; `c` is the smallest such cosine.
+fn sphere_polytope() -> &'static (Vec<Vec3>, Real) {
+    static POLYTOPE: std::sync::OnceLock<(Vec<Vec3>, Real)> = std::sync::OnceLock::new();
+    POLYTOPE.get_or_init(|| {
+        let phi = (1.0 + (5.0 as Real).sqrt()) / 2.0;
+        let mut vertices: Vec<Vec3> = Vec::with_capacity(42);
+        for (a, b) in [(1.0, phi), (1.0, -phi), (-1.0, phi), (-1.0, -phi)] {
+            vertices.push(Vec3::new(0.0, a, b).normalize());
+            vertices.push(Vec3::new(a, b, 0.0).normalize());
+            vertices.push(Vec3::new(b, 0.0, a).normalize());
+        }
+        // The icosahedron's faces: the triples of vertices that are pairwise neighbours.
+        let edge = (vertices[0] - vertices[1]).norm().min((vertices[0] - vertices[2]).norm());
+        let near = |i: usize, j: usize| (vertices[i] - vertices[j]).norm() < edge * 1.01;
+        let mut faces = Vec::with_capacity(20);
+        for i in 0..12 {
+            for j in i + 1..12 {
+                for k in j + 1..12 {
+                    if near(i, j) && near(j, k) && near(i, k) {
+                        faces.push([i, j, k]);
+                    }
+                }
+            }
+        }
+        // Each face into four, through its edges' midpoints (one new vertex per edge).
+        let mut midpoints: Vec<((usize, usize), usize)> = Vec::with_capacity(30);
+        let mut midpoint = |vertices: &mut Vec<Vec3>, i: usize, j: usize| {
+            let key = (i.min(j), i.max(j));
+            if let Some((_, m)) = midpoints.iter().find(|(k, _)| *k == key) {
+                return *m;
+            }
+            vertices.push((vertices[i] + vertices[j]).normalize());
+            midpoints.push((key, vertices.len() - 1));
+            vertices.len() - 1
+        };
+        let mut triangles = Vec::with_capacity(80);
+        for [a, b, c] in faces {
+            let (ab, bc, ca) =
+                (midpoint(&mut vertices, a, b), midpoint(&mut vertices, b, c), midpoint(&mut vertices, c, a));
+            triangles.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        let face = triangles
+            .iter()
+            .map(|&[a, b, c]| {
+                let centre = (vertices[b] - vertices[a]).cross(&(vertices[c] - vertices[a])).normalize();
+                centre.dot(&vertices[a]).abs()
+            })
+            .fold(1.0, Real::min);
+        (vertices, face)
+    })
 }
 
 /// [`Point::random_unit`] on the circle.
@@ -101,7 +178,7 @@ fn unit_sphere(rng: &mut StdRng) -> Vec3 {
 
 /// [`Point`] for a nalgebra vector of `$dim` coordinates: each operation nalgebra's own.
 macro_rules! point_impl {
-    ($t:ty, $dim:literal, $unit:ident) => {
+    ($t:ty, $dim:literal, $unit:ident, $ball:ident) => {
         impl Point for $t {
             const DIM: usize = $dim;
             fn origin() -> Self {
@@ -126,12 +203,18 @@ macro_rules! point_impl {
             fn random_unit(rng: &mut StdRng) -> Self {
                 $unit(rng)
             }
+            fn ball_normals() -> &'static [Self] {
+                &$ball().0
+            }
+            fn ball_face() -> Real {
+                $ball().1
+            }
         }
     };
 }
 
-point_impl!(Vec2, 2, unit_circle);
-point_impl!(Vec3, 3, unit_sphere);
+point_impl!(Vec2, 2, unit_circle, circle_polygon);
+point_impl!(Vec3, 3, unit_sphere, sphere_polytope);
 
 /// A point as files write it: `[x, y]` or `[x, y, z]` in m, read with its length checked.
 pub trait Coords: Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync + 'static {
@@ -223,6 +306,17 @@ pub struct Nearest<P> {
     pub p: P,
     /// Whether the component touches or overlaps the obstacle.
     pub collides: bool,
+}
+
+/// One component's distance to one obstacle: what a barrier row of the safety filter reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairDistance<P> {
+    /// The signed distance between their surfaces, m (negative on overlap).
+    pub signed_distance: Real,
+    /// The closest point on the component, m.
+    pub point: P,
+    /// The unit vector from the component towards the obstacle (zero where undefined).
+    pub direction: P,
 }
 
 /// An optional `[roll, pitch, yaw]` read from files with its length checked (as
@@ -430,6 +524,30 @@ pub trait RobotKind: Copy + Debug + PartialEq + Default + Send + Sync + 'static 
         frames: &Self::Frames,
         obstacles: &[Self::Obstacle],
     ) -> Result<Real>;
+    /// Component `component`'s (0 the base, `i` link `i`) distance to one obstacle, the `index`-th.
+    ///
+    /// # Errors
+    /// A component or frames of another robot.
+    fn pair_distance(
+        geometry: &Self::Geometry,
+        robot: &Self::Robot,
+        frames: &Self::Frames,
+        component: usize,
+        obstacle: &Self::Obstacle,
+        index: usize,
+    ) -> Result<PairDistance<Self::Point>>;
+    /// The task part of Eq. (4)'s command at the start of a period towards `target` with the gain
+    /// `k_e`, as the propagation computes it: `A u` (rad/s) into `rates` and the columns of `A` that
+    /// take the position's rate into `columns` (`columns[j][d]`, [`Point::DIM`] used), `A` the task
+    /// pseudoinverse the propagation uses and `u` the task rate with its error term. `rates` and
+    /// `columns` have one entry per joint.
+    fn task_term(
+        jacobian: &Self::Jacobian,
+        target: &Target<Self>,
+        k_e: Real,
+        rates: &mut [Real],
+        columns: &mut [[Real; 3]],
+    );
     /// The clearance of every component, base first, m.
     fn component_clearances(clearances: &Self::Clearances) -> impl Iterator<Item = Real> + '_;
     /// The first component in contact, if any.
@@ -781,6 +899,38 @@ impl RobotKind for Planar {
     ) -> Result<Real> {
         Ok(geometry.min_signed_distance(frames, obstacles)?)
     }
+    fn pair_distance(
+        geometry: &RobotGeometry,
+        _robot: &FreeFloatingRobot,
+        frames: &Frames,
+        component: usize,
+        obstacle: &Obstacle,
+        index: usize,
+    ) -> Result<PairDistance<Vec2>> {
+        if component > frames.joint_origin.len() {
+            return Err(spacebot_geom::Error::DimensionMismatch {
+                expected: frames.joint_origin.len() + 1,
+                got: component + 1,
+            }
+            .into());
+        }
+        let c = geometry.pair_distance(frames, component, obstacle, index);
+        Ok(PairDistance { signed_distance: c.signed_distance, point: c.robot_point, direction: c.direction })
+    }
+    fn task_term(
+        jacobian: &GeneralizedJacobian,
+        target: &Target<Self>,
+        k_e: Real,
+        rates: &mut [Real],
+        columns: &mut [[Real; 3]],
+    ) {
+        let u = target.velocity + (target.position - jacobian.frames().end_effector) * k_e;
+        let pinv = jacobian.task_pinv();
+        for (j, (rate, column)) in rates.iter_mut().zip(columns.iter_mut()).enumerate() {
+            *column = [pinv[(j, 0)], pinv[(j, 1)], 0.0];
+            *rate = column[0] * u.x + column[1] * u.y;
+        }
+    }
     fn point_jacobian_buffer(joints: usize) -> Matrix2xN {
         Matrix2xN::zeros(joints)
     }
@@ -979,6 +1129,42 @@ impl RobotKind for Spatial {
         obstacles: &[SphereObstacle],
     ) -> Result<Real> {
         Ok(geometry.min_signed_distance(robot, frames, obstacles)?)
+    }
+    fn pair_distance(
+        geometry: &SpatialGeometry,
+        robot: &SpatialRobot,
+        frames: &SpatialFrames,
+        component: usize,
+        obstacle: &SphereObstacle,
+        index: usize,
+    ) -> Result<PairDistance<Vec3>> {
+        let c = geometry.pair_distance(robot, frames, component, obstacle, index)?;
+        Ok(PairDistance { signed_distance: c.signed_distance, point: c.robot_point, direction: c.direction })
+    }
+    fn task_term(
+        jacobian: &SpatialJacobian,
+        target: &Target<Self>,
+        k_e: Real,
+        rates: &mut [Real],
+        columns: &mut [[Real; 3]],
+    ) {
+        let pose = Iso3::from_parts(target.position.into(), target.orientation);
+        let end_effector = &jacobian.frames().end_effector;
+        let (dp, dr) =
+            spacebot_dyn::spatial::pose_error(&pose, &target.velocity, &target.angular_velocity, 0.0, end_effector);
+        let u = [
+            target.velocity.x + k_e * dp.x,
+            target.velocity.y + k_e * dp.y,
+            target.velocity.z + k_e * dp.z,
+            target.angular_velocity.x + k_e * dr.x,
+            target.angular_velocity.y + k_e * dr.y,
+            target.angular_velocity.z + k_e * dr.z,
+        ];
+        let pinv = jacobian.task_pinv();
+        for (j, (rate, column)) in rates.iter_mut().zip(columns.iter_mut()).enumerate() {
+            *column = [pinv[(j, 0)], pinv[(j, 1)], pinv[(j, 2)]];
+            *rate = (0..6).map(|r| pinv[(j, r)] * u[r]).sum();
+        }
     }
     fn point_jacobian_buffer(joints: usize) -> Matrix6xN {
         Matrix6xN::zeros(joints)

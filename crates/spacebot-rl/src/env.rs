@@ -143,7 +143,7 @@ pub struct EnvConfig<K: RobotKind = Planar> {
     /// through unchanged when it keeps every barrier and the tube, else replaced by the nearest command
     /// that does. The filter adds no drive of its own ([`env_filter`]): the agent's actions clear the
     /// obstacles and return the shift. Inside the filter a shift rate moves at most at
-    /// [`spacebot_planner::cbf::rate_bound`], 98% of the bound. Its interventions are counted in [`StepInfo::interventions`] and paid
+    /// [`spacebot_planner::cbf::rate_bound`], 98% of the bound in the plane and 93% in space. Its interventions are counted in [`StepInfo::interventions`] and paid
     /// [`RewardConfig::intervention_penalty`].
     pub filter: bool,
 }
@@ -162,26 +162,26 @@ pub fn env_filter() -> CbfConfig {
 }
 
 /// The agent's command as the filter's nominal policy.
-pub struct Commanded {
+pub struct Commanded<K: RobotKind = Planar> {
     phi: JointVector,
-    v_dev: Vec2,
+    v_dev: K::Point,
 }
 
-impl NullSpacePolicy for Commanded {
+impl<K: RobotKind> NullSpacePolicy<K> for Commanded<K> {
     fn name(&self) -> &str {
         "agent"
     }
 
-    fn act(&mut self, _observation: &Observation<'_>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
+    fn act(&mut self, _observation: &Observation<'_, K>, phi_dot: &mut JointVector) -> spacebot_planner::Result<()> {
         phi_dot.copy_from(&self.phi);
         Ok(())
     }
 
     fn act_relaxed(
         &mut self,
-        _observation: &Observation<'_>,
+        _observation: &Observation<'_, K>,
         phi_dot: &mut JointVector,
-        v_dev: &mut Vec2,
+        v_dev: &mut K::Point,
     ) -> spacebot_planner::Result<()> {
         phi_dot.copy_from(&self.phi);
         *v_dev = self.v_dev;
@@ -434,92 +434,47 @@ impl EpisodeSource<Spatial> for DistributionSource {
     }
 }
 
-/// What the environment needs of a kind of robot beyond the planner's seam: the safety layer around
-/// the agent's command ([`EnvConfig::filter`]) and a start state for the simulator it holds before the
-/// first reset.
+/// The environment's safety layer ([`EnvConfig::filter`]): the CBF filter around the agent's command.
+type Layer<K> = Filter<Commanded<K>, K>;
+
+/// The safety layer for a robot with `joints` joints.
+fn layer<K: RobotKind>(joints: usize) -> Result<Layer<K>> {
+    let nominal = Commanded { phi: JointVector::zeros(joints), v_dev: K::Point::origin() };
+    Ok(Filter::for_kind(Some(nominal), Method::Cbf, env_filter())?)
+}
+
+/// Runs the agent's command (`phi`, `v_dev`) at `observed` through `layer` (`scratch` a joint vector's
+/// buffer); whether it changed it.
+fn filter_command<K: RobotKind>(
+    layer: &mut Layer<K>,
+    observed: &Observation<'_, K>,
+    phi: &mut JointVector,
+    scratch: &mut JointVector,
+    v_dev: &mut K::Point,
+) -> Result<bool> {
+    let before = layer.filter_counts().interventions;
+    let nominal = layer.nominal_mut().expect("the environment's filter has a nominal");
+    nominal.phi.copy_from(phi);
+    nominal.v_dev = *v_dev;
+    layer.act_relaxed(observed, scratch, v_dev)?;
+    phi.copy_from(scratch);
+    Ok(layer.filter_counts().interventions > before)
+}
+
+/// What the environment needs of a kind of robot beyond the planner's seam: a start state for the
+/// simulator it holds before the first reset.
 pub trait EnvKind: RobotKind {
-    /// The safety layer.
-    type Layer: Send;
-    /// The layer for a robot with `joints` joints.
-    ///
-    /// # Errors
-    /// [`Error::InvalidConfig`] for a kind that has none yet; the layer's configuration errors.
-    fn layer(joints: usize) -> Result<Self::Layer>;
-    /// Runs the agent's command (`phi`, `v_dev`) at `observed` through `layer` (`scratch` a joint
-    /// vector's buffer); whether it changed it.
-    ///
-    /// # Errors
-    /// The layer's errors.
-    fn filter(
-        layer: &mut Self::Layer,
-        observed: &Observation<'_, Self>,
-        phi: &mut JointVector,
-        scratch: &mut JointVector,
-        v_dev: &mut Self::Point,
-    ) -> Result<bool>;
-    /// Starts a new episode of the layer.
-    fn reset_layer(layer: &mut Self::Layer);
     /// A valid state of `description` (the simulator's before the first reset).
     fn placeholder(description: &Self::Description) -> Self::State;
 }
 
 impl EnvKind for Planar {
-    type Layer = Filter<Commanded>;
-
-    fn layer(joints: usize) -> Result<Filter<Commanded>> {
-        let nominal = Commanded { phi: JointVector::zeros(joints), v_dev: Vec2::zeros() };
-        Ok(Filter::new(Some(nominal), Method::Cbf, env_filter())?)
-    }
-
-    fn filter(
-        layer: &mut Filter<Commanded>,
-        observed: &Observation<'_>,
-        phi: &mut JointVector,
-        scratch: &mut JointVector,
-        v_dev: &mut Vec2,
-    ) -> Result<bool> {
-        let before = layer.filter_counts().interventions;
-        let nominal = layer.nominal_mut().expect("the environment's filter has a nominal");
-        nominal.phi.copy_from(phi);
-        nominal.v_dev = *v_dev;
-        layer.act_relaxed(observed, scratch, v_dev)?;
-        phi.copy_from(scratch);
-        Ok(layer.filter_counts().interventions > before)
-    }
-
-    fn reset_layer(layer: &mut Filter<Commanded>) {
-        layer.reset();
-    }
-
     fn placeholder(description: &RobotDescription) -> RobotState {
         RobotState::new(nalgebra::Vector3::new(-0.2, 0.0, 0.0), JointVector::zeros(description.joints.len()))
     }
 }
 
 impl EnvKind for Spatial {
-    /// None yet: the CBF filter is the plane's.
-    type Layer = std::convert::Infallible;
-
-    fn layer(_joints: usize) -> Result<std::convert::Infallible> {
-        Err(Error::InvalidConfig {
-            message: "the CBF safety layer (`filter = true`) runs on planar robots only so far".into(),
-        })
-    }
-
-    fn filter(
-        layer: &mut std::convert::Infallible,
-        _: &Observation<'_, Spatial>,
-        _: &mut JointVector,
-        _: &mut JointVector,
-        _: &mut spacebot_dyn::math::Vec3,
-    ) -> Result<bool> {
-        match *layer {}
-    }
-
-    fn reset_layer(layer: &mut std::convert::Infallible) {
-        match *layer {}
-    }
-
     fn placeholder(description: &spacebot_dyn::spatial::SpatialDescription) -> spacebot_dyn::spatial::SpatialState {
         // Every joint at zero, or at its nearer limit where zero is outside.
         let q = description.joints.iter().map(|j| j.limits.map_or(0.0, |(lo, hi)| 0.0f64.clamp(lo, hi))).collect();
@@ -548,7 +503,7 @@ pub struct NullSpaceEnv<S: EpisodeSource<K>, K: EnvKind = Planar> {
     /// A component collided earlier in this episode (a scenario that does not stop on collision runs on).
     collided: bool,
     /// The safety filter around the agent's command ([`EnvConfig::filter`]).
-    filter: Option<K::Layer>,
+    filter: Option<Layer<K>>,
     filtered_phi: JointVector,
 }
 
@@ -576,7 +531,7 @@ impl<S: EpisodeSource<K>, K: EnvKind> NullSpaceEnv<S, K> {
         let geometry = K::geometry(&robot, &scenario.geometry)?;
         let interface =
             Interface { joints: n, state: config.state, action: config.action, action_repeat: config.action_repeat };
-        let filter = if config.filter { Some(K::layer(n)?) } else { None };
+        let filter = if config.filter { Some(layer(n)?) } else { None };
         Ok(Self {
             filter,
             filtered_phi: JointVector::zeros(n),
@@ -674,7 +629,7 @@ impl<S: EpisodeSource<K>, K: EnvKind> NullSpaceEnv<S, K> {
         self.done = false;
         self.collided = false;
         if let Some(filter) = &mut self.filter {
-            K::reset_layer(filter);
+            filter.reset();
         }
         self.trace = self.recording.then(|| self.simulator.new_trace());
         if let Some(trace) = &mut self.trace {
@@ -750,7 +705,7 @@ impl<S: EpisodeSource<K>, K: EnvKind> Environment for NullSpaceEnv<S, K> {
             let mut v_dev = self.interface.command(&observed, action, &mut self.phi)?;
             let mut intervened = false;
             if let Some(filter) = &mut self.filter {
-                intervened = K::filter(filter, &observed, &mut self.phi, &mut self.filtered_phi, &mut v_dev)?;
+                intervened = filter_command(filter, &observed, &mut self.phi, &mut self.filtered_phi, &mut v_dev)?;
             }
             interventions += usize::from(intervened);
             // Eq. (16) with N_f at the state the action is taken in.

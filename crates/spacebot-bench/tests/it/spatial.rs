@@ -288,3 +288,99 @@ fn the_spatial_clairvoyant_plans_moving_episodes_that_replay_exactly_by_pure_nul
     let refused = spacebot_bench::policies::by_name_spatial("relaxed-clairvoyant", 7).err().unwrap().to_string();
     assert!(refused.contains("relaxed-clairvoyant"), "{refused}");
 }
+
+/// A nominal that asks to leave the path at `v` (m/s) with some null motion.
+struct Away(Vec3);
+
+impl NullSpacePolicy<Spatial> for Away {
+    fn name(&self) -> &str {
+        "away"
+    }
+
+    fn act(
+        &mut self,
+        o: &spacebot_planner::Observation<'_, Spatial>,
+        phi_dot: &mut JointVector,
+    ) -> spacebot_planner::Result<()> {
+        phi_dot.fill(0.3 * o.phi_max);
+        Ok(())
+    }
+
+    fn act_relaxed(
+        &mut self,
+        o: &spacebot_planner::Observation<'_, Spatial>,
+        phi_dot: &mut JointVector,
+        v_dev: &mut Vec3,
+    ) -> spacebot_planner::Result<()> {
+        self.act(o, phi_dot)?;
+        *v_dev = self.0;
+        Ok(())
+    }
+}
+
+/// The moving-sphere example with its sphere far away (no barrier row) or as it is, in a tube of
+/// `delta` m.
+fn example_in_tube(delta: Real, far: bool) -> Scenario<Spatial> {
+    let text = std::fs::read_to_string(root().join("scenarios/spacebot7-moving.toml")).unwrap();
+    let urdf = root().join("robots/spacebot7.urdf").display().to_string();
+    let mut scenario = Scenario::<Spatial>::parse_toml(&text.replace("robots/spacebot7.urdf", &urdf)).unwrap();
+    if far {
+        scenario.obstacles.truncate(0);
+    }
+    if delta > 0.0 { scenario.with_delta(delta).unwrap() } else { scenario }
+}
+
+#[test]
+fn the_spatial_filters_keep_the_tube_and_pass_a_safe_nominal_unchanged() {
+    use spacebot_bench::cbf::{CbfConfig, Filter, Method};
+    use spacebot_bench::policies::by_name_spatial;
+    // No obstacle: no barrier row. A null-space nominal passes whole, in and out of a tube.
+    for delta in [0.0, 0.01] {
+        let sim = Simulator::new(example_in_tube(delta, true)).unwrap();
+        for nominal in ["gpm-steepest", "sweep", "none"] {
+            let mut plain = by_name_spatial(nominal, 7).unwrap();
+            let mut filtered = by_name_spatial(&format!("cbf:{nominal}"), 7).unwrap();
+            let (mut a, mut b) = (JointVector::zeros(7), JointVector::zeros(7));
+            let (mut va, mut vb) = (Vec3::zeros(), Vec3::zeros());
+            plain.act_relaxed(&sim.observation(), &mut a, &mut va).unwrap();
+            filtered.act_relaxed(&sim.observation(), &mut b, &mut vb).unwrap();
+            assert_eq!((a, va), (b, vb), "{nominal} at delta {delta}");
+            assert_eq!(filtered.filter_counts().interventions, 0);
+        }
+    }
+    // A nominal that leaves at 20 mm/s along a slanted direction: the filter holds it at the tube's
+    // polytope (inscribed in the ball of radius delta), for both methods.
+    let out = Vec3::new(0.012, -0.01, 0.013);
+    for method in [Method::Cbf, Method::Priority] {
+        let mut scenario = example_in_tube(0.01, true);
+        scenario.steps = 100;
+        let mut filter = Filter::for_kind(Some(Away(out)), method, CbfConfig::default()).unwrap();
+        let (outcome, _) = Simulator::new(scenario).unwrap().run(&mut filter).unwrap();
+        assert_eq!(outcome.tube_exit, None, "{method:?}: {outcome:?}");
+        let deviation = outcome.max_deviation;
+        assert!(deviation > 0.8 * 0.01 && deviation <= 0.01, "{method:?}: {deviation}");
+    }
+}
+
+#[test]
+fn the_spatial_cbf_filter_comes_through_the_moving_sphere_inside_its_tube() {
+    use spacebot_bench::policies::by_name_spatial;
+    // The moving sphere collides with the arm held still; the filter alone (no nominal) comes through
+    // without touching it, inside the tube, with the end-effector back on its path by the end.
+    let mut none = ZeroPolicy;
+    let (bare, _) = Simulator::new(example_in_tube(0.01, false)).unwrap().run(&mut none).unwrap();
+    assert!(bare.collision.is_some(), "{bare:?}");
+    for name in ["cbf", "priority"] {
+        let mut filter = by_name_spatial(name, 7).unwrap();
+        let (outcome, _) = Simulator::new(example_in_tube(0.01, false)).unwrap().run(&mut filter).unwrap();
+        assert!(outcome.collision.is_none(), "{name}: {outcome:?}");
+        assert_eq!(outcome.tube_exit, None, "{name}");
+        assert!(outcome.min_clearance > 0.0, "{name}: {}", outcome.min_clearance);
+        assert!(filter.filter_counts().interventions > 0, "{name}");
+    }
+    // In the null-space regime (no tube) the filter moves the arm in the null space only.
+    let mut filter = by_name_spatial("cbf", 7).unwrap();
+    let (outcome, _) = Simulator::new(example_in_tube(0.0, false)).unwrap().run(&mut filter).unwrap();
+    assert!(outcome.max_ee_error < 1e-6, "{}", outcome.max_ee_error);
+    assert!(by_name_spatial("cbf:cbf", 7).is_err() && by_name_spatial("cbf:priority", 7).is_err());
+}

@@ -159,3 +159,42 @@ fn a_bad_tube_is_refused_naming_the_value() {
     sim.advance_relaxed(&phi, Vec2::new(1.0, 0.0)).unwrap();
     assert!((sim.shift().norm() - V_DEV_MAX * 0.1).abs() < 1e-15);
 }
+
+/// The polytope that stands for a ball of radius 1 in the filters' rows lies inside the ball and
+/// touches it: along every direction `u` the ray leaves `{x : m^T x <= c}` at `c / max_m m^T u`,
+/// which is at most 1, and 1 where a vertex lies.
+fn polytope_is_inscribed<P: spacebot_planner::kind::Point>(directions: usize) -> Real {
+    use rand::SeedableRng;
+    let (normals, face) = (P::ball_normals(), P::ball_face());
+    assert!(normals.iter().all(|m| (m.length() - 1.0).abs() < 1e-12));
+    assert!(face > 0.0 && face < 1.0);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let mut farthest: Real = 0.0;
+    for _ in 0..directions {
+        let u = P::random_unit(&mut rng);
+        let support = normals.iter().map(|m| m.dot(&u)).fold(Real::NEG_INFINITY, Real::max);
+        let exit = face / support;
+        assert!(exit <= 1.0 + 1e-12, "the polytope reaches {exit} along {u:?}");
+        farthest = farthest.max(exit);
+    }
+    farthest
+}
+
+#[test]
+fn the_filters_polytopes_are_inscribed_in_the_ball_and_touch_it() {
+    // The circle's 16-gon: cos(pi / 16), its vertices on the circle.
+    assert_eq!(<Vec2 as spacebot_planner::kind::Point>::ball_face(), (std::f64::consts::PI / 16.0).cos());
+    assert_eq!(<Vec2 as spacebot_planner::kind::Point>::ball_normals().len(), 16);
+    assert!(polytope_is_inscribed::<Vec2>(20_000) > 0.9999);
+    // The sphere's: 42 normals, no two alike; sampled directions come within 1e-3 of a vertex.
+    let normals = <spacebot_dyn::math::Vec3 as spacebot_planner::kind::Point>::ball_normals();
+    assert_eq!(normals.len(), 42);
+    for (i, a) in normals.iter().enumerate() {
+        assert!(normals[i + 1..].iter().all(|b| (a - b).norm() > 0.1));
+    }
+    let farthest = polytope_is_inscribed::<spacebot_dyn::math::Vec3>(200_000);
+    assert!(farthest > 0.999, "{farthest}");
+    let face = <spacebot_dyn::math::Vec3 as spacebot_planner::kind::Point>::ball_face();
+    assert!(face > 0.9 && face < 0.99, "{face}");
+    eprintln!("sphere polytope face {face}");
+}

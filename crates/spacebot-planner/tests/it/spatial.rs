@@ -275,3 +275,108 @@ end_rpy_deg = [0.0, 0.0, 10.0]
     let err = Scenario::from_toml_str(planar).unwrap_err().to_string();
     assert!(err.contains("end_rpy_deg"), "{err}");
 }
+
+/// The example's robot and its start state.
+fn example_robot() -> (SpatialRobot, SpatialState, Scenario<Spatial>) {
+    use spacebot_planner::kind::RobotKind;
+    let scenario = example();
+    let robot = Spatial::robot(&scenario.robot).unwrap();
+    let state = scenario.initial.clone();
+    (robot, state, scenario)
+}
+
+#[test]
+fn the_filters_task_term_is_the_propagations_first_command_and_linear_in_the_rate() {
+    use spacebot_planner::kind::{RobotKind, Target};
+    let (robot, state, scenario) = example_robot();
+    let n = robot.joints();
+    let config = scenario.propagation;
+    let mut propagator = Spatial::propagator(&robot, config);
+    let frames = Spatial::frames(Spatial::evaluate(&mut propagator, &robot, &state).unwrap()).clone();
+    // A target off the end-effector's pose, moving and turning: every term of u counts.
+    let ee = &frames.end_effector;
+    let target = Target::<Spatial> {
+        position: ee.translation.vector + Vec3::new(0.01, -0.02, 0.005),
+        velocity: Vec3::new(0.01, 0.0, 0.02),
+        orientation: Quat::from_euler_angles(0.02, -0.01, 0.03) * ee.rotation,
+        angular_velocity: Vec3::new(0.01, 0.02, -0.01),
+    };
+    let (mut rates, mut columns) = (vec![0.0; n], vec![[0.0; 3]; n]);
+    Spatial::task_term(Spatial::jacobian(&propagator), &target, config.k_e, &mut rates, &mut columns);
+    // The propagation's command at the period's start with no null motion.
+    let first = |target: &Target<Spatial>| {
+        let mut p = Spatial::propagator(&robot, config);
+        let mut s = state.clone();
+        Spatial::step(&mut p, &robot, &mut s, target, &JointVector::zeros(n), 0.1, |_, _| {
+            std::ops::ControlFlow::Continue(())
+        })
+        .unwrap();
+        Spatial::command_at_start(&p).clone()
+    };
+    let command = first(&target);
+    assert!(command.norm() > 1e-3);
+    for j in 0..n {
+        assert!(
+            (command[j] - rates[j]).abs() < 1e-12 * (1.0 + command[j].abs()),
+            "joint {j}: {} vs {}",
+            command[j],
+            rates[j]
+        );
+    }
+    // A column of A_p is the command's change per unit of the position's rate along its axis.
+    for axis in 0..3 {
+        let mut pushed = target;
+        pushed.velocity[axis] += 1e-3;
+        let change = (first(&pushed) - &command) / 1e-3;
+        for j in 0..n {
+            assert!((change[j] - columns[j][axis]).abs() < 1e-9 * (1.0 + change[j].abs()), "axis {axis}, joint {j}");
+        }
+    }
+}
+
+#[test]
+fn a_spatial_barrier_row_is_the_clearances_derivative() {
+    // -p_hat^T J_c q_dot (the filter's row, through `pair_distance` and `point_gradient`) against a
+    // central difference of the pair's signed distance along the free-floating motion (zero momentum).
+    use spacebot_planner::kind::RobotKind;
+    let (robot, state, scenario) = example_robot();
+    let n = robot.joints();
+    let geometry = Spatial::geometry(&robot, &scenario.geometry).unwrap();
+    let mut propagator = Spatial::propagator(&robot, scenario.propagation);
+    let jacobian = Spatial::evaluate(&mut propagator, &robot, &state).unwrap();
+    let frames = Spatial::frames(jacobian).clone();
+    let qdot =
+        JointVector::from_iterator(n, (0..n).map(|j| 0.1 * (j as Real + 1.0) * if j % 2 == 0 { 1.0 } else { -1.0 }));
+    let mut scratch = Spatial::point_jacobian_buffer(n);
+    let mut gradient = JointVector::zeros(n);
+    for component in 0..=n {
+        // A sphere 3 cm off the component's origin, off its axis.
+        let centre = frames.body[component].translation.vector + Vec3::new(0.02, 0.03, -0.01);
+        let obstacle = spacebot_geom::spatial::SphereObstacle::new(centre, 0.005).unwrap();
+        let c = Spatial::pair_distance(&geometry, &robot, &frames, component, &obstacle, 0).unwrap();
+        Spatial::point_gradient(jacobian, component, c.point, c.direction, -1.0, false, &mut scratch, &mut gradient)
+            .unwrap();
+        let rate = gradient.dot(&qdot);
+        let distance_at = |h: Real| {
+            let mut p = spacebot_dyn::spatial::SpatialPropagator::new(
+                &robot,
+                spacebot_dyn::PropagationConfig { substeps: 8, k_e: 0.0 },
+            );
+            let mut s = state.clone();
+            let signed = &qdot * h.signum();
+            p.step(&robot, &mut s, spacebot_dyn::spatial::SpatialCommand::JointVelocity(&signed), h.abs(), |_| {
+                std::ops::ControlFlow::Continue(())
+            })
+            .unwrap();
+            let f = robot.frames(&s).unwrap();
+            Spatial::pair_distance(&geometry, &robot, &f, component, &obstacle, 0).unwrap().signed_distance
+        };
+        let h = 1e-4;
+        let numeric = (distance_at(h) - distance_at(-h)) / (2.0 * h);
+        assert!(rate.abs() > 1e-4, "component {component}: a row that moves nothing tests nothing");
+        assert!((numeric - rate).abs() < 1e-6 * (1.0 + rate.abs()), "component {component}: {numeric} vs {rate}");
+    }
+    // A component the robot does not have is an error, not a panic.
+    let obstacle = spacebot_geom::spatial::SphereObstacle::new(Vec3::zeros(), 0.005).unwrap();
+    assert!(Spatial::pair_distance(&geometry, &robot, &frames, n + 1, &obstacle, 0).is_err());
+}

@@ -118,8 +118,6 @@ impl TrainKind for Spatial {
     fn check(config: &TrainConfig) -> Result<()> {
         let refused = if config.strategy == Strategy::Curriculum {
             Some("strategy `curriculum` (its walk of q_m0 is the plane's); use `random-init`".to_string())
-        } else if config.filter {
-            Some("filter = true: the CBF safety layer runs on planar robots only so far".into())
         } else if config.action == spacebot_planner::ActionKind::RelaxedDiscrete {
             Some("action `relaxed-discrete`: its grid of shift directions is the plane's".into())
         } else {

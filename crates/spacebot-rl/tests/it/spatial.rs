@@ -16,6 +16,12 @@ fn spacebot7() -> spacebot_dyn::spatial::SpatialDescription {
 /// spacebot7 at the configuration of its examples, a sphere 12 mm from the upper arm (within `d_s`)
 /// above its middle.
 fn start() -> Start<Spatial> {
+    start_at(0.012)
+}
+
+/// spacebot7 at the configuration of its examples, a sphere `gap` m from the upper arm above its
+/// middle.
+fn start_at(gap: f64) -> Start<Spatial> {
     let description = spacebot7();
     let robot = SpatialRobot::new(description.clone()).unwrap();
     let state = SpatialState::from_degrees([0.0; 3], [0.0; 3], &[10.0, 40.0, -20.0, 60.0, 15.0, 30.0, 5.0]);
@@ -31,9 +37,9 @@ fn start() -> Start<Spatial> {
     };
     let mut height = 0.1;
     for _ in 0..10 {
-        height += 0.012 - clearance(height);
+        height += gap - clearance(height);
     }
-    assert!((clearance(height) - 0.012).abs() < 1e-7, "{}", clearance(height));
+    assert!((clearance(height) - gap).abs() < 1e-7, "{}", clearance(height));
     Start::Hold { state, obstacles: vec![middle + Vec3::z() * height] }
 }
 
@@ -81,11 +87,44 @@ fn a_spatial_environment_steps_with_eq_13_in_space_and_the_null_motion_reward_in
     }
 }
 
+/// The smallest clearance over `steps` steps of a full-speed null decision `action` from a sphere
+/// 1.5 mm from the upper arm, the collisions and the filter's interventions, with or without the
+/// safety filter.
+fn drive(action: f64, filter: bool, steps: usize) -> (f64, bool, usize) {
+    let config =
+        EnvConfig::<Spatial> { action: ActionKind::NullSpeedDiscrete, filter, ..EnvConfig::with_robot(spacebot7()) };
+    let mut env: NullSpaceEnv<Start<Spatial>, Spatial> = NullSpaceEnv::new(config, start_at(0.0015)).unwrap();
+    let mut obs = vec![0.0; env.observation_len()];
+    env.reset(0, &mut obs).unwrap();
+    let (mut min, mut collided, mut interventions) = (f64::INFINITY, false, 0);
+    for _ in 0..steps {
+        let t = env.step(&[action], &mut obs).unwrap();
+        min = min.min(t.info.min_clearance);
+        collided |= t.info.collision;
+        interventions += t.info.interventions;
+        if t.terminated || t.truncated {
+            break;
+        }
+    }
+    (min, collided, interventions)
+}
+
+#[test]
+fn the_spatial_environments_safety_filter_keeps_the_barriers_floor_where_the_bare_command_collides() {
+    // Of the two full-speed null directions, the one that drives the upper arm into the sphere.
+    let (into, bare) =
+        [-1.0f64, 1.0].into_iter().map(|a| (a, drive(a, false, 60))).min_by(|a, b| a.1.0.total_cmp(&b.1.0)).unwrap();
+    assert!(bare.1 && bare.0 == 0.0, "the bare command does not collide: {bare:?}");
+    assert_eq!(bare.2, 0);
+    // The same command inside the filter: a clearance below the barriers' floor d_min = 2 mm may not
+    // fall (to the linearization's hair), and the filter says it intervened.
+    let (min, collided, interventions) = drive(into, true, 60);
+    assert!(!collided && min > 0.0015 - 1e-4, "{min} {collided}");
+    assert!(interventions > 0);
+}
+
 #[test]
 fn what_the_spatial_environment_lacks_is_refused_by_name() {
-    let filtered = EnvConfig::<Spatial> { filter: true, ..EnvConfig::with_robot(spacebot7()) };
-    let err = NullSpaceEnv::new(filtered, start()).err().unwrap().to_string();
-    assert!(err.contains("planar"), "{err}");
     let relaxed =
         EnvConfig::<Spatial> { action: ActionKind::RelaxedDiscrete, delta: 0.01, ..EnvConfig::with_robot(spacebot7()) };
     let mut env = NullSpaceEnv::new(relaxed, start()).unwrap();
@@ -212,8 +251,6 @@ fn a_spatial_run_refuses_what_space_does_not_have_by_name() {
     let refused = |config: TrainConfig| Trainer::<Spatial>::new_for(config).err().expect("accepted").to_string();
     let e = refused(TrainConfig { strategy: Strategy::Curriculum, ..tiny_spatial() });
     assert!(e.contains("curriculum"), "{e}");
-    let e = refused(TrainConfig { filter: true, ..tiny_spatial() });
-    assert!(e.contains("CBF"), "{e}");
     let e = refused(TrainConfig { robot: None, ..tiny_spatial() });
     assert!(e.contains("robot"), "{e}");
     let e = refused(TrainConfig { robot: Some("/nowhere/robot.urdf".into()), ..tiny_spatial() });
