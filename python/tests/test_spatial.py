@@ -204,3 +204,21 @@ def test_the_spatial_vector_environment_autoresets_and_does_not_depend_on_thread
         runs.append(np.stack(out))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])
+
+
+def test_the_spatial_environment_runs_inside_the_cbf_filter_in_a_tube():
+    # The same CBF safety layer as the plane's: a full-speed null decision held into each episode's
+    # sphere is changed by the filter, which keeps the arm off the sphere.
+    env = spacebot.NullSpaceEnv(robot=SPACEBOT7, action="null-speed-discrete", tube_mm=10, filter=True)
+    interventions, collisions = 0, 0
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(80):
+            _, _, terminated, truncated, info = env.step(2)
+            interventions += info["interventions"]
+            collisions += int(info["collision"])
+            assert abs(info["deviation"]) <= 0.01 + 1e-9
+            if terminated or truncated:
+                break
+    assert interventions > 0
+    assert collisions == 0
