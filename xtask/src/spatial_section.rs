@@ -1,7 +1,8 @@
 //! `reproduce`'s spatial section (issue 38): the spatial benchmark of spacebot7 on a few development
 //! episodes of `free` and `near-start` (the oracle's ceiling, the classical methods, the shield and the
-//! committed spatial agent where the models folder has it), and one spatial run's figure: the
-//! moving-sphere scenario under `gpm-steepest`, three orthographic views over time and the clearances.
+//! committed spatial agent where the models folder has it), the safety filters `cbf` and `priority` on
+//! the same `free` episodes in a 10 mm tube, and one spatial run's figure: the moving-sphere scenario
+//! under `gpm-steepest`, three orthographic views over time and the clearances.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -26,10 +27,18 @@ fn repository_file(relative: &str) -> PathBuf {
     if here.exists() { here } else { Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(relative) }
 }
 
+/// The tube of the filters' benchmark, m.
+pub const TUBE: f64 = 0.01;
+
+/// The filters of the tube's benchmark.
+pub const FILTERS: [&str; 2] = ["cbf", "priority"];
+
 /// What the section measured.
 pub struct Section {
     /// One benchmark per distribution.
     pub reports: Vec<BenchmarkReport>,
+    /// The filters on the `free` episodes in a tube of [`TUBE`].
+    pub tube: BenchmarkReport,
     /// The policies, in the tables' order.
     pub policies: Vec<String>,
     /// The figure's file name and the run's outcome in words.
@@ -69,6 +78,17 @@ pub fn run(out: &Path, models: &Path, episodes: usize) -> Result<Section> {
             |_| {},
         )?);
     }
+    let tube_config = BenchmarkConfig {
+        distribution: Distribution::Free,
+        sets: 1,
+        episodes_per_set: episodes,
+        obstacles: 1,
+        latency_episodes: 1,
+        delta: TUBE,
+        ..BenchmarkConfig::default()
+    };
+    let filters = FILTERS.map(String::from);
+    let tube = spacebot_bench::benchmark::benchmark_for::<Spatial>(&description, &tube_config, &filters, &[], |_| {})?;
     let scenario = spacebot_planner::Scenario::<Spatial>::load_toml_with_robot(&scenario, &robot.display().to_string())
         .with_context(|| format!("the spatial section's scenario {}", scenario.display()))?;
     let (safe, radii): (f64, Vec<f64>) =
@@ -88,7 +108,7 @@ pub fn run(out: &Path, models: &Path, episodes: usize) -> Result<Section> {
         outcome.min_clearance * 1e3,
         outcome.max_ee_error
     );
-    Ok(Section { reports, policies, figure: (figure, words) })
+    Ok(Section { reports, tube, policies, figure: (figure, words) })
 }
 
 /// A report's cell for the policy `name`: success with its Wilson interval and the collisions in
@@ -129,6 +149,14 @@ impl Section {
             let cells: Vec<String> = self.reports.iter().map(|r| success_cell(r, name, &pct)).collect();
             writeln!(md, "| `{name}` | {} |", cells.join(" | "))?;
         }
+        let cells: Vec<String> =
+            FILTERS.iter().map(|name| format!("`{name}` {}", success_cell(&self.tube, name, &pct))).collect();
+        writeln!(
+            md,
+            "\nIn a tube of {} mm (relaxed success on the same `free` episodes; the shift is 3-D): {}.",
+            TUBE * 1e3,
+            cells.join(", ")
+        )?;
         if !self.policies.iter().any(|p| p.starts_with("model:")) {
             writeln!(md, "\nThe spatial agent (`{AGENT}`) is not in the models folder: not run.")?;
         }
@@ -151,6 +179,11 @@ impl Section {
                 "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
                 "collisions": r.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
             })).collect::<Vec<_>>(),
+            "tube_10mm": json!({
+                "episodes": self.tube.episodes,
+                "success_rate": self.tube.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
+                "collisions": self.tube.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
+            }),
             "moving_gpm_steepest": self.figure.1,
         })
     }

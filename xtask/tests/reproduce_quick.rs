@@ -105,6 +105,10 @@ fn quick_reproduce_writes_the_report_schema_and_valid_figures() {
         assert!(b["success_rate"]["gpm-steepest"]["estimate"].is_number(), "{b}");
         assert_eq!(b["collisions"]["shield:sweep"], 0, "{b}");
     }
+    // The filters in a 10 mm tube on the spatial arm: the CBF filter touches nothing.
+    let tube = &report["spatial"]["tube_10mm"];
+    assert!(tube["success_rate"]["priority"]["estimate"].is_number(), "{tube}");
+    assert_eq!(tube["collisions"]["cbf"], 0, "{tube}");
     assert!(report["e5_cbf_10mm"]["max_deviation_m"].as_f64().unwrap() <= 0.01);
 
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
