@@ -243,6 +243,22 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
     assert!(header.contains(",x_e_des,y_e_des,z_e_des,orientation_error,ox1,oy1,oz1,clearance_base,"), "{header}");
     assert_eq!(csv.lines().count(), 452);
     assert!(dir.join("spacebot7-moving_gpm.png").exists() && dir.join("spacebot7-moving_gpm.svg").exists());
+    // The CBF filter in a tube runs in space through the same command.
+    let (code, text) = xtask(&[
+        "simulate",
+        "--robot",
+        urdf,
+        "--scenario",
+        scenario,
+        "--policy",
+        "cbf",
+        "--tube-mm",
+        "10",
+        "--out",
+        out,
+    ]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("no collision") && text.contains("inside the tube throughout"), "{text}");
     // `train --robot`: what space lacks is refused by name before the output folder is touched.
     let run = dir.join("run");
     let run = run.to_str().unwrap();
