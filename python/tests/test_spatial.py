@@ -207,18 +207,20 @@ def test_the_spatial_vector_environment_autoresets_and_does_not_depend_on_thread
 
 
 def test_the_spatial_environment_runs_inside_the_cbf_filter_in_a_tube():
-    # The same CBF safety layer as the plane's: a full-speed null decision held into each episode's
-    # sphere is changed by the filter, which keeps the arm off the sphere.
+    # The same CBF safety layer as the plane's: full-speed null decisions held each way from each
+    # episode's start; where one drives a link into the sphere the filter changes it, and nothing
+    # touches.
     env = spacebot.NullSpaceEnv(robot=SPACEBOT7, action="null-speed-discrete", tube_mm=10, filter=True)
     interventions, collisions = 0, 0
-    for seed in range(3):
-        env.reset(seed=seed)
-        for _ in range(80):
-            _, _, terminated, truncated, info = env.step(2)
-            interventions += info["interventions"]
-            collisions += int(info["collision"])
-            assert abs(info["deviation"]) <= 0.01 + 1e-9
-            if terminated or truncated:
-                break
+    for seed in range(4):
+        for action in (0, 2):
+            env.reset(seed=seed)
+            for _ in range(200):
+                _, _, terminated, truncated, info = env.step(action)
+                interventions += info["interventions"]
+                collisions += int(info["collision"])
+                assert abs(info["deviation"]) <= 0.01 + 1e-9
+                if terminated or truncated:
+                    break
     assert interventions > 0
     assert collisions == 0
