@@ -216,20 +216,8 @@ fn a_spatial_simulate_names_what_it_lacks_and_writes_the_spatial_csv() {
     // E5's neighbourhood is the planar scene's; the planar-only methods are named.
     refused(&["evaluate", "--robot", urdf, "--distribution", "e5-family", "--episodes", "2"], &["e5-family", "planar"]);
     refused(
-        &[
-            "benchmark",
-            "--robot",
-            urdf,
-            "--policies",
-            "relaxed-clairvoyant",
-            "--sets",
-            "1",
-            "--episodes",
-            "2",
-            "--out",
-            out,
-        ],
-        &["relaxed-clairvoyant", "spatial"],
+        &["benchmark", "--robot", urdf, "--policies", "gpm-fd", "--sets", "1", "--episodes", "2", "--out", out],
+        &["gpm-fd", "spatial"],
     );
     // A planar scenario file is not a spatial one: its base has two coordinates.
     let planar = dir.join("planar.toml");

@@ -17,7 +17,8 @@
 //! In the relaxed regime (issue 37, `relaxed-clairvoyant`) a decision is a relaxed command: the null
 //! decision with one of `1 + directions` shift rates `v_dev` ([`shift_rate`]): the return drive (the
 //! shift back toward the path at the bound's rate, without overshoot) or the bound's rate in one of
-//! `directions` directions evenly spaced from +x. Nodes merge on the same bins (the shift is not
+//! `directions` directions evenly spaced from +x (in space the six axis directions,
+//! [`shift_rate_in`]). Nodes merge on the same bins (the shift is not
 //! binned: the beam keeps the null-space search's variety), and among nodes of equal capped
 //! clearance the one nearer its path is kept and goes first. With no directions it is the
 //! null-space search judged by the relaxed rule (the shift stays zero). [`plan_horizon`] searches a
@@ -564,8 +565,15 @@ pub fn plan_any<K: RobotKind>(scenario: &Scenario<K>, settings: &[ClairvoyantCon
 /// failed plan leaves the tube rather than collide where it can (docs/decisions.md, "The relaxed
 /// planners": the directions solved nothing more on development episodes).
 pub fn relaxed_yardstick_settings() -> Vec<ClairvoyantConfig> {
+    relaxed_yardstick_settings_for::<Planar>()
+}
+
+/// [`relaxed_yardstick_settings`] for a kind of robot: in space the last search takes the six axis
+/// directions ([`spacebot_planner::relaxed::directions_for`]).
+pub fn relaxed_yardstick_settings_for<K: RobotKind>() -> Vec<ClairvoyantConfig> {
     let mut settings = yardstick_settings();
-    settings.push(ClairvoyantConfig { directions: 4, ..ClairvoyantConfig::default() });
+    let directions = spacebot_planner::relaxed::directions_for::<K>(4);
+    settings.push(ClairvoyantConfig { directions, ..ClairvoyantConfig::default() });
     settings
 }
 
@@ -594,7 +602,12 @@ impl Clairvoyant {
 
     /// `relaxed-clairvoyant`: [`relaxed_yardstick_settings`].
     pub fn relaxed() -> Self {
-        Self { name: "relaxed-clairvoyant", ..Self::with_settings(relaxed_yardstick_settings()) }
+        Self::relaxed_for::<Planar>()
+    }
+
+    /// `relaxed-clairvoyant` for a robot of kind `K`: [`relaxed_yardstick_settings_for`].
+    pub fn relaxed_for<K: RobotKind>() -> Self {
+        Self { name: "relaxed-clairvoyant", ..Self::with_settings(relaxed_yardstick_settings_for::<K>()) }
     }
 
     /// The plan of the current episode, once made.

@@ -55,6 +55,16 @@ impl Default for MpcConfig {
 }
 
 impl MpcConfig {
+    /// The default settings for a robot of kind `K`: in space the second search takes the six axis
+    /// directions ([`spacebot_planner::relaxed::directions_for`]).
+    pub fn default_for<K: RobotKind>() -> Self {
+        let mut config = Self::default();
+        for stage in &mut config.stages {
+            stage.search.directions = spacebot_planner::relaxed::directions_for::<K>(stage.search.directions);
+        }
+        config
+    }
+
     /// One search.
     pub fn single(search: ClairvoyantConfig, levels: usize) -> Self {
         Self { stages: vec![MpcStage { search, levels }] }
@@ -78,8 +88,7 @@ impl MpcConfig {
     }
 }
 
-/// The `mpc` policy, for any kind of robot (the plane by default; in space the null-space regime's
-/// search, the shift directions being the plane's grid).
+/// The `mpc` policy, for any kind of robot (the plane by default).
 pub struct Mpc<K: RobotKind = Planar> {
     config: MpcConfig,
     /// The model of the scene, made at an episode's first period; the obstacles' motions are set anew

@@ -86,6 +86,7 @@ pub const SPATIAL_POLICIES: &[&str] = &[
     "gpm-steepest-min",
     "sweep",
     "clairvoyant (the moving yardstick: it knows the future)",
+    "relaxed-clairvoyant (the same search with the shift's six axis directions in a tube)",
     "mpc (the search replanned every period, the obstacles extrapolated)",
     "model:DIR (a model trained on a spatial robot)",
     "shield:NAME (any of these inside the shield)",
@@ -95,8 +96,9 @@ pub const SPATIAL_POLICIES: &[&str] = &[
 
 /// A fresh policy of this name for a spatial robot with `joints` joints: `none`, `gpm` (the analytic
 /// gradient through the spatial point Jacobians), `gpm-steepest`, `gpm-steepest-min`, `sweep`,
-/// `clairvoyant` (the beam search over the whole scenario, [`crate::clairvoyant`]), `mpc` (the
-/// search replanned every period, [`crate::mpc`]; its shift directions are refused in a tube),
+/// `clairvoyant` (the beam search over the whole scenario, [`crate::clairvoyant`]),
+/// `relaxed-clairvoyant` (the same over relaxed commands, the shift's six axis directions), `mpc` (the
+/// search replanned every period, [`crate::mpc`], the same directions in its second search),
 /// `model:DIR` (a model or ensemble trained on a spatial robot, [`ModelPolicy::load_for`]), any of
 /// them as `shield:NAME`, the CBF filter `cbf` and `cbf:NAME` and the task priority `priority` (the
 /// same code as the plane's, [`by_name`]).
@@ -120,9 +122,8 @@ pub fn by_name_spatial(
         "clairvoyant" => {
             Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
         }
-        "mpc" => {
-            Box::new(crate::mpc::Mpc::<spacebot_planner::kind::Spatial>::for_kind(crate::mpc::MpcConfig::default())?)
-        }
+        "relaxed-clairvoyant" => Box::new(crate::clairvoyant::Clairvoyant::relaxed_for::<Spatial>()),
+        "mpc" => Box::new(crate::mpc::Mpc::<Spatial>::for_kind(crate::mpc::MpcConfig::default_for::<Spatial>())?),
         "cbf" => Box::new(Filter::<Box<dyn NullSpacePolicy<Spatial> + Send>, Spatial>::for_kind(
             None,
             Method::Cbf,

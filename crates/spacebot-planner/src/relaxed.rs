@@ -88,12 +88,24 @@ pub fn shift_rate(choice: u8, directions: usize, shift: Vec2, dt: Real) -> Vec2 
     Vec2::new(angle.cos(), angle.sin()) * V_DEV_MAX
 }
 
-/// [`shift_rate`] for a kind of robot: the return drive in any dimension; the grid of directions is
-/// the plane's.
+/// The shift directions of a spatial robot's relaxed searches: the six axis directions, `+x`, `+y`,
+/// `+z`, `-x`, `-y`, `-z` (the octahedron's vertices, as the plane's four are the square's).
+pub const SPATIAL_DIRECTIONS: usize = 6;
+
+/// The number of shift directions a search of `planar` directions in the plane takes on a robot of
+/// kind `K`: `planar` in the plane; in space [`SPATIAL_DIRECTIONS`] (none stays none).
+pub fn directions_for<K: crate::kind::RobotKind>(planar: usize) -> usize {
+    use crate::kind::Point;
+    if K::Point::DIM == 2 || planar == 0 { planar } else { SPATIAL_DIRECTIONS }
+}
+
+/// [`shift_rate`] for a kind of robot: the return drive in any dimension; the directions are the
+/// plane's evenly spaced ones, or in space the axes ([`SPATIAL_DIRECTIONS`]: direction `j` is axis
+/// `(j - 1) mod 3`, positive for `j <= 3`), at the bound's rate.
 ///
 /// # Errors
-/// [`Error::InvalidScenario`] for a direction (`choice > 0` with `directions > 0`) on a robot whose
-/// points are not planar.
+/// [`Error::InvalidScenario`] for a direction (`choice > 0` with `directions > 0`) of a spatial search
+/// whose `directions` is not [`SPATIAL_DIRECTIONS`], or a choice beyond them.
 pub fn shift_rate_in<K: crate::kind::RobotKind>(
     choice: u8,
     directions: usize,
@@ -105,17 +117,22 @@ pub fn shift_rate_in<K: crate::kind::RobotKind>(
         return Ok(clamp_rate(-shift / dt));
     }
     let c = shift.coords();
-    if c.len() != 2 {
+    if c.len() == 2 {
+        let rate = shift_rate(choice, directions, Vec2::new(c[0], c[1]), dt);
+        return Ok(K::Coords::from_slice(rate.as_slice()).map_or_else(K::Point::origin, |r| r.point()));
+    }
+    let index = usize::from(choice - 1);
+    if directions != SPATIAL_DIRECTIONS || index >= SPATIAL_DIRECTIONS {
         return Err(Error::InvalidScenario {
             message: format!(
-                "the shift directions are the plane's grid; a {} robot's relaxed searches have the return drive only \
-                 (directions = 0)",
+                "a {} robot's shift directions are the {SPATIAL_DIRECTIONS} axis directions (directions = \
+                 {SPATIAL_DIRECTIONS}, or 0 for the return drive only), not direction {choice} of {directions}",
                 K::NAME
             ),
         });
     }
-    let rate = shift_rate(choice, directions, Vec2::new(c[0], c[1]), dt);
-    Ok(K::Coords::from_slice(rate.as_slice()).map_or_else(K::Point::origin, |r| r.point()))
+    let sign = if index < 3 { V_DEV_MAX } else { -V_DEV_MAX };
+    Ok(K::Point::from_fn(|d| if d == index % 3 { sign } else { 0.0 }))
 }
 
 /// What a safety filter did over a run ([`crate::NullSpacePolicy::filter_counts`]): control periods,

@@ -3,7 +3,9 @@
 //! decides from the present only: two scenes that agree until some time get the same commands until
 //! then.
 
-use spacebot_bench::clairvoyant::{Clairvoyant, ClairvoyantConfig, MAX_DIRECTIONS, plan, plan_any, shift_rate};
+use spacebot_bench::clairvoyant::{
+    Clairvoyant, ClairvoyantConfig, MAX_DIRECTIONS, plan, plan_any, shift_rate, shift_rate_in,
+};
 use spacebot_bench::mpc::{Mpc, MpcConfig};
 use spacebot_bench::{Distribution, generate, policies};
 use spacebot_dyn::math::Vec2;
@@ -90,6 +92,34 @@ fn a_plan_that_cannot_succeed_leaves_the_tube_rather_than_collide() {
         assert!(!any.success && any.safe && any.rates.len() == any.decisions.len());
     }
     assert!(failed > 0 && collided_without > 0, "{failed} failed, {collided_without} collided without directions");
+}
+
+#[test]
+fn the_spatial_grid_is_the_six_axis_directions_at_the_bound() {
+    use spacebot_dyn::math::Vec3;
+    use spacebot_planner::kind::Spatial;
+    use spacebot_planner::relaxed::{SPATIAL_DIRECTIONS, directions_for};
+    let far = Vec3::new(0.004, -0.002, 0.001);
+    let mut seen = Vec::new();
+    for j in 1..=SPATIAL_DIRECTIONS {
+        let v = shift_rate_in::<Spatial>(j as u8, SPATIAL_DIRECTIONS, far, 0.1).unwrap();
+        assert!((v.norm() - V_DEV_MAX).abs() < 1e-15 && v.iter().filter(|c| **c != 0.0).count() == 1, "{v}");
+        assert!(seen.iter().all(|u: &Vec3| (u - v).norm() > 1e-9), "direction {j} repeats");
+        seen.push(v);
+    }
+    // They sum to zero: each axis both ways.
+    assert!(seen.iter().sum::<Vec3>().norm() < 1e-15);
+    // The return drive is the plane's rule; another count, or a direction beyond six, is refused.
+    let near = far * 0.1;
+    assert!((shift_rate_in::<Spatial>(0, 6, near, 0.1).unwrap() - (-near / 0.1)).norm() < 1e-15);
+    let back = shift_rate_in::<Spatial>(0, 6, far, 0.1).unwrap();
+    assert!((back.norm() - V_DEV_MAX).abs() < 1e-15 && (back.normalize() + far.normalize()).norm() < 1e-12);
+    let refused = shift_rate_in::<Spatial>(1, 4, far, 0.1).unwrap_err().to_string();
+    assert!(refused.contains("6 axis directions"), "{refused}");
+    assert!(shift_rate_in::<Spatial>(7, 6, far, 0.1).is_err());
+    // A planar count of four becomes six in space, none stays none, and the plane keeps its own.
+    assert_eq!((directions_for::<Spatial>(4), directions_for::<Spatial>(0)), (6, 0));
+    assert_eq!(directions_for::<spacebot_planner::kind::Planar>(4), 4);
 }
 
 #[test]

@@ -284,9 +284,23 @@ fn the_spatial_clairvoyant_plans_moving_episodes_that_replay_exactly_by_pure_nul
     let (outcome, _) = Simulator::new(scenario).unwrap().run(mpc.as_mut()).unwrap();
     assert_eq!(outcome.steps, 30);
     assert!(outcome.limit_steps > 0 || outcome.max_ee_error < 1e-6, "{outcome:?}");
-    // The relaxed planners' shift directions are the plane's grid: refused by name in space.
-    let refused = spacebot_bench::policies::by_name_spatial("relaxed-clairvoyant", 7).err().unwrap().to_string();
-    assert!(refused.contains("relaxed-clairvoyant"), "{refused}");
+    // In a 10 mm tube the relaxed search takes the six axis directions: its plans replay to the same
+    // verdict, inside the tube, and a success returns to the line.
+    let settings = clairvoyant::relaxed_yardstick_settings_for::<Spatial>();
+    assert_eq!(settings.last().unwrap().directions, 6);
+    let mut relaxed_solved = 0;
+    for e in &set.episodes {
+        let scenario = e.scenario(&description, 0).with_delta(0.01).unwrap();
+        let plan = clairvoyant::plan_any(&scenario, &settings).unwrap();
+        let mut policy = spacebot_bench::policies::by_name_spatial("relaxed-clairvoyant", 7).unwrap();
+        let (outcome, _) = Simulator::new(scenario).unwrap().run(policy.as_mut()).unwrap();
+        assert_eq!(outcome.success_time.is_some(), plan.success, "{outcome:?}");
+        if plan.success {
+            assert!(outcome.collision.is_none() && outcome.tube_exit.is_none(), "{outcome:?}");
+        }
+        relaxed_solved += usize::from(plan.success);
+    }
+    assert!(relaxed_solved >= solved, "the relaxed search solved {relaxed_solved}, the null-space one {solved}");
 }
 
 /// A nominal that asks to leave the path at `v` (m/s) with some null motion.
