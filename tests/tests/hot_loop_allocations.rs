@@ -479,3 +479,17 @@ fn a_spatial_safety_filter_period_does_not_allocate_in_the_tube_or_out_of_it() {
         }
     }
 }
+
+#[test]
+fn a_spatial_mpc_period_in_a_tube_does_not_allocate_after_the_first() {
+    use spacebot_planner::kind::Spatial;
+    use spacebot_planner::{Scenario, Simulator};
+    // The spatial example's moving sphere in a 10 mm tube: the search with the six axis directions.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join("scenarios/spacebot7-moving.toml")).unwrap();
+    let urdf = root.join("robots/spacebot7.urdf").display().to_string();
+    let scenario = Scenario::<Spatial>::parse_toml_with_robot(&text, &urdf).unwrap().with_delta(0.01).unwrap();
+    let mut policy = spacebot_bench::policies::by_name_spatial("mpc", 7).unwrap();
+    let allocated = relaxed_periods_allocations(policy.as_mut(), Simulator::new(scenario).unwrap(), 10);
+    assert_eq!(allocated, 0, "the spatial mpc allocated {allocated} times in 10 periods");
+}
