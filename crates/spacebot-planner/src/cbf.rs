@@ -95,7 +95,7 @@ pub struct CbfConfig {
     pub tube_weight: (Real, Real),
     /// Linear and quadratic weights of a hard barrier's slack (per mm) in a slackened period.
     pub hard_weight: (Real, Real),
-    /// The margin the tube's polygon keeps inside `delta`, besides the tracking error, m.
+    /// The margin the tube's polytope keeps inside `delta`, besides the tracking error, m.
     pub tube_margin: Real,
     /// Whether the recovery barrier drives the clearances up in the hold task (true: the filter
     /// clears a static obstacle itself). False leaves a safety layer only: the hard barriers, the
@@ -201,7 +201,7 @@ struct Period<P> {
     task: [Real; MAX_JOINTS],
     /// The shift `s`, m.
     shift: P,
-    /// The tube polygon's face distance, m.
+    /// The tube polytope's face distance, m.
     tube_face: Real,
     /// The safe distance `d_s`, m.
     safe: Real,
@@ -608,7 +608,7 @@ impl<K: RobotKind, P: NullSpacePolicy<K>> Filter<P, K> {
             None => self.nominal_phi.fill(0.0),
         }
         let relaxed = observation.tube > 0.0;
-        // A nominal rate at the bound is taken at the polygon's (98% of it), not changed by the QP: a
+        // A nominal rate at the bound is taken at the polytope's ([`rate_bound`]), not changed by the QP: a
         // relaxed policy's rate passes whole when it is safe (zero, and so unchanged, for the others).
         v_nom = within_rate_bound(v_nom);
         v_nom = if relaxed {
