@@ -65,14 +65,15 @@ class NullSpaceEnv(gymnasium.Env):
     reward terms (a dict of ``RewardConfig`` fields), the distribution (``free``, ``near-start``,
     ``moving``, ``e5-family``), the obstacle count and the robot (a built-in name or a TOML file, or a
     spatial robot's URDF file, whose settings file beside it says ``d_s``, the rate bound and the
-    ``near-start`` centre: its episodes are ``free`` and ``near-start``, its state has a 3-D ``p_i`` per
-    component, its full state's base is ``[x, y, z, qw, qx, qy, qz]``).
+    ``near-start`` centre: its episodes are ``free``, ``near-start`` and ``moving``, its state has a 3-D
+    ``p_i`` per component, its full state's base is ``[x, y, z, qw, qx, qy, qz]``).
     ``tube_mm`` (at most 50) runs the episodes in the relaxed regime (SPEC section 11): the end-effector
     may leave its path by that much, success is relaxed success (back within 1 mm once clear) and
     leaving the tube ends the episode. Only ``action="relaxed-discrete"`` (``Discrete(15)``: three null
     decisions times the return drive and four shift directions) moves the tube's shift; the other
-    actions are null-space ones. ``filter=True`` runs every command through the CBF safety filter
-    (Dalal et al.'s safety layer); a step's info then counts its ``interventions``, and carries the
+    actions are null-space ones (``relaxed-discrete`` is the plane's). ``filter=True`` runs every
+    command through the CBF safety filter (Dalal et al.'s safety layer; on either kind of robot); a
+    step's info then counts its ``interventions``, and carries the
     end-effector's ``deviation`` from its path (m).
 
     Observations and the action space are float32 by default, as Gymnasium and Stable-Baselines3
