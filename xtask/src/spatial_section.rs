@@ -170,20 +170,28 @@ impl Section {
 
     /// The section's JSON.
     pub fn json(&self) -> serde_json::Value {
-        json!({
-            "robot": ROBOT,
-            "benchmarks": self.reports.iter().map(|r| json!({
-                "distribution": r.distribution.name(),
+        // A report's episodes and each policy's success and collisions.
+        let outcomes = |r: &BenchmarkReport| {
+            json!({
                 "episodes": r.episodes,
-                "ceiling": r.ceiling,
                 "success_rate": r.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
                 "collisions": r.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
-            })).collect::<Vec<_>>(),
-            "tube_10mm": json!({
-                "episodes": self.tube.episodes,
-                "success_rate": self.tube.policies.iter().map(|p| (p.policy.clone(), json!(p.success_rate))).collect::<serde_json::Map<_, _>>(),
-                "collisions": self.tube.policies.iter().map(|p| (p.policy.clone(), json!(p.collisions))).collect::<serde_json::Map<_, _>>(),
-            }),
+            })
+        };
+        let benchmarks: Vec<serde_json::Value> = self
+            .reports
+            .iter()
+            .map(|r| {
+                let mut b = outcomes(r);
+                b["distribution"] = json!(r.distribution.name());
+                b["ceiling"] = json!(r.ceiling);
+                b
+            })
+            .collect();
+        json!({
+            "robot": ROBOT,
+            "benchmarks": benchmarks,
+            "tube_10mm": outcomes(&self.tube),
             "moving_gpm_steepest": self.figure.1,
         })
     }

@@ -109,51 +109,14 @@ pub fn by_name_spatial(
     name: &str,
     joints: usize,
 ) -> Result<Box<dyn NullSpacePolicy<spacebot_planner::kind::Spatial> + Send>> {
+    if let Some(policy) = of_any_kind::<Spatial>(name, joints, by_name_spatial)? {
+        return Ok(policy);
+    }
     Ok(match name {
-        "none" => Box::new(ZeroPolicy),
-        "gpm" => Box::new(crate::gpm::Gpm::<spacebot_planner::kind::Spatial>::analytic(GpmConfig::default(), joints)),
-        "gpm-steepest" => {
-            Box::new(GpmSteepest::<spacebot_planner::kind::Spatial>::for_kind(Potential::Barrier, joints))
-        }
-        "gpm-steepest-min" => {
-            Box::new(GpmSteepest::<spacebot_planner::kind::Spatial>::for_kind(Potential::MinClearance, joints))
-        }
-        "sweep" => Box::new(Sweep::<spacebot_planner::kind::Spatial>::for_kind(SweepConfig::default(), joints)),
-        "clairvoyant" => {
-            Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
-        }
-        "relaxed-clairvoyant" => Box::new(crate::clairvoyant::Clairvoyant::relaxed_for::<Spatial>()),
-        "mpc" => Box::new(crate::mpc::Mpc::<Spatial>::for_kind(crate::mpc::MpcConfig::default_for::<Spatial>())?),
-        "cbf" => Box::new(Filter::<Box<dyn NullSpacePolicy<Spatial> + Send>, Spatial>::for_kind(
-            None,
-            Method::Cbf,
-            CbfConfig::default(),
-        )?),
-        "priority" => Box::new(Filter::<Box<dyn NullSpacePolicy<Spatial> + Send>, Spatial>::for_kind(
-            None,
-            Method::Priority,
-            CbfConfig::default(),
-        )?),
-        other if other.starts_with("cbf:") => {
-            let inner = &other["cbf:".len()..];
-            if inner.starts_with("cbf") || inner.starts_with("priority") {
-                return Err(Error::InvalidConfig { message: format!("`{other}`: a filter does not nest") });
-            }
-            Box::new(Filter::for_kind(Some(by_name_spatial(inner, joints)?), Method::Cbf, CbfConfig::default())?)
-        }
-        other if other.starts_with("shield:") => {
-            let inner = &other["shield:".len()..];
-            if inner.starts_with("shield:") {
-                return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
-            }
-            Box::new(Shield::for_kind(by_name_spatial(inner, joints)?, DEFAULT_FLOOR)?)
-        }
-        other if other.starts_with("model:") => {
-            let dir = &other["model:".len()..];
-            let model = ModelPolicy::<spacebot_planner::kind::Spatial>::load_for(Path::new(dir))
-                .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
-            deployed(model)?
-        }
+        "gpm" => Box::new(crate::gpm::Gpm::<Spatial>::analytic(GpmConfig::default(), joints)),
+        "gpm-steepest" => Box::new(GpmSteepest::<Spatial>::for_kind(Potential::Barrier, joints)),
+        "gpm-steepest-min" => Box::new(GpmSteepest::<Spatial>::for_kind(Potential::MinClearance, joints)),
+        "sweep" => Box::new(Sweep::<Spatial>::for_kind(SweepConfig::default(), joints)),
         other => {
             return Err(Error::InvalidConfig {
                 message: format!(
@@ -163,6 +126,51 @@ pub fn by_name_spatial(
             });
         }
     })
+}
+
+/// A boxed policy of kind `K`, as [`by_name`] and [`by_name_spatial`] give them.
+type Boxed<K> = Box<dyn NullSpacePolicy<K> + Send>;
+
+/// The policies built the same way on every kind: `none`, `clairvoyant`, `relaxed-clairvoyant`, `mpc`
+/// (the kind's shift directions), `cbf`, `priority`, and the wrappers `cbf:NAME`, `shield:NAME` and
+/// `model:DIR`, whose inner policy `by_name` makes. `None` for any other name: the kind's own.
+fn of_any_kind<K: spacebot_planner::kind::RobotKind>(
+    name: &str,
+    joints: usize,
+    by_name: fn(&str, usize) -> Result<Boxed<K>>,
+) -> Result<Option<Boxed<K>>> {
+    let filter = |nominal: Option<Boxed<K>>, method| -> Result<Boxed<K>> {
+        Ok(Box::new(Filter::<Boxed<K>, K>::for_kind(nominal, method, CbfConfig::default())?))
+    };
+    Ok(Some(match name {
+        "none" => Box::new(ZeroPolicy),
+        "clairvoyant" => {
+            Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
+        }
+        "relaxed-clairvoyant" => Box::new(crate::clairvoyant::Clairvoyant::relaxed_for::<K>()),
+        "mpc" => Box::new(crate::mpc::Mpc::<K>::for_kind(crate::mpc::MpcConfig::default_for::<K>())?),
+        "cbf" => filter(None, Method::Cbf)?,
+        "priority" => filter(None, Method::Priority)?,
+        other => {
+            if let Some(inner) = other.strip_prefix("cbf:") {
+                if inner.starts_with("cbf") || inner.starts_with("priority") {
+                    return Err(Error::InvalidConfig { message: format!("`{other}`: a filter does not nest") });
+                }
+                filter(Some(by_name(inner, joints)?), Method::Cbf)?
+            } else if let Some(inner) = other.strip_prefix("shield:") {
+                if inner.starts_with("shield:") {
+                    return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
+                }
+                Box::new(Shield::for_kind(by_name(inner, joints)?, DEFAULT_FLOOR)?)
+            } else if let Some(dir) = other.strip_prefix("model:") {
+                let model = ModelPolicy::<K>::load_for(Path::new(dir))
+                    .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
+                deployed(model)?
+            } else {
+                return Ok(None);
+            }
+        }
+    }))
 }
 
 /// A fresh policy of this name for a robot with `joints` joints:
@@ -185,42 +193,17 @@ pub fn by_name_spatial(
 /// # Errors
 /// [`Error::InvalidConfig`] naming the known policies for an unknown name; a model's loading errors.
 pub fn by_name(name: &str, joints: usize) -> Result<Box<dyn NullSpacePolicy + Send>> {
+    if let Some(policy) = of_any_kind::<spacebot_planner::kind::Planar>(name, joints, by_name)? {
+        return Ok(policy);
+    }
     Ok(match name {
-        "none" => Box::new(ZeroPolicy),
         "gpm" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::Analytic)),
         "gpm-fd" => Box::new(Gpm::with_method(GpmConfig::default(), joints, GradientMethod::FiniteDifference)),
         "gpm-steepest" => Box::new(GpmSteepest::new(Potential::Barrier, joints)),
         "gpm-steepest-min" => Box::new(GpmSteepest::new(Potential::MinClearance, joints)),
         "sweep" => Box::new(Sweep::new(SweepConfig::default(), joints)),
         "oracle-planner" => Box::new(OraclePlanner::new(OracleConfig::default())),
-        "clairvoyant" => {
-            Box::new(crate::clairvoyant::Clairvoyant::with_settings(crate::clairvoyant::yardstick_settings()))
-        }
-        "relaxed-clairvoyant" => Box::new(crate::clairvoyant::Clairvoyant::relaxed()),
-        "mpc" => Box::new(crate::mpc::Mpc::new(crate::mpc::MpcConfig::default())?),
-        "cbf" => Box::new(Filter::<Box<dyn NullSpacePolicy + Send>>::new(None, Method::Cbf, CbfConfig::default())?),
-        "priority" => {
-            Box::new(Filter::<Box<dyn NullSpacePolicy + Send>>::new(None, Method::Priority, CbfConfig::default())?)
-        }
-        other => {
-            if let Some(inner) = other.strip_prefix("cbf:") {
-                if inner.starts_with("cbf") || inner.starts_with("priority") {
-                    return Err(Error::InvalidConfig { message: format!("`{other}`: a filter does not nest") });
-                }
-                Box::new(Filter::new(Some(by_name(inner, joints)?), Method::Cbf, CbfConfig::default())?)
-            } else if let Some(inner) = other.strip_prefix("shield:") {
-                if inner.starts_with("shield:") {
-                    return Err(Error::InvalidConfig { message: format!("`{other}`: a policy is shielded once") });
-                }
-                Box::new(Shield::new(by_name(inner, joints)?, DEFAULT_FLOOR)?)
-            } else if let Some(dir) = other.strip_prefix("model:") {
-                let model = ModelPolicy::load(Path::new(dir))
-                    .map_err(|e| Error::InvalidConfig { message: format!("loading the model in {dir}: {e}") })?;
-                deployed(model)?
-            } else {
-                return Err(Error::InvalidConfig { message: format!("unknown policy `{other}` (known: {NAMES})") });
-            }
-        }
+        other => return Err(Error::InvalidConfig { message: format!("unknown policy `{other}` (known: {NAMES})") }),
     })
 }
 

@@ -308,19 +308,32 @@ impl SpatialGeometry {
             return Err(Error::DimensionMismatch { expected: robot.bodies(), got: out.components.len() });
         }
         for (k, slot) in out.components.iter_mut().enumerate() {
-            let mut best = SpatialComponentDistance::empty(self.sensing_range);
-            for shape in robot.shapes(k) {
-                let posed = Posed::new(shape, &frames.body[k]);
-                for (j, obstacle) in obstacles.iter().enumerate() {
-                    let candidate = self.distance(&posed, obstacle, j);
-                    if candidate.signed_distance < best.signed_distance {
-                        best = candidate;
-                    }
-                }
-            }
-            *slot = best;
+            *slot = self.nearest(robot, frames, k, obstacles, 0);
         }
         Ok(())
+    }
+
+    /// Component `k`'s distance to the nearest of `obstacles`, the first of them numbered `first`
+    /// (checked inputs).
+    fn nearest(
+        &self,
+        robot: &SpatialRobot,
+        frames: &SpatialFrames,
+        k: usize,
+        obstacles: &[SphereObstacle],
+        first: usize,
+    ) -> SpatialComponentDistance {
+        let mut best = SpatialComponentDistance::empty(self.sensing_range);
+        for shape in robot.shapes(k) {
+            let posed = Posed::new(shape, &frames.body[k]);
+            for (j, obstacle) in obstacles.iter().enumerate() {
+                let candidate = self.distance(&posed, obstacle, first + j);
+                if candidate.signed_distance < best.signed_distance {
+                    best = candidate;
+                }
+            }
+        }
+        best
     }
 
     /// Component `k`'s (0 the base, `i` link `i`) distance to one obstacle, the `index`-th: the
@@ -342,14 +355,7 @@ impl SpatialGeometry {
         if k >= robot.bodies() {
             return Err(Error::DimensionMismatch { expected: robot.bodies(), got: k + 1 });
         }
-        let mut best = SpatialComponentDistance::empty(self.sensing_range);
-        for shape in robot.shapes(k) {
-            let candidate = self.distance(&Posed::new(shape, &frames.body[k]), obstacle, index);
-            if candidate.signed_distance < best.signed_distance {
-                best = candidate;
-            }
-        }
-        Ok(best)
+        Ok(self.nearest(robot, frames, k, std::slice::from_ref(obstacle), index))
     }
 
     fn check(&self, robot: &SpatialRobot, frames: &SpatialFrames, obstacles: &[SphereObstacle]) -> Result<()> {

@@ -1150,16 +1150,8 @@ impl RobotKind for Spatial {
     ) {
         let pose = Iso3::from_parts(target.position.into(), target.orientation);
         let end_effector = &jacobian.frames().end_effector;
-        let (dp, dr) =
-            spacebot_dyn::spatial::pose_error(&pose, &target.velocity, &target.angular_velocity, 0.0, end_effector);
-        let u = [
-            target.velocity.x + k_e * dp.x,
-            target.velocity.y + k_e * dp.y,
-            target.velocity.z + k_e * dp.z,
-            target.angular_velocity.x + k_e * dr.x,
-            target.angular_velocity.y + k_e * dr.y,
-            target.angular_velocity.z + k_e * dr.z,
-        ];
+        let u =
+            spacebot_dyn::spatial::task_rate(&pose, &target.velocity, &target.angular_velocity, 0.0, end_effector, k_e);
         let pinv = jacobian.task_pinv();
         for (j, (rate, column)) in rates.iter_mut().zip(columns.iter_mut()).enumerate() {
             *column = [pinv[(j, 0)], pinv[(j, 1)], pinv[(j, 2)]];

@@ -37,4 +37,4 @@ pub use description::{Shape, SpatialBody, SpatialDescription, SpatialInertial, S
 pub use dynamics::SpatialDynamics;
 pub use jacobian::{Factorisation, SpatialJacobian};
 pub use model::{SpatialFrames, SpatialRobot, SpatialState};
-pub use propagate::{SpatialCommand, SpatialPropagator, SpatialStepReport, SpatialSubStep, pose_error};
+pub use propagate::{SpatialCommand, SpatialPropagator, SpatialStepReport, SpatialSubStep, pose_error, task_rate};

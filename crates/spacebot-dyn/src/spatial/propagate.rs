@@ -347,21 +347,34 @@ impl SpatialPropagator {
                 self.null.fill(0.0);
             }
             SpatialCommand::NullSpace { pose_des, v_des, omega_des, phi_dot } => {
-                let (dp, dr) = pose_error(pose_des, v_des, omega_des, t, &self.jacobian.jacobian.frames().end_effector);
-                let k = self.config.k_e;
-                let xdot = Vector6::new(
-                    v_des.x + k * dp.x,
-                    v_des.y + k * dp.y,
-                    v_des.z + k * dp.z,
-                    omega_des.x + k * dr.x,
-                    omega_des.y + k * dr.y,
-                    omega_des.z + k * dr.z,
-                );
+                let end_effector = &self.jacobian.jacobian.frames().end_effector;
+                let xdot = task_rate(pose_des, v_des, omega_des, t, end_effector, self.config.k_e);
                 self.jacobian.jacobian.split_command(&xdot, phi_dot, &mut self.task, &mut self.null);
             }
         }
         Ok(())
     }
+}
+
+/// The task rate of Eq. (4) at time `t` into the period: `[v_des + K_e e_p; omega_des + K_e e_o]`
+/// with [`pose_error`]'s errors (m/s and rad/s, world axes), what the task pseudoinverse takes.
+pub fn task_rate(
+    pose_des: &Iso3,
+    v_des: &Vec3,
+    omega_des: &Vec3,
+    t: Real,
+    end_effector: &Iso3,
+    k_e: Real,
+) -> Vector6<Real> {
+    let (dp, dr) = pose_error(pose_des, v_des, omega_des, t, end_effector);
+    Vector6::new(
+        v_des.x + k_e * dp.x,
+        v_des.y + k_e * dp.y,
+        v_des.z + k_e * dp.z,
+        omega_des.x + k_e * dr.x,
+        omega_des.y + k_e * dr.y,
+        omega_des.z + k_e * dr.z,
+    )
 }
 
 /// The pose error at time `t` into the period: `[p_des(t) - p_e, log(R_des(t) R_e^T)]` (m, rad, world axes).
